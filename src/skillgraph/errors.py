@@ -1,0 +1,34 @@
+"""Exception types: each says what was wrong and where."""
+
+from __future__ import annotations
+
+
+class SkillgraphError(Exception):
+    """Base class of every error the project raises on purpose."""
+
+
+class PoseTargetError(SkillgraphError, ValueError):
+    """A pose target that cannot be executed (NaN/inf, zero or malformed quaternion)."""
+
+
+class UnknownSkillError(SkillgraphError, KeyError):
+    """A skill id or name that is not one of the seven skills."""
+
+    def __str__(self) -> str:  # KeyError would otherwise print the repr of the message
+        return str(self.args[0]) if self.args else "unknown skill"
+
+
+class SeedError(SkillgraphError, ValueError):
+    """A seed that is not a non-negative integer below 2**63."""
+
+
+class OutputExistsError(SkillgraphError, FileExistsError):
+    """An output path exists and overwriting was not asked for."""
+
+
+class BagError(SkillgraphError):
+    """A bag that cannot be read or lacks what the reader needs; names the bag."""
+
+
+class SceneStateError(SkillgraphError, ValueError):
+    """A scene state outside the articulations' ranges."""
