@@ -12,8 +12,12 @@ import tempfile
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
+
+from sim_bridge._quiet import c_stdout_silenced
+
+with c_stdout_silenced():
+    import pybullet
+    from pybullet_utils import bullet_client
 
 from sim_bridge import cameras
 from sim_bridge.desk_urdf import LIGHT_OFF_RGBA, LIGHT_ON_RGBA, build_desk_urdf
@@ -70,7 +74,8 @@ class TabletopWorld:
     def __init__(self, gui: bool = False, layout: TabletopLayout = LAYOUT) -> None:
         self.layout = layout
         mode = pybullet.GUI if gui else pybullet.DIRECT
-        self._p = bullet_client.BulletClient(connection_mode=mode)
+        with c_stdout_silenced():
+            self._p = bullet_client.BulletClient(connection_mode=mode)
         self._p.setTimeStep(PHYSICS_DT_S)
         self._p.setGravity(0, 0, -9.81)
         self._p.setPhysicsEngineParameter(numSolverIterations=50)

@@ -1,0 +1,49 @@
+# The two commands: `make demo` (set up + run the main job) and `make test`.
+# Everything installs into .venv from this repo's own files.
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+# Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
+BENCH_VENV := .venv-bench
+
+.PHONY: demo test install bench bench-sim demos-ship clean help
+
+help:
+	@echo "make demo   - create .venv, install skillgraph, run the main job"
+	@echo "make test   - install if needed, run the test suite"
+	@echo "make bench  - run the benchmarks in bench/ (JSON results next to each script)"
+
+$(STAMP): pyproject.toml setup.py setup.cfg
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=python3 ...)"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade "pip>=24"
+	$(BIN)/python -m pip install -e ".[test]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# Main job (until the node graph lands): record expert demonstrations for all 7
+# skills, print the expert success table and where the bags went.
+demo: $(STAMP)
+	$(BIN)/skillgraph-demos --skill all --count 10 --out recordings/demo_run --overwrite
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+$(BENCH_VENV)/.installed:
+	$(PYTHON) -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install "panda-gym==3.0.7"
+	touch $@
+
+bench-sim: $(STAMP) $(BENCH_VENV)/.installed
+	$(BIN)/python bench/sim.py --peer-python $(BENCH_VENV)/bin/python
+
+bench: bench-sim
+
+# Regenerate the demonstrations that ship in recordings/demos (small: no images).
+demos-ship: $(STAMP)
+	$(BIN)/skillgraph-demos --skill all --count 8 --seed 0 --out recordings/demos --overwrite
+
+clean:
+	rm -rf $(VENV) $(BENCH_VENV) build *.egg-info .pytest_cache

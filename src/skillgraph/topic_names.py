@@ -1,0 +1,39 @@
+"""Topic names of the wire contract, as plain strings.
+
+This module is the single source of the topic strings. It imports nothing, so the
+ROS-free core (``skillgraph.bag_io``) and the rclpy side (``msgs_py.topics``, which
+re-exports these and adds the message types) can both use it without the core
+depending on rclpy.
+"""
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+EE_POSE = "/ee_pose"
+GRIPPER_IMAGE = "/gripper_camera/image_raw"
+STATIC_IMAGE = "/static_camera/image_raw"
+SCENE_JOINTS = "/scene/joint_states"
+# sensor_msgs/JointState with names LIGHT_NAMES and positions 0.0 (off) / 1.0 (on).
+SCENE_LIGHTS = "/scene/lights"
+SKILL_ACTIVE = "/skill/active"
+SKILL_STATUS = "/skill/status"
+POSE_TARGET = "/skill/pose_target"
+GRIPPER_COMMAND = "/gripper/command"
+PARAM_DELTA = "/skill/param_delta"
+
+ALL_TOPICS: tuple[str, ...] = (
+    CLOCK,
+    JOINT_STATES,
+    EE_POSE,
+    GRIPPER_IMAGE,
+    STATIC_IMAGE,
+    SCENE_JOINTS,
+    SCENE_LIGHTS,
+    SKILL_ACTIVE,
+    SKILL_STATUS,
+    POSE_TARGET,
+    GRIPPER_COMMAND,
+    PARAM_DELTA,
+)
+
+# Joint names carried by SCENE_LIGHTS, in this order.
+LIGHT_NAMES: tuple[str, ...] = ("lightbulb", "led")
