@@ -1,5 +1,6 @@
-"""Silence the C-level banners PyBullet prints on import and connect ("pybullet build
-time", "argv[0]="): they land in users' tables and logs and say nothing useful."""
+"""Silence the C-level banners PyBullet prints on import ("pybullet build time", on
+stderr) and on connect ("argv[0]=", on stdout): they land in users' tables and logs
+and say nothing useful. Python exceptions still propagate once the fds are restored."""
 
 from __future__ import annotations
 
@@ -9,19 +10,22 @@ import sys
 
 
 @contextlib.contextmanager
-def c_stdout_silenced():
-    """Redirect file descriptor 1 to /dev/null for the duration (Python's sys.stdout is flushed first)."""
+def c_output_silenced(streams=("stdout",)):
+    """Point the file descriptors of ``streams`` at /dev/null for the duration."""
+    saved: list[tuple[int, int]] = []
     try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # pytest capture or no real stdout: nothing to do
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), fd)
+        for name in streams:
+            stream = getattr(sys, name)
+            try:
+                fd = stream.fileno()
+            except (AttributeError, OSError, ValueError):  # captured (pytest) or no real fd
+                continue
+            stream.flush()
+            saved.append((fd, os.dup(fd)))
+            with open(os.devnull, "w") as devnull:
+                os.dup2(devnull.fileno(), fd)
         yield
     finally:
-        os.dup2(saved, fd)
-        os.close(saved)
+        for fd, copy in reversed(saved):
+            os.dup2(copy, fd)
+            os.close(copy)

@@ -13,9 +13,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim_bridge._quiet import c_stdout_silenced
+from sim_bridge._quiet import c_output_silenced
 
-with c_stdout_silenced():
+with c_output_silenced(("stdout", "stderr")):
     import pybullet
     from pybullet_utils import bullet_client
 
@@ -74,7 +74,7 @@ class TabletopWorld:
     def __init__(self, gui: bool = False, layout: TabletopLayout = LAYOUT) -> None:
         self.layout = layout
         mode = pybullet.GUI if gui else pybullet.DIRECT
-        with c_stdout_silenced():
+        with c_output_silenced():
             self._p = bullet_client.BulletClient(connection_mode=mode)
         self._p.setTimeStep(PHYSICS_DT_S)
         self._p.setGravity(0, 0, -9.81)

@@ -1,0 +1,198 @@
+"""Simulator speed: our tabletop world against panda-gym, measured in the same run.
+
+    make bench-sim                       # creates .venv-bench with panda-gym 3.0.7, then runs this
+    python bench/sim.py --peer-python .venv-bench/bin/python --rounds 3 --seconds 3
+
+What is measured (each for ``--seconds`` per round, ``--rounds`` rounds interleaved
+with the peer so machine noise hits both; medians reported):
+
+* physics steps/s: ``stepSimulation`` of our scene (Panda + desk) at 240 Hz;
+* control steps/s: one 30 Hz control step = pose-target validation + IK + 8 substeps;
+* env steps/s: ``TabletopSkillEnv.step`` with random actions (state observations);
+* gripper camera frames/s (64x64, TinyRenderer);
+* real-time factor with a gripper image every 16 control steps (SAC-N-GMM's macro-step);
+* peer: panda-gym ``PandaReach-v3`` and ``PandaStack-v3`` env steps/s with random
+  actions and state observations (each step = 20 substeps at 500 Hz + its IK-free
+  joint control), run in its own interpreter (``--peer-python``) so its pins never
+  touch ours.
+
+Ratios: our control steps/s and env steps/s over panda-gym's env steps/s, per round,
+then the median. Goals (from the Foundation issue): control-step rate >= panda-gym's;
+real-time factor with images >= 20. Results go to ``bench/sim.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # run from a checkout without installing
+
+from sim_bridge.gym_env import TabletopSkillEnv  # noqa: E402
+from sim_bridge.layout import CONTROL_HZ  # noqa: E402
+from sim_bridge.panda import DOWN_QUAT_XYZW  # noqa: E402
+from sim_bridge.tabletop import SceneState, TabletopWorld  # noqa: E402
+from skillgraph.seeding import versions  # noqa: E402
+
+MACRO_STEP = 16
+CENTRE = np.array([0.40, 0.0, 0.22])
+
+PEER_SCRIPT = r"""
+import json, sys, time
+import gymnasium as gym
+import panda_gym  # noqa: F401 (registers the envs)
+name, seconds = sys.argv[1], float(sys.argv[2])
+env = gym.make(name)
+env.reset(seed=0)
+env.action_space.seed(0)
+for _ in range(50):  # warm-up
+    env.step(env.action_space.sample())
+n, t0 = 0, time.perf_counter()
+while time.perf_counter() - t0 < seconds:
+    _, _, term, trunc, _ = env.step(env.action_space.sample())
+    n += 1
+    if term or trunc:
+        env.reset()
+rate = n / (time.perf_counter() - t0)
+import importlib.metadata as md
+print(json.dumps({"steps_per_s": rate, "panda_gym": md.version("panda-gym"), "pybullet": md.version("pybullet"),
+                  "n_substeps": env.unwrapped.sim.n_substeps, "timestep": env.unwrapped.sim.timestep}))
+"""
+
+
+def _rate(fn, seconds: float) -> float:
+    """Calls of ``fn`` per second over at least ``seconds``."""
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return n / dt
+
+
+def measure_ours(world: TabletopWorld, env: TabletopSkillEnv, seconds: float) -> dict[str, float]:
+    world.reset(CENTRE, DOWN_QUAT_XYZW, scene=SceneState())
+    p = world._p  # noqa: SLF001 - raw physics rate is what this line measures
+    physics = _rate(p.stepSimulation, seconds)
+
+    world.reset(CENTRE, DOWN_QUAT_XYZW, scene=SceneState())
+    k = [0]
+
+    def control_step():
+        k[0] += 1
+        phase = k[0] / 25.0
+        world.step(CENTRE + 0.08 * np.array([np.sin(phase), np.cos(phase), 0.3 * np.sin(2 * phase)]),
+                   DOWN_QUAT_XYZW, 0.0)
+
+    control = _rate(control_step, seconds)
+    camera = _rate(world.gripper_image, seconds)
+
+    def macro_step():
+        for _ in range(MACRO_STEP):
+            control_step()
+        world.gripper_image()
+
+    macro = _rate(macro_step, seconds)
+
+    env.reset(seed=0)
+    env.action_space.seed(0)
+
+    def env_step():
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+
+    env_rate = _rate(env_step, seconds)
+    return {
+        "physics_steps_per_s": physics,
+        "control_steps_per_s": control,
+        "env_steps_per_s": env_rate,
+        "gripper_camera_fps": camera,
+        "control_steps_per_s_with_image_every_16": macro * MACRO_STEP,
+        "real_time_factor_with_image_every_16": macro * MACRO_STEP / CONTROL_HZ,
+        "real_time_factor_state_only": control / CONTROL_HZ,
+    }
+
+
+def measure_peer(python: str, env_name: str, seconds: float) -> dict:
+    out = subprocess.run([python, "-c", PEER_SCRIPT, env_name, str(seconds)], capture_output=True, text=True,
+                         timeout=120 + 4 * seconds, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"peer {env_name} failed (rc {out.returncode}): {out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--peer-python", default=str(REPO / ".venv-bench" / "bin" / "python"),
+                    help="interpreter with panda-gym installed (make bench-sim creates .venv-bench)")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=3.0, help="seconds per measurement per round")
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    args = ap.parse_args(argv)
+    if not Path(args.peer_python).exists():
+        print(f"bench/sim.py: peer interpreter {args.peer_python} not found; run `make bench-sim`", file=sys.stderr)
+        return 2
+
+    world = TabletopWorld()
+    env = TabletopSkillEnv(skill=None, max_steps=128)
+    rounds = []
+    for r in range(args.rounds):
+        ours = measure_ours(world, env, args.seconds)
+        reach = measure_peer(args.peer_python, "PandaReach-v3", args.seconds)
+        stack = measure_peer(args.peer_python, "PandaStack-v3", args.seconds)
+        rounds.append({"ours": ours, "panda_gym_reach": reach, "panda_gym_stack": stack})
+        print(f"round {r + 1}/{args.rounds}: control {ours['control_steps_per_s']:.0f}/s, "
+              f"env {ours['env_steps_per_s']:.0f}/s, RTF+image {ours['real_time_factor_with_image_every_16']:.1f}x | "
+              f"panda-gym reach {reach['steps_per_s']:.0f}/s, stack {stack['steps_per_s']:.0f}/s", flush=True)
+    world.close()
+    env.close()
+
+    med = {k: statistics.median(r["ours"][k] for r in rounds) for k in rounds[0]["ours"]}
+    reach_med = statistics.median(r["panda_gym_reach"]["steps_per_s"] for r in rounds)
+    stack_med = statistics.median(r["panda_gym_stack"]["steps_per_s"] for r in rounds)
+    ratios = {
+        "control_steps_vs_panda_gym_reach": statistics.median(
+            r["ours"]["control_steps_per_s"] / r["panda_gym_reach"]["steps_per_s"] for r in rounds),
+        "control_steps_vs_panda_gym_stack": statistics.median(
+            r["ours"]["control_steps_per_s"] / r["panda_gym_stack"]["steps_per_s"] for r in rounds),
+        "env_steps_vs_panda_gym_reach": statistics.median(
+            r["ours"]["env_steps_per_s"] / r["panda_gym_reach"]["steps_per_s"] for r in rounds),
+        "env_steps_vs_panda_gym_stack": statistics.median(
+            r["ours"]["env_steps_per_s"] / r["panda_gym_stack"]["steps_per_s"] for r in rounds),
+    }
+    goals = {
+        "control_steps_at_least_panda_gym_reach": ratios["control_steps_vs_panda_gym_reach"] >= 1.0,
+        "real_time_factor_with_image_at_least_20": med["real_time_factor_with_image_every_16"] >= 20.0,
+    }
+    result = {
+        "benchmark": "bench/sim.py",
+        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
+        "versions": versions(),
+        "peer": {k: rounds[0]["panda_gym_reach"][k] for k in ("panda_gym", "pybullet", "n_substeps", "timestep")},
+        "params": {"rounds": args.rounds, "seconds": args.seconds, "macro_step": MACRO_STEP},
+        "median": med | {"panda_gym_reach_steps_per_s": reach_med, "panda_gym_stack_steps_per_s": stack_med},
+        "ratios": ratios,
+        "goals_met": goals,
+        "rounds": rounds,
+    }
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({"median": result["median"], "ratios": ratios, "goals_met": goals}, indent=2))
+    print(f"saved {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
