@@ -54,12 +54,14 @@ class PoseTarget:
     renormalised: bool = False
 
 
-def validate_pose_target(position, quat_xyzw, where: str = "pose target") -> PoseTarget:
+def validate_pose_target(position, quat_xyzw, where: str = "pose target", warn: bool = True) -> PoseTarget:
     """Check a pose target; raise PoseTargetError or return a clamped/normalised copy.
 
     * NaN/inf anywhere, wrong shapes or a quaternion of (near) zero norm: PoseTargetError.
     * A quaternion whose norm is off 1 by more than QUAT_NORM_TOLERANCE: renormalised, warned.
     * A position outside [WORKSPACE_LOW_M, WORKSPACE_HIGH_M]: clamped onto the box, warned.
+
+    ``warn=False`` leaves the warning to the caller (the world rate-limits it).
     """
     pos = np.asarray(position, dtype=float)
     quat = np.asarray(quat_xyzw, dtype=float)
@@ -75,12 +77,12 @@ def validate_pose_target(position, quat_xyzw, where: str = "pose target") -> Pos
     if norm < 1e-6:
         raise PoseTargetError(f"{where}: quaternion has zero norm: {quat.tolist()}")
     renormalised = abs(norm - 1.0) > QUAT_NORM_TOLERANCE
-    if renormalised:
+    if renormalised and warn:
         log.warning("%s: quaternion norm %.6f is not 1, renormalised", where, norm)
     quat = quat / norm
     clamped_pos = np.clip(pos, WORKSPACE_LOW_M, WORKSPACE_HIGH_M)
     clamped = bool(np.any(clamped_pos != pos))
-    if clamped:
+    if clamped and warn:
         log.warning("%s: position %s outside the workspace box, clamped to %s", where, pos.round(4).tolist(),
                     clamped_pos.round(4).tolist())
     return PoseTarget(clamped_pos, quat, clamped, renormalised)
@@ -177,6 +179,9 @@ class PandaArm:
     def reset_to_pose(self, position: np.ndarray, quat_xyzw: np.ndarray, gripper_width_m: float,
                       iterations: int = 12, tolerance_m: float = 1e-3) -> float:
         """Teleport the arm so the grasp target sits at the pose; return the residual (m)."""
+        half = float(np.clip(gripper_width_m, 0.0, MAX_GRIPPER_WIDTH_M)) / 2.0
+        for j in FINGER_JOINTS:  # first: the null-space IK sees the fingers too
+            self._p.resetJointState(self.body, j, half, 0.0)
         q = REST_POSTURE.copy()
         err = np.inf
         for _ in range(iterations):
@@ -187,9 +192,6 @@ class PandaArm:
             if err < tolerance_m:
                 break
             q = self.solve_ik(position, quat_xyzw)
-        half = float(np.clip(gripper_width_m, 0.0, MAX_GRIPPER_WIDTH_M)) / 2.0
-        for j in FINGER_JOINTS:
-            self._p.resetJointState(self.body, j, half, 0.0)
         # Hold the reset posture until the first command arrives.
         q_now = self.joint_state()[0][:7]
         self._p.setJointMotorControlArray(

@@ -92,6 +92,7 @@ class TabletopWorld:
         self._button_armed = True
         self._drawn_lights: dict[str, bool] = {}
         self.control_steps = 0
+        self.adjusted_targets = {"clamped": 0, "renormalised": 0}
         self._apply_joint_friction()
 
     # -- construction -------------------------------------------------------------------
@@ -158,10 +159,12 @@ class TabletopWorld:
                         target.position.round(3).tolist())
         self._apply_joint_friction()
         self.control_steps = 0
+        self.adjusted_targets = {"clamped": 0, "renormalised": 0}
 
     def step(self, position, quat_xyzw, gripper_width_m: float) -> StepResult:
         """One 30 Hz control step: validate the target, IK, 8 physics substeps, update the LED."""
-        target = validate_pose_target(position, quat_xyzw)
+        target = validate_pose_target(position, quat_xyzw, warn=False)
+        self._warn_adjusted(target, position, quat_xyzw)
         if not np.isfinite(gripper_width_m):
             raise PoseTargetError(f"gripper width must be finite, got {gripper_width_m!r}")
         self.robot.command(target, gripper_width_m)
@@ -169,6 +172,20 @@ class TabletopWorld:
             self._p.stepSimulation()
         self.control_steps += 1
         return StepResult(target, self._update_led())
+
+    def _warn_adjusted(self, target: PoseTarget, position, quat_xyzw) -> None:
+        """Warn on a clamped or renormalised target: the first time, then every 30th (a skill
+        pushing against the workspace edge would otherwise log every step)."""
+        for kind, hit in (("clamped", target.clamped), ("renormalised", target.renormalised)):
+            if not hit:
+                continue
+            self.adjusted_targets[kind] += 1
+            n = self.adjusted_targets[kind]
+            if n == 1 or n % 30 == 0:
+                detail = (f"position {np.round(position, 4).tolist()} outside the workspace box, clamped to "
+                          f"{target.position.round(4).tolist()}" if kind == "clamped"
+                          else f"quaternion norm {np.linalg.norm(quat_xyzw):.6f} is not 1, renormalised")
+                log.warning("pose target: %s (%d %s targets since reset)", detail, n, kind)
 
     def _update_led(self) -> bool:
         button = self._p.getJointState(self.desk, self._joint_index["button"])[0]

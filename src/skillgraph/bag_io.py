@@ -80,7 +80,7 @@ DEMO_REQUIRED_TOPICS: tuple[str, ...] = (
     tn.SCENE_LIGHTS,
     tn.GRIPPER_COMMAND,
 )
-DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE,)
+DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE, tn.POSE_TARGET)
 
 
 @cache
@@ -368,6 +368,9 @@ class Demo:
     gripper_command: np.ndarray  # (N,) float64
     images: np.ndarray | None  # (N, H, W, 3) uint8 gripper camera (64x64 in the sim), or None
     custom: dict[str, str] = field(default_factory=dict)
+    # The pose target commanded at each sample (/skill/pose_target, sample-and-hold), or None.
+    target_position: np.ndarray | None = None  # (N, 3) m
+    target_quat_xyzw: np.ndarray | None = None  # (N, 4)
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])
@@ -455,6 +458,17 @@ def read_demo(path: str | Path) -> Demo:
     grip_all = np.array([float(m.data) for _, m in grip], dtype=np.float64)
     gripper_command = grip_all[_hold_index(np.array([s for s, _ in grip], dtype=np.int64), t_ns)]
 
+    target_position = target_quat = None
+    tgt = msgs.get(tn.POSE_TARGET)
+    if tgt:
+        tp = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in tgt])
+        tq = np.array([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w]
+                       for _, m in tgt])
+        if not (np.all(np.isfinite(tp)) and np.all(np.isfinite(tq))):
+            raise BagError(f"demo bag {p}: {tn.POSE_TARGET} contains NaN/inf")
+        idx = _hold_index(np.array([s for s, _ in tgt], dtype=np.int64), t_ns)
+        target_position, target_quat = tp[idx], tq[idx]
+
     images = None
     img_msgs = msgs.get(tn.GRIPPER_IMAGE)
     if img_msgs:
@@ -476,4 +490,6 @@ def read_demo(path: str | Path) -> Demo:
         gripper_command=gripper_command,
         images=images,
         custom=custom,
+        target_position=target_position,
+        target_quat_xyzw=target_quat,
     )
