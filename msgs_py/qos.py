@@ -1,13 +1,16 @@
 """QoS profile of every contract topic, for rclpy and for rosbag2 metadata.
 
-Three classes of topic:
+Four classes of topic:
 
-* sensor data (best effort, keep last 5, volatile): clock, joint states, ee pose,
-  camera images, scene joint states -- a late sample is worthless, a stale one harmful;
-* latched state (reliable, transient local, keep last 1): ``/scene/lights`` and
-  ``/skill/active`` -- a node that joins late must still learn the current value;
+* sensor data (best effort, keep last 5, volatile): clock, the static camera -- a late
+  sample is worthless;
+* state (reliable, keep last 10, volatile): joint states, ee pose, gripper camera, scene
+  joint states -- each one is a step of the lockstep loop (see STATE_QOS);
+* latched (reliable, transient local): ``/skill/active`` and ``/sequencer/result``
+  (keep last 1), ``/scene/lights`` (keep last 10, see LATCHED_STATE_QOS) -- a node that
+  joins late must still learn the current value;
 * commands (reliable, keep last 10, volatile): status, pose target, gripper command,
-  parameter deltas -- every one must arrive.
+  parameter deltas, sequencer progress -- every one must arrive.
 
 For bags: the installed rosbags (0.11.x) ``Writer.add_connection`` takes
 ``offered_qos_profiles`` as a *sequence of* :class:`rosbags.interfaces.Qos`, not a YAML
@@ -43,7 +46,9 @@ from msgs_py import topics as t
 __all__ = [
     "COMMAND_QOS",
     "LATCHED_QOS",
+    "LATCHED_STATE_QOS",
     "SENSOR_QOS",
+    "STATE_QOS",
     "TOPIC_QOS",
     "offered_qos",
     "offered_qos_yaml",
@@ -70,19 +75,42 @@ COMMAND_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# Robot and scene state: reliable (keep last 10), not best effort as DESIGN.md sketched.
+# In lockstep every state message is one step of the loop: a dropped /ee_pose would stall
+# the step until its timeout and make a run depend on DDS timing. A reliable publisher
+# still serves best-effort subscribers (Foxglove, rqt), so nothing is lost for viewers.
+STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+# Scene lights: latched for late joiners, and published every step (stamped) so the
+# sequencer can pair them with that step's joints; depth 10 so a busy subscriber does
+# not lose a step's lights to the next one.
+LATCHED_STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 TOPIC_QOS: dict[str, QoSProfile] = {
     t.CLOCK: SENSOR_QOS,
-    t.JOINT_STATES: SENSOR_QOS,
-    t.EE_POSE: SENSOR_QOS,
-    t.GRIPPER_IMAGE: SENSOR_QOS,
+    t.JOINT_STATES: STATE_QOS,
+    t.EE_POSE: STATE_QOS,
+    t.GRIPPER_IMAGE: STATE_QOS,
     t.STATIC_IMAGE: SENSOR_QOS,
-    t.SCENE_JOINTS: SENSOR_QOS,
-    t.SCENE_LIGHTS: LATCHED_QOS,
+    t.SCENE_JOINTS: STATE_QOS,
+    t.SCENE_LIGHTS: LATCHED_STATE_QOS,
     t.SKILL_ACTIVE: LATCHED_QOS,
     t.SKILL_STATUS: COMMAND_QOS,
     t.POSE_TARGET: COMMAND_QOS,
     t.GRIPPER_COMMAND: COMMAND_QOS,
     t.PARAM_DELTA: COMMAND_QOS,
+    t.SEQUENCER_PROGRESS: COMMAND_QOS,
+    t.SEQUENCER_RESULT: LATCHED_QOS,
 }
 
 

@@ -19,6 +19,8 @@ from skillgraph.topic_names import (
     POSE_TARGET,
     SCENE_JOINTS,
     SCENE_LIGHTS,
+    SEQUENCER_PROGRESS,
+    SEQUENCER_RESULT,
     SKILL_ACTIVE,
     SKILL_STATUS,
     STATIC_IMAGE,
@@ -36,6 +38,8 @@ __all__ = [
     "POSE_TARGET",
     "SCENE_JOINTS",
     "SCENE_LIGHTS",
+    "SEQUENCER_PROGRESS",
+    "SEQUENCER_RESULT",
     "SKILL_ACTIVE",
     "SKILL_STATUS",
     "STATIC_IMAGE",
@@ -57,6 +61,8 @@ TOPIC_TYPES: dict[str, str] = {
     POSE_TARGET: "geometry_msgs/msg/PoseStamped",
     GRIPPER_COMMAND: "std_msgs/msg/Float64",
     PARAM_DELTA: "std_msgs/msg/Float64MultiArray",
+    SEQUENCER_PROGRESS: "diagnostic_msgs/msg/DiagnosticArray",
+    SEQUENCER_RESULT: "std_msgs/msg/String",
 }
 
 

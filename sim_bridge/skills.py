@@ -14,7 +14,7 @@ import numpy as np
 
 from sim_bridge.layout import LAYOUT
 from sim_bridge.panda import DOWN_QUAT_XYZW
-from sim_bridge.tabletop import SceneState, scene_limits, with_lights
+from sim_bridge.scene_state import SceneState, scene_limits, with_lights
 from skillgraph.errors import SceneStateError
 from skillgraph.skill_ids import canonical_skill_id
 

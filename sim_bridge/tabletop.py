@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,39 +25,10 @@ from sim_bridge.layout import (
     CONTROL_DT_S, LAYOUT, LIGHTS, PHYSICS_DT_S, SCENE_JOINTS, SUBSTEPS, TabletopLayout,
 )
 from sim_bridge.panda import DOWN_QUAT_XYZW, PandaArm, PoseTarget, validate_pose_target
+from sim_bridge.scene_state import SceneState, scene_limits, with_lights  # noqa: F401 - re-exported
 from skillgraph.errors import PoseTargetError, SceneStateError
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SceneState:
-    """Ground-truth state of the desk. Joint values in m (drawer, slider, button) or rad (switch)."""
-
-    drawer: float = 0.0  # opening, 0 = closed
-    slider: float = 0.0  # door travel to the left (+y)
-    switch: float = -0.35  # lever angle, > 0 = lightbulb on
-    button: float = 0.0  # cap travel, negative = pressed
-    lightbulb: bool = False
-    led: bool = False
-
-    def joint_positions(self) -> np.ndarray:
-        return np.array([getattr(self, n) for n in SCENE_JOINTS], dtype=float)
-
-    def lights(self) -> np.ndarray:
-        return np.array([float(getattr(self, n)) for n in LIGHTS])
-
-    def as_dict(self) -> dict:
-        return {n: getattr(self, n) for n in SCENE_JOINTS + LIGHTS}
-
-
-def scene_limits(layout: TabletopLayout = LAYOUT) -> dict[str, tuple[float, float]]:
-    return {
-        "drawer": (0.0, layout.drawer.travel_m),
-        "slider": (0.0, layout.slider.travel_m),
-        "switch": (-layout.switch.limit_rad, layout.switch.limit_rad),
-        "button": (-layout.button.travel_m, 0.0),
-    }
 
 
 @dataclass(frozen=True)
@@ -230,8 +201,3 @@ class TabletopWorld:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def with_lights(state: SceneState, layout: TabletopLayout = LAYOUT) -> SceneState:
-    """``state`` with the lightbulb derived from the switch angle (as the world does)."""
-    return replace(state, lightbulb=state.switch > layout.switch.on_threshold_rad)

@@ -19,6 +19,11 @@ SKILL_STATUS = "/skill/status"
 POSE_TARGET = "/skill/pose_target"
 GRIPPER_COMMAND = "/gripper/command"
 PARAM_DELTA = "/skill/param_delta"
+# diagnostic_msgs/DiagnosticArray, stamped with the control step the sequencer judged:
+# the lockstep handshake (the executor computes step t's target once it has progress(t)).
+SEQUENCER_PROGRESS = "/sequencer/progress"
+# std_msgs/String holding the task's per-skill result as JSON, latched, at the end of a run.
+SEQUENCER_RESULT = "/sequencer/result"
 
 ALL_TOPICS: tuple[str, ...] = (
     CLOCK,
@@ -33,6 +38,8 @@ ALL_TOPICS: tuple[str, ...] = (
     POSE_TARGET,
     GRIPPER_COMMAND,
     PARAM_DELTA,
+    SEQUENCER_PROGRESS,
+    SEQUENCER_RESULT,
 )
 
 # Joint names carried by SCENE_LIGHTS, in this order.

@@ -1,0 +1,148 @@
+"""Skill-level messages: parameter deltas, skill status, sequencer progress.
+
+Parameter delta (``/skill/param_delta``, std_msgs/Float64MultiArray): ``data`` is the
+flat delta of ``skillgraph.refinement`` (component-major, ``FIELDS`` per component);
+the layout has two dimensions whose labels carry what a reader needs to check it::
+
+    dim[0]: label "component;skill=A;stamp_ns=533333333", size K, stride K * 10
+    dim[1]: label "field;in_x,in_y,in_z,out_x,out_y,out_z,rot_x,rot_y,rot_z,prior", size 10, stride 10
+
+``stamp_ns`` is the simulated time of the observation the delta was computed from
+(the lockstep handshake uses it). Any other label, size or stride is a malformed delta.
+
+Skill status (``/skill/status``, diagnostic_msgs/DiagnosticStatus): ``name`` is the
+node, ``level`` OK/WARN/ERROR, ``message`` a one-line summary, ``values`` key/value
+pairs (skill, state, step, counters, last rejection reason).
+
+Sequencer progress (``/sequencer/progress``, diagnostic_msgs/DiagnosticArray): header
+stamp = the control step the sequencer judged; one status whose values say which skill
+is active from that step on, its index in the task and how many steps it has run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from msgs_py.convert import ConversionError, ns_from_stamp, stamp_from_ns
+from skillgraph.refinement import DIM_LABELS, FIELDS, N_FIELDS
+
+_FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
+
+def _level_int(level: Any) -> int:
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
+# DiagnosticStatus levels as ints (the message constants are bytes).
+STATUS_OK = _level_int(DiagnosticStatus.OK)
+STATUS_WARN = _level_int(DiagnosticStatus.WARN)
+STATUS_ERROR = _level_int(DiagnosticStatus.ERROR)
+
+
+def delta_to_msg(skill_id: str, delta: np.ndarray, stamp_ns: int) -> Float64MultiArray:
+    """A labelled Float64MultiArray from a flat delta (K * 10,) for ``skill_id``."""
+    d = np.asarray(delta, dtype=np.float64).ravel()
+    if d.size == 0 or d.size % N_FIELDS:
+        raise ConversionError(f"delta has {d.size} values, not a multiple of {N_FIELDS} fields")
+    if not isinstance(skill_id, str) or not skill_id or ";" in skill_id or "=" in skill_id:
+        raise ConversionError(f"bad skill id for a delta: {skill_id!r}")
+    k = d.size // N_FIELDS
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label=f"{DIM_LABELS[0]};skill={skill_id};stamp_ns={int(stamp_ns)}", size=k,
+                            stride=k * N_FIELDS),
+        MultiArrayDimension(label=_FIELD_LABEL, size=N_FIELDS, stride=N_FIELDS),
+    ]
+    msg.layout.data_offset = 0
+    msg.data = d.tolist()
+    return msg
+
+
+@dataclass(frozen=True)
+class ParamDelta:
+    skill_id: str
+    stamp_ns: int
+    delta: np.ndarray  # flat (K * 10,)
+
+    @property
+    def n_components(self) -> int:
+        return self.delta.size // N_FIELDS
+
+
+def msg_to_delta(msg: Any) -> ParamDelta:
+    """Parse and check a delta message; ConversionError says what is malformed.
+
+    Checks the layout (two dimensions, the labels above, sizes and strides consistent
+    with ``data``) — not the values: bounds and NaN are the refinement rule's to judge.
+    """
+    dims = list(msg.layout.dim)
+    if len(dims) != 2:
+        raise ConversionError(f"delta layout must have 2 dimensions (component, field), got {len(dims)}")
+    head, fields = dims
+    if fields.label != _FIELD_LABEL:
+        raise ConversionError(f"delta field labels {fields.label!r} differ from {_FIELD_LABEL!r}")
+    parts = head.label.split(";")
+    if parts[0] != DIM_LABELS[0] or len(parts) != 3:
+        raise ConversionError(f"delta component label {head.label!r} is not 'component;skill=..;stamp_ns=..'")
+    kv = dict(p.split("=", 1) for p in parts[1:] if "=" in p)
+    if set(kv) != {"skill", "stamp_ns"} or not kv["skill"]:
+        raise ConversionError(f"delta component label {head.label!r} lacks skill= or stamp_ns=")
+    try:
+        stamp = int(kv["stamp_ns"])
+    except ValueError:
+        raise ConversionError(f"delta stamp_ns {kv['stamp_ns']!r} is not an integer") from None
+    data = np.asarray(msg.data, dtype=np.float64)
+    if fields.size != N_FIELDS or fields.stride != N_FIELDS:
+        raise ConversionError(f"delta field dimension has size {fields.size}/stride {fields.stride}, expected {N_FIELDS}")
+    if head.size * N_FIELDS != data.size or head.stride != data.size or msg.layout.data_offset != 0:
+        raise ConversionError(f"delta layout says {head.size} components (stride {head.stride}, offset "
+                              f"{msg.layout.data_offset}) but carries {data.size} values")
+    return ParamDelta(kv["skill"], stamp, data)
+
+
+def status_to_msg(name: str, level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
+    msg = DiagnosticStatus()
+    msg.level = bytes([_level_int(level)])
+    msg.name = name
+    msg.message = message
+    msg.hardware_id = "skillgraph"
+    msg.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    return msg
+
+
+def msg_to_status(msg: Any) -> tuple[int, str, str, dict[str, str]]:
+    """(level, name, message, values) of a DiagnosticStatus."""
+    return _level_int(msg.level), msg.name, msg.message, {kv.key: kv.value for kv in msg.values}
+
+
+@dataclass(frozen=True)
+class Progress:
+    stamp_ns: int  # the control step judged
+    active: str  # skill id active from this step on ("" = none: the task is over)
+    index: int  # position of the active skill in the task (-1 when none)
+    step: int  # control steps the active skill has run
+    state: str  # "running", "succeeded", "failed", "done"
+
+
+def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp_from_ns(p.stamp_ns)
+    arr.status = [status_to_msg("sequencer", STATUS_OK, f"{task}: {p.state} {p.active or '-'}",
+                                {"task": task, "active": p.active, "index": p.index, "step": p.step,
+                                 "state": p.state})]
+    return arr
+
+
+def msg_to_progress(msg: Any) -> Progress:
+    if len(msg.status) != 1:
+        raise ConversionError(f"sequencer progress must hold one status, got {len(msg.status)}")
+    _, _, _, v = msg_to_status(msg.status[0])
+    try:
+        return Progress(ns_from_stamp(msg.header.stamp), v["active"], int(v["index"]), int(v["step"]), v["state"])
+    except (KeyError, ValueError) as exc:
+        raise ConversionError(f"malformed sequencer progress: {exc}") from exc

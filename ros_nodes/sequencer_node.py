@@ -1,0 +1,207 @@
+"""sequencer: runs a task (a sequence of skills), judging success from the scene state.
+
+For every control step t (one ``/scene/joint_states`` + ``/scene/lights`` pair stamped t)
+it judges the active skill with its success detector (scene state at the skill's start
+vs now), moves on when it succeeded, fails it after ``max_steps`` control steps, and
+publishes ``/sequencer/progress`` stamped t (which skill is active from step t on) and
+``/skill/active`` on every change. At the end it publishes the per-skill result on
+``/sequencer/result`` (JSON, latched), prints it, and exits 0 — whatever the success;
+a non-zero exit means an internal error.
+
+    skillgraph-sequencer --ros-args -p task:=ABCD
+    skillgraph-sequencer --ros-args -p task:="AB'C" -p max_steps:=200 -p stop_on_failure:=false
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from sim_bridge.layout import CONTROL_DT_S
+from sim_bridge.scene_state import SceneState, scene_from_arrays
+from sim_bridge.skill_rollout import SKILL_STEP_LIMIT
+from sim_bridge.skills import is_success
+from skillgraph.errors import SkillgraphError
+from skillgraph.skill_ids import parse_task
+
+PARAMS = (
+    Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
+    Param("max_steps", SKILL_STEP_LIMIT, "control steps a skill may take before it counts as failed"),
+    Param("stop_on_failure", True, "end the task at the first failed skill (the paper's metric)"),
+    Param("result_path", "", "also write the result JSON to this file"),
+    Param("linger_s", 0.5, "seconds to keep publishing after the end so the result reaches everyone"),
+    Param("expected_subscribers", 1, "wait until /sequencer/progress has this many subscribers before the "
+          "first step (executor, + refiner, + recorder), so nobody misses the start"),
+    Param("start_timeout_s", 30.0, "start anyway after this long without them (logged)"),
+)
+
+
+class Sequencer(Node):
+    def __init__(self) -> None:
+        super().__init__("sequencer")
+        p = declare_params(self, PARAMS)
+        try:
+            self.task = parse_task(p["task"])
+        except SkillgraphError as exc:
+            raise ParameterError(f"parameter 'task': {exc}") from exc
+        if p["max_steps"] < 1:
+            raise ParameterError("parameter 'max_steps' must be >= 1")
+        self.p = p
+        self.task_str = p["task"]
+        self.exit_code: int | None = None
+        self.index = 0
+        self.results: list[dict] = []
+        self.start_scene: SceneState | None = None
+        self.start_step = 0
+        self.done = False
+        self._last_step = -1
+        self._joints: dict[int, JointState] = {}
+        self._lights: dict[int, dict[str, bool]] = {}
+        self._active_published: str | None = None
+        self.pub_progress = self.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS,
+                                                  qos.qos_for(T.SEQUENCER_PROGRESS))
+        self.pub_active = self.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        self.pub_result = self.create_publisher(String, T.SEQUENCER_RESULT, qos.qos_for(T.SEQUENCER_RESULT))
+        self.create_subscription(JointState, T.SCENE_JOINTS, self._on_joints, qos.qos_for(T.SCENE_JOINTS))
+        self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS))
+        self._started = False
+        self._waiting_since = self.get_clock().now()
+        self._start_timer = self.create_timer(0.05, self._check_start)
+        self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p['max_steps']} steps per skill; "
+                               f"waiting for {p['expected_subscribers']} subscriber(s) of the progress")
+
+    def _check_start(self) -> None:
+        """Hold the first step until every expected node listens (then a short settle)."""
+        have = self.pub_progress.get_subscription_count()
+        waited = (self.get_clock().now() - self._waiting_since).nanoseconds * 1e-9
+        if have >= self.p["expected_subscribers"]:
+            if not hasattr(self, "_ready_at"):
+                self._ready_at = waited
+            if waited - self._ready_at < 0.5:  # let a recorder finish subscribing to the rest
+                return
+        elif waited < self.p["start_timeout_s"]:
+            return
+        else:
+            self.get_logger().warning(f"only {have} of {self.p['expected_subscribers']} progress subscribers after "
+                                      f"{waited:.1f} s; starting anyway")
+        self._started = True
+        self._start_timer.cancel()
+        self._drain()
+
+    # -- inputs ------------------------------------------------------------------------------
+    def _on_joints(self, msg: JointState) -> None:
+        self._joints[convert.ns_from_stamp(msg.header.stamp)] = msg
+        self._drain()
+
+    def _on_lights(self, msg: JointState) -> None:
+        try:
+            self._lights[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_lights(msg)
+        except SkillgraphError as exc:
+            self.get_logger().warning(f"malformed /scene/lights ignored: {exc}")
+            return
+        self._drain()
+
+    def _drain(self) -> None:
+        if not self._started:
+            return
+        for stamp in sorted(set(self._joints) & set(self._lights)):
+            joints = self._joints.pop(stamp)
+            lights = self._lights.pop(stamp)
+            step = round(stamp * 1e-9 / CONTROL_DT_S)
+            if step <= self._last_step:
+                continue  # a republished state we already judged
+            names, pos, _, _ = convert.msg_to_joint_state(joints)
+            self._judge(stamp, step, scene_from_arrays(names, pos, lights))
+            self._last_step = step
+            # Halves of pairs older than the step just judged will never be completed.
+            for old in [s for s in self._joints if s < stamp]:
+                del self._joints[old]
+            for old in [s for s in self._lights if s < stamp]:
+                del self._lights[old]
+
+    # -- the task ----------------------------------------------------------------------------
+    def _judge(self, stamp: int, step: int, scene: SceneState) -> None:
+        if self.done:
+            self._publish(stamp, step, "done")
+            return
+        if self.start_scene is None:  # the first state: start the first skill here
+            self._start(scene, step)
+        else:
+            sid = self.task[self.index]
+            steps = step - self.start_step
+            if is_success(sid, self.start_scene, scene):
+                self._finish(True, steps, scene, step)
+            elif steps >= self.p["max_steps"]:
+                self._finish(False, steps, scene, step)
+        self._publish(stamp, step, "done" if self.done else "running")
+
+    def _start(self, scene: SceneState, step: int) -> None:
+        self.start_scene = scene
+        self.start_step = step
+        self.get_logger().info(f"step {step}: start {self.task[self.index]} ({self.index + 1}/{len(self.task)})")
+
+    def _finish(self, success: bool, steps: int, scene: SceneState, step: int) -> None:
+        sid = self.task[self.index]
+        self.results.append({"skill": sid, "success": success, "steps": steps})
+        self.get_logger().info(f"step {step}: {sid} {'succeeded' if success else 'FAILED'} after {steps} steps")
+        self.index += 1
+        if self.index >= len(self.task) or (not success and self.p["stop_on_failure"]):
+            self._end()
+        else:
+            self._start(scene, step)
+
+    def _end(self) -> None:
+        self.done = True
+        completed = 0
+        for r in self.results:
+            if not r["success"]:
+                break
+            completed += 1
+        result = {"task": self.task_str, "skills": self.results, "completed": completed,
+                  "max_steps": self.p["max_steps"], "stop_on_failure": self.p["stop_on_failure"]}
+        text = json.dumps(result)
+        self.pub_result.publish(convert.string_to_msg(text))
+        if self.p["result_path"]:
+            with open(self.p["result_path"], "w") as f:
+                f.write(json.dumps(result, indent=1) + "\n")
+        print(format_result(result), flush=True)
+        self.create_timer(self.p["linger_s"], self._exit)
+
+    def _exit(self) -> None:
+        self.exit_code = 0
+
+    def _publish(self, stamp: int, step: int, state: str) -> None:
+        active = "" if self.done else self.task[self.index]
+        idx = -1 if self.done else self.index
+        prog = skill_msgs.Progress(stamp, active, idx, step - self.start_step if active else 0, state)
+        self.pub_progress.publish(skill_msgs.progress_to_msg(prog, self.task_str))
+        if active != self._active_published:
+            self.pub_active.publish(convert.string_to_msg(active))
+            self._active_published = active
+
+
+def format_result(result: dict) -> str:
+    """The per-skill table a person reads at the end of a run."""
+    lines = [f"task {result['task']}: {result['completed']}/{len(parse_task(result['task']))} skills completed",
+             f"{'#':<3} {'skill':<6} {'result':<10} steps"]
+    for i, r in enumerate(result["skills"], 1):
+        lines.append(f"{i:<3} {r['skill']:<6} {'success' if r['success'] else 'FAILED':<10} {r['steps']}")
+    return "\n".join(lines)
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-sequencer")
+    return run_node(Sequencer, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

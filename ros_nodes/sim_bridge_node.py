@@ -1,0 +1,199 @@
+"""sim_bridge: the PyBullet tabletop on the graph.
+
+Publishes, for every 30 Hz control step, ``/clock``, ``/joint_states``, ``/ee_pose``,
+``/scene/joint_states`` and ``/scene/lights`` (latched); the gripper camera
+every ``image_every`` steps and the static camera every ``static_every`` steps. All
+stamps are simulated time (control steps x 1/30 s since the reset). Subscribes to
+``/skill/pose_target`` and ``/gripper/command``.
+
+Modes:
+  lockstep  after publishing the state of step t, wait for the pose target stamped t
+            (computed from that state), then step. A target that does not come within
+            ``lockstep_timeout_s`` is replaced by the last good one (counted, logged), so
+            a dead executor cannot hang the sim. Results do not depend on DDS timing.
+  free      step at real_time_factor x 30 Hz with the latest target, whatever its stamp.
+
+A malformed target (NaN/inf, zero quaternion) is logged, counted and replaced by the
+last good one; the sim keeps running.
+
+    skillgraph-sim-bridge --ros-args -p task:=ABCD -p seed:=3
+    skillgraph-sim-bridge --ros-args -p mode:=free -p real_time_factor:=2.0
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Float64
+
+from msgs_py import convert, qos
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from sim_bridge.layout import CONTROL_DT_S, SCENE_JOINTS
+from sim_bridge.panda import JOINT_NAMES
+from sim_bridge.skill_rollout import reset_for
+from sim_bridge.skills import SSP_REGION, random_scene
+from sim_bridge.tabletop import TabletopWorld
+from skillgraph.errors import SkillgraphError
+from skillgraph.seeding import check_seed, make_rng
+from skillgraph.skill_ids import parse_task
+
+BASE_FRAME = "panda_link0"
+
+PARAMS = (
+    Param("task", "", "task whose skills' preconditions the scene starts in (e.g. ABCD); empty: random scene"),
+    Param("seed", 0, "seed of the start pose and scene (same seed + task = same start as skillgraph-eval)"),
+    Param("mode", "lockstep", "lockstep (step when the command for the step arrived) or free (timer)"),
+    Param("real_time_factor", 1.0, "free mode: control steps at this multiple of 30 Hz"),
+    Param("lockstep_timeout_s", 2.0, "lockstep: wall seconds to wait for a step's command before holding"),
+    Param("image_every", 16, "publish the gripper camera every N control steps (0 = never)"),
+    Param("static_every", 30, "publish the static camera every N control steps (0 = never)"),
+    Param("gui", False, "open the PyBullet GUI (needs a display)"),
+)
+
+
+class SimBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        p = declare_params(self, PARAMS)
+        if p["mode"] not in ("lockstep", "free"):
+            raise ParameterError(f"parameter 'mode' must be 'lockstep' or 'free', got {p['mode']!r}")
+        if p["real_time_factor"] <= 0 or p["lockstep_timeout_s"] <= 0:
+            raise ParameterError("parameters 'real_time_factor' and 'lockstep_timeout_s' must be > 0")
+        if p["image_every"] < 0 or p["static_every"] < 0:
+            raise ParameterError("parameters 'image_every' and 'static_every' must be >= 0")
+        self.p = p
+        seed = check_seed(p["seed"], "parameter 'seed'")
+        self.world = TabletopWorld(gui=p["gui"])
+        if p["task"]:
+            reset_for(self.world, parse_task(p["task"]), seed)
+        else:
+            rng = make_rng(seed)
+            pos, quat = SSP_REGION.sample(rng)
+            self.world.reset(pos, quat, scene=random_scene(rng))
+        pos, quat = self.world.ee_pose()
+        self._target = (pos, quat)  # last good target: hold the start pose
+        self._gripper_m = 0.0
+        self.counters = {"steps": 0, "malformed_targets": 0, "stale_targets": 0, "timeouts": 0}
+        self._got_first_command = False
+        self._published_at = time.monotonic()
+
+        self.pub_clock = self.create_publisher(Clock, T.CLOCK, qos.qos_for(T.CLOCK))
+        self.pub_joints = self.create_publisher(JointState, T.JOINT_STATES, qos.qos_for(T.JOINT_STATES))
+        self.pub_ee = self.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        self.pub_scene = self.create_publisher(JointState, T.SCENE_JOINTS, qos.qos_for(T.SCENE_JOINTS))
+        self.pub_lights = self.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
+        self.pub_image = self.create_publisher(Image, T.GRIPPER_IMAGE, qos.qos_for(T.GRIPPER_IMAGE))
+        self.pub_static = self.create_publisher(Image, T.STATIC_IMAGE, qos.qos_for(T.STATIC_IMAGE))
+        self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET))
+        self.create_subscription(Float64, T.GRIPPER_COMMAND, self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND))
+        if p["mode"] == "free":
+            self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
+        else:
+            self.create_timer(0.05, self._lockstep_watchdog)
+        self.publish_state()
+        self.get_logger().info(
+            f"tabletop ready: {p['mode']} mode, task {p['task'] or '(random scene)'}, seed {seed}, "
+            f"scene {self.world.scene_state().as_dict()}")
+
+    # -- publishing ------------------------------------------------------------------------
+    def publish_state(self) -> None:
+        w = self.world
+        t = w.sim_time_ns
+        step = w.control_steps
+        pos, quat = w.ee_pose()
+        q, dq, tau = w.joint_state()
+        scene = w.scene_state()
+        self.pub_clock.publish(convert.clock_to_msg(t))
+        self.pub_joints.publish(convert.joint_state_to_msg(JOINT_NAMES, q, dq, tau, stamp_ns=t))
+        self.pub_scene.publish(convert.joint_state_to_msg(SCENE_JOINTS, scene.joint_positions(), stamp_ns=t))
+        # Every step, stamped: the sequencer pairs lights(t) with the joints of step t.
+        self.pub_lights.publish(convert.lights_to_msg(bool(scene.lightbulb), bool(scene.led), t))
+        if self.p["image_every"] and step % self.p["image_every"] == 0:
+            self.pub_image.publish(convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
+        if self.p["static_every"] and step % self.p["static_every"] == 0:
+            self.pub_static.publish(convert.image_to_msg(w.static_image(), t, "static_camera"))
+        # The pose goes last: it is what the executor answers, so everything else of this
+        # step is already on the wire when the answer comes back.
+        self.pub_ee.publish(convert.pose_to_msg(pos, quat, t, BASE_FRAME))
+        self._published_at = time.monotonic()
+
+    def _step(self, target_pos: np.ndarray, target_quat: np.ndarray) -> None:
+        try:
+            self.world.step(target_pos, target_quat, self._gripper_m)
+            self._target = (target_pos, target_quat)
+        except SkillgraphError as exc:
+            self.counters["malformed_targets"] += 1
+            self.get_logger().warning(f"malformed pose target ({exc}); holding the last good target "
+                                      f"({self.counters['malformed_targets']} so far)")
+            self.world.step(*self._target, self._gripper_m)
+        self.counters["steps"] += 1
+        self.publish_state()
+
+    # -- callbacks -------------------------------------------------------------------------
+    def _on_target(self, msg: PoseStamped) -> None:
+        try:
+            stamp = convert.ns_from_stamp(msg.header.stamp)
+            p = msg.pose.position
+            o = msg.pose.orientation
+            pos = np.array([p.x, p.y, p.z])
+            quat = np.array([o.x, o.y, o.z, o.w])
+        except (ValueError, AttributeError) as exc:
+            self.counters["malformed_targets"] += 1
+            self.get_logger().warning(f"unreadable pose target ignored: {exc}")
+            return
+        self._got_first_command = True
+        if self.p["mode"] == "free":
+            self._pending = (pos, quat)
+            return
+        now = self.world.sim_time_ns
+        if stamp != now:
+            self.counters["stale_targets"] += 1  # an answer to an older state (e.g. a republished one)
+            return
+        self._step(pos, quat)
+
+    def _on_gripper(self, msg: Float64) -> None:
+        value = float(msg.data)
+        if not np.isfinite(value):
+            self.counters["malformed_targets"] += 1
+            self.get_logger().warning(f"malformed gripper command {value!r} ignored")
+            return
+        self._gripper_m = value
+
+    def _free_tick(self) -> None:
+        pending = getattr(self, "_pending", None)
+        self._step(*(pending if pending is not None else self._target))
+
+    def _lockstep_watchdog(self) -> None:
+        waited = time.monotonic() - self._published_at
+        if not self._got_first_command:
+            if waited > 0.5:  # nobody answered yet: say the state again for late joiners
+                self.publish_state()
+            return
+        if waited > self.p["lockstep_timeout_s"]:
+            self.counters["timeouts"] += 1
+            self.get_logger().warning(
+                f"no pose target for step {self.world.control_steps} within {self.p['lockstep_timeout_s']} s; "
+                f"holding the last target ({self.counters['timeouts']} timeouts)")
+            self._step(*self._target)
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info(f"sim_bridge stopping: {self.counters}")
+        self.world.close()
+        return super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-sim-bridge")
+    return run_node(SimBridge, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,227 @@
+"""skill_executor: runs the active GMM skill through GMR and publishes pose targets.
+
+For every ``/ee_pose`` (stamp t) it publishes ``/gripper/command`` and a
+``/skill/pose_target`` stamped t: the active skill's GMR output, or the current pose
+(hold) when no skill is active. Which skill is active comes from ``/skill/active``, and
+in lockstep from ``/sequencer/progress`` stamped t (so the skill switch happens at
+exactly the step the sequencer judged, whatever the DDS timing).
+
+``/skill/param_delta`` deltas go through the core's refinement rule (bounded,
+non-cumulative: each applies to the skill's original parameters). A malformed delta
+(wrong layout or labels, wrong length, NaN/inf, out of bounds, for another skill) or an
+unknown skill id is logged with the reason, counted in ``/skill/status`` and ignored:
+the node keeps executing on its last good parameters.
+
+    skillgraph-skill-executor --ros-args -p skills_dir:=policies/skills
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64, Float64MultiArray, String
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.errors import SkillgraphError
+from skillgraph.refinement import RefinementSpace
+from skillgraph.skill import Skill
+from skillgraph.skill_file import load_skill
+from skillgraph.skill_ids import SKILLS
+
+BASE_FRAME = "panda_link0"
+
+PARAMS = (
+    Param("skills_dir", "policies/skills", "folder of skill files <slug>.json (all seven are loaded)"),
+    Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
+    Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
+    Param("macro_step", 16, "control steps per refinement macro-step"),
+    Param("wait_timeout_s", 2.0, "lockstep: wall seconds to wait for progress/delta before going on"),
+    Param("gripper_m", 0.0, "gripper opening commanded while a skill runs (skills keep it closed)"),
+    Param("status_every", 30, "publish /skill/status every N steps (and on every change)"),
+)
+
+
+class SkillExecutor(Node):
+    def __init__(self) -> None:
+        super().__init__("skill_executor")
+        p = declare_params(self, PARAMS)
+        if p["macro_step"] < 1 or p["status_every"] < 1 or p["wait_timeout_s"] <= 0:
+            raise ParameterError("parameters 'macro_step' and 'status_every' must be >= 1, 'wait_timeout_s' > 0")
+        self.p = p
+        folder = Path(p["skills_dir"])
+        self.skills: dict[str, Skill] = {s.skill_id: load_skill(folder / f"{s.slug}.json") for s in SKILLS}
+        self.spaces = {sid: RefinementSpace(sk) for sid, sk in self.skills.items()}
+        self.active: str = ""
+        self.current: Skill | None = None  # the active skill with its last good delta applied
+        self.step_in_skill = 0
+        self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "unknown_skills": 0,
+                         "wait_timeouts": 0}
+        self.last_reject = ""
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._progress: dict[int, skill_msgs.Progress] = {}
+        self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
+        self._waiting_since: float | None = None
+
+        self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
+        self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
+        self.pub_status = self.create_publisher(DiagnosticStatus, T.SKILL_STATUS, qos.qos_for(T.SKILL_STATUS))
+        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE))
+        self.create_subscription(String, T.SKILL_ACTIVE, self._on_active, qos.qos_for(T.SKILL_ACTIVE))
+        self.create_subscription(Float64MultiArray, T.PARAM_DELTA, self._on_delta, qos.qos_for(T.PARAM_DELTA))
+        if p["lockstep"]:
+            self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
+                                     qos.qos_for(T.SEQUENCER_PROGRESS))
+            self.create_timer(0.05, self._watchdog)
+        self.get_logger().info(f"loaded {len(self.skills)} skills from {folder}; lockstep={p['lockstep']}")
+        self._publish_status("idle")
+
+    # -- activation and refinement -----------------------------------------------------------
+    def _activate(self, skill_id: str) -> None:
+        if skill_id == self.active:
+            return
+        if skill_id and skill_id not in self.skills:
+            self.counters["unknown_skills"] += 1
+            self._reject(f"unknown skill {skill_id!r} (known: {sorted(self.skills)}); keeping {self.active or 'idle'}")
+            return
+        self.active = skill_id
+        self.current = self.skills[skill_id] if skill_id else None  # a new skill starts unrefined
+        self.step_in_skill = 0
+        self._publish_status("running" if skill_id else "idle")
+
+    def _reject(self, reason: str) -> None:
+        self.last_reject = reason
+        self.get_logger().warning(reason)
+        self._publish_status("running" if self.active else "idle", level=skill_msgs.STATUS_WARN)
+
+    def _apply(self, d: skill_msgs.ParamDelta) -> None:
+        if d.skill_id != self.active:
+            self.counters["deltas_rejected"] += 1
+            self._reject(f"delta for skill {d.skill_id!r} while {self.active or 'no skill'} is active: ignored")
+            return
+        try:
+            self.current = self.spaces[self.active].apply(d.delta).skill
+            self.counters["deltas_applied"] += 1
+        except SkillgraphError as exc:
+            self.counters["deltas_rejected"] += 1
+            self._reject(f"delta rejected, keeping the last good parameters: {exc}")
+
+    # -- callbacks ---------------------------------------------------------------------------
+    def _on_active(self, msg: String) -> None:
+        if not self.p["lockstep"]:
+            self._activate(msg.data.strip())
+
+    def _on_progress(self, msg: DiagnosticArray) -> None:
+        try:
+            prog = skill_msgs.msg_to_progress(msg)
+        except SkillgraphError as exc:
+            self._reject(f"malformed sequencer progress ignored: {exc}")
+            return
+        self._progress[prog.stamp_ns] = prog
+        self._drain()
+
+    def _on_delta(self, msg: Float64MultiArray) -> None:
+        try:
+            d = skill_msgs.msg_to_delta(msg)
+        except SkillgraphError as exc:
+            self.counters["deltas_rejected"] += 1
+            self._reject(f"malformed delta rejected: {exc}")
+            return
+        if self.p["lockstep"] and self.p["sync_refiner"]:
+            self._deltas[d.stamp_ns] = d
+            self._drain()
+        else:
+            self._apply(d)
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            stamp = convert.ns_from_stamp(msg.header.stamp)
+            pos, quat = convert.msg_to_pose(msg)
+        except (ValueError, SkillgraphError) as exc:
+            self._reject(f"malformed EE pose ignored: {exc}")
+            return
+        if not self.p["lockstep"]:
+            self._compute(stamp, pos, quat)
+            return
+        self._poses[stamp] = (pos, quat)
+        self._drain()
+
+    # -- the step ----------------------------------------------------------------------------
+    def _ready(self, stamp: int) -> bool:
+        prog = self._progress.get(stamp)
+        if prog is None:
+            return False
+        if self.p["sync_refiner"] and prog.active and prog.step % self.p["macro_step"] == 0:
+            return stamp in self._deltas
+        return True
+
+    def _drain(self) -> None:
+        """Answer every buffered pose whose progress (and delta, when synced) has arrived."""
+        while self._poses:
+            stamp = min(self._poses)
+            if not self._ready(stamp):
+                if self._waiting_since is None:
+                    self._waiting_since = time.monotonic()
+                return
+            self._waiting_since = None
+            pos, quat = self._poses.pop(stamp)
+            prog = self._progress.pop(stamp)
+            self._activate(prog.active)
+            if self.active:
+                self.step_in_skill = prog.step
+            d = self._deltas.pop(stamp, None)
+            if d is not None:
+                self._apply(d)
+            self._compute(stamp, pos, quat)
+            for old in [s for s in self._progress if s < stamp] + [s for s in self._deltas if s < stamp]:
+                self._progress.pop(old, None)
+                self._deltas.pop(old, None)
+
+    def _watchdog(self) -> None:
+        if self._waiting_since is None or not self._poses:
+            return
+        if time.monotonic() - self._waiting_since > self.p["wait_timeout_s"]:
+            stamp = min(self._poses)
+            self.counters["wait_timeouts"] += 1
+            self.get_logger().warning(f"step at {stamp} ns: no progress/delta within {self.p['wait_timeout_s']} s; "
+                                      "going on with what is known")
+            self._progress.setdefault(stamp, skill_msgs.Progress(stamp, self.active, -1, self.step_in_skill,
+                                                                 "running"))
+            self._deltas.setdefault(stamp, None)  # gave up on this step's delta: keep the current one
+            self._waiting_since = None
+            self._drain()
+
+    def _compute(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
+        if self.current is not None:
+            target_pos, target_quat = self.current.step(pos)
+            self.step_in_skill += 1
+        else:
+            target_pos, target_quat = pos, quat  # idle: hold where we are
+        self.pub_gripper.publish(convert.float64_to_msg(self.p["gripper_m"]))
+        self.pub_target.publish(convert.pose_to_msg(target_pos, target_quat, stamp, BASE_FRAME))
+        self.counters["steps"] += 1
+        if self.counters["steps"] % self.p["status_every"] == 0:
+            self._publish_status("running" if self.active else "idle")
+
+    def _publish_status(self, state: str, level: int = skill_msgs.STATUS_OK) -> None:
+        values = {"skill": self.active, "state": state, "step": self.step_in_skill, **self.counters,
+                  "last_reject_reason": self.last_reject}
+        message = f"{state} {self.active}".strip()
+        self.pub_status.publish(skill_msgs.status_to_msg("skill_executor", level, message, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-skill-executor")
+    return run_node(SkillExecutor, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

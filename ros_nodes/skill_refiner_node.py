@@ -1,0 +1,128 @@
+"""skill_refiner: publishes a parameter delta for the active skill every macro-step.
+
+Observes ``/ee_pose``, ``/gripper_camera/image_raw`` and which skill is active (from
+``/sequencer/progress``, which also says how many steps the skill has run). At every
+macro-step (steps 0, 16, 32, ... of the active skill) it asks its policy for a delta and
+publishes it on ``/skill/param_delta`` (labelled layout, stamped with the observation's
+time). Policies: ``zero`` or a policy file (see ``skillgraph.refiner_policy``). A policy
+that returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
+delta is clipped: this node never publishes a delta outside the bounds.
+
+    skillgraph-skill-refiner --ros-args -p policy:=zero
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64MultiArray
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.errors import SkillgraphError
+from skillgraph.refinement import RefinementSpace
+from skillgraph.refiner_policy import RefinerObservation, load_policy, safe_delta
+from skillgraph.skill_file import load_skill
+from skillgraph.skill_ids import SKILLS
+
+PARAMS = (
+    Param("policy", "zero", "zero, or a refiner policy file"),
+    Param("skills_dir", "policies/skills", "folder of the skill files (for each skill's delta size)"),
+    Param("macro_step", 16, "control steps per macro-step"),
+    Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
+)
+
+
+class SkillRefiner(Node):
+    def __init__(self) -> None:
+        super().__init__("skill_refiner")
+        p = declare_params(self, PARAMS)
+        if p["macro_step"] < 1:
+            raise ParameterError("parameter 'macro_step' must be >= 1")
+        self.p = p
+        folder = Path(p["skills_dir"])
+        skills = {s.skill_id: load_skill(folder / f"{s.slug}.json") for s in SKILLS}
+        self.spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
+        self.policy = load_policy(p["policy"], skills)
+        self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0}
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._images: dict[int, np.ndarray] = {}
+        self._decisions: dict[int, skill_msgs.Progress] = {}
+        self.pub = self.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE))
+        self.create_subscription(Image, T.GRIPPER_IMAGE, self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
+        self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
+                                 qos.qos_for(T.SEQUENCER_PROGRESS))
+        self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            self._poses[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_pose(msg)
+        except (ValueError, SkillgraphError) as exc:
+            self.get_logger().warning(f"malformed EE pose ignored: {exc}")
+            return
+        self._decide()
+
+    def _on_image(self, msg: Image) -> None:
+        try:
+            self._images[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_image(msg)
+        except (ValueError, SkillgraphError) as exc:
+            self.get_logger().warning(f"malformed gripper image ignored: {exc}")
+            return
+        self._decide()
+
+    def _on_progress(self, msg: DiagnosticArray) -> None:
+        try:
+            prog = skill_msgs.msg_to_progress(msg)
+        except SkillgraphError as exc:
+            self.get_logger().warning(f"malformed sequencer progress ignored: {exc}")
+            return
+        if prog.active and prog.step % self.p["macro_step"] == 0:
+            self._decisions[prog.stamp_ns] = prog
+        self._decide()
+
+    def _decide(self) -> None:
+        for stamp in sorted(self._decisions):
+            if stamp not in self._poses or (self.p["use_image"] and stamp not in self._images):
+                break  # wait for this step's observation
+            prog = self._decisions.pop(stamp)
+            pos, quat = self._poses[stamp]
+            obs = RefinerObservation(prog.active, prog.step, pos, quat, self._images.get(stamp))
+            space = self.spaces[prog.active]
+            try:
+                raw = self.policy.act(obs)
+            except Exception as exc:  # noqa: BLE001 - a failing policy must not take the node down
+                raw = np.full(space.size, np.nan)
+                self.get_logger().error(f"policy {self.policy.name} failed on {prog.active}: {exc!r}")
+            delta, warning = safe_delta(space, raw)
+            if warning:
+                self.counters["repaired"] += 1
+                self.get_logger().warning(f"{prog.active} step {prog.step}: {warning}")
+            self.pub.publish(skill_msgs.delta_to_msg(prog.active, delta, stamp))
+            self.counters["deltas"] += 1
+        # Observations older than the oldest pending decision are no longer needed.
+        horizon = min(self._decisions) if self._decisions else max(self._poses, default=0)
+        for store in (self._poses, self._images):
+            for old in [s for s in store if s < horizon]:
+                del store[old]
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info(f"skill_refiner stopping: {self.counters}")
+        return super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-skill-refiner")
+    return run_node(SkillRefiner, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""Fitted skills execute in the world; fit and eval commands work end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim_bridge import evaluate
+from sim_bridge.skill_rollout import reset_for, run_skill, run_task
+from skillgraph import fit_cli
+from skillgraph.skill_file import load_skill
+
+REPO = Path(__file__).resolve().parents[1]
+SKILLS_DIR = REPO / "policies" / "skills"
+HELD_OUT = range(3000, 3008)  # neither demo (0-7) nor evaluation (10000+) seeds
+
+
+@pytest.mark.parametrize("slug", ["A", "C_prime"])
+def test_shipped_skill_reaches_its_goal_from_held_out_starts(world, slug):
+    skill = load_skill(SKILLS_DIR / f"{slug}.json")
+    ok = 0
+    for seed in HELD_OUT:
+        reset_for(world, [skill.skill_id], seed)
+        run = run_skill(world, skill, record_path=True)
+        ok += run.success
+        if run.success:
+            # Success is the scene's verdict; the EE also ended near the skill's goal.
+            assert np.linalg.norm(run.ee_path[-1] - skill.goal) < 0.05
+    assert ok >= 7, f"{skill.skill_id}: {ok}/8 from held-out starts"
+
+
+def test_every_shipped_skill_file_loads():
+    skills = evaluate.load_skills(SKILLS_DIR)
+    assert sorted(skills) == sorted(["A", "B", "C", "D", "A'", "B'", "C'"])
+    for s in skills.values():
+        assert s.metadata["fit"]["converged"]
+
+
+def test_task_counts_skills_in_order_until_the_first_failure(world):
+    skills = evaluate.load_skills(SKILLS_DIR)
+    run = run_task(world, "CA", skills, seed=123)
+    flags = [r.success for r in run.runs]
+    expected = 0
+    for f in flags:
+        if not f:
+            break
+        expected += 1
+    assert run.completed == expected
+    assert len(run.runs) == (2 if all(flags[:1]) else 1)
+
+
+def test_fit_cli(tmp_path, capsys):
+    out = tmp_path / "D.json"
+    assert fit_cli.main(["--demos", str(REPO / "recordings" / "demos" / "D"), "--out", str(out)]) == 0
+    assert "converged" in capsys.readouterr().out
+    skill = load_skill(out)
+    assert skill.skill_id == "D"
+    # An existing output is refused (nothing overwritten), a missing folder is named.
+    assert fit_cli.main(["--demos", str(REPO / "recordings" / "demos" / "D"), "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert fit_cli.main(["--demos", str(tmp_path / "nope"), "--out", str(tmp_path / "x.json")]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+def test_eval_cli_small_run(tmp_path, capsys):
+    out = tmp_path / "eval"
+    rc = evaluate.main(["--skill-trials", "2", "--task-trials", "1", "--seeds", "0", "--tasks", "DA",
+                        "--workers", "1", "--out", str(out)])
+    assert rc == 0
+    result = json.loads((out / "results.json").read_text())
+    assert result["per_skill"]["A"]["trials"] == 2
+    assert set(result["per_task"]) == {"DA"}
+    assert (out / "tasks.png").stat().st_size > 1000 and (out / "skills.png").stat().st_size > 1000
+    assert result["versions"]["numpy"]
+
+
+def test_eval_cli_reports_a_bad_skill_file(tmp_path, capsys):
+    bad = tmp_path / "skills"
+    bad.mkdir()
+    for f in SKILLS_DIR.glob("*.json"):
+        (bad / f.name).write_text(f.read_text())
+    (bad / "B.json").write_text("{}")
+    assert evaluate.main(["--skills-dir", str(bad), "--skill-trials", "1", "--task-trials", "1",
+                          "--workers", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "B.json" in capsys.readouterr().err
+    assert evaluate.main(["--tasks", "AXB", "--out", str(tmp_path / "o")]) == 2
+    assert "'X'" in capsys.readouterr().err
