@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo test install bench bench-sim demos-ship clean help
+.PHONY: demo test install bench bench-sim bench-gmm skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -39,11 +39,24 @@ $(BENCH_VENV)/.installed:
 bench-sim: $(STAMP) $(BENCH_VENV)/.installed
 	$(BIN)/python bench/sim.py --peer-python $(BENCH_VENV)/bin/python
 
-bench: bench-sim
+# gmr (Euclidean GMM/GMR peer) goes into .venv: it only adds scipy, and our code must
+# run in the same interpreter for a same-run comparison.
+bench-gmm: $(STAMP)
+	$(BIN)/python -m pip install "gmr==2.0.3"
+	$(BIN)/python bench/gmm.py
+
+bench: bench-sim bench-gmm
 
 # Regenerate the demonstrations that ship in recordings/demos (small: no images).
 demos-ship: $(STAMP)
 	$(BIN)/skillgraph-demos --skill all --count 8 --seed 0 --out recordings/demos --overwrite
+
+# Refit the shipped skills from the shipped demonstrations, and re-run the N-GMM baseline.
+skills: $(STAMP)
+	$(BIN)/skillgraph-fit --all --overwrite
+
+eval-ngmm: $(STAMP)
+	$(BIN)/skillgraph-eval --policy n-gmm --out recordings/eval/n-gmm
 
 clean:
 	rm -rf $(VENV) $(BENCH_VENV) build *.egg-info .pytest_cache

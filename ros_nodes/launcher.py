@@ -217,10 +217,11 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     image_every = (1 if refiner != "none" else 16) if images else 0
     nodes: dict[str, dict] = {
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
-                       "static_every": 30 if images else 0},
+                       "static_every": 30 if images else 0,
+                       "wait_for_subscribers": 1 + (refiner != "none") + record, "wait_for_recorder": record},
         "skill_executor": {"skills_dir": skills_dir, "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
-                      "expected_subscribers": 1 + (refiner != "none") + record},
+                      "expected_subscribers": lockstep + (refiner != "none") + record, "wait_for_recorder": record},
     }
     if refiner != "none":
         nodes["skill_refiner"] = {"policy": refiner, "skills_dir": skills_dir, "use_image": images}

@@ -24,6 +24,7 @@ from std_msgs.msg import String
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
+from ros_nodes.graph_wait import recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from sim_bridge.layout import CONTROL_DT_S
 from sim_bridge.scene_state import SceneState, scene_from_arrays
@@ -40,6 +41,8 @@ PARAMS = (
     Param("linger_s", 0.5, "seconds to keep publishing after the end so the result reaches everyone"),
     Param("expected_subscribers", 1, "wait until /sequencer/progress has this many subscribers before the "
           "first step (executor, + refiner, + recorder), so nobody misses the start"),
+    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every contract topic "
+          "that has a publisher"),
     Param("start_timeout_s", 30.0, "start anyway after this long without them (logged)"),
 )
 
@@ -82,7 +85,8 @@ class Sequencer(Node):
         """Hold the first step until every expected node listens (then a short settle)."""
         have = self.pub_progress.get_subscription_count()
         waited = (self.get_clock().now() - self._waiting_since).nanoseconds * 1e-9
-        if have >= self.p["expected_subscribers"]:
+        recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self)
+        if have >= self.p["expected_subscribers"] and recorder_ok:
             if not hasattr(self, "_ready_at"):
                 self._ready_at = waited
             if waited - self._ready_at < 0.5:  # let a recorder finish subscribing to the rest

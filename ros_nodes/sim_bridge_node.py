@@ -22,6 +22,7 @@ last good one; the sim keeps running.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 
@@ -34,6 +35,7 @@ from std_msgs.msg import Float64
 
 from msgs_py import convert, qos
 from msgs_py import topics as T
+from ros_nodes.graph_wait import recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from sim_bridge.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.panda import JOINT_NAMES
@@ -55,6 +57,9 @@ PARAMS = (
     Param("image_every", 16, "publish the gripper camera every N control steps (0 = never)"),
     Param("static_every", 30, "publish the static camera every N control steps (0 = never)"),
     Param("gui", False, "open the PyBullet GUI (needs a display)"),
+    Param("wait_for_subscribers", 0, "publish nothing until /ee_pose has this many subscribers (executor, "
+          "refiner, recorder), so a recorder sees the very first state; 0 = start at once"),
+    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every topic this node publishes"),
 )
 
 
@@ -84,6 +89,7 @@ class SimBridge(Node):
         self._got_first_command = False
         self._published_at = time.monotonic()
 
+        self.published: dict[str, int] = {}  # per topic, logged at shutdown (drop accounting)
         self.pub_clock = self.create_publisher(Clock, T.CLOCK, qos.qos_for(T.CLOCK))
         self.pub_joints = self.create_publisher(JointState, T.JOINT_STATES, qos.qos_for(T.JOINT_STATES))
         self.pub_ee = self.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
@@ -97,7 +103,11 @@ class SimBridge(Node):
             self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
             self.create_timer(0.05, self._lockstep_watchdog)
-        self.publish_state()
+        self._started = p["wait_for_subscribers"] <= 0 and not p["wait_for_recorder"]
+        if self._started:
+            self.publish_state()
+        else:
+            self.create_timer(0.05, self._wait_for_subscribers)
         self.get_logger().info(
             f"tabletop ready: {p['mode']} mode, task {p['task'] or '(random scene)'}, seed {seed}, "
             f"scene {self.world.scene_state().as_dict()}")
@@ -110,19 +120,24 @@ class SimBridge(Node):
         pos, quat = w.ee_pose()
         q, dq, tau = w.joint_state()
         scene = w.scene_state()
-        self.pub_clock.publish(convert.clock_to_msg(t))
-        self.pub_joints.publish(convert.joint_state_to_msg(JOINT_NAMES, q, dq, tau, stamp_ns=t))
-        self.pub_scene.publish(convert.joint_state_to_msg(SCENE_JOINTS, scene.joint_positions(), stamp_ns=t))
+        self._publish(self.pub_clock, T.CLOCK, convert.clock_to_msg(t))
+        self._publish(self.pub_joints, T.JOINT_STATES, convert.joint_state_to_msg(JOINT_NAMES, q, dq, tau, stamp_ns=t))
+        self._publish(self.pub_scene, T.SCENE_JOINTS,
+                      convert.joint_state_to_msg(SCENE_JOINTS, scene.joint_positions(), stamp_ns=t))
         # Every step, stamped: the sequencer pairs lights(t) with the joints of step t.
-        self.pub_lights.publish(convert.lights_to_msg(bool(scene.lightbulb), bool(scene.led), t))
+        self._publish(self.pub_lights, T.SCENE_LIGHTS, convert.lights_to_msg(bool(scene.lightbulb), bool(scene.led), t))
         if self.p["image_every"] and step % self.p["image_every"] == 0:
-            self.pub_image.publish(convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
+            self._publish(self.pub_image, T.GRIPPER_IMAGE, convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
         if self.p["static_every"] and step % self.p["static_every"] == 0:
-            self.pub_static.publish(convert.image_to_msg(w.static_image(), t, "static_camera"))
+            self._publish(self.pub_static, T.STATIC_IMAGE, convert.image_to_msg(w.static_image(), t, "static_camera"))
         # The pose goes last: it is what the executor answers, so everything else of this
         # step is already on the wire when the answer comes back.
-        self.pub_ee.publish(convert.pose_to_msg(pos, quat, t, BASE_FRAME))
+        self._publish(self.pub_ee, T.EE_POSE, convert.pose_to_msg(pos, quat, t, BASE_FRAME))
         self._published_at = time.monotonic()
+
+    def _publish(self, pub, topic: str, msg) -> None:
+        pub.publish(msg)
+        self.published[topic] = self.published.get(topic, 0) + 1
 
     def _step(self, target_pos: np.ndarray, target_quat: np.ndarray) -> None:
         try:
@@ -167,10 +182,24 @@ class SimBridge(Node):
         self._gripper_m = value
 
     def _free_tick(self) -> None:
+        if not self._started:
+            return
         pending = getattr(self, "_pending", None)
         self._step(*(pending if pending is not None else self._target))
 
+    def _wait_for_subscribers(self) -> None:
+        if self._started or self.pub_ee.get_subscription_count() < self.p["wait_for_subscribers"]:
+            return
+        if self.p["wait_for_recorder"] and not recorder_listens(self, [pub.topic_name for pub in self.publishers
+                                                                       if pub.topic_name.startswith("/") and
+                                                                       pub.topic_name in T.ALL_TOPICS]):
+            return
+        self._started = True
+        self.publish_state()
+
     def _lockstep_watchdog(self) -> None:
+        if not self._started:
+            return
         waited = time.monotonic() - self._published_at
         if not self._got_first_command:
             if waited > 0.5:  # nobody answered yet: say the state again for late joiners
@@ -185,6 +214,7 @@ class SimBridge(Node):
 
     def destroy_node(self) -> bool:
         self.get_logger().info(f"sim_bridge stopping: {self.counters}")
+        self.get_logger().info("published " + json.dumps(self.published, sort_keys=True))
         self.world.close()
         return super().destroy_node()
 

@@ -17,6 +17,7 @@ the node keeps executing on its last good parameters.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -69,6 +70,7 @@ class SkillExecutor(Node):
         self._progress: dict[int, skill_msgs.Progress] = {}
         self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
         self._waiting_since: float | None = None
+        self.status_published = 0
 
         self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
@@ -81,7 +83,8 @@ class SkillExecutor(Node):
                                      qos.qos_for(T.SEQUENCER_PROGRESS))
             self.create_timer(0.05, self._watchdog)
         self.get_logger().info(f"loaded {len(self.skills)} skills from {folder}; lockstep={p['lockstep']}")
-        self._publish_status("idle")
+        # The first status goes out with the first step: one published at start-up would
+        # reach nobody (volatile QoS) and only confuse publish/record accounting.
 
     # -- activation and refinement -----------------------------------------------------------
     def _activate(self, skill_id: str) -> None:
@@ -206,8 +209,8 @@ class SkillExecutor(Node):
             target_pos, target_quat = pos, quat  # idle: hold where we are
         self.pub_gripper.publish(convert.float64_to_msg(self.p["gripper_m"]))
         self.pub_target.publish(convert.pose_to_msg(target_pos, target_quat, stamp, BASE_FRAME))
-        self.counters["steps"] += 1
-        if self.counters["steps"] % self.p["status_every"] == 0:
+        self.counters["steps"] += 1  # = pose targets and gripper commands published
+        if self.counters["steps"] == 1 or self.counters["steps"] % self.p["status_every"] == 0:
             self._publish_status("running" if self.active else "idle")
 
     def _publish_status(self, state: str, level: int = skill_msgs.STATUS_OK) -> None:
@@ -215,6 +218,14 @@ class SkillExecutor(Node):
                   "last_reject_reason": self.last_reject}
         message = f"{state} {self.active}".strip()
         self.pub_status.publish(skill_msgs.status_to_msg("skill_executor", level, message, values))
+        self.status_published += 1
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info("published " + json.dumps({T.POSE_TARGET: self.counters["steps"],
+                                                          T.GRIPPER_COMMAND: self.counters["steps"],
+                                                          T.SKILL_STATUS: self.status_published}, sort_keys=True))
+        self.get_logger().info(f"skill_executor stopping: {self.counters}")
+        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,210 @@
+"""Topic-level tests of the node graph: separate processes, one isolated domain per test."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from ros_nodes import launcher
+from sim_bridge.evaluate import load_skills
+from sim_bridge.skill_rollout import run_task as run_task_in_process
+from sim_bridge.tabletop import TabletopWorld
+from skillgraph.refinement import N_FIELDS
+from ros_helpers import reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
+
+REPO = Path(__file__).resolve().parents[1]
+SKILLS_DIR = REPO / "policies" / "skills"
+TASK, SEED = "DA", 5  # two skills, about 80 control steps
+
+
+def _published(log: Path) -> dict[str, int]:
+    """The per-topic publish counts a node logs at shutdown."""
+    m = re.search(r"published (\{.*\})", log.read_text())
+    assert m, f"no publish counts in {log}"
+    return json.loads(m.group(1))
+
+
+@pytest.fixture(scope="module")
+def in_process_outcome():
+    world = TabletopWorld()
+    try:
+        run = run_task_in_process(world, TASK, load_skills(SKILLS_DIR), SEED)
+    finally:
+        world.close()
+    return [{"skill": r.skill, "success": r.success, "steps": r.steps} for r in run.runs]
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory, in_process_outcome):
+    """One full graph run (sim_bridge, executor, refiner with the zero policy, sequencer, recorder)."""
+    out = tmp_path_factory.mktemp("runs")
+    with reserve_domain_id() as domain:
+        res = launcher.run_task(TASK, SEED, record=True, refiner="zero", skills_dir=str(SKILLS_DIR), out=out,
+                                domain_id=domain, timeout_s=120, log=lambda *_: None)
+    return res
+
+
+def test_graph_outcome_equals_in_process_evaluation(recorded_run, in_process_outcome):
+    res = recorded_run
+    assert res.ok, (res.died, res.interrupted, res.run_dir)
+    assert res.result["skills"] == in_process_outcome
+    leading = 0
+    for r in in_process_outcome:
+        if not r["success"]:
+            break
+        leading += 1
+    assert res.result["completed"] == leading
+    # Every node stopped cleanly (exit 0), and the result file is where it says.
+    assert set(res.exit_codes.values()) == {0}, res.exit_codes
+    assert json.loads((res.run_dir / "result.json").read_text())["skills"] == in_process_outcome
+
+
+def test_bag_has_every_topic_with_the_published_counts(recorded_run):
+    res = recorded_run
+    with AnyReader([res.bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    expected_topics = {T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.GRIPPER_IMAGE, T.STATIC_IMAGE, T.SCENE_JOINTS,
+                       T.SCENE_LIGHTS, T.SKILL_ACTIVE, T.SKILL_STATUS, T.POSE_TARGET, T.GRIPPER_COMMAND,
+                       T.PARAM_DELTA, T.SEQUENCER_PROGRESS, T.SEQUENCER_RESULT}
+    assert expected_topics <= set(counts), expected_topics - set(counts)
+    logs = res.run_dir / "logs"
+    published = {**_published(logs / "sim_bridge.log"), **_published(logs / "skill_executor.log")}
+    for topic, n in published.items():
+        if qos.qos_for(topic).reliability.name == "RELIABLE":
+            assert counts[topic] == n, (topic, counts[topic], n)
+    # The zero-policy refiner decided every 16 steps of each skill.
+    assert counts[T.PARAM_DELTA] >= 2
+
+
+def test_lockstep_stream_is_one_answer_per_state(recorded_run):
+    res = recorded_run
+    with AnyReader([res.bag]) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        poses = [reader.deserialize(r, c.msgtype) for c, _, r in reader.messages(connections=[conns[T.EE_POSE]])]
+        targets = [reader.deserialize(r, c.msgtype) for c, _, r in reader.messages(connections=[conns[T.POSE_TARGET]])]
+    pose_stamps = [convert.ns_from_stamp(m.header.stamp) for m in poses]
+    target_stamps = [convert.ns_from_stamp(m.header.stamp) for m in targets]
+    assert target_stamps == sorted(target_stamps) and len(set(target_stamps)) == len(target_stamps)
+    assert set(target_stamps) <= set(pose_stamps)
+    # Consecutive 30 Hz steps, no gap: the sim never stepped without its command.
+    steps = np.round(np.array(target_stamps) * 30e-9).astype(int)
+    assert np.all(np.diff(steps) == 1)
+
+
+def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain):
+    """The executor alone (free mode), driven by a probe node; execution must go on."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray, String
+
+    skills = load_skills(SKILLS_DIR)
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "lockstep:=false", "-p", "status_every:=1"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        pub_delta = node.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        targets, statuses = [], []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
+        node.create_subscription(DiagnosticStatus, T.SKILL_STATUS, statuses.append, qos.qos_for(T.SKILL_STATUS))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_delta.get_subscription_count()
+                       and node.count_publishers(T.POSE_TARGET), 20, "the executor")
+        pub_active.publish(convert.string_to_msg("C"))
+        ros.spin_until(lambda: any(skill_msgs.msg_to_status(s)[3].get("skill") == "C" for s in statuses), 10,
+                       "skill C active")
+        k = skills["C"].n_components
+        size = k * N_FIELDS
+        good = skill_msgs.delta_to_msg("C", np.zeros(size), 0)
+        bad = []
+        wrong_len = skill_msgs.delta_to_msg("C", np.zeros(size + N_FIELDS), 0)
+        bad.append(wrong_len)
+        nan = skill_msgs.delta_to_msg("C", np.full(size, np.nan), 0)
+        bad.append(nan)
+        out_of_bounds = skill_msgs.delta_to_msg("C", np.full(size, 0.5), 0)
+        bad.append(out_of_bounds)
+        other_skill = skill_msgs.delta_to_msg("A", np.zeros(size), 0)
+        bad.append(other_skill)
+        wrong_labels = skill_msgs.delta_to_msg("C", np.zeros(size), 0)
+        wrong_labels.layout.dim[1].label = "field;x,y"
+        bad.append(wrong_labels)
+        pub_delta.publish(good)
+        for msg in bad:
+            pub_delta.publish(msg)
+        pub_active.publish(convert.string_to_msg("Z"))  # unknown: ignored, C keeps running
+
+        def counters():
+            vals = [skill_msgs.msg_to_status(s)[3] for s in statuses]
+            return vals[-1] if vals else {}
+        ros.spin_until(lambda: counters().get("deltas_rejected") == "5" and counters().get("unknown_skills") == "1",
+                       10, "5 rejected deltas and 1 unknown skill in /skill/status")
+        assert counters()["deltas_applied"] == "1"
+        # Execution goes on with C's last good (here: original) parameters.
+        pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
+        pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], 123_000_000))
+        ros.spin_until(lambda: any(convert.ns_from_stamp(m.header.stamp) == 123_000_000 for m in targets), 10,
+                       "a pose target after the bad input")
+        answer = [m for m in targets if convert.ns_from_stamp(m.header.stamp) == 123_000_000][-1]
+        got, _ = convert.msg_to_pose(answer)
+        expected, _ = skills["C"].step(pos)
+        np.testing.assert_allclose(got, expected, atol=1e-12)
+    assert ex.stop() == 0
+    log = ex.output()
+    for reason in ("shape", "nan", "out of bounds", "while C is active", "field labels", "unknown skill 'Z'"):
+        assert reason in log, reason
+
+
+def _pids_in_domain(module: str, domain: int) -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            env = (d / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if module in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
+            pids.append(int(d.name))
+    return pids
+
+
+def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
+    with reserve_domain_id() as domain:
+        box = {}
+
+        def kill_sim_when_running():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                pids = _pids_in_domain("ros_nodes.sim_bridge_node", domain)
+                runs = list(tmp_path.glob("*/logs/sequencer.log"))
+                if pids and runs and "start" in runs[0].read_text():
+                    time.sleep(0.3)
+                    for pid in pids:
+                        os.kill(pid, signal.SIGKILL)
+                    box["killed"] = pids
+                    return
+                time.sleep(0.05)
+
+        killer = threading.Thread(target=kill_sim_when_running, daemon=True)
+        killer.start()
+        # A long task in free mode at real time: it is still running when the sim is killed.
+        res = launcher.run_task("ABCDA'B'C'", 1, mode="free", skills_dir=str(SKILLS_DIR), out=tmp_path,
+                                domain_id=domain, timeout_s=90, log=lambda *_: None)
+        killer.join(timeout=5)
+        assert box.get("killed"), "the sim_bridge was never seen running"
+        assert any(d.startswith("sim_bridge") for d in res.died), res.died
+        assert not res.ok
+        for module in ("sim_bridge_node", "skill_executor_node", "sequencer_node"):
+            assert not _pids_in_domain(f"ros_nodes.{module}", domain), f"{module} left running"
