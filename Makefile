@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo test install bench bench-sim bench-gmm skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test install bench bench-sim bench-gmm skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -23,9 +23,13 @@ $(STAMP): pyproject.toml setup.py setup.cfg
 
 install: $(STAMP)
 
-# Main job (until the node graph lands): record expert demonstrations for all 7
-# skills, print the expert success table and where the bags went.
+# Main job: the node graph (sim_bridge, skill_executor, sequencer, recorder as separate
+# processes) runs task ABCD with the shipped GMM skills and records everything to a bag.
 demo: $(STAMP)
+	$(BIN)/skillgraph run --task ABCD --seed 0 --record
+
+# Expert demonstrations for all 7 skills, with the expert success table.
+demos: $(STAMP)
 	$(BIN)/skillgraph-demos --skill all --count 10 --out recordings/demo_run --overwrite
 
 test: $(STAMP)
