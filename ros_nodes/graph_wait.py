@@ -21,3 +21,16 @@ def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: 
         if not any(info.node_name == recorder for info in node.get_subscriptions_info_by_topic(topic)):
             return False
     return True
+
+
+def publishers_matched(node: Node) -> bool:
+    """Is every subscriber the graph lists for each of ``node``'s publishers matched to it?
+
+    The graph listing can show a subscription before the DDS match with this publisher is
+    made, and a message published in between is lost to it: compare both counts.
+    """
+    for pub in node.publishers:
+        listed = len(node.get_subscriptions_info_by_topic(pub.topic_name))
+        if pub.get_subscription_count() < listed:
+            return False
+    return True

@@ -35,7 +35,7 @@ from std_msgs.msg import Float64
 
 from msgs_py import convert, qos
 from msgs_py import topics as T
-from ros_nodes.graph_wait import recorder_listens
+from ros_nodes.graph_wait import publishers_matched, recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from sim_bridge.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.panda import JOINT_NAMES
@@ -53,7 +53,8 @@ PARAMS = (
     Param("seed", 0, "seed of the start pose and scene (same seed + task = same start as skillgraph-eval)"),
     Param("mode", "lockstep", "lockstep (step when the command for the step arrived) or free (timer)"),
     Param("real_time_factor", 1.0, "free mode: control steps at this multiple of 30 Hz"),
-    Param("lockstep_timeout_s", 2.0, "lockstep: wall seconds to wait for a step's command before holding"),
+    Param("lockstep_timeout_s", 10.0, "lockstep: wall seconds to wait for a step's command before holding the "
+          "last target (a safety net for a dead executor: any timeout makes the run depend on timing)"),
     Param("image_every", 16, "publish the gripper camera every N control steps (0 = never)"),
     Param("static_every", 30, "publish the static camera every N control steps (0 = never)"),
     Param("gui", False, "open the PyBullet GUI (needs a display)"),
@@ -191,8 +192,9 @@ class SimBridge(Node):
         if self._started or self.pub_ee.get_subscription_count() < self.p["wait_for_subscribers"]:
             return
         if self.p["wait_for_recorder"] and not recorder_listens(self, [pub.topic_name for pub in self.publishers
-                                                                       if pub.topic_name.startswith("/") and
-                                                                       pub.topic_name in T.ALL_TOPICS]):
+                                                                       if pub.topic_name in T.ALL_TOPICS]):
+            return
+        if not publishers_matched(self):
             return
         self._started = True
         self.publish_state()

@@ -44,7 +44,8 @@ PARAMS = (
     Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
     Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
     Param("macro_step", 16, "control steps per refinement macro-step"),
-    Param("wait_timeout_s", 2.0, "lockstep: wall seconds to wait for progress/delta before going on"),
+    Param("wait_timeout_s", 10.0, "lockstep: wall seconds to wait for progress/delta before going on "
+          "(a safety net: any timeout makes the run depend on timing)"),
     Param("gripper_m", 0.0, "gripper opening commanded while a skill runs (skills keep it closed)"),
     Param("status_every", 30, "publish /skill/status every N steps (and on every change)"),
 )
@@ -71,6 +72,7 @@ class SkillExecutor(Node):
         self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
         self._waiting_since: float | None = None
         self.status_published = 0
+        self._seen_progress = False
 
         self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
@@ -128,6 +130,7 @@ class SkillExecutor(Node):
             self._reject(f"malformed sequencer progress ignored: {exc}")
             return
         self._progress[prog.stamp_ns] = prog
+        self._seen_progress = True
         self._drain()
 
     def _on_delta(self, msg: Float64MultiArray) -> None:
@@ -188,7 +191,9 @@ class SkillExecutor(Node):
                 self._deltas.pop(old, None)
 
     def _watchdog(self) -> None:
-        if self._waiting_since is None or not self._poses:
+        # Before the first progress the sequencer is still gathering its subscribers: waiting
+        # is right, and inventing an "idle" progress would shift the whole run by a step.
+        if self._waiting_since is None or not self._poses or not self._seen_progress:
             return
         if time.monotonic() - self._waiting_since > self.p["wait_timeout_s"]:
             stamp = min(self._poses)

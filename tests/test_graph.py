@@ -65,6 +65,10 @@ def test_graph_outcome_equals_in_process_evaluation(recorded_run, in_process_out
             break
         leading += 1
     assert res.result["completed"] == leading
+    # Lockstep held: no step was taken on a timeout (that would make the run timing-dependent).
+    logs = res.run_dir / "logs"
+    assert "'timeouts': 0" in (logs / "sim_bridge.log").read_text()
+    assert "'wait_timeouts': 0" in (logs / "skill_executor.log").read_text()
     # Every node stopped cleanly (exit 0), and the result file is where it says.
     assert set(res.exit_codes.values()) == {0}, res.exit_codes
     assert json.loads((res.run_dir / "result.json").read_text())["skills"] == in_process_outcome
@@ -100,6 +104,49 @@ def test_lockstep_stream_is_one_answer_per_state(recorded_run):
     # Consecutive 30 Hz steps, no gap: the sim never stepped without its command.
     steps = np.round(np.array(target_stamps) * 30e-9).astype(int)
     assert np.all(np.diff(steps) == 1)
+
+
+def _bag_targets(bag: Path) -> list[tuple[int, tuple[float, ...]]]:
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == T.POSE_TARGET]
+        out = []
+        for c, _, raw in reader.messages(connections=conns):
+            m = reader.deserialize(raw, c.msgtype)
+            p, o = m.pose.position, m.pose.orientation
+            out.append((convert.ns_from_stamp(m.header.stamp), (p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
+    return out
+
+
+def test_lockstep_replay_reproduces_the_pose_target_stream(recorded_run, ros_domain):
+    """The recorded states, progress and refiner deltas drive a fresh executor: it answers exactly as recorded."""
+    from geometry_msgs.msg import PoseStamped
+
+    recorded = _bag_targets(recorded_run.bag)
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "lockstep:=true", "-p", "sync_refiner:=true"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        got = []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, got.append, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: node.count_publishers(T.POSE_TARGET) > 0, 20, "the executor")
+        player = ros_domain.start_node([
+            "skillgraph-play", str(recorded_run.bag), "--ros-args", "-p", "lockstep:=true",
+            "-p", "step_by:=header_stamp", "-p", "lockstep_timeout_s:=2.0", "-p", "wait_for_subscribers:=true",
+            "-p", f"topics:=['{T.EE_POSE}', '{T.SEQUENCER_PROGRESS}', '{T.PARAM_DELTA}']",
+            "-p", "publish_clock:=false"])
+        ros.spin_until(lambda: player.poll() is not None, 120, "the end of the replay")
+        assert player.poll() == 0, player.output()[-2000:]
+        ros.spin_until(lambda: len(got) >= len(recorded), 10, "every pose target")
+    assert ex.stop() == 0
+    replayed = [(convert.ns_from_stamp(m.header.stamp),
+                 (m.pose.position.x, m.pose.position.y, m.pose.position.z, m.pose.orientation.x,
+                  m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w)) for m in got]
+    # The run's last answered state may lie after the recorder's last target: compare the common span.
+    assert replayed[: len(recorded)] == recorded
+    # At most the last recorded state waits out its timeout: the sequencer had stopped, so no
+    # progress was recorded for it.
+    m = re.search(r"(\d+) timed out", player.output())
+    assert m and int(m.group(1)) <= 1, player.output()[-1500:]
 
 
 def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain):

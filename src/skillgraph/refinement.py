@@ -123,6 +123,8 @@ class RefinementSpace:
     def apply(self, delta, clip: bool = False) -> AppliedDelta:
         """The original skill with ``delta`` applied (see module docstring). Never mutates the original."""
         d, clipped = self.check(delta, clip=clip)
+        if not d.any():  # exactly the original: exp/softmax round trips would move it by an ulp
+            return AppliedDelta(self.original.with_gmm(self._base.copy()), d, clipped)
         base = self._base
         means_e = base.means_e + d[:, _POS]
         means_q = mf.exp_map(base.means_q, d[:, _ROT])

@@ -1,0 +1,329 @@
+"""Helpers for topic-level tests: an isolated ROS domain, bounded node processes, bounded spinning.
+
+Every test that touches DDS gets its own ``ROS_DOMAIN_ID`` (1..100, reserved with a lock
+file so parallel pytest runs on this machine never share one) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, in the environment of the node processes it
+starts *and* of its in-process rclpy context. Nothing waits by sleeping and hoping:
+:func:`wait_for` polls a predicate with a deadline, :meth:`RclpyContext.spin_until` spins
+``spin_once`` with a deadline, and every process is stopped (SIGINT, then SIGKILL of its
+whole process group) when the test ends, pass or fail.
+
+    def test_something(ros_domain):
+        rec = ros_domain.start_node(["skillgraph-record", "--ros-args", "-p", "output:=..."])
+        with ros_domain.context() as ros:
+            node = ros.node("probe")
+            pub = node.create_publisher(...)
+            ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "the recorder")
+            ...
+        assert rec.stop() == 0
+"""
+
+from __future__ import annotations
+
+import fcntl
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pytest
+
+__all__ = [
+    "NodeProcess",
+    "RclpyContext",
+    "RosDomain",
+    "reserve_domain_id",
+    "ros_domain",
+    "script",
+    "wait_for",
+]
+
+T = TypeVar("T")
+
+DOMAIN_IDS = range(1, 101)
+_LOCK_DIR = Path(tempfile.gettempdir()) / "skillgraph-ros-domains"
+_counter = itertools.count()
+STOP_TIMEOUT_S = 10.0
+
+
+def wait_for(predicate: Callable[[], T], timeout: float, what: str = "condition", interval: float = 0.02) -> T:
+    """Poll ``predicate`` until it returns something truthy (returned) or ``timeout`` s pass.
+
+    Raises TimeoutError naming ``what``. For waiting on DDS in this process use
+    :meth:`RclpyContext.spin_until`, which spins instead of sleeping.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(interval)
+
+
+def script(name: str) -> str:
+    """Path of a console script installed beside this interpreter (e.g. ``skillgraph-record``)."""
+    path = Path(sys.executable).parent / name
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `pip install -e .` to install the console scripts")
+    return str(path)
+
+
+@contextmanager
+def reserve_domain_id() -> Iterator[int]:
+    """A ROS domain id no other test on this machine holds, for the duration of the block.
+
+    Starts from a pid-derived id (so parallel runs start apart) and takes the first one
+    whose lock file it can ``flock``; the lock dies with the process, so a killed run
+    never leaves an id reserved.
+    """
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = (os.getpid() * 7 + next(_counter)) % len(DOMAIN_IDS)
+    for i in range(len(DOMAIN_IDS)):
+        domain_id = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
+        fd = os.open(_LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        try:
+            yield domain_id
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+        return
+    raise RuntimeError(f"every ROS domain id in {DOMAIN_IDS} is in use by other tests")
+
+
+class NodeProcess:
+    """A node running as a subprocess in its own process group, output captured to a file."""
+
+    def __init__(self, cmd: Sequence[str], env: dict[str, str], log_dir: Path, name: str) -> None:
+        self.cmd = list(cmd)
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = self.log_path.open("wb")
+        # start_new_session: the node and anything it starts share a process group we can kill.
+        self.proc = subprocess.Popen(
+            self.cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def output(self) -> str:
+        """Everything the node printed so far (stdout and stderr)."""
+        return self.log_path.read_text(encoding="utf-8", errors="replace")
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` to the node's process group (if it still runs)."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def wait(self, timeout: float) -> int:
+        """Exit code, waiting at most ``timeout`` s (TimeoutError with the node's output)."""
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise TimeoutError(f"{self.name} did not exit within {timeout:g} s; output:\n{self.output()[-3000:]}") from None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT_S) -> int:
+        """Send ``sig``, wait up to ``timeout`` s, SIGKILL the group if needed; the exit code.
+
+        A node that needed SIGKILL yields its negative code (-9), so a test asserting 0
+        notices a shutdown that hung.
+        """
+        self.send_signal(sig)
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            return self.proc.returncode
+        finally:
+            self._reap_group()
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group and reap the node."""
+        self.send_signal(signal.SIGKILL)
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)  # children left after the leader exited
+        except (ProcessLookupError, PermissionError):
+            pass
+        self.proc.wait(timeout=STOP_TIMEOUT_S)
+        self._log.close()
+
+    def _reap_group(self) -> None:
+        # Children of the node (none today) must not outlive it.
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        if not self._log.closed:
+            self._log.close()
+
+
+class RclpyContext:
+    """An rclpy context of its own in this process, on the test's domain, with bounded spinning.
+
+    Created by :meth:`RosDomain.context`; nodes made with :meth:`node` are spun by one
+    SingleThreadedExecutor and destroyed on exit. rclpy's signal handlers are not
+    installed (pytest keeps Ctrl-C).
+    """
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        self.domain_id = domain_id
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self._nodes: list[Any] = []
+        self._closed = False
+
+    def node(self, name: str, **kwargs: Any) -> Any:
+        """A new rclpy Node in this context, spun by :meth:`spin_until` / :meth:`spin_for`."""
+        node = self._rclpy.create_node(name, context=self.context, **kwargs)
+        self.executor.add_node(node)
+        self._nodes.append(node)
+        return node
+
+    def spin_once(self, timeout: float = 0.01) -> None:
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def spin_until(self, predicate: Callable[[], T], timeout: float, what: str = "condition") -> T:
+        """Spin until ``predicate()`` is truthy (returned) or ``timeout`` s pass (TimeoutError)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            value = predicate()
+            if value:
+                return value
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=min(0.01, remaining))
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin (process callbacks) for ``seconds``: for pacing, never to wait for a condition."""
+        deadline = time.monotonic() + seconds
+        while (remaining := deadline - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(0.01, remaining))
+
+    def close(self) -> None:
+        """Destroy the nodes and shut the context down. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for node in self._nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self._nodes.clear()
+        self.executor.shutdown(timeout_sec=1.0)
+        self._rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> RclpyContext:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class RosDomain:
+    """One test's isolated ROS 2 domain: its environment, its node processes, its contexts."""
+
+    def __init__(self, domain_id: int, log_dir: Path) -> None:
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.env = dict(os.environ)
+        self.env.update(
+            ROS_DOMAIN_ID=str(domain_id),
+            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+            PYTHONUNBUFFERED="1",
+            RCUTILS_COLORIZED_OUTPUT="0",
+            RCUTILS_LOGGING_BUFFERED_STREAM="0",
+        )
+        self.env.pop("ROS_STATIC_PEERS", None)
+        self.env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; conflicts with the range setting
+        self.processes: list[NodeProcess] = []
+        self._contexts: list[RclpyContext] = []
+
+    def start_node(self, cmd: Sequence[str], name: str | None = None, env: dict[str, str] | None = None) -> NodeProcess:
+        """Start ``cmd`` (``cmd[0]`` may be a console script name) in this domain."""
+        cmd = list(cmd)
+        if os.sep not in cmd[0]:
+            try:
+                cmd[0] = script(cmd[0])
+            except FileNotFoundError:
+                pass
+        name = name or f"{Path(cmd[0]).name}-{len(self.processes)}"
+        proc = NodeProcess(cmd, {**self.env, **(env or {})}, self.log_dir, name)
+        self.processes.append(proc)
+        return proc
+
+    @contextmanager
+    def context(self) -> Iterator[RclpyContext]:
+        """An in-process rclpy context on this domain (closed when the block ends)."""
+        ctx = RclpyContext(self.domain_id)
+        self._contexts.append(ctx)
+        try:
+            yield ctx
+        finally:
+            self._contexts.remove(ctx)
+            ctx.close()
+
+    def stop_all(self) -> None:
+        """SIGINT every node still running, then SIGKILL what did not exit in time."""
+        running = [p for p in self.processes if p.poll() is None]
+        for p in running:
+            p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for p in self.processes:
+            try:
+                p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+            if p.poll() is None:
+                p.kill()
+            else:
+                p._reap_group()
+        for ctx in list(self._contexts):
+            ctx.close()
+        self._contexts.clear()
+
+
+@pytest.fixture
+def ros_domain(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[RosDomain]:
+    """An isolated ROS domain for one test; every node it started is stopped afterwards."""
+    # The in-process middleware reads these at context init, like the subprocesses do.
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    with reserve_domain_id() as domain_id:
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+        log_dir = tmp_path / "node-logs"
+        log_dir.mkdir()
+        domain = RosDomain(domain_id, log_dir)
+        try:
+            yield domain
+        finally:
+            domain.stop_all()
