@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test install bench bench-sim bench-gmm skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -49,7 +49,10 @@ bench-gmm: $(STAMP)
 	$(BIN)/python -m pip install "gmr==2.0.3"
 	$(BIN)/python bench/gmm.py
 
-bench: bench-sim bench-gmm
+bench-graph: $(STAMP)
+	$(BIN)/python bench/graph.py
+
+bench: bench-sim bench-gmm bench-graph
 
 # Regenerate the demonstrations that ship in recordings/demos (small: no images).
 demos-ship: $(STAMP)

@@ -143,10 +143,15 @@ def test_lockstep_replay_reproduces_the_pose_target_stream(recorded_run, ros_dom
                   m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w)) for m in got]
     # The run's last answered state may lie after the recorder's last target: compare the common span.
     assert replayed[: len(recorded)] == recorded
-    # At most the last recorded state waits out its timeout: the sequencer had stopped, so no
-    # progress was recorded for it.
+    # Only steps the recording holds half of wait out their timeout: the last states, recorded
+    # after the sequencer had stopped (no progress for them).
+    with AnyReader([recorded_run.bag]) as reader:
+        stamps = {t: set() for t in (T.EE_POSE, T.SEQUENCER_PROGRESS)}
+        for c, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic in stamps]):
+            stamps[c.topic].add(convert.ns_from_stamp(reader.deserialize(raw, c.msgtype).header.stamp))
+    unanswerable = len(stamps[T.EE_POSE] ^ stamps[T.SEQUENCER_PROGRESS])
     m = re.search(r"(\d+) timed out", player.output())
-    assert m and int(m.group(1)) <= 1, player.output()[-1500:]
+    assert m and int(m.group(1)) <= unanswerable, (unanswerable, player.output()[-1500:])
 
 
 def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain):

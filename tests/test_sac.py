@@ -87,8 +87,9 @@ def test_terminated_stops_bootstrapping_truncated_does_not():
     buf.add([0.0], [0.0], 1.0, [0.0], False, True)
     batch = buf.contents()
     obs = torch.as_tensor(batch.next_obs)
-    a2, logp = agent.actor(obs)
-    q = torch.min(*agent.critic_target(obs, a2))
+    with torch.no_grad():
+        a2, logp = agent.actor(obs)
+        q = torch.min(*agent.critic_target(obs, a2))
     target = torch.as_tensor(batch.rewards) + 0.5 * (1 - torch.as_tensor(batch.terminated, dtype=torch.float32)) * (
         q - agent.alpha * logp)
     assert float(target[0]) == pytest.approx(1.0)

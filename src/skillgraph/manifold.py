@@ -110,7 +110,12 @@ def log_map(base: np.ndarray, q: np.ndarray) -> np.ndarray:
     s = np.sqrt(rx * rx + ry * ry + rz * rz)
     theta = np.arctan2(s, np.abs(rw))
     scale = np.where(s > EPS, theta / np.maximum(s, EPS), 1.0)
-    scale = np.where(np.signbit(rw), -scale, scale)  # antipodal fix: log of -r (signbit: -0.0 too, so log(q) == log(-q) exactly)
+    # Antipodal fix: log of -r when r is in the far hemisphere. Exactly on the equator
+    # (rw == 0) both geodesics are equally short; pick the one whose first non-zero vector
+    # component is positive, so log(q) == log(-q) there too.
+    first = np.where(rx != 0.0, rx, np.where(ry != 0.0, ry, rz))
+    flip = np.where(rw == 0.0, first < 0.0, rw < 0.0)
+    scale = np.where(flip, -scale, scale)
     out = np.empty(np.shape(rx) + (3,))
     out[..., 0] = rx * scale
     out[..., 1] = ry * scale
