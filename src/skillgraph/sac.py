@@ -167,7 +167,7 @@ class SAC:
     def _check(self, **losses: torch.Tensor) -> None:
         for name, value in losses.items():
             if not torch.isfinite(value):
-                raise NonFiniteError(f"SAC update {self.updates}: {name} is {float(value)}; not applied")
+                raise NonFiniteError(f"SAC update {self.updates}: {name} is {float(value.detach())}; not applied")
 
     # -- checkpoints ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, torch.Tensor]:
