@@ -174,8 +174,24 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_delta.get_subscription_count()
                        and node.count_publishers(T.POSE_TARGET), 20, "the executor")
         pub_active.publish(convert.string_to_msg("C"))
-        ros.spin_until(lambda: any(skill_msgs.msg_to_status(s)[3].get("skill") == "C" for s in statuses), 10,
-                       "skill C active")
+        stamp = [10**9]
+        probe_pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
+
+        def tick():
+            """One EE pose (a new step): with status_every:=1 every step brings a fresh status,
+            so no single status message the probe might miss at start-up decides the test."""
+            stamp[0] += 33_333_333
+            pub_pose.publish(convert.pose_to_msg(probe_pos, [1.0, 0, 0, 0], stamp[0]))
+
+        def status_says(pred):
+            def check():
+                tick()
+                ros.spin_for(0.02)
+                vals = [skill_msgs.msg_to_status(s)[3] for s in statuses]
+                return bool(vals) and pred(vals[-1])
+            return check
+
+        ros.spin_until(status_says(lambda v: v.get("skill") == "C"), 20, "skill C active")
         k = skills["C"].n_components
         size = k * N_FIELDS
         good = skill_msgs.delta_to_msg("C", np.zeros(size), 0)
@@ -199,9 +215,10 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         def counters():
             vals = [skill_msgs.msg_to_status(s)[3] for s in statuses]
             return vals[-1] if vals else {}
-        ros.spin_until(lambda: counters().get("deltas_rejected") == "5" and counters().get("unknown_skills") == "1",
-                       10, "5 rejected deltas and 1 unknown skill in /skill/status")
+        ros.spin_until(status_says(lambda v: v.get("deltas_rejected") == "5" and v.get("unknown_skills") == "1"),
+                       20, "5 rejected deltas and 1 unknown skill in /skill/status")
         assert counters()["deltas_applied"] == "1"
+        assert counters()["skill"] == "C"
         # Execution goes on with C's last good (here: original) parameters.
         pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
         pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], 123_000_000))
