@@ -214,6 +214,8 @@ class Player(Node):
         self._messages: Iterator[tuple[Any, int, bytes]] = (
             self._reader.messages(connections=self._connections) if self._connections else iter(())
         )
+        if p["step_by"] == "header_stamp":
+            self._messages = iter(self._by_stamp(self._messages))
         self._next: tuple[Any, int, bytes] | None = None
         self._state = "starting"
         self._started_ns = _ns()
@@ -365,6 +367,20 @@ class Player(Node):
         self._awaiting_ack = True
         self._ack_deadline_ns = _ns() + int(self._p["lockstep_timeout_s"] * 1e9)
         self._sleep_until(self._ack_deadline_ns)
+
+    def _by_stamp(self, items: Iterator[tuple[Any, int, bytes]]) -> list[tuple[Any, int, bytes]]:
+        """The bag's messages in header-stamp order (stable; an unstamped message keeps its
+        place after the stamped one before it). A recorder logs receive times, and under load
+        a step's messages can be logged after the next step's: the stamps say which step is
+        which. Reads the whole bag into memory (replays of runs are tens of MB)."""
+        keyed = []
+        key = -1
+        for item in items:
+            k = self._step_key(item, key)
+            key = k if k is not None else key
+            keyed.append((key, len(keyed), item))
+        keyed.sort(key=lambda x: (x[0], x[1]))
+        return [item for _, _, item in keyed]
 
     def _step_key(self, item: tuple[Any, int, bytes], current: int | None = None) -> int | None:
         """The step an item belongs to: its log time, or its header stamp (``step_by``)."""

@@ -65,7 +65,7 @@ class SkillExecutor(Node):
         self.current: Skill | None = None  # the active skill with its last good delta applied
         self.step_in_skill = 0
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "unknown_skills": 0,
-                         "wait_timeouts": 0}
+                         "wait_timeouts": 0, "repeated_states": 0}
         self.last_reject = ""
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._progress: dict[int, skill_msgs.Progress] = {}
@@ -73,6 +73,8 @@ class SkillExecutor(Node):
         self._waiting_since: float | None = None
         self.status_published = 0
         self._seen_progress = False
+        self._task_done = False  # the sequencer said "done": no more progress will come
+        self._last_answered = -1
 
         self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
@@ -131,6 +133,7 @@ class SkillExecutor(Node):
             return
         self._progress[prog.stamp_ns] = prog
         self._seen_progress = True
+        self._task_done = self._task_done or prog.state == "done"
         self._drain()
 
     def _on_delta(self, msg: Float64MultiArray) -> None:
@@ -152,6 +155,10 @@ class SkillExecutor(Node):
             pos, quat = convert.msg_to_pose(msg)
         except (ValueError, SkillgraphError) as exc:
             self._reject(f"malformed EE pose ignored: {exc}")
+            return
+        if stamp <= self._last_answered:
+            # A state answered already (the sim repeats its first state until someone answers).
+            self.counters["repeated_states"] += 1
             return
         if not self.p["lockstep"]:
             self._compute(stamp, pos, quat)
@@ -195,11 +202,12 @@ class SkillExecutor(Node):
         # is right, and inventing an "idle" progress would shift the whole run by a step.
         if self._waiting_since is None or not self._poses or not self._seen_progress:
             return
-        if time.monotonic() - self._waiting_since > self.p["wait_timeout_s"]:
+        if self._task_done or time.monotonic() - self._waiting_since > self.p["wait_timeout_s"]:
             stamp = min(self._poses)
-            self.counters["wait_timeouts"] += 1
-            self.get_logger().warning(f"step at {stamp} ns: no progress/delta within {self.p['wait_timeout_s']} s; "
-                                      "going on with what is known")
+            if not self._task_done:  # after the end, holding without progress is expected
+                self.counters["wait_timeouts"] += 1
+                self.get_logger().warning(f"step at {stamp} ns: no progress/delta within {self.p['wait_timeout_s']} s; "
+                                          "going on with what is known")
             self._progress.setdefault(stamp, skill_msgs.Progress(stamp, self.active, -1, self.step_in_skill,
                                                                  "running"))
             self._deltas.setdefault(stamp, None)  # gave up on this step's delta: keep the current one
@@ -207,6 +215,7 @@ class SkillExecutor(Node):
             self._drain()
 
     def _compute(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
+        self._last_answered = stamp
         if self.current is not None:
             target_pos, target_quat = self.current.step(pos)
             self.step_in_skill += 1

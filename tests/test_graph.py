@@ -127,7 +127,9 @@ def test_lockstep_replay_reproduces_the_pose_target_stream(recorded_run, ros_dom
     with ros_domain.context() as ros:
         node = ros.node("probe")
         got = []
-        node.create_subscription(PoseStamped, T.POSE_TARGET, got.append, qos.qos_for(T.POSE_TARGET))
+        deep = qos.qos_for(T.POSE_TARGET)
+        deep.depth = 1000  # this probe must not fall behind a keep-last-10 queue and lose targets
+        node.create_subscription(PoseStamped, T.POSE_TARGET, got.append, deep)
         ros.spin_until(lambda: node.count_publishers(T.POSE_TARGET) > 0, 20, "the executor")
         player = ros_domain.start_node([
             "skillgraph-play", str(recorded_run.bag), "--ros-args", "-p", "lockstep:=true",
@@ -136,7 +138,13 @@ def test_lockstep_replay_reproduces_the_pose_target_stream(recorded_run, ros_dom
             "-p", "publish_clock:=false"])
         ros.spin_until(lambda: player.poll() is not None, 120, "the end of the replay")
         assert player.poll() == 0, player.output()[-2000:]
-        ros.spin_until(lambda: len(got) >= len(recorded), 10, "every pose target")
+        try:
+            ros.spin_until(lambda: len(got) >= len(recorded), 10, "every pose target")
+        except TimeoutError:
+            stamps = [convert.ns_from_stamp(m.header.stamp) for m in got]
+            raise AssertionError(f"{len(got)} of {len(recorded)} targets; recorded stamps "
+                                 f"{[t for t, _ in recorded][:8]}..., replayed {stamps[:8]}...; player: "
+                                 f"{player.output()[-800:]}; executor: {ex.output()[-1500:]}") from None
     assert ex.stop() == 0
     replayed = [(convert.ns_from_stamp(m.header.stamp),
                  (m.pose.position.x, m.pose.position.y, m.pose.position.z, m.pose.orientation.x,
@@ -221,10 +229,11 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         assert counters()["skill"] == "C"
         # Execution goes on with C's last good (here: original) parameters.
         pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
-        pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], 123_000_000))
-        ros.spin_until(lambda: any(convert.ns_from_stamp(m.header.stamp) == 123_000_000 for m in targets), 10,
+        last = stamp[0] + 10**9  # newer than every tick: states older than the last answer are ignored
+        pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], last))
+        ros.spin_until(lambda: any(convert.ns_from_stamp(m.header.stamp) == last for m in targets), 10,
                        "a pose target after the bad input")
-        answer = [m for m in targets if convert.ns_from_stamp(m.header.stamp) == 123_000_000][-1]
+        answer = [m for m in targets if convert.ns_from_stamp(m.header.stamp) == last][-1]
         got, _ = convert.msg_to_pose(answer)
         expected, _ = skills["C"].step(pos)
         np.testing.assert_allclose(got, expected, atol=1e-12)

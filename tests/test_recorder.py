@@ -543,8 +543,11 @@ def test_player_replays_every_message_in_order_as_fast_as_possible(ros_domain: R
     with ros_domain.context() as ros:
         node = ros.node("listener")
         got = _raw_sink(node, [*sent, T.CLOCK])
+        # start_delay_s: the best-effort camera topic's reader may accept data a little after
+        # the player already sees the match (see the player's docs); under load that lag grows.
         player = ros_domain.start_node(["skillgraph-play", str(bag), "--ros-args", "-p", "rate:=0.0",
-                                        "-p", "wait_for_subscribers:=true"], name="player")
+                                        "-p", "wait_for_subscribers:=true", "-p", "start_delay_s:=0.5"],
+                                       name="player")
         ros.spin_until(lambda: player.poll() is not None, START_S, "the player to finish")
         ros.spin_for(0.2)  # what is still in flight
     assert player.wait(10) == 0, player.output()
