@@ -87,7 +87,7 @@ from ruamel.yaml.error import YAMLError
 from std_msgs.msg import String
 
 from msgs_py.qos import COMMAND_QOS, to_rosbags_qos
-from msgs_py.topics import msg_class
+from msgs_py.topics import RECORDER_STATS, msg_class
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import BagError, OutputExistsError
 
@@ -104,7 +104,7 @@ __all__ = [
 ]
 
 # The recorder's own output; belongs in msgs_py.topics once the contract lists it.
-STATS_TOPIC = "/recorder/stats"
+STATS_TOPIC = RECORDER_STATS  # the name lives in the wire contract (skillgraph.topic_names)
 # Recorded by default: everything but ROS's own chatter and the recorder's statistics.
 DEFAULT_EXCLUDE = ("/rosout", "/parameter_events", STATS_TOPIC)
 

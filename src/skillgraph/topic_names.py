@@ -25,6 +25,10 @@ SEQUENCER_PROGRESS = "/sequencer/progress"
 # std_msgs/String holding the task's per-skill result as JSON, latched, at the end of a run.
 SEQUENCER_RESULT = "/sequencer/result"
 
+# std_msgs/String (JSON per-topic counts) from the recorder; never recorded itself, so not
+# one of ALL_TOPICS (the topics of the graph's contract).
+RECORDER_STATS = "/recorder/stats"
+
 ALL_TOPICS: tuple[str, ...] = (
     CLOCK,
     JOINT_STATES,
