@@ -2,7 +2,7 @@
 
     skillgraph-fit --demos recordings/demos/A --out policies/skills/A.json
     skillgraph-fit --all                      # every skill: recordings/demos/<slug> -> policies/skills/<slug>.json
-    skillgraph-fit --demos recordings/demos/C --k 6 --init kmeans --seed 3 --out /tmp/C6.json
+    skillgraph-fit --demos recordings/demos/C --k 6 --init kmeans --seed 3 --out recordings/C6.json
 """
 
 from __future__ import annotations
