@@ -1,0 +1,138 @@
+"""The SAC-N-GMM refinement environment: each action refines the active skill's GMM.
+
+One episode = one skill from a Stochastic Skill Pretraining start (random skill unless
+fixed, random EE start, scene in the skill's precondition). One step = one macro-step:
+the action (in [-1, 1]^(K*10)) becomes a bounded parameter delta
+(``RefinementSpace.from_action``) applied to the skill's *original* parameters, and the
+refined skill runs ``macro_step`` control steps of GMR execution (fewer if it succeeds).
+
+Observation (Dict): ``ee_pose`` (7: position, quaternion xyzw), ``gripper_image``
+(64x64x3 uint8, rendered only here, at decision points), ``skill`` (one-hot over the 7
+skills) and ``skill_params`` (the skill's initial GMM parameters, flattened and padded:
+what the official code conditions on). Reward ``success_reward`` (10) on success.
+``terminated`` on success, ``truncated`` at ``max_skill_steps`` control steps (128) —
+kept apart, so a learner bootstraps through truncation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sim_bridge.cameras import GRIPPER_CAMERA
+from sim_bridge.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
+from sim_bridge.skills import SSP_REGION, StartRegion, is_success
+from sim_bridge.tabletop import TabletopWorld
+from skillgraph.refinement import N_FIELDS, RefinementSpace
+from skillgraph.seeding import check_seed, make_rng
+from skillgraph.skill import Skill
+from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+
+MACRO_STEP = 16  # control steps per decision (the paper's macro-step)
+SUCCESS_REWARD = 10.0  # official sac_n_gmm
+
+
+class RefineEnv(gym.Env):
+    """Macro-step environment over the tabletop for refining GMM skills (see module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
+                 max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
+                 region: StartRegion = SSP_REGION, render_mode: str | None = None) -> None:
+        super().__init__()
+        missing = [s for s in SKILL_IDS if s not in skills]
+        if missing:
+            raise KeyError(f"RefineEnv needs all seven skills; missing {missing}")
+        if macro_step < 1 or max_skill_steps < macro_step:
+            raise ValueError(f"need 1 <= macro_step <= max_skill_steps, got {macro_step}, {max_skill_steps}")
+        if not np.isfinite(success_reward):
+            raise ValueError(f"success_reward must be finite, got {success_reward!r}")
+        self.skills = dict(skills)
+        self.spaces_ = {sid: RefinementSpace(s) for sid, s in self.skills.items()}
+        sizes = {sp.size for sp in self.spaces_.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"one action space for all skills needs equal K; delta sizes {sorted(sizes)}")
+        self.fixed_skill = None if skill is None else canonical_skill_id(skill)
+        self.macro_step = int(macro_step)
+        self.max_skill_steps = int(max_skill_steps)
+        self.success_reward = float(success_reward)
+        self.region = region
+        self.render_mode = render_mode
+        self.world = TabletopWorld()
+        n_act = sizes.pop()
+        self._params = {sid: s.conditioning_vector().astype(np.float32) for sid, s in self.skills.items()}
+        n_par = max(v.size for v in self._params.values())
+        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+        self.observation_space = spaces.Dict({
+            "ee_pose": spaces.Box(-2.0, 2.0, (7,), np.float32),
+            "gripper_image": spaces.Box(0, 255, (GRIPPER_CAMERA.height, GRIPPER_CAMERA.width, 3), np.uint8),
+            "skill": spaces.Box(0.0, 1.0, (len(SKILL_IDS),), np.float32),
+            "skill_params": spaces.Box(-5.0, 5.0, (n_par,), np.float32),  # priors, means (m), quaternions
+        })
+        self._n_par = n_par
+        self.skill: str | None = None
+        self._start_scene = None
+        self._steps = 0
+
+    @property
+    def n_components(self) -> int:
+        return self.action_space.shape[0] // N_FIELDS
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        pos, quat = self.world.ee_pose()
+        one_hot = np.zeros(len(SKILL_IDS), np.float32)
+        one_hot[SKILL_IDS.index(self.skill)] = 1.0
+        params = np.zeros(self._n_par, np.float32)
+        p = self._params[self.skill]
+        params[: p.size] = np.clip(p, -5.0, 5.0)
+        return {"ee_pose": np.clip(np.concatenate([pos, quat]), -2, 2).astype(np.float32),
+                "gripper_image": self.world.gripper_image(), "skill": one_hot, "skill_params": params}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        episode_seed = check_seed(options["episode_seed"], "options['episode_seed']") if "episode_seed" in options \
+            else int(self.np_random.integers(0, 2**63 - 1))
+        if "skill" in options:
+            self.skill = canonical_skill_id(options["skill"])
+        elif self.fixed_skill is not None:
+            self.skill = self.fixed_skill
+        else:
+            self.skill = SKILL_IDS[int(make_rng(episode_seed).integers(len(SKILL_IDS)))]
+        # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
+        self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
+        self._steps = 0
+        return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0}
+
+    def step(self, action):
+        if self.skill is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action has NaN/inf")
+        space = self.spaces_[self.skill]
+        refined = space.apply(space.from_action(a)).skill  # non-cumulative: from the original every time
+        success = False
+        for _ in range(self.macro_step):
+            target_pos, target_quat = refined.step(self.world.ee_pose()[0])
+            self.world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
+            self._steps += 1
+            success = is_success(self.skill, self._start_scene, self.world.scene_state())
+            if success or self._steps >= self.max_skill_steps:
+                break
+        truncated = (not success) and self._steps >= self.max_skill_steps
+        reward = self.success_reward if success else 0.0
+        info: dict[str, Any] = {"skill": self.skill, "success": success, "steps": self._steps}
+        return self._obs(), reward, success, truncated, info
+
+    def render(self):
+        return self.world.static_image() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.world.close()
