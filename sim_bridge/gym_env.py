@@ -23,10 +23,26 @@ from gymnasium import spaces
 
 from sim_bridge.cameras import GRIPPER_CAMERA
 from sim_bridge.panda import MAX_GRIPPER_WIDTH_M
-from sim_bridge.skills import SSP_REGION, StartRegion, is_success, perturb_quat, sample_precondition
+from sim_bridge.skill_rollout import reset_for
+from sim_bridge.skills import SSP_REGION, StartRegion, is_success, perturb_quat
 from sim_bridge.tabletop import TabletopWorld
 from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+
+
+def choose_episode(options: dict | None, np_random: np.random.Generator,
+                   fixed_skill: str | None) -> tuple[str, int]:
+    """The skill and the seed of the next episode: ``options["skill"]`` / ``["episode_seed"]``
+    when given, else the env's fixed skill, else a random one; the seed then fixes the start
+    exactly as ``skill_rollout.reset_for`` (and so ``skillgraph-eval``) uses it."""
+    options = options or {}
+    episode_seed = check_seed(options["episode_seed"], "options['episode_seed']") if "episode_seed" in options \
+        else int(np_random.integers(0, 2**63 - 1))
+    if "skill" in options:
+        return canonical_skill_id(options["skill"]), episode_seed
+    if fixed_skill is not None:
+        return fixed_skill, episode_seed
+    return SKILL_IDS[int(make_rng(episode_seed).integers(len(SKILL_IDS)))], episode_seed
 
 
 class TabletopSkillEnv(gym.Env):
@@ -86,20 +102,8 @@ class TabletopSkillEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        episode_seed = check_seed(options["episode_seed"], "options['episode_seed']") if "episode_seed" in options \
-            else int(self.np_random.integers(0, 2**63 - 1))
-        rng = make_rng(episode_seed)
-        if "skill" in options:
-            self.skill = canonical_skill_id(options["skill"])
-        elif self.fixed_skill is not None:
-            self.skill = self.fixed_skill
-        else:
-            self.skill = SKILL_IDS[int(rng.integers(len(SKILL_IDS)))]
-        pos, quat = self.region.sample(rng)
-        scene = sample_precondition(self.skill, rng)
-        self.world.reset(pos, quat, scene=scene)
-        self._start_scene = self.world.scene_state()
+        self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
+        self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
         self._steps = 0
         info = self._info(False)
         info["episode_seed"] = episode_seed

@@ -23,11 +23,11 @@ import numpy as np
 from gymnasium import spaces
 
 from sim_bridge.cameras import GRIPPER_CAMERA
+from sim_bridge.gym_env import choose_episode
 from sim_bridge.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
 from sim_bridge.skills import SSP_REGION, StartRegion, is_success
 from sim_bridge.tabletop import TabletopWorld
 from skillgraph.refinement import N_FIELDS, RefinementSpace
-from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill import Skill
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
 
@@ -94,15 +94,7 @@ class RefineEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        episode_seed = check_seed(options["episode_seed"], "options['episode_seed']") if "episode_seed" in options \
-            else int(self.np_random.integers(0, 2**63 - 1))
-        if "skill" in options:
-            self.skill = canonical_skill_id(options["skill"])
-        elif self.fixed_skill is not None:
-            self.skill = self.fixed_skill
-        else:
-            self.skill = SKILL_IDS[int(make_rng(episode_seed).integers(len(SKILL_IDS)))]
+        self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
         # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
         self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
         self._steps = 0
