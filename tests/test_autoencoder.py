@@ -1,0 +1,60 @@
+"""The gripper-image autoencoder reconstructs the scene's images and saves safely."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skillgraph.autoencoder import AEConfig, ImageAutoencoder
+from skillgraph.replay import NonFiniteError
+from skillgraph.sac import CheckpointError
+
+
+@pytest.fixture(scope="module")
+def images(world):
+    """Gripper images from a short sweep over the desk (the real input distribution)."""
+    from sim_bridge.panda import DOWN_QUAT_XYZW
+    from sim_bridge.tabletop import SceneState
+
+    world.reset([0.34, -0.15, 0.24], DOWN_QUAT_XYZW, scene=SceneState())
+    out = []
+    for i in range(48):
+        world.step([0.34 + 0.1 * np.sin(i / 8), -0.15 + 0.3 * i / 48, 0.2], DOWN_QUAT_XYZW, 0.0)
+        out.append(world.gripper_image())
+    return np.stack(out)
+
+
+def test_reconstruction_improves_well_beyond_the_mean_image(images):
+    ae = ImageAutoencoder(AEConfig(latent_dim=32, channels=(16, 32, 32, 64), lr=3e-3))
+    x = images.astype(np.float32) / 255.0
+    baseline = float(((x - x.mean(axis=0)) ** 2).mean())  # predicting the mean image
+    first = ae.train_step(images)["reconstruction"]
+    for _ in range(150):
+        last = ae.train_step(images)["reconstruction"]
+    assert last < 0.5 * baseline, (first, last, baseline)
+    z = ae.encode(images[:5])
+    assert z.shape == (5, 32) and np.all(np.abs(z) <= 1.0)
+
+
+def test_save_load_and_mismatch(tmp_path, images):
+    ae = ImageAutoencoder(AEConfig(latent_dim=16, channels=(8, 8, 8, 8)))
+    ae.train_step(images[:8])
+    path = ae.save(tmp_path / "ae.pt")
+    back = ImageAutoencoder.load(path, expect_latent_dim=16)
+    np.testing.assert_array_equal(ae.encode(images[:3]), back.encode(images[:3]))
+    with pytest.raises(CheckpointError, match="latent_dim is 16, this agent needs 256"):
+        ImageAutoencoder.load(path, expect_latent_dim=256)
+
+
+def test_bad_images_are_refused():
+    ae = ImageAutoencoder(AEConfig(latent_dim=8, channels=(8, 8, 8, 8)))
+    with pytest.raises(ValueError, match="uint8"):
+        ae.encode(np.zeros((2, 64, 64, 3), np.float32))
+    with pytest.raises(ValueError, match="64, 64, 3"):
+        ae.train_step(np.zeros((2, 32, 32, 3), np.uint8))
+    import torch
+
+    with torch.no_grad():
+        next(ae.parameters()).fill_(float("nan"))
+    with pytest.raises(NonFiniteError):
+        ae.train_step(np.zeros((2, 64, 64, 3), np.uint8))
