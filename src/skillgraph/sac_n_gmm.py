@@ -1,0 +1,137 @@
+"""SAC-N-GMM's agent: one skill-conditioned SAC over (EE pose, image latent, skill vector).
+
+The observation of the refinement environment (``sim_bridge.refine_env``) is a dict;
+``features`` turns it into the SAC input: EE pose (7) + the autoencoder's latent of the
+gripper image + the skill's conditioning vector — its initial GMM parameters (as the
+official code does, ``conditioning="params"``) or a one-hot (``"onehot"``). The replay
+keeps raw images (uint8) so latents are recomputed with the current encoder at update
+time; the autoencoder trains on its own reconstruction loss and SAC sees detached
+latents. Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.autoencoder import AEConfig, ImageAutoencoder
+from skillgraph.replay import Batch, NonFiniteError, ReplayBuffer
+from skillgraph.sac import SAC, CheckpointError, SACConfig
+
+IMAGE_SHAPE = (64, 64, 3)
+
+
+@dataclass
+class SACNGMMConfig:
+    latent_dim: int = 256  # official: 256
+    ae_channels: tuple[int, ...] = (32, 64, 128, 256)
+    conditioning: str = "params"  # "params" (official) or "onehot"
+    hidden: tuple[int, ...] = (1024, 1024)
+    gamma: float = 0.99
+    lr: float = 3e-5
+    alpha: float = 0.002
+    autotune: bool = False
+    tau: float = 0.005
+    batch_size: int = 32
+    buffer_size: int = 50_000
+    learning_starts: int = 256  # macro-steps of random actions before updates
+    updates_per_step: int = 1
+    ae_updates_every: int = 1
+    seed: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class ImageReplay:
+    """Flat low-dimensional observations in a ReplayBuffer, images beside them (uint8)."""
+
+    def __init__(self, capacity: int, low_dim: int, act_dim: int) -> None:
+        self.flat = ReplayBuffer(capacity, low_dim, act_dim)
+        self.images = np.zeros((capacity,) + IMAGE_SHAPE, np.uint8)
+        self.next_images = np.zeros((capacity,) + IMAGE_SHAPE, np.uint8)
+
+    def __len__(self) -> int:
+        return len(self.flat)
+
+    def add(self, low, image, action, reward, next_low, next_image, terminated, truncated) -> None:
+        i = self.flat.pos
+        self.flat.add(low, action, reward, next_low, terminated, truncated)  # validates (NaN/inf)
+        self.images[i] = image
+        self.next_images[i] = next_image
+
+    def sample(self, n: int, rng: np.random.Generator):
+        idx = rng.integers(0, len(self.flat), size=n)
+        f = self.flat
+        return idx, (f.obs[idx], f.actions[idx], f.rewards[idx], f.next_obs[idx], f.terminated[idx],
+                     f.truncated[idx], self.images[idx], self.next_images[idx])
+
+
+class SACNGMMAgent:
+    def __init__(self, cfg: SACNGMMConfig, cond_dim: int, act_dim: int) -> None:
+        if cfg.conditioning not in ("params", "onehot"):
+            raise ValueError(f"conditioning must be 'params' or 'onehot', got {cfg.conditioning!r}")
+        self.cfg = cfg
+        self.cond_dim = cond_dim
+        self.act_dim = act_dim
+        self.low_dim = 7 + cond_dim
+        self.ae = ImageAutoencoder(AEConfig(latent_dim=cfg.latent_dim, channels=tuple(cfg.ae_channels), seed=cfg.seed))
+        self.sac = SAC(SACConfig(obs_dim=self.low_dim + cfg.latent_dim, act_dim=act_dim, hidden=cfg.hidden,
+                                 gamma=cfg.gamma, lr_actor=cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
+                                 autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed))
+        self.rng = np.random.default_rng(cfg.seed)
+
+    def low(self, obs: dict) -> np.ndarray:
+        """EE pose + conditioning vector (the part of the observation without the image)."""
+        cond = obs["skill_params"] if self.cfg.conditioning == "params" else obs["skill"]
+        return np.concatenate([obs["ee_pose"], cond]).astype(np.float32)
+
+    def features(self, low: np.ndarray, images: np.ndarray) -> np.ndarray:
+        z = self.ae.encode(images)
+        return np.concatenate([np.atleast_2d(low), z], axis=1).astype(np.float32)
+
+    def act(self, obs: dict, deterministic: bool = False) -> np.ndarray:
+        feats = self.features(self.low(obs), obs["gripper_image"][None])
+        a = self.sac.act(feats[0], deterministic)
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError("policy produced NaN/inf")
+        return a
+
+    def update(self, replay: ImageReplay) -> dict[str, float]:
+        _, (low, act, rew, next_low, term, trunc, img, next_img) = replay.sample(self.cfg.batch_size, self.rng)
+        batch = Batch(self.features(low, img), act, rew, self.features(next_low, next_img), term, trunc)
+        out = self.sac.update(batch)
+        if self.sac.updates % self.cfg.ae_updates_every == 0:
+            out.update({f"ae_{k}": v for k, v in self.ae.train_step(img).items()})
+        return out
+
+    def save(self, folder: str | Path, meta: dict | None = None) -> Path:
+        d = Path(folder)
+        d.mkdir(parents=True, exist_ok=True)
+        self.sac.save(d / "sac.pt")
+        self.ae.save(d / "ae.pt")
+        (d / "agent.json").write_text(json.dumps({"format": "skillgraph-sac-n-gmm", "version": 1,
+                                                  "config": asdict(self.cfg), "cond_dim": self.cond_dim,
+                                                  "act_dim": self.act_dim, **(meta or {})}, indent=1) + "\n")
+        return d
+
+    @classmethod
+    def load(cls, folder: str | Path, cond_dim: int | None = None, act_dim: int | None = None) -> "SACNGMMAgent":
+        d = Path(folder)
+        try:
+            doc = json.loads((d / "agent.json").read_text())
+            cfg_dict = doc["config"]
+            cfg_dict["hidden"] = tuple(cfg_dict["hidden"])
+            cfg_dict["ae_channels"] = tuple(cfg_dict["ae_channels"])
+            cfg = SACNGMMConfig(**cfg_dict)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"SAC-N-GMM checkpoint {d}: cannot read agent.json: {exc}") from exc
+        for name, want in (("cond_dim", cond_dim), ("act_dim", act_dim)):
+            if want is not None and doc[name] != want:
+                raise CheckpointError(f"SAC-N-GMM checkpoint {d}: {name} is {doc[name]}, the environment needs {want}")
+        agent = cls(cfg, doc["cond_dim"], doc["act_dim"])
+        agent.sac = SAC.load(d / "sac.pt", expect=agent.sac.cfg)
+        agent.ae = ImageAutoencoder.load(d / "ae.pt", expect_latent_dim=cfg.latent_dim)
+        return agent
+
