@@ -44,6 +44,7 @@ NODE_MODULES = {
 }
 STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "recorder")  # recorder last
 GRACE_S = 10.0
+DEFAULT_AGENT = Path("policies/sac_n_gmm/agent")  # where a shipped SAC-N-GMM agent goes
 
 
 class LaunchError(SkillgraphError):
@@ -201,12 +202,16 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     ids = parse_task(task)
     seed = check_seed(seed)
     if policy == "sac-n-gmm":
-        raise LaunchError("policy sac-n-gmm needs a trained refiner checkpoint in policies/; none ships yet "
-                          "(the SAC-N-GMM issue adds it). Use --policy n-gmm.")
-    if policy != "n-gmm":
+        agent_dir = Path(refiner if refiner not in ("none", "zero") else DEFAULT_AGENT)
+        if not (agent_dir / "agent.json").is_file():
+            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder); none at "
+                              f"{agent_dir}. Train one: skillgraph-train sac-n-gmm --steps N --out {DEFAULT_AGENT}/.. "
+                              "(none ships yet), or use --policy n-gmm.")
+        refiner = str(agent_dir)
+    elif policy != "n-gmm":
         raise LaunchError(f"unknown policy {policy!r}: n-gmm or sac-n-gmm")
-    if refiner not in ("none", "zero") and not Path(refiner).is_file():
-        raise LaunchError(f"refiner must be 'none', 'zero' or a policy file; {refiner!r} is none of these")
+    if refiner not in ("none", "zero") and not (Path(refiner).is_file() or (Path(refiner) / "agent.json").is_file()):
+        raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
     if mode not in ("lockstep", "free"):
         raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
     domain_id = domain_id if domain_id is not None else random.randint(1, 101)

@@ -28,6 +28,7 @@ from sim_bridge.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_f
 from sim_bridge.skills import SSP_REGION, StartRegion, is_success
 from sim_bridge.tabletop import TabletopWorld
 from skillgraph.refinement import N_FIELDS, RefinementSpace
+from skillgraph.sac_n_gmm import PARAMS_BOUND, conditioning_vectors, observation
 from skillgraph.skill import Skill
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
 
@@ -64,16 +65,15 @@ class RefineEnv(gym.Env):
         self.render_mode = render_mode
         self.world = TabletopWorld()
         n_act = sizes.pop()
-        self._params = {sid: s.conditioning_vector().astype(np.float32) for sid, s in self.skills.items()}
-        n_par = max(v.size for v in self._params.values())
+        self._cond = conditioning_vectors(self.skills)
+        n_par = next(iter(self._cond.values())).size
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
         self.observation_space = spaces.Dict({
             "ee_pose": spaces.Box(-2.0, 2.0, (7,), np.float32),
             "gripper_image": spaces.Box(0, 255, (GRIPPER_CAMERA.height, GRIPPER_CAMERA.width, 3), np.uint8),
             "skill": spaces.Box(0.0, 1.0, (len(SKILL_IDS),), np.float32),
-            "skill_params": spaces.Box(-5.0, 5.0, (n_par,), np.float32),  # priors, means (m), quaternions
+            "skill_params": spaces.Box(-PARAMS_BOUND, PARAMS_BOUND, (n_par,), np.float32),
         })
-        self._n_par = n_par
         self.skill: str | None = None
         self._start_scene = None
         self._steps = 0
@@ -84,13 +84,7 @@ class RefineEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         pos, quat = self.world.ee_pose()
-        one_hot = np.zeros(len(SKILL_IDS), np.float32)
-        one_hot[SKILL_IDS.index(self.skill)] = 1.0
-        params = np.zeros(self._n_par, np.float32)
-        p = self._params[self.skill]
-        params[: p.size] = np.clip(p, -5.0, 5.0)
-        return {"ee_pose": np.clip(np.concatenate([pos, quat]), -2, 2).astype(np.float32),
-                "gripper_image": self.world.gripper_image(), "skill": one_hot, "skill_params": params}
+        return observation(self.skill, pos, quat, self.world.gripper_image(), self._cond)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

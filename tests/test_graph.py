@@ -286,3 +286,25 @@ def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
         assert not res.ok
         for module in ("sim_bridge_node", "skill_executor_node", "sequencer_node"):
             assert not _pids_in_domain(f"ros_nodes.{module}", domain), f"{module} left running"
+
+
+def test_a_trained_agent_refines_on_the_graph(tmp_path):
+    """skill_refiner loads a (tiny, briefly trained) SAC-N-GMM agent and its deltas are applied."""
+    from sim_bridge import train
+    from skillgraph.sac_n_gmm import SACNGMMConfig
+
+    cfg = SACNGMMConfig(latent_dim=8, ae_channels=(8, 8, 8, 8), hidden=(32, 32), learning_starts=10, batch_size=8,
+                        buffer_size=200, seed=1)
+    train.train(cfg, 20, tmp_path / "train", SKILLS_DIR, progress=False)
+    with reserve_domain_id() as domain:
+        res = launcher.run_task("D", 5, policy="sac-n-gmm", refiner=str(tmp_path / "train" / "agent"),
+                                skills_dir=str(SKILLS_DIR), out=tmp_path / "runs", domain_id=domain, timeout_s=120,
+                                log=lambda *_: None)
+    assert res.ok, res.died
+    logs = res.run_dir / "logs"
+    refiner_log = (logs / "skill_refiner.log").read_text()
+    m = re.search(r"'deltas': (\d+), 'repaired': (\d+)", refiner_log)
+    assert m and int(m.group(1)) >= 1, refiner_log[-1500:]
+    executor_log = (logs / "skill_executor.log").read_text()
+    m2 = re.search(r"'deltas_applied': (\d+), 'deltas_rejected': (\d+)", executor_log)
+    assert m2 and int(m2.group(1)) == int(m.group(1)) and int(m2.group(2)) == 0, executor_log[-1500:]

@@ -70,5 +70,5 @@ def test_bad_parameters_are_clear_errors(args, message, tmp_path):
 def test_skillgraph_run_refuses_an_unknown_task_and_a_missing_policy():
     out = _run(["skillgraph", "run", "--task", "AQ"])
     assert out.returncode == 2 and "'Q'" in out.stderr
-    out = _run(["skillgraph", "run", "--policy", "sac-n-gmm"])
-    assert out.returncode == 2 and "checkpoint" in out.stderr
+    out = _run(["skillgraph", "run", "--policy", "sac-n-gmm", "--refiner", "/nonexistent/agent"])
+    assert out.returncode == 2 and "trained agent" in out.stderr

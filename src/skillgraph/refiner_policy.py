@@ -92,16 +92,44 @@ class ConstantPolicy:
         return d.copy() if d is not None else self._zero.act(obs)
 
 
+class SACPolicy:
+    """A trained SAC-N-GMM agent (``skillgraph-train`` output folder) as a refiner policy."""
+
+    name = "sac-n-gmm"
+
+    def __init__(self, folder: Path, skills: Mapping[str, Skill]) -> None:
+        from skillgraph.sac_n_gmm import SACNGMMAgent, conditioning_vectors
+
+        self._cond = conditioning_vectors(skills)
+        self._spaces = {sid: RefinementSpace(s) for sid, s in skills.items()}
+        act_dim = next(iter(self._spaces.values())).size
+        cond_dim = next(iter(self._cond.values())).size
+        self.agent = SACNGMMAgent.load(folder, act_dim=act_dim)
+        if self.agent.cfg.conditioning == "params" and self.agent.cond_dim != cond_dim:
+            raise PolicyFileError(f"refiner policy {folder}: trained with {self.agent.cond_dim} conditioning values, "
+                                  f"these skills give {cond_dim}")
+
+    def act(self, obs: RefinerObservation) -> np.ndarray:
+        from skillgraph.sac_n_gmm import observation
+
+        if obs.gripper_image is None:
+            raise PolicyFileError("the SAC-N-GMM policy needs the gripper image (use_image:=true)")
+        o = observation(obs.skill_id, obs.ee_position, obs.ee_quat_xyzw, obs.gripper_image, self._cond)
+        return self._spaces[obs.skill_id].from_action(self.agent.act(o, deterministic=True))
+
+
 def load_policy(spec: str, skills: Mapping[str, Skill]) -> RefinerPolicy:
-    """``"zero"`` or the path of a policy file (constant-delta JSON for now)."""
+    """``"zero"``, a constant-delta ``.json`` policy file, or a ``skillgraph-train`` agent folder."""
     if spec == "zero":
         return ZeroPolicy(skills)
     path = Path(spec)
+    if path.is_dir() and (path / "agent.json").is_file():
+        return SACPolicy(path, skills)
     if not path.is_file():
-        raise PolicyFileError(f"refiner policy {spec!r}: not 'zero' and no such file")
+        raise PolicyFileError(f"refiner policy {spec!r}: not 'zero', not a policy file, not an agent folder")
     if path.suffix == ".json":
         return ConstantPolicy(path, skills)
-    raise PolicyFileError(f"refiner policy {path}: unknown format (expected 'zero' or a .json policy file)")
+    raise PolicyFileError(f"refiner policy {path}: unknown format (expected 'zero', a .json file or an agent folder)")
 
 
 def safe_delta(space: RefinementSpace, delta) -> tuple[np.ndarray, str | None]:

@@ -44,6 +44,32 @@ class SACNGMMConfig:
     extra: dict = field(default_factory=dict)
 
 
+PARAMS_BOUND = 5.0  # the conditioning vector's box (priors, means in m, quaternions)
+
+
+def conditioning_vectors(skills) -> dict[str, np.ndarray]:
+    """Each skill's initial GMM parameters, zero-padded to one length and clipped to the box."""
+    raw = {sid: s.conditioning_vector().astype(np.float32) for sid, s in skills.items()}
+    n = max(v.size for v in raw.values())
+    out = {}
+    for sid, v in raw.items():
+        padded = np.zeros(n, np.float32)
+        padded[: v.size] = np.clip(v, -PARAMS_BOUND, PARAMS_BOUND)
+        out[sid] = padded
+    return out
+
+
+def observation(skill_id: str, ee_position, ee_quat_xyzw, image: np.ndarray,
+                cond: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The refinement observation, built the same way in the env and on the graph."""
+    from skillgraph.skill_ids import SKILL_IDS
+
+    one_hot = np.zeros(len(SKILL_IDS), np.float32)
+    one_hot[SKILL_IDS.index(skill_id)] = 1.0
+    pose = np.clip(np.concatenate([ee_position, ee_quat_xyzw]), -2.0, 2.0).astype(np.float32)
+    return {"ee_pose": pose, "gripper_image": image, "skill": one_hot, "skill_params": cond[skill_id].copy()}
+
+
 class ImageReplay:
     """Flat low-dimensional observations in a ReplayBuffer, images beside them (uint8)."""
 
