@@ -79,10 +79,9 @@ def expert_episode(world: TabletopWorld, skill: str, seed: int, region: StartReg
     if keep_frames:  # the state the last command led to: where the skill ended
         ee_pos, ee_quat = world.ee_pose()
         q, dq, tau = world.joint_state()
-        frames.append(Frame(world.sim_time_ns, ee_pos, ee_quat, q, dq, tau, now, frames[-1].gripper_command_m if frames else 0.0,
-                            frames[-1].pose_target if frames else np.concatenate([ee_pos, ee_quat]),
+        last = frames[-1] if frames else None
+        frames.append(Frame(world.sim_time_ns, ee_pos, ee_quat, q, dq, tau, now,
+                            last.gripper_command_m if last else 0.0,
+                            last.pose_target if last else np.concatenate([ee_pos, ee_quat]),
                             world.gripper_image() if with_images else None))
     return EpisodeResult(sid, seed, success, steps, start_scene, now, frames)
-
-
-
