@@ -28,10 +28,9 @@ from ros_nodes.graph_wait import recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from sim_bridge.layout import CONTROL_DT_S
 from sim_bridge.scene_state import SceneState, scene_from_arrays
-from sim_bridge.skill_rollout import SKILL_STEP_LIMIT
-from sim_bridge.skills import is_success
+from sim_bridge.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
-from skillgraph.skill_ids import parse_task
+from skillgraph.skill_ids import completed_in_order, parse_task
 
 PARAMS = (
     Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
@@ -164,11 +163,7 @@ class Sequencer(Node):
 
     def _end(self) -> None:
         self.done = True
-        completed = 0
-        for r in self.results:
-            if not r["success"]:
-                break
-            completed += 1
+        completed = completed_in_order(r["success"] for r in self.results)
         result = {"task": self.task_str, "skills": self.results, "completed": completed,
                   "max_steps": self.p["max_steps"], "stop_on_failure": self.p["stop_on_failure"]}
         text = json.dumps(result)

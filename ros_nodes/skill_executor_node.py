@@ -34,8 +34,7 @@ from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli
 from skillgraph.errors import SkillgraphError
 from skillgraph.refinement import RefinementSpace
 from skillgraph.skill import Skill
-from skillgraph.skill_file import load_skill
-from skillgraph.skill_ids import SKILLS
+from skillgraph.skill_file import load_skills
 
 BASE_FRAME = "panda_link0"
 
@@ -59,7 +58,7 @@ class SkillExecutor(Node):
             raise ParameterError("parameters 'macro_step' and 'status_every' must be >= 1, 'wait_timeout_s' > 0")
         self.p = p
         folder = Path(p["skills_dir"])
-        self.skills: dict[str, Skill] = {s.skill_id: load_skill(folder / f"{s.slug}.json") for s in SKILLS}
+        self.skills: dict[str, Skill] = load_skills(folder)
         self.spaces = {sid: RefinementSpace(sk) for sid, sk in self.skills.items()}
         self.active: str = ""
         self.current: Skill | None = None  # the active skill with its last good delta applied

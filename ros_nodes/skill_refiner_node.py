@@ -29,8 +29,7 @@ from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli
 from skillgraph.errors import SkillgraphError
 from skillgraph.refinement import RefinementSpace
 from skillgraph.refiner_policy import RefinerObservation, load_policy, safe_delta
-from skillgraph.skill_file import load_skill
-from skillgraph.skill_ids import SKILLS
+from skillgraph.skill_file import load_skills
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
@@ -48,7 +47,7 @@ class SkillRefiner(Node):
             raise ParameterError("parameter 'macro_step' must be >= 1")
         self.p = p
         folder = Path(p["skills_dir"])
-        skills = {s.skill_id: load_skill(folder / f"{s.slug}.json") for s in SKILLS}
+        skills = load_skills(folder)
         self.spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
         self.policy = load_policy(p["policy"], skills)
         self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0}

@@ -37,7 +37,7 @@ from sim_bridge.tabletop import TabletopWorld
 from skillgraph.errors import SkillgraphError
 from skillgraph.plots import plot_skills, plot_tasks
 from skillgraph.seeding import versions
-from skillgraph.skill_file import load_skill
+from skillgraph.skill_file import load_skills  # noqa: F401 - also imported from here by callers
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
 
 log = logging.getLogger("skillgraph.eval")
@@ -48,15 +48,6 @@ TASK_SEED_BASE = 20_000
 TASK_SEED_STRIDE = 1_000
 
 _worker: dict = {}
-
-
-def load_skills(skills_dir: Path) -> dict:
-    """Every skill file of the seven skills in ``skills_dir`` (SkillFileError names a bad one)."""
-    out = {}
-    for s in SKILLS:
-        path = skills_dir / f"{s.slug}.json"
-        out[s.skill_id] = load_skill(path)
-    return out
 
 
 def _init_worker(skills_dir: str, max_steps: int) -> None:

@@ -8,13 +8,12 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from sim_bridge.skills import SSP_REGION, StartRegion, is_success, sample_precondition
+from sim_bridge.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion, is_success, sample_precondition
 from sim_bridge.tabletop import SceneState, TabletopWorld
 from skillgraph.seeding import make_rng
 from skillgraph.skill import Skill
-from skillgraph.skill_ids import canonical_skill_id, parse_task
+from skillgraph.skill_ids import canonical_skill_id, completed_in_order, parse_task
 
-SKILL_STEP_LIMIT = 128  # control steps per skill (official sac_n_gmm default), 4.3 s at 30 Hz
 GRIPPER_CLOSED_M = 0.0
 
 # Called before each control step with (skill id, step index); returns the skill to use
@@ -41,12 +40,7 @@ class TaskRun:
     @property
     def completed(self) -> int:
         """Skills completed in order before the first failure (the paper's task metric)."""
-        n = 0
-        for r in self.runs:
-            if not r.success:
-                break
-            n += 1
-        return n
+        return completed_in_order(r.success for r in self.runs)
 
 
 def run_skill(world: TabletopWorld, skill: Skill, max_steps: int = SKILL_STEP_LIMIT,

@@ -18,6 +18,7 @@ from sim_bridge.scene_state import SceneState, scene_limits, with_lights
 from skillgraph.errors import SceneStateError
 from skillgraph.skill_ids import canonical_skill_id
 
+SKILL_STEP_LIMIT = 128  # control steps a skill may take (official sac_n_gmm default), 4.3 s at 30 Hz
 DRAWER_OPEN_M = 0.12  # A: opened by at least this much
 DRAWER_CLOSED_M = 0.02  # A': closed means opening below this
 SLIDER_MOVE_M = 0.15  # C / C': moved by at least this much

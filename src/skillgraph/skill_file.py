@@ -136,6 +136,13 @@ def load_skill(path: str | Path) -> Skill:
     return skill_from_dict(doc, where=f"skill file {p}")
 
 
+def load_skills(folder: str | Path) -> dict[str, Skill]:
+    """The seven skills' files ``<folder>/<slug>.json``, by skill id (SkillFileError names a bad one)."""
+    from skillgraph.skill_ids import SKILLS
+
+    return {s.skill_id: load_skill(Path(folder) / f"{s.slug}.json") for s in SKILLS}
+
+
 def _reject_constant(name: str) -> float:
     # JSON has no NaN/Infinity; Python's json accepts them unless told not to.
     raise ValueError(f"non-standard JSON constant {name}")

@@ -56,6 +56,16 @@ def canonical_skill_id(name: str) -> str:
     return skill_info(name).skill_id
 
 
+def completed_in_order(successes) -> int:
+    """Skills completed before the first failure (the paper's task metric)."""
+    n = 0
+    for ok in successes:
+        if not ok:
+            break
+        n += 1
+    return n
+
+
 def parse_task(task: str) -> list[str]:
     """Split a task string such as ``"ABCD"`` or ``"AB'C"`` into skill ids.
 
