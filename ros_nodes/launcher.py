@@ -3,6 +3,7 @@
     skillgraph run --task ABCD                  # sim_bridge + skill_executor + sequencer, lockstep
     skillgraph run --task ABCD --record         # + the recorder: one bag of the whole run
     skillgraph run --task "CA'" --seed 7 --refiner zero
+    skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
 
 The nodes run in one isolated ROS domain (a random ROS_DOMAIN_ID unless --domain-id,
 discovery limited to this machine). The launcher waits until every node is on the
@@ -41,8 +42,13 @@ NODE_MODULES = {
     "skill_refiner": "ros_nodes.skill_refiner_node",
     "sequencer": "ros_nodes.sequencer_node",
     "recorder": "ros_nodes.recorder",
+    "stack_bridge": "ros_nodes.stack_bridge_node",
+    "sacq_scheduler": "ros_nodes.sacq_scheduler_node",
+    "sacq_actor": "ros_nodes.sacq_actor_node",
 }
-STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "recorder")  # recorder last
+STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "sacq_scheduler",
+              "sacq_actor", "recorder")  # recorder last
+DEFAULT_SACQ_AGENT = Path("policies/sac_q/agent")  # the shipped SAC-Q checkpoint
 GRACE_S = 10.0
 DEFAULT_AGENT = Path("policies/sac_n_gmm/agent")  # where a shipped SAC-N-GMM agent goes
 
@@ -67,7 +73,7 @@ class NodeProc:
 
 @dataclass
 class RunResult:
-    task: str
+    task: str  # the task string, or "stack" for the stacking scene
     seed: int
     run_dir: Path
     result: dict | None = None
@@ -81,10 +87,14 @@ class RunResult:
         return self.result is not None and not self.died and not self.interrupted
 
     def table(self) -> str:
-        from ros_nodes.sequencer_node import format_result
-
         if self.result is None:
             return f"task {self.task}: no result"
+        if self.result.get("scene") == "stack":
+            from ros_nodes.stack_bridge_node import format_result as format_stack
+
+            return format_stack(self.result)
+        from ros_nodes.sequencer_node import format_result
+
         return format_result(self.result)
 
 
@@ -233,8 +243,45 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     bag = run_dir / "bag" if record else None
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
+    return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
+                      f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
+
+
+def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
+              scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
+              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
+              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, log=print) -> RunResult:
+    """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
+    sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep."""
+    seed = check_seed(seed)
+    ckpt = Path(checkpoint)
+    if not (ckpt / "config.json").is_file():
+        raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {ckpt}. Train one: "
+                          f"skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
+    if scheduler not in ("main", "checkpoint", "uniform"):
+        raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
+    if episodes < 1:
+        raise LaunchError("episodes must be >= 1")
+    domain_id = domain_id if domain_id is not None else random.randint(1, 101)
+    run_dir = Path(out) / f"{time.strftime('%Y%m%d-%H%M%S')}_stack_seed{seed}"
+    bag = run_dir / "bag" if record else None
+    nodes: dict[str, dict] = {
+        "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
+                         "wait_for_subscribers": 2 + record, "wait_for_recorder": record,
+                         "result_path": str(run_dir / "result.json")},
+        "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
+        "sacq_actor": {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed},
+    }
+    if record:
+        nodes["recorder"] = {"output": str(bag), "compress": True}
+    return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
+                      f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
+
+
+def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
+               connect_timeout_s: float, timeout_s: float, log) -> RunResult:
+    """Start ``nodes``, wait until all are on the graph, run until ``ender`` exits, stop."""
     graph = Graph(nodes, run_dir, domain_id)
-    res = RunResult(task, seed, run_dir, bag=bag)
     monitor = _Monitor(domain_id)
     log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})")
     graph.start()
@@ -244,25 +291,25 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         # A node that already finished cleanly (a short task's sequencer) was connected too.
         while not expected <= monitor.node_names() | {n for n, c in graph.exited().items() if c == 0}:
             monitor.spin(0.1)
-            _check_deaths(graph, res, before_end=True)
+            _check_deaths(graph, res, ender)
             if res.died:
                 return _finish(graph, monitor, res, log)
             if time.monotonic() > deadline:
                 missing = sorted(expected - monitor.node_names())
                 raise LaunchError(f"graph not connected after {connect_timeout_s:.0f} s: missing {missing}")
-        log(f"graph connected: {len(expected)} nodes; running task {task} ({' -> '.join(ids)})")
+        log(f"graph connected: {len(expected)} nodes; running {what}")
         deadline = time.monotonic() + timeout_s
         while True:
             monitor.spin(0.1)
             exited = graph.exited()
-            if "sequencer" in exited:
+            if ender in exited:
                 monitor.spin(0.3)  # the latched result may still be on its way
                 break
-            _check_deaths(graph, res, before_end=True)
+            _check_deaths(graph, res, ender)
             if res.died:
                 break
             if time.monotonic() > deadline:
-                raise LaunchError(f"task {task} did not finish within {timeout_s:.0f} s")
+                raise LaunchError(f"{what} did not finish within {timeout_s:.0f} s")
     except KeyboardInterrupt:
         res.interrupted = True
         log("interrupted: stopping the graph")
@@ -272,9 +319,9 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     return _finish(graph, monitor, res, log)
 
 
-def _check_deaths(graph: Graph, res: RunResult, before_end: bool) -> None:
+def _check_deaths(graph: Graph, res: RunResult, ender: str) -> None:
     for name, code in graph.exited().items():
-        if name == "sequencer" and code == 0:
+        if name == ender and code == 0:
             continue
         entry = f"{name} (exit code {code})"
         if entry not in res.died:
@@ -307,8 +354,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--task", default="ABCD", help="skills in order, e.g. ABCD or AB'C (default ABCD)")
     r.add_argument("--seed", type=int, default=0, help="start pose and scene seed (default 0)")
     r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
-    r.add_argument("--policy", default="n-gmm", choices=("n-gmm", "sac-n-gmm"),
-                   help="n-gmm: raw GMM skills; sac-n-gmm: refined by the trained SAC refiner")
+    r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack"),
+                   help="tabletop: a skill task (default); stack: box stacking with SAC-Q")
+    r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q"),
+                   help="tabletop: n-gmm (raw GMM skills, default) or sac-n-gmm (refined by the trained SAC "
+                        "refiner); stack: sac-q (the default there)")
+    r.add_argument("--episodes", type=int, default=10, help="stack: episodes to run (default 10)")
+    r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
+                   help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
+    r.add_argument("--scheduler", default="main", choices=("main", "checkpoint", "uniform"),
+                   help="stack: main = always the stack intention (evaluation, default); checkpoint = the "
+                        "trained Boltzmann scheduler; uniform = SAC-U's")
+    r.add_argument("--sample", action="store_true", help="stack: sample actions instead of the greedy policy")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
     r.add_argument("--skills-dir", default="policies/skills", help="skill files (default policies/skills)")
@@ -322,8 +379,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        res = run_task(args.task, args.seed, args.record, args.policy, args.refiner, args.mode, args.skills_dir,
-                       args.out, args.domain_id, timeout_s=args.timeout, images=not args.no_images)
+        if args.scene == "stack":
+            if args.policy not in (None, "sac-q"):
+                raise LaunchError(f"--scene stack runs --policy sac-q, not {args.policy}")
+            res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
+                            greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout)
+        else:
+            if args.policy == "sac-q":
+                raise LaunchError("--policy sac-q is for --scene stack")
+            res = run_task(args.task, args.seed, args.record, args.policy or "n-gmm", args.refiner, args.mode,
+                           args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
+                           images=not args.no_images)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

@@ -8,3 +8,4 @@ import gymnasium
 
 # Registered by id so `gymnasium.make("skillgraph/TabletopSkill-v0", skill="A")` works.
 gymnasium.register(id="skillgraph/TabletopSkill-v0", entry_point="sim_bridge.gym_env:TabletopSkillEnv")
+gymnasium.register(id="skillgraph/Stack-v0", entry_point="sim_bridge.stack_env:StackEnv")

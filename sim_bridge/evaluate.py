@@ -11,7 +11,14 @@ each of ``--seeds`` (the paper: 50 trials x 2 seeds); the mean over all trials a
 standard deviation of the per-seed means are reported. Results: ``results.json``,
 ``tasks.png`` and ``skills.png`` in ``--out``.
 
-Policies: ``n-gmm`` runs the raw GMM skills (no refinement): the baseline.
+    skillgraph-eval --policy sac-n-gmm --agents policies/sac_n_gmm/agent
+    skillgraph-eval --policy sac-n-gmm --agents A0 A1 --no-quaternion --out recordings/eval/ablation
+    skillgraph-eval --compare recordings/eval/n-gmm recordings/eval/sac-n-gmm --out recordings/eval/compare
+
+Policies: ``n-gmm`` runs the raw GMM skills (no refinement): the baseline. ``sac-n-gmm``
+runs them refined every 16 control steps by a trained agent (``--agents``: one folder per
+training seed; seed set i uses agent i, so ``--seeds 0 1`` with two agents is the paper's
+"50 trials x 2 training seeds"); ``n-sac-gmm`` the same with one agent per skill.
 """
 
 from __future__ import annotations
@@ -31,18 +38,20 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from sim_bridge.skill_rollout import SKILL_STEP_LIMIT, run_task, skill_success_rate
+from sim_bridge.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
 from sim_bridge.skills import SSP_REGION
 from sim_bridge.tabletop import TabletopWorld
 from skillgraph.errors import SkillgraphError
 from skillgraph.plots import plot_skills, plot_tasks
 from skillgraph.seeding import versions
+from skillgraph.refinement import rotation_free_mask
+from skillgraph.refiner_policy import load_policy
 from skillgraph.skill_file import load_skills  # noqa: F401 - also imported from here by callers
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
 
 log = logging.getLogger("skillgraph.eval")
 
-POLICIES = ("n-gmm",)
+POLICIES = ("n-gmm", "sac-n-gmm", "n-sac-gmm")
 SKILL_SEED_BASE = 10_000  # held out: demos use 0-7, tests 1000-1019
 TASK_SEED_BASE = 20_000
 TASK_SEED_STRIDE = 1_000
@@ -50,22 +59,41 @@ TASK_SEED_STRIDE = 1_000
 _worker: dict = {}
 
 
-def _init_worker(skills_dir: str, max_steps: int) -> None:
+def _init_worker(skills_dir: str, max_steps: int, agents: list[str], no_quaternion: bool) -> None:
     logging.basicConfig(level=logging.ERROR)
-    _worker["world"] = TabletopWorld()
-    _worker["skills"] = load_skills(Path(skills_dir))
-    _worker["max_steps"] = max_steps
+    import torch
+
+    torch.set_num_threads(1)  # one evaluation process per core
+    world = TabletopWorld()
+    skills = load_skills(Path(skills_dir))
+    _worker.update(world=world, skills=skills, max_steps=max_steps,
+                   hooks=[_hook(world, skills, a, no_quaternion) for a in agents])
 
 
-def _skill_job(skill_id: str, seeds: list[int]) -> tuple[str, list[dict]]:
-    runs = skill_success_rate(_worker["world"], _worker["skills"][skill_id], seeds, _worker["max_steps"])
-    return skill_id, [{"seed": s, "success": r.success, "steps": r.steps} for s, r in zip(seeds, runs)]
+def _hook(world: TabletopWorld, skills, agent: str, no_quaternion: bool) -> RefinerHook:
+    mask = None
+    if no_quaternion:
+        mask = rotation_free_mask(next(iter(skills.values())))
+    return RefinerHook(world, load_policy(agent, skills), mask=mask)
+
+
+def _hook_for(index: int) -> RefinerHook | None:
+    hooks = _worker["hooks"]
+    return hooks[index % len(hooks)] if hooks else None
+
+
+def _skill_job(skill_id: str, seeds: list[int], agent: int) -> tuple[str, list[dict]]:
+    runs = skill_success_rate(_worker["world"], _worker["skills"][skill_id], seeds, _worker["max_steps"],
+                              hook=_hook_for(agent))
+    return skill_id, [{"seed": s, "agent": agent, "success": r.success, "steps": r.steps} for s, r in zip(seeds, runs)]
 
 
 def _task_job(task: str, seed_set: int, seeds: list[int]) -> tuple[str, int, list[dict]]:
     out = []
     for seed in seeds:
-        run = run_task(_worker["world"], task, _worker["skills"], seed, _worker["max_steps"])
+        # Seed set i runs with the agent of training seed i (the paper's "x 2 seeds").
+        run = run_task(_worker["world"], task, _worker["skills"], seed, _worker["max_steps"],
+                       hook=_hook_for(seed_set))
         out.append({"seed": seed, "completed": run.completed, "skills": [[r.skill, r.success, r.steps] for r in run.runs]})
     return task, seed_set, out
 
@@ -76,12 +104,19 @@ def _chunks(seq: list[int], n: int) -> list[list[int]]:
 
 
 def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int, seed_sets: list[int],
-             tasks: list[str], workers: int, max_steps: int = SKILL_STEP_LIMIT) -> dict:
-    load_skills(skills_dir)  # fail fast, in this process, with the file's name
+             tasks: list[str], workers: int, max_steps: int = SKILL_STEP_LIMIT, agents: list[str] | None = None,
+             no_quaternion: bool = False) -> dict:
+    skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
+    agents = list(agents or [])
+    if (policy == "n-gmm") != (not agents):
+        raise SkillgraphError("--agents is required for sac-n-gmm / n-sac-gmm and meaningless for n-gmm")
+    for a in agents:  # fail fast here too: a bad checkpoint names itself before any worker starts
+        load_policy(a, skills)
     jobs = []
     for s in SKILLS:
         seeds = list(range(SKILL_SEED_BASE, SKILL_SEED_BASE + skill_trials))
-        jobs += [("skill", s.skill_id, chunk) for chunk in _chunks(seeds, 4)]
+        for agent in range(max(1, len(agents))):
+            jobs += [("skill", s.skill_id, chunk, agent) for chunk in _chunks(seeds, 4)]
     for task in tasks:
         for ss in seed_sets:
             base = TASK_SEED_BASE + ss * TASK_SEED_STRIDE
@@ -90,8 +125,8 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
     per_task_runs: dict[str, dict[int, list[dict]]] = {t: {ss: [] for ss in seed_sets} for t in tasks}
     ctx = get_context("fork")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(str(skills_dir), max_steps)) as pool:
-        futures = [pool.submit(_skill_job, j[1], j[2]) if j[0] == "skill" else pool.submit(_task_job, *j[1:])
+                             initargs=(str(skills_dir), max_steps, agents, no_quaternion)) as pool:
+        futures = [pool.submit(_skill_job, *j[1:]) if j[0] == "skill" else pool.submit(_task_job, *j[1:])
                    for j in jobs]
         for fut in tqdm(futures, desc=f"eval {policy}", unit="job", file=sys.stderr, dynamic_ncols=True):
             res = fut.result()
@@ -133,6 +168,16 @@ def _first_failures(by_seed: dict[int, list[dict]]) -> dict[str, int]:
     return out
 
 
+def _agent_meta(folder: str) -> dict:
+    """What identifies a trained agent in the results: its config, seed and training length."""
+    f = Path(folder) / "agent.json"
+    if not f.is_file():
+        return {"folder": folder}
+    doc = json.loads(f.read_text())
+    return {"folder": folder, "seed": doc.get("config", {}).get("seed"), "decisions": doc.get("decisions"),
+            "sha256": _file_sha(Path(folder) / "sac.pt") if (Path(folder) / "sac.pt").is_file() else None}
+
+
 def _file_sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -163,27 +208,62 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", nargs="+", default=list(EVAL_TASKS), help="task strings (default: the paper's 8)")
     p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT, help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument("--agents", nargs="+", default=None,
+                   help="sac-n-gmm: skillgraph-train agent folders, one per training seed (seed set i uses "
+                        "agent i); n-sac-gmm: folders holding one agent per skill")
+    p.add_argument("--no-quaternion", action="store_true",
+                   help="ablation: the refiner's orientation deltas are zeroed (positions and priors only)")
+    p.add_argument("--compare", type=Path, nargs="+", default=None, metavar="RESULTS",
+                   help="instead of evaluating: plot these results.json files (or their folders) side by side")
     p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/eval/<policy>)")
     return p
+
+
+def compare(paths: list[Path], out: Path) -> int:
+    """One Figure-4-style plot (tasks) and one per-skill plot of several evaluations."""
+    results = []
+    for p in paths:
+        f = p / "results.json" if p.is_dir() else p
+        try:
+            results.append(json.loads(f.read_text()))
+        except (OSError, ValueError) as exc:
+            raise SkillgraphError(f"{f}: cannot read evaluation results: {exc}") from exc
+    out.mkdir(parents=True, exist_ok=True)
+    plot_tasks(results, out / "tasks.png")
+    plot_skills(results, out / "skills.png")
+    names = [r.get("label", r["policy"]) for r in results]
+    tasks = list(results[0]["per_task"])
+    print(f"{'task':<10}" + "".join(f"{n:>14}" for n in names))
+    for t in tasks:
+        print(f"{t:<10}" + "".join(f"{r['per_task'][t]['mean_completed']:>14.2f}" if t in r["per_task"] else f"{'-':>14}"
+                                   for r in results))
+    print(f"\nplots: {out / 'tasks.png'}, {out / 'skills.png'}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    out = args.out or Path("recordings/eval") / args.policy
+    label = args.policy + ("-no-quat" if args.no_quaternion else "")
+    out = args.out or Path("recordings/eval") / label
     try:
+        if args.compare:
+            return compare(args.compare, args.out or Path("recordings/eval/compare"))
         for t in args.tasks:
             parse_task(t)
         if min(args.skill_trials, args.task_trials, args.workers, args.max_steps) < 1:
             raise SkillgraphError("--skill-trials, --task-trials, --workers and --max-steps must be >= 1")
         t0 = time.perf_counter()
         result = evaluate(args.skills_dir, args.policy, args.skill_trials, args.task_trials, args.seeds,
-                          args.tasks, args.workers, args.max_steps)
+                          args.tasks, args.workers, args.max_steps, args.agents, args.no_quaternion)
     except SkillgraphError as exc:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2
     result = {
         "policy": args.policy,
+        "label": label,
+        "agents": args.agents or [],
+        "agent_meta": [_agent_meta(a) for a in args.agents or []],
         "command": " ".join(["skillgraph-eval"] + (argv if argv is not None else sys.argv[1:])),
         "params": {"skill_trials": args.skill_trials, "task_trials": args.task_trials, "seed_sets": args.seeds,
                    "tasks": args.tasks, "max_steps_per_skill": args.max_steps,

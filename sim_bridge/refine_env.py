@@ -43,7 +43,8 @@ class RefineEnv(gym.Env):
 
     def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
                  max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
-                 region: StartRegion = SSP_REGION, render_mode: str | None = None) -> None:
+                 region: StartRegion = SSP_REGION, render_mode: str | None = None,
+                 field_mask: np.ndarray | None = None) -> None:
         super().__init__()
         missing = [s for s in SKILL_IDS if s not in skills]
         if missing:
@@ -63,6 +64,8 @@ class RefineEnv(gym.Env):
         self.success_reward = float(success_reward)
         self.region = region
         self.render_mode = render_mode
+        # Ablations: a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
+        self.field_mask = None if field_mask is None else np.asarray(field_mask, dtype=float)
         self.world = TabletopWorld()
         n_act = sizes.pop()
         self._cond = conditioning_vectors(self.skills)
@@ -103,7 +106,10 @@ class RefineEnv(gym.Env):
         if not np.all(np.isfinite(a)):
             raise ValueError("action has NaN/inf")
         space = self.spaces_[self.skill]
-        refined = space.apply(space.from_action(a)).skill  # non-cumulative: from the original every time
+        delta = space.from_action(a)
+        if self.field_mask is not None:
+            delta = delta * self.field_mask
+        refined = space.apply(delta).skill  # non-cumulative: from the original every time
         success = False
         for _ in range(self.macro_step):
             target_pos, target_quat = refined.step(self.world.ee_pose()[0])

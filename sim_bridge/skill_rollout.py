@@ -21,6 +21,37 @@ GRIPPER_CLOSED_M = 0.0
 StepHook = Callable[[str, int, Skill], Skill]
 
 
+class RefinerHook:
+    """A ``StepHook`` that asks a refiner policy for a delta every ``macro_step`` control
+    steps (observation: EE pose + gripper image, rendered only then) and runs the refined
+    skill until the next decision -- the refinement env's and the graph's schedule."""
+
+    def __init__(self, world: TabletopWorld, policy, macro_step: int = 16, mask=None) -> None:
+        from skillgraph.refinement import RefinementSpace
+
+        self.world, self.policy, self.macro_step = world, policy, int(macro_step)
+        self.mask = mask  # optional (K*10,) 0/1 array: fields the refiner may change (ablations)
+        self._space_of: dict[str, RefinementSpace] = {}
+        self._active: Skill | None = None
+        self.warnings = 0
+
+    def __call__(self, sid: str, step: int, skill: Skill) -> Skill:
+        if step % self.macro_step:
+            return self._active or skill
+        from skillgraph.refinement import RefinementSpace
+        from skillgraph.refiner_policy import RefinerObservation, safe_delta
+
+        space = self._space_of.setdefault(sid, RefinementSpace(skill))
+        pos, quat = self.world.ee_pose()
+        delta, warning = safe_delta(space, self.policy.act(
+            RefinerObservation(sid, step, pos, quat, self.world.gripper_image())))
+        if self.mask is not None:
+            delta = delta * self.mask
+        self.warnings += warning is not None
+        self._active = space.apply(delta).skill
+        return self._active
+
+
 @dataclass
 class SkillRun:
     skill: str
@@ -92,11 +123,11 @@ def run_task(world: TabletopWorld, task: str, skills: Mapping[str, Skill], seed:
 
 
 def skill_success_rate(world: TabletopWorld, skill: Skill, seeds, max_steps: int = SKILL_STEP_LIMIT,
-                       region: StartRegion = SSP_REGION) -> list[SkillRun]:
+                       region: StartRegion = SSP_REGION, hook: StepHook | None = None) -> list[SkillRun]:
     """Run one skill from each seeded SSP start (scene in its precondition)."""
     sid = canonical_skill_id(skill.skill_id)
     runs = []
     for seed in seeds:
         reset_for(world, [sid], seed, region)
-        runs.append(run_skill(world, skill, max_steps))
+        runs.append(run_skill(world, skill, max_steps, hook))
     return runs

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim_bridge import train
+from skillgraph.rollout_bag import fill_replay
 from skillgraph.sac import CheckpointError
 from skillgraph.sac_n_gmm import SACNGMMAgent, SACNGMMConfig
 
@@ -28,7 +29,7 @@ def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
     assert summary["decisions"] == 40 and summary["stopped"] is None
     assert summary["versions"]["torch"]
     rows = list(csv.DictReader(open(tmp_path / "log.csv")))
-    assert len(rows) == summary["episodes"] and all(int(r["control_steps"]) <= 128 for r in rows)
+    assert len(rows) == summary["episodes_finished"] and all(int(r["control_steps"]) <= 128 for r in rows)
     assert (tmp_path / "curve.png").stat().st_size > 1000
     agent = SACNGMMAgent.load(tmp_path / "agent")
     assert agent.sac.updates == 20  # one update per decision after learning_starts
@@ -40,3 +41,35 @@ def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
     assert a.shape == (agent.act_dim,) and np.all(np.abs(a) <= 1)
     with pytest.raises(CheckpointError, match="act_dim"):
         SACNGMMAgent.load(tmp_path / "agent", act_dim=agent.act_dim + 1)
+
+
+def test_buffer_from_the_rollout_bag_equals_the_online_buffer(tmp_path):
+    """Bag replay into the trainer: the same seed gives the same buffer, array for array,
+    online (two worker processes, policy actions after learning_starts) and from the bag."""
+    bag = tmp_path / "rollouts"
+    online = train.SSPTrainer(tiny(learning_starts=10), SKILLS_DIR, tmp_path / "online", workers=2,
+                              record_bags=bag, capacity=64)
+    summary = online.run(30, save_every=1000, progress=False)
+    assert summary["decisions"] == 30 and summary["sac_updates"] == 20
+    offline = train.SSPTrainer(tiny(learning_starts=10), SKILLS_DIR, tmp_path / "offline", workers=1, capacity=64)
+    n = fill_replay([bag], offline.replay, offline.spaces, offline.low_of)
+    assert n == len(online.replay) == 30
+    a, b = online.replay.flat.contents(), offline.replay.flat.contents()
+    for field in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert np.array_equal(online.replay.images[:n], offline.replay.images[:n])
+    assert np.array_equal(online.replay.next_images[:n], offline.replay.next_images[:n])
+    assert a.terminated.any() or a.truncated.any()  # the run crossed an episode boundary
+    # ... and training from the bag runs with no simulator and leaves a loadable agent
+    s2 = offline.run_from_bags([bag], updates=5, progress=False)
+    assert s2["transitions"] == 30 and s2["updates"] == 5
+    SACNGMMAgent.load(tmp_path / "offline" / "agent")
+
+
+def test_bag_without_transitions_is_refused_with_a_reason(tmp_path):
+    from skillgraph.errors import BagError
+
+    demo = sorted((SKILLS_DIR.parents[1] / "recordings" / "demos").rglob("metadata.yaml"))[0].parent
+    t = train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=8)
+    with pytest.raises(BagError, match="no /refiner/transition"):
+        fill_replay([demo], t.replay, t.spaces, t.low_of)

@@ -147,5 +147,64 @@ class RefinementSpace:
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         if a.shape != (self.size,):
             raise DeltaError(f"action has shape {a.shape}, expected ({self.size},)")
+        return a * self._action_scale()
+
+    def to_action(self, delta) -> np.ndarray:
+        """The policy action (float32, in [-1, 1]) that ``from_action`` maps onto ``delta``.
+
+        Exact for deltas made from float32 actions (what a policy emits): the scale is a
+        float64 multiply whose rounding is far below float32 resolution. Used to rebuild
+        a replay buffer from the deltas recorded in a bag."""
+        d = np.asarray(delta, dtype=float)
+        if d.shape != (self.size,):
+            raise DeltaError(f"delta has shape {d.shape}, expected ({self.size},)")
+        return (d / self._action_scale()).astype(np.float32)
+
+    def _action_scale(self) -> np.ndarray:
         row = np.array([MAX_POS_DELTA_M] * 6 + [MAX_ROT_DELTA / np.sqrt(3.0)] * 3 + [MAX_PRIOR_DELTA])
-        return a * np.tile(row, self.n_components)
+        return np.tile(row, self.n_components)
+
+
+def rotation_free_mask(skill: Skill) -> np.ndarray:
+    """A (K * 10,) 0/1 mask that keeps position and prior fields and zeroes the orientation
+    tangent: the ablation "without quaternion refinement"."""
+    row = np.ones(N_FIELDS)
+    row[_ROT] = 0.0
+    return np.tile(row, skill.n_components)
+
+
+FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
+
+
+def delta_layout_labels(skill_id: str, stamp_ns: int) -> tuple[str, str]:
+    """The two wire labels of a delta's layout (component dimension, field dimension)."""
+    return f"{DIM_LABELS[0]};skill={skill_id};stamp_ns={int(stamp_ns)}", FIELD_LABEL
+
+
+def parse_delta_layout(dims, data_offset: int, data) -> tuple[str, int, np.ndarray]:
+    """Check a labelled delta layout (any message with ``label``/``size``/``stride`` dims:
+    rclpy's or rosbags') and return (skill id, stamp_ns, flat delta); DeltaError says
+    what is malformed. Checks the layout, not the values (bounds are ``check``'s job)."""
+    dims = list(dims)
+    if len(dims) != 2:
+        raise DeltaError(f"delta layout must have 2 dimensions (component, field), got {len(dims)}")
+    head, fields = dims
+    if fields.label != FIELD_LABEL:
+        raise DeltaError(f"delta field labels {fields.label!r} differ from {FIELD_LABEL!r}")
+    parts = head.label.split(";")
+    if parts[0] != DIM_LABELS[0] or len(parts) != 3:
+        raise DeltaError(f"delta component label {head.label!r} is not 'component;skill=..;stamp_ns=..'")
+    kv = dict(p.split("=", 1) for p in parts[1:] if "=" in p)
+    if set(kv) != {"skill", "stamp_ns"} or not kv["skill"]:
+        raise DeltaError(f"delta component label {head.label!r} lacks skill= or stamp_ns=")
+    try:
+        stamp = int(kv["stamp_ns"])
+    except ValueError:
+        raise DeltaError(f"delta stamp_ns {kv['stamp_ns']!r} is not an integer") from None
+    values = np.asarray(data, dtype=np.float64)
+    if fields.size != N_FIELDS or fields.stride != N_FIELDS:
+        raise DeltaError(f"delta field dimension has size {fields.size}/stride {fields.stride}, expected {N_FIELDS}")
+    if head.size * N_FIELDS != values.size or head.stride != values.size or data_offset != 0:
+        raise DeltaError(f"delta layout says {head.size} components (stride {head.stride}, offset "
+                         f"{data_offset}) but carries {values.size} values")
+    return kv["skill"], stamp, values

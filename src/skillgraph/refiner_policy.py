@@ -118,13 +118,37 @@ class SACPolicy:
         return self._spaces[obs.skill_id].from_action(self.agent.act(o, deterministic=True))
 
 
+class PerSkillSACPolicy:
+    """N-SAC-GMM: one trained agent per skill (``skillgraph-train n-sac-gmm`` output: a folder
+    with a ``skillgraph-train`` output folder per skill, named by the skill's file slug, each
+    holding its ``agent/``)."""
+
+    name = "n-sac-gmm"
+
+    def __init__(self, folder: Path, skills: Mapping[str, Skill]) -> None:
+        from skillgraph.skill_ids import skill_info
+
+        self._policies: dict[str, SACPolicy] = {}
+        for sid in skills:
+            sub = Path(folder) / skill_info(sid).slug / "agent"
+            if not (sub / "agent.json").is_file():
+                raise PolicyFileError(f"refiner policy {folder}: no agent for skill {sid} (expected {sub}/agent.json)")
+            self._policies[sid] = SACPolicy(sub, skills)
+
+    def act(self, obs: RefinerObservation) -> np.ndarray:
+        return self._policies[obs.skill_id].act(obs)
+
+
 def load_policy(spec: str, skills: Mapping[str, Skill]) -> RefinerPolicy:
-    """``"zero"``, a constant-delta ``.json`` policy file, or a ``skillgraph-train`` agent folder."""
+    """``"zero"``, a constant-delta ``.json`` policy file, a ``skillgraph-train`` agent folder,
+    or a folder of per-skill agents (N-SAC-GMM)."""
     if spec == "zero":
         return ZeroPolicy(skills)
     path = Path(spec)
     if path.is_dir() and (path / "agent.json").is_file():
         return SACPolicy(path, skills)
+    if path.is_dir() and (path / "A" / "agent" / "agent.json").is_file():
+        return PerSkillSACPolicy(path, skills)
     if not path.is_file():
         raise PolicyFileError(f"refiner policy {spec!r}: not 'zero', not a policy file, not an agent folder")
     if path.suffix == ".json":

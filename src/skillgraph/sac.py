@@ -47,6 +47,9 @@ class SACConfig:
     target_entropy: float | None = None  # default -act_dim
     batch_size: int = 32
     seed: int = 0
+    # If set: the actor starts at mean 0 with this log-std (a residual start: for SAC-N-GMM,
+    # the raw skill plus small deltas) instead of the default init's std ~ 1.
+    init_log_std: float | None = None
     extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
 
@@ -66,6 +69,11 @@ class Actor(nn.Module):
         self.body.append(nn.ReLU())
         self.mean = nn.Linear(cfg.hidden[-1], cfg.act_dim)
         self.log_std = nn.Linear(cfg.hidden[-1], cfg.act_dim)
+        if cfg.init_log_std is not None:
+            with torch.no_grad():
+                for layer, bias in ((self.mean, 0.0), (self.log_std, cfg.init_log_std)):
+                    layer.weight.mul_(1e-3)
+                    layer.bias.fill_(bias)
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Action in [-1, 1] and its log-probability (with the tanh change of variables)."""

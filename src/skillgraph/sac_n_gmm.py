@@ -40,6 +40,10 @@ class SACNGMMConfig:
     learning_starts: int = 256  # macro-steps of random actions before updates
     updates_per_step: int = 1
     ae_updates_every: int = 1
+    # Residual start (not in the paper): the actor begins at the zero delta with std e^-2
+    # and the warm-up decisions come from it, so SSP starts from the raw skills' success
+    # instead of from uniformly random 50-D deltas, which break almost every skill.
+    residual_init: bool = False
     seed: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -68,6 +72,18 @@ def observation(skill_id: str, ee_position, ee_quat_xyzw, image: np.ndarray,
     one_hot[SKILL_IDS.index(skill_id)] = 1.0
     pose = np.clip(np.concatenate([ee_position, ee_quat_xyzw]), -2.0, 2.0).astype(np.float32)
     return {"ee_pose": pose, "gripper_image": image, "skill": one_hot, "skill_params": cond[skill_id].copy()}
+
+
+def demo_images(paths) -> np.ndarray:
+    """Every gripper-camera frame of the demonstration bags under ``paths`` (N, 64, 64, 3) uint8."""
+    from skillgraph.bag_io import read_demo
+    from skillgraph.rollout_bag import find_bags
+
+    frames = [d.images for d in map(read_demo, find_bags(paths)) if d.images is not None]
+    if not frames:
+        raise ValueError(f"no gripper images in the demonstration bags under {', '.join(map(str, paths))} "
+                         f"(record some with: skillgraph-demos --skill all --images --out DIR)")
+    return np.concatenate(frames)
 
 
 class ImageReplay:
@@ -105,13 +121,14 @@ class SACNGMMAgent:
         self.ae = ImageAutoencoder(AEConfig(latent_dim=cfg.latent_dim, channels=tuple(cfg.ae_channels), seed=cfg.seed))
         self.sac = SAC(SACConfig(obs_dim=self.low_dim + cfg.latent_dim, act_dim=act_dim, hidden=cfg.hidden,
                                  gamma=cfg.gamma, lr_actor=cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
-                                 autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed))
+                                 autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed,
+                                 init_log_std=-2.0 if cfg.residual_init else None))
         self.rng = np.random.default_rng(cfg.seed)
 
     def low(self, obs: dict) -> np.ndarray:
         """EE pose + conditioning vector (the part of the observation without the image)."""
         cond = obs["skill_params"] if self.cfg.conditioning == "params" else obs["skill"]
-        return np.concatenate([obs["ee_pose"], cond]).astype(np.float32)
+        return np.concatenate([obs["ee_pose"], cond], axis=-1).astype(np.float32)
 
     def features(self, low: np.ndarray, images: np.ndarray) -> np.ndarray:
         z = self.ae.encode(images)
@@ -124,13 +141,34 @@ class SACNGMMAgent:
             raise NonFiniteError("policy produced NaN/inf")
         return a
 
+    def act_batch(self, obs: dict, deterministic: bool = False) -> np.ndarray:
+        """Actions for a batch of observations (a vector env's stacked dict)."""
+        a = self.sac.act(self.features(self.low(obs), obs["gripper_image"]), deterministic)
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError("policy produced NaN/inf")
+        return a
+
     def update(self, replay: ImageReplay) -> dict[str, float]:
         _, (low, act, rew, next_low, term, trunc, img, next_img) = replay.sample(self.cfg.batch_size, self.rng)
         batch = Batch(self.features(low, img), act, rew, self.features(next_low, next_img), term, trunc)
         out = self.sac.update(batch)
-        if self.sac.updates % self.cfg.ae_updates_every == 0:
+        # ae_updates_every == 0: the encoder stays as pretrained (frozen), SAC-only updates.
+        if self.cfg.ae_updates_every and self.sac.updates % self.cfg.ae_updates_every == 0:
             out.update({f"ae_{k}": v for k, v in self.ae.train_step(img).items()})
         return out
+
+    def pretrain_ae(self, images: np.ndarray, steps: int, progress: bool = False) -> list[float]:
+        """Train the autoencoder alone on ``images`` (e.g. the demonstrations' gripper frames)
+        for ``steps`` minibatches of ``batch_size``; returns the reconstruction losses."""
+        from tqdm import tqdm
+
+        if len(images) == 0:
+            raise ValueError("no images to pretrain the autoencoder on")
+        losses = []
+        for _ in tqdm(range(steps), desc="AE pretrain", unit="step", disable=not progress):
+            idx = self.rng.integers(0, len(images), size=self.cfg.batch_size)
+            losses.append(self.ae.train_step(images[idx])["reconstruction"])
+        return losses
 
     def save(self, folder: str | Path, meta: dict | None = None) -> Path:
         d = Path(folder)

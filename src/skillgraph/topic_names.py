@@ -19,11 +19,24 @@ SKILL_STATUS = "/skill/status"
 POSE_TARGET = "/skill/pose_target"
 GRIPPER_COMMAND = "/gripper/command"
 PARAM_DELTA = "/skill/param_delta"
+# diagnostic_msgs/DiagnosticStatus, one per refiner decision: what an off-policy learner
+# needs beside the observation and the delta (reward, terminated/truncated, skill, seeds,
+# and the stamps of the observations the transition joins). See skillgraph.rollout_bag.
+REFINER_TRANSITION = "/refiner/transition"
 # diagnostic_msgs/DiagnosticArray, stamped with the control step the sequencer judged:
 # the lockstep handshake (the executor computes step t's target once it has progress(t)).
 SEQUENCER_PROGRESS = "/sequencer/progress"
 # std_msgs/String holding the task's per-skill result as JSON, latched, at the end of a run.
 SEQUENCER_RESULT = "/sequencer/result"
+
+# The stacking scene (SAC-Q): std_msgs/Float64MultiArray records labelled as in
+# skillgraph.sacq_wire -- state observation, the scheduler's intention, the action with its
+# behaviour probability, and one reward per intention with the episode boundaries.
+SACQ_OBSERVATION = "/sacq/observation"
+SACQ_INTENTION = "/sacq/intention"
+SACQ_ACTION = "/sacq/action"
+SACQ_REWARDS = "/sacq/rewards"
+SACQ_TOPICS: tuple[str, ...] = (SACQ_OBSERVATION, SACQ_INTENTION, SACQ_ACTION, SACQ_REWARDS)
 
 # std_msgs/String (JSON per-topic counts) from the recorder; never recorded itself, so not
 # one of ALL_TOPICS (the topics of the graph's contract).
@@ -42,8 +55,10 @@ ALL_TOPICS: tuple[str, ...] = (
     POSE_TARGET,
     GRIPPER_COMMAND,
     PARAM_DELTA,
+    REFINER_TRANSITION,
     SEQUENCER_PROGRESS,
     SEQUENCER_RESULT,
+    *SACQ_TOPICS,
 )
 
 # Joint names carried by SCENE_LIGHTS, in this order.

@@ -1,0 +1,133 @@
+"""Speed of the SAC-Q stacking env against the report it reproduces and our tabletop env.
+
+    python bench/sacq_env.py                 # ~1 minute, writes bench/sacq_env.json
+
+What is measured, for ``--seconds`` per round, ``--rounds`` rounds interleaved so machine
+noise hits every variant alike, medians reported:
+
+* ``skillgraph/Stack-v0`` actions/s with uniformly random actions, state observations
+  (``obs_mode="state"``) and head-camera images (``obs_mode="image"``, two 64x64 renders
+  per action); resets at the 120-action horizon are included;
+* ``skillgraph/TabletopSkill-v0`` (``skill="A"``) env steps/s with random actions in the
+  same run, as the yardstick of our other env.
+
+Before the rounds, the stack env's IK cache is filled for every workspace cell (a one-time
+cost per process, reported as ``ik_cache_fill_s``), so the rounds measure steady state.
+
+The report's SAC-Q on a Toyota HSR in Gazebo ran ``REPORT_ACTIONS_PER_S`` = 0.17 actions/s
+(the report's number, not measured here); ratios are ours over that and over the tabletop
+env, per round, then the median. Wall-clock rates; CPU-time rates beside them show how much
+a busy machine slowed the wall clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # run from a checkout without installing
+
+import sim_bridge  # noqa: E402,F401 - registers the env ids
+from sim_bridge.stack_env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
+from skillgraph.seeding import versions  # noqa: E402
+
+REPORT_ACTIONS_PER_S = 0.17  # the report's SAC-Q on a Toyota HSR in Gazebo (its number)
+
+
+def _rate(env: gym.Env, seconds: float) -> dict[str, float]:
+    """Random-action steps per second (wall and CPU time) over at least ``seconds``."""
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
+    while True:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        n += 1
+        if terminated or truncated:
+            env.reset()
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return {"wall": n / dt, "cpu": n / max(time.process_time() - c0, 1e-9)}
+
+
+def fill_ik_cache(env: StackEnv) -> tuple[int, float]:
+    """Solve the IK of every workspace cell; returns (cells, seconds)."""
+    t0 = time.perf_counter()
+    ranges = [range(lo, hi + 1) for lo, hi in zip(env.cell_low, env.cell_high)]
+    cells = list(itertools.product(*ranges))
+    for cell in cells:
+        env.world.arm_solution(env.world.grid_position(cell))
+    return len(cells), time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=4.0, help="seconds per measurement per round")
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    args = ap.parse_args(argv)
+
+    load_at_start = os.getloadavg() if hasattr(os, "getloadavg") else None
+    envs = {
+        "stack_state": StackEnv(obs_mode="state"),
+        "stack_image": StackEnv(obs_mode="image"),
+        "tabletop_skill_A": gym.make("skillgraph/TabletopSkill-v0", skill="A"),
+    }
+    n_cells, fill_s = fill_ik_cache(envs["stack_state"])
+    for name, env in envs.items():
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        _rate(env, 0.3)  # warm-up
+    rounds = []
+    try:
+        for r in range(args.rounds):
+            row = {name: _rate(env, args.seconds) for name, env in envs.items()}
+            rounds.append(row)
+            print(f"round {r + 1}/{args.rounds}: " + ", ".join(f"{k} {v['wall']:.0f}/s" for k, v in row.items()),
+                  flush=True)
+    finally:
+        for env in envs.values():
+            env.close()
+
+    def med(f) -> float:
+        return statistics.median(f(row) for row in rounds)
+
+    median = {f"{name}_actions_per_s": med(lambda row, n=name: row[n]["wall"]) for name in envs}
+    median |= {f"{name}_actions_per_s_cpu_time": med(lambda row, n=name: row[n]["cpu"]) for name in envs}
+    ratios = {
+        "stack_state_vs_report": med(lambda row: row["stack_state"]["wall"] / REPORT_ACTIONS_PER_S),
+        "stack_image_vs_report": med(lambda row: row["stack_image"]["wall"] / REPORT_ACTIONS_PER_S),
+        "stack_state_vs_tabletop": med(lambda row: row["stack_state"]["wall"] / row["tabletop_skill_A"]["wall"]),
+        "stack_image_vs_tabletop": med(lambda row: row["stack_image"]["wall"] / row["tabletop_skill_A"]["wall"]),
+    }
+    result = {
+        "benchmark": "bench/sacq_env.py",
+        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
+                    "load_average_at_start": load_at_start},
+        "versions": versions(),
+        "report_actions_per_s": REPORT_ACTIONS_PER_S,
+        "report_note": "SAC-Q on a Toyota HSR in Gazebo, as stated in the report (not measured here)",
+        "params": {"rounds": args.rounds, "seconds": args.seconds, "actions": "uniform random",
+                   "stack_physics_substeps_per_action": SUBSTEPS_PER_ACTION, "stack_max_steps": 120,
+                   "tabletop_env": "skillgraph/TabletopSkill-v0 skill=A, state observations"},
+        "ik_cache": {"cells": n_cells, "ik_cache_fill_s": fill_s},
+        "median": median,
+        "ratios": ratios,
+        "rounds": rounds,
+    }
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({"median": median, "ratios": ratios, "ik_cache": result["ik_cache"]}, indent=2))
+    print(f"saved {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

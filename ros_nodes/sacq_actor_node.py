@@ -1,0 +1,121 @@
+"""sacq_actor: runs a trained SAC-Q policy on the graph -- one action per observation.
+
+Subscribes ``/sacq/observation`` and ``/sacq/intention``; for observation (E, T) it waits
+for the intention scheduled at (E, T - T % xi), then publishes ``/sacq/action`` (E, T):
+the action index and its behaviour probability b(a|s) under the intention's policy head
+(1 for ``greedy:=true``, a deterministic policy) -- what Retrace needs to learn from the
+bag later. A policy that returns NaN is an error logged and counted; the step is
+answered with the last good action's index so the loop never stalls.
+
+    skillgraph-actor --ros-args -p checkpoint:=policies/sac_q/agent -p xi:=40
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from msgs_py import qos, sacq_msgs
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.errors import SkillgraphError
+from skillgraph.intentions import intention_index
+from skillgraph.seeding import make_rng
+
+PARAMS = (
+    Param("checkpoint", "policies/sac_q/agent", "SAC-Q agent folder (skillgraph-train sac-q output's agent/)"),
+    Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
+    Param("greedy", False, "take the most probable action instead of sampling"),
+    Param("seed", 0, "seed of the action sampling"),
+)
+
+
+class SACQActor(Node):
+    def __init__(self) -> None:
+        super().__init__("sacq_actor")
+        p = declare_params(self, PARAMS)
+        if p["xi"] < 1:
+            raise ParameterError("parameter 'xi' must be >= 1")
+        self.p = p
+        import torch
+
+        from skillgraph.sac_q import SACQAgent
+
+        torch.set_num_threads(1)
+        try:
+            self.agent = SACQAgent.load(p["checkpoint"])
+        except (SkillgraphError, OSError) as exc:
+            raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
+        self.rng = make_rng(p["seed"], "parameter 'seed'")
+        self.intentions: dict[tuple[int, int], int] = {}
+        self.pending: dict[tuple[int, int], object] = {}
+        self.answered: set[tuple[int, int]] = set()
+        self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0}
+        self._last_action = 0
+        self.pub = self.create_publisher(Float64MultiArray, T.SACQ_ACTION, qos.qos_for(T.SACQ_ACTION))
+        self.create_subscription(Float64MultiArray, T.SACQ_OBSERVATION, self._on_obs, qos.qos_for(T.SACQ_OBSERVATION))
+        self.create_subscription(Float64MultiArray, T.SACQ_INTENTION, self._on_intention,
+                                 qos.qos_for(T.SACQ_INTENTION))
+        self.get_logger().info(f"SAC-Q policy {p['checkpoint']} ({self.agent.cfg.method}), "
+                               f"{'greedy' if p['greedy'] else 'sampled'} actions")
+
+    def _on_obs(self, msg: Float64MultiArray) -> None:
+        try:
+            values, data = sacq_msgs.parse_record(msg, "observation", self.agent.cfg.obs_dim)
+        except SkillgraphError as exc:
+            self.counters["malformed"] += 1
+            self.get_logger().warning(f"malformed observation ignored: {exc}")
+            return
+        key = (values["episode"], values["step"])
+        self.answered.discard(key)  # a republished observation: the bridge lost our action, answer again
+        self.pending[key] = data
+        self._act()
+
+    def _on_intention(self, msg: Float64MultiArray) -> None:
+        try:
+            values, _ = sacq_msgs.parse_record(msg, "intention")
+            idx = intention_index(values["name"])
+        except SkillgraphError as exc:
+            self.counters["malformed"] += 1
+            self.get_logger().warning(f"malformed intention ignored: {exc}")
+            return
+        self.intentions[(values["episode"], values["step"])] = idx
+        self._act()
+
+    def _act(self) -> None:
+        for key in sorted(self.pending):
+            ep, step = key
+            slot = (ep, step - step % self.p["xi"])
+            if slot not in self.intentions:
+                break  # wait for the scheduler's choice of this segment
+            obs = self.pending.pop(key)
+            intention = self.intentions[slot]
+            try:
+                action, prob = self.agent.act(obs, intention, self.rng, greedy=self.p["greedy"])
+                self._last_action = action
+            except SkillgraphError as exc:
+                self.counters["policy_errors"] += 1
+                self.get_logger().error(f"policy failed at episode {ep} step {step}: {exc}; last action repeated")
+                action, prob = self._last_action, 1.0
+            self.pub.publish(sacq_msgs.action_to_msg(action, prob, intention, ep, step))
+            self.answered.add(key)
+            self.counters["actions"] += 1
+            # Memory stays bounded on long runs: older episodes are over.
+            self.intentions = {k: v for k, v in self.intentions.items() if k[0] >= ep - 1}
+            self.answered = {k for k in self.answered if k[0] >= ep - 1}
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info(f"sacq_actor stopping: {self.counters}")
+        return super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-actor")
+    return run_node(SACQActor, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""sacq_scheduler: the SAC-Q scheduler on the graph -- picks the intention every xi steps.
+
+Subscribes ``/sacq/observation``; at steps 0, xi, 2 xi, ... of each episode it chooses an
+intention and publishes ``/sacq/intention`` (name, episode, step; data = the scheduler's
+probabilities over the intentions). Modes: ``main`` (always the main task, stack: how a
+trained agent is evaluated), ``checkpoint`` (the Boltzmann table learned in training,
+from ``checkpoint``'s ``scheduler.json``), ``uniform`` (SAC-U). Choices come from a numpy
+generator seeded with ``seed``, so a lockstep run repeats exactly.
+
+    skillgraph-scheduler --ros-args -p mode:=main -p xi:=40
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from msgs_py import qos, sacq_msgs
+from msgs_py import topics as T
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.errors import SkillgraphError
+from skillgraph.intentions import INTENTIONS, MAIN_INDEX
+from skillgraph.seeding import make_rng
+
+PARAMS = (
+    Param("mode", "main", "main (always stack), checkpoint (the trained Boltzmann scheduler) or uniform"),
+    Param("checkpoint", "", "SAC-Q agent folder whose scheduler.json mode:=checkpoint uses"),
+    Param("xi", 40, "steps between scheduling decisions"),
+    Param("seed", 0, "seed of the scheduler's choices"),
+)
+
+
+class SACQScheduler(Node):
+    def __init__(self) -> None:
+        super().__init__("sacq_scheduler")
+        p = declare_params(self, PARAMS)
+        if p["xi"] < 1:
+            raise ParameterError("parameter 'xi' must be >= 1")
+        self.p = p
+        self.scheduler = None
+        if p["mode"] == "checkpoint":
+            import json
+
+            from skillgraph.scheduler import scheduler_from_state
+
+            f = Path(p["checkpoint"]) / "scheduler.json"
+            try:
+                self.scheduler = scheduler_from_state(json.loads(f.read_text()))
+            except (OSError, ValueError, KeyError) as exc:
+                raise ParameterError(f"parameter 'checkpoint': cannot read the scheduler {f}: {exc}") from exc
+        elif p["mode"] not in ("main", "uniform"):
+            raise ParameterError(f"parameter 'mode' must be main, checkpoint or uniform, got {p['mode']!r}")
+        self.rng = make_rng(p["seed"], "parameter 'seed'")
+        self.history: dict[int, list[int]] = {}
+        self.decided: set[tuple[int, int]] = set()
+        self.counters = {"decisions": 0, "malformed": 0}
+        self.pub = self.create_publisher(Float64MultiArray, T.SACQ_INTENTION, qos.qos_for(T.SACQ_INTENTION))
+        self.create_subscription(Float64MultiArray, T.SACQ_OBSERVATION, self._on_obs, qos.qos_for(T.SACQ_OBSERVATION))
+
+    def _probabilities(self, history: list[int]) -> np.ndarray:
+        if self.p["mode"] == "main":
+            probs = np.zeros(len(INTENTIONS))
+            probs[MAIN_INDEX] = 1.0
+            return probs
+        if self.p["mode"] == "uniform":
+            return np.full(len(INTENTIONS), 1.0 / len(INTENTIONS))
+        return self.scheduler.probabilities(history)
+
+    def _on_obs(self, msg: Float64MultiArray) -> None:
+        try:
+            values, _ = sacq_msgs.parse_record(msg, "observation")
+        except SkillgraphError as exc:
+            self.counters["malformed"] += 1
+            self.get_logger().warning(f"malformed observation ignored: {exc}")
+            return
+        ep, step = values["episode"], values["step"]
+        if step % self.p["xi"] or (ep, step) in self.decided:
+            return  # not a scheduling point, or a republished observation already decided
+        history = self.history.setdefault(ep, [])
+        probs = self._probabilities(history)
+        choice = int(min(np.searchsorted(np.cumsum(probs), self.rng.random(), side="right"), len(probs) - 1))
+        history.append(choice)
+        self.decided.add((ep, step))
+        self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step))
+        self.counters["decisions"] += 1
+        for old in [e for e in self.history if e < ep - 1]:  # keep memory bounded on long runs
+            del self.history[old]
+            self.decided = {d for d in self.decided if d[0] >= ep - 1}
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info(f"sacq_scheduler stopping: {self.counters}")
+        return super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-scheduler")
+    return run_node(SACQScheduler, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

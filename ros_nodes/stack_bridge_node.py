@@ -1,0 +1,175 @@
+"""stack_bridge: the sim bridge of the box-stacking scene (SAC-Q), in lockstep with its actor.
+
+Runs ``sim_bridge.stack_env.StackEnv`` and publishes, per step T of episode E (the
+records of ``skillgraph.sacq_wire``): ``/sacq/observation`` (E, T); then waits for
+``/sacq/action`` (E, T), executes it and publishes ``/sacq/rewards`` (E, T) -- one reward
+per intention, with terminated/truncated -- and the next observation. Episode E starts
+from seed ``seed + E``. After ``episodes`` episodes it prints a per-episode table, writes
+``result_path`` (JSON) and exits 0.
+
+A malformed action (bad layout, NaN, unknown index) or one for another step is logged,
+counted and ignored: the bridge keeps waiting on its last good state. Without an action
+for ``action_timeout_s`` it publishes the observation again (a lost message never
+stalls the loop).
+
+    skillgraph-stack-bridge --ros-args -p episodes:=5 -p seed:=0
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from msgs_py import qos, sacq_msgs
+from msgs_py import topics as T
+from ros_nodes.graph_wait import publishers_matched, recorder_listens
+from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.errors import SkillgraphError
+from skillgraph.intentions import INTENTIONS, action_index
+
+PARAMS = (
+    Param("seed", 0, "episode E starts from seed + E"),
+    Param("episodes", 10, "episodes to run before exiting"),
+    Param("max_steps", 120, "actions per episode (truncated there)"),
+    Param("wait_for_subscribers", 2, "publish nothing until /sacq/observation has this many subscribers "
+          "(scheduler, actor, + recorder)"),
+    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every /sacq topic"),
+    Param("action_timeout_s", 5.0, "republish the observation when no action came for this long"),
+    Param("result_path", "", "also write the result JSON to this file"),
+    Param("linger_s", 0.5, "seconds to stay up after the last episode"),
+)
+
+
+class StackBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("stack_bridge")
+        p = declare_params(self, PARAMS)
+        if p["episodes"] < 1 or p["max_steps"] < 1:
+            raise ParameterError("parameters 'episodes' and 'max_steps' must be >= 1")
+        self.p = p
+        from sim_bridge.stack_env import StackEnv
+
+        self.env = StackEnv(max_steps=p["max_steps"])
+        self.pub_obs = self.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
+        self.pub_rew = self.create_publisher(Float64MultiArray, T.SACQ_REWARDS, qos.qos_for(T.SACQ_REWARDS))
+        self.create_subscription(Float64MultiArray, T.SACQ_ACTION, self._on_action, qos.qos_for(T.SACQ_ACTION))
+        self.counters = {"steps": 0, "malformed": 0, "stale": 0, "republished": 0}
+        self.episode, self.step = 0, 0
+        self.results: list[dict] = []
+        self._fired = np.zeros(len(INTENTIONS), bool)
+        self._obs: np.ndarray | None = None
+        self._started = False
+        self._done = False
+        self._last_publish = self.get_clock().now()
+        self.exit_code: int | None = None
+        self.create_timer(0.05, self._tick)
+
+    # -- start-up and watchdog ------------------------------------------------------------
+    def _tick(self) -> None:
+        if self._done:
+            return
+        if not self._started:
+            if self.pub_obs.get_subscription_count() < self.p["wait_for_subscribers"] or not publishers_matched(self):
+                return
+            # Every /sacq topic, the actor's and scheduler's too: a bag without the first actions
+            # would lose whole episodes for a learner (their behaviour probabilities).
+            if self.p["wait_for_recorder"] and not recorder_listens(self, T.SACQ_TOPICS):
+                return
+            self._started = True
+            self.get_logger().info(f"starting {self.p['episodes']} episodes of {self.p['max_steps']} steps")
+            self._reset()
+            return
+        waited = (self.get_clock().now() - self._last_publish).nanoseconds * 1e-9
+        if waited > self.p["action_timeout_s"]:
+            self.counters["republished"] += 1
+            self.get_logger().warning(f"no action for episode {self.episode} step {self.step} in {waited:.1f} s: "
+                                      "observation published again")
+            self._publish_obs()
+
+    def _reset(self) -> None:
+        obs, _ = self.env.reset(seed=self.p["seed"] + self.episode)
+        self.step = 0
+        self._fired[:] = False
+        self._obs = obs
+        self._publish_obs()
+
+    def _publish_obs(self) -> None:
+        self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step))
+        self._last_publish = self.get_clock().now()
+
+    # -- the loop -----------------------------------------------------------------------------
+    def _on_action(self, msg: Float64MultiArray) -> None:
+        if not self._started or self._done:
+            return
+        try:
+            values, data = sacq_msgs.parse_record(msg, "action", 2)
+            action = action_index(data[0])
+        except SkillgraphError as exc:
+            self.counters["malformed"] += 1
+            self.get_logger().warning(f"malformed action ignored ({self.counters['malformed']} so far): {exc}")
+            return
+        if (values["episode"], values["step"]) != (self.episode, self.step):
+            self.counters["stale"] += 1  # a repeat after a republished observation, or a stray
+            return
+        obs, _, terminated, truncated, info = self.env.step(action)
+        self.counters["steps"] += 1
+        rewards = info["rewards"]
+        self._fired |= rewards > 0
+        self.pub_rew.publish(sacq_msgs.rewards_to_msg(rewards, self.episode, self.step, terminated, truncated))
+        self.step += 1
+        self._obs = obs
+        self._publish_obs()  # the final observation too: a learner's next_obs of the last step
+        if terminated or truncated:
+            self._end_episode(bool(info["success"]))
+
+    def _end_episode(self, stacked_at_end: bool) -> None:
+        row = {"episode": self.episode, "seed": self.p["seed"] + self.episode, "steps": self.step,
+               "stacked_at_end": stacked_at_end, **{f"{k}_fired": bool(f) for k, f in zip(INTENTIONS, self._fired)}}
+        self.results.append(row)
+        self.get_logger().info(f"episode {self.episode}: {'STACKED' if stacked_at_end else 'not stacked'} "
+                               f"(fired: {[k for k, f in zip(INTENTIONS, self._fired) if f]})")
+        self.episode += 1
+        if self.episode < self.p["episodes"]:
+            self._reset()
+            return
+        self._done = True
+        result = {"scene": "stack", "episodes": self.results, "counters": self.counters,
+                  "stack_success_rate": float(np.mean([r["stacked_at_end"] for r in self.results]))}
+        if self.p["result_path"]:
+            with open(self.p["result_path"], "w") as f:
+                f.write(json.dumps(result, indent=1) + "\n")
+        print(format_result(result), flush=True)
+        self.create_timer(self.p["linger_s"], self._exit)
+
+    def _exit(self) -> None:
+        self.exit_code = 0
+
+    def destroy_node(self) -> bool:
+        self.get_logger().info(f"stack_bridge stopping: {self.counters}")
+        self.env.close()
+        return super().destroy_node()
+
+
+def format_result(result: dict) -> str:
+    """The per-episode table a person reads at the end of a stacking run."""
+    eps = result["episodes"]
+    lines = [f"stacking: {sum(r['stacked_at_end'] for r in eps)}/{len(eps)} episodes stacked at the end",
+             f"{'ep':<4} {'seed':<6} {'stacked':<8} " + " ".join(f"{k:<6}" for k in INTENTIONS)]
+    for r in eps:
+        lines.append(f"{r['episode']:<4} {r['seed']:<6} {'yes' if r['stacked_at_end'] else 'no':<8} "
+                     + " ".join(f"{'x' if r[f'{k}_fired'] else '.':<6}" for k in INTENTIONS))
+    return "\n".join(lines)
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-stack-bridge")
+    return run_node(StackBridge, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""Names shared by the stacking scene, SAC-Q and the graph: intentions and discrete actions.
+
+One place for the order of reward vectors and policy heads, so an index means the same
+thing in the env, the agent, a checkpoint and a bag.
+"""
+
+from __future__ import annotations
+
+from skillgraph.errors import SkillgraphError
+
+# Auxiliary intentions first, the main task last (SAC-Q learns one head per entry).
+INTENTIONS: tuple[str, ...] = ("reach", "move", "lift", "stack")
+MAIN_INTENTION = "stack"
+MAIN_INDEX = INTENTIONS.index(MAIN_INTENTION)
+
+# The report's action set: move the hand a fixed step in 6 directions, open, close.
+ACTIONS: tuple[str, ...] = (
+    "forward",   # +x (away from the robot)
+    "backward",  # -x
+    "left",      # +y
+    "right",     # -y
+    "up",        # +z
+    "down",      # -z
+    "open",
+    "close",
+)
+N_ACTIONS = len(ACTIONS)
+
+
+class IntentionError(SkillgraphError, ValueError):
+    """An intention name or index that does not exist."""
+
+
+def intention_index(name: str | int) -> int:
+    """Index of an intention given by name ("lift") or index; IntentionError otherwise."""
+    if isinstance(name, int) and not isinstance(name, bool):
+        if 0 <= name < len(INTENTIONS):
+            return name
+        raise IntentionError(f"intention index {name} out of range 0..{len(INTENTIONS) - 1}")
+    if isinstance(name, str) and name in INTENTIONS:
+        return INTENTIONS.index(name)
+    raise IntentionError(f"unknown intention {name!r}: expected one of {', '.join(INTENTIONS)}")
+
+
+def action_index(action) -> int:
+    """Validate a discrete action index (int-like in 0..7); IntentionError otherwise."""
+    try:
+        idx = int(action)
+    except (TypeError, ValueError):
+        raise IntentionError(f"action {action!r} is not an integer index 0..{N_ACTIONS - 1}") from None
+    if idx != action or not 0 <= idx < N_ACTIONS:
+        raise IntentionError(f"unknown action index {action!r}: expected an integer 0..{N_ACTIONS - 1} "
+                             f"({', '.join(ACTIONS)})")
+    return idx

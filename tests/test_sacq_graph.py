@@ -1,0 +1,157 @@
+"""The stacking scene on the graph: stack_bridge + sacq_scheduler + sacq_actor (+ recorder).
+
+The recorded bag must be exact for an off-policy learner: the same trajectories as the
+environment gives for the same seeds and actions, with the behaviour probability of every
+action, and the scheduler's intention stream at the right period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from msgs_py import convert, qos, sacq_msgs
+from msgs_py import topics as T
+from ros_nodes.launcher import run_stack
+from skillgraph.bag_io import BagWriter, read_bag
+from skillgraph.errors import BagError
+from skillgraph.intentions import INTENTIONS
+from skillgraph.sacq_bag import fill_trajectory_replay, read_trajectories
+from skillgraph.sacq_wire import parse_record
+from skillgraph.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
+from ros_helpers import reserve_domain_id, ros_domain, script  # noqa: F401 - ros_domain is a fixture
+
+XI, STEPS, SEED = 10, 25, 5
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    from sim_bridge.stack_env import STATE_SIZE
+    from skillgraph.sac_q import SACQAgent, SACQConfig
+    from skillgraph.sacq_train import save_checkpoint
+    from skillgraph.scheduler import make_scheduler
+
+    path = tmp_path_factory.mktemp("sacq") / "agent"
+    agent = SACQAgent(SACQConfig(obs_dim=STATE_SIZE, hidden=(16, 16), head_hidden=8, seed=3, xi=XI, horizon=STEPS))
+    save_checkpoint(agent, make_scheduler("sac-q", XI, STEPS), path, {})
+    return path
+
+
+@pytest.fixture(scope="module")
+def stack_run(tiny_checkpoint, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    with reserve_domain_id() as domain:
+        res = run_stack(episodes=2, seed=SEED, record=True, checkpoint=tiny_checkpoint, scheduler="uniform",
+                        greedy=False, xi=XI, max_steps=STEPS, out=out, domain_id=domain, timeout_s=180,
+                        log=lambda *a: None)
+    assert res.ok, f"stack run failed: died={res.died}, logs in {res.run_dir}"
+    return res
+
+
+def test_stack_run_reports_every_episode(stack_run):
+    eps = stack_run.result["episodes"]
+    assert [e["episode"] for e in eps] == [0, 1] and [e["seed"] for e in eps] == [SEED, SEED + 1]
+    assert all(e["steps"] == STEPS for e in eps)
+    assert "episodes stacked" in stack_run.table()
+
+
+def test_intention_stream_has_the_scheduler_period(stack_run):
+    msgs = read_bag(stack_run.bag, [T.SACQ_INTENTION])[T.SACQ_INTENTION]
+    points = [(v["episode"], v["step"]) for v, _ in (parse_record(m, "intention") for _, m in msgs)]
+    assert points == [(e, s) for e in (0, 1) for s in range(0, STEPS, XI)]
+    for _, m in msgs:  # uniform scheduler: its probabilities travel with the choice
+        _, probs = parse_record(m, "intention", len(INTENTIONS))
+        np.testing.assert_allclose(probs, 1 / len(INTENTIONS))
+
+
+def test_bag_trajectories_equal_the_environment_and_carry_behaviour_probabilities(stack_run, tiny_checkpoint):
+    from sim_bridge.stack_env import StackEnv
+    from skillgraph.sac_q import SACQAgent
+
+    got = read_trajectories(stack_run.bag)
+    assert got.dropped_partial == 0 and [t.episode for t in got.trajectories] == [0, 1]
+    agent = SACQAgent.load(tiny_checkpoint)
+    intentions = {(v["episode"], v["step"]): INTENTIONS.index(v["name"]) for v, _ in
+                  (parse_record(m, "intention") for _, m in read_bag(stack_run.bag, [T.SACQ_INTENTION])[T.SACQ_INTENTION])}
+    env = StackEnv(max_steps=STEPS)
+    try:
+        for tr in got.trajectories:
+            assert len(tr) == STEPS and tr.truncated[-1] and not tr.terminated.any()
+            obs, _ = env.reset(seed=SEED + tr.episode)
+            np.testing.assert_array_equal(tr.obs[0], obs)
+            for t in range(STEPS):
+                # the intention that acted is the one scheduled for this segment
+                assert tr.intentions[t] == intentions[(tr.episode, t - t % XI)]
+                # b is the acting head's probability of the action taken (sampled: not greedy)
+                p = agent.probabilities(tr.obs[t], int(tr.intentions[t]))
+                assert tr.behaviour_probs[t] == pytest.approx(p[tr.actions[t]], rel=1e-5)
+                obs, _, _, _, info = env.step(int(tr.actions[t]))
+                np.testing.assert_array_equal(tr.obs[t + 1], obs)
+                np.testing.assert_array_equal(tr.rewards[t], info["rewards"])
+    finally:
+        env.close()
+    replay = TrajectoryReplay(200, tr.obs.shape[1], len(INTENTIONS), 8)
+    assert fill_trajectory_replay([stack_run.bag], replay) == (2, 2 * STEPS)
+    assert len(replay) == 2 * STEPS
+
+
+def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
+    with BagWriter(path) as bag:
+        topics = [T.SACQ_OBSERVATION, T.SACQ_REWARDS] + ([T.SACQ_ACTION] if with_actions else [])
+        for t in topics:
+            bag.add_topic(t, T.TOPIC_TYPES[t], qos.offered_qos(t))
+        stamp = 1
+        for step in range(3):
+            bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, step)))
+            if with_actions:
+                msg = sacq_msgs.action_to_msg(2, 0.5, 0, 0, step)
+                if bad_label:
+                    msg.layout.dim[0].label = "action;intention=fly;episode=0;step=" + str(step)
+                bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(msg))
+            bag.write(T.SACQ_REWARDS, stamp + 2, convert.to_cdr(
+                sacq_msgs.rewards_to_msg(np.zeros(4), 0, step, False, step == 2)))
+            stamp += 3
+        bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, 3)))
+
+
+def test_bag_without_behaviour_probabilities_is_refused_for_retrace(tmp_path):
+    _write_bag(tmp_path / "no_b", with_actions=False)
+    with pytest.raises(BehaviourProbabilityError, match="cannot be used for Retrace"):
+        read_trajectories(tmp_path / "no_b")
+    _write_bag(tmp_path / "ok", with_actions=True)
+    assert len(read_trajectories(tmp_path / "ok").trajectories[0]) == 3
+    _write_bag(tmp_path / "bad", with_actions=True, bad_label=True)
+    with pytest.raises(BagError, match="unknown intention 'fly'"):
+        read_trajectories(tmp_path / "bad")
+
+
+def test_bridge_ignores_and_counts_malformed_actions(ros_domain):
+    from std_msgs.msg import Float64MultiArray
+
+    bridge = ros_domain.start_node([script("skillgraph-stack-bridge"), "--ros-args", "-p", "episodes:=1",
+                                    "-p", "max_steps:=2", "-p", "wait_for_subscribers:=1"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        obs, rewards = [], []
+        node.create_subscription(Float64MultiArray, T.SACQ_OBSERVATION, obs.append, qos.qos_for(T.SACQ_OBSERVATION))
+        node.create_subscription(Float64MultiArray, T.SACQ_REWARDS, rewards.append, qos.qos_for(T.SACQ_REWARDS))
+        pub = node.create_publisher(Float64MultiArray, T.SACQ_ACTION, qos.qos_for(T.SACQ_ACTION))
+        ros.spin_until(lambda: obs and pub.get_subscription_count(), 30, "the first observation")
+        bad = [sacq_msgs.action_to_msg(9, 0.5, 0, 0, 0),  # no such action
+               sacq_msgs.action_to_msg(1, 0.5, 0, 0, 0)]
+        bad[1].data = [float("nan"), 0.5]  # NaN index
+        wrong = sacq_msgs.action_to_msg(1, 0.5, 0, 0, 0)
+        wrong.layout.dim[0].label = "action;episode=0"  # malformed label
+        bad.append(wrong)
+        for msg in bad:
+            pub.publish(msg)
+        ros.spin_for(0.5)
+        assert not rewards  # nothing was executed
+        for step in range(2):  # the loop goes on with good actions
+            pub.publish(sacq_msgs.action_to_msg(4, 1.0, 0, 0, step))
+            ros.spin_until(lambda: len(rewards) > step, 10, f"rewards of step {step}")
+        values, _ = parse_record(rewards[-1], "rewards", len(INTENTIONS))
+        assert values["truncated"] and values["step"] == 1
+    assert bridge.wait(30) == 0
+    log = bridge.output()
+    assert "'malformed': 3" in log and "unknown action index" in log
