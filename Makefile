@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph bench-sac skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -52,7 +52,17 @@ bench-gmm: $(STAMP)
 bench-graph: $(STAMP)
 	$(BIN)/python bench/graph.py
 
-bench: bench-sim bench-gmm bench-graph
+# stable-baselines3 (the SAC peer) also lives in the bench venv, torch pinned to the CPU
+# build on disk (any other pin downloads gigabytes); our side runs in .venv.
+$(BENCH_VENV)/.sb3-installed:
+	test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install "torch==2.13.0" "stable-baselines3==2.9.2"
+	touch $@
+
+bench-sac: $(STAMP) $(BENCH_VENV)/.sb3-installed
+	$(BIN)/python bench/sac.py --peer-python $(BENCH_VENV)/bin/python
+
+bench: bench-sim bench-gmm bench-graph bench-sac
 
 # Regenerate the demonstrations that ship in recordings/demos (small: no images).
 demos-ship: $(STAMP)

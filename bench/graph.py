@@ -37,7 +37,7 @@ What is measured:
    the same difference of the probe's arrival times (``time.monotonic_ns`` in the
    callbacks), which also holds the probe's own delays. Both include one control step
    of the sim (IK + 8 physics substeps) and the publication of the other state topics
-   of step t+1 (``/ee_pose`` goes last); the bare ``world.step`` and ``stepSimulation``
+   of step t+1 that go before it (``/scene/*``); the bare ``world.step`` and ``stepSimulation``
    times measured in-process are reported beside them so the reader can subtract. The
    other half of the loop (``/ee_pose``(t) -> target(t): sequencer + executor) is
    reported too.
@@ -52,6 +52,9 @@ What is measured:
    PoseStamped (alternately, reliable keep-last 10 like the graph's) as fast as it can for
    ``--synthetic-seconds``; the recorder's rate is its received count over the span of
    its receive stamps (the bag's log times), peer: BagWriter writing the same bytes.
+   Beside it: the recorder process's CPU time per recorded message (all its threads,
+   DDS included, from /proc) and the DDS sequence-number gaps it saw -- messages lost
+   before they reached its subscription queue.
    The publisher stays up until the recorder stops receiving, so what is missing was
    really dropped (reliable keep-last 10 under overload). A paced run
    (``--synthetic-paced-rate``, default 4000 msgs/s = 2000 images/s, ~25 MB/s) checks
@@ -116,6 +119,15 @@ def _step_of(stamp_ns: int) -> int:
 
 def _pct(values, q: float) -> float | None:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else None
+
+
+def _proc_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a process so far, all threads (Linux /proc); None elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _median(values):
@@ -512,6 +524,8 @@ def measure_recorder_synthetic(run_dir: Path, world: TabletopWorld, seconds: flo
         _spin_until(ctx, graph, lambda: pub_img.get_subscription_count() and pub_pose.get_subscription_count(), 30,
                     "the recorder subscribing to the synthetic topics")
         ctx.spin_for(0.3)
+        rec_pid = graph.procs["recorder"].proc.pid
+        cpu0 = _proc_cpu_s(rec_pid)
         n = 0
         t0 = time.perf_counter()
         pi, pp = pub_img.publish, pub_pose.publish
@@ -543,11 +557,15 @@ def measure_recorder_synthetic(run_dir: Path, world: TabletopWorld, seconds: flo
             return total >= n or time.monotonic() - seen["since"] > 0.6
 
         _spin_until(ctx, graph, settled, 10, "the recorder catching up")
+        cpu1 = _proc_cpu_s(rec_pid)
     res["exit_codes"] = info["exit_codes"]
     final = json.loads((bag / "stats.json").read_text()) if (bag / "stats.json").is_file() else {"topics": {}}
     received = {t: v["received"] for t, v in final["topics"].items()}
     res["received"] = received
     res["dropped"] = n - sum(received.values())
+    res["seq_gaps"] = sum(v.get("seq_gaps", 0) for v in final["topics"].values())
+    if cpu0 is not None and cpu1 is not None and sum(received.values()):
+        res["recorder_cpu_us_per_msg"] = (cpu1 - cpu0) / sum(received.values()) * 1e6
     messages = read_bag_messages(bag)
     stamps = sorted(m[2] for m in messages)
     span = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else float("nan")
@@ -690,6 +708,8 @@ def main(argv: list[str] | None = None) -> int:
         "direct_write_synthetic_msgs_per_s": med("recorder_synthetic.direct.msgs_per_s"),
         "direct_write_synthetic_mb_per_s": med("recorder_synthetic.direct.mb_per_s"),
         "synthetic_dropped": med("recorder_synthetic.dropped"),
+        "synthetic_dds_seq_gaps": med("recorder_synthetic.seq_gaps"),
+        "recorder_synthetic_cpu_us_per_msg": med("recorder_synthetic.recorder_cpu_us_per_msg"),
         "paced_offered_msgs_per_s": med("recorder_synthetic_paced.publisher_msgs_per_s"),
         "paced_recorder_msgs_per_s": med("recorder_synthetic_paced.recorder_msgs_per_s"),
         "paced_recorder_mb_per_s": med("recorder_synthetic_paced.recorder_mb_per_s"),
@@ -801,7 +821,9 @@ def print_table(result: dict) -> None:
           f"(median over rounds) -> zero reliable drops: {_fmt(g['zero_reliable_drops_at_design_rate'])}; "
           f"kept up: {_fmt(g['recorder_kept_up_with_graph'])}")
     print(f"fast publisher: {_fmt(m['synthetic_publisher_msgs_per_s'])} msgs/s offered, "
-          f"{_fmt(m['synthetic_dropped'])} not recorded (median; reliable keep-last 10 under overload)")
+          f"{_fmt(m['synthetic_dropped'])} not recorded (median; reliable keep-last 10 under overload), "
+          f"{_fmt(m.get('synthetic_dds_seq_gaps'))} of them lost before the recorder's queue (DDS sequence gaps); "
+          f"recorder CPU {_fmt(m.get('recorder_synthetic_cpu_us_per_msg'), 1)} us/message (all threads)")
     if m.get("paced_offered_msgs_per_s") is not None:
         drops = [x["recorder_synthetic_paced"]["dropped"] for x in result["rounds"] if "recorder_synthetic_paced" in x]
         print(f"paced publisher: {_fmt(m['paced_offered_msgs_per_s'])} msgs/s offered -> recorder "

@@ -109,8 +109,11 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     t.POSE_TARGET: COMMAND_QOS,
     t.GRIPPER_COMMAND: COMMAND_QOS,
     t.PARAM_DELTA: COMMAND_QOS,
+    t.REFINER_TRANSITION: COMMAND_QOS,
     t.SEQUENCER_PROGRESS: COMMAND_QOS,
     t.SEQUENCER_RESULT: LATCHED_QOS,
+    # Reliable, keep-last 10: a learner needs every step (the lockstep loop waits on them).
+    **{topic: COMMAND_QOS for topic in t.SACQ_TOPICS},
 }
 
 

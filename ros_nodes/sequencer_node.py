@@ -17,12 +17,14 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from msgs_py import convert, qos, skill_msgs
+from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.graph_wait import recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
@@ -65,15 +67,16 @@ class Sequencer(Node):
         self.start_step = 0
         self.done = False
         self._last_step = -1
-        self._joints: dict[int, JointState] = {}
+        self._joints: dict[int, tuple[list[str], np.ndarray]] = {}
         self._lights: dict[int, dict[str, bool]] = {}
         self._active_published: str | None = None
         self.pub_progress = self.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS,
                                                   qos.qos_for(T.SEQUENCER_PROGRESS))
         self.pub_active = self.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
         self.pub_result = self.create_publisher(String, T.SEQUENCER_RESULT, qos.qos_for(T.SEQUENCER_RESULT))
-        self.create_subscription(JointState, T.SCENE_JOINTS, self._on_joints, qos.qos_for(T.SCENE_JOINTS))
-        self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS))
+        # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
+        self.create_subscription(JointState, T.SCENE_JOINTS, self._on_joints, qos.qos_for(T.SCENE_JOINTS), raw=True)
+        self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
         self._started = False
         self._waiting_since = self.get_clock().now()
         self._start_timer = self.create_timer(0.05, self._check_start)
@@ -100,16 +103,22 @@ class Sequencer(Node):
         self._drain()
 
     # -- inputs ------------------------------------------------------------------------------
-    def _on_joints(self, msg: JointState) -> None:
-        self._joints[convert.ns_from_stamp(msg.header.stamp)] = msg
+    def _on_joints(self, data: bytes) -> None:
+        try:
+            stamp, names, pos, _, _ = cdr.parse_joint_state_cdr(data)
+        except SkillgraphError as exc:
+            self.get_logger().warning(f"malformed /scene/joint_states ignored: {exc}")
+            return
+        self._joints[stamp] = (names, pos)
         self._drain()
 
-    def _on_lights(self, msg: JointState) -> None:
+    def _on_lights(self, data: bytes) -> None:
         try:
-            self._lights[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_lights(msg)
+            stamp, lights = cdr.parse_lights_cdr(data)
         except SkillgraphError as exc:
             self.get_logger().warning(f"malformed /scene/lights ignored: {exc}")
             return
+        self._lights[stamp] = lights
         self._drain()
 
     def _drain(self) -> None:
@@ -121,7 +130,7 @@ class Sequencer(Node):
             step = round(stamp * 1e-9 / CONTROL_DT_S)
             if step <= self._last_step:
                 continue  # a republished state we already judged
-            names, pos, _, _ = convert.msg_to_joint_state(joints)
+            names, pos = joints
             self._judge(stamp, step, scene_from_arrays(names, pos, lights))
             self._last_step = step
             # Halves of pairs older than the step just judged will never be completed.
@@ -199,7 +208,7 @@ def format_result(result: dict) -> str:
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_cli(argv, __doc__, PARAMS, prog="skillgraph-sequencer")
-    return run_node(Sequencer, argv)
+    return run_node(Sequencer, argv, direct=True)
 
 
 if __name__ == "__main__":

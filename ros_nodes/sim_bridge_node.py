@@ -1,8 +1,9 @@
 """sim_bridge: the PyBullet tabletop on the graph.
 
-Publishes, for every 30 Hz control step, ``/clock``, ``/joint_states``, ``/ee_pose``,
-``/scene/joint_states`` and ``/scene/lights`` (latched); the gripper camera
-every ``image_every`` steps and the static camera every ``static_every`` steps. All
+Publishes, for every 30 Hz control step, ``/scene/joint_states``, ``/scene/lights``
+(latched), ``/ee_pose``, ``/clock`` and ``/joint_states`` (what the loop waits on first);
+the gripper camera every ``image_every`` steps and the static camera every
+``static_every`` steps. All
 stamps are simulated time (control steps x 1/30 s since the reset). Subscribes to
 ``/skill/pose_target`` and ``/gripper/command``.
 
@@ -33,7 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64
 
-from msgs_py import convert, qos
+from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.graph_wait import publishers_matched, recorder_listens
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
@@ -98,8 +99,13 @@ class SimBridge(Node):
         self.pub_lights = self.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
         self.pub_image = self.create_publisher(Image, T.GRIPPER_IMAGE, qos.qos_for(T.GRIPPER_IMAGE))
         self.pub_static = self.create_publisher(Image, T.STATIC_IMAGE, qos.qos_for(T.STATIC_IMAGE))
-        self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET))
-        self.create_subscription(Float64, T.GRIPPER_COMMAND, self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND))
+        # Raw (CDR bytes, msgs_py.cdr) on the lockstep path: no message objects. The gripper
+        # subscription comes first: when both commands of a step are waiting, the direct
+        # spinner drains subscriptions in creation order, so the gripper value of step t
+        # is set before the target of step t steps the sim.
+        self.create_subscription(Float64, T.GRIPPER_COMMAND, self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND),
+                                 raw=True)
+        self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET), raw=True)
         if p["mode"] == "free":
             self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
@@ -119,21 +125,26 @@ class SimBridge(Node):
         t = w.sim_time_ns
         step = w.control_steps
         pos, quat = w.ee_pose()
-        q, dq, tau = w.joint_state()
         scene = w.scene_state()
-        self._publish(self.pub_clock, T.CLOCK, convert.clock_to_msg(t))
-        self._publish(self.pub_joints, T.JOINT_STATES, convert.joint_state_to_msg(JOINT_NAMES, q, dq, tau, stamp_ns=t))
+        # What the loop waits on goes first: the scene (the sequencer judges it and answers
+        # with /sequencer/progress, which the executor needs), then the pose (the executor,
+        # the refiner), then the gripper image (the refiner, at macro-steps). The rest of
+        # the step is published while they already work. Messages are CDR bytes built
+        # directly (msgs_py.cdr): the same bytes, without rclpy message objects.
         self._publish(self.pub_scene, T.SCENE_JOINTS,
-                      convert.joint_state_to_msg(SCENE_JOINTS, scene.joint_positions(), stamp_ns=t))
+                      cdr.joint_state_cdr(SCENE_JOINTS, scene.joint_positions(), stamp_ns=t))
         # Every step, stamped: the sequencer pairs lights(t) with the joints of step t.
-        self._publish(self.pub_lights, T.SCENE_LIGHTS, convert.lights_to_msg(bool(scene.lightbulb), bool(scene.led), t))
+        self._publish(self.pub_lights, T.SCENE_LIGHTS,
+                      cdr.joint_state_cdr(T.LIGHT_NAMES, [1.0 if scene.lightbulb else 0.0, 1.0 if scene.led else 0.0],
+                                          stamp_ns=t))
+        self._publish(self.pub_ee, T.EE_POSE, cdr.pose_cdr(pos, quat, t, BASE_FRAME))
         if self.p["image_every"] and step % self.p["image_every"] == 0:
             self._publish(self.pub_image, T.GRIPPER_IMAGE, convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
+        self._publish(self.pub_clock, T.CLOCK, cdr.clock_cdr(t))
+        q, dq, tau = w.joint_state()
+        self._publish(self.pub_joints, T.JOINT_STATES, cdr.joint_state_cdr(JOINT_NAMES, q, dq, tau, stamp_ns=t))
         if self.p["static_every"] and step % self.p["static_every"] == 0:
             self._publish(self.pub_static, T.STATIC_IMAGE, convert.image_to_msg(w.static_image(), t, "static_camera"))
-        # The pose goes last: it is what the executor answers, so everything else of this
-        # step is already on the wire when the answer comes back.
-        self._publish(self.pub_ee, T.EE_POSE, convert.pose_to_msg(pos, quat, t, BASE_FRAME))
         self._published_at = time.monotonic()
 
     def _publish(self, pub, topic: str, msg) -> None:
@@ -153,13 +164,10 @@ class SimBridge(Node):
         self.publish_state()
 
     # -- callbacks -------------------------------------------------------------------------
-    def _on_target(self, msg: PoseStamped) -> None:
+    def _on_target(self, data: bytes) -> None:
         try:
-            stamp = convert.ns_from_stamp(msg.header.stamp)
-            p = msg.pose.position
-            o = msg.pose.orientation
-            pos = np.array([p.x, p.y, p.z])
-            quat = np.array([o.x, o.y, o.z, o.w])
+            # Values are checked by world.step (a NaN or zero quaternion is a malformed target).
+            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
         except (ValueError, AttributeError) as exc:
             self.counters["malformed_targets"] += 1
             self.get_logger().warning(f"unreadable pose target ignored: {exc}")
@@ -174,8 +182,13 @@ class SimBridge(Node):
             return
         self._step(pos, quat)
 
-    def _on_gripper(self, msg: Float64) -> None:
-        value = float(msg.data)
+    def _on_gripper(self, data: bytes) -> None:
+        try:
+            value = cdr.parse_float64_cdr(data)
+        except ValueError as exc:
+            self.counters["malformed_targets"] += 1
+            self.get_logger().warning(f"unreadable gripper command ignored: {exc}")
+            return
         if not np.isfinite(value):
             self.counters["malformed_targets"] += 1
             self.get_logger().warning(f"malformed gripper command {value!r} ignored")
@@ -224,7 +237,7 @@ class SimBridge(Node):
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_cli(argv, __doc__, PARAMS, prog="skillgraph-sim-bridge")
-    return run_node(SimBridge, argv)
+    return run_node(SimBridge, argv, direct=True)
 
 
 if __name__ == "__main__":

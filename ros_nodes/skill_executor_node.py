@@ -28,7 +28,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from msgs_py import convert, qos, skill_msgs
+from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
@@ -75,10 +75,12 @@ class SkillExecutor(Node):
         self._task_done = False  # the sequencer said "done": no more progress will come
         self._last_answered = -1
 
+        self._gripper_cdr = cdr.float64_cdr(p["gripper_m"])  # a parameter: the same bytes every step
         self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
         self.pub_status = self.create_publisher(DiagnosticStatus, T.SKILL_STATUS, qos.qos_for(T.SKILL_STATUS))
-        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE))
+        # Raw (CDR bytes, msgs_py.cdr): the pose is on the lockstep loop's critical path.
+        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE), raw=True)
         self.create_subscription(String, T.SKILL_ACTIVE, self._on_active, qos.qos_for(T.SKILL_ACTIVE))
         self.create_subscription(Float64MultiArray, T.PARAM_DELTA, self._on_delta, qos.qos_for(T.PARAM_DELTA))
         if p["lockstep"]:
@@ -148,10 +150,10 @@ class SkillExecutor(Node):
         else:
             self._apply(d)
 
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _on_pose(self, data: bytes) -> None:
         try:
-            stamp = convert.ns_from_stamp(msg.header.stamp)
-            pos, quat = convert.msg_to_pose(msg)
+            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
+            cdr.check_pose(pos, quat)
         except (ValueError, SkillgraphError) as exc:
             self._reject(f"malformed EE pose ignored: {exc}")
             return
@@ -220,8 +222,10 @@ class SkillExecutor(Node):
             self.step_in_skill += 1
         else:
             target_pos, target_quat = pos, quat  # idle: hold where we are
-        self.pub_gripper.publish(convert.float64_to_msg(self.p["gripper_m"]))
-        self.pub_target.publish(convert.pose_to_msg(target_pos, target_quat, stamp, BASE_FRAME))
+        # CDR bytes (msgs_py.cdr): the same messages without rclpy message objects. The
+        # gripper first: the sim applies it before the target of the same step.
+        self.pub_gripper.publish(self._gripper_cdr)
+        self.pub_target.publish(cdr.pose_cdr(target_pos, target_quat, stamp, BASE_FRAME))
         self.counters["steps"] += 1  # = pose targets and gripper commands published
         if self.counters["steps"] == 1 or self.counters["steps"] % self.p["status_every"] == 0:
             self._publish_status("running" if self.active else "idle")
@@ -244,7 +248,7 @@ class SkillExecutor(Node):
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_cli(argv, __doc__, PARAMS, prog="skillgraph-skill-executor")
-    return run_node(SkillExecutor, argv)
+    return run_node(SkillExecutor, argv, direct=True)
 
 
 if __name__ == "__main__":

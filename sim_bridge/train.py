@@ -180,6 +180,7 @@ class SSPTrainer:
                         successes.append(success)
                         log.writerow([ep_index[i], decisions, i, ep_skill[i], int(success), steps_i,
                                       ep_return[i], round(time.perf_counter() - t0, 2)])
+                        log_f.flush()  # a run stopped midway still leaves its log
                         ep_skill[i], ep_seed[i] = str(info["skill"][i]), int(info["episode_seed"][i])
                         ep_index[i], episode, ep_return[i] = episode, episode + 1, 0.0
                         if writer is not None:  # the reset observation starts the next episode
@@ -304,7 +305,7 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                    help="condition on the skill's initial GMM parameters (official) or a one-hot")
     p.add_argument("--learning-starts", type=int, default=256, help="random decisions before learning")
     p.add_argument("--residual-init", action="store_true",
-                   help="start the actor at the zero delta (std e^-2) and warm up with it instead of uniform "
+                   help="start the actor at the zero delta (std e^-4) and warm up with it instead of uniform "
                         "random deltas: SSP starts from the raw skills (not in the paper)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=3e-5)

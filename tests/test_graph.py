@@ -308,3 +308,51 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
     executor_log = (logs / "skill_executor.log").read_text()
     m2 = re.search(r"'deltas_applied': (\d+), 'deltas_rejected': (\d+)", executor_log)
     assert m2 and int(m2.group(1)) == int(m.group(1)) and int(m2.group(2)) == 0, executor_log[-1500:]
+
+
+def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
+    """The nodes publish msgs_py.cdr bytes on the lockstep path: rclpy and rosbags must decode them as the
+    messages convert builds, and the parsers must read rclpy's own bytes (padding aside, see msgs_py.cdr)."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosbags.typesys import Stores, get_typestore
+    from sensor_msgs.msg import JointState
+
+    from msgs_py import cdr
+    from sim_bridge.layout import SCENE_JOINTS
+    from sim_bridge.panda import JOINT_NAMES
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(0)
+    for frame in ("panda_link0", "", "abc", "abcdefgh"):
+        pos, quat = rng.normal(size=3), rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        msg = convert.pose_to_msg(pos, quat, 12_345_678_901, frame)
+        data = cdr.pose_cdr(pos, quat, 12_345_678_901, frame)
+        assert deserialize_message(data, PoseStamped) == msg
+        assert store.deserialize_cdr(data, "geometry_msgs/msg/PoseStamped").header.frame_id == frame
+        stamp, got_frame, p, q = cdr.parse_pose_cdr(serialize_message(msg))
+        assert (stamp, got_frame) == (12_345_678_901, frame) and np.array_equal(p, pos) and np.array_equal(q, quat)
+    for names in (JOINT_NAMES, SCENE_JOINTS, T.LIGHT_NAMES):
+        n = len(names)
+        for vel, eff in ((None, None), (rng.normal(size=n), rng.normal(size=n)), (rng.normal(size=n), None)):
+            p = rng.normal(size=n)
+            msg = convert.joint_state_to_msg(names, p, vel, eff, stamp_ns=5_000_000_033)
+            data = cdr.joint_state_cdr(names, p, vel, eff, stamp_ns=5_000_000_033)
+            assert deserialize_message(data, JointState) == msg
+            store.deserialize_cdr(data, "sensor_msgs/msg/JointState")  # rosbags is strict about the length
+            stamp, got_names, got_p, got_v, _ = cdr.parse_joint_state_cdr(serialize_message(msg))
+            assert stamp == 5_000_000_033 and got_names == list(names) and np.array_equal(got_p, p)
+            assert got_v.size == 0 if vel is None else np.array_equal(got_v, vel)
+    assert cdr.parse_lights_cdr(cdr.joint_state_cdr(T.LIGHT_NAMES, [1.0, 0.0], stamp_ns=7)) == (
+        7, {"lightbulb": True, "led": False})
+    assert cdr.clock_cdr(42_000_000_007) == serialize_message(convert.clock_to_msg(42_000_000_007))
+    assert cdr.float64_cdr(0.25) == serialize_message(convert.float64_to_msg(0.25))
+    for bad in (b"", b"\x00\x01\x00\x00", cdr.pose_cdr([0, 0, 0], [0, 0, 0, 1], 1, "x")[:30], b"\x00\x01\x00\x00" + b"\xff" * 40):
+        for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr):
+            with pytest.raises(convert.ConversionError):
+                parse(bad)
+    with pytest.raises(convert.ConversionError):
+        cdr.pose_cdr([0, 0, np.nan], [0, 0, 0, 1], 1, "x")
+    with pytest.raises(convert.ConversionError):
+        cdr.pose_cdr([0, 0, 0], [0, 0, 0, 2], 1, "x")

@@ -27,7 +27,8 @@ from msgs_py import convert as cv
 from msgs_py import topics as T
 from msgs_py.qos import offered_qos, qos_for
 from ros_helpers import RosDomain, ros_domain, script  # noqa: F401 - ros_domain is a fixture
-from ros_nodes.recorder import STATS_TOPIC, SplitBagWriter, reindex_bag, reindex_main
+from ros_nodes.recorder import STATS_TOPIC
+from skillgraph.bag_split import SplitBagWriter, reindex_bag, reindex_main
 from skillgraph.bag_io import BagWriter
 from skillgraph.errors import BagError
 

@@ -166,7 +166,7 @@ class SAC:
             losses["alpha_loss"] = alpha_loss
         with torch.no_grad():
             for p, pt in zip(self.critic.parameters(), self.critic_target.parameters()):
-                pt.mul_(1.0 - self.cfg.tau).add_(self.cfg.tau * p)
+                pt.lerp_(p, self.cfg.tau)  # in place: pt += tau (p - pt), no temporary per tensor
         self.updates += 1
         out = {k: float(v.detach()) for k, v in losses.items()}
         out.update(alpha=self.alpha, q_mean=float(q1.detach().mean()), entropy=float(-logp.detach().mean()))

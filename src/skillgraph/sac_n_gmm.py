@@ -40,9 +40,11 @@ class SACNGMMConfig:
     learning_starts: int = 256  # macro-steps of random actions before updates
     updates_per_step: int = 1
     ae_updates_every: int = 1
-    # Residual start (not in the paper): the actor begins at the zero delta with std e^-2
+    # Residual start (not in the paper): the actor begins at the zero delta with std e^-4
     # and the warm-up decisions come from it, so SSP starts from the raw skills' success
-    # instead of from uniformly random 50-D deltas, which break almost every skill.
+    # instead of from uniformly random deltas. The skills are that sensitive: measured over
+    # 20 SSP episodes, per-entry action noise of std 0.02 keeps 95 % success, 0.05 keeps
+    # 70 %, 0.135 (e^-2) 15 %; uniform random deltas ~12 %.
     residual_init: bool = False
     seed: int = 0
     extra: dict = field(default_factory=dict)
@@ -122,7 +124,7 @@ class SACNGMMAgent:
         self.sac = SAC(SACConfig(obs_dim=self.low_dim + cfg.latent_dim, act_dim=act_dim, hidden=cfg.hidden,
                                  gamma=cfg.gamma, lr_actor=cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
                                  autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed,
-                                 init_log_std=-2.0 if cfg.residual_init else None))
+                                 init_log_std=-4.0 if cfg.residual_init else None))
         self.rng = np.random.default_rng(cfg.seed)
 
     def low(self, obs: dict) -> np.ndarray:
