@@ -14,7 +14,7 @@ Observations:
 * ``obs_mode="image"``: ``Dict(state=<9 joint positions + 9 joint velocities>,
   images=uint8 (2, 64, 64, 3))``, the stereo "head" pair (left eye first).
 
-Rewards: ``info["rewards"]`` holds all four sparse 0/1 rewards (float32, ``INTENTIONS``
+Rewards: ``info["rewards"]`` holds every sparse 0/1 reward (float32, ``INTENTIONS``
 order: reach, move, lift, stack) after every step, for SAC-Q's scheduled intentions; the
 returned ``reward`` is the main one (stack). ``info["success"]`` is the stack reward as bool.
 

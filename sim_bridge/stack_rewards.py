@@ -1,12 +1,14 @@
 """Sparse 0/1 rewards of the box-stacking scene (SAC-Q's intentions), free of PyBullet.
 
-The four rewards come in ``skillgraph.intentions.INTENTIONS`` order:
+The five rewards come in ``skillgraph.intentions.INTENTIONS`` order (the report's four plus hover):
 
 * ``reach``: the grasp point (between the fingertips) is within ``reach_m`` of the green
   box's centre;
 * ``move``: the green box's centre has moved more than ``move_m`` horizontally from where
   it came to rest after the reset;
 * ``lift``: the green box's lowest corner is more than ``lift_m`` above the table top;
+* ``hover``: lifted, and held over the red box (centres within ``hover_xy_m``
+  horizontally, green bottom more than ``hover_gap_m`` above red top);
 * ``stack`` (the main task): the green box rests on the red one (centres within
   ``stack_xy_m`` horizontally, green bottom within ``stack_z_m`` of red top), the gripper
   has let go (width above ``released_width_m`` and no finger touching green), both boxes
@@ -37,13 +39,15 @@ class StackConfigError(SkillgraphError, ValueError):
 
 @dataclass(frozen=True)
 class StackRewardConfig:
-    """Thresholds of the four sparse rewards (metres, m/s, actions)."""
+    """Thresholds of the sparse rewards (metres, m/s, actions)."""
 
     reach_m: float = 0.04
     move_m: float = 0.05
     lift_m: float = 0.04  # below the cube's 5 cm, so a green cube stacked on red counts as lifted
     stack_xy_m: float = 0.02
     stack_z_m: float = 0.01
+    hover_xy_m: float = 0.03  # hover: green held over red within this (looser than stacking)
+    hover_gap_m: float = 0.005  # ... with its bottom at least this far above red's top
     released_width_m: float = 0.06  # the gripper counts as open above this width (box: 0.05)
     max_box_speed_m_s: float = 0.05
     stable_steps: int = 2
@@ -117,6 +121,13 @@ def lift_reward(state: StackState, cfg: StackRewardConfig) -> float:
     return 1.0 if green_bottom_z(state, cfg) - cfg.table_top_z_m > cfg.lift_m else 0.0
 
 
+def hover_reward(state: StackState, cfg: StackRewardConfig) -> float:
+    """Green lifted and held over red: the last auxiliary before stacking."""
+    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
+    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    return 1.0 if offset < cfg.hover_xy_m and gap > cfg.hover_gap_m and lift_reward(state, cfg) > 0 else 0.0
+
+
 def stack_condition(state: StackState, cfg: StackRewardConfig) -> bool:
     """Green rests on red and the gripper has let go, this instant (the env counts the streak)."""
     offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
@@ -133,11 +144,12 @@ def stack_reward(state: StackState, cfg: StackRewardConfig, stable_count: int) -
 
 
 def all_rewards(state: StackState, cfg: StackRewardConfig, stable_count: int) -> np.ndarray:
-    """The four rewards as float32 (4,), in INTENTIONS order."""
+    """The rewards as float32 (len(INTENTIONS),), in INTENTIONS order."""
     values = {
         "reach": reach_reward(state, cfg),
         "move": move_reward(state, cfg),
         "lift": lift_reward(state, cfg),
+        "hover": hover_reward(state, cfg),
         "stack": stack_reward(state, cfg, stable_count),
     }
     return np.array([values[name] for name in INTENTIONS], dtype=np.float32)

@@ -308,7 +308,10 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                    help="start the actor at the zero delta (std e^-4) and warm up with it instead of uniform "
                         "random deltas: SSP starts from the raw skills (not in the paper)")
     p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=3e-5)
+    p.add_argument("--lr", type=float, default=3e-5, help="learning rate (critic; actor too unless --lr-actor)")
+    p.add_argument("--lr-actor", type=float, default=None, help="actor learning rate (default --lr)")
+    p.add_argument("--action-l2", type=float, default=0.0,
+                   help="penalty on the squared action in the actor loss: keeps refinements small (default 0)")
     p.add_argument("--save-every", type=int, default=1000)
     p.add_argument("--record-bags", type=Path, default=None, help="write the rollouts to this bag directory")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
@@ -330,7 +333,8 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         raise SkillgraphError("--ae-updates-every 0 freezes the encoder: give --ae-pretrain-demos (or --resume)")
     cfg = SACNGMMConfig(latent_dim=args.latent, ae_channels=tuple(args.ae_channels), conditioning=args.conditioning,
                         hidden=tuple(args.hidden), learning_starts=args.learning_starts, batch_size=args.batch_size,
-                        lr=args.lr, ae_updates_every=args.ae_updates_every, residual_init=args.residual_init,
+                        lr=args.lr, lr_actor=args.lr_actor, action_l2=args.action_l2,
+                        ae_updates_every=args.ae_updates_every, residual_init=args.residual_init,
                         seed=seed)
     out = args.out or Path("recordings/train") / f"{args.algorithm}{'-noquat' if args.no_quaternion else ''}-s{seed}"
     if args.no_quaternion and args.record_bags:

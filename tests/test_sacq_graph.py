@@ -7,6 +7,8 @@ action, and the scheduler's intention stream at the right period.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -95,6 +97,20 @@ def test_bag_trajectories_equal_the_environment_and_carry_behaviour_probabilitie
     assert len(replay) == 2 * STEPS
 
 
+def test_trainer_learns_from_the_recorded_bag_with_no_simulator(stack_run, tmp_path):
+    from sim_bridge.train import main as train_main
+    from skillgraph.sac_q import SACQAgent
+
+    out = tmp_path / "from-bags"
+    code = train_main(["sac-q", "--from-bags", str(stack_run.bag), "--steps", "5", "--xi", str(XI),
+                       "--max-steps", str(STEPS), "--hidden", "16", "16", "--no-progress", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["steps"] == 2 * STEPS and summary["updates"] == 5
+    assert SACQAgent.load(out / "agent").updates == 5
+    assert (out / "agent" / "scheduler.json").is_file()
+
+
 def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
     with BagWriter(path) as bag:
         topics = [T.SACQ_OBSERVATION, T.SACQ_REWARDS] + ([T.SACQ_ACTION] if with_actions else [])
@@ -109,7 +125,7 @@ def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
                     msg.layout.dim[0].label = "action;intention=fly;episode=0;step=" + str(step)
                 bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(msg))
             bag.write(T.SACQ_REWARDS, stamp + 2, convert.to_cdr(
-                sacq_msgs.rewards_to_msg(np.zeros(4), 0, step, False, step == 2)))
+                sacq_msgs.rewards_to_msg(np.zeros(len(INTENTIONS)), 0, step, False, step == 2)))
             stamp += 3
         bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, 3)))
 

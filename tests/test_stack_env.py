@@ -15,8 +15,8 @@ from gymnasium.utils.env_checker import check_env
 
 import sim_bridge  # noqa: F401 - registers the env ids
 from sim_bridge.stack_rewards import (
-    StackConfigError, StackRewardConfig, StackState, all_rewards, green_bottom_z, lift_reward, move_reward,
-    reach_reward, stack_condition, stack_reward,
+    StackConfigError, StackRewardConfig, StackState, all_rewards, green_bottom_z, hover_reward, lift_reward,
+    move_reward, reach_reward, stack_condition, stack_reward,
 )
 from skillgraph.errors import SkillgraphError
 from skillgraph.intentions import INTENTIONS, IntentionError
@@ -79,7 +79,16 @@ def test_stack_fires_when_resting_released_and_stable():
     s = scene()
     assert stack_condition(s, CFG)
     assert stack_reward(s, CFG, stable_count=CFG.stable_steps) == 1.0
-    assert all_rewards(s, CFG, CFG.stable_steps).tolist() == [0.0, 1.0, 1.0, 1.0]
+    # resting on red: lifted (off the table) and moved, not hovering (it touches red)
+    assert all_rewards(s, CFG, CFG.stable_steps).tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
+
+
+def test_hover_fires_only_when_held_over_red():
+    held = dict(grasp_position=RED + [0.0, 0.0, 0.07], fingers_touch_green=True, gripper_width_m=0.049)
+    assert hover_reward(scene(green_position=RED + [0.0, 0.0, 0.065], **held), CFG) == 1.0
+    assert hover_reward(scene(green_position=RED + [0.04, 0.0, 0.065], **held), CFG) == 0.0  # beside
+    assert hover_reward(scene(), CFG) == 0.0  # resting on red: no gap
+    assert hover_reward(on_table(), CFG) == 0.0
 
 
 @pytest.mark.parametrize("why, changes", [
@@ -243,7 +252,7 @@ def test_expert_stacks_and_auxiliary_rewards_fire(env):
     expert = StackExpert(step_m=env.step_m)
     for seed in (0, 1, 2):
         obs, info = env.reset(seed=seed)
-        assert info["rewards"].tolist() == [0.0, 0.0, 0.0, 0.0]
+        assert info["rewards"].tolist() == [0.0] * len(INTENTIONS)
         history = []
         for t in range(60):
             obs, reward, terminated, truncated, info = env.step(expert.act(obs))
@@ -253,9 +262,9 @@ def test_expert_stacks_and_auxiliary_rewards_fire(env):
         assert info["success"] and reward == 1.0, f"seed {seed}: no stack in {t + 1} actions"
         assert t + 1 <= 40, f"seed {seed}: {t + 1} actions"
         fired = np.array(history).max(axis=0)
-        assert fired.tolist() == [1.0, 1.0, 1.0, 1.0], f"seed {seed}: rewards that fired {fired}"
+        assert fired.tolist() == [1.0] * len(INTENTIONS), f"seed {seed}: rewards that fired {fired}"
         first = {name: int(np.argmax(np.array(history)[:, i] > 0)) for i, name in enumerate(INTENTIONS)}
-        assert first["reach"] < first["lift"] < first["stack"]
+        assert first["reach"] < first["lift"] < first["hover"] < first["stack"]
 
 
 def test_registered_id_renders():

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 from skillgraph.errors import SkillgraphError
 
-# Auxiliary intentions first, the main task last (SAC-Q learns one head per entry).
-INTENTIONS: tuple[str, ...] = ("reach", "move", "lift", "stack")
+# Auxiliary intentions first, the main task last (SAC-Q learns one head per entry). The
+# report's Reach, Move, Lift, plus Hover (the green box held above the red one): without
+# it the step from "lifted" to "stacked" is ~8 right actions in a row that random
+# exploration never finds (measured: 0 stack rewards in 150K actions with the report's set).
+INTENTIONS: tuple[str, ...] = ("reach", "move", "lift", "hover", "stack")
 MAIN_INTENTION = "stack"
 MAIN_INDEX = INTENTIONS.index(MAIN_INTENTION)
 

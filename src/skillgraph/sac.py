@@ -50,6 +50,9 @@ class SACConfig:
     # If set: the actor starts at mean 0 with this log-std (a residual start: for SAC-N-GMM,
     # the raw skill plus small deltas) instead of the default init's std ~ 1.
     init_log_std: float | None = None
+    # Weight of a penalty on the squared action norm |a|^2 in the actor loss (0: plain SAC). For a
+    # residual refiner it keeps deltas small unless the critic finds them worth it.
+    action_l2: float = 0.0
     extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
 
@@ -152,6 +155,8 @@ class SAC:
         a, logp = self.actor(obs)
         q1p, q2p = self.critic(obs, a)
         actor_loss = (alpha * logp - torch.min(q1p, q2p)).mean()
+        if self.cfg.action_l2:
+            actor_loss = actor_loss + self.cfg.action_l2 * a.pow(2).sum(-1).mean()
         self._check(actor_loss=actor_loss)
         self.opt_actor.zero_grad()
         actor_loss.backward()

@@ -32,6 +32,8 @@ class SACNGMMConfig:
     hidden: tuple[int, ...] = (1024, 1024)
     gamma: float = 0.99
     lr: float = 3e-5
+    lr_actor: float | None = None  # default: lr
+    action_l2: float = 0.0  # see SACConfig.action_l2
     alpha: float = 0.002
     autotune: bool = False
     tau: float = 0.005
@@ -122,9 +124,9 @@ class SACNGMMAgent:
         self.low_dim = 7 + cond_dim
         self.ae = ImageAutoencoder(AEConfig(latent_dim=cfg.latent_dim, channels=tuple(cfg.ae_channels), seed=cfg.seed))
         self.sac = SAC(SACConfig(obs_dim=self.low_dim + cfg.latent_dim, act_dim=act_dim, hidden=cfg.hidden,
-                                 gamma=cfg.gamma, lr_actor=cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
+                                 gamma=cfg.gamma, lr_actor=cfg.lr_actor or cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
                                  autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed,
-                                 init_log_std=-4.0 if cfg.residual_init else None))
+                                 init_log_std=-4.0 if cfg.residual_init else None, action_l2=cfg.action_l2))
         self.rng = np.random.default_rng(cfg.seed)
 
     def low(self, obs: dict) -> np.ndarray:

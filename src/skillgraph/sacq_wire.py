@@ -8,7 +8,7 @@ the trajectories exactly (``skillgraph.sacq_bag``)::
     /sacq/observation  observation;episode=E;step=T                data = state (float32 values)
     /sacq/intention    intention;name=lift;episode=E;step=T         data = the scheduler's probabilities
     /sacq/action       action;intention=lift;episode=E;step=T       data = [action index, b(a|s)]
-    /sacq/rewards      rewards;intentions=reach,move,lift,stack;episode=E;step=T;terminated=false;truncated=false
+    /sacq/rewards      rewards;intentions=reach,move,lift,hover,stack;episode=E;step=T;terminated=false;truncated=false
                                                                      data = one reward per intention
 
 ``step`` T of an action or a reward is the step it was taken in (observation T ->
