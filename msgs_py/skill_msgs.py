@@ -30,9 +30,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from msgs_py.convert import ConversionError, ns_from_stamp, stamp_from_ns
-from skillgraph.refinement import DIM_LABELS, FIELDS, N_FIELDS
+from skillgraph.refinement import N_FIELDS, DeltaError, delta_layout_labels, parse_delta_layout
 
-_FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
 
 def _level_int(level: Any) -> int:
     return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
@@ -53,10 +52,10 @@ def delta_to_msg(skill_id: str, delta: np.ndarray, stamp_ns: int) -> Float64Mult
         raise ConversionError(f"bad skill id for a delta: {skill_id!r}")
     k = d.size // N_FIELDS
     msg = Float64MultiArray()
+    head, fields = delta_layout_labels(skill_id, stamp_ns)
     msg.layout.dim = [
-        MultiArrayDimension(label=f"{DIM_LABELS[0]};skill={skill_id};stamp_ns={int(stamp_ns)}", size=k,
-                            stride=k * N_FIELDS),
-        MultiArrayDimension(label=_FIELD_LABEL, size=N_FIELDS, stride=N_FIELDS),
+        MultiArrayDimension(label=head, size=k, stride=k * N_FIELDS),
+        MultiArrayDimension(label=fields, size=N_FIELDS, stride=N_FIELDS),
     ]
     msg.layout.data_offset = 0
     msg.data = d.tolist()
@@ -78,31 +77,14 @@ def msg_to_delta(msg: Any) -> ParamDelta:
     """Parse and check a delta message; ConversionError says what is malformed.
 
     Checks the layout (two dimensions, the labels above, sizes and strides consistent
-    with ``data``) — not the values: bounds and NaN are the refinement rule's to judge.
+    with ``data``) -- not the values: bounds and NaN are the refinement rule's to judge.
+    The rules live in the core (``refinement.parse_delta_layout``), shared with the bag reader.
     """
-    dims = list(msg.layout.dim)
-    if len(dims) != 2:
-        raise ConversionError(f"delta layout must have 2 dimensions (component, field), got {len(dims)}")
-    head, fields = dims
-    if fields.label != _FIELD_LABEL:
-        raise ConversionError(f"delta field labels {fields.label!r} differ from {_FIELD_LABEL!r}")
-    parts = head.label.split(";")
-    if parts[0] != DIM_LABELS[0] or len(parts) != 3:
-        raise ConversionError(f"delta component label {head.label!r} is not 'component;skill=..;stamp_ns=..'")
-    kv = dict(p.split("=", 1) for p in parts[1:] if "=" in p)
-    if set(kv) != {"skill", "stamp_ns"} or not kv["skill"]:
-        raise ConversionError(f"delta component label {head.label!r} lacks skill= or stamp_ns=")
     try:
-        stamp = int(kv["stamp_ns"])
-    except ValueError:
-        raise ConversionError(f"delta stamp_ns {kv['stamp_ns']!r} is not an integer") from None
-    data = np.asarray(msg.data, dtype=np.float64)
-    if fields.size != N_FIELDS or fields.stride != N_FIELDS:
-        raise ConversionError(f"delta field dimension has size {fields.size}/stride {fields.stride}, expected {N_FIELDS}")
-    if head.size * N_FIELDS != data.size or head.stride != data.size or msg.layout.data_offset != 0:
-        raise ConversionError(f"delta layout says {head.size} components (stride {head.stride}, offset "
-                              f"{msg.layout.data_offset}) but carries {data.size} values")
-    return ParamDelta(kv["skill"], stamp, data)
+        skill, stamp, data = parse_delta_layout(msg.layout.dim, msg.layout.data_offset, msg.data)
+    except DeltaError as exc:
+        raise ConversionError(str(exc)) from None
+    return ParamDelta(skill, stamp, data)
 
 
 def status_to_msg(name: str, level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
@@ -127,6 +109,9 @@ class Progress:
     index: int  # position of the active skill in the task (-1 when none)
     step: int  # control steps the active skill has run
     state: str  # "running", "succeeded", "failed", "done"
+    # The skill that ended at this step, as "A:success" / "A:failure" ("" when none did):
+    # what a refiner needs to close its last transition (reward, terminated vs truncated).
+    ended: str = ""
 
 
 def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
@@ -134,7 +119,7 @@ def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
     arr.header.stamp = stamp_from_ns(p.stamp_ns)
     arr.status = [status_to_msg("sequencer", STATUS_OK, f"{task}: {p.state} {p.active or '-'}",
                                 {"task": task, "active": p.active, "index": p.index, "step": p.step,
-                                 "state": p.state})]
+                                 "state": p.state, "ended": p.ended})]
     return arr
 
 
@@ -143,6 +128,7 @@ def msg_to_progress(msg: Any) -> Progress:
         raise ConversionError(f"sequencer progress must hold one status, got {len(msg.status)}")
     _, _, _, v = msg_to_status(msg.status[0])
     try:
-        return Progress(ns_from_stamp(msg.header.stamp), v["active"], int(v["index"]), int(v["step"]), v["state"])
+        return Progress(ns_from_stamp(msg.header.stamp), v["active"], int(v["index"]), int(v["step"]), v["state"],
+                        v.get("ended", ""))
     except (KeyError, ValueError) as exc:
         raise ConversionError(f"malformed sequencer progress: {exc}") from exc

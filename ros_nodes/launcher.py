@@ -239,7 +239,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
                       "expected_subscribers": lockstep + (refiner != "none") + record, "wait_for_recorder": record},
     }
     if refiner != "none":
-        nodes["skill_refiner"] = {"policy": refiner, "skills_dir": skills_dir, "use_image": images}
+        nodes["skill_refiner"] = {"policy": refiner, "skills_dir": skills_dir, "use_image": images, "seed": seed}
     bag = run_dir / "bag" if record else None
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}

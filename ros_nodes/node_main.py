@@ -404,3 +404,19 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
             rclpy.try_shutdown()
             stop.restore()
     return code
+
+
+def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s: float) -> None:
+    """End a node's run: write ``result`` as JSON to ``result_path`` (if set), print the table
+    a person reads, and exit with code 0 after ``linger_s`` (so the last messages go out)."""
+    import json
+
+    if result_path:
+        with open(result_path, "w") as f:
+            f.write(json.dumps(result, indent=1) + "\n")
+    print(table, flush=True)
+
+    def _exit() -> None:
+        node.exit_code = 0
+
+    node.create_timer(linger_s, _exit)

@@ -27,7 +27,7 @@ from std_msgs.msg import String
 from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.graph_wait import recorder_listens
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
 from sim_bridge.layout import CONTROL_DT_S
 from sim_bridge.scene_state import SceneState, scene_from_arrays
 from sim_bridge.skills import SKILL_STEP_LIMIT, is_success
@@ -61,6 +61,7 @@ class Sequencer(Node):
         self.p = p
         self.task_str = p["task"]
         self.exit_code: int | None = None
+        self._ended = ""  # the skill that ended at the step being published (see Progress.ended)
         self.index = 0
         self.results: list[dict] = []
         self.start_scene: SceneState | None = None
@@ -151,9 +152,12 @@ class Sequencer(Node):
             steps = step - self.start_step
             if is_success(sid, self.start_scene, scene):
                 self._finish(True, steps, scene, step)
+                self._ended = f"{sid}:success"
             elif steps >= self.p["max_steps"]:
                 self._finish(False, steps, scene, step)
+                self._ended = f"{sid}:failure"
         self._publish(stamp, step, "done" if self.done else "running")
+        self._ended = ""
 
     def _start(self, scene: SceneState, step: int) -> None:
         self.start_scene = scene
@@ -177,19 +181,12 @@ class Sequencer(Node):
                   "max_steps": self.p["max_steps"], "stop_on_failure": self.p["stop_on_failure"]}
         text = json.dumps(result)
         self.pub_result.publish(convert.string_to_msg(text))
-        if self.p["result_path"]:
-            with open(self.p["result_path"], "w") as f:
-                f.write(json.dumps(result, indent=1) + "\n")
-        print(format_result(result), flush=True)
-        self.create_timer(self.p["linger_s"], self._exit)
-
-    def _exit(self) -> None:
-        self.exit_code = 0
+        finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
 
     def _publish(self, stamp: int, step: int, state: str) -> None:
         active = "" if self.done else self.task[self.index]
         idx = -1 if self.done else self.index
-        prog = skill_msgs.Progress(stamp, active, idx, step - self.start_step if active else 0, state)
+        prog = skill_msgs.Progress(stamp, active, idx, step - self.start_step if active else 0, state, self._ended)
         self.pub_progress.publish(skill_msgs.progress_to_msg(prog, self.task_str))
         if active != self._active_published:
             self.pub_active.publish(convert.string_to_msg(active))

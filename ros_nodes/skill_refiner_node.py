@@ -8,6 +8,11 @@ time). Policies: ``zero`` or a policy file (see ``skillgraph.refiner_policy``). 
 that returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
 delta is clipped: this node never publishes a delta outside the bounds.
 
+Every decision also becomes a learner's transition on ``/refiner/transition`` once its
+outcome is known (the next decision, or the sequencer's word that the skill ended:
+``skillgraph.refiner_transitions``), so a recorded run fills a replay buffer
+(``skillgraph-train sac-n-gmm --from-bags``).
+
     skillgraph-skill-refiner --ros-args -p policy:=zero
 """
 
@@ -17,7 +22,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image
@@ -27,7 +32,10 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
+from sim_bridge.layout import CONTROL_DT_S
 from skillgraph.refinement import RefinementSpace
+from skillgraph.refiner_transitions import RefinerTransitions, parse_ended
+from skillgraph.rollout_bag import TRANSITION_NAME, transition_values
 from skillgraph.refiner_policy import RefinerObservation, load_policy, safe_delta
 from skillgraph.skill_file import load_skills
 
@@ -36,6 +44,7 @@ PARAMS = (
     Param("skills_dir", "policies/skills", "folder of the skill files (for each skill's delta size)"),
     Param("macro_step", 16, "control steps per macro-step"),
     Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
+    Param("seed", 0, "the run's seed, recorded in every transition"),
 )
 
 
@@ -50,11 +59,14 @@ class SkillRefiner(Node):
         skills = load_skills(folder)
         self.spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
         self.policy = load_policy(p["policy"], skills)
-        self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0}
+        self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0}
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._images: dict[int, np.ndarray] = {}
         self._decisions: dict[int, skill_msgs.Progress] = {}
         self.pub = self.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        self.pub_transition = self.create_publisher(DiagnosticStatus, T.REFINER_TRANSITION,
+                                                    qos.qos_for(T.REFINER_TRANSITION))
+        self.transitions = RefinerTransitions(seed=p["seed"], control_dt_ns=round(CONTROL_DT_S * 1e9))
         self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE))
         self.create_subscription(Image, T.GRIPPER_IMAGE, self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
@@ -83,9 +95,22 @@ class SkillRefiner(Node):
         except SkillgraphError as exc:
             self.get_logger().warning(f"malformed sequencer progress ignored: {exc}")
             return
+        try:
+            ended = parse_ended(prog.ended)
+        except ValueError as exc:
+            self.get_logger().warning(f"sequencer progress with a malformed 'ended' ignored: {exc}")
+            ended = None
+        if ended is not None:  # closes the last decision of the skill that ended here
+            self._publish_transitions(self.transitions.ended(ended[0], ended[1], prog.stamp_ns))
         if prog.active and prog.step % self.p["macro_step"] == 0:
             self._decisions[prog.stamp_ns] = prog
         self._decide()
+
+    def _publish_transitions(self, transitions: list[dict]) -> None:
+        for t in transitions:
+            self.pub_transition.publish(skill_msgs.status_to_msg(
+                TRANSITION_NAME, skill_msgs.STATUS_OK, "decision", transition_values(**t)))
+            self.counters["transitions"] += 1
 
     def _decide(self) -> None:
         for stamp in sorted(self._decisions):
@@ -106,6 +131,7 @@ class SkillRefiner(Node):
                 self.get_logger().warning(f"{prog.active} step {prog.step}: {warning}")
             self.pub.publish(skill_msgs.delta_to_msg(prog.active, delta, stamp))
             self.counters["deltas"] += 1
+            self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
         # Observations older than the oldest pending decision are no longer needed.
         horizon = min(self._decisions) if self._decisions else max(self._poses, default=0)
         for store in (self._poses, self._images):

@@ -17,7 +17,6 @@ stalls the loop).
 
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
@@ -27,7 +26,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.graph_wait import publishers_matched, recorder_listens
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
 from skillgraph.intentions import INTENTIONS, action_index
 
@@ -139,14 +138,7 @@ class StackBridge(Node):
         self._done = True
         result = {"scene": "stack", "episodes": self.results, "counters": self.counters,
                   "stack_success_rate": float(np.mean([r["stacked_at_end"] for r in self.results]))}
-        if self.p["result_path"]:
-            with open(self.p["result_path"], "w") as f:
-                f.write(json.dumps(result, indent=1) + "\n")
-        print(format_result(result), flush=True)
-        self.create_timer(self.p["linger_s"], self._exit)
-
-    def _exit(self) -> None:
-        self.exit_code = 0
+        finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
 
     def destroy_node(self) -> bool:
         self.get_logger().info(f"stack_bridge stopping: {self.counters}")

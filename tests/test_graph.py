@@ -297,10 +297,29 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
                         buffer_size=200, seed=1)
     train.train(cfg, 20, tmp_path / "train", SKILLS_DIR, progress=False)
     with reserve_domain_id() as domain:
-        res = launcher.run_task("D", 5, policy="sac-n-gmm", refiner=str(tmp_path / "train" / "agent"),
-                                skills_dir=str(SKILLS_DIR), out=tmp_path / "runs", domain_id=domain, timeout_s=120,
+        res = launcher.run_task("DC", 5, record=True, policy="sac-n-gmm", refiner=str(tmp_path / "train" / "agent"),
+                                skills_dir=str(SKILLS_DIR), out=tmp_path / "runs", domain_id=domain, timeout_s=180,
                                 log=lambda *_: None)
     assert res.ok, res.died
+    # The recorded run is learnable: one transition per decision, closed by the next decision
+    # or by the sequencer's verdict, whose outcome it carries.
+    from skillgraph.refinement import RefinementSpace
+    from skillgraph.rollout_bag import read_transitions
+
+    spaces = {sid: RefinementSpace(sk) for sid, sk in load_skills(SKILLS_DIR).items()}
+    trans = read_transitions(res.bag, spaces)
+    assert trans and [t.decision for t in trans] == list(range(len(trans)))
+    for skill in res.result["skills"]:
+        mine = [t for t in trans if t.skill == skill["skill"]]
+        assert mine and len(mine) == -(-skill["steps"] // 16), (skill, len(mine))  # ceil(steps / 16)
+        last = mine[-1]
+        assert (last.terminated, last.truncated, last.reward) == (
+            (True, False, 10.0) if skill["success"] else (False, True, 0.0))
+        assert last.control_steps == skill["steps"]
+        for a, b in zip(mine, mine[1:]):  # each next observation is the next decision's observation
+            assert not (a.terminated or a.truncated) and a.reward == 0.0
+            np.testing.assert_array_equal(a.next_ee_pose, b.ee_pose)
+            np.testing.assert_array_equal(a.next_image, b.image)
     logs = res.run_dir / "logs"
     refiner_log = (logs / "skill_refiner.log").read_text()
     m = re.search(r"'deltas': (\d+), 'repaired': (\d+)", refiner_log)

@@ -3,7 +3,7 @@
 A rollout bag is an ordinary rosbag2 bag. Each refiner decision leaves:
 
 * the observation it was taken in: ``/ee_pose`` (PoseStamped) and
-  ``/gripper_camera/image_raw`` (Image), at log time = the observation's stamp;
+  ``/gripper_camera/image_raw`` (Image), found by header stamp;
 * the delta it published: ``/skill/param_delta`` (the labelled layout of
   ``skillgraph.refinement``; its ``stamp_ns`` label is the observation's stamp);
 * ``/refiner/transition`` (DiagnosticStatus): the keys of ``TRANSITION_KEYS`` — reward,
@@ -14,8 +14,8 @@ The learner's action is recovered from the delta (``RefinementSpace.to_action``,
 for float32 actions), the conditioning vector from the skill id and the skill files, so
 :func:`fill_replay` rebuilds the very buffer the online collector filled (a test checks
 it, array for array). Written by ``sim_bridge.rollout_writer`` during SSP training; any
-bag with the same topics (the graph's, once its refiner publishes transitions) reads the
-same way. Bags recorded without ``/refiner/transition`` cannot be learned from exactly
+bag with the same topics reads the same way -- a graph run recorded with the refiner
+(``skillgraph run --refiner AGENT --record``: the refiner publishes its transitions). Bags recorded without ``/refiner/transition`` cannot be learned from exactly
 and are refused with a message saying so.
 """
 
@@ -79,6 +79,10 @@ def _flag(bag: Path, i: int, key: str, text: str) -> bool:
     return text == "true"
 
 
+def _stamp(m: Any) -> int:
+    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+
+
 def _pose(m: Any) -> np.ndarray:
     p, q = m.pose.position, m.pose.orientation
     return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], np.float32)
@@ -101,8 +105,10 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
     for topic in (tn.EE_POSE, tn.GRIPPER_IMAGE, tn.PARAM_DELTA):
         if not msgs.get(topic):
             raise BagError(f"bag {bag} lacks {topic}, needed to rebuild transitions")
-    poses = {t: m for t, m in msgs[tn.EE_POSE]}
-    images = {t: (i, m) for i, (t, m) in enumerate(msgs[tn.GRIPPER_IMAGE])}
+    # By header stamp (the observation's sim time), not log time: a recorder's receive
+    # time need not equal it.
+    poses = {_stamp(m): m for _, m in msgs[tn.EE_POSE]}
+    images = {_stamp(m): (i, m) for i, (_, m) in enumerate(msgs[tn.GRIPPER_IMAGE])}
     deltas: dict[int, tuple[str, np.ndarray]] = {}
     for i, (_, m) in enumerate(msgs[tn.PARAM_DELTA]):
         try:

@@ -1,0 +1,42 @@
+"""The graph refiner's transitions: decisions closed by the next decision or by the skill's end."""
+
+from __future__ import annotations
+
+import pytest
+
+from skillgraph.refiner_transitions import RefinerTransitions, parse_ended
+
+DT = 1_000
+
+
+def test_decisions_chain_and_the_end_carries_the_outcome():
+    tr = RefinerTransitions(seed=7, control_dt_ns=DT)
+    assert tr.decision("A", 0, 0, 0) == []
+    (t,) = tr.decision("A", 0, 16, 16 * DT)
+    assert (t["obs_stamp_ns"], t["next_obs_stamp_ns"], t["reward"], t["terminated"], t["truncated"]) == (
+        0, 16 * DT, 0.0, False, False)
+    (t,) = tr.ended("A", True, 21 * DT)
+    assert t["reward"] == 10.0 and t["terminated"] and not t["truncated"] and t["control_steps"] == 21
+    assert (t["episode"], t["decision"], t["episode_seed"]) == (0, 1, 7)
+    tr.decision("B", 1, 0, 21 * DT)
+    (t,) = tr.ended("B", False, 149 * DT)  # step limit: truncated, no reward
+    assert t["truncated"] and not t["terminated"] and t["reward"] == 0.0 and t["control_steps"] == 128
+
+
+def test_an_end_without_a_decision_or_a_skill_switch_without_an_end():
+    tr = RefinerTransitions(control_dt_ns=DT)
+    assert tr.ended("A", True, 5 * DT) == []  # nothing pending
+    tr.decision("A", 0, 0, 0)
+    assert tr.ended("B", True, 5 * DT) == []  # not the pending skill's end
+    assert tr.decision("C", 1, 0, 9 * DT) == [] and tr.dropped == 1
+
+
+@pytest.mark.parametrize("text, want", [("", None), ("A:success", ("A", True)), ("A':failure", ("A'", False))])
+def test_parse_ended(text, want):
+    assert parse_ended(text) == want
+
+
+@pytest.mark.parametrize("bad", ["A", "A:maybe", ":success"])
+def test_parse_ended_refuses_malformed(bad):
+    with pytest.raises(ValueError, match="ended"):
+        parse_ended(bad)
