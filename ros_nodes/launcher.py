@@ -214,9 +214,9 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     if policy == "sac-n-gmm":
         agent_dir = Path(refiner if refiner not in ("none", "zero") else DEFAULT_AGENT)
         if not (agent_dir / "agent.json").is_file():
-            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder); none at "
-                              f"{agent_dir}. Train one: skillgraph-train sac-n-gmm --steps N --out {DEFAULT_AGENT}/.. "
-                              "(none ships yet), or use --policy n-gmm.")
+            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder's agent/); "
+                              f"none at {agent_dir}. Train one (skillgraph-train sac-n-gmm --steps N) and pass "
+                              "--refiner <out>/agent, or use --policy n-gmm.")
         refiner = str(agent_dir)
     elif policy != "n-gmm":
         raise LaunchError(f"unknown policy {policy!r}: n-gmm or sac-n-gmm")
@@ -357,8 +357,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack"),
                    help="tabletop: a skill task (default); stack: box stacking with SAC-Q")
     r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q"),
-                   help="tabletop: n-gmm (raw GMM skills, default) or sac-n-gmm (refined by the trained SAC "
-                        "refiner); stack: sac-q (the default there)")
+                   help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
+                        f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there)")
     r.add_argument("--episodes", type=int, default=10, help="stack: episodes to run (default 10)")
     r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
                    help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
@@ -387,7 +387,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             if args.policy == "sac-q":
                 raise LaunchError("--policy sac-q is for --scene stack")
-            res = run_task(args.task, args.seed, args.record, args.policy or "n-gmm", args.refiner, args.mode,
+            # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
+            policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
+            if args.policy is None:
+                print(f"policy {policy}" + (f" (the shipped agent {DEFAULT_AGENT})" if policy == "sac-n-gmm" else
+                                            " (no trained agent ships: raw skills)"))
+            res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images)
     except SkillgraphError as exc:

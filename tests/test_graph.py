@@ -301,12 +301,25 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
                                 skills_dir=str(SKILLS_DIR), out=tmp_path / "runs", domain_id=domain, timeout_s=180,
                                 log=lambda *_: None)
     assert res.ok, res.died
+    # Refined on the graph exactly as in process (same agent, same seed, same decision schedule).
+    from sim_bridge.skill_rollout import RefinerHook
+    from skillgraph.refiner_policy import load_policy
+
+    skills = load_skills(SKILLS_DIR)
+    world = TabletopWorld()
+    try:
+        hook = RefinerHook(world, load_policy(str(tmp_path / "train" / "agent"), skills))
+        local = run_task_in_process(world, "DC", skills, 5, hook=hook)
+    finally:
+        world.close()
+    assert [(r.skill, r.success, r.steps) for r in local.runs] == [
+        (r["skill"], r["success"], r["steps"]) for r in res.result["skills"]]
     # The recorded run is learnable: one transition per decision, closed by the next decision
     # or by the sequencer's verdict, whose outcome it carries.
     from skillgraph.refinement import RefinementSpace
     from skillgraph.rollout_bag import read_transitions
 
-    spaces = {sid: RefinementSpace(sk) for sid, sk in load_skills(SKILLS_DIR).items()}
+    spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
     trans = read_transitions(res.bag, spaces)
     assert trans and [t.decision for t in trans] == list(range(len(trans)))
     for skill in res.result["skills"]:
