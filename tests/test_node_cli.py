@@ -20,6 +20,10 @@ HELP = {
     "skillgraph-fit": ["--demos", "--all", "--k"],
     "skillgraph-eval": ["--policy", "--task-trials"],
     "skillgraph-bag": ["info", "echo"],
+    "skillgraph-stack-bridge": ["episodes", "action_timeout_s", "wait_for_recorder"],
+    "skillgraph-scheduler": ["mode", "xi", "checkpoint"],
+    "skillgraph-actor": ["checkpoint", "greedy", "xi"],
+    "skillgraph-train": ["sac-n-gmm", "n-sac-gmm", "sac-q"],
 }
 
 
@@ -50,6 +54,9 @@ def test_skillgraph_run_help_lists_the_options():
     (["skillgraph-sim-bridge", "--ros-args", "-p", "seed:=-4"], "seed"),
     (["skillgraph-sequencer", "--ros-args", "-p", "task:=AXB"], "'X'"),
     (["skillgraph-skill-executor", "--ros-args", "-p", "macro_step:=0"], "macro_step"),
+    (["skillgraph-scheduler", "--ros-args", "-p", "mode:=greedy"], "mode"),
+    (["skillgraph-actor", "--ros-args", "-p", "checkpoint:=no/such/agent"], "checkpoint"),
+    (["skillgraph-stack-bridge", "--ros-args", "-p", "episodes:=0"], "episodes"),
 ])
 def test_bad_parameters_are_clear_errors(args, message, tmp_path):
     import os

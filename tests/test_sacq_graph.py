@@ -171,3 +171,28 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain):
     assert bridge.wait(30) == 0
     log = bridge.output()
     assert "'malformed': 3" in log and "unknown action index" in log
+
+
+def test_run_stack_refuses_a_missing_checkpoint(tmp_path):
+    from ros_nodes.launcher import LaunchError
+
+    with pytest.raises(LaunchError, match="no/such/agent"):
+        run_stack(checkpoint=tmp_path / "no/such/agent", out=tmp_path)
+
+
+def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
+    from sim_bridge.sacq_report import main as report_main
+
+    for name, rates in (("sac-q-s0", [0.0, 0.5, 1.0]), ("sac-q-s1", [0.0, 0.9, 0.9]), ("main-only-s0", [0, 0, 0])):
+        d = tmp_path / "runs" / name
+        d.mkdir(parents=True)
+        rows = ["env_steps,updates,intention,success_rate,mean_return,main_success_rate,wall_s"]
+        rows += [f"{i * 100},0,{'reach' if 'sac-q' in name else 'stack'},{r},0,0,{i}" for i, r in enumerate(rates)]
+        (d / "eval.csv").write_text("\n".join(rows) + "\n")
+    assert report_main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    res = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
+    assert res["sac-q"]["0"]["first_actions_at_80pct"] == {"reach": 200}
+    assert res["sac-q"]["1"]["first_actions_at_80pct"] == {"reach": 100}
+    assert res["main-only"]["0"]["last_success"] == {"stack": 0.0}
+    assert (tmp_path / "out" / "curves.png").stat().st_size > 1000
+    assert report_main([str(tmp_path / "nothing-here"), "--out", str(tmp_path / "o2")]) == 2
