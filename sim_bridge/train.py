@@ -56,12 +56,15 @@ MACRO_STEPS_PER_DECISION = 16
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False):
     """Top-level (picklable) factory for environment worker processes."""
     import logging
+    import multiprocessing
 
     from sim_bridge.refine_env import RefineEnv
 
     # Random SSP actions push targets against the workspace box all the time; the world's
-    # clamp warnings would bury the progress bar (the clamp itself still applies).
-    logging.getLogger("sim_bridge").setLevel(logging.ERROR)
+    # clamp warnings would bury the progress bar (the clamp itself still applies). Only in
+    # worker processes: the vector env also builds one env here to read the spaces.
+    if multiprocessing.parent_process() is not None:
+        logging.getLogger("sim_bridge").setLevel(logging.ERROR)
     from skillgraph.refinement import rotation_free_mask
 
     skills = load_skills(Path(skills_dir))
