@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.intentions import INTENTIONS
 from skillgraph.seeding import versions
 
 RUN_NAME = re.compile(r"^(sac-q|sac-u|main-only)-s(\d+)$")
@@ -71,7 +72,8 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    intentions = list(dict.fromkeys(k for seeds in runs.values() for r in seeds.values() for k in r["curve"]))
+    seen = {k for seeds in runs.values() for r in seeds.values() for k in r["curve"]}
+    intentions = [k for k in INTENTIONS if k in seen] + sorted(seen - set(INTENTIONS))
     fig, axes = plt.subplots(1, len(intentions), figsize=(3.2 * len(intentions), 3.0), sharey=True)
     for ax, name in zip(np.atleast_1d(axes), intentions):
         for method, seeds in runs.items():
@@ -88,7 +90,11 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("success rate (own head)")
-    np.atleast_1d(axes)[-1].legend(fontsize=7, loc="upper left")
+    labels: dict[str, object] = {}  # one legend for all panels: main-only appears on the main panel only
+    for ax in np.atleast_1d(axes):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            labels.setdefault(label, handle)
+    np.atleast_1d(axes)[0].legend(list(labels.values()), list(labels), fontsize=7, loc="upper left")
     fig.suptitle("Box stacking: success of each intention vs actions (band: min-max over seeds)", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
