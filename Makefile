@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph bench-sac skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -62,7 +62,12 @@ $(BENCH_VENV)/.sb3-installed:
 bench-sac: $(STAMP) $(BENCH_VENV)/.sb3-installed
 	$(BIN)/python bench/sac.py --peer-python $(BENCH_VENV)/bin/python
 
-bench: bench-sim bench-gmm bench-graph bench-sac
+# Stacking scene: env actions/s (state, image) vs the report and the tabletop env; SAC-Q updates/s.
+bench-sacq: $(STAMP)
+	$(BIN)/python bench/sacq_env.py
+	$(BIN)/python bench/sacq_updates.py
+
+bench: bench-sim bench-gmm bench-graph bench-sac bench-sacq
 
 # Regenerate the demonstrations that ship in recordings/demos (small: no images).
 demos-ship: $(STAMP)
