@@ -233,9 +233,10 @@ def compare(paths: list[Path], out: Path) -> int:
     plot_skills(results, out / "skills.png")
     names = [r.get("label", r["policy"]) for r in results]
     tasks = list(results[0]["per_task"])
-    print(f"{'task':<10}" + "".join(f"{n:>14}" for n in names))
+    w = max(14, *(len(n) + 2 for n in names))
+    print(f"{'task':<12}" + "".join(f"{n:>{w}}" for n in names))
     for t in tasks:
-        print(f"{t:<10}" + "".join(f"{r['per_task'][t]['mean_completed']:>14.2f}" if t in r["per_task"] else f"{'-':>14}"
+        print(f"{t:<12}" + "".join(f"{r['per_task'][t]['mean_completed']:>{w}.2f}" if t in r["per_task"] else f"{'-':>{w}}"
                                    for r in results))
     print(f"\nplots: {out / 'tasks.png'}, {out / 'skills.png'}")
     return 0

@@ -40,3 +40,21 @@ def test_parse_ended(text, want):
 def test_parse_ended_refuses_malformed(bad):
     with pytest.raises(ValueError, match="ended"):
         parse_ended(bad)
+
+
+def test_eval_compare_plots_results_with_different_task_sets(tmp_path, capsys):
+    """skillgraph-eval --compare: tasks the results share, one series per label (not per policy)."""
+    import json
+
+    from sim_bridge.evaluate import compare
+
+    def result(label, tasks):
+        return {"policy": "sac-n-gmm", "label": label,
+                "per_task": {t: {"mean_completed": 1.5, "std_over_seeds": 0.1} for t in tasks},
+                "per_skill": {s: {"success_rate": 0.9} for s in ("A", "B")}}
+    for name, tasks in (("full", ["AB", "BA", "ABA'"]), ("short", ["AB", "BA"])):
+        (tmp_path / f"{name}.json").write_text(json.dumps(result(name, tasks)))
+    assert compare([tmp_path / "full.json", tmp_path / "short.json"], tmp_path / "out") == 0
+    assert (tmp_path / "out" / "tasks.png").stat().st_size > 1000
+    out = capsys.readouterr().out
+    assert "full" in out and "short" in out and "ABA'" in out  # the table lists every task, '-' where missing
