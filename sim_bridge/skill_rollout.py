@@ -10,6 +10,8 @@ import numpy as np
 
 from sim_bridge.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion, is_success, sample_precondition
 from sim_bridge.tabletop import SceneState, TabletopWorld
+from skillgraph.refinement import RefinementSpace
+from skillgraph.refiner_policy import RefinerObservation, safe_delta
 from skillgraph.seeding import make_rng
 from skillgraph.skill import Skill
 from skillgraph.skill_ids import canonical_skill_id, completed_in_order, parse_task
@@ -27,8 +29,6 @@ class RefinerHook:
     skill until the next decision -- the refinement env's and the graph's schedule."""
 
     def __init__(self, world: TabletopWorld, policy, macro_step: int = 16, mask=None) -> None:
-        from skillgraph.refinement import RefinementSpace
-
         self.world, self.policy, self.macro_step = world, policy, int(macro_step)
         self.mask = mask  # optional (K*10,) 0/1 array: fields the refiner may change (ablations)
         self._space_of: dict[str, RefinementSpace] = {}
@@ -38,10 +38,9 @@ class RefinerHook:
     def __call__(self, sid: str, step: int, skill: Skill) -> Skill:
         if step % self.macro_step:
             return self._active or skill
-        from skillgraph.refinement import RefinementSpace
-        from skillgraph.refiner_policy import RefinerObservation, safe_delta
-
-        space = self._space_of.setdefault(sid, RefinementSpace(skill))
+        space = self._space_of.get(sid)
+        if space is None:  # built once per skill: a decision must not rebuild it
+            space = self._space_of[sid] = RefinementSpace(skill)
         pos, quat = self.world.ee_pose()
         delta, warning = safe_delta(space, self.policy.act(
             RefinerObservation(sid, step, pos, quat, self.world.gripper_image())))
