@@ -196,3 +196,29 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     assert res["main-only"]["0"]["last_success"] == {"stack": 0.0}
     assert (tmp_path / "out" / "curves.png").stat().st_size > 1000
     assert report_main([str(tmp_path / "nothing-here"), "--out", str(tmp_path / "o2")]) == 2
+
+
+@pytest.mark.parametrize("label, data, message", [
+    ("rewards;intentions=reach,move,lift,hover,stack;episode=0;step=1;terminated=maybe;truncated=false",
+     [0.0] * 5, "terminated='maybe'"),
+    ("rewards;intentions=reach,stack;episode=0;step=1;terminated=false;truncated=false", [0.0] * 5, "intentions must"),
+    ("rewards;episode=0;step=1", [0.0] * 5, "has keys"),
+    ("observation;episode=-1;step=0", [0.0] * 5, "episode must be >= 0"),
+    ("observation;episode=x;step=0", [0.0] * 5, "not an integer"),
+])
+def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message):
+    from skillgraph.sacq_wire import RecordError
+
+    msg = sacq_msgs.observation_to_msg(np.asarray(data), 0, 0)
+    msg.layout.dim[0].label = label
+    with pytest.raises(RecordError, match=message):
+        parse_record(msg, label.split(";")[0])
+
+
+def test_sacq_record_with_nan_or_wrong_size_is_refused():
+    from skillgraph.sacq_wire import RecordError
+
+    with pytest.raises(RecordError, match="NaN"):
+        parse_record(sacq_msgs.observation_to_msg(np.array([0.0, np.nan]), 3, 4), "observation")
+    with pytest.raises(RecordError, match="expected 5"):
+        parse_record(sacq_msgs.observation_to_msg(np.zeros(4), 3, 4), "observation", 5)
