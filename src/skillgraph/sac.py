@@ -114,8 +114,12 @@ class SAC:
         self.critic_target.load_state_dict(self.critic.state_dict())
         for p in self.critic_target.parameters():
             p.requires_grad_(False)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic)
+        self.critic_params = list(self.critic.parameters())
+        self._polyak_pairs = (self.critic_params, list(self.critic_target.parameters()))
+        # fused: one kernel per optimizer step instead of a Python loop of ops per tensor (CPU
+        # default is the loop); the same Adam arithmetic.
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
         self.target_entropy = float(cfg.target_entropy if cfg.target_entropy is not None else -cfg.act_dim)
         self.log_alpha = torch.tensor(float(np.log(cfg.alpha)), requires_grad=cfg.autotune)
         self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=cfg.lr_alpha) if cfg.autotune else None
@@ -150,10 +154,12 @@ class SAC:
         self.opt_critic.zero_grad()
         critic_loss.backward()
         self.opt_critic.step()
-        # The actor sees the critic just updated (CleanRL's order); critic grads from this
-        # pass are cleared by the next critic zero_grad.
+        # The actor sees the critic just updated (CleanRL's order). The critic is frozen for this
+        # pass: the backward then computes only dQ/da, not weight gradients nobody uses.
         a, logp = self.actor(obs)
+        self._critic_grad(False)
         q1p, q2p = self.critic(obs, a)
+        self._critic_grad(True)
         actor_loss = (alpha * logp - torch.min(q1p, q2p)).mean()
         if self.cfg.action_l2:
             actor_loss = actor_loss + self.cfg.action_l2 * a.pow(2).sum(-1).mean()
@@ -169,13 +175,16 @@ class SAC:
             alpha_loss.backward()
             self.opt_alpha.step()
             losses["alpha_loss"] = alpha_loss
-        with torch.no_grad():
-            for p, pt in zip(self.critic.parameters(), self.critic_target.parameters()):
-                pt.lerp_(p, self.cfg.tau)  # in place: pt += tau (p - pt), no temporary per tensor
+        with torch.no_grad():  # in place, one foreach op: pt += tau (p - pt)
+            torch._foreach_lerp_(self._polyak_pairs[1], self._polyak_pairs[0], self.cfg.tau)
         self.updates += 1
         out = {k: float(v.detach()) for k, v in losses.items()}
         out.update(alpha=self.alpha, q_mean=float(q1.detach().mean()), entropy=float(-logp.detach().mean()))
         return out
+
+    def _critic_grad(self, on: bool) -> None:
+        for p in self.critic_params:
+            p.requires_grad_(on)
 
     def _check(self, **losses: torch.Tensor) -> None:
         for name, value in losses.items():
@@ -237,6 +246,9 @@ class SAC:
             agent.opt_critic.load_state_dict(blob["opt_critic"])
             if agent.opt_alpha is not None and "opt_alpha" in blob:
                 agent.opt_alpha.load_state_dict(blob["opt_alpha"])
+            for opt in (agent.opt_actor, agent.opt_critic):  # checkpoints saved before fused Adam say False
+                for group in opt.param_groups:
+                    group["fused"] = True
         except (RuntimeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"checkpoint {p}: tensors do not match the config: {exc}") from exc
         with torch.no_grad():
