@@ -58,3 +58,29 @@ def test_bad_images_are_refused():
         next(ae.parameters()).fill_(float("nan"))
     with pytest.raises(NonFiniteError):
         ae.train_step(np.zeros((2, 64, 64, 3), np.uint8))
+
+
+def test_frozen_encoder_latents_are_cached_and_refreshed(images):
+    """The replay's latent cache equals encoding afresh; a rewritten slot and a trained
+    encoder are re-encoded, not served stale."""
+    from skillgraph.sac_n_gmm import ImageReplay
+
+    ae = ImageAutoencoder(AEConfig(latent_dim=8, channels=(8, 8, 8, 8)))
+    replay = ImageReplay(16, low_dim=3, act_dim=2)
+    for i in range(16):
+        replay.add(np.zeros(3), images[i], np.zeros(2), 0.0, np.zeros(3), images[i + 1], False, False)
+    idx = np.array([0, 5, 5, 15])
+    z, z_next = replay.cached_latents(idx, ae)
+    np.testing.assert_allclose(z, ae.encode(images[idx]), atol=1e-5)
+    np.testing.assert_allclose(z_next, ae.encode(images[idx + 1]), atol=1e-5)
+    replay.flat.pos = 5  # the ring buffer comes round to slot 5 again
+    replay.add(np.zeros(3), images[40], np.zeros(2), 0.0, np.zeros(3), images[41], False, False)
+    z, _ = replay.cached_latents(idx, ae)
+    np.testing.assert_allclose(z[1], ae.encode(images[40:41])[0], atol=1e-5)
+    np.testing.assert_allclose(z[0], ae.encode(images[0:1])[0], atol=1e-5)
+    ae.train_step(images[:8])
+    z, _ = replay.cached_latents(idx, ae)
+    np.testing.assert_allclose(z[0], ae.encode(images[0:1])[0], atol=1e-5)
+    other = ImageAutoencoder(AEConfig(latent_dim=8, channels=(8, 8, 8, 8), seed=1))
+    z, _ = replay.cached_latents(idx, other)
+    np.testing.assert_allclose(z[3], other.encode(images[15:16])[0], atol=1e-5)

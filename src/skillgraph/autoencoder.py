@@ -11,6 +11,7 @@ Weights save like SAC's: ``torch.save`` of tensors, read with ``weights_only=Tru
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,6 +22,8 @@ from torch import nn
 
 from skillgraph.replay import NonFiniteError
 from skillgraph.sac import CheckpointError
+
+_INSTANCES = itertools.count()
 
 
 @dataclass
@@ -59,7 +62,10 @@ class ImageAutoencoder(nn.Module):
             dec.append(nn.ConvTranspose2d(rev[i], rev[i + 1], 4, stride=2, padding=1))
             dec.append(nn.ReLU() if i < len(ch) - 1 else nn.Sigmoid())
         self.decoder = nn.Sequential(*dec)
-        self.opt = torch.optim.Adam(self.parameters(), lr=self.cfg.lr)
+        self.opt = torch.optim.Adam(self.parameters(), lr=self.cfg.lr, fused=True)
+        # (instance, steps) names the encoder's current weights: latents cached under another are stale
+        self.instance = next(_INSTANCES)
+        self.steps = 0
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         z = self.encoder(x)
@@ -83,6 +89,7 @@ class ImageAutoencoder(nn.Module):
         self.opt.zero_grad()
         total.backward()
         self.opt.step()
+        self.steps += 1
         return parts
 
     def save(self, path: str | Path) -> Path:

@@ -6,7 +6,8 @@ gripper image + the skill's conditioning vector — its initial GMM parameters (
 official code does, ``conditioning="params"``) or a one-hot (``"onehot"``). The replay
 keeps raw images (uint8) so latents are recomputed with the current encoder at update
 time; the autoencoder trains on its own reconstruction loss and SAC sees detached
-latents. Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
+latents. With a frozen encoder (``ae_updates_every=0``) a transition's latents never
+change, so each is encoded once, on first sampling, and kept beside the images. Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
 """
 
 from __future__ import annotations
@@ -97,6 +98,8 @@ class ImageReplay:
         self.flat = ReplayBuffer(capacity, low_dim, act_dim)
         self.images = np.zeros((capacity,) + IMAGE_SHAPE, np.uint8)
         self.next_images = np.zeros((capacity,) + IMAGE_SHAPE, np.uint8)
+        self._latents: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # z, next z, valid
+        self._latents_key: tuple[int, int] | None = None  # the encoder's (instance, steps)
 
     def __len__(self) -> int:
         return len(self.flat)
@@ -106,6 +109,24 @@ class ImageReplay:
         self.flat.add(low, action, reward, next_low, terminated, truncated)  # validates (NaN/inf)
         self.images[i] = image
         self.next_images[i] = next_image
+        if self._latents is not None:
+            self._latents[2][i] = False  # a new transition in this slot: its latents are not known yet
+
+    def cached_latents(self, idx: np.ndarray, ae: ImageAutoencoder) -> tuple[np.ndarray, np.ndarray]:
+        """Latents of the images (and next images) at ``idx`` under ``ae``, encoding only the
+        slots not seen before; the cache starts over when ``ae`` is another or has trained since."""
+        key = (ae.instance, ae.steps)
+        if self._latents is None or self._latents_key != key:
+            n, d = len(self.images), ae.cfg.latent_dim
+            self._latents = (np.zeros((n, d), np.float32), np.zeros((n, d), np.float32), np.zeros(n, bool))
+            self._latents_key = key
+        z, z_next, valid = self._latents
+        missing = np.unique(idx[~valid[idx]])
+        if missing.size:
+            z[missing] = ae.encode(self.images[missing])
+            z_next[missing] = ae.encode(self.next_images[missing])
+            valid[missing] = True
+        return z[idx], z_next[idx]
 
     def sample(self, n: int, rng: np.random.Generator):
         idx = rng.integers(0, len(self.flat), size=n)
@@ -153,8 +174,13 @@ class SACNGMMAgent:
         return a
 
     def update(self, replay: ImageReplay) -> dict[str, float]:
-        _, (low, act, rew, next_low, term, trunc, img, next_img) = replay.sample(self.cfg.batch_size, self.rng)
-        batch = Batch(self.features(low, img), act, rew, self.features(next_low, next_img), term, trunc)
+        idx, (low, act, rew, next_low, term, trunc, img, next_img) = replay.sample(self.cfg.batch_size, self.rng)
+        if self.cfg.ae_updates_every == 0:  # frozen encoder: each transition encoded once
+            z, z_next = replay.cached_latents(idx, self.ae)
+            batch = Batch(np.concatenate([low, z], axis=1), act, rew, np.concatenate([next_low, z_next], axis=1),
+                          term, trunc)
+        else:
+            batch = Batch(self.features(low, img), act, rew, self.features(next_low, next_img), term, trunc)
         out = self.sac.update(batch)
         # ae_updates_every == 0: the encoder stays as pretrained (frozen), SAC-only updates.
         if self.cfg.ae_updates_every and self.sac.updates % self.cfg.ae_updates_every == 0:
