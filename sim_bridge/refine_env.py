@@ -12,6 +12,15 @@ skills) and ``skill_params`` (the skill's initial GMM parameters, flattened and 
 what the official code conditions on). Reward ``success_reward`` (10) on success.
 ``terminated`` on success, ``truncated`` at ``max_skill_steps`` control steps (128) —
 kept apart, so a learner bootstraps through truncation.
+
+Chained starts (``chain_prob`` > 0, not in the paper): in that fraction of episodes the
+start is where a task would put it — the SSP start of a random *other* skill, that skill
+run to its end unrefined, then the episode's skill from the pose and scene it left. In a
+task every skill but the first starts like that, far outside the SSP box (the drawer
+handle after A is 0.25 m from it), and a refiner trained only on SSP starts meets those
+poses first at evaluation. A prefix skill that fails, or leaves the scene outside the
+episode skill's precondition, falls back to the plain SSP start of the same seed. Which
+episodes chain, and with what, follows from the episode seed alone.
 """
 
 from __future__ import annotations
@@ -24,8 +33,8 @@ from gymnasium import spaces
 
 from sim_bridge.cameras import GRIPPER_CAMERA
 from sim_bridge.gym_env import choose_episode
-from sim_bridge.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
-from sim_bridge.skills import SSP_REGION, StartRegion, is_success
+from sim_bridge.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for, run_skill
+from sim_bridge.skills import SSP_REGION, StartRegion, is_success, precondition_holds
 from sim_bridge.tabletop import TabletopWorld
 from skillgraph.refinement import N_FIELDS, RefinementSpace
 from skillgraph.sac_n_gmm import PARAMS_BOUND, conditioning_vectors, observation
@@ -44,8 +53,10 @@ class RefineEnv(gym.Env):
     def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
                  max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
                  region: StartRegion = SSP_REGION, render_mode: str | None = None,
-                 field_mask: np.ndarray | None = None) -> None:
+                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0) -> None:
         super().__init__()
+        if not 0.0 <= chain_prob <= 1.0:
+            raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
         missing = [s for s in SKILL_IDS if s not in skills]
         if missing:
             raise KeyError(f"RefineEnv needs all seven skills; missing {missing}")
@@ -64,6 +75,7 @@ class RefineEnv(gym.Env):
         self.success_reward = float(success_reward)
         self.region = region
         self.render_mode = render_mode
+        self.chain_prob = float(chain_prob)
         # Ablations: a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
         self.field_mask = None if field_mask is None else np.asarray(field_mask, dtype=float)
         self.world = TabletopWorld()
@@ -92,10 +104,26 @@ class RefineEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
-        # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
-        self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
+        prev, prefix_steps = self._chained_start(episode_seed) if self.chain_prob > 0 else (None, 0)
+        if prev is None:
+            # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
+            self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
         self._steps = 0
-        return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0}
+        return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0,
+                             "prev_skill": prev or "", "prefix_steps": prefix_steps}
+
+    def _chained_start(self, episode_seed: int) -> tuple[str | None, int]:
+        """Maybe start where another skill ends (module docstring); (that skill or None, its steps)."""
+        rng = np.random.default_rng([episode_seed, 1])  # its own stream: the SSP start keeps the seed's
+        if rng.random() >= self.chain_prob:
+            return None, 0
+        prev = str(rng.choice([s for s in SKILL_IDS if s != self.skill]))
+        reset_for(self.world, [prev, self.skill], episode_seed, self.region)
+        run = run_skill(self.world, self.skills[prev], self.max_skill_steps)
+        if not (run.success and precondition_holds(self.skill, run.final_scene)):
+            return None, run.steps
+        self._start_scene = run.final_scene
+        return prev, run.steps
 
     def step(self, action):
         if self.skill is None:

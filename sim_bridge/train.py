@@ -53,7 +53,8 @@ from skillgraph.skill_ids import SKILL_IDS
 MACRO_STEPS_PER_DECISION = 16
 
 
-def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False):
+def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
+                    chain_prob: float = 0.0):
     """Top-level (picklable) factory for environment worker processes."""
     import logging
     import multiprocessing
@@ -69,13 +70,13 @@ def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bo
 
     skills = load_skills(Path(skills_dir))
     mask = rotation_free_mask(next(iter(skills.values()))) if no_quaternion else None
-    return RefineEnv(skills, skill=skill, field_mask=mask)
+    return RefineEnv(skills, skill=skill, field_mask=mask, chain_prob=chain_prob)
 
 
-def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool):
+def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool, chain_prob: float = 0.0):
     from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 
-    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion)] * workers
+    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob)] * workers
     # SAME_STEP: a finished episode's last observation comes back in info["final_obs"] and
     # the reset observation in obs, so every step yields one transition per worker.
     return AsyncVectorEnv(fns, context="spawn", autoreset_mode=AutoresetMode.SAME_STEP)
@@ -93,7 +94,7 @@ class SSPTrainer:
 
     def __init__(self, cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2,
                  record_bags: Path | None = None, resume: Path | None = None, capacity: int | None = None,
-                 skill: str | None = None, no_quaternion: bool = False) -> None:
+                 skill: str | None = None, no_quaternion: bool = False, chain_prob: float = 0.0) -> None:
         if workers < 1:
             raise SkillgraphError(f"--workers must be >= 1, got {workers}")
         self.skills = load_skills(skills_dir)
@@ -110,6 +111,9 @@ class SSPTrainer:
         self.skills_dir, self.out, self.workers = skills_dir, out, workers
         self.record_bags = record_bags
         self.skill, self.no_quaternion = skill, no_quaternion
+        if not 0.0 <= chain_prob <= 1.0:
+            raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
+        self.chain_prob = chain_prob
         self.replay = ImageReplay(capacity or self.cfg.buffer_size, self.agent.low_dim, act_dim)
 
     def low_of(self, skill: str, ee_pose: np.ndarray) -> np.ndarray:
@@ -123,7 +127,7 @@ class SSPTrainer:
         torch.set_num_threads(1)  # small batches on 2 shared cores: one thread is far faster
         cfg, agent, replay, n = self.cfg, self.agent, self.replay, self.workers
         self.out.mkdir(parents=True, exist_ok=True)
-        envs = _vector_env(self.skills_dir, n, self.skill, self.no_quaternion)
+        envs = _vector_env(self.skills_dir, n, self.skill, self.no_quaternion, self.chain_prob)
         envs.action_space.seed(cfg.seed)
         writer = None
         if self.record_bags is not None:
@@ -137,6 +141,7 @@ class SSPTrainer:
         t0 = time.perf_counter()
         stopped, last = None, {}
         successes: list[bool] = []
+        chained = prefix_steps = 0  # episodes started after another skill, and that skill's control steps
         episode = 0
         decisions = 0
         bar = tqdm(total=steps, desc="SSP", unit="dec", file=sys.stderr, disable=not progress, dynamic_ncols=True)
@@ -145,6 +150,8 @@ class SSPTrainer:
             ep_skill = list(info["skill"])
             ep_seed = [int(s) for s in info["episode_seed"]]
             ep_index = list(range(n))
+            chained += sum(bool(p) for p in info["prev_skill"])
+            prefix_steps += int(np.sum(info["prefix_steps"]))
             episode = n
             ep_return = [0.0] * n
             stamps = [writer.observation(obs["ee_pose"][i], obs["gripper_image"][i]) if writer else 0
@@ -185,6 +192,8 @@ class SSPTrainer:
                                       ep_return[i], round(time.perf_counter() - t0, 2)])
                         log_f.flush()  # a run stopped midway still leaves its log
                         ep_skill[i], ep_seed[i] = str(info["skill"][i]), int(info["episode_seed"][i])
+                        chained += bool(info["prev_skill"][i])
+                        prefix_steps += int(info["prefix_steps"][i])
                         ep_index[i], episode, ep_return[i] = episode, episode + 1, 0.0
                         if writer is not None:  # the reset observation starts the next episode
                             stamps[i] = writer.observation(next_obs["ee_pose"][i], next_obs["gripper_image"][i])
@@ -210,7 +219,8 @@ class SSPTrainer:
             agent.save(self.out / "agent", {"decisions": decisions})
         summary = {
             "algorithm": "sac-n-gmm" if self.skill is None else f"n-sac-gmm/{self.skill}", "mode": "online",
-            "no_quaternion": self.no_quaternion, "decisions": decisions,
+            "no_quaternion": self.no_quaternion, "chain_starts": self.chain_prob,
+            "chained_episodes": chained, "prefix_control_steps": prefix_steps, "decisions": decisions,
             "control_steps_approx": MACRO_STEPS_PER_DECISION * decisions,
             "episodes_finished": len(successes), "workers": n,
             "success_rate_last_50": float(np.mean(successes[-50:])) if successes else None,
@@ -322,6 +332,9 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", type=Path, default=None, help="continue from this saved agent folder")
     p.add_argument("--no-quaternion", action="store_true",
                    help="ablation: no orientation refinement (the deltas' rotation fields are zeroed)")
+    p.add_argument("--chain-starts", type=float, default=0.0, metavar="P",
+                   help="fraction of episodes that start where another skill, run unrefined, ends -- as every "
+                        "skill but the first does in a task (default 0: the paper's SSP starts only)")
 
 
 def _run_sac_n_gmm(args: argparse.Namespace) -> int:
@@ -339,7 +352,8 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
                         lr=args.lr, lr_actor=args.lr_actor, action_l2=args.action_l2,
                         ae_updates_every=args.ae_updates_every, residual_init=args.residual_init,
                         seed=seed)
-    out = args.out or Path("recordings/train") / f"{args.algorithm}{'-noquat' if args.no_quaternion else ''}-s{seed}"
+    variant = ("-noquat" if args.no_quaternion else "") + ("-chain" if args.chain_starts else "")
+    out = args.out or Path("recordings/train") / f"{args.algorithm}{variant}-s{seed}"
     if args.no_quaternion and args.record_bags:
         raise SkillgraphError("--record-bags with --no-quaternion is refused: the zeroed rotation fields would "
                               "not give back the policy's actions")
@@ -352,7 +366,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
     else:
         cap = min(cfg.buffer_size, max(args.steps, 1))
         trainer = SSPTrainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
-                             no_quaternion=args.no_quaternion)
+                             no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
         _pretrain(trainer, args)
         summary = trainer.run(args.steps, args.save_every)
         keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
@@ -382,7 +396,7 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
         sub = out / skill_info(sid).slug
         print(f"n-sac-gmm: skill {sid}: {per_skill} decisions -> {sub}", file=sys.stderr)
         trainer = SSPTrainer(cfg, args.skills_dir, sub, args.workers, capacity=min(cfg.buffer_size, per_skill),
-                             skill=sid, no_quaternion=args.no_quaternion)
+                             skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
         _pretrain(trainer, args)
         summaries[sid] = trainer.run(per_skill, args.save_every)
     total = {"algorithm": "n-sac-gmm", "decisions_per_skill": per_skill,

@@ -52,3 +52,40 @@ def test_observation_and_bad_actions(env):
     # Any in-range action is a valid, bounded delta; a macro-step is at most 16 control steps.
     _, _, _, _, info = env.step(np.ones(env.action_space.shape, np.float32))
     assert 1 <= info["steps"] <= 16
+
+
+def test_chained_start_is_where_another_skill_left_the_world(world):
+    """chain_prob=1: the episode starts from the pose and scene a raw run of another skill
+    leaves (reproduced here by hand), the same for the same seed; a failed prefix falls back
+    to the plain SSP start of that seed."""
+    env = RefineEnv(SKILLS, chain_prob=1.0)
+    try:
+        seen = {"chained": 0, "fallback": 0}
+        for seed in range(4):
+            obs, info = env.reset(seed=seed)
+            again, info2 = env.reset(seed=seed)
+            assert info2["prev_skill"] == info["prev_skill"]
+            assert np.array_equal(again["ee_pose"], obs["ee_pose"])
+            assert np.array_equal(again["gripper_image"], obs["gripper_image"])
+            skill, prev = info["skill"], info["prev_skill"]
+            assert prev != skill and info["prefix_steps"] >= 1
+            if prev:
+                seen["chained"] += 1
+                reset_for(world, [prev, skill], info["episode_seed"])
+                run = run_skill(world, SKILLS[prev])
+                assert run.success and run.steps == info["prefix_steps"]
+            else:
+                seen["fallback"] += 1
+                reset_for(world, [skill], info["episode_seed"])
+            pos, quat = world.ee_pose()
+            np.testing.assert_allclose(obs["ee_pose"], np.concatenate([pos, quat]), atol=1e-6)
+        assert seen["chained"] >= 1
+    finally:
+        env.close()
+
+
+def test_chain_prob_zero_keeps_the_paper_start_and_bad_values_are_refused(env):
+    _, info = env.reset(seed=3)
+    assert info["prev_skill"] == "" and info["prefix_steps"] == 0
+    with pytest.raises(ValueError, match="chain_prob"):
+        RefineEnv(SKILLS, chain_prob=1.5)
