@@ -173,6 +173,53 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain):
     assert "'malformed': 3" in log and "unknown action index" in log
 
 
+def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny_checkpoint):
+    """Bad observations and intentions are logged and counted; both nodes go on and answer
+    the next good record (the scheduler an intention, the actor an action)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from sim_bridge.stack_env import STATE_SIZE
+
+    actor = ros_domain.start_node([script("skillgraph-actor"), "--ros-args", "-p", f"checkpoint:={tiny_checkpoint}",
+                                   "-p", f"xi:={XI}"])
+    scheduler = ros_domain.start_node([script("skillgraph-scheduler"), "--ros-args", "-p", "mode:=uniform",
+                                       "-p", f"xi:={XI}"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        actions, intentions = [], []
+        node.create_subscription(Float64MultiArray, T.SACQ_ACTION, actions.append, qos.qos_for(T.SACQ_ACTION))
+        node.create_subscription(Float64MultiArray, T.SACQ_INTENTION,  # the scheduler's, not our own bad one
+                                 lambda m: "name=fly" not in m.layout.dim[0].label and intentions.append(m),
+                                 qos.qos_for(T.SACQ_INTENTION))
+        pub_obs = node.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
+        pub_int = node.create_publisher(Float64MultiArray, T.SACQ_INTENTION, qos.qos_for(T.SACQ_INTENTION))
+        ros.spin_until(lambda: pub_obs.get_subscription_count() >= 2 and pub_int.get_subscription_count() >= 1
+                       and node.count_publishers(T.SACQ_ACTION) and node.count_publishers(T.SACQ_INTENTION), 30,
+                       "actor and scheduler on the graph")
+        obs = np.zeros(STATE_SIZE)
+        short = sacq_msgs.observation_to_msg(obs[:3], 0, 1)  # wrong size: the actor refuses it (no scheduling step)
+        nan = sacq_msgs.observation_to_msg(obs, 0, 0)
+        nan.data = [float("nan")] + list(nan.data[1:])  # NaN: both refuse it
+        garbled = sacq_msgs.observation_to_msg(obs, 0, 0)
+        garbled.layout.dim[0].label = "observation;episode=-1;step=0"  # both refuse it
+        for msg in (short, nan, garbled):
+            pub_obs.publish(msg)
+        unknown = sacq_msgs.intention_to_msg(0, np.full(len(INTENTIONS), 0.2), 0, 0)
+        unknown.layout.dim[0].label = unknown.layout.dim[0].label.replace(INTENTIONS[0], "fly")
+        pub_int.publish(unknown)
+        ros.spin_for(0.5)
+        assert not actions and not intentions  # nothing was answered
+        pub_obs.publish(sacq_msgs.observation_to_msg(obs, 0, 0))  # a good one: scheduled, then acted on
+        ros.spin_until(lambda: intentions and actions, 15, "an intention and an action for the good observation")
+        values, data = parse_record(actions[-1], "action")
+        assert (values["episode"], values["step"]) == (0, 0) and 0 <= data[0] < 8 and 0 < data[1] <= 1
+    assert actor.stop() == 0 and scheduler.stop() == 0
+    actor_log, scheduler_log = actor.output(), scheduler.output()
+    assert "'malformed': 4" in actor_log and "'actions': 1" in actor_log, actor_log[-2000:]
+    assert "'malformed': 2" in scheduler_log and "'decisions': 1" in scheduler_log, scheduler_log[-2000:]
+    assert "malformed intention ignored" in actor_log and "malformed observation ignored" in scheduler_log
+
+
 def test_run_stack_refuses_a_missing_checkpoint(tmp_path):
     from ros_nodes.launcher import LaunchError
 
