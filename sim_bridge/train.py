@@ -137,7 +137,8 @@ class SSPTrainer:
                                                          "config": json.dumps(asdict(cfg))}).__enter__()
         log_f = open(self.out / "log.csv", "w", newline="")
         log = csv.writer(log_f)
-        log.writerow(["episode", "decision", "env", "skill", "success", "control_steps", "return", "wall_s"])
+        log.writerow(["episode", "decision", "env", "skill", "success", "control_steps", "return", "wall_s",
+                      "prev_skill"])
         t0 = time.perf_counter()
         stopped, last = None, {}
         successes: list[bool] = []
@@ -148,6 +149,7 @@ class SSPTrainer:
         try:
             obs, info = envs.reset(seed=cfg.seed)
             ep_skill = list(info["skill"])
+            ep_prev = [str(p) for p in info["prev_skill"]]  # the skill run first (chained starts), or ""
             ep_seed = [int(s) for s in info["episode_seed"]]
             ep_index = list(range(n))
             chained += sum(bool(p) for p in info["prev_skill"])
@@ -189,10 +191,11 @@ class SSPTrainer:
                     if done:
                         successes.append(success)
                         log.writerow([ep_index[i], decisions, i, ep_skill[i], int(success), steps_i,
-                                      ep_return[i], round(time.perf_counter() - t0, 2)])
+                                      ep_return[i], round(time.perf_counter() - t0, 2), ep_prev[i]])
                         log_f.flush()  # a run stopped midway still leaves its log
                         ep_skill[i], ep_seed[i] = str(info["skill"][i]), int(info["episode_seed"][i])
-                        chained += bool(info["prev_skill"][i])
+                        ep_prev[i] = str(info["prev_skill"][i])
+                        chained += bool(ep_prev[i])
                         prefix_steps += int(info["prefix_steps"][i])
                         ep_index[i], episode, ep_return[i] = episode, episode + 1, 0.0
                         if writer is not None:  # the reset observation starts the next episode

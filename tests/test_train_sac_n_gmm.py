@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim_bridge import train
+from skillgraph.errors import SkillgraphError
 from skillgraph.rollout_bag import fill_replay
 from skillgraph.sac import CheckpointError
 from skillgraph.sac_n_gmm import SACNGMMAgent, SACNGMMConfig
@@ -73,3 +74,18 @@ def test_bag_without_transitions_is_refused_with_a_reason(tmp_path):
     t = train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=8)
     with pytest.raises(BagError, match="no /refiner/transition"):
         fill_replay([demo], t.replay, t.spaces, t.low_of)
+
+
+def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
+    """--chain-starts 1: every finished episode says in log.csv which skill set its start (or
+    "" where the prefix failed and the SSP start was used); the summary counts them."""
+    trainer = train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=100, chain_prob=1.0)
+    summary = trainer.run(30, save_every=100, progress=False)
+    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    assert rows and summary["chain_starts"] == 1.0
+    assert all(r["prev_skill"] != r["skill"] for r in rows)
+    assert sum(bool(r["prev_skill"]) for r in rows) >= 1
+    assert summary["chained_episodes"] >= sum(bool(r["prev_skill"]) for r in rows)  # + the unfinished ones
+    assert summary["prefix_control_steps"] > 0
+    with pytest.raises(SkillgraphError, match="chain-starts"):
+        train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, chain_prob=-0.1)
