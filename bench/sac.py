@@ -22,17 +22,25 @@ machine noise hits every line alike; medians reported; one torch thread everywhe
   (``features`` of 32 images and 32 next images), the whole ``SACNGMMAgent.update``
   (sample from ``ImageReplay`` + latents + SAC + AE step), and ``agent.act`` (one image
   encoded + actor forward).
+* the same per-decision costs for the agent that was trained and shipped (``--recipe``:
+  256x256 nets, 32-D latent, small frozen autoencoder whose latents are cached in the
+  replay): one ``ImageReplay.add`` of a new transition + ``SACNGMMAgent.update``, and ``act``.
 * SSP collection: ``RefineEnv`` macro-steps (decisions)/s and control steps/s with
   random actions (resets included), in this process and in 2 spawned worker
   processes (one env each) running at once; their rates are summed (the workspace-clamp
-  warnings random deltas cause are silenced).
+  warnings random deltas cause are silenced). And the physics alone: ``stepSimulation``
+  calls/s of the same world (a decision is 16 control steps x 8 substeps).
 
 Projection for ``--interactions`` (500K) decisions on 2 cores, from the medians:
 
 * serial: ``N * (1/collect_2proc + t_act + t_agent_update)`` (collection at the 2-process
   rate, then one full agent update -- SAC + latents + AE -- per decision);
 * overlapped (a collector core and a learner core, perfect pipelining):
-  ``N * max(1/collect_1proc + t_act, t_agent_update)``.
+  ``N * max(1/collect_1proc + t_act, t_agent_update)``;
+* the lower bound of any schedule on 2 cores: all the CPU work divided by two,
+  ``N * (1/collect_1proc + t_act + t_agent_update) / 2``, for the paper-size and the shipped
+  agent; and the floors that no learner can beat: collection alone
+  (``N / collect_2proc``) and the physics substeps alone (``N * 128 / steps_per_s / 2``).
 
 Goals (from the SAC-N-GMM issue): our updates/s >= SB3's; 500K interactions <= 1 hour on
 2 cores (the paper: 8.5 h on an RTX 2080 Ti). Results go to ``bench/sac.json``.
@@ -242,6 +250,18 @@ def main(argv: list[str] | None = None) -> int:
     return drive(args)
 
 
+def _random_image_replay(ir: Any, rng: np.random.Generator) -> Any:
+    """Fill an ``ImageReplay`` with random transitions (speed only depends on the shapes)."""
+    f = ir.flat
+    f.obs[:] = rng.standard_normal(f.obs.shape).astype(np.float32)
+    f.next_obs[:] = rng.standard_normal(f.next_obs.shape).astype(np.float32)
+    f.actions[:] = rng.uniform(-1, 1, f.actions.shape).astype(np.float32)
+    f.pos, f.size = 0, len(f.obs)
+    ir.images[:] = rng.integers(0, 256, ir.images.shape, dtype=np.uint8)
+    ir.next_images[:] = rng.integers(0, 256, ir.next_images.shape, dtype=np.uint8)
+    return ir
+
+
 def drive(args: argparse.Namespace) -> int:
     import multiprocessing as mp
 
@@ -251,6 +271,7 @@ def drive(args: argparse.Namespace) -> int:
     _quiet()
     from sim_bridge.evaluate import load_skills
     from sim_bridge.refine_env import RefineEnv
+    from sim_bridge.layout import SUBSTEPS
     from skillgraph.replay import ReplayBuffer
     from skillgraph.sac_n_gmm import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
     from skillgraph.seeding import versions
@@ -286,16 +307,22 @@ def drive(args: argparse.Namespace) -> int:
     rb.terminated[:] = rb.rewards > 0
     rb.pos, rb.size = 0, args.buffer
     # The agent's image replay (raw uint8 images; latents recomputed at update time).
-    ir = ImageReplay(args.image_buffer, agent.low_dim, act_dim)
+    ir = _random_image_replay(ImageReplay(args.image_buffer, agent.low_dim, act_dim), rng)
     f = ir.flat
-    f.obs[:] = rng.standard_normal(f.obs.shape).astype(np.float32)
-    f.next_obs[:] = rng.standard_normal(f.next_obs.shape).astype(np.float32)
-    f.actions[:] = rng.uniform(-1, 1, f.actions.shape).astype(np.float32)
-    f.pos, f.size = 0, args.image_buffer
-    ir.images[:] = rng.integers(0, 256, ir.images.shape, dtype=np.uint8)
-    ir.next_images[:] = rng.integers(0, 256, ir.next_images.shape, dtype=np.uint8)
     imgs = ir.images[:B]
     obs0, _ = env.reset(seed=0)
+    # The shipped agent's recipe (README): small nets, frozen pretrained encoder, latents cached
+    # in the replay. Steady state: the cache holds every transition but the one just added.
+    recipe = SACNGMMAgent(SACNGMMConfig(hidden=(256, 256), latent_dim=32, ae_channels=(16, 32, 32, 64),
+                                        ae_updates_every=0, lr=3e-4, lr_actor=3e-5, action_l2=5.0,
+                                        residual_init=True), cond_dim, act_dim)
+    rr = _random_image_replay(ImageReplay(args.image_buffer, recipe.low_dim, act_dim), rng)
+    rr.cached_latents(np.arange(len(rr)), recipe.ae)
+    new = (rr.flat.obs[0], rr.images[0], rr.flat.actions[0], 0.0, rr.flat.next_obs[0], rr.next_images[0], False, False)
+
+    def recipe_update() -> None:
+        rr.add(*new)  # one new transition per update, as in training: its latents are encoded once
+        recipe.update(rr)
 
     def sac_update() -> None:
         sac.update(rb.sample(B, rng))
@@ -308,6 +335,8 @@ def drive(args: argparse.Namespace) -> int:
         sac_update()
         agent.update(ir)
         agent.act(obs0)
+        recipe_update()
+        recipe.act(obs0)
 
     ctx = mp.get_context("spawn")
     workers = []
@@ -334,6 +363,9 @@ def drive(args: argparse.Namespace) -> int:
         ae_rate = _rate(lambda: agent.ae.train_step(imgs), S / 2)
         feat_rate = _rate(features, S / 2)
         act_rate = _rate(lambda: agent.act(obs0), S / 3)
+        recipe_rate = _rate(recipe_update, S / 2)
+        recipe_act_rate = _rate(lambda: recipe.act(obs0), S / 3)
+        physics_rate = _rate(env.world._p.stepSimulation, S / 2)
         one = _collect(env, S, seed=r)
         for _, conn in workers:
             conn.send(S)
@@ -342,6 +374,8 @@ def drive(args: argparse.Namespace) -> int:
             "ours_sac_updates_per_s": ours, "sb3_sac_updates_per_s": sb3, "ratio_ours_vs_sb3": ours / sb3,
             "agent_update_ms": 1e3 / agent_rate, "ae_train_step_ms": 1e3 / ae_rate,
             "batch_latents_ms": 1e3 / feat_rate, "act_ms": 1e3 / act_rate, "sac_update_ms": 1e3 / ours,
+            "recipe_update_ms": 1e3 / recipe_rate, "recipe_act_ms": 1e3 / recipe_act_rate,
+            "physics_substeps_per_s": physics_rate,
             "decisions_per_s_1proc": one["decisions_per_s"], "control_steps_per_s_1proc": one["control_steps_per_s"],
             "decisions_per_s_2proc": sum(w["decisions_per_s"] for w in two),
             "control_steps_per_s_2proc": sum(w["control_steps_per_s"] for w in two),
@@ -350,7 +384,8 @@ def drive(args: argparse.Namespace) -> int:
         rounds.append(rec)
         print(f"round {r + 1}/{args.rounds}: SAC ours {ours:.1f}/s, SB3 {sb3:.1f}/s ({ours / sb3:.2f}x) | "
               f"agent update {rec['agent_update_ms']:.1f} ms (AE {rec['ae_train_step_ms']:.1f}, latents "
-              f"{rec['batch_latents_ms']:.1f}), act {rec['act_ms']:.1f} ms | decisions/s 1 proc "
+              f"{rec['batch_latents_ms']:.1f}), act {rec['act_ms']:.1f} ms | recipe update "
+              f"{rec['recipe_update_ms']:.2f} ms, act {rec['recipe_act_ms']:.2f} ms | decisions/s 1 proc "
               f"{rec['decisions_per_s_1proc']:.1f}, 2 proc {rec['decisions_per_s_2proc']:.1f}", flush=True)
     for _, conn in workers:
         conn.send(None)
@@ -369,6 +404,10 @@ def drive(args: argparse.Namespace) -> int:
     t_sac = med["sac_update_ms"] / 1e3
     serial_h = N * (t_collect2 + t_act + t_upd) / 3600
     overlap_h = N * max(t_collect1 + t_act, t_upd) / 3600
+    bound_h = N * (t_collect1 + t_act + t_upd) / 2 / 3600
+    recipe_bound_h = N * (t_collect1 + (med["recipe_act_ms"] + med["recipe_update_ms"]) / 1e3) / 2 / 3600
+    substeps = env.macro_step * SUBSTEPS
+    physics_floor_h = N * substeps / med["physics_substeps_per_s"] / 2 / 3600
     parts = {"collection (2 procs)": N * t_collect2 / 3600, "policy act": N * t_act / 3600,
              "SAC update": N * t_sac / 3600, "AE step + batch latents": N * (t_upd - t_sac) / 3600}
     projection = {
@@ -380,11 +419,18 @@ def drive(args: argparse.Namespace) -> int:
         "serial_breakdown_hours": parts,
         "dominant": max(parts, key=parts.get),
         "sac_only_hours_no_image_part": N * (t_collect2 + t_act + t_sac) / 3600,
+        "two_core_bound_formula": "N * (1/decisions_per_s_1proc + act_s + agent_update_s) / 2",
+        "two_core_bound_hours": bound_h,
+        "recipe_two_core_bound_hours": recipe_bound_h,
+        "collection_floor_hours": N * t_collect2 / 3600,
+        "physics_floor_formula": f"N * {substeps} substeps / physics_substeps_per_s / 2 cores",
+        "physics_floor_hours": physics_floor_h,
         "paper_hours_rtx2080ti": 8.5,
     }
     goals = {"ours_updates_at_least_sb3": med["ratio_ours_vs_sb3"] >= 1.0,
              "500k_interactions_within_1h_serial": serial_h <= 1.0,
-             "500k_interactions_within_1h_overlap": overlap_h <= 1.0}
+             "500k_interactions_within_1h_overlap": overlap_h <= 1.0,
+             "500k_interactions_within_1h_recipe_bound": recipe_bound_h <= 1.0}
     result = {
         "benchmark": "bench/sac.py",
         "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

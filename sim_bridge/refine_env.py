@@ -17,7 +17,7 @@ Chained starts (``chain_prob`` > 0, not in the paper): in that fraction of episo
 start is where a task would put it — the SSP start of a random *other* skill, that skill
 run to its end unrefined, then the episode's skill from the pose and scene it left. In a
 task every skill but the first starts like that, far outside the SSP box (the drawer
-handle after A is 0.25 m from it), and a refiner trained only on SSP starts meets those
+handle after A is ~0.2 m from it), and a refiner trained only on SSP starts meets those
 poses first at evaluation. A prefix skill that fails, or leaves the scene outside the
 episode skill's precondition, falls back to the plain SSP start of the same seed. Which
 episodes chain, and with what, follows from the episode seed alone.

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge import train
+from sim_bridge import ssp_report, train
 from skillgraph.errors import SkillgraphError
 from skillgraph.rollout_bag import fill_replay
 from skillgraph.sac import CheckpointError
@@ -87,5 +87,23 @@ def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     assert sum(bool(r["prev_skill"]) for r in rows) >= 1
     assert summary["chained_episodes"] >= sum(bool(r["prev_skill"]) for r in rows)  # + the unfinished ones
     assert summary["prefix_control_steps"] > 0
+    table = ssp_report.pair_success(ssp_report.read_log(tmp_path / "log.csv"), parts=2)
+    assert sum(n for cells in table.values() for _, n in cells) == len(rows)
+    assert sum(s for cells in table.values() for s, _ in cells) == sum(int(r["success"]) for r in rows)
+    assert all(k.split(">")[0] in (ssp_report.PLAIN, *{r["prev_skill"] for r in rows}) for k in table)
     with pytest.raises(SkillgraphError, match="chain-starts"):
         train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, chain_prob=-0.1)
+
+
+def test_ssp_report_splits_pairs_in_order_and_refuses_a_log_without_prev_skill(tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("skill,success,prev_skill\nD,0,A\nD,0,A\nB,1,\nD,1,A\n")
+    assert ssp_report.pair_success(ssp_report.read_log(log), parts=2) == {
+        "(SSP)>B": [(0, 0), (1, 1)], "A>D": [(0, 2), (1, 1)]}
+    assert ssp_report.main([str(log), "--json", str(tmp_path / "t.json")]) == 0
+    assert json.loads((tmp_path / "t.json").read_text())["pairs"]["A>D"] == [[0, 2], [1, 1]]
+    old = tmp_path / "old.csv"
+    old.write_text("episode,skill,success\n0,A,1\n")
+    with pytest.raises(SkillgraphError, match="old.csv.*prev_skill"):
+        ssp_report.read_log(old)
+    assert ssp_report.main([str(old)]) == 2
