@@ -7,7 +7,8 @@ official code does, ``conditioning="params"``) or a one-hot (``"onehot"``). The 
 keeps raw images (uint8) so latents are recomputed with the current encoder at update
 time; the autoencoder trains on its own reconstruction loss and SAC sees detached
 latents. With a frozen encoder (``ae_updates_every=0``) a transition's latents never
-change, so each is encoded once, on first sampling, and kept beside the images. Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
+change, so each is encoded once, on first sampling, and kept beside the images.
+Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
 """
 
 from __future__ import annotations
