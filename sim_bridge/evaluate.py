@@ -215,7 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ablation: the refiner's orientation deltas are zeroed (positions and priors only)")
     p.add_argument("--compare", type=Path, nargs="+", default=None, metavar="RESULTS",
                    help="instead of evaluating: plot these results.json files (or their folders) side by side")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/eval/<policy>)")
+    p.add_argument("--label", default=None,
+                   help="name in plots and --compare (default: the policy, + -no-quat for the ablation)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/eval/<label>)")
     return p
 
 
@@ -228,10 +230,19 @@ def compare(paths: list[Path], out: Path) -> int:
             results.append(json.loads(f.read_text()))
         except (OSError, ValueError) as exc:
             raise SkillgraphError(f"{f}: cannot read evaluation results: {exc}") from exc
+    # Two results of one policy (the paper's recipe and a variant, both "sac-n-gmm") would be
+    # one series: name those by their folder instead.
+    names = [r.get("label") or r["policy"] for r in results]
+    for p, r, name in zip(paths, results, names):
+        if names.count(name) > 1:
+            r["label"] = (p if p.is_dir() else p.parent).name
+    names = [r.get("label") or r["policy"] for r in results]
+    if len(set(names)) < len(names):
+        raise SkillgraphError(f"--compare: results share a name ({', '.join(names)}): give each its own folder "
+                              f"or --label")
     out.mkdir(parents=True, exist_ok=True)
     plot_tasks(results, out / "tasks.png")
     plot_skills(results, out / "skills.png")
-    names = [r.get("label", r["policy"]) for r in results]
     tasks = list(results[0]["per_task"])
     w = max(14, *(len(n) + 2 for n in names))
     print(f"{'task':<12}" + "".join(f"{n:>{w}}" for n in names))
@@ -245,7 +256,7 @@ def compare(paths: list[Path], out: Path) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    label = args.policy + ("-no-quat" if args.no_quaternion else "")
+    label = args.label or args.policy + ("-no-quat" if args.no_quaternion else "")
     out = args.out or Path("recordings/eval") / label
     try:
         if args.compare:

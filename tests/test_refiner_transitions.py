@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from skillgraph.errors import SkillgraphError
 from skillgraph.refiner_transitions import RefinerTransitions, parse_ended
 
 DT = 1_000
@@ -58,3 +59,25 @@ def test_eval_compare_plots_results_with_different_task_sets(tmp_path, capsys):
     assert (tmp_path / "out" / "tasks.png").stat().st_size > 1000
     out = capsys.readouterr().out
     assert "full" in out and "short" in out and "ABA'" in out  # the table lists every task, '-' where missing
+
+
+def test_eval_compare_names_results_of_one_label_by_their_folders(tmp_path, capsys):
+    """Two "sac-n-gmm" results (the recipe and a variant) stay two series, named by folder."""
+    import json
+
+    from sim_bridge.evaluate import compare
+
+    for name, mean in (("sac-n-gmm", 1.0), ("sac-n-gmm-chain", 2.0)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(
+            {"policy": "sac-n-gmm", "label": "sac-n-gmm", "per_task": {"AB": {"mean_completed": mean,
+                                                                               "std_over_seeds": 0.0}},
+             "per_skill": {"A": {"success_rate": 0.9}}}))
+    assert compare([tmp_path / "sac-n-gmm", tmp_path / "sac-n-gmm-chain"], tmp_path / "out") == 0
+    out = capsys.readouterr().out
+    assert "sac-n-gmm-chain" in out and "1.00" in out and "2.00" in out
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "a.json").write_text((tmp_path / "sac-n-gmm" / "results.json").read_text())
+    (tmp_path / "x" / "b.json").write_text((tmp_path / "sac-n-gmm" / "results.json").read_text())
+    with pytest.raises(SkillgraphError, match="share a name"):
+        compare([tmp_path / "x" / "a.json", tmp_path / "x" / "b.json"], tmp_path / "out2")
