@@ -138,7 +138,7 @@ class SSPTrainer:
         log_f = open(self.out / "log.csv", "w", newline="")
         log = csv.writer(log_f)
         log.writerow(["episode", "decision", "env", "skill", "success", "control_steps", "return", "wall_s",
-                      "prev_skill"])
+                      "prev_skill", "episode_seed"])
         t0 = time.perf_counter()
         stopped, last = None, {}
         successes: list[bool] = []
@@ -191,7 +191,7 @@ class SSPTrainer:
                     if done:
                         successes.append(success)
                         log.writerow([ep_index[i], decisions, i, ep_skill[i], int(success), steps_i,
-                                      ep_return[i], round(time.perf_counter() - t0, 2), ep_prev[i]])
+                                      ep_return[i], round(time.perf_counter() - t0, 2), ep_prev[i], ep_seed[i]])
                         log_f.flush()  # a run stopped midway still leaves its log
                         ep_skill[i], ep_seed[i] = str(info["skill"][i]), int(info["episode_seed"][i])
                         ep_prev[i] = str(info["prev_skill"][i])

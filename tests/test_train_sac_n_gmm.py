@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from sim_bridge import ssp_report, train
+from sim_bridge.refine_env import RefineEnv
+from skillgraph.skill_file import load_skills
 from skillgraph.errors import SkillgraphError
 from skillgraph.rollout_bag import fill_replay
 from skillgraph.sac import CheckpointError
@@ -84,6 +86,13 @@ def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "log.csv")))
     assert rows and summary["chain_starts"] == 1.0
     assert all(r["prev_skill"] != r["skill"] for r in rows)
+    env = RefineEnv(load_skills(SKILLS_DIR), chain_prob=1.0)  # each row's start comes back from its seed
+    try:
+        for r in rows[:2]:
+            _, info = env.reset(options={"episode_seed": int(r["episode_seed"])})
+            assert (info["skill"], info["prev_skill"]) == (r["skill"], r["prev_skill"])
+    finally:
+        env.close()
     assert sum(bool(r["prev_skill"]) for r in rows) >= 1
     assert summary["chained_episodes"] >= sum(bool(r["prev_skill"]) for r in rows)  # + the unfinished ones
     assert summary["prefix_control_steps"] > 0
