@@ -115,7 +115,7 @@ class SAC:
         for p in self.critic_target.parameters():
             p.requires_grad_(False)
         self.critic_params = list(self.critic.parameters())
-        self._polyak_pairs = (self.critic_params, list(self.critic_target.parameters()))
+        self.target_params = list(self.critic_target.parameters())  # same order: the Polyak pairs
         # fused: one kernel per optimizer step instead of a Python loop of ops per tensor (CPU
         # default is the loop); the same Adam arithmetic.
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
@@ -176,7 +176,7 @@ class SAC:
             self.opt_alpha.step()
             losses["alpha_loss"] = alpha_loss
         with torch.no_grad():  # in place, one foreach op: pt += tau (p - pt)
-            torch._foreach_lerp_(self._polyak_pairs[1], self._polyak_pairs[0], self.cfg.tau)
+            torch._foreach_lerp_(self.target_params, self.critic_params, self.cfg.tau)
         self.updates += 1
         out = {k: float(v.detach()) for k, v in losses.items()}
         out.update(alpha=self.alpha, q_mean=float(q1.detach().mean()), entropy=float(-logp.detach().mean()))

@@ -92,6 +92,11 @@ def demo_images(paths) -> np.ndarray:
     return np.concatenate(frames)
 
 
+def _with_latents(low: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The SAC input: the image-free part followed by the image latent, float32 (N, low + latent)."""
+    return np.concatenate([np.atleast_2d(low), z], axis=1).astype(np.float32)
+
+
 class ImageReplay:
     """Flat low-dimensional observations in a ReplayBuffer, images beside them (uint8)."""
 
@@ -157,8 +162,7 @@ class SACNGMMAgent:
         return np.concatenate([obs["ee_pose"], cond], axis=-1).astype(np.float32)
 
     def features(self, low: np.ndarray, images: np.ndarray) -> np.ndarray:
-        z = self.ae.encode(images)
-        return np.concatenate([np.atleast_2d(low), z], axis=1).astype(np.float32)
+        return _with_latents(low, self.ae.encode(images))
 
     def act(self, obs: dict, deterministic: bool = False) -> np.ndarray:
         feats = self.features(self.low(obs), obs["gripper_image"][None])
@@ -178,8 +182,7 @@ class SACNGMMAgent:
         idx, (low, act, rew, next_low, term, trunc, img, next_img) = replay.sample(self.cfg.batch_size, self.rng)
         if self.cfg.ae_updates_every == 0:  # frozen encoder: each transition encoded once
             z, z_next = replay.cached_latents(idx, self.ae)
-            batch = Batch(np.concatenate([low, z], axis=1), act, rew, np.concatenate([next_low, z_next], axis=1),
-                          term, trunc)
+            batch = Batch(_with_latents(low, z), act, rew, _with_latents(next_low, z_next), term, trunc)
         else:
             batch = Batch(self.features(low, img), act, rew, self.features(next_low, next_img), term, trunc)
         out = self.sac.update(batch)
