@@ -193,6 +193,11 @@ class IntentionNet(nn.Module):
         return self.heads(self.torso(obs))
 
 
+def min_over_critics(qs: list[torch.Tensor]) -> torch.Tensor:
+    """The pessimistic estimate: the elementwise minimum of twin critics (one critic: itself)."""
+    return torch.minimum(qs[0], qs[1]) if len(qs) == 2 else qs[0]
+
+
 class Critic(nn.Module):
     """Q_T(s, .) of every intention T; twin critics as two independent nets."""
 
@@ -204,8 +209,7 @@ class Critic(nn.Module):
         return [net(obs) for net in self.nets]
 
     def min_q(self, obs: torch.Tensor) -> torch.Tensor:
-        qs = self.forward(obs)
-        return torch.minimum(qs[0], qs[1]) if len(qs) == 2 else qs[0]
+        return min_over_critics(self.forward(obs))
 
 
 class SACQAgent:
@@ -323,24 +327,16 @@ class SACQAgent:
             per_intention = (((q_taken - target) ** 2) * maskf).sum((0, 1)) / n_valid  # (K,)
             critic_loss = critic_loss + 0.5 * (per_intention * weight).sum()
         self._check(critic_loss=critic_loss)
-        self.opt_critic.zero_grad()
-        critic_loss.backward()
-        if cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.grad_clip)
-        self.opt_critic.step()
+        self._step(self.opt_critic, critic_loss, self.critic)
 
         # Actor: the critic's values from the pass above (before its step), detached; the
         # expectation over the 8 actions is exact, so no reparameterisation is needed.
         with torch.no_grad():
-            q_pi = torch.minimum(qs[0], qs[1]) if len(qs) == 2 else qs[0]
+            q_pi = min_over_critics(qs)
         per_state = (pi * (cfg.alpha * logp - q_pi.detach())).sum(-1)  # (B, N, K)
         actor_loss = (((per_state * maskf).sum((0, 1)) / n_valid) * weight).sum()
         self._check(actor_loss=actor_loss)
-        self.opt_actor.zero_grad()
-        actor_loss.backward()
-        if cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
-        self.opt_actor.step()
+        self._step(self.opt_actor, actor_loss, self.actor)
 
         self.updates += 1
         with torch.no_grad():
@@ -358,6 +354,14 @@ class SACQAgent:
             out[f"entropy_{name}"] = float(ent[i])
             out[f"q_{name}"] = float(qm[i])
         return out
+
+    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, net: nn.Module) -> None:
+        """One gradient step of ``net`` on ``loss``, its gradient norm clipped when ``grad_clip`` > 0."""
+        opt.zero_grad()
+        loss.backward()
+        if self.cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(net.parameters(), self.cfg.grad_clip)
+        opt.step()
 
     def _check(self, **losses: torch.Tensor) -> None:
         for name, value in losses.items():
