@@ -116,3 +116,6 @@ def test_ssp_report_splits_pairs_in_order_and_refuses_a_log_without_prev_skill(t
     with pytest.raises(SkillgraphError, match="old.csv.*prev_skill"):
         ssp_report.read_log(old)
     assert ssp_report.main([str(old)]) == 2
+    with pytest.raises(SkillgraphError, match="missing.csv: cannot read"):
+        ssp_report.read_log(tmp_path / "missing.csv")
+    assert ssp_report.main([str(log), "--parts", "0"]) == 2
