@@ -4,7 +4,7 @@ ROS-free peer measured in the same run.
     python bench/graph.py                          # 5 rounds, ~3.5 min on the 2-core machine
     python bench/graph.py --rounds 1 --seconds 2   # quick look
 
-Every graph is started as separate processes (``ros_nodes.launcher.Graph``: one process
+Every graph is started as separate processes (``ros_nodes.cli.launcher.Graph``: one process
 group per node) in its own ROS domain (``tests/ros_helpers.reserve_domain_id``, discovery
 limited to this machine) and always stopped -- SIGINT, then SIGKILL of the process group --
 whatever happens. Rounds interleave every measurement with its peer, so machine noise hits
@@ -24,7 +24,7 @@ What is measured:
    samples the stamp twice, ``--seconds`` apart; rate = simulated steps between the two
    samples / the wall time between their DDS source timestamps (when the sim published
    them). Peer: the same skills and task in one process without ROS -- the loop body of
-   ``sim_bridge.skill_rollout.run_skill`` (``skill.step`` + ``world.step`` + scene state +
+   ``sim_bridge.tabletop.skill_rollout.run_skill`` (``skill.step`` + ``world.step`` + scene state +
    success detector), with ``gripper_image()`` every 16 steps for the second number.
    Optionally (``--two-node``) also the two-process loop sim_bridge <-> executor with
    ``lockstep:=false`` and a fixed active skill (published latched by the probe), against
@@ -46,7 +46,7 @@ What is measured:
    process, uncompressed), messages/s and MB/s over the window from ``/recorder/stats``,
    drops per topic = the sim_bridge's and executor's logged publish counts - the
    recorder's ``stats.json`` received counts; peer: every message of that bag written
-   again with ``skillgraph.bag_io.BagWriter`` (same CDR bytes, in-process, as fast as
+   again with ``skillgraph.bags.rosbag.BagWriter`` (same CDR bytes, in-process, as fast as
    possible). The recorder there is bound by the graph's rate, so (b) also against a
    synthetic fast publisher: this process publishes pre-serialised 64x64 rgb8 Images and
    PoseStamped (alternately, reliable keep-last 10 like the graph's) as fast as it can for
@@ -89,10 +89,10 @@ sys.path.insert(0, str(REPO))  # run from a checkout without installing
 sys.path.insert(0, str(REPO / "src"))
 sys.path.insert(0, str(REPO / "tests"))  # ros_helpers: domain reservation, bounded context
 
-from sim_bridge.evaluate import load_skills  # noqa: E402
-from sim_bridge.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
-from sim_bridge.skills import is_success  # noqa: E402
-from sim_bridge.tabletop import TabletopWorld  # noqa: E402
+from ros_nodes.cli.evaluate import load_skills  # noqa: E402
+from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
+from sim_bridge.tabletop.skills import is_success  # noqa: E402
+from sim_bridge.tabletop.world import TabletopWorld  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.skill_ids import parse_task  # noqa: E402
 
@@ -221,7 +221,7 @@ def physics_times(world: TabletopWorld, skills: dict, seed: int, n: int = 300) -
 def direct_write(messages: list[tuple[str, str, int, bytes]], out: Path) -> dict:
     """Write (topic, type, stamp, cdr) with BagWriter as fast as possible: msgs/s, MB/s (1e6 B)."""
     from msgs_py import qos
-    from skillgraph.bag_io import BagWriter
+    from skillgraph.bags.rosbag import BagWriter
 
     topics = {}
     for topic, msgtype, _, _ in messages:
@@ -274,7 +274,7 @@ def running_graph(nodes: dict[str, dict], run_dir: Path):
     """Start ``nodes`` as processes in a fresh isolated domain with a probe context; always stop them."""
     from ros_helpers import RclpyContext, reserve_domain_id
 
-    from ros_nodes import launcher
+    from ros_nodes.cli import launcher
 
     with reserve_domain_id() as domain:
         graph = launcher.Graph(nodes, run_dir, domain)

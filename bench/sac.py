@@ -6,7 +6,7 @@
 What is measured (each for ``--seconds`` per round, ``--rounds`` rounds interleaved so
 machine noise hits every line alike; medians reported; one torch thread everywhere):
 
-* SAC gradient updates/s of ``skillgraph.sac.SAC`` with the dimensions of the default
+* SAC gradient updates/s of ``skillgraph.rl.sac.SAC`` with the dimensions of the default
   SAC-N-GMM agent (``SACNGMMConfig``): input = EE pose (7) + image latent (256) +
   conditioning vector (the skills' initial GMM parameters, from the shipped skills),
   action = the refinement delta (K x 10), two 1024-unit layers, batch 32, fixed alpha.
@@ -209,8 +209,8 @@ def _env_worker(conn: Connection, skills_dir: str, seed: int) -> None:
     _quiet()
 
     torch.set_num_threads(1)
-    from sim_bridge.evaluate import load_skills
-    from sim_bridge.refine_env import RefineEnv
+    from ros_nodes.cli.evaluate import load_skills
+    from sim_bridge.tabletop.refine_env import RefineEnv
 
     env = RefineEnv(load_skills(skills_dir))
     conn.send("ready")
@@ -269,11 +269,11 @@ def drive(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     _quiet()
-    from sim_bridge.evaluate import load_skills
-    from sim_bridge.refine_env import RefineEnv
-    from sim_bridge.layout import SUBSTEPS
-    from skillgraph.replay import ReplayBuffer
-    from skillgraph.sac_n_gmm import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
+    from ros_nodes.cli.evaluate import load_skills
+    from sim_bridge.tabletop.refine_env import RefineEnv
+    from sim_bridge.tabletop.layout import SUBSTEPS
+    from skillgraph.rl.replay import ReplayBuffer
+    from skillgraph.sacngmm.agent import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
     from skillgraph.seeding import versions
 
     env = RefineEnv(load_skills(args.skills_dir))

@@ -37,8 +37,8 @@ import gymnasium as gym
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-import sim_bridge  # noqa: E402,F401 - registers the env ids
-from sim_bridge.stack_env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
+import sim_bridge.envs  # noqa: E402,F401 - registers the env ids
+from sim_bridge.stacking.env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
 
 REPORT_ACTIONS_PER_S = 0.17  # the report's SAC-Q on a Toyota HSR in Gazebo (its number)

@@ -38,10 +38,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-from sim_bridge.gym_env import TabletopSkillEnv  # noqa: E402
-from sim_bridge.layout import CONTROL_HZ  # noqa: E402
-from sim_bridge.panda import DOWN_QUAT_XYZW  # noqa: E402
-from sim_bridge.tabletop import SceneState, TabletopWorld  # noqa: E402
+from sim_bridge.tabletop.gym_env import TabletopSkillEnv  # noqa: E402
+from sim_bridge.tabletop.layout import CONTROL_HZ  # noqa: E402
+from sim_bridge.robot.panda import DOWN_QUAT_XYZW  # noqa: E402
+from sim_bridge.tabletop.world import SceneState, TabletopWorld  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
 
 MACRO_STEP = 16

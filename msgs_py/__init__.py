@@ -1,6 +1,6 @@
 """msgs_py: the ROS 2 side of the wire contract.
 
-* :mod:`msgs_py.topics` -- topic names (re-exported from ``skillgraph.topic_names``)
+* :mod:`msgs_py.topics` -- topic names (re-exported from ``skillgraph.wire.topics``)
   and the ROS 2 message type of each topic;
 * :mod:`msgs_py.qos` -- the QoS profile of each topic, for rclpy and for rosbag2 metadata;
 * :mod:`msgs_py.convert` -- fast numpy <-> rclpy message conversions and CDR helpers.

@@ -31,6 +31,7 @@ from std_msgs.msg import Float64, String
 
 from msgs_py.topics import LIGHT_NAMES, msg_class
 from skillgraph.errors import SkillgraphError
+from skillgraph.wire.topics import BASE_FRAME
 
 __all__ = [
     "ConversionError",
@@ -61,7 +62,7 @@ _NS_PER_S = 1_000_000_000
 _MAX_STAMP_NS = (2**31 - 1) * _NS_PER_S + _NS_PER_S - 1
 # Quaternions on the wire must be unit; this absorbs float32 round-off from the sim.
 _QUAT_NORM_TOL = 1e-3
-DEFAULT_FRAME = "panda_link0"
+DEFAULT_FRAME = BASE_FRAME
 
 
 class ConversionError(SkillgraphError, ValueError):

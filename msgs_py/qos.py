@@ -15,7 +15,7 @@ Four classes of topic:
 For bags: the installed rosbags (0.11.x) ``Writer.add_connection`` takes
 ``offered_qos_profiles`` as a *sequence of* :class:`rosbags.interfaces.Qos`, not a YAML
 string (it renders the v9 YAML itself), so :func:`offered_qos` is what to pass to
-``skillgraph.bag_io.BagWriter.add_topic``. :func:`offered_qos_yaml` gives the string
+``skillgraph.bags.rosbag.BagWriter.add_topic``. :func:`offered_qos_yaml` gives the string
 rosbags stores in the MCAP channel metadata, for comparison and for tools that want
 the string form.
 """

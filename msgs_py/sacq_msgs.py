@@ -1,6 +1,6 @@
 """SAC-Q messages (``/sacq/observation``, ``/sacq/intention``, ``/sacq/action``,
 ``/sacq/rewards``): std_msgs/Float64MultiArray with the labelled layout of
-``skillgraph.sacq_wire`` (read its docstring for the format). Parsing is the core's
+``skillgraph.wire.sacq`` (read its docstring for the format). Parsing is the core's
 (``parse_record``), so a bag reader and a node read a record the same way."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from collections.abc import Sequence
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from skillgraph.intentions import INTENTIONS
-from skillgraph.sacq_wire import make_label, parse_record, rewards_label
+from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.wire.sacq import make_label, parse_record, rewards_label
 
 __all__ = ["action_to_msg", "intention_to_msg", "observation_to_msg", "parse_record", "rewards_to_msg"]
 

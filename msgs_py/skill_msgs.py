@@ -1,14 +1,7 @@
 """Skill-level messages: parameter deltas, skill status, sequencer progress.
 
-Parameter delta (``/skill/param_delta``, std_msgs/Float64MultiArray): ``data`` is the
-flat delta of ``skillgraph.refinement`` (component-major, ``FIELDS`` per component);
-the layout has two dimensions whose labels carry what a reader needs to check it::
-
-    dim[0]: label "component;skill=A;stamp_ns=533333333", size K, stride K * 10
-    dim[1]: label "field;in_x,in_y,in_z,out_x,out_y,out_z,rot_x,rot_y,rot_z,prior", size 10, stride 10
-
-``stamp_ns`` is the simulated time of the observation the delta was computed from
-(the lockstep handshake uses it). Any other label, size or stride is a malformed delta.
+Parameter delta (``/skill/param_delta``, std_msgs/Float64MultiArray): the labelled layout
+of ``skillgraph.wire.delta`` (labels, checks and the parser live there, ROS-free).
 
 Skill status (``/skill/status``, diagnostic_msgs/DiagnosticStatus): ``name`` is the
 node, ``level`` OK/WARN/ERROR, ``message`` a one-line summary, ``values`` key/value
@@ -30,7 +23,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from msgs_py.convert import ConversionError, ns_from_stamp, stamp_from_ns
-from skillgraph.refinement import N_FIELDS, DeltaError, delta_layout_labels, parse_delta_layout
+from skillgraph.errors import DeltaError
+from skillgraph.wire.delta import N_FIELDS, delta_layout_labels, parse_delta_layout
 
 
 def _level_int(level: Any) -> int:
@@ -78,7 +72,7 @@ def msg_to_delta(msg: Any) -> ParamDelta:
 
     Checks the layout (two dimensions, the labels above, sizes and strides consistent
     with ``data``) -- not the values: bounds and NaN are the refinement rule's to judge.
-    The rules live in the core (``refinement.parse_delta_layout``), shared with the bag reader.
+    The rules live in the core (``skillgraph.wire.delta``), shared with the bag readers.
     """
     try:
         skill, stamp, data = parse_delta_layout(msg.layout.dim, msg.layout.data_offset, msg.data)

@@ -1,13 +1,13 @@
 """Topic names and ROS 2 message types of the wire contract.
 
-The name strings live in :mod:`skillgraph.topic_names` (import-free, so the ROS-free
+The name strings live in :mod:`skillgraph.wire.topics` (import-free, so the ROS-free
 core can use them); this module re-exports them and adds what only the ROS side
 needs. Nothing else in the project hard-codes a topic string.
 """
 
 from __future__ import annotations
 
-from skillgraph.topic_names import (
+from skillgraph.wire.topics import (
     ALL_TOPICS,
     CLOCK,
     EE_POSE,

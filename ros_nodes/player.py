@@ -59,7 +59,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from msgs_py import topics as T
 from msgs_py.convert import clock_to_msg
 from msgs_py.qos import TOPIC_QOS, qos_for
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import BagError
 
 __all__ = ["PARAMS", "Player", "main", "replay_qos"]

@@ -19,13 +19,14 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from policies import SAC_Q_AGENT
 from skillgraph.errors import SkillgraphError
-from skillgraph.intentions import intention_index
+from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng
 
 PARAMS = (
-    Param("checkpoint", "policies/sac_q/agent", "SAC-Q agent folder (skillgraph-train sac-q output's agent/)"),
+    Param("checkpoint", "", "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
     Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
     Param("greedy", False, "take the most probable action instead of sampling"),
     Param("seed", 0, "seed of the action sampling"),
@@ -41,11 +42,11 @@ class SACQActor(Node):
         self.p = p
         import torch
 
-        from skillgraph.sac_q import SACQAgent
+        from skillgraph.sacq.agent import SACQAgent
 
         torch.set_num_threads(1)
         try:
-            self.agent = SACQAgent.load(p["checkpoint"])
+            self.agent = SACQAgent.load(p["checkpoint"] or SAC_Q_AGENT)
         except (SkillgraphError, OSError) as exc:
             raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
         self.rng = make_rng(p["seed"], "parameter 'seed'")

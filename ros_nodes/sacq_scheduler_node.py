@@ -21,9 +21,9 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
-from skillgraph.intentions import INTENTIONS, MAIN_INDEX
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX
 from skillgraph.seeding import make_rng
 
 PARAMS = (
@@ -45,7 +45,7 @@ class SACQScheduler(Node):
         if p["mode"] == "checkpoint":
             import json
 
-            from skillgraph.scheduler import scheduler_from_state
+            from skillgraph.sacq.scheduler import scheduler_from_state
 
             f = Path(p["checkpoint"]) / "scheduler.json"
             try:

@@ -26,11 +26,11 @@ from std_msgs.msg import String
 
 from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.graph_wait import recorder_listens
-from ros_nodes.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
-from sim_bridge.layout import CONTROL_DT_S
-from sim_bridge.scene_state import SceneState, scene_from_arrays
-from sim_bridge.skills import SKILL_STEP_LIMIT, is_success
+from ros_nodes.runtime.graph_wait import recorder_listens
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
+from sim_bridge.robot.timing import CONTROL_DT_S
+from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
+from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import completed_in_order, parse_task
 

@@ -30,16 +30,17 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from policies import SKILLS_DIR
 from skillgraph.errors import SkillgraphError
-from skillgraph.refinement import RefinementSpace
-from skillgraph.skill import Skill
-from skillgraph.skill_file import load_skills
+from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.skills.skill import Skill
+from skillgraph.skills.skill_file import load_skills
+from skillgraph.wire.topics import BASE_FRAME
 
-BASE_FRAME = "panda_link0"
 
 PARAMS = (
-    Param("skills_dir", "policies/skills", "folder of skill files <slug>.json (all seven are loaded)"),
+    Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
     Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
     Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
     Param("macro_step", 16, "control steps per refinement macro-step"),
@@ -57,7 +58,7 @@ class SkillExecutor(Node):
         if p["macro_step"] < 1 or p["status_every"] < 1 or p["wait_timeout_s"] <= 0:
             raise ParameterError("parameters 'macro_step' and 'status_every' must be >= 1, 'wait_timeout_s' > 0")
         self.p = p
-        folder = Path(p["skills_dir"])
+        folder = Path(p["skills_dir"] or SKILLS_DIR)
         self.skills: dict[str, Skill] = load_skills(folder)
         self.spaces = {sid: RefinementSpace(sk) for sid, sk in self.skills.items()}
         self.active: str = ""

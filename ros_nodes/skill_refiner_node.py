@@ -4,13 +4,13 @@ Observes ``/ee_pose``, ``/gripper_camera/image_raw`` and which skill is active (
 ``/sequencer/progress``, which also says how many steps the skill has run). At every
 macro-step (steps 0, 16, 32, ... of the active skill) it asks its policy for a delta and
 publishes it on ``/skill/param_delta`` (labelled layout, stamped with the observation's
-time). Policies: ``zero`` or a policy file (see ``skillgraph.refiner_policy``). A policy
+time). Policies: ``zero`` or a policy file (see ``skillgraph.sacngmm.policies``). A policy
 that returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
 delta is clipped: this node never publishes a delta outside the bounds.
 
 Every decision also becomes a learner's transition on ``/refiner/transition`` once its
 outcome is known (the next decision, or the sequencer's word that the skill ended:
-``skillgraph.refiner_transitions``), so a recorded run fills a replay buffer
+``skillgraph.sacngmm.transitions``), so a recorded run fills a replay buffer
 (``skillgraph-train sac-n-gmm --from-bags``).
 
     skillgraph-skill-refiner --ros-args -p policy:=zero
@@ -30,18 +30,19 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from policies import SKILLS_DIR
 from skillgraph.errors import SkillgraphError
-from sim_bridge.layout import CONTROL_DT_S
-from skillgraph.refinement import RefinementSpace
-from skillgraph.refiner_transitions import RefinerTransitions, parse_ended
-from skillgraph.rollout_bag import TRANSITION_NAME, transition_values
-from skillgraph.refiner_policy import RefinerObservation, load_policy, safe_delta
-from skillgraph.skill_file import load_skills
+from sim_bridge.robot.timing import CONTROL_DT_S
+from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
+from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
+from skillgraph.sacngmm.policies import RefinerObservation, load_policy, safe_delta
+from skillgraph.skills.skill_file import load_skills
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
-    Param("skills_dir", "policies/skills", "folder of the skill files (for each skill's delta size)"),
+    Param("skills_dir", "", "folder of the skill files, for each skill's delta size (default: the shipped policies/skills)"),
     Param("macro_step", 16, "control steps per macro-step"),
     Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
     Param("seed", 0, "the run's seed, recorded in every transition"),
@@ -55,7 +56,7 @@ class SkillRefiner(Node):
         if p["macro_step"] < 1:
             raise ParameterError("parameter 'macro_step' must be >= 1")
         self.p = p
-        folder = Path(p["skills_dir"])
+        folder = Path(p["skills_dir"] or SKILLS_DIR)
         skills = load_skills(folder)
         self.spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
         self.policy = load_policy(p["policy"], skills)

@@ -1,7 +1,7 @@
 """stack_bridge: the sim bridge of the box-stacking scene (SAC-Q), in lockstep with its actor.
 
-Runs ``sim_bridge.stack_env.StackEnv`` and publishes, per step T of episode E (the
-records of ``skillgraph.sacq_wire``): ``/sacq/observation`` (E, T); then waits for
+Runs ``sim_bridge.stacking.env.StackEnv`` and publishes, per step T of episode E (the
+records of ``skillgraph.wire.sacq``): ``/sacq/observation`` (E, T); then waits for
 ``/sacq/action`` (E, T), executes it and publishes ``/sacq/rewards`` (E, T) -- one reward
 per intention, with terminated/truncated -- and the next observation. Episode E starts
 from seed ``seed + E``. After ``episodes`` episodes it prints a per-episode table, writes
@@ -25,10 +25,10 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.graph_wait import publishers_matched, recorder_listens
-from ros_nodes.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
+from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
-from skillgraph.intentions import INTENTIONS, action_index
+from skillgraph.sacq.intentions import INTENTIONS, action_index
 
 PARAMS = (
     Param("seed", 0, "episode E starts from seed + E"),
@@ -50,7 +50,7 @@ class StackBridge(Node):
         if p["episodes"] < 1 or p["max_steps"] < 1:
             raise ParameterError("parameters 'episodes' and 'max_steps' must be >= 1")
         self.p = p
-        from sim_bridge.stack_env import StackEnv
+        from sim_bridge.stacking.env import StackEnv
 
         self.env = StackEnv(max_steps=p["max_steps"])
         self.pub_obs = self.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))

@@ -1,11 +1,8 @@
-"""The PyBullet side of skillgraph: tabletop world, Cartesian controller, cameras,
-skills' success detectors, scripted experts and the Gymnasium environment.
+"""The PyBullet side of skillgraph, in three rooms: ``robot`` (the Panda, its Cartesian
+controller, cameras, timing), ``tabletop`` (the CALVIN-like scene, its skills, experts and
+envs) and ``stacking`` (the SAC-Q scene).
 
 No rclpy here: the ``sim_bridge`` ROS node in ``ros_nodes`` wraps ``TabletopWorld``.
+Importing this package imports no simulator and no gymnasium (the graph's nodes use its
+PyBullet-free parts); ``import sim_bridge.envs`` registers the Gymnasium ids.
 """
-
-import gymnasium
-
-# Registered by id so `gymnasium.make("skillgraph/TabletopSkill-v0", skill="A")` works.
-gymnasium.register(id="skillgraph/TabletopSkill-v0", entry_point="sim_bridge.gym_env:TabletopSkillEnv")
-gymnasium.register(id="skillgraph/Stack-v0", entry_point="sim_bridge.stack_env:StackEnv")

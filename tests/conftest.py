@@ -7,7 +7,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def world():
-    from sim_bridge.tabletop import TabletopWorld
+    from sim_bridge.tabletop.world import TabletopWorld
 
     w = TabletopWorld()
     yield w

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skillgraph.autoencoder import AEConfig, ImageAutoencoder
-from skillgraph.replay import NonFiniteError
-from skillgraph.sac import CheckpointError
+from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
+from skillgraph.rl.replay import NonFiniteError
+from skillgraph.rl.sac import CheckpointError
 
 
 @pytest.fixture(scope="module")
 def images(world):
     """Gripper images from a short sweep over the desk (the real input distribution)."""
-    from sim_bridge.panda import DOWN_QUAT_XYZW
-    from sim_bridge.tabletop import SceneState
+    from sim_bridge.robot.panda import DOWN_QUAT_XYZW
+    from sim_bridge.tabletop.world import SceneState
 
     world.reset([0.34, -0.15, 0.24], DOWN_QUAT_XYZW, scene=SceneState())
     out = []
@@ -63,7 +63,7 @@ def test_bad_images_are_refused():
 def test_frozen_encoder_latents_are_cached_and_refreshed(images):
     """The replay's latent cache equals encoding afresh; a rewritten slot and a trained
     encoder are re-encoded, not served stale."""
-    from skillgraph.sac_n_gmm import ImageReplay
+    from skillgraph.sacngmm.agent import ImageReplay
 
     ae = ImageAutoencoder(AEConfig(latent_dim=8, channels=(8, 8, 8, 8)))
     replay = ImageReplay(16, low_dim=3, act_dim=2)

@@ -1,4 +1,4 @@
-"""skillgraph.bag_io: bags written with BagWriter read back with read_bag, mcap and rosbags."""
+"""skillgraph.bags.rosbag: bags written with BagWriter read back with read_bag, mcap and rosbags."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 from msgs_py import convert as cv
 from msgs_py import topics as T
 from msgs_py.qos import offered_qos, offered_qos_yaml
-from skillgraph.bag_io import BagWriter, Demo, bag_custom_data, read_bag, read_demo
+from skillgraph.bags.rosbag import BagWriter, Demo, bag_custom_data, read_bag, read_demo
 from skillgraph.errors import BagError, OutputExistsError
 
 PANDA = [f"panda_joint{i}" for i in range(1, 8)] + ["panda_finger_joint1", "panda_finger_joint2"]
@@ -368,5 +368,5 @@ def test_reads_overshooting_cdr_from_serialize_message(tmp_path: Path) -> None:
 
 
 def test_core_does_not_import_rclpy() -> None:
-    code = "import sys, skillgraph.bag_io; sys.exit('rclpy' in sys.modules or 'msgs_py' in sys.modules)"
+    code = "import sys, skillgraph.bags.rosbag; sys.exit('rclpy' in sys.modules or 'msgs_py' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

@@ -11,8 +11,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from ros_nodes import record_demos
-from skillgraph.bag_io import read_demo
+from ros_nodes.cli import demos as record_demos
+from skillgraph.bags.rosbag import read_demo
 from skillgraph.skill_ids import SKILL_IDS, skill_info
 
 REPO = Path(__file__).resolve().parents[1]

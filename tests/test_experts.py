@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim_bridge.rollout import expert_episode
+from sim_bridge.tabletop.expert_rollout import expert_episode
 from skillgraph.skill_ids import SKILL_IDS
 
 SEEDS = range(1000, 1020)  # not the seeds the shipped demos use

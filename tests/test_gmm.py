@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skillgraph import manifold as mf
-from skillgraph.gmm import DegenerateDataError, ManifoldGMM, fit_gmm
-from skillgraph.gmr import GMRModel
+from skillgraph.skills import manifold as mf
+from skillgraph.skills.gmm import DegenerateDataError, ManifoldGMM, fit_gmm
+from skillgraph.skills.gmr import GMRModel
 
 
 def _known_mixture() -> ManifoldGMM:
@@ -122,7 +122,7 @@ def test_gmr_output_is_the_weighted_frechet_mean_of_the_conditionals():
     np.testing.assert_allclose(q, mf.frechet_mean(qk, h), atol=1e-10)
     # Also for conditionals much further apart than a skill's (~0.3 rad): the early stop keeps its promise.
     rng = np.random.default_rng(8)
-    from skillgraph.gmr import weighted_frechet_mean_batch
+    from skillgraph.skills.gmr import weighted_frechet_mean_batch
     base = mf.normalize(rng.normal(size=4))
     pts = mf.exp_map(base, rng.normal(size=(5, 200, 3)) * 0.15)
     w = rng.random((200, 5))

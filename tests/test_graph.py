@@ -16,11 +16,11 @@ from rosbags.highlevel import AnyReader
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes import launcher
-from sim_bridge.evaluate import load_skills
-from sim_bridge.skill_rollout import run_task as run_task_in_process
-from sim_bridge.tabletop import TabletopWorld
-from skillgraph.refinement import N_FIELDS
+from ros_nodes.cli import launcher
+from ros_nodes.cli.evaluate import load_skills
+from sim_bridge.tabletop.skill_rollout import run_task as run_task_in_process
+from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.skills.refinement import N_FIELDS
 from ros_helpers import reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
 
 REPO = Path(__file__).resolve().parents[1]
@@ -290,8 +290,8 @@ def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
 
 def test_a_trained_agent_refines_on_the_graph(tmp_path):
     """skill_refiner loads a (tiny, briefly trained) SAC-N-GMM agent and its deltas are applied."""
-    from sim_bridge import train
-    from skillgraph.sac_n_gmm import SACNGMMConfig
+    from ros_nodes.cli import train
+    from skillgraph.sacngmm.agent import SACNGMMConfig
 
     cfg = SACNGMMConfig(latent_dim=8, ae_channels=(8, 8, 8, 8), hidden=(32, 32), learning_starts=10, batch_size=8,
                         buffer_size=200, seed=1)
@@ -302,8 +302,8 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
                                 log=lambda *_: None)
     assert res.ok, res.died
     # Refined on the graph exactly as in process (same agent, same seed, same decision schedule).
-    from sim_bridge.skill_rollout import RefinerHook
-    from skillgraph.refiner_policy import load_policy
+    from sim_bridge.tabletop.skill_rollout import RefinerHook
+    from skillgraph.sacngmm.policies import load_policy
 
     skills = load_skills(SKILLS_DIR)
     world = TabletopWorld()
@@ -316,8 +316,8 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
         (r["skill"], r["success"], r["steps"]) for r in res.result["skills"]]
     # The recorded run is learnable: one transition per decision, closed by the next decision
     # or by the sequencer's verdict, whose outcome it carries.
-    from skillgraph.refinement import RefinementSpace
-    from skillgraph.rollout_bag import read_transitions
+    from skillgraph.skills.refinement import RefinementSpace
+    from skillgraph.sacngmm.rollout_bag import read_transitions
 
     spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
     trans = read_transitions(res.bag, spaces)
@@ -351,8 +351,8 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
     from sensor_msgs.msg import JointState
 
     from msgs_py import cdr
-    from sim_bridge.layout import SCENE_JOINTS
-    from sim_bridge.panda import JOINT_NAMES
+    from sim_bridge.tabletop.layout import SCENE_JOINTS
+    from sim_bridge.robot.panda import JOINT_NAMES
 
     store = get_typestore(Stores.ROS2_JAZZY)
     rng = np.random.default_rng(0)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import sim_bridge  # noqa: F401 - registers the env id
-from sim_bridge.gym_env import TabletopSkillEnv
+import sim_bridge.envs  # noqa: F401 - registers the env id
+from sim_bridge.tabletop.gym_env import TabletopSkillEnv
 from skillgraph.errors import UnknownSkillError
 
 
@@ -43,7 +43,7 @@ def test_truncated_and_terminated_are_kept_apart():
 
 
 def test_success_terminates_with_reward():
-    from sim_bridge.experts import ScriptedExpert
+    from sim_bridge.tabletop.experts import ScriptedExpert
 
     env = TabletopSkillEnv(skill="D", max_steps=200, success_reward=10.0)
     try:

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from skillgraph import manifold as mf
+from skillgraph.skills import manifold as mf
 
 finite = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 vec4 = arrays(np.float64, 4, elements=finite).filter(lambda v: np.linalg.norm(v) > 0.1)

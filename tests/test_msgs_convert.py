@@ -13,7 +13,7 @@ from hypothesis.extra import numpy as hnp
 from msgs_py import convert as cv
 from msgs_py import topics as T
 from msgs_py.qos import offered_qos, offered_qos_yaml, qos_for
-from skillgraph import topic_names
+from skillgraph.wire import topics as topic_names
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
 stamps = st.integers(min_value=0, max_value=cv._MAX_STAMP_NS)

@@ -28,8 +28,8 @@ from msgs_py import topics as T
 from msgs_py.qos import offered_qos, qos_for
 from ros_helpers import RosDomain, ros_domain, script  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.recorder import STATS_TOPIC
-from skillgraph.bag_split import SplitBagWriter, reindex_bag, reindex_main
-from skillgraph.bag_io import BagWriter
+from skillgraph.bags.split import SplitBagWriter, reindex_bag, reindex_main
+from skillgraph.bags.rosbag import BagWriter
 from skillgraph.errors import BagError
 
 pytestmark = pytest.mark.timeout(60)
@@ -667,7 +667,7 @@ def test_help_lists_the_parameters(name: str, expected: list[str]) -> None:
 
 
 def test_parse_cli_leaves_ros_arguments_to_rclpy() -> None:
-    from ros_nodes.node_main import Param, parse_cli
+    from ros_nodes.runtime.node_main import Param, parse_cli
 
     params = (Param("rate", 1.0, "r"),)
     ns = parse_cli(["prog", "bag1", "--ros-args", "-p", "rate:=2", "-r", "/a:=/b"], "d", params,
@@ -681,7 +681,7 @@ def test_parse_cli_leaves_ros_arguments_to_rclpy() -> None:
 def test_declare_params_coerces_and_rejects(ros_domain: RosDomain) -> None:
     from rclpy.parameter import Parameter
 
-    from ros_nodes.node_main import Param, ParameterError, declare_params
+    from ros_nodes.runtime.node_main import Param, ParameterError, declare_params
 
     params = (Param("rate", 1.0, "r"), Param("topics", [], "t"), Param("depth", 10, "d"), Param("on", False, "b"))
     with ros_domain.context() as ros:

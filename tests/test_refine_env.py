@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from sim_bridge.evaluate import load_skills
-from sim_bridge.refine_env import RefineEnv
-from sim_bridge.skill_rollout import reset_for, run_skill
+from ros_nodes.cli.evaluate import load_skills
+from sim_bridge.tabletop.refine_env import RefineEnv
+from sim_bridge.tabletop.skill_rollout import reset_for, run_skill
 
 SKILLS = load_skills(Path(__file__).resolve().parents[1] / "policies" / "skills")
 

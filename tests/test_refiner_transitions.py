@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from skillgraph.errors import SkillgraphError
-from skillgraph.refiner_transitions import RefinerTransitions, parse_ended
+from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 
 DT = 1_000
 
@@ -47,7 +47,7 @@ def test_eval_compare_plots_results_with_different_task_sets(tmp_path, capsys):
     """skillgraph-eval --compare: tasks the results share, one series per label (not per policy)."""
     import json
 
-    from sim_bridge.evaluate import compare
+    from ros_nodes.cli.evaluate import compare
 
     def result(label, tasks):
         return {"policy": "sac-n-gmm", "label": label,
@@ -65,7 +65,7 @@ def test_eval_compare_names_results_of_one_label_by_their_folders(tmp_path, caps
     """Two "sac-n-gmm" results (the recipe and a variant) stay two series, named by folder."""
     import json
 
-    from sim_bridge.evaluate import compare
+    from ros_nodes.cli.evaluate import compare
 
     for name, mean in (("sac-n-gmm", 1.0), ("sac-n-gmm-chain", 2.0)):
         (tmp_path / name).mkdir()

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from skillgraph.replay import NonFiniteError, ReplayBuffer
-from skillgraph.sac import SAC, CheckpointError, SACConfig
+from skillgraph.rl.replay import NonFiniteError, ReplayBuffer
+from skillgraph.rl.sac import SAC, CheckpointError, SACConfig
 
 GOAL = 0.5
 

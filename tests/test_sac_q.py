@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 import torch
 
-from skillgraph.intentions import INTENTIONS, MAIN_INDEX, N_ACTIONS, IntentionError
-from skillgraph.replay import NonFiniteError
-from skillgraph.retrace import retrace_targets, retrace_window_numpy
-from skillgraph.sac import CheckpointError
-from skillgraph.sac_q import SACQAgent, SACQConfig
-from skillgraph.sacq_train import load_checkpoint, train_sacq
-from skillgraph.scheduler import (BoltzmannScheduler, FixedScheduler, UniformScheduler, scheduler_from_state,
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, N_ACTIONS, IntentionError
+from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.retrace import retrace_targets, retrace_window_numpy
+from skillgraph.rl.sac import CheckpointError
+from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.train import load_checkpoint, train_sacq
+from skillgraph.sacq.scheduler import (BoltzmannScheduler, FixedScheduler, UniformScheduler, scheduler_from_state,
                                   segment_returns)
-from skillgraph.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
+from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
 
 K = len(INTENTIONS)
 
@@ -389,8 +389,8 @@ def test_training_stops_on_nan_and_keeps_the_last_good_checkpoint(tmp_path):
 
 def _stack_env_available() -> bool:
     try:
-        import sim_bridge  # noqa: F401
-        import sim_bridge.stack_env  # noqa: F401
+        import sim_bridge.envs  # noqa: F401
+        import sim_bridge.stacking.env  # noqa: F401
     except ImportError:
         return False
     return "skillgraph/Stack-v0" in gym.registry
@@ -400,8 +400,8 @@ def _stack_env_available() -> bool:
 def test_cli_trains_briefly_on_the_stacking_env(tmp_path):
     import argparse
 
-    from sim_bridge.stack_env import STATE_SIZE
-    from sim_bridge.train_sacq import add_parser
+    from sim_bridge.stacking.env import STATE_SIZE
+    from ros_nodes.cli.train_sacq import add_parser
 
     parser = argparse.ArgumentParser(prog="skillgraph-train")
     add_parser(parser.add_subparsers(dest="algorithm", required=True))

@@ -14,13 +14,13 @@ import pytest
 
 from msgs_py import convert, qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.launcher import run_stack
-from skillgraph.bag_io import BagWriter, read_bag
+from ros_nodes.cli.launcher import run_stack
+from skillgraph.bags.rosbag import BagWriter, read_bag
 from skillgraph.errors import BagError
-from skillgraph.intentions import INTENTIONS
-from skillgraph.sacq_bag import fill_trajectory_replay, read_trajectories
-from skillgraph.sacq_wire import parse_record
-from skillgraph.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
+from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.sacq.bag import fill_trajectory_replay, read_trajectories
+from skillgraph.wire.sacq import parse_record
+from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
 from ros_helpers import reserve_domain_id, ros_domain, script  # noqa: F401 - ros_domain is a fixture
 
 XI, STEPS, SEED = 10, 25, 5
@@ -28,10 +28,10 @@ XI, STEPS, SEED = 10, 25, 5
 
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
-    from sim_bridge.stack_env import STATE_SIZE
-    from skillgraph.sac_q import SACQAgent, SACQConfig
-    from skillgraph.sacq_train import save_checkpoint
-    from skillgraph.scheduler import make_scheduler
+    from sim_bridge.stacking.env import STATE_SIZE
+    from skillgraph.sacq.agent import SACQAgent, SACQConfig
+    from skillgraph.sacq.train import save_checkpoint
+    from skillgraph.sacq.scheduler import make_scheduler
 
     path = tmp_path_factory.mktemp("sacq") / "agent"
     agent = SACQAgent(SACQConfig(obs_dim=STATE_SIZE, hidden=(16, 16), head_hidden=8, seed=3, xi=XI, horizon=STEPS))
@@ -67,8 +67,8 @@ def test_intention_stream_has_the_scheduler_period(stack_run):
 
 
 def test_bag_trajectories_equal_the_environment_and_carry_behaviour_probabilities(stack_run, tiny_checkpoint):
-    from sim_bridge.stack_env import StackEnv
-    from skillgraph.sac_q import SACQAgent
+    from sim_bridge.stacking.env import StackEnv
+    from skillgraph.sacq.agent import SACQAgent
 
     got = read_trajectories(stack_run.bag)
     assert got.dropped_partial == 0 and [t.episode for t in got.trajectories] == [0, 1]
@@ -98,8 +98,8 @@ def test_bag_trajectories_equal_the_environment_and_carry_behaviour_probabilitie
 
 
 def test_trainer_learns_from_the_recorded_bag_with_no_simulator(stack_run, tmp_path):
-    from sim_bridge.train import main as train_main
-    from skillgraph.sac_q import SACQAgent
+    from ros_nodes.cli.train import main as train_main
+    from skillgraph.sacq.agent import SACQAgent
 
     out = tmp_path / "from-bags"
     code = train_main(["sac-q", "--from-bags", str(stack_run.bag), "--steps", "5", "--xi", str(XI),
@@ -178,7 +178,7 @@ def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny
     the next good record (the scheduler an intention, the actor an action)."""
     from std_msgs.msg import Float64MultiArray
 
-    from sim_bridge.stack_env import STATE_SIZE
+    from sim_bridge.stacking.env import STATE_SIZE
 
     actor = ros_domain.start_node([script("skillgraph-actor"), "--ros-args", "-p", f"checkpoint:={tiny_checkpoint}",
                                    "-p", f"xi:={XI}"])
@@ -221,14 +221,14 @@ def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny
 
 
 def test_run_stack_refuses_a_missing_checkpoint(tmp_path):
-    from ros_nodes.launcher import LaunchError
+    from ros_nodes.cli.launcher import LaunchError
 
     with pytest.raises(LaunchError, match="no/such/agent"):
         run_stack(checkpoint=tmp_path / "no/such/agent", out=tmp_path)
 
 
 def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
-    from sim_bridge.sacq_report import main as report_main
+    from ros_nodes.cli.sacq_report import main as report_main
 
     for name, rates in (("sac-q-s0", [0.0, 0.5, 1.0]), ("sac-q-s1", [0.0, 0.9, 0.9]), ("main-only-s0", [0, 0, 0])):
         d = tmp_path / "runs" / name
@@ -254,7 +254,7 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     ("observation;episode=x;step=0", [0.0] * 5, "not an integer"),
 ])
 def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message):
-    from skillgraph.sacq_wire import RecordError
+    from skillgraph.wire.sacq import RecordError
 
     msg = sacq_msgs.observation_to_msg(np.asarray(data), 0, 0)
     msg.layout.dim[0].label = label
@@ -263,7 +263,7 @@ def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message
 
 
 def test_sacq_record_with_nan_or_wrong_size_is_refused():
-    from skillgraph.sacq_wire import RecordError
+    from skillgraph.wire.sacq import RecordError
 
     with pytest.raises(RecordError, match="NaN"):
         parse_record(sacq_msgs.observation_to_msg(np.array([0.0, np.nan]), 3, 4), "observation")

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge import evaluate
-from sim_bridge.skill_rollout import reset_for, run_skill, run_task
-from skillgraph import fit_cli
-from skillgraph.skill_file import load_skill
+from ros_nodes.cli import evaluate
+from sim_bridge.tabletop.skill_rollout import reset_for, run_skill, run_task
+from ros_nodes.cli import fit as fit_cli
+from skillgraph.skills.skill_file import load_skill
 
 REPO = Path(__file__).resolve().parents[1]
 SKILLS_DIR = REPO / "policies" / "skills"

@@ -7,7 +7,7 @@ import pytest
 
 from msgs_py import convert, skill_msgs
 from msgs_py.convert import ConversionError
-from skillgraph.refinement import FIELDS, N_FIELDS
+from skillgraph.skills.refinement import FIELDS, N_FIELDS
 
 
 def test_delta_round_trip_through_cdr():

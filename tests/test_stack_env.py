@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import sim_bridge  # noqa: F401 - registers the env ids
-from sim_bridge.stack_rewards import (
+import sim_bridge.envs  # noqa: F401 - registers the env ids
+from sim_bridge.stacking.rewards import (
     StackConfigError, StackRewardConfig, StackState, all_rewards, green_bottom_z, hover_reward, lift_reward,
     move_reward, reach_reward, stack_condition, stack_reward,
 )
 from skillgraph.errors import SkillgraphError
-from skillgraph.intentions import INTENTIONS, IntentionError
+from skillgraph.sacq.intentions import INTENTIONS, IntentionError
 
 CFG = StackRewardConfig()
 UPRIGHT = np.array([0.0, 0.0, 0.0, 1.0])
@@ -116,7 +116,7 @@ def test_stack_waits_for_stable_steps():
 
 
 def test_rewards_module_is_pybullet_free():
-    code = "import sys, sim_bridge.stack_rewards; assert 'pybullet' not in sys.modules, 'pybullet imported'"
+    code = "import sys, sim_bridge.stacking.rewards; assert 'pybullet' not in sys.modules, 'pybullet imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -134,7 +134,7 @@ def test_bad_config_raises(field, value):
 
 @pytest.fixture(scope="module")
 def env():
-    from sim_bridge.stack_env import StackEnv
+    from sim_bridge.stacking.env import StackEnv
 
     e = StackEnv()
     yield e
@@ -149,7 +149,7 @@ def test_unknown_actions_raise(env, action):
 
 
 def test_step_before_reset_and_bad_arguments():
-    from sim_bridge.stack_env import StackEnv
+    from sim_bridge.stacking.env import StackEnv
 
     with pytest.raises(ValueError, match="obs_mode"):
         StackEnv(obs_mode="pixels")
@@ -167,7 +167,7 @@ def test_step_before_reset_and_bad_arguments():
 
 @pytest.mark.parametrize("obs_mode", ["state", "image"])
 def test_check_env_passes(obs_mode):
-    from sim_bridge.stack_env import StackEnv
+    from sim_bridge.stacking.env import StackEnv
 
     e = StackEnv(obs_mode=obs_mode)
     try:
@@ -178,7 +178,7 @@ def test_check_env_passes(obs_mode):
 
 @pytest.mark.parametrize("obs_mode", ["state", "image"])
 def test_observations_match_the_space(obs_mode):
-    from sim_bridge.stack_env import STATE_LAYOUT, STATE_SIZE, StackEnv
+    from sim_bridge.stacking.env import STATE_LAYOUT, STATE_SIZE, StackEnv
 
     e = StackEnv(obs_mode=obs_mode, max_steps=3)
     try:
@@ -226,7 +226,7 @@ def test_same_seed_same_trajectory(env):
 
 
 def test_moves_follow_the_action_grid(env):
-    from sim_bridge.stack_env import STATE_LAYOUT
+    from sim_bridge.stacking.env import STATE_LAYOUT
 
     grasp = slice(9, 12)
     assert [n for n, _ in STATE_LAYOUT][1] == "grasp_position"
@@ -247,7 +247,7 @@ def test_moves_follow_the_action_grid(env):
 
 
 def test_expert_stacks_and_auxiliary_rewards_fire(env):
-    from sim_bridge.stack_expert import StackExpert
+    from sim_bridge.stacking.expert import StackExpert
 
     expert = StackExpert(step_m=env.step_m)
     for seed in (0, 1, 2):

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge import ssp_report, train
-from sim_bridge.refine_env import RefineEnv
-from skillgraph.skill_file import load_skills
+from ros_nodes.cli import ssp_report, train
+from sim_bridge.tabletop.refine_env import RefineEnv
+from skillgraph.skills.skill_file import load_skills
 from skillgraph.errors import SkillgraphError
-from skillgraph.rollout_bag import fill_replay
-from skillgraph.sac import CheckpointError
-from skillgraph.sac_n_gmm import SACNGMMAgent, SACNGMMConfig
+from skillgraph.sacngmm.rollout_bag import fill_replay
+from skillgraph.rl.sac import CheckpointError
+from skillgraph.sacngmm.agent import SACNGMMAgent, SACNGMMConfig
 
 SKILLS_DIR = Path(__file__).resolve().parents[1] / "policies" / "skills"
 

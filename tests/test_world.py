@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim_bridge.layout import LAYOUT
-from sim_bridge.panda import DOWN_QUAT_XYZW, WORKSPACE_HIGH_M
-from sim_bridge.rollout import expert_episode
-from sim_bridge.skills import (
+from sim_bridge.tabletop.layout import LAYOUT
+from sim_bridge.robot.panda import DOWN_QUAT_XYZW, WORKSPACE_HIGH_M
+from sim_bridge.tabletop.expert_rollout import expert_episode
+from sim_bridge.tabletop.skills import (
     DRAWER_OPEN_M, SLIDER_MOVE_M, is_success, precondition_holds, sample_precondition,
 )
-from sim_bridge.tabletop import SceneState, with_lights
+from sim_bridge.tabletop.world import SceneState, with_lights
 from skillgraph.errors import PoseTargetError, SceneStateError, SeedError, UnknownSkillError
 from skillgraph.skill_ids import SKILL_IDS
 

@@ -32,3 +32,7 @@ class BagError(SkillgraphError):
 
 class SceneStateError(SkillgraphError, ValueError):
     """A scene state outside the articulations' ranges."""
+
+
+class DeltaError(SkillgraphError, ValueError):
+    """A parameter delta that cannot be applied or parsed: wrong length or layout, NaN/inf, out of bounds."""

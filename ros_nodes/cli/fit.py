@@ -1,0 +1,75 @@
+"""``skillgraph-fit``: fit Riemannian GMM skills from demonstration bags.
+
+    skillgraph-fit --demos recordings/demos/A --out policies/skills/A.json
+    skillgraph-fit --all                      # every skill: recordings/demos/<slug> -> policies/skills/<slug>.json
+    skillgraph-fit --demos recordings/demos/C --k 6 --init kmeans --seed 3 --out recordings/C6.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from policies import DEMOS_DIR, SKILLS_DIR
+from skillgraph.errors import SkillgraphError
+from skillgraph.skills.fitting import DEFAULT_COMPONENTS, DEFAULT_REG, find_demo_bags, fit_skill
+from skillgraph.skills.skill_file import save_skill
+from skillgraph.skill_ids import SKILLS
+
+DEFAULT_DEMOS = DEMOS_DIR
+DEFAULT_SKILLS = SKILLS_DIR
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="skillgraph-fit", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--demos", type=Path, help="a folder of demonstration bags of one skill (or one bag)")
+    src.add_argument("--all", action="store_true",
+                     help=f"fit all 7 skills from --demos-root/<slug> into --out-dir/<slug>.json")
+    p.add_argument("--out", type=Path, help="skill file to write (.json); required with --demos")
+    p.add_argument("--demos-root", type=Path, default=DEFAULT_DEMOS, help=f"with --all (default {DEFAULT_DEMOS})")
+    p.add_argument("--out-dir", type=Path, default=DEFAULT_SKILLS, help=f"with --all (default {DEFAULT_SKILLS})")
+    p.add_argument("--skill", help="skill id if the bags do not say (they do when made by skillgraph-demos)")
+    p.add_argument("--k", type=int, default=DEFAULT_COMPONENTS, help=f"mixture components (default {DEFAULT_COMPONENTS})")
+    p.add_argument("--init", choices=("time", "kmeans"), default="time", help="EM initialisation (default time)")
+    p.add_argument("--seed", type=int, default=0, help="fitting seed (k-means init; default 0)")
+    p.add_argument("--reg", type=float, default=DEFAULT_REG, help=f"covariance regularisation (default {DEFAULT_REG})")
+    p.add_argument("--max-iter", type=int, default=200, help="EM iterations at most (default 200)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing skill files")
+    return p
+
+
+def _fit_one(args, demos: Path, out: Path, skill_id: str | None) -> str:
+    bags = find_demo_bags(demos)
+    skill, res = fit_skill(bags, skill_id, n_components=args.k, seed=args.seed, init=args.init,
+                           reg=args.reg, max_iter=args.max_iter)
+    save_skill(skill, out, overwrite=args.overwrite)
+    fit = skill.metadata["fit"]
+    return (f"{skill.skill_id:<3} {len(bags):>3} demos {fit['n_samples']:>5} samples  K={args.k}  "
+            f"{fit['iterations']:>3} EM iterations ({'converged' if fit['converged'] else 'NOT converged'})  "
+            f"log-lik {fit['log_likelihood']:8.3f}  {fit['fit_seconds']:.2f} s  -> {out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.demos is not None and args.out is None:
+        print("skillgraph-fit: error: --out is required with --demos", file=sys.stderr)
+        return 2
+    jobs = ([(args.demos_root / s.slug, args.out_dir / f"{s.slug}.json", s.skill_id) for s in SKILLS]
+            if args.all else [(args.demos, args.out, args.skill)])
+    failed = 0
+    for demos, out, sid in jobs:
+        try:
+            print(_fit_one(args, demos, out, sid), flush=True)
+        except SkillgraphError as exc:
+            failed += 1
+            print(f"skillgraph-fit: error: {exc}", file=sys.stderr)
+    return 2 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

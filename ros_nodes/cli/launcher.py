@@ -1,0 +1,416 @@
+"""``skillgraph run``: start the node graph as separate processes, run a task, stop cleanly.
+
+    skillgraph run --task ABCD                  # sim_bridge + skill_executor + sequencer, lockstep
+    skillgraph run --task ABCD --record         # + the recorder: one bag of the whole run
+    skillgraph run --task "CA'" --seed 7 --refiner zero
+    skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
+
+The nodes run in one isolated ROS domain (a random ROS_DOMAIN_ID unless --domain-id,
+discovery limited to this machine). The launcher waits until every node is on the
+graph, lets the sequencer run the task, and stops everything (SIGINT, then SIGKILL
+after a grace period) when the sequencer finishes, on Ctrl-C, or when any node dies —
+then it says which one, with the end of its log. Each run gets a folder
+``recordings/runs/<time>_<task>/`` with the nodes' logs, ``result.json`` and the bag.
+
+From Python (what the CLI calls)::
+
+    from ros_nodes.cli.launcher import run_task
+    result = run_task("ABCD", seed=0, record=True)
+    print(result.table(), result.bag)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SKILLS_DIR
+from skillgraph.errors import SkillgraphError
+from skillgraph.seeding import check_seed
+from skillgraph.skill_ids import parse_task
+
+NODE_MODULES = {
+    "sim_bridge": "ros_nodes.sim_bridge_node",
+    "skill_executor": "ros_nodes.skill_executor_node",
+    "skill_refiner": "ros_nodes.skill_refiner_node",
+    "sequencer": "ros_nodes.sequencer_node",
+    "recorder": "ros_nodes.recorder",
+    "stack_bridge": "ros_nodes.stack_bridge_node",
+    "sacq_scheduler": "ros_nodes.sacq_scheduler_node",
+    "sacq_actor": "ros_nodes.sacq_actor_node",
+}
+STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "sacq_scheduler",
+              "sacq_actor", "recorder")  # recorder last
+DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint
+GRACE_S = 10.0
+DEFAULT_AGENT = SAC_N_GMM_AGENT  # where a shipped SAC-N-GMM agent goes
+
+
+class LaunchError(SkillgraphError):
+    """The graph could not be started or a node died; the message names the node."""
+
+
+@dataclass
+class NodeProc:
+    name: str
+    argv: list[str]
+    log_path: Path
+    proc: subprocess.Popen | None = None
+
+    def tail(self, n: int = 15) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return "(no log)"
+
+
+@dataclass
+class RunResult:
+    task: str  # the task string, or "stack" for the stacking scene
+    seed: int
+    run_dir: Path
+    result: dict | None = None
+    bag: Path | None = None
+    died: list[str] = field(default_factory=list)  # "name (exit code N)"
+    interrupted: bool = False
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.result is not None and not self.died and not self.interrupted
+
+    def table(self) -> str:
+        if self.result is None:
+            return f"task {self.task}: no result"
+        if self.result.get("scene") == "stack":
+            from ros_nodes.stack_bridge_node import format_result as format_stack
+
+            return format_stack(self.result)
+        from ros_nodes.sequencer_node import format_result
+
+        return format_result(self.result)
+
+
+def _ros_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _args(params: dict) -> list[str]:
+    out = ["--ros-args"]
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+class Graph:
+    """The node processes of one run: start, watch, stop. Usable as a context manager."""
+
+    def __init__(self, nodes: dict[str, dict], run_dir: Path, domain_id: int) -> None:
+        self.run_dir = run_dir
+        self.domain_id = domain_id
+        (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        self.procs = {name: NodeProc(name, [sys.executable, "-m", NODE_MODULES[name], *_args(params)],
+                                     run_dir / "logs" / f"{name}.log")
+                      for name, params in nodes.items()}
+
+    def start(self) -> None:
+        env = _ros_env(self.domain_id)
+        # The recorder first, so it sees every topic from the first message on.
+        for name in sorted(self.procs, key=lambda n: n != "recorder"):
+            np_ = self.procs[name]
+            log = open(np_.log_path, "w")
+            np_.proc = subprocess.Popen(np_.argv, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                        stdin=subprocess.DEVNULL, start_new_session=True, cwd=os.getcwd())
+            log.close()
+
+    def exited(self) -> dict[str, int]:
+        return {n: p.proc.returncode for n, p in self.procs.items() if p.proc is not None and p.proc.poll() is not None}
+
+    def stop(self, grace_s: float = GRACE_S) -> dict[str, int | None]:
+        """SIGINT each node (recorder last), wait, SIGKILL what is left; return exit codes."""
+        for name in STOP_ORDER:
+            np_ = self.procs.get(name)
+            if np_ is None or np_.proc is None or np_.proc.poll() is not None:
+                continue
+            _signal_group(np_.proc, signal.SIGINT)
+            try:
+                np_.proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                _signal_group(np_.proc, signal.SIGKILL)
+                np_.proc.wait(timeout=5)
+        return {n: (p.proc.returncode if p.proc else None) for n, p in self.procs.items()}
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+class _Monitor:
+    """An rclpy node of the launcher's own, in the run's domain: sees the graph, takes the result."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from std_msgs.msg import String
+
+        from msgs_py import qos
+        from msgs_py import topics as T
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self._rclpy = rclpy
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node("skillgraph_launcher", context=self.ctx)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.result: dict | None = None
+        self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result, qos.qos_for(T.SEQUENCER_RESULT))
+
+    def _on_result(self, msg) -> None:
+        try:
+            self.result = json.loads(msg.data)
+        except ValueError:
+            self.result = {"error": f"unreadable result: {msg.data[:200]!r}"}
+
+    def node_names(self) -> set[str]:
+        return {n for n, _ in self.node.get_node_names_and_namespaces()}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.ctx)
+
+
+def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: str = "n-gmm",
+             refiner: str = "none", mode: str = "lockstep", skills_dir: str | Path = SKILLS_DIR,
+             out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
+             connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
+             log=print) -> RunResult:
+    """Run one task on the graph (see the module docstring); returns what happened."""
+    ids = parse_task(task)
+    seed = check_seed(seed)
+    if policy == "sac-n-gmm":
+        agent_dir = Path(refiner if refiner not in ("none", "zero") else DEFAULT_AGENT)
+        if not (agent_dir / "agent.json").is_file():
+            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder's agent/); "
+                              f"none at {agent_dir}. Train one (skillgraph-train sac-n-gmm --steps N) and pass "
+                              "--refiner <out>/agent, or use --policy n-gmm.")
+        refiner = str(agent_dir)
+    elif policy != "n-gmm":
+        raise LaunchError(f"unknown policy {policy!r}: n-gmm or sac-n-gmm")
+    if refiner not in ("none", "zero") and not (Path(refiner).is_file() or (Path(refiner) / "agent.json").is_file()):
+        raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
+    if mode not in ("lockstep", "free"):
+        raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
+    domain_id = domain_id if domain_id is not None else random.randint(1, 101)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(out) / f"{stamp}_{task.replace(chr(39), 'p')}_seed{seed}"
+    lockstep = mode == "lockstep"
+    # With a refiner the gripper image of every step is there for its decisions.
+    image_every = (1 if refiner != "none" else 16) if images else 0
+    nodes: dict[str, dict] = {
+        "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
+                       "static_every": 30 if images else 0,
+                       "wait_for_subscribers": 1 + (refiner != "none") + record, "wait_for_recorder": record},
+        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
+        "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
+                      "expected_subscribers": lockstep + (refiner != "none") + record, "wait_for_recorder": record},
+    }
+    if refiner != "none":
+        nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}
+    bag = run_dir / "bag" if record else None
+    if record:
+        nodes["recorder"] = {"output": str(bag), "compress": True}
+    return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
+                      f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
+
+
+def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
+              scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
+              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
+              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, log=print) -> RunResult:
+    """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
+    sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep."""
+    seed = check_seed(seed)
+    ckpt = Path(checkpoint)
+    if not (ckpt / "config.json").is_file():
+        raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {ckpt}. Train one: "
+                          f"skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
+    if scheduler not in ("main", "checkpoint", "uniform"):
+        raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
+    if episodes < 1:
+        raise LaunchError("episodes must be >= 1")
+    domain_id = domain_id if domain_id is not None else random.randint(1, 101)
+    run_dir = Path(out) / f"{time.strftime('%Y%m%d-%H%M%S')}_stack_seed{seed}"
+    bag = run_dir / "bag" if record else None
+    nodes: dict[str, dict] = {
+        "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
+                         "wait_for_subscribers": 2 + record, "wait_for_recorder": record,
+                         "result_path": str(run_dir / "result.json")},
+        "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
+        "sacq_actor": {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed},
+    }
+    if record:
+        nodes["recorder"] = {"output": str(bag), "compress": True}
+    return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
+                      f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
+
+
+def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
+               connect_timeout_s: float, timeout_s: float, log) -> RunResult:
+    """Start ``nodes``, wait until all are on the graph, run until ``ender`` exits, stop."""
+    graph = Graph(nodes, run_dir, domain_id)
+    monitor = _Monitor(domain_id)
+    log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})")
+    graph.start()
+    try:
+        expected = set(nodes)
+        deadline = time.monotonic() + connect_timeout_s
+        # A node that already finished cleanly (a short task's sequencer) was connected too.
+        while not expected <= monitor.node_names() | {n for n, c in graph.exited().items() if c == 0}:
+            monitor.spin(0.1)
+            _check_deaths(graph, res, ender)
+            if res.died:
+                return _finish(graph, monitor, res, log)
+            if time.monotonic() > deadline:
+                missing = sorted(expected - monitor.node_names())
+                raise LaunchError(f"graph not connected after {connect_timeout_s:.0f} s: missing {missing}")
+        log(f"graph connected: {len(expected)} nodes; running {what}")
+        deadline = time.monotonic() + timeout_s
+        while True:
+            monitor.spin(0.1)
+            exited = graph.exited()
+            if ender in exited:
+                monitor.spin(0.3)  # the latched result may still be on its way
+                break
+            _check_deaths(graph, res, ender)
+            if res.died:
+                break
+            if time.monotonic() > deadline:
+                raise LaunchError(f"{what} did not finish within {timeout_s:.0f} s")
+    except KeyboardInterrupt:
+        res.interrupted = True
+        log("interrupted: stopping the graph")
+    except LaunchError:
+        _finish(graph, monitor, res, log)
+        raise
+    return _finish(graph, monitor, res, log)
+
+
+def _check_deaths(graph: Graph, res: RunResult, ender: str) -> None:
+    for name, code in graph.exited().items():
+        if name == ender and code == 0:
+            continue
+        entry = f"{name} (exit code {code})"
+        if entry not in res.died:
+            res.died.append(entry)
+
+
+def _finish(graph: Graph, monitor: _Monitor, res: RunResult, log) -> RunResult:
+    res.exit_codes = graph.stop()
+    monitor_result = monitor.result
+    monitor.close()
+    result_file = res.run_dir / "result.json"
+    if monitor_result is not None and "error" not in monitor_result:
+        res.result = monitor_result
+    elif result_file.is_file():
+        res.result = json.loads(result_file.read_text())
+    for entry in res.died:
+        name = entry.split(" ")[0]
+        log(f"node {entry} died; the rest were stopped. End of its log:\n{graph.procs[name].tail()}")
+    if res.result is not None:
+        (res.run_dir / "result.json").write_text(json.dumps({**res.result, "seed": res.seed}, indent=1) + "\n")
+    return res
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="skillgraph", description="skillgraph: run the ROS 2 skill graph.",
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a task on the node graph", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--task", default="ABCD", help="skills in order, e.g. ABCD or AB'C (default ABCD)")
+    r.add_argument("--seed", type=int, default=0, help="start pose and scene seed (default 0)")
+    r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
+    r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack"),
+                   help="tabletop: a skill task (default); stack: box stacking with SAC-Q")
+    r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q"),
+                   help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
+                        f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there)")
+    r.add_argument("--episodes", type=int, default=10, help="stack: episodes to run (default 10)")
+    r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
+                   help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
+    r.add_argument("--scheduler", default="main", choices=("main", "checkpoint", "uniform"),
+                   help="stack: main = always the stack intention (evaluation, default); checkpoint = the "
+                        "trained Boltzmann scheduler; uniform = SAC-U's")
+    r.add_argument("--sample", action="store_true", help="stack: sample actions instead of the greedy policy")
+    r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
+    r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
+    r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
+    r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
+    r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 1-101)")
+    r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
+    r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.scene == "stack":
+            if args.policy not in (None, "sac-q"):
+                raise LaunchError(f"--scene stack runs --policy sac-q, not {args.policy}")
+            res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
+                            greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout)
+        else:
+            if args.policy == "sac-q":
+                raise LaunchError("--policy sac-q is for --scene stack")
+            # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
+            policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
+            if args.policy is None:
+                print(f"policy {policy}" + (f" (the shipped agent {DEFAULT_AGENT})" if policy == "sac-n-gmm" else
+                                            " (no trained agent ships: raw skills)"))
+            res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
+                           args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
+                           images=not args.no_images)
+    except SkillgraphError as exc:
+        print(f"skillgraph run: error: {exc}", file=sys.stderr)
+        return 2
+    print()
+    print(res.table())
+    if res.bag is not None:
+        print(f"\nbag: {res.bag}   (look at it: skillgraph-bag info {res.bag})")
+    print(f"run folder: {res.run_dir}")
+    if res.died:
+        print(f"FAILED: {', '.join(res.died)}", file=sys.stderr)
+        return 1
+    if res.interrupted:
+        return 130
+    return 0 if res.result is not None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

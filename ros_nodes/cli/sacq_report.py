@@ -1,0 +1,130 @@
+"""Compare SAC-Q, SAC-U and main-only runs: learning curves per intention, final success.
+
+    python -m ros_nodes.cli.sacq_report recordings/train/sacq --out recordings/eval/sac-q
+
+Reads every ``<method>-s<seed>/eval.csv`` under the folder (written by ``skillgraph-train
+sac-q``, also while a run is still going), plots the success rate of each intention's own
+head against environment actions -- mean over seeds, the band spans the seeds -- and
+writes ``results.json`` (per method and seed: last evaluation, actions, wall time, the
+first evaluation where each intention reached 80 %) and ``curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.seeding import versions
+
+RUN_NAME = re.compile(r"^(sac-q|sac-u|main-only)-s(\d+)$")
+METHOD_COLOURS = {"sac-q": "tab:blue", "sac-u": "tab:orange", "main-only": "tab:gray"}
+
+
+def read_runs(folder: Path) -> dict[str, dict[int, dict]]:
+    """{method: {seed: {"curve": {intention: [(actions, success)]}, "log": [...], "summary": {...}}}}."""
+    runs: dict[str, dict[int, dict]] = defaultdict(dict)
+    for d in sorted(p for p in Path(folder).iterdir() if p.is_dir()):
+        m = RUN_NAME.match(d.name)
+        if not m or not (d / "eval.csv").is_file():
+            continue
+        curve: dict[str, list[tuple[int, float]]] = defaultdict(list)
+        with open(d / "eval.csv", newline="") as f:
+            for row in csv.DictReader(f):
+                curve[row["intention"]].append((int(row["env_steps"]), float(row["success_rate"])))
+        wall = 0.0
+        if (d / "log.csv").is_file():
+            with open(d / "log.csv", newline="") as f:
+                rows = list(csv.DictReader(f))
+            wall = float(rows[-1]["wall_s"]) if rows else 0.0
+        summary = json.loads((d / "summary.json").read_text()) if (d / "summary.json").is_file() else None
+        runs[m.group(1)][int(m.group(2))] = {"curve": dict(curve), "wall_s": wall, "summary": summary}
+    if not runs:
+        raise SkillgraphError(f"{folder}: no <method>-s<seed>/eval.csv runs under it")
+    return runs
+
+
+def summarise(runs: dict[str, dict[int, dict]], threshold: float = 0.8) -> dict:
+    out: dict = {}
+    for method, seeds in runs.items():
+        out[method] = {}
+        for seed, run in seeds.items():
+            last = {k: v[-1][1] for k, v in run["curve"].items()}
+            first = {k: next((s for s, r in v if r >= threshold), None) for k, v in run["curve"].items()}
+            actions = max((v[-1][0] for v in run["curve"].values()), default=0)
+            out[method][str(seed)] = {"last_eval_actions": actions, "last_success": last,
+                                      f"first_actions_at_{int(threshold * 100)}pct": first,
+                                      "wall_s": run["wall_s"], "finished": run["summary"] is not None}
+    return out
+
+
+def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seen = {k for seeds in runs.values() for r in seeds.values() for k in r["curve"]}
+    intentions = [k for k in INTENTIONS if k in seen] + sorted(seen - set(INTENTIONS))
+    fig, axes = plt.subplots(1, len(intentions), figsize=(3.2 * len(intentions), 3.0), sharey=True)
+    for ax, name in zip(np.atleast_1d(axes), intentions):
+        for method, seeds in runs.items():
+            curves = [r["curve"][name] for r in seeds.values() if name in r["curve"]]
+            if not curves:
+                continue
+            n = min(len(c) for c in curves)  # seeds still running: their common prefix
+            x = np.array([s for s, _ in curves[0][:n]])
+            y = np.array([[v for _, v in c[:n]] for c in curves])
+            ax.plot(x, y.mean(0), color=METHOD_COLOURS.get(method), label=f"{method} ({len(curves)} seeds)")
+            ax.fill_between(x, y.min(0), y.max(0), color=METHOD_COLOURS.get(method), alpha=0.2)
+        ax.set_title(name)
+        ax.set_xlabel("environment actions")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("success rate (own head)")
+    labels: dict[str, object] = {}  # one legend for all panels: main-only appears on the main panel only
+    for ax in np.atleast_1d(axes):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            labels.setdefault(label, handle)
+    np.atleast_1d(axes)[0].legend(list(labels.values()), list(labels), fontsize=7, loc="upper left")
+    fig.suptitle("Box stacking: success of each intention vs actions (band: min-max over seeds)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m ros_nodes.cli.sacq_report", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("folder", type=Path, help="folder of <method>-s<seed> training runs")
+    p.add_argument("--out", type=Path, default=Path("recordings/eval/sac-q"), help="where results.json/curves.png go")
+    args = p.parse_args(argv)
+    try:
+        runs = read_runs(args.folder)
+    except (SkillgraphError, OSError, ValueError, KeyError) as exc:
+        print(f"sacq_report: error: {exc}", file=sys.stderr)
+        return 2
+    result = {"runs": summarise(runs), "source": str(args.folder), "versions": versions()}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(result, indent=1) + "\n")
+    plot(runs, args.out / "curves.png")
+    for method, seeds in result["runs"].items():
+        for seed, r in seeds.items():
+            print(f"{method:<10} seed {seed}: {r['last_eval_actions']:>7} actions  "
+                  + "  ".join(f"{k} {v:.2f}" for k, v in r["last_success"].items()))
+    print(f"written: {args.out / 'results.json'}, {args.out / 'curves.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""``skillgraph-train sac-q``: SAC-Q / SAC-U / main-only on the box-stacking env (``skillgraph/Stack-v0``).
+
+    skillgraph-train sac-q --steps 300000 --seed 0 --method sac-q --out recordings/train/sac-q-s0
+    skillgraph-train sac-q --steps 300000 --seed 0 --method main-only    # the sparse-reward baseline
+
+One intention (reach, move, lift, hover, stack) acts for ``--xi`` actions at a time, chosen by
+the scheduler of ``--method``: sac-q learns a Boltzmann table of main-task returns
+(temperature ``--eta``, constant step ``--scheduler-lr``), sac-u draws uniformly,
+main-only always runs the main task and trains only its heads. ``--steps`` counts env
+actions (1/15 s of simulated time each). Written to ``--out``: ``log.csv`` (per episode),
+``eval.csv`` and ``curve.png`` (success rate of each intention's own head vs actions),
+``summary.json`` (config, seed, versions, actions/s, wall time) and the agent
+(``agent/``: weights.pt, config.json, scheduler.json), saved every ``--save-every``
+actions and at the end; the last good checkpoint stays if training stops on NaN/inf.
+
+``--from-bags DIR...`` learns off-policy from recorded stacking graphs instead
+(``skillgraph run --scene stack --record``: every complete episode, with the behaviour
+probabilities Retrace needs), with no simulator; ``--steps`` then counts gradient updates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from skillgraph.errors import OutputExistsError, SkillgraphError
+from skillgraph.seeding import check_seed
+
+DEFAULT_ENV = "skillgraph/Stack-v0"
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``sac-q`` sub-command to ``skillgraph-train``'s sub-parsers; sets ``func=main``."""
+    from skillgraph.sacq.agent import SACQConfig
+
+    d = SACQConfig(obs_dim=1)  # defaults shown in --help come from the config itself
+    p = subparsers.add_parser("sac-q", help="SAC-Q / SAC-U / main-only (Scheduled Auxiliary Control) on the "
+                                            "stacking env", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, required=True, help="env actions to collect (evaluation not counted)")
+    p.add_argument("--seed", type=int, default=0, help="seed of networks, scheduler, actions and resets (default 0)")
+    p.add_argument("--method", choices=("sac-q", "sac-u", "main-only"), default="sac-q",
+                   help="sac-q: learned Boltzmann scheduler; sac-u: uniform; main-only: main task only (default sac-q)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/train/<method>-s<seed>)")
+    p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
+    p.add_argument("--env-id", default=DEFAULT_ENV, help=f"gymnasium id (default {DEFAULT_ENV})")
+    p.add_argument("--from-bags", type=Path, nargs="+", default=None,
+                   help="learn from these recorded bags (or folders of bags) with no simulator; --steps = updates")
+    p.add_argument("--max-steps", type=int, default=d.horizon, help=f"episode horizon in actions (default {d.horizon})")
+    g = p.add_argument_group("SAC-Q")
+    g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
+    g.add_argument("--eta", type=float, default=d.eta, help=f"scheduler temperature (default {d.eta})")
+    g.add_argument("--scheduler-lr", type=float, default=d.scheduler_lr,
+                   help=f"constant step of the scheduler's return table (default {d.scheduler_lr})")
+    g.add_argument("--gamma", type=float, default=d.gamma, help=f"discount (default {d.gamma})")
+    g.add_argument("--lambda", dest="lam", type=float, default=d.retrace_lambda,
+                   help=f"Retrace lambda (default {d.retrace_lambda})")
+    g.add_argument("--n-steps", type=int, default=d.n_steps, help=f"Retrace window length (default {d.n_steps})")
+    g.add_argument("--batch", type=int, default=d.batch, help=f"windows per update (default {d.batch})")
+    g.add_argument("--alpha", type=float, default=d.alpha, help=f"entropy weight, >= 0 (default {d.alpha})")
+    g.add_argument("--lr", type=float, default=d.lr_critic,
+                   help=f"actor and critic learning rate (default {d.lr_critic})")
+    g.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden),
+                   help=f"torso layer sizes (default {' '.join(map(str, d.hidden))})")
+    g.add_argument("--head-hidden", type=int, default=d.head_hidden,
+                   help=f"hidden units of each intention head, 0 for linear heads (default {d.head_hidden})")
+    g.add_argument("--no-twin", action="store_true", help="one critic instead of twin critics")
+    g.add_argument("--tau", type=float, default=d.tau, help=f"Polyak step of the target critic (default {d.tau})")
+    g.add_argument("--target-period", type=int, default=d.target_period,
+                   help="hard target copy every N updates instead of Polyak (default 0: Polyak)")
+    g.add_argument("--update-every", type=int, default=d.update_every,
+                   help=f"env actions between update rounds (default {d.update_every})")
+    g.add_argument("--updates-per-round", type=int, default=d.updates_per_round,
+                   help=f"updates per round (default {d.updates_per_round}); update-to-data = this / --update-every")
+    g.add_argument("--learning-starts", type=int, default=d.learning_starts,
+                   help=f"random actions stored before updates start (default {d.learning_starts})")
+    g.add_argument("--buffer-size", type=int, default=d.buffer_size,
+                   help=f"replay capacity in steps (default {d.buffer_size})")
+    e = p.add_argument_group("evaluation and output")
+    e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
+    e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
+    e.add_argument("--eval-greedy", action="store_true", help="evaluate with argmax actions (default: sampled)")
+    e.add_argument("--save-every", type=int, default=None, help="actions between checkpoints (default --eval-every)")
+    e.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+    p.set_defaults(func=main)
+    return p
+
+
+def _make_env(env_id: str, max_steps: int):
+    import gymnasium
+
+    import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
+
+    try:
+        return gymnasium.make(env_id, max_steps=max_steps)
+    except gymnasium.error.Error as exc:
+        raise SkillgraphError(f"cannot make env {env_id!r}: {exc}") from exc
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``skillgraph-train sac-q`` with parsed ``args``; 0 on success, 1 if stopped on NaN, 2 on bad input."""
+    from skillgraph.sacq.train import train_sacq
+
+    try:
+        seed = check_seed(args.seed, "--seed")
+        for name in ("steps", "max_steps", "eval_every"):
+            if getattr(args, name) < 1:
+                raise SkillgraphError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+        if args.eval_episodes < 0:
+            raise SkillgraphError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
+        out = args.out or Path("recordings/train") / f"{args.method}-s{seed}"
+        if (out / "summary.json").exists() or (out / "agent").exists():
+            if not args.overwrite:
+                raise OutputExistsError(f"{out} holds a previous run; pass --overwrite or another --out")
+        if args.from_bags:
+            return _from_bags(args, seed, out)
+        env = _make_env(args.env_id, args.max_steps)
+        try:
+            cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n))
+        except (SkillgraphError, AttributeError, TypeError):
+            env.close()
+            raise
+        made = [env]  # the env made above (to read its spaces) is the one training uses
+        summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
+                             eval_episodes=args.eval_episodes, progress=not args.no_progress,
+                             save_every=args.save_every, env_name=args.env_id)
+    except (SkillgraphError, ValueError) as exc:
+        print(f"skillgraph-train: error: {exc}", file=sys.stderr)
+        return 2
+    final = summary["final_eval"]["results"] if summary["final_eval"] else {}
+    print(json.dumps({"env_steps": summary["env_steps"], "episodes": summary["episodes"],
+                      "updates": summary["updates"], "actions_per_s": summary["actions_per_s"],
+                      "wall_s": summary["wall_s"], "final_success": {k: v["success_rate"] for k, v in final.items()},
+                      "stopped": summary["stopped"]}, indent=1))
+    print(f"written to {out}/ (log.csv, eval.csv, summary.json, curve.png, agent/)")
+    return 0 if summary["stopped"] is None else 1
+
+
+def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
+    from skillgraph.sacq.agent import SACQConfig
+
+    try:
+        return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, hidden=tuple(args.hidden),
+                          head_hidden=args.head_hidden, twin=not args.no_twin, lr_actor=args.lr,
+                          lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
+                          batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
+                          seed=seed, method=args.method, xi=args.xi, eta=args.eta,
+                          scheduler_lr=args.scheduler_lr, horizon=args.max_steps,
+                          update_every=args.update_every, updates_per_round=args.updates_per_round,
+                          learning_starts=args.learning_starts, buffer_size=args.buffer_size,
+                          eval_greedy=args.eval_greedy, extra={"env_id": args.env_id})
+    except (ValueError, TypeError) as exc:
+        raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
+
+
+def _from_bags(args: argparse.Namespace, seed: int, out: Path) -> int:
+    from skillgraph.sacq.intentions import N_ACTIONS
+    from skillgraph.sacngmm.rollout_bag import find_bags
+    from skillgraph.sacq.bag import read_trajectories
+    from skillgraph.sacq.train import train_sacq_from_bags
+
+    bags = find_bags(args.from_bags)
+    first = next((tr for b in bags for tr in read_trajectories(b).trajectories), None)
+    if first is None:
+        raise SkillgraphError(f"no complete stacking episodes in {', '.join(map(str, bags))}")
+    cfg = _config(args, seed, int(first.obs.shape[1]), N_ACTIONS)
+    summary = train_sacq_from_bags(cfg, bags, args.steps, out, progress=not args.no_progress)
+    print(json.dumps({k: summary[k] for k in ("episodes", "steps", "dropped_partial", "updates", "wall_s",
+                                              "stopped")}, indent=1))
+    print(f"written to {out}/ (summary.json, agent/)")
+    return 0 if summary["stopped"] is None else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """A stand-alone ``skillgraph-train`` parser with only this sub-command (``python -m ros_nodes.cli.train_sacq``)."""
+    p = argparse.ArgumentParser(prog="skillgraph-train")
+    add_parser(p.add_subparsers(dest="algorithm", required=True))
+    return p
+
+
+if __name__ == "__main__":
+    parsed = build_parser().parse_args()
+    sys.exit(parsed.func(parsed))

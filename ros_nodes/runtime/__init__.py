@@ -1,0 +1,1 @@
+"""What every node shares: the ``main`` shape and parameter table, the spinner, start-up waits."""

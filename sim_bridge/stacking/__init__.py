@@ -1,0 +1,1 @@
+"""The SAC-Q box-stacking scene: world, Gymnasium env, sparse rewards and the scripted expert."""

@@ -1,0 +1,235 @@
+"""Gymnasium environment of SAC-Q's box-stacking task: put the green cube on the red one.
+
+Actions (``Discrete(8)``, the order of ``skillgraph.sacq.intentions.ACTIONS``): 0 forward (+x),
+1 backward (-x), 2 left (+y), 3 right (-y), 4 up (+z), 5 down (-z) move the hand's *target*
+one ``step_m`` cell on a grid (the target accumulates, clamped to the workspace box
+``WORKSPACE_LOW_M``..``WORKSPACE_HIGH_M``: over the box region, the grasp point never lower
+than 5 mm under a resting cube's centre, so the fingertips never reach the table); 6 open
+and 7 close set the gripper's target width (0.08 m, 0 m). Every action then runs the same
+``SUBSTEPS_PER_ACTION`` physics steps, so an action always takes 1/15 s of simulated time.
+
+Observations:
+
+* ``obs_mode="state"`` (default): a float32 vector laid out as ``STATE_LAYOUT``;
+* ``obs_mode="image"``: ``Dict(state=<9 joint positions + 9 joint velocities>,
+  images=uint8 (2, 64, 64, 3))``, the stereo "head" pair (left eye first).
+
+Rewards: ``info["rewards"]`` holds every sparse 0/1 reward (float32, ``INTENTIONS``
+order: reach, move, lift, stack) after every step, for SAC-Q's scheduled intentions; the
+returned ``reward`` is the main one (stack). ``info["success"]`` is the stack reward as bool.
+
+Episodes have a fixed horizon: ``terminated`` is always False (SAC-Q switches intentions
+within an episode, so the main task's success must not end it), ``truncated`` is True at
+``max_steps``. A box pushed off the table does not end the episode either: the rewards that
+need it just stay 0 (it cannot come back) and ``info["box_off_table"]`` says so.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Union
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
+from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
+from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
+from skillgraph.sacq.intentions import ACTIONS, INTENTIONS, N_ACTIONS, action_index
+
+# Flat state observation: (name, size) in order.
+STATE_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("joint_positions", 9),  # 7 arm joints (rad), 2 finger joints (m)
+    ("grasp_position", 3),  # point between the fingertips (m, base frame)
+    ("gripper_width", 1),  # measured finger opening (m)
+    ("green_position", 3),
+    ("green_quat_xyzw", 4),
+    ("red_position", 3),
+    ("green_minus_grasp", 3),
+    ("red_minus_green", 3),
+)
+STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
+IMAGE_STATE_SIZE = 18  # joint positions + velocities in obs_mode "image"
+OBS_MODES = ("state", "image")
+Observation = Union[np.ndarray, dict[str, np.ndarray]]
+
+SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz
+# The hand starts over the middle of the box region, its grasp point 9 cm above grasp height
+# (fingertips 4.7 cm above the cubes' tops): three "down" actions from a grasp.
+START_POSITION_M = np.array([0.50, 0.0, 0.11])
+# Hand-target workspace (m): the box region plus one 3 cm cell each side, grasp point from
+# grasp height (k = 0) to 12 cm above it. For 3 cm steps that is 9 x 11 x 5 cells, x 0.38..0.62,
+# y -0.15..0.15, z 0.02..0.14: small, so random exploration meets the cubes (see _cell_limits).
+WORKSPACE_LOW_M = np.array([0.38, -0.15, 0.02])
+WORKSPACE_HIGH_M = np.array([0.62, 0.15, 0.14])
+_MOVES = {0: (0, 1), 1: (0, -1), 2: (1, 1), 3: (1, -1), 4: (2, 1), 5: (2, -1)}  # action -> (axis, sign)
+OPEN, CLOSE = ACTIONS.index("open"), ACTIONS.index("close")
+
+# Joint bounds of the observation: the Panda URDF's limits, padded ~0.07 rad where the
+# position motors may overshoot them a little.
+_JOINT_LOW = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671, 0.0, 0.0])
+_JOINT_HIGH = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671, 0.04, 0.04])
+_POS_BOUND_M = 3.0  # positions are clipped to +-this: a box knocked to the floor stays in range
+_MAX_JOINT_SPEED = 20.0  # rad/s, m/s: velocities in the image-mode state are clipped to this
+
+
+def _state_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Low and high of the flat state observation, entry by entry of STATE_LAYOUT."""
+    special = {
+        "joint_positions": (_JOINT_LOW, _JOINT_HIGH),
+        "gripper_width": (np.zeros(1), np.full(1, MAX_GRIPPER_WIDTH_M)),
+        "green_quat_xyzw": (-np.ones(4), np.ones(4)),
+    }
+    low, high = [], []
+    for name, size in STATE_LAYOUT:
+        bound = 2 * _POS_BOUND_M if "minus" in name else _POS_BOUND_M  # differences of positions
+        lo, hi = special.get(name, (np.full(size, -bound), np.full(size, bound)))
+        low.append(lo)
+        high.append(hi)
+    return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
+
+
+class StackEnv(gym.Env):
+    """Stack the green cube on the red one with 8 discrete actions (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+
+    def __init__(self, obs_mode: str = "state", max_steps: int = 120, step_m: float = 0.03,
+                 reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
+                 gui: bool = False) -> None:
+        super().__init__()
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {', '.join(OBS_MODES)}, got {obs_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
+            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        if not np.isfinite(step_m) or not 0.005 <= step_m <= 0.06:
+            raise ValueError(f"step_m must be in [0.005, 0.06] m, got {step_m!r}")
+        self.reward_config = reward_config if reward_config is not None else StackRewardConfig()
+        if not isinstance(self.reward_config, StackRewardConfig):
+            raise StackConfigError(f"reward_config must be a StackRewardConfig, got {type(reward_config).__name__}")
+        if self.reward_config.table_top_z_m != TABLE_TOP_Z_M:
+            raise StackConfigError(f"reward_config.table_top_z_m={self.reward_config.table_top_z_m} but the "
+                                   f"scene's table top is at {TABLE_TOP_Z_M} m")
+        if not 0.02 <= self.reward_config.box_size_m <= 0.07:
+            raise StackConfigError(f"reward_config.box_size_m must be in [0.02, 0.07] m for the Panda's "
+                                   f"0.08 m gripper, got {self.reward_config.box_size_m}")
+        self.obs_mode = obs_mode
+        self.max_steps = int(max_steps)
+        self.step_m = float(step_m)
+        self.render_mode = render_mode
+        self.world = StackWorld(gui=gui, step_m=self.step_m, box_size_m=self.reward_config.box_size_m)
+        self.cell_low, self.cell_high = self._cell_limits()
+        self.start_cell = np.clip(np.round((START_POSITION_M - GRID_ORIGIN) / self.step_m).astype(int),
+                                  self.cell_low, self.cell_high)
+
+        low, high = _state_bounds()
+        state_space = spaces.Box(low, high, dtype=np.float32)
+        if obs_mode == "state":
+            self.observation_space = state_space
+        else:
+            n_vel = IMAGE_STATE_SIZE - len(_JOINT_LOW)
+            jl = np.concatenate([_JOINT_LOW, np.full(n_vel, -_MAX_JOINT_SPEED)]).astype(np.float32)
+            jh = np.concatenate([_JOINT_HIGH, np.full(n_vel, _MAX_JOINT_SPEED)]).astype(np.float32)
+            self.observation_space = spaces.Dict({
+                "state": spaces.Box(jl, jh, dtype=np.float32),
+                "images": spaces.Box(0, 255, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3), np.uint8),
+            })
+        self._state_low, self._state_high = low, high
+        self.action_space = spaces.Discrete(N_ACTIONS)
+
+        self._cell: np.ndarray | None = None  # hand target, integer grid cell
+        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
+        self._green_start = np.zeros(3)
+        self._stable = 0
+        self._steps = 0
+
+    def _cell_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integer cell bounds of the workspace box for this step size."""
+        low = np.ceil((WORKSPACE_LOW_M - GRID_ORIGIN) / self.step_m - 1e-9).astype(int)
+        high = np.floor((WORKSPACE_HIGH_M - GRID_ORIGIN) / self.step_m + 1e-9).astype(int)
+        return low, high
+
+    # -- observation / rewards ----------------------------------------------------------
+    def _read(self) -> tuple[np.ndarray, np.ndarray, StackState]:
+        w = self.world
+        joints, velocities, _ = w.robot.joint_state()
+        grasp = w.grasp_position()
+        green, red = w.box_state(w.green), w.box_state(w.red)
+        state = StackState(
+            grasp_position=grasp, gripper_width_m=float(joints[7] + joints[8]),
+            fingers_touch_green=w.fingers_touch(w.green),
+            green_position=green.position, green_quat_xyzw=green.quat_xyzw,
+            red_position=red.position, red_quat_xyzw=red.quat_xyzw,
+            green_initial_position=self._green_start,
+            green_speed_m_s=float(np.linalg.norm(green.linear_velocity)),
+            red_speed_m_s=float(np.linalg.norm(red.linear_velocity)),
+        )
+        return joints, velocities, state
+
+    def _observation(self, joints: np.ndarray, velocities: np.ndarray, s: StackState) -> Observation:
+        if self.obs_mode == "image":
+            vec = np.concatenate([np.clip(joints, _JOINT_LOW, _JOINT_HIGH),
+                                  np.clip(velocities, -_MAX_JOINT_SPEED, _MAX_JOINT_SPEED)])
+            return {"state": vec.astype(np.float32), "images": self.world.head_images()}
+        vec = np.concatenate([
+            joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
+            s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position,
+        ]).astype(np.float32)
+        return np.clip(vec, self._state_low, self._state_high)
+
+    def _info(self, rewards: np.ndarray, s: StackState) -> dict[str, Any]:
+        off = bool(min(s.green_position[2], s.red_position[2]) < TABLE_TOP_Z_M - 0.01
+                   or np.any(np.abs(np.array([s.green_position[:2], s.red_position[:2]]) - TABLE_CENTER[:2])
+                             > np.array(TABLE_SIZE[:2]) / 2.0))
+        return {"rewards": rewards, "success": bool(rewards[INTENTIONS.index("stack")] > 0),
+                "steps": self._steps, "stable_steps": self._stable, "box_off_table": off,
+                "hand_cell": tuple(int(c) for c in self._cell)}
+
+    # -- gymnasium API ------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Observation, dict[str, Any]]:
+        """Start an episode: hand at the start cell with the gripper open, cubes dropped at random.
+
+        The scene depends only on the env's RNG, so on ``seed`` (``options`` is not used)."""
+        super().reset(seed=seed)
+        self._cell = self.start_cell.copy()
+        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
+        self.world.reset(self.np_random, self._cell, self._gripper_target_m)
+        self._green_start = self.world.box_state(self.world.green).position
+        self._stable = 0
+        self._steps = 0
+        joints, velocities, s = self._read()
+        rewards = all_rewards(s, self.reward_config, self._stable)
+        return self._observation(joints, velocities, s), self._info(rewards, s)
+
+    def step(self, action: int) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+        """One discrete action (IntentionError unless an integer 0..7), then SUBSTEPS_PER_ACTION
+        physics steps; returns the stack reward, terminated=False, truncated at max_steps."""
+        if self._cell is None:
+            raise RuntimeError("call reset() before step()")
+        a = action_index(action)
+        if a in _MOVES:
+            axis, sign = _MOVES[a]
+            self._cell[axis] = np.clip(self._cell[axis] + sign, self.cell_low[axis], self.cell_high[axis])
+        elif a == OPEN:
+            self._gripper_target_m = MAX_GRIPPER_WIDTH_M
+        else:
+            self._gripper_target_m = 0.0
+        self.world.step(self.world.grid_position(self._cell), self._gripper_target_m, SUBSTEPS_PER_ACTION)
+        self._steps += 1
+        joints, velocities, s = self._read()
+        self._stable = self._stable + 1 if stack_condition(s, self.reward_config) else 0
+        rewards = all_rewards(s, self.reward_config, self._stable)
+        truncated = self._steps >= self.max_steps
+        obs = self._observation(joints, velocities, s)
+        return obs, float(rewards[INTENTIONS.index("stack")]), False, truncated, self._info(rewards, s)
+
+    def render(self) -> np.ndarray | None:
+        """The static 200x200 RGB view when ``render_mode="rgb_array"``, else None."""
+        if self.render_mode == "rgb_array":
+            return self.world.static_image()
+        return None
+
+    def close(self) -> None:
+        self.world.close()

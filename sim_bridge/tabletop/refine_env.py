@@ -1,0 +1,158 @@
+"""The SAC-N-GMM refinement environment: each action refines the active skill's GMM.
+
+One episode = one skill from a Stochastic Skill Pretraining start (random skill unless
+fixed, random EE start, scene in the skill's precondition). One step = one macro-step:
+the action (in [-1, 1]^(K*10)) becomes a bounded parameter delta
+(``RefinementSpace.from_action``) applied to the skill's *original* parameters, and the
+refined skill runs ``macro_step`` control steps of GMR execution (fewer if it succeeds).
+
+Observation (Dict): ``ee_pose`` (7: position, quaternion xyzw), ``gripper_image``
+(64x64x3 uint8, rendered only here, at decision points), ``skill`` (one-hot over the 7
+skills) and ``skill_params`` (the skill's initial GMM parameters, flattened and padded:
+what the official code conditions on). Reward ``success_reward`` (10) on success.
+``terminated`` on success, ``truncated`` at ``max_skill_steps`` control steps (128) —
+kept apart, so a learner bootstraps through truncation.
+
+Chained starts (``chain_prob`` > 0, not in the paper): in that fraction of episodes the
+start is where a task would put it — the SSP start of a random *other* skill, that skill
+run to its end unrefined, then the episode's skill from the pose and scene it left. In a
+task every skill but the first starts like that, far outside the SSP box (the drawer
+handle after A is ~0.2 m from it), and a refiner trained only on SSP starts meets those
+poses first at evaluation. A prefix skill that fails, or leaves the scene outside the
+episode skill's precondition, falls back to the plain SSP start of the same seed. Which
+episodes chain, and with what, follows from the episode seed alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sim_bridge.robot.cameras import GRIPPER_CAMERA
+from sim_bridge.tabletop.gym_env import choose_episode
+from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for, run_skill
+from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success, precondition_holds
+from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.skills.refinement import N_FIELDS, RefinementSpace
+from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
+from skillgraph.skills.skill import Skill
+from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+
+MACRO_STEP = 16  # control steps per decision (the paper's macro-step)
+SUCCESS_REWARD = 10.0  # official sac_n_gmm
+
+
+class RefineEnv(gym.Env):
+    """Macro-step environment over the tabletop for refining GMM skills (see module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
+                 max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
+                 region: StartRegion = SSP_REGION, render_mode: str | None = None,
+                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0) -> None:
+        super().__init__()
+        if not 0.0 <= chain_prob <= 1.0:
+            raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
+        missing = [s for s in SKILL_IDS if s not in skills]
+        if missing:
+            raise KeyError(f"RefineEnv needs all seven skills; missing {missing}")
+        if macro_step < 1 or max_skill_steps < macro_step:
+            raise ValueError(f"need 1 <= macro_step <= max_skill_steps, got {macro_step}, {max_skill_steps}")
+        if not np.isfinite(success_reward):
+            raise ValueError(f"success_reward must be finite, got {success_reward!r}")
+        self.skills = dict(skills)
+        self.spaces_ = {sid: RefinementSpace(s) for sid, s in self.skills.items()}
+        sizes = {sp.size for sp in self.spaces_.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"one action space for all skills needs equal K; delta sizes {sorted(sizes)}")
+        self.fixed_skill = None if skill is None else canonical_skill_id(skill)
+        self.macro_step = int(macro_step)
+        self.max_skill_steps = int(max_skill_steps)
+        self.success_reward = float(success_reward)
+        self.region = region
+        self.render_mode = render_mode
+        self.chain_prob = float(chain_prob)
+        # Ablations: a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
+        self.field_mask = None if field_mask is None else np.asarray(field_mask, dtype=float)
+        self.world = TabletopWorld()
+        n_act = sizes.pop()
+        self._cond = conditioning_vectors(self.skills)
+        n_par = next(iter(self._cond.values())).size
+        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+        self.observation_space = spaces.Dict({
+            "ee_pose": spaces.Box(-2.0, 2.0, (7,), np.float32),
+            "gripper_image": spaces.Box(0, 255, (GRIPPER_CAMERA.height, GRIPPER_CAMERA.width, 3), np.uint8),
+            "skill": spaces.Box(0.0, 1.0, (len(SKILL_IDS),), np.float32),
+            "skill_params": spaces.Box(-PARAMS_BOUND, PARAMS_BOUND, (n_par,), np.float32),
+        })
+        self.skill: str | None = None
+        self._start_scene = None
+        self._steps = 0
+
+    @property
+    def n_components(self) -> int:
+        return self.action_space.shape[0] // N_FIELDS
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        pos, quat = self.world.ee_pose()
+        return observation(self.skill, pos, quat, self.world.gripper_image(), self._cond)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
+        prev, prefix_steps = self._chained_start(episode_seed) if self.chain_prob > 0 else (None, 0)
+        if prev is None:
+            # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
+            self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
+        self._steps = 0
+        return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0,
+                             "prev_skill": prev or "", "prefix_steps": prefix_steps}
+
+    def _chained_start(self, episode_seed: int) -> tuple[str | None, int]:
+        """Maybe start where another skill ends (module docstring); (that skill or None, its steps)."""
+        rng = np.random.default_rng([episode_seed, 1])  # its own stream: the SSP start keeps the seed's
+        if rng.random() >= self.chain_prob:
+            return None, 0
+        prev = str(rng.choice([s for s in SKILL_IDS if s != self.skill]))
+        reset_for(self.world, [prev, self.skill], episode_seed, self.region)
+        run = run_skill(self.world, self.skills[prev], self.max_skill_steps)
+        if not (run.success and precondition_holds(self.skill, run.final_scene)):
+            return None, run.steps
+        self._start_scene = run.final_scene
+        return prev, run.steps
+
+    def step(self, action):
+        if self.skill is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action has NaN/inf")
+        space = self.spaces_[self.skill]
+        delta = space.from_action(a)
+        if self.field_mask is not None:
+            delta = delta * self.field_mask
+        refined = space.apply(delta).skill  # non-cumulative: from the original every time
+        success = False
+        for _ in range(self.macro_step):
+            target_pos, target_quat = refined.step(self.world.ee_pose()[0])
+            self.world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
+            self._steps += 1
+            success = is_success(self.skill, self._start_scene, self.world.scene_state())
+            if success or self._steps >= self.max_skill_steps:
+                break
+        truncated = (not success) and self._steps >= self.max_skill_steps
+        reward = self.success_reward if success else 0.0
+        info: dict[str, Any] = {"skill": self.skill, "success": success, "steps": self._steps}
+        return self._obs(), reward, success, truncated, info
+
+    def render(self):
+        return self.world.static_image() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.world.close()

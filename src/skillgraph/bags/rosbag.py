@@ -1,0 +1,495 @@
+"""ROS-free rosbag2 (MCAP) writing and reading, on ``rosbags`` only (no rclpy).
+
+Bags are rosbag2 directories (``metadata.yaml`` + one ``.mcap``) with ROS 2 CDR
+payloads and embedded ``ros2msg`` schemas, so ``ros2 bag info``, Foxglove, the
+``mcap`` CLI and ``rosbags`` all read them.
+
+* :class:`BagWriter` writes already-serialised CDR bytes (no decode/encode on the
+  hot path) and always leaves a complete, indexed bag when its ``with`` block ends,
+  even through an exception or KeyboardInterrupt.
+* :func:`read_bag` deserialises with the types embedded in the bag and returns
+  ``rosbags`` message dataclasses (numeric arrays come back as numpy arrays).
+* :func:`read_demo` turns a demonstration bag into numpy arrays (:class:`Demo`).
+
+Stamps are integer nanoseconds of simulated time: the bag's log time of each
+message, which the recorder sets to the sim time of the sample.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import struct
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, TypesysError, get_typestore
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
+from skillgraph.wire import topics as tn
+from skillgraph.errors import BagError, OutputExistsError
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection, Qos
+    from rosbags.typesys.store import Typestore
+
+__all__ = [
+    "DEMO_OPTIONAL_TOPICS",
+    "DEMO_REQUIRED_TOPICS",
+    "BagWriter",
+    "Demo",
+    "bag_custom_data",
+    "read_bag",
+    "read_demo",
+]
+
+logger = logging.getLogger(__name__)
+
+# Every way a damaged bag surfaces from rosbags: its own errors, plus the low-level ones
+# its MCAP parser lets through on truncated or garbled records.
+_READ_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    ReaderError,
+    SerdeError,
+    TypesysError,
+    OSError,
+    EOFError,
+    struct.error,
+    KeyError,
+    ValueError,
+    IndexError,
+    TypeError,
+    AttributeError,
+    UnicodeDecodeError,
+)
+
+DEMO_REQUIRED_TOPICS: tuple[str, ...] = (
+    tn.EE_POSE,
+    tn.JOINT_STATES,
+    tn.SCENE_JOINTS,
+    tn.SCENE_LIGHTS,
+    tn.GRIPPER_COMMAND,
+)
+DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE, tn.POSE_TARGET)
+
+
+@cache
+def _typestore() -> Typestore:
+    # Building the Jazzy typestore takes ~0.1 s; every writer shares one.
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _looks_like_bag(path: Path) -> bool:
+    return path.is_dir() and ((path / "metadata.yaml").exists() or any(path.glob("*.mcap")))
+
+
+# --------------------------------------------------------------------------- writing
+
+
+class BagWriter:
+    """Write serialised CDR messages to a new rosbag2 MCAP bag (metadata version 9).
+
+    Use as a context manager::
+
+        with BagWriter(path) as bag:
+            bag.add_topic("/ee_pose", "geometry_msgs/msg/PoseStamped", offered_qos=...)
+            bag.write("/ee_pose", stamp_ns, cdr_bytes)
+
+    ``path`` is the bag directory; it must not exist unless ``overwrite=True``, and then
+    only an existing *bag* directory (one with ``metadata.yaml`` or ``*.mcap``) or an
+    empty directory is removed -- anything else is refused rather than deleted.
+    """
+
+    def __init__(self, path: str | Path, *, overwrite: bool = False, compress: bool = False) -> None:
+        self._path = Path(path)
+        self._overwrite = bool(overwrite)
+        # zstd-compressed MCAP chunks ("storage" compression): ros2 bag, Foxglove, rosbags
+        # and the mcap reader all read them; demonstrations shrink about 4x.
+        self._compress = bool(compress)
+        self._writer: Writer | None = None
+        self._closed = False
+        self._connections: dict[str, Connection] = {}
+        self._counts: dict[str, int] = {}
+        self._custom: dict[str, str] = {}
+
+    @property
+    def path(self) -> Path:
+        """The bag directory."""
+        return self._path
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic (a copy)."""
+        return dict(self._counts)
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Registered topics and their message types."""
+        return {t: c.msgtype for t, c in self._connections.items()}
+
+    def _prepare_path(self) -> None:
+        p = self._path
+        if not p.exists() and not p.is_symlink():
+            return
+        if not self._overwrite:
+            raise OutputExistsError(f"bag output {p} exists; pass overwrite=True to replace it")
+        if p.is_symlink() or not p.is_dir():
+            raise OutputExistsError(f"bag output {p} exists and is not a directory (or is a symlink); refusing to replace it")
+        if _looks_like_bag(p):
+            logger.info("overwriting existing bag %s", p)
+            shutil.rmtree(p)
+        elif not any(p.iterdir()):
+            p.rmdir()  # an empty directory holds nothing to lose
+        else:
+            raise OutputExistsError(
+                f"bag output {p} exists but does not look like a bag (no metadata.yaml or *.mcap); "
+                "refusing to delete it even with overwrite=True"
+            )
+
+    def open(self) -> BagWriter:
+        """Create the bag directory and start the MCAP file; returns self."""
+        if self._writer is not None or self._closed:
+            raise BagError(f"bag {self._path} was already opened")
+        self._prepare_path()
+        try:
+            writer = Writer(self._path, version=9, storage_plugin=StoragePlugin.MCAP)
+            if self._compress:
+                writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            writer.open()
+        except (WriterError, OSError) as exc:
+            raise BagError(f"cannot create bag {self._path}: {exc}") from exc
+        self._writer = writer
+        return self
+
+    def _require_open(self) -> Writer:
+        if self._writer is None:
+            state = "closed" if self._closed else "not open"
+            raise BagError(f"bag {self._path} is {state}")
+        return self._writer
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
+        """Register a topic of ROS 2 type ``msgtype`` ('pkg/msg/Name').
+
+        The ``ros2msg`` schema and RIHS01 hash come from the Jazzy typestore.
+        ``offered_qos`` is a sequence of ``rosbags.interfaces.Qos`` (what
+        ``msgs_py.qos.offered_qos`` returns); empty records no QoS.
+        """
+        writer = self._require_open()
+        if topic in self._connections:
+            raise BagError(f"bag {self._path}: topic {topic} is already registered")
+        try:
+            conn = writer.add_connection(
+                topic,
+                msgtype,
+                typestore=_typestore(),
+                offered_qos_profiles=list(offered_qos),
+            )
+        except (WriterError, TypesysError, KeyError) as exc:
+            raise BagError(f"bag {self._path}: cannot add topic {topic} of type {msgtype!r}: {exc}") from exc
+        self._connections[topic] = conn
+        self._counts[topic] = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes | bytearray | memoryview) -> None:
+        """Append one serialised (CDR) message on ``topic`` at log time ``stamp_ns`` (ns)."""
+        writer = self._require_open()
+        conn = self._connections.get(topic)
+        if conn is None:
+            raise BagError(f"bag {self._path}: topic {topic} was not registered with add_topic")
+        if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)) or stamp_ns < 0:
+            raise ValueError(f"stamp_ns must be a non-negative integer (ns), got {stamp_ns!r}")
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise TypeError(f"data must be serialised bytes, got {type(data).__name__}")
+        writer.write(conn, int(stamp_ns), data)
+        self._counts[topic] += 1
+
+    def set_metadata(self, key: str, value: str) -> None:
+        """Store ``key: value`` in ``custom_data`` of metadata.yaml (written on close)."""
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"custom_data key must be a non-empty string, got {key!r}")
+        if not isinstance(value, str):
+            raise TypeError(f"custom_data value for {key!r} must be a str, got {type(value).__name__}")
+        self._custom[key] = value
+
+    def close(self) -> None:
+        """Finish the MCAP (summary, index) and write metadata.yaml. Idempotent."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        self._closed = True
+        for key, value in self._custom.items():
+            writer.set_custom_data(key, value)
+        try:
+            writer.close()
+        except BaseException:
+            # Release the file handle at least; the bag is then incomplete.
+            try:
+                writer.abort()
+            except Exception:  # noqa: BLE001 - the original error matters more
+                logger.exception("aborting bag %s failed", self._path)
+            raise
+        logger.debug("closed bag %s: %s", self._path, self._counts)
+
+    def __enter__(self) -> BagWriter:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> bool:
+        if exc_type is None:
+            self.close()
+            return False
+        # Unlike rosbags' own Writer (which aborts), finish the bag: a recorder stopped
+        # by an error or Ctrl-C must still leave a complete, readable bag.
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - never mask the exception that got us here
+            logger.exception("closing bag %s after %s failed", self._path, exc_type.__name__)
+        return False
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _check_bag_dir(path: Path) -> None:
+    if not path.exists():
+        raise BagError(f"bag {path} does not exist")
+    if not path.is_dir():
+        raise BagError(f"bag {path} is not a directory (a rosbag2 bag is a directory)")
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"bag {path} has no metadata.yaml (an interrupted recording? reindex it first)")
+
+
+def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
+    """Deserialise one CDR message, tolerating junk after its end.
+
+    rosbags refuses messages with more than 3 bytes past the last field, but
+    ``rclpy.serialization.serialize_message`` (rmw_serialize) emits its *estimated*
+    size, e.g. 8 extra bytes for a JointState with empty velocity/effort; Fast CDR and
+    every ROS reader ignore them, so bags written that way by other tools must read too.
+    """
+    try:
+        return reader.deserialize(raw, msgtype)
+    except AnyReaderError as exc:
+        if len(raw) < 4 or bytes(raw[:2]) not in {b"\x00\x00", b"\x00\x01"}:
+            raise
+        msgdef = reader.typestore.get_msgdef(msgtype)
+        func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+        try:
+            msg, _ = func(raw[4:], 0, msgdef.cls, reader.typestore)
+        except Exception:  # noqa: BLE001 - really malformed: report rosbags' own error
+            raise exc from None
+        return msg
+
+
+def _custom_from_metadata(p: Path) -> dict[str, str]:
+    # Parsed here rather than taken from the rosbags reader: where rosbags keeps it
+    # (``Reader.storage.metadata.custom`` in 0.11) is internal and moved between versions.
+    meta = p / "metadata.yaml"
+    try:
+        doc = YAML(typ="safe").load(meta.read_text(encoding="utf-8"))
+        info = doc["rosbag2_bagfile_information"]
+        custom = info.get("custom_data") or {}
+        if not isinstance(custom, dict):
+            raise TypeError(f"custom_data is a {type(custom).__name__}, not a mapping")
+    except (YAMLError, *_READ_ERRORS) as exc:
+        raise BagError(f"bag {p}: cannot read custom_data from {meta}: {type(exc).__name__}: {exc}") from exc
+    return {str(k): str(v) for k, v in custom.items()}
+
+
+def _read(path: str | Path, topics: Iterable[str] | None) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
+    p = Path(path)
+    _check_bag_dir(p)
+    wanted = None if topics is None else set(topics)
+    out: dict[str, list[tuple[int, Any]]] = {}
+    try:
+        with AnyReader([p]) as reader:
+            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            for c in conns:
+                out.setdefault(c.topic, [])
+            # messages(connections=[]) means "all"; an empty selection must read nothing.
+            if conns:
+                for conn, stamp, raw in reader.messages(connections=conns):
+                    out[conn.topic].append((int(stamp), _deserialize(reader, raw, conn.msgtype)))
+    except BagError:
+        raise
+    except _READ_ERRORS as exc:
+        raise BagError(f"cannot read bag {p}: {type(exc).__name__}: {exc}") from exc
+    return out, _custom_from_metadata(p)
+
+
+def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
+    """All messages of a bag, per topic, as (log time ns, rosbags message) in time order.
+
+    ``topics`` restricts the result to those topics; a requested topic that the bag
+    lacks is simply absent from the result. Raises BagError naming the bag when it is
+    missing, has no or corrupt metadata.yaml, or its MCAP is truncated/corrupt.
+    """
+    return _read(path, topics)[0]
+
+
+def bag_custom_data(path: str | Path) -> dict[str, str]:
+    """The ``custom_data`` map of a bag's metadata.yaml ({} when there is none)."""
+    p = Path(path)
+    _check_bag_dir(p)
+    return _custom_from_metadata(p)
+
+
+@dataclass(frozen=True, eq=False)
+class Demo:
+    """One demonstration as arrays over the N ``/ee_pose`` samples (base frame, SI units).
+
+    Every other stream is aligned to the ``/ee_pose`` stamps by sample-and-hold (the
+    latest message at or before each stamp; samples before a stream's first message
+    take its first message). ``/joint_states`` must have exactly N messages and is
+    aligned by index.
+    """
+
+    t_ns: np.ndarray  # (N,) int64, log time of each /ee_pose sample
+    ee_position: np.ndarray  # (N, 3) m
+    ee_quat_xyzw: np.ndarray  # (N, 4) unit quaternions (x, y, z, w)
+    joint_names: tuple[str, ...]
+    joint_position: np.ndarray  # (N, J) rad (m for the finger joints)
+    scene_names: tuple[str, ...]
+    scene_position: np.ndarray  # (N, S) articulation positions (m or rad)
+    lights: np.ndarray  # (N, 2) bool, columns topic_names.LIGHT_NAMES (lightbulb, led)
+    gripper_command: np.ndarray  # (N,) float64
+    images: np.ndarray | None  # (N, H, W, 3) uint8 gripper camera (64x64 in the sim), or None
+    custom: dict[str, str] = field(default_factory=dict)
+    # The pose target commanded at each sample (/skill/pose_target, sample-and-hold), or None.
+    target_position: np.ndarray | None = None  # (N, 3) m
+    target_quat_xyzw: np.ndarray | None = None  # (N, 4)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+def _hold_index(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Index of the latest src sample at or before each t (clamped to the first sample)."""
+    idx = np.searchsorted(src_t, t, side="right") - 1
+    return np.clip(idx, 0, len(src_t) - 1)
+
+
+def _joint_matrix(bag: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[tuple[str, ...], np.ndarray]:
+    names = tuple(msgs[0][1].name)
+    rows = []
+    for i, (_, m) in enumerate(msgs):
+        if tuple(m.name) != names:
+            raise BagError(f"bag {bag}: {topic} message {i} has joint names {list(m.name)}, expected {list(names)}")
+        pos = np.asarray(m.position, dtype=np.float64)
+        if pos.shape != (len(names),):
+            raise BagError(f"bag {bag}: {topic} message {i} has {pos.size} positions for {len(names)} names")
+        rows.append(pos)
+    return names, np.stack(rows)
+
+
+def _image_array(bag: Path, i: int, m: Any) -> np.ndarray:
+    h, w, step = int(m.height), int(m.width), int(m.step)
+    data = np.asarray(m.data, dtype=np.uint8)
+    if m.encoding != "rgb8" or step < 3 * w or data.size != h * step:
+        raise BagError(
+            f"bag {bag}: {tn.GRIPPER_IMAGE} message {i} is not a valid rgb8 image "
+            f"(encoding={m.encoding!r}, {h}x{w}, step={step}, {data.size} bytes)"
+        )
+    return data.reshape(h, step)[:, : 3 * w].reshape(h, w, 3)
+
+
+def read_demo(path: str | Path) -> Demo:
+    """Read a demonstration bag into a :class:`Demo`.
+
+    Requires ``DEMO_REQUIRED_TOPICS``; the gripper camera is optional. Raises
+    BagError naming the bag and the topic when a required topic is missing or empty,
+    when ``/joint_states`` and ``/ee_pose`` counts differ, or when streams are malformed.
+    """
+    p = Path(path)
+    msgs, custom = _read(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
+    for topic in DEMO_REQUIRED_TOPICS:
+        if not msgs.get(topic):
+            what = "has no messages on" if topic in msgs else "lacks the topic"
+            raise BagError(f"demo bag {p} {what} {topic}")
+
+    poses = msgs[tn.EE_POSE]
+    t_ns = np.array([s for s, _ in poses], dtype=np.int64)
+    n = len(t_ns)
+    pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
+    quat = np.array(
+        [[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w] for _, m in poses]
+    )
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+        raise BagError(f"demo bag {p}: {tn.EE_POSE} contains NaN/inf")
+
+    js = msgs[tn.JOINT_STATES]
+    if len(js) != n:
+        raise BagError(
+            f"demo bag {p}: {tn.JOINT_STATES} has {len(js)} messages but {tn.EE_POSE} has {n}; "
+            "they must be recorded one-to-one"
+        )
+    joint_names, joint_position = _joint_matrix(p, tn.JOINT_STATES, js)
+
+    scene = msgs[tn.SCENE_JOINTS]
+    scene_names, scene_all = _joint_matrix(p, tn.SCENE_JOINTS, scene)
+    scene_position = scene_all[_hold_index(np.array([s for s, _ in scene], dtype=np.int64), t_ns)]
+
+    lights_msgs = msgs[tn.SCENE_LIGHTS]
+    light_rows = []
+    for i, (_, m) in enumerate(lights_msgs):
+        names = list(m.name)
+        missing = [x for x in tn.LIGHT_NAMES if x not in names]
+        if missing:
+            raise BagError(f"demo bag {p}: {tn.SCENE_LIGHTS} message {i} lacks {missing} (names {names})")
+        vals = np.asarray(m.position, dtype=np.float64)
+        light_rows.append([bool(vals[names.index(x)] > 0.5) for x in tn.LIGHT_NAMES])
+    lights_all = np.array(light_rows, dtype=bool).reshape(-1, len(tn.LIGHT_NAMES))
+    lights = lights_all[_hold_index(np.array([s for s, _ in lights_msgs], dtype=np.int64), t_ns)]
+
+    grip = msgs[tn.GRIPPER_COMMAND]
+    grip_all = np.array([float(m.data) for _, m in grip], dtype=np.float64)
+    gripper_command = grip_all[_hold_index(np.array([s for s, _ in grip], dtype=np.int64), t_ns)]
+
+    target_position = target_quat = None
+    tgt = msgs.get(tn.POSE_TARGET)
+    if tgt:
+        tp = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in tgt])
+        tq = np.array([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w]
+                       for _, m in tgt])
+        if not (np.all(np.isfinite(tp)) and np.all(np.isfinite(tq))):
+            raise BagError(f"demo bag {p}: {tn.POSE_TARGET} contains NaN/inf")
+        idx = _hold_index(np.array([s for s, _ in tgt], dtype=np.int64), t_ns)
+        target_position, target_quat = tp[idx], tq[idx]
+
+    images = None
+    img_msgs = msgs.get(tn.GRIPPER_IMAGE)
+    if img_msgs:
+        frames = [_image_array(p, i, m) for i, (_, m) in enumerate(img_msgs)]
+        if len({f.shape for f in frames}) != 1:
+            raise BagError(f"demo bag {p}: {tn.GRIPPER_IMAGE} images change size within the bag")
+        idx = _hold_index(np.array([s for s, _ in img_msgs], dtype=np.int64), t_ns)
+        images = np.stack(frames)[idx]
+
+    return Demo(
+        t_ns=t_ns,
+        ee_position=pos.reshape(n, 3),
+        ee_quat_xyzw=quat.reshape(n, 4),
+        joint_names=joint_names,
+        joint_position=joint_position,
+        scene_names=scene_names,
+        scene_position=scene_position,
+        lights=lights,
+        gripper_command=gripper_command,
+        images=images,
+        custom=custom,
+        target_position=target_position,
+        target_quat_xyzw=target_quat,
+    )

@@ -1,0 +1,1 @@
+"""Commands of the ROS-free core: ``skillgraph-bag`` and ``skillgraph-fit``."""

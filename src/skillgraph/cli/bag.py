@@ -1,0 +1,78 @@
+"""``skillgraph-bag``: look at rosbag2 bags without a ROS install.
+
+    skillgraph-bag info recordings/demos/A/A_seed0
+    skillgraph-bag info recordings/demos/A          # every bag under a folder
+    skillgraph-bag echo recordings/demos/A/A_seed0 /ee_pose --limit 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader
+
+from skillgraph.bags.rosbag import bag_custom_data, read_bag
+from skillgraph.errors import BagError
+
+
+def find_bags(path: Path) -> list[Path]:
+    """``path`` itself if it is a bag directory, else every bag directory below it."""
+    if (path / "metadata.yaml").is_file():
+        return [path]
+    if not path.exists():
+        raise BagError(f"{path} does not exist")
+    bags = sorted(p.parent for p in path.rglob("metadata.yaml"))
+    if not bags:
+        raise BagError(f"no bag (a directory with metadata.yaml) under {path}")
+    return bags
+
+
+def describe(bag: Path) -> str:
+    """Topics, types, counts, duration and custom data of one bag, as text."""
+    try:
+        with AnyReader([bag]) as reader:
+            lines = [f"bag:       {bag}",
+                     f"duration:  {reader.duration / 1e9:.3f} s (simulated time)",
+                     f"messages:  {reader.message_count}",
+                     "topics:"]
+            width = max((len(c.topic) for c in reader.connections), default=0)
+            for c in sorted(reader.connections, key=lambda c: c.topic):
+                lines.append(f"  {c.topic:<{width}}  {c.msgcount:>6}  {c.msgtype}")
+    except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name
+        raise BagError(f"cannot read bag {bag}: {type(exc).__name__}: {exc}") from exc
+    custom = bag_custom_data(bag)
+    if custom:
+        lines.append("custom_data:")
+        lines += [f"  {k}: {v}" for k, v in custom.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="skillgraph-bag", description="Inspect rosbag2 (MCAP) bags.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="topics, message counts, duration and custom data")
+    info.add_argument("path", type=Path, help="a bag directory, or a folder of bags")
+    echo = sub.add_parser("echo", help="print the messages of one topic")
+    echo.add_argument("path", type=Path, help="a bag directory")
+    echo.add_argument("topic")
+    echo.add_argument("--limit", type=int, default=10, help="print at most this many (default 10)")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "info":
+            print("\n\n".join(describe(b) for b in find_bags(args.path)))
+        else:
+            msgs = read_bag(args.path, [args.topic]).get(args.topic)
+            if msgs is None:
+                raise BagError(f"bag {args.path} has no topic {args.topic}")
+            for stamp, msg in msgs[: args.limit]:
+                print(f"[{stamp / 1e9:.3f} s] {msg}")
+    except BagError as exc:
+        print(f"skillgraph-bag: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,432 @@
+"""SAC-Q / SAC-U (Scheduled Auxiliary Control, Riedmiller et al. 2018) for discrete actions,
+CleanRL-style: one readable file, every hyperparameter in ``SACQConfig``.
+
+With the fixes of the assembly report (section 5.1):
+
+* actor: maximise E_{a~pi_T}[Q_T(s, a) - alpha log pi_T(a|s)] with alpha >= 0 (the
+  entropy term with the corrected sign). With 8 discrete actions the expectation is
+  exact: loss = sum_T E_s sum_a pi_T(a|s) (alpha log pi_T(a|s) - Q_T(s, a)).
+* critic: Retrace with the original delta (E_pi Q at s_{j+1}; see ``skillgraph.sacq.retrace``),
+  windows of ``n_steps`` from a random start in a random stored trajectory.
+* scheduler: constant learning rate (``skillgraph.sacq.scheduler``).
+
+Networks: the actor is a shared torso with one categorical head per intention; the critic
+(twin by default, each with its own torso) gives Q_T(s, .) for all actions of every
+intention at once, so E_pi Q is a dot product, not a sample. Every intention's critic is
+trained on every stored trajectory, whichever intention acted (off-policy, as SAC-X); its
+Retrace traces use that intention's policy pi_T against the stored behaviour probability b.
+The targets use the target critic (min over the twins) and the current policy. The N
+steps of a window and the next state of its last step go through each network in one
+pass (``window_states``), so a window costs N+1 rows, not 2N. Observations are
+standardised with statistics fixed from the random warm-up data (``obs_norm``).
+
+The "main-only" method trains the main intention's heads only (a plain sparse-reward
+agent); "sac-q" and "sac-u" train all of them and differ by the scheduler.
+
+Checkpoints: a folder with ``weights.pt`` (tensors and optimiser state only, written by
+``torch.save`` and read back with ``torch.load(weights_only=True)``: no code is unpickled)
+and ``config.json`` beside it (config, seed, versions, update count); the observation
+normaliser travels in ``weights.pt``. A checkpoint whose
+architecture differs (obs_dim, actions, intentions, layer sizes) is refused with
+``CheckpointError`` naming the field. Any non-finite loss raises ``NonFiniteError`` before
+the optimiser step it would corrupt.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
+from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.retrace import retrace_targets
+from skillgraph.rl.sac import CheckpointError
+from skillgraph.seeding import check_seed, versions
+from skillgraph.sacq.trajectory_replay import WindowBatch
+
+CHECKPOINT_FORMAT = "skillgraph-sac-q"
+# Floor of the normaliser's std: a feature that barely moved during warm-up (a resting
+# box's height) must not turn a later 5 cm lift into an input of thousands.
+OBS_STD_MIN = 0.01
+OBS_CLIP = 10.0
+METHODS = ("sac-q", "sac-u", "main-only")
+# Fields that shape the networks: a checkpoint differing in any of them cannot be loaded.
+ARCHITECTURE = ("obs_dim", "n_actions", "intentions", "hidden", "head_hidden", "twin")
+
+
+@dataclass
+class SACQConfig:
+    obs_dim: int
+    n_actions: int = N_ACTIONS
+    intentions: tuple[str, ...] = INTENTIONS
+    main_intention: str = MAIN_INTENTION
+    hidden: tuple[int, ...] = (128, 128)  # shared torso (actor; each critic has its own)
+    head_hidden: int = 32  # per-intention hidden layer in each head (0: linear heads)
+    twin: bool = True  # two critics, min in targets and in the actor's objective
+    lr_actor: float = 3e-4
+    lr_critic: float = 3e-4
+    # 0.98: an effective horizon of ~50 actions covers a segment of xi=40 and the ~30-60
+    # actions a stack takes; the report's 0.993 (~140) suits its longer episodes but, with
+    # 0/1 rewards that fire every step a condition holds, makes Q ~ 1/(1-gamma) = 140 large.
+    gamma: float = 0.98
+    retrace_lambda: float = 0.95
+    n_steps: int = 8  # Retrace window
+    batch: int = 32  # windows per update (32 x 8 = 256 steps)
+    alpha: float = 0.05  # fixed entropy weight, >= 0 (max entropy of 8 actions: log 8 = 2.08)
+    tau: float = 0.005  # Polyak step of the target critic per update ...
+    target_period: int = 0  # ... or, if > 0, a hard copy every target_period updates instead
+    grad_clip: float = 10.0  # max gradient norm per network (0: off)
+    # Standardise observations with the mean/std of the random warm-up data (fixed after
+    # that, saved with the weights): the stacking state mixes radians with centimetre
+    # offsets, and the offsets that matter would otherwise be tiny inputs.
+    obs_norm: bool = True
+    seed: int = 0
+    method: str = "sac-q"
+    # Scheduler and collection (used by skillgraph.sacq.train; saved with the agent).
+    xi: int = 40  # steps per scheduled intention: 3 scheduling points in a 120-step episode
+    eta: float = 1.0  # Boltzmann temperature of the SAC-Q scheduler
+    scheduler_lr: float = 0.1  # constant step of the scheduler's Monte-Carlo table
+    horizon: int = 120  # env steps per episode (the scheduler's H = ceil(horizon / xi))
+    update_every: int = 2  # env steps between update rounds ...
+    updates_per_round: int = 1  # ... of this many updates: update-to-data ratio 1/2
+    learning_starts: int = 2000  # stored steps before updates begin (random actions before)
+    buffer_size: int = 300_000  # steps
+    eval_greedy: bool = False  # evaluation acts by sampling each head (True: argmax)
+    extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
+
+    def __post_init__(self) -> None:
+        self.hidden = tuple(int(h) for h in self.hidden)
+        self.intentions = tuple(self.intentions)
+        self.seed = check_seed(self.seed, "SACQConfig.seed")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.main_intention not in self.intentions:
+            raise IntentionError(f"main intention {self.main_intention!r} is not one of {self.intentions}")
+        if self.obs_dim < 1 or self.n_actions < 2 or not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"obs_dim >= 1, n_actions >= 2 and hidden sizes >= 1 needed, got obs_dim="
+                             f"{self.obs_dim}, n_actions={self.n_actions}, hidden={self.hidden}")
+        if not (self.alpha >= 0 and np.isfinite(self.alpha)):
+            raise ValueError(f"alpha must be a finite number >= 0 (the entropy bonus weight), got {self.alpha}")
+        if not 0 <= self.gamma < 1 or not 0 <= self.retrace_lambda <= 1:
+            raise ValueError(f"gamma must be in [0, 1) and retrace_lambda in [0, 1], got {self.gamma}, "
+                             f"{self.retrace_lambda}")
+        if min(self.n_steps, self.batch, self.xi, self.horizon, self.update_every, self.updates_per_round) < 1:
+            raise ValueError("n_steps, batch, xi, horizon, update_every and updates_per_round must be >= 1")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+
+    @property
+    def main_index(self) -> int:
+        return self.intentions.index(self.main_intention)
+
+    @property
+    def trained_intentions(self) -> tuple[int, ...]:
+        """Indices of the intentions whose heads learn (only the main one for main-only)."""
+        return (self.main_index,) if self.method == "main-only" else tuple(range(len(self.intentions)))
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["intentions"] = list(self.intentions)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "SACQConfig":
+        known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        return cls(**known)
+
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them and after the last (a torso)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers += [nn.Linear(sizes[i], sizes[i + 1]), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+class MultiHead(nn.Module):
+    """K independent heads (Linear-ReLU-Linear, or one Linear) on one shared feature vector:
+    (B, F) -> (B, K, out). Computed as two dense matmuls, not K small ones: the K first
+    layers read the same input, so they are one Linear(F, K*hidden); the K second layers
+    are one block-diagonal (K*hidden, K*out) matrix whose off-diagonal blocks are held at
+    zero by a fixed mask (they get no gradient). On one CPU core this is several times
+    faster than einsum/bmm over a head axis."""
+
+    def __init__(self, k: int, features: int, hidden: int, out: int) -> None:
+        super().__init__()
+        self.k, self.out = k, out
+        if hidden <= 0:
+            self.first = nn.Linear(features, k * out)
+            self.second = None
+            return
+        self.first = nn.Linear(features, k * hidden)
+        bound = 1.0 / np.sqrt(hidden)  # nn.Linear's default init, per head
+        mask = torch.block_diag(*[torch.ones(hidden, out)] * k)
+        self.register_buffer("block_mask", mask, persistent=False)
+        self.second = nn.Parameter(torch.empty(k * hidden, k * out).uniform_(-bound, bound) * mask)
+        self.second_bias = nn.Parameter(torch.empty(k * out).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.first(x)
+        if self.second is not None:
+            h = torch.addmm(self.second_bias, F.relu(h), self.second * self.block_mask)
+        return h.view(-1, self.k, self.out)
+
+
+class IntentionNet(nn.Module):
+    """Shared torso + one head per intention: (B, obs_dim) -> (B, K, n_actions)."""
+
+    def __init__(self, cfg: SACQConfig) -> None:
+        super().__init__()
+        self.torso = mlp([cfg.obs_dim, *cfg.hidden])
+        self.heads = MultiHead(len(cfg.intentions), cfg.hidden[-1], cfg.head_hidden, cfg.n_actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.heads(self.torso(obs))
+
+
+def min_over_critics(qs: list[torch.Tensor]) -> torch.Tensor:
+    """The pessimistic estimate: the elementwise minimum of twin critics (one critic: itself)."""
+    return torch.minimum(qs[0], qs[1]) if len(qs) == 2 else qs[0]
+
+
+class Critic(nn.Module):
+    """Q_T(s, .) of every intention T; twin critics as two independent nets."""
+
+    def __init__(self, cfg: SACQConfig) -> None:
+        super().__init__()
+        self.nets = nn.ModuleList([IntentionNet(cfg) for _ in range(2 if cfg.twin else 1)])
+
+    def forward(self, obs: torch.Tensor) -> list[torch.Tensor]:
+        return [net(obs) for net in self.nets]
+
+    def min_q(self, obs: torch.Tensor) -> torch.Tensor:
+        return min_over_critics(self.forward(obs))
+
+
+class SACQAgent:
+    """``act`` for rollouts with one intention's head, ``update`` for one gradient step."""
+
+    def __init__(self, cfg: SACQConfig) -> None:
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        self.actor = IntentionNet(cfg)
+        self.critic = Critic(cfg)
+        self.critic_target = Critic(cfg)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        for p in self.critic_target.parameters():
+            p.requires_grad_(False)
+        # fused: one kernel per step instead of a dozen small ops per tensor (~2.5x faster on CPU)
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
+        # Per-intention loss weights: main-only trains the main heads alone.
+        w = torch.zeros(len(cfg.intentions))
+        w[list(cfg.trained_intentions)] = 1.0
+        self.intention_weight = w
+        self.obs_mean = torch.zeros(cfg.obs_dim)
+        self.obs_std = torch.ones(cfg.obs_dim)
+        self.updates = 0
+
+    def fit_obs_normalizer(self, obs: np.ndarray) -> None:
+        """Fix the observation standardisation to the mean/std of ``obs`` (N, obs_dim)."""
+        o = np.asarray(obs, np.float64)
+        if o.ndim != 2 or o.shape[1] != self.cfg.obs_dim or len(o) < 2:
+            raise ValueError(f"fit_obs_normalizer needs (N >= 2, {self.cfg.obs_dim}) observations, got {o.shape}")
+        if not np.isfinite(o).all():
+            raise NonFiniteError("fit_obs_normalizer: observations have NaN/inf")
+        self.obs_mean = torch.as_tensor(o.mean(0), dtype=torch.float32)
+        self.obs_std = torch.as_tensor(np.maximum(o.std(0), OBS_STD_MIN), dtype=torch.float32)
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        if not self.cfg.obs_norm:
+            return obs
+        return torch.clamp((obs - self.obs_mean) / self.obs_std, -OBS_CLIP, OBS_CLIP)
+
+    def intention(self, intention: str | int) -> int:
+        if isinstance(intention, str):
+            if intention not in self.cfg.intentions:
+                raise IntentionError(f"unknown intention {intention!r}: expected one of "
+                                     f"{', '.join(self.cfg.intentions)}")
+            return self.cfg.intentions.index(intention)
+        if isinstance(intention, (int, np.integer)) and not isinstance(intention, bool) \
+                and 0 <= int(intention) < len(self.cfg.intentions):
+            return int(intention)
+        raise IntentionError(f"intention {intention!r} is not a name or an index 0..{len(self.cfg.intentions) - 1}")
+
+    @torch.no_grad()
+    def probabilities(self, obs: np.ndarray, intention: str | int) -> np.ndarray:
+        """pi_T(. | obs) of one intention, float64 summing to 1."""
+        o = self.normalize(torch.as_tensor(np.asarray(obs, np.float32)).reshape(1, -1))
+        logits = self.actor(o)[0, self.intention(intention)]
+        p = torch.softmax(logits.double(), -1).numpy()
+        return p / p.sum()
+
+    def act(self, obs: np.ndarray, intention: str | int, rng: np.random.Generator,
+            greedy: bool = False) -> tuple[int, float]:
+        """(action, behaviour probability of that action). Sampled from pi_T with ``rng``;
+        ``greedy`` takes the argmax, whose behaviour probability is 1 (a deterministic policy)."""
+        p = self.probabilities(obs, intention)
+        if not np.isfinite(p).all():
+            raise NonFiniteError(f"policy of intention {intention!r} is NaN/inf for this observation")
+        if greedy:
+            return int(np.argmax(p)), 1.0
+        a = int(min(np.searchsorted(np.cumsum(p), rng.random(), side="right"), len(p) - 1))
+        return a, float(p[a])
+
+    @staticmethod
+    def window_states(batch: WindowBatch) -> np.ndarray:
+        """s_0 .. s_N of each window, (B, N+1, obs_dim): the N observations, then the next
+        state of the window's last valid step at the position after it. Within a trajectory
+        next_obs[j] is obs[j+1] (``TrajectoryReplay`` checks it), so one pass over these
+        N+1 states gives the networks' outputs at every s_j and every s_{j+1}: about half
+        the rows of separate passes over obs and next_obs."""
+        b_, n_ = batch.mask.shape
+        states = np.concatenate([batch.obs, batch.next_obs[:, -1:]], axis=1)
+        last = batch.mask.sum(1) - 1  # every window has its first step
+        rows = np.arange(b_)
+        states[rows, last + 1] = batch.next_obs[rows, last]
+        return states
+
+    def update(self, batch: WindowBatch) -> dict[str, float]:
+        cfg = self.cfg
+        b_, n_ = batch.mask.shape
+        k, a_ = len(cfg.intentions), cfg.n_actions
+        states = self.normalize(torch.as_tensor(self.window_states(batch)).reshape(b_ * (n_ + 1), -1))
+        actions = torch.as_tensor(batch.actions).reshape(b_, n_, 1, 1).expand(-1, -1, k, 1)
+        mask = torch.as_tensor(batch.mask)
+        maskf = mask.reshape(b_, n_, 1).float()
+        n_valid = maskf.sum().clamp(min=1.0)
+        weight = self.intention_weight
+
+        # Policy at s_0..s_N: with gradient at s_j (the actor's loss), detached at s_{j+1}.
+        logp_all = F.log_softmax(self.actor(states).view(b_, n_ + 1, k, a_), -1)
+        logp = logp_all[:, :n_]
+        pi = logp.exp()
+        with torch.no_grad():
+            pi_all = logp_all.detach().exp()
+            q_t = self.critic_target.min_q(states).view(b_, n_ + 1, k, a_)
+            q_taken_t = q_t[:, :n_].gather(-1, actions).squeeze(-1)  # (B, N, K)
+            v_next = (pi_all[:, 1:] * q_t[:, 1:]).sum(-1)  # E_pi Q(s_{j+1}, .) exactly
+            pi_taken = pi_all[:, :n_].gather(-1, actions).squeeze(-1)
+            target = retrace_targets(q_taken_t, v_next, torch.as_tensor(batch.rewards), pi_taken,
+                                     torch.as_tensor(batch.behaviour_probs), torch.as_tensor(batch.terminated),
+                                     mask, cfg.gamma, cfg.retrace_lambda)
+        obs = states.view(b_, n_ + 1, -1)[:, :n_].reshape(b_ * n_, -1)
+        qs = [q.view(b_, n_, k, a_) for q in self.critic(obs)]
+        critic_loss = torch.zeros(())
+        for q in qs:
+            q_taken = q.gather(-1, actions).squeeze(-1)
+            per_intention = (((q_taken - target) ** 2) * maskf).sum((0, 1)) / n_valid  # (K,)
+            critic_loss = critic_loss + 0.5 * (per_intention * weight).sum()
+        self._check(critic_loss=critic_loss)
+        self._step(self.opt_critic, critic_loss, self.critic)
+
+        # Actor: the critic's values from the pass above (before its step), detached; the
+        # expectation over the 8 actions is exact, so no reparameterisation is needed.
+        with torch.no_grad():
+            q_pi = min_over_critics(qs)
+        per_state = (pi * (cfg.alpha * logp - q_pi.detach())).sum(-1)  # (B, N, K)
+        actor_loss = (((per_state * maskf).sum((0, 1)) / n_valid) * weight).sum()
+        self._check(actor_loss=actor_loss)
+        self._step(self.opt_actor, actor_loss, self.actor)
+
+        self.updates += 1
+        with torch.no_grad():
+            if cfg.target_period > 0:
+                if self.updates % cfg.target_period == 0:
+                    self.critic_target.load_state_dict(self.critic.state_dict())
+            else:
+                torch._foreach_lerp_(list(self.critic_target.parameters()),
+                                     [p.detach() for p in self.critic.parameters()], cfg.tau)
+            entropy = -(pi * logp).sum(-1)  # (B, N, K)
+            ent = (entropy * maskf).sum((0, 1)) / n_valid
+            qm = (q_taken_t * maskf).sum((0, 1)) / n_valid
+        out = {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach())}
+        for i, name in enumerate(cfg.intentions):
+            out[f"entropy_{name}"] = float(ent[i])
+            out[f"q_{name}"] = float(qm[i])
+        return out
+
+    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, net: nn.Module) -> None:
+        """One gradient step of ``net`` on ``loss``, its gradient norm clipped when ``grad_clip`` > 0."""
+        opt.zero_grad()
+        loss.backward()
+        if self.cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(net.parameters(), self.cfg.grad_clip)
+        opt.step()
+
+    def _check(self, **losses: torch.Tensor) -> None:
+        for name, value in losses.items():
+            if not torch.isfinite(value):
+                raise NonFiniteError(f"SAC-Q update {self.updates}: {name} is {float(value.detach())}; not applied")
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        """Write ``path/weights.pt`` and ``path/config.json``; returns the folder."""
+        d = Path(path)
+        d.mkdir(parents=True, exist_ok=True)
+        blob = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "critic_target": self.critic_target.state_dict(), "opt_actor": self.opt_actor.state_dict(),
+                "opt_critic": self.opt_critic.state_dict(), "updates": torch.tensor(self.updates),
+                "obs_mean": self.obs_mean, "obs_std": self.obs_std}
+        meta = {"format": CHECKPOINT_FORMAT, "version": 1, "config": self.cfg.to_json(), "seed": self.cfg.seed,
+                "updates": self.updates, "versions": versions(), "extra": extra or {}}
+        # Both files are written aside and then renamed: a crash leaves the last good pair.
+        tmp_w, tmp_c = d / "weights.pt.tmp", d / "config.json.tmp"
+        torch.save(blob, tmp_w)
+        tmp_c.write_text(json.dumps(meta, indent=1) + "\n")
+        os.replace(tmp_w, d / "weights.pt")
+        os.replace(tmp_c, d / "config.json")
+        return d
+
+    @staticmethod
+    def read_config(path: str | Path) -> tuple[SACQConfig, dict[str, Any]]:
+        """The config of a checkpoint folder and its whole ``config.json``."""
+        d = Path(path)
+        try:
+            meta = json.loads((d / "config.json").read_text())
+            if meta.get("format") != CHECKPOINT_FORMAT:
+                raise ValueError(f"format is {meta.get('format')!r}, expected {CHECKPOINT_FORMAT!r}")
+            return SACQConfig.from_json(meta["config"]), meta
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint {d}: cannot read {d / 'config.json'}: {exc}") from exc
+
+    @classmethod
+    def load(cls, path: str | Path, expect: SACQConfig | None = None) -> "SACQAgent":
+        """Load a checkpoint folder; with ``expect``, refuse one of another architecture."""
+        d = Path(path)
+        cfg, _ = cls.read_config(d)
+        if expect is not None:
+            for name in ARCHITECTURE:
+                got, want = getattr(cfg, name), getattr(expect, name)
+                if got != want:
+                    what = f"{len(got)} intention heads {got}" if name == "intentions" else got
+                    need = f"{len(want)} {want}" if name == "intentions" else want
+                    raise CheckpointError(f"checkpoint {d}: {name} is {what}, this agent needs {need}")
+        try:
+            blob = torch.load(d / "weights.pt", weights_only=True)  # tensors and plain containers: no code runs
+        except Exception as exc:  # noqa: BLE001 - a missing or corrupt file is reported by name
+            raise CheckpointError(f"checkpoint {d}: cannot load {d / 'weights.pt'}: {exc}") from exc
+        agent = cls(cfg)
+        try:
+            agent.actor.load_state_dict(blob["actor"])
+            agent.critic.load_state_dict(blob["critic"])
+            agent.critic_target.load_state_dict(blob["critic_target"])
+            agent.opt_actor.load_state_dict(blob["opt_actor"])
+            agent.opt_critic.load_state_dict(blob["opt_critic"])
+            agent.updates = int(blob["updates"])
+            mean, std = blob["obs_mean"], blob["obs_std"]
+            if mean.shape != (cfg.obs_dim,) or std.shape != (cfg.obs_dim,):
+                raise ValueError(f"observation normaliser has shape {tuple(mean.shape)}, expected ({cfg.obs_dim},)")
+            agent.obs_mean, agent.obs_std = mean.float(), std.float()
+        except (RuntimeError, KeyError, ValueError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint {d}: weights.pt does not match its config.json: {exc}") from exc
+        return agent

@@ -1,0 +1,129 @@
+"""SAC-Q trajectories from a recorded bag, for off-policy training with no simulator.
+
+A bag of the stacking graph (``skillgraph run --scene stack --record``) holds the four
+``/sacq/*`` records of ``skillgraph.wire.sacq``: observation T, the action taken at T
+with its behaviour probability b and the intention that acted, the rewards of every
+intention for step T with the episode's terminated/truncated flags, and observation T+1.
+:func:`read_trajectories` joins them by (episode, step) into whole episodes; an episode
+the recorder caught only in part (started before it, cut at the end, actions missed) is
+dropped and counted, never guessed. A bag without behaviour probabilities (no
+``/sacq/action`` records at all) cannot train a Retrace critic: BehaviourProbabilityError
+says so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.wire import topics as tn
+from skillgraph.bags.rosbag import _read
+from skillgraph.errors import BagError
+from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
+from skillgraph.wire.sacq import RecordError, parse_record
+from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError
+
+
+@dataclass
+class Trajectory:
+    """One episode: T steps (``obs`` has T + 1 rows: the last is the final observation)."""
+
+    episode: int
+    obs: np.ndarray  # (T + 1, obs_dim) float32
+    actions: np.ndarray  # (T,) int64
+    behaviour_probs: np.ndarray  # (T,) float64
+    intentions: np.ndarray  # (T,) int64
+    rewards: np.ndarray  # (T, len(INTENTIONS)) float32
+    terminated: np.ndarray  # (T,) bool
+    truncated: np.ndarray  # (T,) bool
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+
+@dataclass
+class BagTrajectories:
+    trajectories: list[Trajectory] = field(default_factory=list)
+    dropped_partial: int = 0  # episodes the bag holds only a part of
+    missing_actions: int = 0  # steps of dropped episodes whose action (and b) the bag lacks
+
+
+def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None) -> dict[tuple[int, int], tuple]:
+    out = {}
+    for i, (_, m) in enumerate(msgs.get(topic, [])):
+        try:
+            values, data = parse_record(m, kind, size)
+        except RecordError as exc:
+            raise BagError(f"bag {bag}: {topic} message {i}: {exc}") from exc
+        out[(values["episode"], values["step"])] = (values, data)
+    return out
+
+
+def read_trajectories(path: str | Path) -> BagTrajectories:
+    """Every complete episode of a stacking bag, by episode number (see module docstring)."""
+    bag = Path(path)
+    msgs, _ = _read(bag, tn.SACQ_TOPICS)
+    if not msgs.get(tn.SACQ_OBSERVATION) or not msgs.get(tn.SACQ_REWARDS):
+        raise BagError(f"bag {bag} lacks {tn.SACQ_OBSERVATION} or {tn.SACQ_REWARDS}: not a recording of the "
+                       f"stacking graph")
+    if not msgs.get(tn.SACQ_ACTION):
+        raise BehaviourProbabilityError(
+            f"bag {bag} has no {tn.SACQ_ACTION} records: without the actions and their behaviour "
+            f"probabilities b(a|s) it cannot be used for Retrace")
+    obs = _records(bag, msgs, tn.SACQ_OBSERVATION, "observation")
+    actions = _records(bag, msgs, tn.SACQ_ACTION, "action", 2)
+    rewards = _records(bag, msgs, tn.SACQ_REWARDS, "rewards", len(INTENTIONS))
+    result = BagTrajectories()
+    for ep in sorted({e for e, _ in rewards}):
+        steps = sorted(s for e, s in rewards if e == ep)
+        t = len(steps)
+        last = rewards[(ep, steps[-1])][0]
+        complete = (steps == list(range(t)) and (last["terminated"] or last["truncated"])
+                    and all((ep, s) in obs for s in range(t + 1)))
+        if not complete:
+            result.dropped_partial += 1
+            continue
+        missing = [s for s in range(t) if (ep, s) not in actions]
+        if missing:  # the recorder missed some actions (joined late): this episode cannot be used
+            result.dropped_partial += 1
+            result.missing_actions += len(missing)
+            continue
+        acts = np.array([actions[(ep, s)][1][0] for s in range(t)])
+        if not np.array_equal(acts, np.round(acts)) or acts.min() < 0 or acts.max() >= N_ACTIONS:
+            raise BagError(f"bag {bag}: episode {ep} has action indices outside 0..{N_ACTIONS - 1}")
+        try:
+            ints = np.array([intention_index(actions[(ep, s)][0]["intention"]) for s in range(t)], np.int64)
+        except IntentionError as exc:
+            raise BagError(f"bag {bag}: episode {ep}: {exc}") from exc
+        dims = {obs[(ep, s)][1].size for s in range(t + 1)}
+        if len(dims) != 1:
+            raise BagError(f"bag {bag}: episode {ep} has observations of sizes {sorted(dims)}")
+        flags = [rewards[(ep, s)][0] for s in range(t)]
+        if any(f["terminated"] or f["truncated"] for f in flags[:-1]):
+            raise BagError(f"bag {bag}: episode {ep} ends before its last step")
+        result.trajectories.append(Trajectory(
+            episode=ep,
+            obs=np.stack([obs[(ep, s)][1] for s in range(t + 1)]).astype(np.float32),
+            actions=acts.astype(np.int64),
+            behaviour_probs=np.array([actions[(ep, s)][1][1] for s in range(t)]),
+            intentions=ints,
+            rewards=np.stack([rewards[(ep, s)][1] for s in range(t)]).astype(np.float32),
+            terminated=np.array([f["terminated"] for f in flags]),
+            truncated=np.array([f["truncated"] for f in flags]),
+        ))
+    return result
+
+
+def fill_trajectory_replay(bags: Iterable[str | Path], replay) -> tuple[int, int]:
+    """Add every complete episode of ``bags`` to a ``TrajectoryReplay``; (episodes, steps)."""
+    episodes = steps = 0
+    for bag in bags:
+        for tr in read_trajectories(bag).trajectories:
+            replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
+                                  tr.terminated, tr.truncated, tr.obs[1:])
+            episodes += 1
+            steps += len(tr)
+    return episodes, steps

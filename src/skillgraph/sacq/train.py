@@ -1,0 +1,376 @@
+"""The SAC-Q / SAC-U / main-only training loop, generic over an environment factory.
+
+The env: Gymnasium API, ``Discrete`` actions, a flat float observation, and
+``info["rewards"]`` (float, one 0/1 reward per intention in ``INTENTIONS`` order) after
+every step; ``info["success"]`` (the main task) is read if present. Episodes end by
+truncation at a fixed horizon (``terminated`` is honoured: no bootstrap past it).
+
+Collection: the scheduler picks an intention at steps 0, xi, 2 xi, ... of each episode
+(SAC-Q's Boltzmann table, SAC-U's uniform draw, or always the main task); that
+intention's head samples the actions, and the probability of each taken action (the
+behaviour probability b Retrace needs) is stored with it. The first ``learning_starts``
+stored steps act uniformly at random (b = 1/n_actions); their observations fix the
+agent's input standardisation (``cfg.obs_norm``) before the first update. Every ``update_every`` env steps
+``updates_per_round`` updates run on windows of ``n_steps`` from the trajectory replay.
+A finished episode goes into the replay and into the scheduler's table.
+
+Evaluation (every ``eval_every`` env steps, at the next episode boundary, and at the
+start and end): ``eval_episodes`` episodes per trained intention, each acting with its
+own head for the whole episode (sampled actions unless ``cfg.eval_greedy``), from reset
+seeds fixed by the training seed so every evaluation sees the same starts. Success of an
+intention = its reward fired at least once during the episode. Evaluation steps are not
+counted in the env steps of the curves.
+
+Written to ``out``: ``log.csv`` (one row per training episode), ``eval.csv`` (one row
+per evaluation and intention), ``summary.json`` (config, seed, versions, actions/s, wall
+time, final success rates), ``curve.png`` (success rate of each intention vs env steps)
+and ``agent/`` (``weights.pt``, ``config.json``, ``scheduler.json``), saved every
+``save_every`` env steps and at the end. On NaN/inf the run stops, the last good
+checkpoint is kept (nothing is saved after the failure) and ``summary["stopped"]`` says why.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.scheduler import Scheduler, make_scheduler, scheduler_from_state
+from skillgraph.seeding import make_rng, versions
+from skillgraph.sacq.trajectory_replay import TrajectoryReplay
+
+EVAL_SEED_OFFSET = 1_000_003  # eval resets are seeded apart from the training resets
+
+
+class EnvContractError(SkillgraphError, ValueError):
+    """The environment does not offer what SAC-Q needs (discrete actions, info["rewards"])."""
+
+
+def _rewards(info: dict, k: int, step: int) -> np.ndarray:
+    r = info.get("rewards")
+    if r is None:
+        raise EnvContractError(f"env step {step}: info has no 'rewards' (one reward per intention needed)")
+    r = np.asarray(r, np.float32)
+    if r.shape != (k,):
+        raise EnvContractError(f"env step {step}: info['rewards'] has shape {r.shape}, expected ({k},)")
+    if not np.isfinite(r).all():
+        raise NonFiniteError(f"env step {step}: info['rewards'] has NaN/inf: {r}")
+    return r
+
+
+def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, greedy: bool,
+             intentions: tuple[int, ...]) -> dict[str, dict[str, float]]:
+    """Per intention: success rate (its reward fired at least once), mean return, mean main success."""
+    cfg = agent.cfg
+    out = {}
+    for t in intentions:
+        fired, returns, main_success = [], [], []
+        for seed in seeds:
+            obs, _ = env.reset(seed=int(seed))
+            done, total, hit, success = False, 0.0, False, False
+            step = 0
+            while not done:
+                a, _ = agent.act(obs, t, rng, greedy=greedy)
+                obs, _, terminated, truncated, info = env.step(a)
+                r = _rewards(info, len(cfg.intentions), step)
+                total += float(r[t])
+                hit = hit or r[t] > 0
+                success = success or bool(info.get("success", r[cfg.main_index] > 0))
+                done = terminated or truncated
+                step += 1
+            fired.append(hit)
+            returns.append(total)
+            main_success.append(success)
+        out[cfg.intentions[t]] = {"success_rate": float(np.mean(fired)), "mean_return": float(np.mean(returns)),
+                                  "main_success_rate": float(np.mean(main_success))}
+    return out
+
+
+def _plot(evals: list[dict], intentions: tuple[str, ...], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    styles = [("-", "o"), ("--", "s"), ("-.", "^"), (":", "D")]  # lines at 0 or 1 often coincide
+    for i, name in enumerate(intentions):
+        pts = [(e["env_steps"], e["results"][name]["success_rate"]) for e in evals if name in e["results"]]
+        if pts:
+            x, y = zip(*pts)
+            ls, marker = styles[i % len(styles)]
+            ax.plot(x, y, ls=ls, marker=marker, ms=4, lw=1.6, label=name, alpha=0.85)
+    ax.set_xlabel("env steps (actions)")
+    ax.set_ylabel("success rate (own head)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    if evals:
+        ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_checkpoint(agent: SACQAgent, scheduler: Scheduler, path: Path, extra: dict[str, Any]) -> None:
+    agent.save(path, extra)
+    tmp = path / "scheduler.json.tmp"
+    tmp.write_text(json.dumps(scheduler.state_dict(), indent=1) + "\n")
+    tmp.replace(path / "scheduler.json")
+
+
+def load_checkpoint(path: str | Path, expect: SACQConfig | None = None) -> tuple[SACQAgent, Scheduler | None]:
+    """The agent of a ``train_sacq`` folder's ``agent/`` and its scheduler (None if absent)."""
+    p = Path(path)
+    agent = SACQAgent.load(p, expect)
+    s = p / "scheduler.json"
+    return agent, (scheduler_from_state(json.loads(s.read_text())) if s.exists() else None)
+
+
+def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str | Path, eval_every: int = 10_000,
+               eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
+               env_name: str = "") -> dict:
+    """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/."""
+    torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = make_rng(cfg.seed, "SACQConfig.seed")
+    eval_rng = make_rng(cfg.seed + 1, "eval seed")  # own stream: evaluations do not shift training draws
+    env = env_fn()
+    n_actions = int(getattr(env.action_space, "n", 0))
+    if n_actions != cfg.n_actions:
+        raise EnvContractError(f"env action space {env.action_space} is not Discrete({cfg.n_actions})")
+    obs_shape = env.observation_space.shape
+    if obs_shape is None or len(obs_shape) != 1 or obs_shape[0] != cfg.obs_dim:
+        raise EnvContractError(f"env observation space {env.observation_space} is not a flat Box of "
+                               f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
+    k = len(cfg.intentions)
+    agent = SACQAgent(cfg)
+    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
+    replay = TrajectoryReplay(min(cfg.buffer_size, steps + cfg.horizon), cfg.obs_dim, k, cfg.n_actions)
+    eval_seeds = [EVAL_SEED_OFFSET + cfg.seed * 10_000 + i for i in range(eval_episodes)]
+    save_every = save_every or max(eval_every, 1)
+    run_info = {"env": env_name, "method": cfg.method}
+
+    log_f = open(out / "log.csv", "w", newline="")
+    log = csv.writer(log_f)
+    log.writerow(["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
+                  "success", "critic_loss", "actor_loss", *[f"entropy_{n}" for n in cfg.intentions],
+                  *[f"q_{n}" for n in cfg.intentions], "wall_s"])
+    eval_f = open(out / "eval.csv", "w", newline="")
+    eval_log = csv.writer(eval_f)
+    eval_log.writerow(["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate",
+                       "wall_s"])
+    evals: list[dict] = []
+    t0 = time.perf_counter()
+    eval_time = 0.0
+
+    def run_eval(env_steps: int) -> None:
+        nonlocal eval_time
+        if eval_episodes < 1:
+            return
+        te = time.perf_counter()
+        res = evaluate(agent, env, eval_seeds, eval_rng, cfg.eval_greedy, cfg.trained_intentions)
+        eval_time += time.perf_counter() - te
+        evals.append({"env_steps": env_steps, "updates": agent.updates, "results": res})
+        for name, r in res.items():
+            eval_log.writerow([env_steps, agent.updates, name, r["success_rate"], r["mean_return"],
+                               r["main_success_rate"], round(time.perf_counter() - t0, 2)])
+        eval_f.flush()
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=steps, desc=f"{cfg.method}", unit="act", file=sys.stderr, disable=not progress,
+               dynamic_ncols=True)
+    stopped = None
+    env_steps, episode, saved_at = 0, 0, None
+    successes: list[bool] = []
+    last: dict[str, float] = {}
+    next_eval = 0
+    normalized = False
+    try:
+        run_eval(0)
+        next_eval = eval_every
+        next_save = save_every
+        while env_steps < steps:
+            obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
+            ep: dict[str, list] = {n: [] for n in ("obs", "actions", "b", "rewards", "intentions", "terminated",
+                                                   "truncated", "next_obs")}
+            schedule: list[int] = []
+            done, t, info = False, 0, {}
+            while not done and env_steps < steps:
+                if t % cfg.xi == 0:
+                    schedule.append(scheduler.choose(schedule, rng))
+                intention = schedule[-1]
+                if len(replay) < max(cfg.learning_starts, 2):
+                    action, b = int(rng.integers(cfg.n_actions)), 1.0 / cfg.n_actions
+                else:
+                    if not normalized:  # once, from the random warm-up data, before any update
+                        if cfg.obs_norm:
+                            agent.fit_obs_normalizer(replay.obs[: len(replay)])
+                        normalized = True
+                    action, b = agent.act(obs, intention, rng)
+                next_obs, _, terminated, truncated, info = env.step(action)
+                r = _rewards(info, k, t)
+                for name, v in (("obs", obs), ("actions", action), ("b", b), ("rewards", r),
+                                ("intentions", intention), ("terminated", terminated), ("truncated", truncated),
+                                ("next_obs", next_obs)):
+                    ep[name].append(v)
+                obs = next_obs
+                t += 1
+                env_steps += 1
+                done = bool(terminated or truncated)
+                if normalized and env_steps % cfg.update_every == 0:
+                    for _ in range(cfg.updates_per_round):
+                        last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng))
+                bar.update(1)
+            if not done:
+                break  # the step budget ended mid-episode: that partial episode is not stored
+            rewards = np.asarray(ep["rewards"], np.float32)
+            replay.add_trajectory(np.asarray(ep["obs"], np.float32), np.asarray(ep["actions"]), np.asarray(ep["b"]),
+                                  rewards, np.asarray(ep["intentions"]), np.asarray(ep["terminated"]),
+                                  np.asarray(ep["truncated"]), np.asarray(ep["next_obs"], np.float32))
+            if len(replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
+                scheduler.update(schedule, rewards[:, cfg.main_index])
+            success = bool(info.get("success", rewards[:, cfg.main_index].max() > 0))
+            successes.append(success)
+            log.writerow([episode, env_steps, agent.updates, ">".join(cfg.intentions[i] for i in schedule),
+                          *[round(float(x), 3) for x in rewards.sum(0)], int(success),
+                          round(last.get("critic_loss", float("nan")), 5),
+                          round(last.get("actor_loss", float("nan")), 5),
+                          *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
+                          *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
+                          round(time.perf_counter() - t0, 2)])
+            episode += 1
+            if env_steps >= next_eval:
+                run_eval(env_steps)
+                log_f.flush()
+                next_eval = (env_steps // eval_every + 1) * eval_every
+            if env_steps >= next_save:
+                save_checkpoint(agent, scheduler, out / "agent", {**run_info, "env_steps": env_steps,
+                                                                  "episodes": episode})
+                saved_at = env_steps
+                next_save = (env_steps // save_every + 1) * save_every
+            elapsed = time.perf_counter() - t0 - eval_time
+            recent = successes[-20:]
+            post = {"act_s": f"{env_steps / max(elapsed, 1e-9):.0f}", "upd": agent.updates,
+                    "stack": f"{np.mean(recent):.2f}"}
+            if evals:
+                post["eval"] = "/".join(f"{r['success_rate']:.1f}" for r in evals[-1]["results"].values())
+            bar.set_postfix(post)
+        if not evals or evals[-1]["env_steps"] != env_steps:
+            run_eval(env_steps)  # the curve always ends at the final policy
+    except NonFiniteError as exc:
+        stopped = (f"stopped on non-finite values at env step {env_steps}: {exc}; the last good checkpoint "
+                   f"(env step {saved_at}) is kept")
+        print(f"skillgraph-train: {stopped}", file=sys.stderr)
+    finally:
+        bar.close()
+        log_f.close()
+        eval_f.close()
+        env.close()
+    wall = time.perf_counter() - t0
+    if stopped is None:
+        save_checkpoint(agent, scheduler, out / "agent", {**run_info, "env_steps": env_steps, "episodes": episode})
+        saved_at = env_steps
+    train_time = wall - eval_time
+    summary = {
+        "algorithm": cfg.method, "env": env_name, "env_steps": env_steps, "episodes": episode,
+        "updates": agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
+        "wall_s": round(wall, 1), "eval_s": round(eval_time, 1),
+        "actions_per_s": env_steps / train_time if train_time > 0 else None,
+        "train_success_rate_last_20": float(np.mean(successes[-20:])) if successes else None,
+        "final_eval": evals[-1] if evals else None,
+        "best_eval_success": {n: max(e["results"][n]["success_rate"] for e in evals)
+                              for n in (evals[0]["results"] if evals else {})},
+        "eval_protocol": {"episodes_per_intention": eval_episodes, "greedy": cfg.eval_greedy,
+                          "success": "the intention's reward fired at least once in the episode",
+                          "seeds": "fixed per run" if eval_seeds else None},
+        "scheduler": scheduler.state_dict(),
+        "checkpoint": "agent" if saved_at is not None else None, "checkpoint_env_steps": saved_at,
+        "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": stopped,
+        "last_losses": last,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    _plot(evals, tuple(cfg.intentions[i] for i in cfg.trained_intentions), out / "curve.png",
+          f"{cfg.method} on {env_name or 'env'} (seed {cfg.seed}, "
+          f"{'greedy' if cfg.eval_greedy else 'sampled'} eval, {eval_episodes} ep.)")
+    return summary
+
+
+def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: str | Path,
+                         progress: bool = True) -> dict:
+    """Off-policy SAC-Q from recorded bags only (``skillgraph.sacq.bag``): no simulator.
+
+    The replay is filled with every complete episode of ``bags`` (behaviour probabilities
+    included: Retrace needs them), the input standardisation is fitted on those
+    observations, the scheduler learns from the episodes' intention sequences and main
+    rewards, then ``updates`` gradient updates run. Writes ``summary.json`` and ``agent/``.
+    """
+    from skillgraph.sacq.bag import read_trajectories
+
+    torch.set_num_threads(1)
+    if updates < 1:
+        raise ValueError(f"updates must be >= 1, got {updates}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    trajectories, dropped = [], 0
+    for bag in bags:
+        got = read_trajectories(bag)
+        trajectories += got.trajectories
+        dropped += got.dropped_partial
+    if not trajectories:
+        raise SkillgraphError(f"no complete episodes in {', '.join(map(str, bags))} ({dropped} partial ones dropped)")
+    dims = {tr.obs.shape[1] for tr in trajectories}
+    if dims != {cfg.obs_dim}:
+        raise EnvContractError(f"the bags' observations have {sorted(dims)} values, the agent takes {cfg.obs_dim}")
+    steps = sum(len(tr) for tr in trajectories)
+    replay = TrajectoryReplay(max(steps, 2), cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
+    agent = SACQAgent(cfg)
+    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
+    main = cfg.intentions.index(cfg.main_intention)
+    for tr in trajectories:
+        replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
+                              tr.terminated, tr.truncated, tr.obs[1:])
+        scheduler.update([int(i) for i in tr.intentions[::cfg.xi]], tr.rewards[:, main])
+    if cfg.obs_norm:
+        agent.fit_obs_normalizer(replay.obs[: len(replay)])
+    rng = make_rng(cfg.seed, "SACQConfig.seed")
+    last: dict[str, float] = {}
+    stopped = None
+    done = 0
+    bar = tqdm_bar(updates, progress)
+    try:
+        for done in range(1, updates + 1):
+            last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng))
+            bar.update(1)
+    except NonFiniteError as exc:
+        stopped = f"stopped on non-finite values at update {done}: {exc}; nothing saved"
+    finally:
+        bar.close()
+    if stopped is None:
+        save_checkpoint(agent, scheduler, out / "agent", {"from_bags": [str(b) for b in bags], "updates": done})
+    summary = {"algorithm": "sac-q", "mode": "from-bags", "bags": [str(b) for b in bags],
+               "episodes": len(trajectories), "steps": steps, "dropped_partial": dropped, "updates": done,
+               "wall_s": round(time.perf_counter() - t0, 1), "config": cfg.to_json(), "versions": versions(),
+               "stopped": stopped, "last_losses": last}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def tqdm_bar(total: int, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="updates", unit="upd", file=sys.stderr, disable=not progress, dynamic_ncols=True)

@@ -1,0 +1,136 @@
+"""Fit a GMM skill from demonstration bags (no simulator, no ROS)."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.bags.rosbag import Demo, read_demo
+from skillgraph.errors import BagError
+from skillgraph.skills.gmm import DegenerateDataError, FitResult, fit_gmm
+from skillgraph.seeding import check_seed, versions
+from skillgraph.skills.skill import MANIFOLD, Skill
+from skillgraph.skill_ids import canonical_skill_id
+
+log = logging.getLogger(__name__)
+
+DEFAULT_COMPONENTS = 4  # the official sac_n_gmm code's K
+DEFAULT_REG = 1e-5
+MIN_MOTION_M = 1e-3  # a demonstration whose EE moves less than this is not a demonstration  # ~3 mm / ~0.2 deg of tangent std: keeps near-constant dimensions well-posed
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    e: np.ndarray  # (N, 6): goal-centred current position, goal-centred next pose target
+    q: np.ndarray  # (N, 4): next orientation target (x, y, z, w)
+    times: np.ndarray  # (N,) normalised time within each demonstration
+    goal: np.ndarray  # (3,) mean end position of the demonstrations
+    n_demos: int
+
+
+def training_data(demos: list[Demo], names: list[str] | None = None) -> TrainingData:
+    """Goal-centred (current position -> next pose target) pairs from demonstrations.
+
+    The goal is the mean of the demonstrations' final EE positions. The output is the
+    pose target the expert commanded at each step (``/skill/pose_target``); bags without
+    it fall back to the next recorded EE pose.
+    """
+    names = names or [f"demo {i}" for i in range(len(demos))]
+    if len(demos) < 2:
+        raise DegenerateDataError(f"need at least 2 demonstrations to fit a skill, got {len(demos)}")
+    goal = np.mean([d.ee_position[-1] for d in demos], axis=0)
+    es, qs, ts = [], [], []
+    for demo, name in zip(demos, names):
+        n = len(demo)
+        if n < 3:
+            raise DegenerateDataError(f"{name}: only {n} samples; a demonstration needs at least 3")
+        pos = demo.ee_position
+        if demo.target_position is not None:
+            nxt, q = demo.target_position, demo.target_quat_xyzw
+            x_in = pos
+        else:
+            nxt, q = pos[1:], demo.ee_quat_xyzw[1:]
+            x_in = pos[:-1]
+        if not (np.isfinite(x_in).all() and np.isfinite(nxt).all() and np.isfinite(q).all()):
+            raise DegenerateDataError(f"{name}: poses contain NaN/inf")
+        if np.ptp(x_in, axis=0).max() < MIN_MOTION_M:
+            raise DegenerateDataError(f"{name}: the EE does not move (constant poses): nothing to learn")
+        m = len(x_in)
+        es.append(np.concatenate([x_in - goal, nxt[:m] - goal], axis=1))
+        qs.append(q[:m])
+        ts.append(np.linspace(0.0, 1.0, m, endpoint=False))
+    e = np.concatenate(es)
+    if np.max(np.std(e[:, :3], axis=0)) < 1e-6:
+        raise DegenerateDataError("the demonstrations' positions are constant: nothing to learn")
+    return TrainingData(e, np.concatenate(qs), np.concatenate(ts), goal, len(demos))
+
+
+def find_demo_bags(folder: str | Path) -> list[Path]:
+    """Bag directories (with metadata.yaml) directly under ``folder`` (or ``folder`` itself)."""
+    p = Path(folder)
+    if (p / "metadata.yaml").is_file():
+        return [p]
+    if not p.is_dir():
+        raise BagError(f"demonstration folder {p} does not exist")
+    bags = sorted(d for d in p.iterdir() if (d / "metadata.yaml").is_file())
+    if not bags:
+        raise BagError(f"no demonstration bags (directories with metadata.yaml) in {p}")
+    return bags
+
+
+def _sha256_of_bag(bag: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(bag.glob("*.mcap")):
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def fit_skill(bags: list[Path], skill_id: str | None = None, n_components: int = DEFAULT_COMPONENTS,
+              seed: int = 0, init: str = "time", reg: float = DEFAULT_REG,
+              max_iter: int = 200) -> tuple[Skill, FitResult]:
+    """Read the bags, fit the mixture, return the skill (with its provenance) and the fit."""
+    seed = check_seed(seed)
+    demos = [read_demo(b) for b in bags]
+    ids = {d.custom.get("skill") for d in demos}
+    if skill_id is None:
+        if len(ids) != 1 or None in ids:
+            raise DegenerateDataError(f"the bags hold skills {sorted(map(str, ids))}; name one with skill_id")
+        skill_id = ids.pop()
+    skill_id = canonical_skill_id(skill_id)
+    other = [str(b) for b, d in zip(bags, demos) if d.custom.get("skill") not in (None, skill_id)]
+    if other:
+        raise DegenerateDataError(f"demonstrations of another skill than {skill_id}: {other[:3]}")
+    data = training_data(demos, [str(b) for b in bags])
+    t0 = time.perf_counter()
+    result = fit_gmm(data.e, data.q, n_components, times=data.times, init=init, seed=seed, reg=reg,
+                     max_iter=max_iter)
+    fit_s = time.perf_counter() - t0
+    meta = {
+        "fit": {
+            "seed": seed, "init": init, "reg": reg, "n_components": n_components, "iterations": result.iterations,
+            "converged": result.converged, "log_likelihood": result.log_likelihood[-1],
+            "log_likelihood_history": result.log_likelihood, "n_samples": int(len(data.e)),
+            "fit_seconds": round(fit_s, 4), "manifold": MANIFOLD,
+            "input": "goal-centred EE position", "output": "goal-centred next pose target + orientation",
+        },
+        "demos": [{"path": _display_path(b), "sha256": _sha256_of_bag(b), "samples": len(d)}
+                  for b, d in zip(bags, demos)],
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "versions": versions(),
+    }
+    return Skill(skill_id, result.gmm, data.goal, meta), result
+
+
+def _display_path(p: Path) -> str:
+    """A path relative to the working directory when possible (never an absolute machine path)."""
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return p.name

@@ -1,0 +1,168 @@
+"""The refinement parameter vector of a skill, and the bounded, non-cumulative update rule.
+
+A delta has ``K x 10`` entries, component-major; per component the fields are
+``FIELDS``: the input and output position means (metres), a 3-D tangent delta of the
+orientation mean (S^3 tangent at the mean, half-angle convention, see ``manifold``)
+applied through exp, and a log-prior delta (priors = softmax(log pi + delta): always
+positive and normalised). These labels are the ones the refiner publishes on the wire
+(``/skill/param_delta``, laid out by ``skillgraph.wire.delta``).
+
+Every delta applies to the skill's *original* parameters (non-cumulative), so a
+refiner's mistakes never accumulate. Covariances are not refined (as in the paper); the
+orientation block of a component's covariance is parallel-transported to the moved
+mean so it stays expressed where it is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skillgraph.skills import manifold as mf
+from skillgraph.errors import DeltaError
+from skillgraph.skills.gmm import ManifoldGMM
+from skillgraph.skills.skill import Skill
+
+FIELDS: tuple[str, ...] = ("in_x", "in_y", "in_z", "out_x", "out_y", "out_z", "rot_x", "rot_y", "rot_z", "prior")
+N_FIELDS = len(FIELDS)
+
+MAX_POS_DELTA_M = 0.05  # per position coordinate
+MAX_ROT_DELTA = 0.10  # norm of the orientation tangent delta (S^3 arc length = half the rotation angle)
+MAX_PRIOR_DELTA = 1.0  # on log-priors
+
+_POS = slice(0, 6)
+_ROT = slice(6, 9)
+_PRIOR = 9
+
+
+def labels(n_components: int) -> list[str]:
+    """Flat labels ``k<i>/<field>`` in the order of the delta vector."""
+    return [f"k{k}/{f}" for k in range(n_components) for f in FIELDS]
+
+
+def size(n_components: int) -> int:
+    return n_components * N_FIELDS
+
+
+@dataclass(frozen=True)
+class AppliedDelta:
+    skill: Skill  # the refined skill
+    delta: np.ndarray  # (K, 10) the delta actually applied (after clipping)
+    clipped: bool
+
+
+def bound_vector(n_components: int) -> np.ndarray:
+    """Per-entry absolute bounds (the rotation entries' bound is on their joint norm)."""
+    row = np.array([MAX_POS_DELTA_M] * 6 + [MAX_ROT_DELTA] * 3 + [MAX_PRIOR_DELTA])
+    return np.tile(row, n_components)
+
+
+class RefinementSpace:
+    """The refinable parameters of one skill; ``apply`` builds refined copies of the original."""
+
+    def __init__(self, skill: Skill) -> None:
+        self.original = skill
+        self._base = skill.gmm.copy()  # never mutated: deltas are non-cumulative
+        self.n_components = skill.n_components
+
+    @property
+    def size(self) -> int:
+        return size(self.n_components)
+
+    @property
+    def labels(self) -> list[str]:
+        return labels(self.n_components)
+
+    def zero(self) -> np.ndarray:
+        return np.zeros(self.size)
+
+    def check(self, delta, clip: bool = False) -> tuple[np.ndarray, bool]:
+        """Validate a flat delta; return it as (K, 10) and whether it was clipped.
+
+        Wrong length or NaN/inf: DeltaError. Out of bounds: DeltaError naming the first
+        offending label, or, with ``clip=True``, clipped onto the bounds (positions and
+        priors per entry, rotations by scaling the 3-vector to the maximum norm).
+        """
+        d = np.asarray(delta, dtype=float)
+        if d.ndim != 1 or d.size != self.size:
+            raise DeltaError(f"{self.original.skill_id}: delta has shape {d.shape}, expected ({self.size},) "
+                             f"= {self.n_components} components x {N_FIELDS} fields {list(FIELDS)}")
+        if not np.all(np.isfinite(d)):
+            bad = int(np.flatnonzero(~np.isfinite(d))[0])
+            raise DeltaError(f"{self.original.skill_id}: delta entry {bad} ({self.labels[bad]}) is {d[bad]}")
+        d = d.reshape(self.n_components, N_FIELDS).copy()
+        rot_norm = np.linalg.norm(d[:, _ROT], axis=1)
+        over_pos = np.abs(d[:, _POS]) > MAX_POS_DELTA_M + 1e-12
+        over_rot = rot_norm > MAX_ROT_DELTA + 1e-12
+        over_prior = np.abs(d[:, _PRIOR]) > MAX_PRIOR_DELTA + 1e-12
+        clipped = bool(over_pos.any() or over_rot.any() or over_prior.any())
+        if clipped and not clip:
+            if over_pos.any():
+                k, j = map(int, np.argwhere(over_pos)[0])
+                what = f"k{k}/{FIELDS[j]} = {d[k, j]:.4f} m exceeds +-{MAX_POS_DELTA_M} m"
+            elif over_rot.any():
+                k = int(np.flatnonzero(over_rot)[0])
+                what = f"k{k}/rot norm {rot_norm[k]:.4f} exceeds {MAX_ROT_DELTA}"
+            else:
+                k = int(np.flatnonzero(over_prior)[0])
+                what = f"k{k}/prior = {d[k, _PRIOR]:.4f} exceeds +-{MAX_PRIOR_DELTA}"
+            raise DeltaError(f"{self.original.skill_id}: delta out of bounds: {what}")
+        if clipped:
+            d[:, _POS] = np.clip(d[:, _POS], -MAX_POS_DELTA_M, MAX_POS_DELTA_M)
+            scale = np.minimum(1.0, MAX_ROT_DELTA / np.maximum(rot_norm, 1e-12))
+            d[:, _ROT] *= scale[:, None]
+            d[:, _PRIOR] = np.clip(d[:, _PRIOR], -MAX_PRIOR_DELTA, MAX_PRIOR_DELTA)
+        return d, clipped
+
+    def apply(self, delta, clip: bool = False) -> AppliedDelta:
+        """The original skill with ``delta`` applied (see module docstring). Never mutates the original."""
+        d, clipped = self.check(delta, clip=clip)
+        if not d.any():  # exactly the original: exp/softmax round trips would move it by an ulp
+            return AppliedDelta(self.original.with_gmm(self._base.copy()), d, clipped)
+        base = self._base
+        means_e = base.means_e + d[:, _POS]
+        means_q = mf.exp_map(base.means_q, d[:, _ROT])
+        means_q /= np.linalg.norm(means_q, axis=1, keepdims=True)
+        logits = np.log(base.priors) + d[:, _PRIOR]
+        priors = np.exp(logits - logits.max())
+        priors /= priors.sum()
+        covs = base.covs.copy()
+        for k in range(self.n_components):
+            if np.any(d[k, _ROT] != 0.0):
+                t = np.eye(covs.shape[1])
+                t[6:, 6:] = mf.transport_matrix(base.means_q[k], means_q[k])
+                covs[k] = t @ covs[k] @ t.T
+        refined = self.original.with_gmm(ManifoldGMM(priors, means_e, means_q, covs))
+        return AppliedDelta(refined, d, clipped)
+
+    def from_action(self, action) -> np.ndarray:
+        """Map a policy action in [-1, 1]^size onto a delta within the bounds (rotations: per-entry
+        scaling by MAX_ROT_DELTA / sqrt(3), so any action is in bounds)."""
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        if a.shape != (self.size,):
+            raise DeltaError(f"action has shape {a.shape}, expected ({self.size},)")
+        return a * self._action_scale()
+
+    def to_action(self, delta) -> np.ndarray:
+        """The policy action (float32, in [-1, 1]) that ``from_action`` maps onto ``delta``.
+
+        Exact for deltas made from float32 actions (what a policy emits): the scale is a
+        float64 multiply whose rounding is far below float32 resolution. Used to rebuild
+        a replay buffer from the deltas recorded in a bag."""
+        d = np.asarray(delta, dtype=float)
+        if d.shape != (self.size,):
+            raise DeltaError(f"delta has shape {d.shape}, expected ({self.size},)")
+        return (d / self._action_scale()).astype(np.float32)
+
+    def _action_scale(self) -> np.ndarray:
+        row = np.array([MAX_POS_DELTA_M] * 6 + [MAX_ROT_DELTA / np.sqrt(3.0)] * 3 + [MAX_PRIOR_DELTA])
+        return np.tile(row, self.n_components)
+
+
+def rotation_free_mask(skill: Skill) -> np.ndarray:
+    """A (K * 10,) 0/1 mask that keeps position and prior fields and zeroes the orientation
+    tangent: the ablation "without quaternion refinement"."""
+    row = np.ones(N_FIELDS)
+    row[_ROT] = 0.0
+    return np.tile(row, skill.n_components)

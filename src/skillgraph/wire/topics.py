@@ -1,0 +1,70 @@
+"""Topic names and frame ids of the wire contract, as plain strings.
+
+This module is the single source of the topic strings. It imports nothing, so the
+ROS-free core (``skillgraph.bags.rosbag``) and the rclpy side (``msgs_py.topics``, which
+re-exports these and adds the message types) can both use it without the core
+depending on rclpy.
+"""
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+EE_POSE = "/ee_pose"
+GRIPPER_IMAGE = "/gripper_camera/image_raw"
+STATIC_IMAGE = "/static_camera/image_raw"
+SCENE_JOINTS = "/scene/joint_states"
+# sensor_msgs/JointState with names LIGHT_NAMES and positions 0.0 (off) / 1.0 (on).
+SCENE_LIGHTS = "/scene/lights"
+SKILL_ACTIVE = "/skill/active"
+SKILL_STATUS = "/skill/status"
+POSE_TARGET = "/skill/pose_target"
+GRIPPER_COMMAND = "/gripper/command"
+PARAM_DELTA = "/skill/param_delta"
+# diagnostic_msgs/DiagnosticStatus, one per refiner decision: what an off-policy learner
+# needs beside the observation and the delta (reward, terminated/truncated, skill, seeds,
+# and the stamps of the observations the transition joins). See skillgraph.sacngmm.rollout_bag.
+REFINER_TRANSITION = "/refiner/transition"
+# diagnostic_msgs/DiagnosticArray, stamped with the control step the sequencer judged:
+# the lockstep handshake (the executor computes step t's target once it has progress(t)).
+SEQUENCER_PROGRESS = "/sequencer/progress"
+# std_msgs/String holding the task's per-skill result as JSON, latched, at the end of a run.
+SEQUENCER_RESULT = "/sequencer/result"
+
+# The stacking scene (SAC-Q): std_msgs/Float64MultiArray records labelled as in
+# skillgraph.wire.sacq -- state observation, the scheduler's intention, the action with its
+# behaviour probability, and one reward per intention with the episode boundaries.
+SACQ_OBSERVATION = "/sacq/observation"
+SACQ_INTENTION = "/sacq/intention"
+SACQ_ACTION = "/sacq/action"
+SACQ_REWARDS = "/sacq/rewards"
+SACQ_TOPICS: tuple[str, ...] = (SACQ_OBSERVATION, SACQ_INTENTION, SACQ_ACTION, SACQ_REWARDS)
+
+# std_msgs/String (JSON per-topic counts) from the recorder; never recorded itself, so not
+# one of ALL_TOPICS (the topics of the graph's contract).
+RECORDER_STATS = "/recorder/stats"
+
+ALL_TOPICS: tuple[str, ...] = (
+    CLOCK,
+    JOINT_STATES,
+    EE_POSE,
+    GRIPPER_IMAGE,
+    STATIC_IMAGE,
+    SCENE_JOINTS,
+    SCENE_LIGHTS,
+    SKILL_ACTIVE,
+    SKILL_STATUS,
+    POSE_TARGET,
+    GRIPPER_COMMAND,
+    PARAM_DELTA,
+    REFINER_TRANSITION,
+    SEQUENCER_PROGRESS,
+    SEQUENCER_RESULT,
+    *SACQ_TOPICS,
+)
+
+# Joint names carried by SCENE_LIGHTS, in this order.
+LIGHT_NAMES: tuple[str, ...] = ("lightbulb", "led")
+
+# Frame ids: poses are in the robot base frame; camera images carry their camera's frame.
+BASE_FRAME = "panda_link0"
+GRIPPER_CAMERA_FRAME = "gripper_camera"
+STATIC_CAMERA_FRAME = "static_camera"
