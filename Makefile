@@ -7,11 +7,12 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test test-fast install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
 	@echo "make test   - install if needed, run the test suite"
+	@echo "make test-fast - the quick subset (no node processes, training or colcon; under a minute)"
 	@echo "make bench  - run the benchmarks in bench/ (JSON results next to each script)"
 
 $(STAMP): pyproject.toml setup.py setup.cfg
@@ -34,6 +35,10 @@ demos: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The quick subset while editing: everything not marked slow (pyproject.toml: markers).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q
 
 $(BENCH_VENV)/.installed:
 	$(PYTHON) -m venv $(BENCH_VENV)

@@ -68,12 +68,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))  # run from a checkout without installing
 sys.path.insert(0, str(REPO))
 
-from skillgraph.bags.rosbag import read_demo  # noqa: E402
+from skillgraph.bags.demo import read_demo  # noqa: E402
+from skillgraph.seeding import versions  # noqa: E402
+from skillgraph.skill_ids import SKILLS, skill_info  # noqa: E402
 from skillgraph.skills.fitting import DEFAULT_REG, find_demo_bags, training_data  # noqa: E402
 from skillgraph.skills.gmm import LOG_2PI, ManifoldGMM, fit_gmm  # noqa: E402
 from skillgraph.skills.gmr import FRECHET_ITERATIONS, GMRModel  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
-from skillgraph.skill_ids import SKILLS, skill_info  # noqa: E402
 
 N_IN = 3
 IN_IDX = [0, 1, 2]

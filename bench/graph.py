@@ -5,10 +5,11 @@ ROS-free peer measured in the same run.
     python bench/graph.py --rounds 1 --seconds 2   # quick look
 
 Every graph is started as separate processes (``ros_nodes.cli.launcher.Graph``: one process
-group per node) in its own ROS domain (``tests/ros_helpers.reserve_domain_id``, discovery
-limited to this machine) and always stopped -- SIGINT, then SIGKILL of the process group --
-whatever happens. Rounds interleave every measurement with its peer, so machine noise hits
-both; medians over rounds are reported (ratios are per round, then the median).
+group per node) in its own ROS domain (``ros_nodes.runtime.domains.reserve_domain_id``,
+discovery limited to this machine) and always stopped -- SIGINT, then SIGKILL of the
+process group -- whatever happens. Rounds interleave every measurement with its peer, so
+machine noise hits both; medians over rounds are reported (ratios are per round, then the
+median).
 
 What is measured:
 
@@ -87,18 +88,17 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 sys.path.insert(0, str(REPO / "src"))
-sys.path.insert(0, str(REPO / "tests"))  # ros_helpers: domain reservation, bounded context
 
 from ros_nodes.cli.evaluate import load_skills  # noqa: E402
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
 from sim_bridge.tabletop.skills import is_success  # noqa: E402
 from sim_bridge.tabletop.world import TabletopWorld  # noqa: E402
+from skillgraph.sacngmm.macro_step import MACRO_STEP  # noqa: E402 - the decision period (16 control steps)
 from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.skill_ids import parse_task  # noqa: E402
 
 CONTROL_HZ = 30
 TASK_UNIT = "ABCDA'B'C'"
-MACRO_STEP = 16
 SKILLS_DIR = REPO / "policies" / "skills"
 GOAL_GRAPH_RATIO = 0.5
 GOAL_RECORDER_RATIO = 0.8
@@ -170,7 +170,7 @@ def inprocess_rate(world: TabletopWorld, skills: dict, task: str, seed: int, sec
                    image_every: int = 0, judge: bool = True) -> float:
     """Control steps/s of the lockstep loop without ROS, for at least ``seconds``.
 
-    ``judge``: the full loop (run_skill's body: skill.step, world.step, scene state,
+    ``judge``: the full loop (skill_rollout's loop: skill.step, world.step, scene state,
     success detector, skill switch at success or SKILL_STEP_LIMIT); otherwise skill.step +
     world.step of one skill. ``image_every``: gripper_image() every N control steps.
     """
@@ -272,9 +272,9 @@ def read_bag_messages(bag: Path) -> list[tuple[str, str, int, bytes]]:
 @contextmanager
 def running_graph(nodes: dict[str, dict], run_dir: Path):
     """Start ``nodes`` as processes in a fresh isolated domain with a probe context; always stop them."""
-    from ros_helpers import RclpyContext, reserve_domain_id
-
     from ros_nodes.cli import launcher
+    from ros_nodes.runtime.context import RclpyContext
+    from ros_nodes.runtime.domains import reserve_domain_id
 
     with reserve_domain_id() as domain:
         graph = launcher.Graph(nodes, run_dir, domain)
@@ -751,7 +751,7 @@ def main(argv: list[str] | None = None) -> int:
                    "seed": args.seed, "task": f"{TASK_UNIT} x {args.task_repeat}", "macro_step": MACRO_STEP,
                    "record_static_every": args.record_static_every, "two_node": args.two_node,
                    "loop_measured": "sim_bridge(lockstep) <-> skill_executor(lockstep:=true) <-> sequencer, "
-                                    "3 processes; in-process peer = run_skill's loop body"},
+                                    "3 processes; in-process peer = skill_rollout's loop body"},
         "total_runtime_s": round(time.monotonic() - t_all, 1),
         "median": median,
         "ratios": ratios,

@@ -270,8 +270,8 @@ def drive(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     _quiet()
     from ros_nodes.cli.evaluate import load_skills
-    from sim_bridge.tabletop.refine_env import RefineEnv
     from sim_bridge.tabletop.layout import SUBSTEPS
+    from sim_bridge.tabletop.refine_env import RefineEnv
     from skillgraph.rl.replay import ReplayBuffer
     from skillgraph.sacngmm.agent import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
     from skillgraph.seeding import versions

@@ -38,10 +38,10 @@ from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # run from a checkout without installing
 
-from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
 from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
+from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay, WindowBatch  # noqa: E402
+from skillgraph.seeding import versions  # noqa: E402
 
 
 def one_step_update(agent: SACQAgent, batch: WindowBatch) -> float:

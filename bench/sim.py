@@ -38,13 +38,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
+from sim_bridge.robot.panda import DOWN_QUAT_XYZW  # noqa: E402
 from sim_bridge.tabletop.gym_env import TabletopSkillEnv  # noqa: E402
 from sim_bridge.tabletop.layout import CONTROL_HZ  # noqa: E402
-from sim_bridge.robot.panda import DOWN_QUAT_XYZW  # noqa: E402
 from sim_bridge.tabletop.world import SceneState, TabletopWorld  # noqa: E402
+from skillgraph.sacngmm.macro_step import MACRO_STEP  # noqa: E402 - the decision period (16 control steps)
 from skillgraph.seeding import versions  # noqa: E402
 
-MACRO_STEP = 16
 CENTRE = np.array([0.40, 0.0, 0.22])
 
 PEER_SCRIPT = r"""

@@ -30,6 +30,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64, String
 
 from msgs_py.topics import LIGHT_NAMES, msg_class
+from skillgraph.bags.typestore import typestore
 from skillgraph.errors import SkillgraphError
 from skillgraph.wire.topics import BASE_FRAME
 
@@ -338,10 +339,8 @@ def _cdr_size_fn(cls: type) -> tuple[Any, Any] | None:
     The size functions rosbags generates read fields by attribute, so they accept rclpy
     messages as well as rosbags dataclasses.
     """
-    from rosbags.typesys import Stores, get_typestore
-
     typename = f"{cls.__module__.split('.', 1)[0]}/msg/{cls.__name__}"
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = typestore()
     try:
         msgdef = store.get_msgdef(typename)
     except Exception:  # noqa: BLE001 - any failure just means "cannot trim"

@@ -22,12 +22,12 @@ How it records:
   weaker offer makes the recorder re-subscribe with the weaker QoS (logged).
 * The log time of each message is its receive time on the node's clock: simulated time
   with ``use_sim_time:=true``, wall time otherwise.
-* Files, chunks, crash safety and reindex are :mod:`skillgraph.bags.split` (no ROS
-  there): ``max_bag_size_mb`` / ``max_duration_s`` start a new ``.mcap``, each a
+* Files, chunks and crash safety are :mod:`skillgraph.bags.split`, recovery
+  :mod:`skillgraph.bags.reindex` (no ROS there): ``max_bag_size_mb`` / ``max_duration_s`` start a new ``.mcap``, each a
   complete MCAP; chunks (``chunk_size_kb``) reach the file unbuffered when full and the
   chunk in progress is finished every ``flush_period_s``, so a SIGKILLed recorder loses
   at most that much and ``skillgraph-reindex`` rebuilds a readable bag from the rest.
-* The hot path bypasses the rclpy executor (``ros_nodes.runtime.node_main.DirectSpinner``):
+* The hot path bypasses the rclpy executor (``ros_nodes.runtime.spinner.DirectSpinner``):
   on each wake every ready recording subscription is drained with ``take_message``
   until empty, straight into the chunk buffer -- the executor's cost per message
   (a wait set rebuilt, a task per callback: ~100 us on these wheels) would cap the
@@ -46,7 +46,7 @@ SIGINT/SIGTERM stop the recorder cleanly (see ``ros_nodes.runtime.node_main``): 
 what is still queued (until 0.1 s pass without a message, at most 1 s), then writes the
 last chunk, every file's summary and index, ``metadata.yaml`` and ``stats.json``.
 
-``skillgraph-reindex BAG``: :func:`skillgraph.bags.split.reindex_bag` (re-exported here).
+``skillgraph-reindex BAG``: :func:`skillgraph.bags.reindex.reindex_bag`.
 """
 
 from __future__ import annotations
@@ -69,19 +69,15 @@ from std_msgs.msg import String
 from msgs_py.qos import COMMAND_QOS, to_rosbags_qos
 from msgs_py.topics import RECORDER_STATS, msg_class
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
-from skillgraph.bags.split import FileReport, ReindexReport, SplitBagWriter, reindex_bag, reindex_main
+from skillgraph.bags.split import SplitBagWriter
 from skillgraph.errors import BagError
 
 __all__ = [
     "DEFAULT_EXCLUDE",
     "PARAMS",
     "STATS_TOPIC",
-    "FileReport",
-    "ReindexReport",
     "SplitBagWriter",
     "main",
-    "reindex_bag",
-    "reindex_main",
 ]
 
 STATS_TOPIC = RECORDER_STATS  # the name lives in the wire contract (skillgraph.wire.topics)

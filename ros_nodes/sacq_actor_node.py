@@ -19,8 +19,8 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from policies import SAC_Q_AGENT
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng

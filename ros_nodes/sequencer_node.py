@@ -1,12 +1,14 @@
 """sequencer: runs a task (a sequence of skills), judging success from the scene state.
 
 For every control step t (one ``/scene/joint_states`` + ``/scene/lights`` pair stamped t)
-it judges the active skill with its success detector (scene state at the skill's start
-vs now), moves on when it succeeded, fails it after ``max_steps`` control steps, and
-publishes ``/sequencer/progress`` stamped t (which skill is active from step t on) and
-``/skill/active`` on every change. At the end it publishes the per-skill result on
-``/sequencer/result`` (JSON, latched), prints it, and exits 0 — whatever the success;
-a non-zero exit means an internal error.
+it feeds the scene to the core's task state machine (``skillgraph.task_machine``, the one
+the in-process evaluation drives too), which judges the active skill with its success
+detector (scene state at the skill's start vs now), moves on when it succeeded and fails
+it after ``max_steps`` control steps. The node does the ROS work: pairs the two halves
+of each step by stamp, publishes ``/sequencer/progress`` stamped t (which skill is active
+from step t on) and ``/skill/active`` on every change, and at the end the per-skill
+result on ``/sequencer/result`` (JSON, latched). It prints the result and exits 0 —
+whatever the success; a non-zero exit means an internal error.
 
     skillgraph-sequencer --ros-args -p task:=ABCD
     skillgraph-sequencer --ros-args -p task:="AB'C" -p max_steps:=200 -p stop_on_failure:=false
@@ -16,9 +18,9 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import asdict
 
 import numpy as np
-
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -32,7 +34,8 @@ from sim_bridge.robot.timing import CONTROL_DT_S
 from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
-from skillgraph.skill_ids import completed_in_order, parse_task
+from skillgraph.skill_ids import parse_task
+from skillgraph.task_machine import TaskMachine, TaskStep
 
 PARAMS = (
     Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
@@ -61,12 +64,7 @@ class Sequencer(Node):
         self.p = p
         self.task_str = p["task"]
         self.exit_code: int | None = None
-        self._ended = ""  # the skill that ended at the step being published (see Progress.ended)
-        self.index = 0
-        self.results: list[dict] = []
-        self.start_scene: SceneState | None = None
-        self.start_step = 0
-        self.done = False
+        self.machine = TaskMachine(self.task, is_success, p["max_steps"], p["stop_on_failure"])
         self._last_step = -1
         self._joints: dict[int, tuple[list[str], np.ndarray]] = {}
         self._lights: dict[int, dict[str, bool]] = {}
@@ -142,55 +140,32 @@ class Sequencer(Node):
 
     # -- the task ----------------------------------------------------------------------------
     def _judge(self, stamp: int, step: int, scene: SceneState) -> None:
-        if self.done:
-            self._publish(stamp, step, "done")
-            return
-        if self.start_scene is None:  # the first state: start the first skill here
-            self._start(scene, step)
-        else:
-            sid = self.task[self.index]
-            steps = step - self.start_step
-            if is_success(sid, self.start_scene, scene):
-                self._finish(True, steps, scene, step)
-                self._ended = f"{sid}:success"
-            elif steps >= self.p["max_steps"]:
-                self._finish(False, steps, scene, step)
-                self._ended = f"{sid}:failure"
-        self._publish(stamp, step, "done" if self.done else "running")
-        self._ended = ""
-
-    def _start(self, scene: SceneState, step: int) -> None:
-        self.start_scene = scene
-        self.start_step = step
-        self.get_logger().info(f"step {step}: start {self.task[self.index]} ({self.index + 1}/{len(self.task)})")
-
-    def _finish(self, success: bool, steps: int, scene: SceneState, step: int) -> None:
-        sid = self.task[self.index]
-        self.results.append({"skill": sid, "success": success, "steps": steps})
-        self.get_logger().info(f"step {step}: {sid} {'succeeded' if success else 'FAILED'} after {steps} steps")
-        self.index += 1
-        if self.index >= len(self.task) or (not success and self.p["stop_on_failure"]):
+        now = self.machine.feed(step, scene)
+        if now.ended is not None:
+            r = now.ended
+            self.get_logger().info(f"step {step}: {r.skill} {'succeeded' if r.success else 'FAILED'} "
+                                   f"after {r.steps} steps")
+        if now.started:
+            self.get_logger().info(f"step {step}: start {now.active} ({now.index + 1}/{len(self.task)})")
+        if now.finished:  # the result goes out before the step's progress, which says "done"
             self._end()
-        else:
-            self._start(scene, step)
+        self._publish(stamp, now)
 
     def _end(self) -> None:
-        self.done = True
-        completed = completed_in_order(r["success"] for r in self.results)
-        result = {"task": self.task_str, "skills": self.results, "completed": completed,
+        result = {"task": self.task_str, "skills": [asdict(r) for r in self.machine.results],
+                  "completed": self.machine.completed,
                   "max_steps": self.p["max_steps"], "stop_on_failure": self.p["stop_on_failure"]}
         text = json.dumps(result)
         self.pub_result.publish(convert.string_to_msg(text))
         finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
 
-    def _publish(self, stamp: int, step: int, state: str) -> None:
-        active = "" if self.done else self.task[self.index]
-        idx = -1 if self.done else self.index
-        prog = skill_msgs.Progress(stamp, active, idx, step - self.start_step if active else 0, state, self._ended)
+    def _publish(self, stamp: int, now: TaskStep) -> None:
+        prog = skill_msgs.Progress(stamp, now.active, now.index, now.skill_step,
+                                   "done" if now.done else "running", now.ended_label)
         self.pub_progress.publish(skill_msgs.progress_to_msg(prog, self.task_str))
-        if active != self._active_published:
-            self.pub_active.publish(convert.string_to_msg(active))
-            self._active_published = active
+        if now.active != self._active_published:
+            self.pub_active.publish(convert.string_to_msg(now.active))
+            self._active_published = now.active
 
 
 def format_result(result: dict) -> str:

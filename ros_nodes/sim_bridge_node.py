@@ -38,8 +38,8 @@ from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
-from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.robot.panda import JOINT_NAMES
+from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.tabletop.skill_rollout import reset_for
 from sim_bridge.tabletop.skills import SSP_REGION, random_scene
 from sim_bridge.tabletop.world import TabletopWorld
@@ -47,7 +47,6 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill_ids import parse_task
 from skillgraph.wire.topics import BASE_FRAME
-
 
 PARAMS = (
     Param("task", "", "task whose skills' preconditions the scene starts in (e.g. ABCD); empty: random scene"),

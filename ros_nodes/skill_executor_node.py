@@ -6,11 +6,12 @@ For every ``/ee_pose`` (stamp t) it publishes ``/gripper/command`` and a
 in lockstep from ``/sequencer/progress`` stamped t (so the skill switch happens at
 exactly the step the sequencer judged, whatever the DDS timing).
 
-``/skill/param_delta`` deltas go through the core's refinement rule (bounded,
-non-cumulative: each applies to the skill's original parameters). A malformed delta
-(wrong layout or labels, wrong length, NaN/inf, out of bounds, for another skill) or an
-unknown skill id is logged with the reason, counted in ``/skill/status`` and ignored:
-the node keeps executing on its last good parameters.
+``/skill/param_delta`` deltas go through the core's macro-step routine
+(``skillgraph.sacngmm.macro_step``, the refiner's decision schedule too): the refinement
+rule, bounded and non-cumulative, each delta applied to the skill's original parameters.
+A malformed delta (wrong layout or labels, wrong length, NaN/inf, out of bounds, for
+another skill) or an unknown skill id is logged with the reason, counted in
+``/skill/status`` and ignored: the node keeps executing on its last good parameters.
 
     skillgraph-skill-executor --ros-args -p skills_dir:=policies/skills
 """
@@ -30,20 +31,19 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from policies import SKILLS_DIR
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
-from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skills.skill import Skill
 from skillgraph.skills.skill_file import load_skills
 from skillgraph.wire.topics import BASE_FRAME
-
 
 PARAMS = (
     Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
     Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
     Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
-    Param("macro_step", 16, "control steps per refinement macro-step"),
+    Param("macro_step", MACRO_STEP, "control steps per refinement macro-step"),
     Param("wait_timeout_s", 10.0, "lockstep: wall seconds to wait for progress/delta before going on "
           "(a safety net: any timeout makes the run depend on timing)"),
     Param("gripper_m", 0.0, "gripper opening commanded while a skill runs (skills keep it closed)"),
@@ -60,7 +60,7 @@ class SkillExecutor(Node):
         self.p = p
         folder = Path(p["skills_dir"] or SKILLS_DIR)
         self.skills: dict[str, Skill] = load_skills(folder)
-        self.spaces = {sid: RefinementSpace(sk) for sid, sk in self.skills.items()}
+        self.refinement = MacroStepRefiner(macro_step=p["macro_step"], skills=self.skills)  # applies, never decides
         self.active: str = ""
         self.current: Skill | None = None  # the active skill with its last good delta applied
         self.step_in_skill = 0
@@ -116,7 +116,7 @@ class SkillExecutor(Node):
             self._reject(f"delta for skill {d.skill_id!r} while {self.active or 'no skill'} is active: ignored")
             return
         try:
-            self.current = self.spaces[self.active].apply(d.delta).skill
+            self.current = self.refinement.apply(self.active, d.delta)
             self.counters["deltas_applied"] += 1
         except SkillgraphError as exc:
             self.counters["deltas_rejected"] += 1
@@ -173,7 +173,7 @@ class SkillExecutor(Node):
         prog = self._progress.get(stamp)
         if prog is None:
             return False
-        if self.p["sync_refiner"] and prog.active and prog.step % self.p["macro_step"] == 0:
+        if self.p["sync_refiner"] and prog.active and self.refinement.is_decision(prog.step):
             return stamp in self._deltas
         return True
 

@@ -4,8 +4,10 @@ Observes ``/ee_pose``, ``/gripper_camera/image_raw`` and which skill is active (
 ``/sequencer/progress``, which also says how many steps the skill has run). At every
 macro-step (steps 0, 16, 32, ... of the active skill) it asks its policy for a delta and
 publishes it on ``/skill/param_delta`` (labelled layout, stamped with the observation's
-time). Policies: ``zero`` or a policy file (see ``skillgraph.sacngmm.policies``). A policy
-that returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
+time). Policies: ``zero`` or a policy file (see ``skillgraph.sacngmm.policies``). The
+schedule and the guarded policy call are the core's macro-step routine
+(``skillgraph.sacngmm.macro_step``, as in the in-process evaluation): a policy that
+raises or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
 delta is clipped: this node never publishes a delta outside the bounds.
 
 Every decision also becomes a learner's transition on ``/refiner/transition`` once its
@@ -30,20 +32,20 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from policies import SKILLS_DIR
-from skillgraph.errors import SkillgraphError
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from sim_bridge.robot.timing import CONTROL_DT_S
-from skillgraph.skills.refinement import RefinementSpace
-from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
+from skillgraph.errors import SkillgraphError, UnknownSkillError
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
+from skillgraph.sacngmm.policies import RefinerObservation, load_policy
 from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
-from skillgraph.sacngmm.policies import RefinerObservation, load_policy, safe_delta
+from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 from skillgraph.skills.skill_file import load_skills
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
     Param("skills_dir", "", "folder of the skill files, for each skill's delta size (default: the shipped policies/skills)"),
-    Param("macro_step", 16, "control steps per macro-step"),
+    Param("macro_step", MACRO_STEP, "control steps per macro-step"),
     Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
     Param("seed", 0, "the run's seed, recorded in every transition"),
 )
@@ -58,8 +60,8 @@ class SkillRefiner(Node):
         self.p = p
         folder = Path(p["skills_dir"] or SKILLS_DIR)
         skills = load_skills(folder)
-        self.spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
         self.policy = load_policy(p["policy"], skills)
+        self.refiner = MacroStepRefiner(self.policy, p["macro_step"], skills=skills)
         self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0}
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._images: dict[int, np.ndarray] = {}
@@ -103,7 +105,7 @@ class SkillRefiner(Node):
             ended = None
         if ended is not None:  # closes the last decision of the skill that ended here
             self._publish_transitions(self.transitions.ended(ended[0], ended[1], prog.stamp_ns))
-        if prog.active and prog.step % self.p["macro_step"] == 0:
+        if prog.active and self.refiner.is_decision(prog.step):
             self._decisions[prog.stamp_ns] = prog
         self._decide()
 
@@ -120,17 +122,16 @@ class SkillRefiner(Node):
             prog = self._decisions.pop(stamp)
             pos, quat = self._poses[stamp]
             obs = RefinerObservation(prog.active, prog.step, pos, quat, self._images.get(stamp))
-            space = self.spaces[prog.active]
             try:
-                raw = self.policy.act(obs)
-            except Exception as exc:  # noqa: BLE001 - a failing policy must not take the node down
-                raw = np.full(space.size, np.nan)
-                self.get_logger().error(f"policy {self.policy.name} failed on {prog.active}: {exc!r}")
-            delta, warning = safe_delta(space, raw)
-            if warning:
+                decision = self.refiner.decide(obs)
+            except UnknownSkillError as exc:
+                self.counters["decisions_skipped"] += 1
+                self.get_logger().warning(f"step {prog.step}: no decision: {exc}")
+                continue
+            if decision.warning:
                 self.counters["repaired"] += 1
-                self.get_logger().warning(f"{prog.active} step {prog.step}: {warning}")
-            self.pub.publish(skill_msgs.delta_to_msg(prog.active, delta, stamp))
+                self.get_logger().warning(f"{prog.active} step {prog.step}: {decision.warning}")
+            self.pub.publish(skill_msgs.delta_to_msg(prog.active, decision.delta, stamp))
             self.counters["deltas"] += 1
             self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
         # Observations older than the oldest pending decision are no longer needed.

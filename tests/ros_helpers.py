@@ -1,9 +1,9 @@
 """Helpers for topic-level tests: an isolated ROS domain, bounded node processes, bounded spinning.
 
 Every test that touches DDS gets its own ``ROS_DOMAIN_ID`` (1..100, reserved with a lock
-file so parallel pytest runs on this machine never share one) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, in the environment of the node processes it
-starts *and* of its in-process rclpy context. Nothing waits by sleeping and hoping:
+file by ``ros_nodes.runtime.domains``, so parallel pytest runs and launcher runs on this
+machine never share one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, in the
+environment of the node processes it starts *and* of its in-process rclpy context. Nothing waits by sleeping and hoping:
 :func:`wait_for` polls a predicate with a deadline, :meth:`RclpyContext.spin_until` spins
 ``spin_once`` with a deadline, and every process is stopped (SIGINT, then SIGKILL of its
 whole process group) when the test ends, pass or fail.
@@ -20,20 +20,22 @@ whole process group) when the test ends, pass or fail.
 
 from __future__ import annotations
 
-import fcntl
-import itertools
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TypeVar
 
 import pytest
+
+# The domain reservation and the in-process context are the project's own (the launcher and
+# the benchmarks use them too); re-exported here for the tests.
+from ros_nodes.runtime.context import RclpyContext
+from ros_nodes.runtime.domains import domain_env, reserve_domain_id
 
 __all__ = [
     "NodeProcess",
@@ -47,9 +49,6 @@ __all__ = [
 
 T = TypeVar("T")
 
-DOMAIN_IDS = range(1, 101)
-_LOCK_DIR = Path(tempfile.gettempdir()) / "skillgraph-ros-domains"
-_counter = itertools.count()
 STOP_TIMEOUT_S = 10.0
 
 
@@ -75,33 +74,6 @@ def script(name: str) -> str:
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: run `pip install -e .` to install the console scripts")
     return str(path)
-
-
-@contextmanager
-def reserve_domain_id() -> Iterator[int]:
-    """A ROS domain id no other test on this machine holds, for the duration of the block.
-
-    Starts from a pid-derived id (so parallel runs start apart) and takes the first one
-    whose lock file it can ``flock``; the lock dies with the process, so a killed run
-    never leaves an id reserved.
-    """
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = (os.getpid() * 7 + next(_counter)) % len(DOMAIN_IDS)
-    for i in range(len(DOMAIN_IDS)):
-        domain_id = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
-        fd = os.open(_LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o600)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        try:
-            yield domain_id
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-            os.close(fd)
-        return
-    raise RuntimeError(f"every ROS domain id in {DOMAIN_IDS} is in use by other tests")
 
 
 class NodeProcess:
@@ -179,91 +151,13 @@ class NodeProcess:
             self._log.close()
 
 
-class RclpyContext:
-    """An rclpy context of its own in this process, on the test's domain, with bounded spinning.
-
-    Created by :meth:`RosDomain.context`; nodes made with :meth:`node` are spun by one
-    SingleThreadedExecutor and destroyed on exit. rclpy's signal handlers are not
-    installed (pytest keeps Ctrl-C).
-    """
-
-    def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-
-        self._rclpy = rclpy
-        self.domain_id = domain_id
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self._nodes: list[Any] = []
-        self._closed = False
-
-    def node(self, name: str, **kwargs: Any) -> Any:
-        """A new rclpy Node in this context, spun by :meth:`spin_until` / :meth:`spin_for`."""
-        node = self._rclpy.create_node(name, context=self.context, **kwargs)
-        self.executor.add_node(node)
-        self._nodes.append(node)
-        return node
-
-    def spin_once(self, timeout: float = 0.01) -> None:
-        self.executor.spin_once(timeout_sec=timeout)
-
-    def spin_until(self, predicate: Callable[[], T], timeout: float, what: str = "condition") -> T:
-        """Spin until ``predicate()`` is truthy (returned) or ``timeout`` s pass (TimeoutError)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            value = predicate()
-            if value:
-                return value
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=min(0.01, remaining))
-
-    def spin_for(self, seconds: float) -> None:
-        """Spin (process callbacks) for ``seconds``: for pacing, never to wait for a condition."""
-        deadline = time.monotonic() + seconds
-        while (remaining := deadline - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=min(0.01, remaining))
-
-    def close(self) -> None:
-        """Destroy the nodes and shut the context down. Idempotent."""
-        if self._closed:
-            return
-        self._closed = True
-        for node in self._nodes:
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self._nodes.clear()
-        self.executor.shutdown(timeout_sec=1.0)
-        self._rclpy.try_shutdown(context=self.context)
-
-    def __enter__(self) -> RclpyContext:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
 class RosDomain:
     """One test's isolated ROS 2 domain: its environment, its node processes, its contexts."""
 
     def __init__(self, domain_id: int, log_dir: Path) -> None:
         self.domain_id = domain_id
         self.log_dir = log_dir
-        self.env = dict(os.environ)
-        self.env.update(
-            ROS_DOMAIN_ID=str(domain_id),
-            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-            PYTHONUNBUFFERED="1",
-            RCUTILS_COLORIZED_OUTPUT="0",
-            RCUTILS_LOGGING_BUFFERED_STREAM="0",
-        )
-        self.env.pop("ROS_STATIC_PEERS", None)
-        self.env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; conflicts with the range setting
+        self.env = domain_env(domain_id)
         self.processes: list[NodeProcess] = []
         self._contexts: list[RclpyContext] = []
 

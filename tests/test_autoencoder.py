@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError
+from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
 
 
 @pytest.fixture(scope="module")
@@ -24,6 +24,7 @@ def images(world):
     return np.stack(out)
 
 
+@pytest.mark.slow  # trains for tens of seconds
 def test_reconstruction_improves_well_beyond_the_mean_image(images):
     ae = ImageAutoencoder(AEConfig(latent_dim=32, channels=(16, 32, 32, 64), lr=3e-3))
     x = images.astype(np.float32) / 255.0

@@ -1,4 +1,4 @@
-"""skillgraph.bags.rosbag: bags written with BagWriter read back with read_bag, mcap and rosbags."""
+"""skillgraph.bags.rosbag and .demo: bags written with BagWriter read back with read_bag, read_demo, mcap and rosbags."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import pytest
 from msgs_py import convert as cv
 from msgs_py import topics as T
 from msgs_py.qos import offered_qos, offered_qos_yaml
-from skillgraph.bags.rosbag import BagWriter, Demo, bag_custom_data, read_bag, read_demo
+from skillgraph.bags.demo import Demo, read_demo
+from skillgraph.bags.rosbag import BagWriter, bag_custom_data, read_bag
 from skillgraph.errors import BagError, OutputExistsError
 
 PANDA = [f"panda_joint{i}" for i in range(1, 8)] + ["panda_finger_joint1", "panda_finger_joint2"]

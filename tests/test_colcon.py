@@ -30,6 +30,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # colcon builds the package twice
+
 REPO = Path(__file__).resolve().parents[1]
 PKG = "skillgraph"
 BUILD_TIMEOUT_S = 180

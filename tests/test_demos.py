@@ -12,7 +12,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from ros_nodes.cli import demos as record_demos
-from skillgraph.bags.rosbag import read_demo
+from skillgraph.bags.demo import read_demo
 from skillgraph.skill_ids import SKILL_IDS, skill_info
 
 REPO = Path(__file__).resolve().parents[1]

@@ -8,6 +8,8 @@ import pytest
 from sim_bridge.tabletop.expert_rollout import expert_episode
 from skillgraph.skill_ids import SKILL_IDS
 
+pytestmark = pytest.mark.slow  # expert success over many seeds
+
 SEEDS = range(1000, 1020)  # not the seeds the shipped demos use
 
 

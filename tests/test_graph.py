@@ -16,12 +16,14 @@ from rosbags.highlevel import AnyReader
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
+from ros_helpers import reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli import launcher
 from ros_nodes.cli.evaluate import load_skills
 from sim_bridge.tabletop.skill_rollout import run_task as run_task_in_process
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.skills.refinement import N_FIELDS
-from ros_helpers import reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
+
+pytestmark = pytest.mark.slow  # separate node processes on DDS
 
 REPO = Path(__file__).resolve().parents[1]
 SKILLS_DIR = REPO / "policies" / "skills"
@@ -316,8 +318,8 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
         (r["skill"], r["success"], r["steps"]) for r in res.result["skills"]]
     # The recorded run is learnable: one transition per decision, closed by the next decision
     # or by the sequencer's verdict, whose outcome it carries.
-    from skillgraph.skills.refinement import RefinementSpace
     from skillgraph.sacngmm.rollout_bag import read_transitions
+    from skillgraph.skills.refinement import RefinementSpace
 
     spaces = {sid: RefinementSpace(sk) for sid, sk in skills.items()}
     trans = read_transitions(res.bag, spaces)
@@ -351,8 +353,8 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
     from sensor_msgs.msg import JointState
 
     from msgs_py import cdr
-    from sim_bridge.tabletop.layout import SCENE_JOINTS
     from sim_bridge.robot.panda import JOINT_NAMES
+    from sim_bridge.tabletop.layout import SCENE_JOINTS
 
     store = get_typestore(Stores.ROS2_JAZZY)
     rng = np.random.default_rng(0)

@@ -28,11 +28,14 @@ from msgs_py import topics as T
 from msgs_py.qos import offered_qos, qos_for
 from ros_helpers import RosDomain, ros_domain, script  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.recorder import STATS_TOPIC
-from skillgraph.bags.split import SplitBagWriter, reindex_bag, reindex_main
+from skillgraph.bags import mcap_records as rec
+from skillgraph.bags.reindex import reindex_bag
 from skillgraph.bags.rosbag import BagWriter
+from skillgraph.bags.split import SplitBagWriter
+from skillgraph.cli.reindex import main as reindex_main
 from skillgraph.errors import BagError
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), pytest.mark.slow]  # slow: recorder and player processes on DDS
 
 # Streams at 200 Hz in the tests, with each topic's contract QoS: the gripper camera and the
 # robot state are reliable, the static camera best effort (sensor data).
@@ -187,6 +190,30 @@ def _write_bag_file(path: Path, n: int, *, chunk_bytes: int = 768 * 1024, **kw: 
 
 
 # --------------------------------------------------------------------------- bag files, no ROS graph
+
+
+def test_record_layouts_match_the_mcap_library() -> None:
+    # The hand-packed layouts must give the bytes the mcap library writes for the same record.
+    from mcap.data_stream import RecordBuilder
+    from mcap.opcode import Opcode as McapOpcode
+    from mcap.records import Footer, Message, MessageIndex
+
+    assert {op.name: int(op) for op in rec.Opcode} == {op.name: int(McapOpcode[op.name]) for op in rec.Opcode}
+
+    def mcap_bytes(record: Any) -> bytes:
+        builder = RecordBuilder()
+        record.write(builder)
+        return bytes(builder.end())
+
+    data = b"\x00\x01\x00\x00payload"
+    packed = rec.MESSAGE_HEAD.pack(rec.Opcode.MESSAGE, rec.record_length(rec.MESSAGE_HEAD, len(data)), 3, 0, 7, 7)
+    assert packed + data == mcap_bytes(Message(channel_id=3, sequence=0, log_time=7, publish_time=7, data=data))
+    pairs = rec.UINT64.pack(7) + rec.UINT64.pack(0)
+    packed = rec.MESSAGE_INDEX_HEAD.pack(rec.Opcode.MESSAGE_INDEX, rec.record_length(rec.MESSAGE_INDEX_HEAD, len(pairs)),
+                                         3, len(pairs))
+    assert packed + pairs == mcap_bytes(MessageIndex(channel_id=3, records=[(7, 0)]))
+    head = rec.FOOTER_HEAD.pack(rec.Opcode.FOOTER, rec.record_length(rec.FOOTER_HEAD, rec.UINT32.size), 100, 200)
+    assert head + rec.UINT32.pack(99) == mcap_bytes(Footer(summary_start=100, summary_offset_start=200, summary_crc=99))
 
 
 def test_split_writer_splits_by_size_and_duration_and_reads_as_one_bag(tmp_path: Path) -> None:

@@ -89,3 +89,15 @@ def test_chain_prob_zero_keeps_the_paper_start_and_bad_values_are_refused(env):
     assert info["prev_skill"] == "" and info["prefix_steps"] == 0
     with pytest.raises(ValueError, match="chain_prob"):
         RefineEnv(SKILLS, chain_prob=1.5)
+
+
+def test_a_step_after_the_end_is_refused(env):
+    env.reset(options={"episode_seed": 10_003, "skill": "D"})
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+        done = terminated or truncated
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(env.action_space.shape, np.float32))
+    env.reset(options={"episode_seed": 10_003, "skill": "D"})  # and a reset starts the next one
+    env.step(np.zeros(env.action_space.shape, np.float32))

@@ -38,6 +38,7 @@ def small(**kw) -> SACConfig:
     return SACConfig(**base)
 
 
+@pytest.mark.slow  # trains for tens of seconds
 def test_sac_learns_a_1d_reach():
     rng = np.random.default_rng(0)
     agent = SAC(small())

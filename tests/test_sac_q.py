@@ -10,14 +10,19 @@ import numpy as np
 import pytest
 import torch
 
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, N_ACTIONS, IntentionError
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacq.retrace import retrace_targets, retrace_window_numpy
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, N_ACTIONS, IntentionError
+from skillgraph.sacq.retrace import retrace_targets, retrace_window_numpy
+from skillgraph.sacq.scheduler import (
+    BoltzmannScheduler,
+    FixedScheduler,
+    UniformScheduler,
+    scheduler_from_state,
+    segment_returns,
+)
 from skillgraph.sacq.train import load_checkpoint, train_sacq
-from skillgraph.sacq.scheduler import (BoltzmannScheduler, FixedScheduler, UniformScheduler, scheduler_from_state,
-                                  segment_returns)
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
 
 K = len(INTENTIONS)
@@ -347,6 +352,7 @@ def test_act_probabilities_and_non_finite_losses():
     assert all(torch.equal(x, y) for x, y in zip(before, agent.critic.parameters()))  # not applied
 
 
+@pytest.mark.slow  # trains for tens of seconds
 def test_auxiliary_intentions_carry_sac_q_to_the_main_reward_where_main_only_fails(tmp_path):
     results = {}
     for method in ("sac-q", "main-only"):
@@ -397,11 +403,12 @@ def _stack_env_available() -> bool:
 
 
 @pytest.mark.skipif(not _stack_env_available(), reason="skillgraph/Stack-v0 is not registered yet")
+@pytest.mark.slow  # trains for tens of seconds
 def test_cli_trains_briefly_on_the_stacking_env(tmp_path):
     import argparse
 
-    from sim_bridge.stacking.env import STATE_SIZE
     from ros_nodes.cli.train_sacq import add_parser
+    from sim_bridge.stacking.env import STATE_SIZE
 
     parser = argparse.ArgumentParser(prog="skillgraph-train")
     add_parser(parser.add_subparsers(dest="algorithm", required=True))

@@ -14,14 +14,16 @@ import pytest
 
 from msgs_py import convert, qos, sacq_msgs
 from msgs_py import topics as T
+from ros_helpers import reserve_domain_id, ros_domain, script  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli.launcher import run_stack
 from skillgraph.bags.rosbag import BagWriter, read_bag
 from skillgraph.errors import BagError
-from skillgraph.sacq.intentions import INTENTIONS
 from skillgraph.sacq.bag import fill_trajectory_replay, read_trajectories
-from skillgraph.wire.sacq import parse_record
+from skillgraph.sacq.intentions import INTENTIONS
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
-from ros_helpers import reserve_domain_id, ros_domain, script  # noqa: F401 - ros_domain is a fixture
+from skillgraph.wire.sacq import parse_record
+
+pytestmark = pytest.mark.slow  # separate node processes on DDS
 
 XI, STEPS, SEED = 10, 25, 5
 
@@ -30,8 +32,8 @@ XI, STEPS, SEED = 10, 25, 5
 def tiny_checkpoint(tmp_path_factory):
     from sim_bridge.stacking.env import STATE_SIZE
     from skillgraph.sacq.agent import SACQAgent, SACQConfig
-    from skillgraph.sacq.train import save_checkpoint
     from skillgraph.sacq.scheduler import make_scheduler
+    from skillgraph.sacq.train import save_checkpoint
 
     path = tmp_path_factory.mktemp("sacq") / "agent"
     agent = SACQAgent(SACQConfig(obs_dim=STATE_SIZE, hidden=(16, 16), head_hidden=8, seed=3, xi=XI, horizon=STEPS))

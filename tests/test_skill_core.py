@@ -8,13 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skillgraph.skills import manifold as mf
-from skillgraph.bags.rosbag import read_demo
+from skillgraph.bags.demo import read_demo
 from skillgraph.errors import OutputExistsError
+from skillgraph.skills import manifold as mf
 from skillgraph.skills.fitting import find_demo_bags, fit_skill, training_data
 from skillgraph.skills.gmm import DegenerateDataError
 from skillgraph.skills.refinement import (
-    MAX_POS_DELTA_M, MAX_ROT_DELTA, N_FIELDS, DeltaError, RefinementSpace, labels,
+    MAX_POS_DELTA_M,
+    MAX_ROT_DELTA,
+    N_FIELDS,
+    DeltaError,
+    RefinementSpace,
+    labels,
 )
 from skillgraph.skills.skill_file import SkillFileError, is_close, load_skill, save_skill, skill_to_dict
 

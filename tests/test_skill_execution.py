@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from ros_nodes.cli import evaluate
-from sim_bridge.tabletop.skill_rollout import reset_for, run_skill, run_task
 from ros_nodes.cli import fit as fit_cli
+from sim_bridge.tabletop.skill_rollout import RefinerHook, reset_for, run_skill, run_task
+from skillgraph.sacngmm.policies import ZeroPolicy
 from skillgraph.skills.skill_file import load_skill
 
 REPO = Path(__file__).resolve().parents[1]
@@ -50,6 +51,34 @@ def test_task_counts_skills_in_order_until_the_first_failure(world):
         expected += 1
     assert run.completed == expected
     assert len(run.runs) == (2 if all(flags[:1]) else 1)
+
+
+def test_stop_on_failure_false_runs_every_skill(world):
+    skills = evaluate.load_skills(SKILLS_DIR)
+    run = run_task(world, "CA", skills, seed=123, max_steps=5, stop_on_failure=False)
+    assert [(r.skill, r.success, r.steps) for r in run.runs] == [("C", False, 5), ("A", False, 5)]
+    assert run.completed == 0
+    assert run.runs[1].start_scene == run.runs[0].final_scene  # A starts where C left the scene
+
+
+class _FailingPolicy:
+    name = "failing"
+
+    def act(self, obs):
+        raise RuntimeError("no answer")
+
+
+def test_a_zero_or_failing_refiner_runs_the_raw_skills(world):
+    """A zero delta is the raw skill; a policy that raises falls back to zero, counted per decision."""
+    skills = evaluate.load_skills(SKILLS_DIR)
+    raw = run_task(world, "DA", skills, seed=5)
+    zero = run_task(world, "DA", skills, seed=5, hook=RefinerHook(world, ZeroPolicy(skills)))
+    failing_hook = RefinerHook(world, _FailingPolicy())
+    failing = run_task(world, "DA", skills, seed=5, hook=failing_hook)
+    outcome = [(r.skill, r.success, r.steps) for r in raw.runs]
+    assert [(r.skill, r.success, r.steps) for r in zero.runs] == outcome
+    assert [(r.skill, r.success, r.steps) for r in failing.runs] == outcome
+    assert failing_hook.warnings == sum(-(-r.steps // 16) for r in raw.runs)  # one per decision
 
 
 def test_fit_cli(tmp_path, capsys):

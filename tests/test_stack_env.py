@@ -15,8 +15,17 @@ from gymnasium.utils.env_checker import check_env
 
 import sim_bridge.envs  # noqa: F401 - registers the env ids
 from sim_bridge.stacking.rewards import (
-    StackConfigError, StackRewardConfig, StackState, all_rewards, green_bottom_z, hover_reward, lift_reward,
-    move_reward, reach_reward, stack_condition, stack_reward,
+    StackConfigError,
+    StackRewardConfig,
+    StackState,
+    all_rewards,
+    green_bottom_z,
+    hover_reward,
+    lift_reward,
+    move_reward,
+    reach_reward,
+    stack_condition,
+    stack_reward,
 )
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import INTENTIONS, IntentionError

@@ -11,11 +11,12 @@ import pytest
 
 from ros_nodes.cli import ssp_report, train
 from sim_bridge.tabletop.refine_env import RefineEnv
-from skillgraph.skills.skill_file import load_skills
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacngmm.rollout_bag import fill_replay
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacngmm.agent import SACNGMMAgent, SACNGMMConfig
+from skillgraph.sacngmm.rollout_bag import fill_replay
+from skillgraph.sacngmm.ssp import SSPTrainer
+from skillgraph.skills.skill_file import load_skills
 
 SKILLS_DIR = Path(__file__).resolve().parents[1] / "policies" / "skills"
 
@@ -50,11 +51,11 @@ def test_buffer_from_the_rollout_bag_equals_the_online_buffer(tmp_path):
     """Bag replay into the trainer: the same seed gives the same buffer, array for array,
     online (two worker processes, policy actions after learning_starts) and from the bag."""
     bag = tmp_path / "rollouts"
-    online = train.SSPTrainer(tiny(learning_starts=10), SKILLS_DIR, tmp_path / "online", workers=2,
-                              record_bags=bag, capacity=64)
-    summary = online.run(30, save_every=1000, progress=False)
+    online = train.ssp_trainer(tiny(learning_starts=10), SKILLS_DIR, tmp_path / "online", workers=2,
+                               record_bags=bag, capacity=64)
+    summary = online.run(30, save_every=1000)
     assert summary["decisions"] == 30 and summary["sac_updates"] == 20
-    offline = train.SSPTrainer(tiny(learning_starts=10), SKILLS_DIR, tmp_path / "offline", workers=1, capacity=64)
+    offline = SSPTrainer(tiny(learning_starts=10), load_skills(SKILLS_DIR), tmp_path / "offline", capacity=64)
     n = fill_replay([bag], offline.replay, offline.spaces, offline.low_of)
     assert n == len(online.replay) == 30
     a, b = online.replay.flat.contents(), offline.replay.flat.contents()
@@ -64,7 +65,7 @@ def test_buffer_from_the_rollout_bag_equals_the_online_buffer(tmp_path):
     assert np.array_equal(online.replay.next_images[:n], offline.replay.next_images[:n])
     assert a.terminated.any() or a.truncated.any()  # the run crossed an episode boundary
     # ... and training from the bag runs with no simulator and leaves a loadable agent
-    s2 = offline.run_from_bags([bag], updates=5, progress=False)
+    s2 = offline.run_from_bags([bag], updates=5)
     assert s2["transitions"] == 30 and s2["updates"] == 5
     SACNGMMAgent.load(tmp_path / "offline" / "agent")
 
@@ -73,7 +74,7 @@ def test_bag_without_transitions_is_refused_with_a_reason(tmp_path):
     from skillgraph.errors import BagError
 
     demo = sorted((SKILLS_DIR.parents[1] / "recordings" / "demos").rglob("metadata.yaml"))[0].parent
-    t = train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=8)
+    t = SSPTrainer(tiny(), load_skills(SKILLS_DIR), tmp_path, capacity=8)
     with pytest.raises(BagError, match="no /refiner/transition"):
         fill_replay([demo], t.replay, t.spaces, t.low_of)
 
@@ -81,8 +82,8 @@ def test_bag_without_transitions_is_refused_with_a_reason(tmp_path):
 def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     """--chain-starts 1: every finished episode says in log.csv which skill set its start (or
     "" where the prefix failed and the SSP start was used); the summary counts them."""
-    trainer = train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=100, chain_prob=1.0)
-    summary = trainer.run(30, save_every=100, progress=False)
+    trainer = train.ssp_trainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=100, chain_prob=1.0)
+    summary = trainer.run(30, save_every=100)
     rows = list(csv.DictReader(open(tmp_path / "log.csv")))
     assert rows and summary["chain_starts"] == 1.0
     assert all(r["prev_skill"] != r["skill"] for r in rows)
@@ -101,7 +102,7 @@ def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     assert sum(s for cells in table.values() for s, _ in cells) == sum(int(r["success"]) for r in rows)
     assert all(k.split(">")[0] in (ssp_report.PLAIN, *{r["prev_skill"] for r in rows}) for k in table)
     with pytest.raises(SkillgraphError, match="chain-starts"):
-        train.SSPTrainer(tiny(), SKILLS_DIR, tmp_path, workers=1, chain_prob=-0.1)
+        train.ssp_trainer(tiny(), SKILLS_DIR, tmp_path, workers=1, chain_prob=-0.1)
 
 
 def test_ssp_report_splits_pairs_in_order_and_refuses_a_log_without_prev_skill(tmp_path):
@@ -119,3 +120,103 @@ def test_ssp_report_splits_pairs_in_order_and_refuses_a_log_without_prev_skill(t
     with pytest.raises(SkillgraphError, match="missing.csv: cannot read"):
         ssp_report.read_log(tmp_path / "missing.csv")
     assert ssp_report.main([str(log), "--parts", "0"]) == 2
+
+
+class _FakeVectorEnv:
+    """The vector-env contract of ``skillgraph.sacngmm.ssp`` with no simulator: each worker's
+    episodes last ``length`` decisions, reward 1 and success at the end of even-seeded ones."""
+
+    def __init__(self, skills, n: int = 2, length: int = 3) -> None:
+        from gymnasium.spaces import Box
+
+        from skillgraph.sacngmm.agent import conditioning_vectors, observation
+        from skillgraph.skills.refinement import RefinementSpace
+
+        self.num_envs, self.length, self.closed = n, length, False
+        act_dim = RefinementSpace(next(iter(skills.values()))).size
+        self.action_space = Box(-1.0, 1.0, (n, act_dim), np.float32)
+        self._cond, self._observation = conditioning_vectors(skills), observation
+        self._steps, self._seed, self._skill = [0] * n, [0] * n, ["A"] * n
+        self._episodes = 0
+
+    def _obs(self, i: int) -> dict:
+        img = np.full((64, 64, 3), (self._seed[i] * 7 + self._steps[i]) % 256, np.uint8)
+        pos = np.array([0.3, 0.0, 0.2 + 0.01 * self._steps[i]])
+        return self._observation(self._skill[i], pos, np.array([1.0, 0.0, 0.0, 0.0]), img, self._cond)
+
+    def _new_episode(self, i: int) -> None:
+        from skillgraph.skill_ids import SKILL_IDS
+
+        self._seed[i], self._skill[i], self._steps[i] = self._episodes, SKILL_IDS[self._episodes % 7], 0
+        self._episodes += 1
+
+    def _info(self) -> dict:
+        n = self.num_envs
+        return {"skill": np.array(self._skill), "prev_skill": np.array([""] * n), "episode_seed": np.array(self._seed),
+                "prefix_steps": np.zeros(n, int), "steps": np.array(self._steps) * 16,
+                "success": np.zeros(n, bool)}
+
+    def _stack(self, rows: list[dict]) -> dict:
+        return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+
+    def reset(self, *, seed=None):
+        for i in range(self.num_envs):
+            self._new_episode(i)
+        return self._stack([self._obs(i) for i in range(self.num_envs)]), self._info()
+
+    def step_async(self, actions) -> None:
+        assert actions.shape == self.action_space.shape
+
+    def step_wait(self):
+        n = self.num_envs
+        done = np.zeros(n, bool)
+        final_obs, final_info = np.empty(n, object), {"steps": np.zeros(n, int), "success": np.zeros(n, bool)}
+        for i in range(n):
+            self._steps[i] += 1
+            if self._steps[i] == self.length:
+                done[i] = True
+                final_obs[i] = self._obs(i)
+                final_info["steps"][i], final_info["success"][i] = 16 * self.length, self._seed[i] % 2 == 0
+                self._new_episode(i)
+        info = {**self._info(), "final_obs": final_obs, "final_info": final_info}
+        reward = (done & final_info["success"]).astype(float)
+        return self._stack([self._obs(i) for i in range(n)]), reward, done, np.zeros(n, bool), info
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_the_core_loop_runs_any_vector_env_and_its_bag_gives_back_its_buffer(tmp_path):
+    """skillgraph.sacngmm.ssp needs no simulator: a fake two-worker env drives it, the bag it
+    writes rebuilds the buffer exactly, and the env is closed however the run ends."""
+    skills = load_skills(SKILLS_DIR)
+    envs: list[_FakeVectorEnv] = []
+
+    def env_fn() -> _FakeVectorEnv:
+        envs.append(_FakeVectorEnv(skills))
+        return envs[-1]
+
+    seen = []
+    trainer = SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "run", env_fn, record_bags=tmp_path / "bag",
+                         capacity=32, run_info={"chain_starts": 0.0})
+    summary = trainer.run(12, save_every=100, progress=seen.append)
+    assert envs[-1].closed and summary["workers"] == 2 and summary["decisions"] == 12
+    assert summary["episodes_finished"] == 4 and summary["sac_updates"] == 2 * 4  # steps 3..6, two workers each
+    assert list(summary)[:3] == ["algorithm", "mode", "chain_starts"]
+    assert [p.decisions for p in seen] == [2, 4, 6, 8, 10, 12] and seen[-1].success_rate == 0.5
+    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    assert [(r["episode"], r["env"], r["decision"]) for r in rows] == [
+        ("0", "0", "5"), ("1", "1", "6"), ("2", "0", "11"), ("3", "1", "12")]
+    offline = SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "offline", capacity=32)
+    assert fill_replay([tmp_path / "bag"], offline.replay, offline.spaces, offline.low_of) == 12
+    a, b = trainer.replay.flat.contents(), offline.replay.flat.contents()
+    for field in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert np.array_equal(trainer.replay.images[:12], offline.replay.images[:12])
+    assert np.array_equal(trainer.replay.next_images[:12], offline.replay.next_images[:12])
+    with pytest.raises(SkillgraphError, match="no env factory"):
+        offline.run(4)
+    # A bag folder that exists already stops the run before it starts -- and the env is still closed.
+    with pytest.raises(SkillgraphError):
+        SSPTrainer(tiny(), skills, tmp_path / "again", env_fn, record_bags=tmp_path / "bag").run(4)
+    assert envs[-1].closed

@@ -8,11 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim_bridge.tabletop.layout import LAYOUT
 from sim_bridge.robot.panda import DOWN_QUAT_XYZW, WORKSPACE_HIGH_M
 from sim_bridge.tabletop.expert_rollout import expert_episode
+from sim_bridge.tabletop.layout import LAYOUT
 from sim_bridge.tabletop.skills import (
-    DRAWER_OPEN_M, SLIDER_MOVE_M, is_success, precondition_holds, sample_precondition,
+    DRAWER_OPEN_M,
+    SLIDER_MOVE_M,
+    is_success,
+    precondition_holds,
+    sample_precondition,
 )
 from sim_bridge.tabletop.world import SceneState, with_lights
 from skillgraph.errors import PoseTargetError, SceneStateError, SeedError, UnknownSkillError

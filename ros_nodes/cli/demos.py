@@ -31,15 +31,16 @@ from tqdm import tqdm
 from msgs_py import convert, qos
 from msgs_py import topics as T
 from sim_bridge.robot.panda import JOINT_NAMES
-from sim_bridge.tabletop.layout import SCENE_JOINTS
 from sim_bridge.tabletop.expert_rollout import EpisodeResult, expert_episode
+from sim_bridge.tabletop.layout import SCENE_JOINTS
 from sim_bridge.tabletop.skills import SSP_REGION
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.bags.rosbag import BagWriter
 from skillgraph.errors import OutputExistsError, SkillgraphError
 from skillgraph.seeding import check_seed, versions
 from skillgraph.skill_ids import SKILL_IDS, skill_info
-from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME as CAMERA_FRAME
+from skillgraph.wire.topics import BASE_FRAME
+from skillgraph.wire.topics import GRIPPER_CAMERA_FRAME as CAMERA_FRAME
 
 log = logging.getLogger("skillgraph.demos")
 

@@ -38,17 +38,17 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from policies import SKILLS_DIR
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
 from sim_bridge.tabletop.skills import SSP_REGION
 from sim_bridge.tabletop.world import TabletopWorld
-from policies import SKILLS_DIR
 from skillgraph.errors import SkillgraphError
 from skillgraph.plots import plot_skills, plot_tasks
-from skillgraph.seeding import versions
-from skillgraph.skills.refinement import rotation_free_mask
 from skillgraph.sacngmm.policies import load_policy
-from skillgraph.skills.skill_file import load_skills  # noqa: F401 - also imported from here by callers
+from skillgraph.seeding import versions
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
+from skillgraph.skills.refinement import rotation_free_mask
+from skillgraph.skills.skill_file import load_skills  # noqa: F401 - also imported from here by callers
 
 log = logging.getLogger("skillgraph.eval")
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 from policies import DEMOS_DIR, SKILLS_DIR
 from skillgraph.errors import SkillgraphError
+from skillgraph.skill_ids import SKILLS
 from skillgraph.skills.fitting import DEFAULT_COMPONENTS, DEFAULT_REG, find_demo_bags, fit_skill
 from skillgraph.skills.skill_file import save_skill
-from skillgraph.skill_ids import SKILLS
 
 DEFAULT_DEMOS = DEMOS_DIR
 DEFAULT_SKILLS = SKILLS_DIR

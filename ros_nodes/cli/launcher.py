@@ -5,7 +5,8 @@
     skillgraph run --task "CA'" --seed 7 --refiner zero
     skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
 
-The nodes run in one isolated ROS domain (a random ROS_DOMAIN_ID unless --domain-id,
+The nodes run in one isolated ROS domain (a free ROS_DOMAIN_ID reserved for the run with
+``ros_nodes.runtime.domains``, so runs and tests never share one, unless --domain-id;
 discovery limited to this machine). The launcher waits until every node is on the
 graph, lets the sequencer run the task, and stops everything (SIGINT, then SIGKILL
 after a grace period) when the sequencer finishes, on Ctrl-C, or when any node dies —
@@ -24,15 +25,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SKILLS_DIR
+from ros_nodes.runtime.domains import domain_env, reserve_domain_id
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
@@ -99,15 +102,6 @@ class RunResult:
         return format_result(self.result)
 
 
-def _ros_env(domain_id: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 def _args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for k, v in params.items():
@@ -129,7 +123,7 @@ class Graph:
                       for name, params in nodes.items()}
 
     def start(self) -> None:
-        env = _ros_env(self.domain_id)
+        env = domain_env(self.domain_id)
         # The recorder first, so it sees every topic from the first message on.
         for name in sorted(self.procs, key=lambda n: n != "recorder"):
             np_ = self.procs[name]
@@ -225,7 +219,6 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
     if mode not in ("lockstep", "free"):
         raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
-    domain_id = domain_id if domain_id is not None else random.randint(1, 101)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(out) / f"{stamp}_{task.replace(chr(39), 'p')}_seed{seed}"
     lockstep = mode == "lockstep"
@@ -244,8 +237,9 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     bag = run_dir / "bag" if record else None
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
-    return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
-                      f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
+    with _run_domain(domain_id) as domain_id:
+        return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
+                          f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
 
 
 def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
@@ -263,7 +257,6 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
         raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
     if episodes < 1:
         raise LaunchError("episodes must be >= 1")
-    domain_id = domain_id if domain_id is not None else random.randint(1, 101)
     run_dir = Path(out) / f"{time.strftime('%Y%m%d-%H%M%S')}_stack_seed{seed}"
     bag = run_dir / "bag" if record else None
     nodes: dict[str, dict] = {
@@ -275,8 +268,19 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     }
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
-    return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
-                      f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
+    with _run_domain(domain_id) as domain_id:
+        return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
+                          f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
+
+
+@contextmanager
+def _run_domain(domain_id: int | None) -> Iterator[int]:
+    """The run's ROS domain: ``domain_id`` as given, else a free one reserved until the run ends."""
+    if domain_id is not None:
+        yield domain_id
+        return
+    with reserve_domain_id() as reserved:
+        yield reserved
 
 
 def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
@@ -371,7 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
     r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
     r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
-    r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 1-101)")
+    r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID, used as is (default: a free one in 1-100, "
+                                                                 "reserved for the run)")
     r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
     return p

@@ -6,8 +6,9 @@
     skillgraph-train sac-n-gmm --from-bags recordings/rollouts/s0 --steps 4000      # learn from them, no sim
     skillgraph-train sac-q --help                                                  # box stacking
 
-SAC-N-GMM: each episode draws a random skill and a random SSP start (scene in that
-skill's precondition) in the macro-step refinement environment (``sim_bridge.tabletop.refine_env``);
+SAC-N-GMM (the loop: ``skillgraph.sacngmm.ssp``): each episode draws a random skill and a
+random SSP start (scene in that skill's precondition) in the macro-step refinement
+environment (``sim_bridge.tabletop.refine_env``);
 ``--steps`` counts decisions (macro-steps, 16 control steps each). ``--workers`` environment
 processes step while this process runs the gradient updates, so collection and learning
 overlap on both cores (results are identical for a given seed and worker count). The
@@ -15,7 +16,8 @@ first ``learning_starts`` decisions are random; then ``updates_per_step`` SAC up
 decision (the autoencoder every ``ae_updates_every`` updates).
 
 ``--record-bags DIR`` writes the rollouts as a rosbag2 bag (observations, deltas, rewards,
-terminated/truncated, skills, seeds: ``skillgraph.sacngmm.rollout_bag``); ``--from-bags`` fills the
+terminated/truncated, skills, seeds: ``skillgraph.sacngmm.rollout_bag``, written by
+``skillgraph.sacngmm.rollout_writer``); ``--from-bags`` fills the
 replay buffer from such bags and runs ``--steps`` gradient updates with no simulator.
 
 Written to ``--out``: ``log.csv`` (per episode), ``summary.json`` (config, seeds, versions,
@@ -27,14 +29,13 @@ stops on NaN/inf. ``--resume DIR`` continues from a saved agent (its config wins
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
 import json
 import sys
-import time
-from dataclasses import asdict, replace
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -42,16 +43,15 @@ from tqdm import tqdm
 
 from policies import SKILLS_DIR
 from skillgraph.errors import SkillgraphError
-from skillgraph.skills.refinement import RefinementSpace
-from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacngmm.rollout_bag import fill_replay, find_bags
 from skillgraph.rl.sac import CheckpointError
-from skillgraph.sacngmm.agent import ImageReplay, SACNGMMAgent, SACNGMMConfig, conditioning_vectors
+from skillgraph.sacngmm.agent import SACNGMMConfig
+from skillgraph.sacngmm.rollout_bag import find_bags
+from skillgraph.sacngmm.ssp import MACRO_STEPS_PER_DECISION, SSPProgress, SSPTrainer
 from skillgraph.seeding import check_seed, versions
-from skillgraph.skills.skill_file import load_skills
 from skillgraph.skill_ids import SKILL_IDS
+from skillgraph.skills.skill_file import load_skills
 
-MACRO_STEPS_PER_DECISION = 16
+__all__ = ["MACRO_STEPS_PER_DECISION", "SSPTrainer", "main", "make_refine_env", "ssp_trainer", "train"]
 
 
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
@@ -83,194 +83,59 @@ def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion
     return AsyncVectorEnv(fns, context="spawn", autoreset_mode=AutoresetMode.SAME_STEP)
 
 
-def _row(obs: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
-    return {k: v[i] for k, v in obs.items()}
+def ssp_trainer(cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2, record_bags: Path | None = None,
+                resume: Path | None = None, capacity: int | None = None, skill: str | None = None,
+                no_quaternion: bool = False, chain_prob: float = 0.0) -> SSPTrainer:
+    """An SSP trainer over ``workers`` refinement-env processes (``sim_bridge.tabletop.refine_env``).
+
+    ``skill`` fixes the env's skill (n-sac-gmm), ``no_quaternion`` zeroes the deltas' rotation
+    fields, ``chain_prob`` is the fraction of chained starts (``--chain-starts``)."""
+    if workers < 1:
+        raise SkillgraphError(f"--workers must be >= 1, got {workers}")
+    if not 0.0 <= chain_prob <= 1.0:
+        raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
+    env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob)
+    run_info = {"algorithm": "sac-n-gmm" if skill is None else f"n-sac-gmm/{skill}",
+                "no_quaternion": no_quaternion, "chain_starts": chain_prob}
+    return SSPTrainer(cfg, load_skills(skills_dir), out, env_fn, record_bags=record_bags, resume=resume,
+                      capacity=capacity, run_info=run_info)
 
 
-class SSPTrainer:
-    """Stochastic Skill Pretraining: collection in ``workers`` processes, updates here.
+@contextmanager
+def _ssp_bar(steps: int, enabled: bool) -> Iterator[Callable[[SSPProgress], None]]:
+    """A tqdm bar over decisions, as the trainer's progress callback."""
+    with tqdm(total=steps, desc="SSP", unit="dec", file=sys.stderr, disable=not enabled, dynamic_ncols=True) as bar:
+        def show(p: SSPProgress) -> None:
+            bar.update(p.decisions - bar.n)
+            ctrl_s = MACRO_STEPS_PER_DECISION * p.decisions_per_s
+            bar.set_postfix(dec_s=f"{p.decisions_per_s:.1f}", ctrl_s=f"{ctrl_s:.0f}",
+                            success="-" if p.success_rate is None else f"{p.success_rate:.2f}")
 
-    Kept as an object so a test can compare ``replay`` after an online run with a buffer
-    rebuilt from the run's bag (``skillgraph.sacngmm.rollout_bag.fill_replay``)."""
+        yield show
 
-    def __init__(self, cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2,
-                 record_bags: Path | None = None, resume: Path | None = None, capacity: int | None = None,
-                 skill: str | None = None, no_quaternion: bool = False, chain_prob: float = 0.0) -> None:
-        if workers < 1:
-            raise SkillgraphError(f"--workers must be >= 1, got {workers}")
-        self.skills = load_skills(skills_dir)
-        self.spaces = {sid: RefinementSpace(s) for sid, s in self.skills.items()}
-        self.cond = conditioning_vectors(self.skills)
-        act_dim = next(iter(self.spaces.values())).size
-        cond_dim = len(SKILL_IDS) if cfg.conditioning == "onehot" else next(iter(self.cond.values())).size
-        if resume is not None:
-            self.agent = SACNGMMAgent.load(resume, cond_dim=cond_dim, act_dim=act_dim)
-            self.cfg = replace(self.agent.cfg, seed=cfg.seed)
-        else:
-            self.agent = SACNGMMAgent(cfg, cond_dim, act_dim)
-            self.cfg = cfg
-        self.skills_dir, self.out, self.workers = skills_dir, out, workers
-        self.record_bags = record_bags
-        self.skill, self.no_quaternion = skill, no_quaternion
-        if not 0.0 <= chain_prob <= 1.0:
-            raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
-        self.chain_prob = chain_prob
-        self.replay = ImageReplay(capacity or self.cfg.buffer_size, self.agent.low_dim, act_dim)
 
-    def low_of(self, skill: str, ee_pose: np.ndarray) -> np.ndarray:
-        """The image-free observation part from a skill id and pose (the bag reader's view)."""
-        one_hot = np.zeros(len(SKILL_IDS), np.float32)
-        one_hot[SKILL_IDS.index(skill)] = 1.0
-        return self.agent.low({"ee_pose": ee_pose, "skill_params": self.cond[skill], "skill": one_hot})
-
-    # -- online: collect + learn ------------------------------------------------------
-    def run(self, steps: int, save_every: int = 1000, progress: bool = True) -> dict[str, Any]:
-        torch.set_num_threads(1)  # small batches on 2 shared cores: one thread is far faster
-        cfg, agent, replay, n = self.cfg, self.agent, self.replay, self.workers
-        self.out.mkdir(parents=True, exist_ok=True)
-        envs = _vector_env(self.skills_dir, n, self.skill, self.no_quaternion, self.chain_prob)
-        envs.action_space.seed(cfg.seed)
-        writer = None
-        if self.record_bags is not None:
-            from sim_bridge.tabletop.rollout_writer import RolloutBagWriter
-
-            writer = RolloutBagWriter(self.record_bags, {"seed": str(cfg.seed), "workers": str(n),
-                                                         "config": json.dumps(asdict(cfg))}).__enter__()
-        log_f = open(self.out / "log.csv", "w", newline="")
-        log = csv.writer(log_f)
-        log.writerow(["episode", "decision", "env", "skill", "success", "control_steps", "return", "wall_s",
-                      "prev_skill", "episode_seed"])
-        t0 = time.perf_counter()
-        stopped, last = None, {}
-        successes: list[bool] = []
-        chained = prefix_steps = 0  # episodes started after another skill, and that skill's control steps
-        episode = 0
-        decisions = 0
-        bar = tqdm(total=steps, desc="SSP", unit="dec", file=sys.stderr, disable=not progress, dynamic_ncols=True)
-        try:
-            obs, info = envs.reset(seed=cfg.seed)
-            ep_skill = list(info["skill"])
-            ep_prev = [str(p) for p in info["prev_skill"]]  # the skill run first (chained starts), or ""
-            ep_seed = [int(s) for s in info["episode_seed"]]
-            ep_index = list(range(n))
-            chained += sum(bool(p) for p in info["prev_skill"])
-            prefix_steps += int(np.sum(info["prefix_steps"]))
-            episode = n
-            ep_return = [0.0] * n
-            stamps = [writer.observation(obs["ee_pose"][i], obs["gripper_image"][i]) if writer else 0
-                      for i in range(n)]
-            while decisions < steps:
-                if decisions < cfg.learning_starts and not cfg.residual_init:
-                    actions = envs.action_space.sample()
-                else:
-                    actions = agent.act_batch(obs)
-                envs.step_async(actions)
-                # Learn while the workers simulate: the overlap is what uses both cores.
-                if decisions >= cfg.learning_starts:
-                    for _ in range(n * cfg.updates_per_step):
-                        last = agent.update(replay)
-                next_obs, reward, terminated, truncated, info = envs.step_wait()
-                final = info.get("final_obs")
-                final_info = info.get("final_info", {})
-                for i in range(n):
-                    done = bool(terminated[i] or truncated[i])
-                    nxt = final[i] if done else _row(next_obs, i)
-                    replay.add(agent.low(_row(obs, i)), obs["gripper_image"][i], actions[i], float(reward[i]),
-                               agent.low(nxt), nxt["gripper_image"], bool(terminated[i]), bool(truncated[i]))
-                    steps_i = int(final_info["steps"][i] if done else info["steps"][i])
-                    success = bool(final_info["success"][i]) if done else bool(info["success"][i])
-                    if writer is not None:
-                        next_stamp = writer.observation(nxt["ee_pose"], nxt["gripper_image"])
-                        writer.transition(
-                            delta=self.spaces[ep_skill[i]].from_action(actions[i]), env=i, episode=ep_index[i],
-                            decision=decisions, skill=ep_skill[i], episode_seed=ep_seed[i], reward=reward[i],
-                            terminated=terminated[i], truncated=truncated[i], success=success,
-                            control_steps=steps_i, obs_stamp_ns=stamps[i], next_obs_stamp_ns=next_stamp)
-                        stamps[i] = next_stamp
-                    ep_return[i] += float(reward[i])
-                    decisions += 1
-                    if done:
-                        successes.append(success)
-                        log.writerow([ep_index[i], decisions, i, ep_skill[i], int(success), steps_i,
-                                      ep_return[i], round(time.perf_counter() - t0, 2), ep_prev[i], ep_seed[i]])
-                        log_f.flush()  # a run stopped midway still leaves its log
-                        ep_skill[i], ep_seed[i] = str(info["skill"][i]), int(info["episode_seed"][i])
-                        ep_prev[i] = str(info["prev_skill"][i])
-                        chained += bool(ep_prev[i])
-                        prefix_steps += int(info["prefix_steps"][i])
-                        ep_index[i], episode, ep_return[i] = episode, episode + 1, 0.0
-                        if writer is not None:  # the reset observation starts the next episode
-                            stamps[i] = writer.observation(next_obs["ee_pose"][i], next_obs["gripper_image"][i])
-                obs = next_obs
-                if decisions // save_every != (decisions - n) // save_every:
-                    agent.save(self.out / "agent", {"decisions": decisions})
-                rate = decisions / (time.perf_counter() - t0)
-                recent = successes[-50:]
-                bar.update(n)
-                bar.set_postfix(dec_s=f"{rate:.1f}", ctrl_s=f"{MACRO_STEPS_PER_DECISION * rate:.0f}",
-                                success=f"{np.mean(recent):.2f}" if recent else "-")
-        except NonFiniteError as exc:
-            stopped = f"stopped on non-finite values at decision {decisions}: {exc}; the last saved checkpoint is kept"
-            print(f"skillgraph-train: {stopped}", file=sys.stderr)
-        finally:
-            bar.close()
-            log_f.close()
-            envs.close()
-            if writer is not None:
-                writer.__exit__(None, None, None)
-        elapsed = time.perf_counter() - t0
-        if stopped is None:
-            agent.save(self.out / "agent", {"decisions": decisions})
-        summary = {
-            "algorithm": "sac-n-gmm" if self.skill is None else f"n-sac-gmm/{self.skill}", "mode": "online",
-            "no_quaternion": self.no_quaternion, "chain_starts": self.chain_prob,
-            "chained_episodes": chained, "prefix_control_steps": prefix_steps, "decisions": decisions,
-            "control_steps_approx": MACRO_STEPS_PER_DECISION * decisions,
-            "episodes_finished": len(successes), "workers": n,
-            "success_rate_last_50": float(np.mean(successes[-50:])) if successes else None,
-            "elapsed_s": round(elapsed, 1), "decisions_per_s": decisions / elapsed if elapsed else None,
-            "sac_updates": agent.sac.updates, "rollout_bag": str(self.record_bags) if self.record_bags else None,
-            "config": asdict(cfg), "versions": versions(), "stopped": stopped, "last_losses": last,
-        }
-        (self.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        _plot(successes, self.out / "curve.png")
-        return summary
-
-    # -- offline: bags -> buffer -> updates ---------------------------------------------
-    def run_from_bags(self, bags: list[Path], updates: int, progress: bool = True) -> dict[str, Any]:
-        torch.set_num_threads(1)
-        self.out.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        n = fill_replay(bags, self.replay, self.spaces, self.low_of)
-        t_fill = time.perf_counter() - t0
-        if n == 0:
-            raise SkillgraphError(f"the bags hold no transitions: {', '.join(map(str, bags))}")
-        stopped, last, done = None, {}, 0
-        bar = tqdm(range(updates), desc="updates", unit="upd", file=sys.stderr, disable=not progress)
-        try:
-            for done in bar:
-                last = self.agent.update(self.replay)
-            done = updates
-        except NonFiniteError as exc:
-            stopped = f"stopped on non-finite values at update {done}: {exc}; nothing saved"
-            print(f"skillgraph-train: {stopped}", file=sys.stderr)
-        finally:
-            bar.close()
-        if stopped is None:
-            self.agent.save(self.out / "agent", {"updates_from_bags": done, "bags": [str(b) for b in bags]})
-        elapsed = time.perf_counter() - t0
-        summary = {"algorithm": "sac-n-gmm", "mode": "from-bags", "bags": [str(b) for b in bags],
-                   "transitions": n, "fill_s": round(t_fill, 2), "updates": done, "elapsed_s": round(elapsed, 1),
-                   "config": asdict(self.cfg), "versions": versions(), "stopped": stopped, "last_losses": last}
-        (self.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        return summary
+def run_online(trainer: SSPTrainer, steps: int, save_every: int = 1000, progress: bool = True) -> dict:
+    """``trainer.run`` with a progress bar, then ``curve.png`` from the run's ``log.csv``."""
+    with _ssp_bar(steps, progress) as show:
+        summary = trainer.run(steps, save_every, show)
+    _plot(_successes(trainer.out / "log.csv"), trainer.out / "curve.png")
+    return summary
 
 
 def train(cfg: SACNGMMConfig, steps: int, out: Path, skills_dir: Path, save_every: int = 1000,
           progress: bool = True, workers: int = 1, record_bags: Path | None = None) -> dict:
-    """One online SSP run (see ``SSPTrainer``); returns the summary written to ``out``."""
+    """One online SSP run (see ``skillgraph.sacngmm.ssp``); returns the summary written to ``out``."""
     cap = min(cfg.buffer_size, max(steps, 1))
-    return SSPTrainer(cfg, skills_dir, out, workers, record_bags, capacity=cap).run(steps, save_every, progress)
+    return run_online(ssp_trainer(cfg, skills_dir, out, workers, record_bags, capacity=cap), steps, save_every,
+                      progress)
+
+
+def _successes(log_csv: Path) -> list[bool]:
+    # The log has one row per finished episode, in the order they finished.
+    import csv
+
+    with open(log_csv, newline="") as f:
+        return [r["success"] == "1" for r in csv.DictReader(f)]
 
 
 def _plot(successes: list[bool], path: Path) -> None:
@@ -365,15 +230,16 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
     if args.algorithm == "n-sac-gmm":
         return _run_n_sac_gmm(args, cfg, out)
     if args.from_bags:
-        trainer = SSPTrainer(cfg, args.skills_dir, out, 1, resume=args.resume)
-        summary = trainer.run_from_bags(find_bags(args.from_bags), args.steps)
+        trainer = SSPTrainer(cfg, load_skills(args.skills_dir), out, resume=args.resume)
+        with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr) as bar:
+            summary = trainer.run_from_bags(find_bags(args.from_bags), args.steps, lambda k: bar.update(k - bar.n))
         keys = ("transitions", "updates", "elapsed_s", "stopped")
     else:
         cap = min(cfg.buffer_size, max(args.steps, 1))
-        trainer = SSPTrainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
-                             no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
+        trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
+                              no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
         _pretrain(trainer, args)
-        summary = trainer.run(args.steps, args.save_every)
+        summary = run_online(trainer, args.steps, args.save_every)
         keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
     print(json.dumps({k: summary[k] for k in keys}, indent=1))
     print(f"written to {out}/ (summary.json, agent/{', log.csv, curve.png' if not args.from_bags else ''})")
@@ -400,10 +266,10 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
     for sid in SKILL_IDS:
         sub = out / skill_info(sid).slug
         print(f"n-sac-gmm: skill {sid}: {per_skill} decisions -> {sub}", file=sys.stderr)
-        trainer = SSPTrainer(cfg, args.skills_dir, sub, args.workers, capacity=min(cfg.buffer_size, per_skill),
-                             skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
+        trainer = ssp_trainer(cfg, args.skills_dir, sub, args.workers, capacity=min(cfg.buffer_size, per_skill),
+                              skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
         _pretrain(trainer, args)
-        summaries[sid] = trainer.run(per_skill, args.save_every)
+        summaries[sid] = run_online(trainer, per_skill, args.save_every)
     total = {"algorithm": "n-sac-gmm", "decisions_per_skill": per_skill,
              "decisions": sum(s["decisions"] for s in summaries.values()),
              "elapsed_s": round(sum(s["elapsed_s"] for s in summaries.values()), 1),

@@ -156,9 +156,9 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
 
 
 def _from_bags(args: argparse.Namespace, seed: int, out: Path) -> int:
-    from skillgraph.sacq.intentions import N_ACTIONS
     from skillgraph.sacngmm.rollout_bag import find_bags
     from skillgraph.sacq.bag import read_trajectories
+    from skillgraph.sacq.intentions import N_ACTIONS
     from skillgraph.sacq.train import train_sacq_from_bags
 
     bags = find_bags(args.from_bags)

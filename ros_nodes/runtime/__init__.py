@@ -1,1 +1,3 @@
-"""What every node shares: the ``main`` shape and parameter table, the spinner, start-up waits."""
+"""What every node shares: the ``main`` shape and parameter table (``node_main``), the wait-set
+spinner (``spinner``), start-up waits (``graph_wait``), ROS domain reservation and the
+isolated environment (``domains``), and an rclpy context for watching a graph (``context``)."""

@@ -29,15 +29,12 @@ node is destroyed (``destroy_node`` is where a node releases what it holds, e.g.
 recorder closes its bag) and ``rclpy.try_shutdown()`` runs. After the first signal the
 default handlers are back: a second Ctrl-C or SIGTERM forces the exit.
 
-Spinning. With ``run_node(..., direct=True)`` the node is spun by :class:`DirectSpinner`
-instead of ``SingleThreadedExecutor.spin_once``: the executor rebuilds its wait set and
-wraps every callback in a Task for *each message* (~100-200 us per callback on these
-wheels), which is most of a lockstep step and caps a recorder at ~10k messages/s. The
-direct spinner keeps one wait set over the node's subscriptions, timers and services,
-and on each wake runs every ready timer and drains every ready subscription
-(``take_message`` until empty). The executor still runs, polled without waiting every
-0.25 s, for what the spinner leaves to it (QoS event handlers, clients, guard
-conditions). Callbacks must be plain functions (no coroutines).
+Spinning. With ``run_node(..., direct=True)`` the node is spun by
+:class:`~ros_nodes.runtime.spinner.DirectSpinner` (``spinner.py``: why, and the private rclpy
+names it uses) instead of ``SingleThreadedExecutor.spin_once``. When the installed rclpy is
+not the one the spinner was written against, run_node logs one warning and spins with the
+executor instead: the node behaves the same, only slower per callback (``spinner.py`` says
+why that, rather than failing).
 
 A node that finishes on its own (the player at the end of its bag, the sequencer at the
 end of its task) sets ``self.exit_code`` to an int; the loop stops and that is the code.
@@ -57,7 +54,6 @@ import copy
 import signal
 import sys
 import textwrap
-import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -66,14 +62,13 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import InvalidHandle, ParameterUninitializedException
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.subscription import Subscription
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from ros_nodes.runtime.spinner import DirectSpinner, RclpyInternalsError
 from skillgraph.errors import SkillgraphError
 
 __all__ = [
@@ -84,7 +79,9 @@ __all__ = [
     "DirectSpinner",
     "Param",
     "ParameterError",
+    "RclpyInternalsError",
     "declare_params",
+    "finish_run",
     "parse_cli",
     "run_node",
 ]
@@ -216,104 +213,6 @@ def parse_cli(
     return parser.parse_args(plain)
 
 
-class DirectSpinner:
-    """Spin one node's subscriptions, timers and services from one reused wait set.
-
-    See the module docstring for why. Each :meth:`spin_once` waits (at most
-    ``timeout_s``) until something is ready, then runs the ready timers, drains each
-    ready subscription (up to ``batch`` messages per subscription and wake, so one flooded
-    topic cannot starve the others) and answers the ready services. Entities the node
-    creates or destroys later are picked up on the next call. The ``executor`` (which
-    must hold the node) is polled without waiting every ``executor_period_s`` for the
-    rest; it never sees the entities this spinner owns.
-    """
-
-    def __init__(self, node: Node, executor: Executor, *, executor_period_s: float = 0.25, batch: int = 256) -> None:
-        self._node = node
-        self._executor = executor
-        self._period_ns = int(executor_period_s * 1e9)
-        self._next_poll_ns = 0
-        self._batch = int(batch)
-        self._shape: tuple[int, int, int] | None = None
-        self._wait_set: Any = None
-
-    def spin_once(self, timeout_s: float) -> int:
-        """Wait for work (at most ``timeout_s`` seconds) and do all of it; returns the callbacks run."""
-        node = self._node
-        subs = list(node.subscriptions)
-        timers = list(node.timers)
-        services = list(node.services)
-        for entity in (*subs, *timers, *services):
-            # The flag the executor sets while it has an entity's callback in flight: with it
-            # set, its wait set leaves the entity out (Executor.can_execute), so the two never
-            # compete for one message.
-            entity._executor_event = True  # noqa: SLF001
-        shape = (len(subs), len(timers), len(services))
-        if shape != self._shape:
-            self._wait_set = _rclpy.WaitSet(shape[0], 0, shape[1], 0, shape[2], 0, node.context.handle)
-            self._shape = shape
-        ws = self._wait_set
-        ws.clear_entities()
-        for sub in subs:
-            ws.add_subscription(sub.handle)
-        for tmr in timers:
-            ws.add_timer(tmr.handle)
-        for srv in services:
-            ws.add_service(srv.handle)
-        now = time.monotonic_ns()
-        ws.wait(max(0, min(int(timeout_s * 1e9), self._next_poll_ns - now)))
-        done = 0
-        if timers:
-            ready = ws.get_ready_entities("timer")
-            for tmr in timers:
-                try:
-                    if tmr.handle.pointer in ready and tmr.handle.is_timer_ready():
-                        tmr.handle.call_timer()
-                        tmr.callback()
-                        done += 1
-                except InvalidHandle:  # destroyed by an earlier callback of this wake
-                    pass
-        if subs:
-            ready = ws.get_ready_entities("subscription")
-            for sub in subs:
-                try:
-                    if sub.handle.pointer in ready:
-                        done += self._drain(sub)
-                except InvalidHandle:
-                    pass
-        if services:
-            ready = ws.get_ready_entities("service")
-            for srv in services:
-                try:
-                    if srv.handle.pointer in ready:
-                        request, header = srv.handle.service_take_request(srv.srv_type.Request)
-                        if header is not None:
-                            srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-                            done += 1
-                except InvalidHandle:
-                    pass
-        if time.monotonic_ns() >= self._next_poll_ns:
-            self._executor.spin_once(timeout_sec=0)
-            self._next_poll_ns = time.monotonic_ns() + self._period_ns
-        return done
-
-    def _drain(self, sub: Subscription) -> int:
-        take = sub.handle.take_message
-        msg_type, raw, callback = sub.msg_type, sub.raw, sub.callback
-        with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo  # noqa: SLF001
-        n = 0
-        while n < self._batch:
-            taken = take(msg_type, raw)
-            if taken is None:
-                break
-            if with_info:
-                callback(taken[0], taken[1])
-            else:
-                callback(taken[0])
-            n += 1
-        return n
-
-
 class _StopFlag:
     """Set by SIGINT/SIGTERM; restores the default handlers so a second signal forces exit."""
 
@@ -339,13 +238,24 @@ class _StopFlag:
         return self.signal_name is not None
 
 
+def _direct_spin_once(node: Node, executor: SingleThreadedExecutor, logger: Any) -> Callable[[float], Any]:
+    """A DirectSpinner's spin_once over ``node``, or the executor's (with a warning) when the
+    installed rclpy is not the one the spinner was written against."""
+    try:
+        return DirectSpinner(node, executor).spin_once
+    except RclpyInternalsError as exc:
+        logger.warning(f"{exc}. Spinning with the standard executor instead (slower per callback).")
+        return executor.spin_once
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *, direct: bool = False) -> int:
     """Init rclpy with ``args``, build the node, spin it until shutdown; return the exit code.
 
     ``node_factory`` builds the node (a Node subclass is fine) in rclpy's default context.
     Spins with a SingleThreadedExecutor (the EventsExecutor wedged under load on these
-    wheels), or with ``direct`` a :class:`DirectSpinner` over it. See the module
-    docstring for signals and exit codes.
+    wheels), or with ``direct`` a :class:`DirectSpinner` over it (the executor alone, with a
+    warning, on an rclpy the spinner was not written for). See the module docstring for
+    signals and exit codes.
     """
     stop = _StopFlag()
     stop.install()
@@ -364,10 +274,7 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         logger = node.get_logger()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        if direct:
-            spin_once: Callable[[float], Any] = DirectSpinner(node, executor).spin_once
-        else:
-            spin_once = executor.spin_once
+        spin_once = _direct_spin_once(node, executor, logger) if direct else executor.spin_once
         while not stop and rclpy.ok():
             spin_once(SPIN_TIMEOUT_S)
             exit_code = getattr(node, "exit_code", None)

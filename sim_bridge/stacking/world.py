@@ -32,11 +32,17 @@ with c_output_silenced(("stdout", "stderr")):
     from pybullet_utils import bullet_client
 
 from sim_bridge.robot import cameras
-from sim_bridge.robot.timing import PHYSICS_DT_S
 from sim_bridge.robot.panda import (
-    ARM_FORCES_N, ARM_JOINTS, DOWN_QUAT_XYZW, EE_LINK, FINGER_FORCE_N, FINGER_JOINTS, MAX_GRIPPER_WIDTH_M,
+    ARM_FORCES_N,
+    ARM_JOINTS,
+    DOWN_QUAT_XYZW,
+    EE_LINK,
+    FINGER_FORCE_N,
+    FINGER_JOINTS,
+    MAX_GRIPPER_WIDTH_M,
     PandaArm,
 )
+from sim_bridge.robot.timing import PHYSICS_DT_S
 from sim_bridge.stacking.rewards import BOX_SIZE_M
 
 TABLE_TOP_Z_M = 0.0

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.tabletop.layout import LAYOUT, TabletopLayout
 from sim_bridge.robot.panda import DOWN_QUAT_XYZW
+from sim_bridge.tabletop.layout import LAYOUT, TabletopLayout
 from sim_bridge.tabletop.skills import perturb_quat
 from sim_bridge.tabletop.world import SceneState
 from skillgraph.skill_ids import canonical_skill_id

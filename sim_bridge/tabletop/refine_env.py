@@ -5,6 +5,10 @@ fixed, random EE start, scene in the skill's precondition). One step = one macro
 the action (in [-1, 1]^(K*10)) becomes a bounded parameter delta
 (``RefinementSpace.from_action``) applied to the skill's *original* parameters, and the
 refined skill runs ``macro_step`` control steps of GMR execution (fewer if it succeeds).
+The decision is the core's macro-step routine (``skillgraph.sacngmm.macro_step``: action ->
+masked delta -> apply) and the episode a one-skill task of the core's task machine
+(``skillgraph.task_machine``): the rules the node graph and the in-process evaluation
+run by. A step after the episode ended raises: call ``reset`` first.
 
 Observation (Dict): ``ee_pose`` (7: position, quaternion xyzw), ``gripper_image``
 (64x64x3 uint8, rendered only here, at decision points), ``skill`` (one-hot over the 7
@@ -36,12 +40,13 @@ from sim_bridge.tabletop.gym_env import choose_episode
 from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for, run_skill
 from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success, precondition_holds
 from sim_bridge.tabletop.world import TabletopWorld
-from skillgraph.skills.refinement import N_FIELDS, RefinementSpace
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
-from skillgraph.skills.skill import Skill
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+from skillgraph.skills.refinement import N_FIELDS
+from skillgraph.skills.skill import Skill
+from skillgraph.task_machine import TaskMachine
 
-MACRO_STEP = 16  # control steps per decision (the paper's macro-step)
 SUCCESS_REWARD = 10.0  # official sac_n_gmm
 
 
@@ -65,19 +70,18 @@ class RefineEnv(gym.Env):
         if not np.isfinite(success_reward):
             raise ValueError(f"success_reward must be finite, got {success_reward!r}")
         self.skills = dict(skills)
-        self.spaces_ = {sid: RefinementSpace(s) for sid, s in self.skills.items()}
-        sizes = {sp.size for sp in self.spaces_.values()}
+        # Ablations: field_mask, a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
+        # The graph's and the evaluation's routine: one decision = from_action * mask, then apply.
+        self.refiner = MacroStepRefiner(macro_step=macro_step, mask=field_mask, skills=self.skills)
+        sizes = {sp.size for sp in self.refiner.spaces.values()}
         if len(sizes) != 1:
             raise ValueError(f"one action space for all skills needs equal K; delta sizes {sorted(sizes)}")
         self.fixed_skill = None if skill is None else canonical_skill_id(skill)
-        self.macro_step = int(macro_step)
         self.max_skill_steps = int(max_skill_steps)
         self.success_reward = float(success_reward)
         self.region = region
         self.render_mode = render_mode
         self.chain_prob = float(chain_prob)
-        # Ablations: a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
-        self.field_mask = None if field_mask is None else np.asarray(field_mask, dtype=float)
         self.world = TabletopWorld()
         n_act = sizes.pop()
         self._cond = conditioning_vectors(self.skills)
@@ -91,7 +95,16 @@ class RefineEnv(gym.Env):
         })
         self.skill: str | None = None
         self._start_scene = None
+        self._task: TaskMachine | None = None  # the episode: a one-skill task
         self._steps = 0
+
+    @property
+    def macro_step(self) -> int:
+        return self.refiner.macro_step
+
+    @property
+    def field_mask(self) -> np.ndarray | None:
+        return self.refiner.mask
 
     @property
     def n_components(self) -> int:
@@ -108,6 +121,8 @@ class RefineEnv(gym.Env):
         if prev is None:
             # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
             self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
+        self._task = TaskMachine([self.skill], is_success, self.max_skill_steps)
+        self._task.feed(0, self._start_scene)
         self._steps = 0
         return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0,
                              "prev_skill": prev or "", "prefix_steps": prefix_steps}
@@ -126,27 +141,27 @@ class RefineEnv(gym.Env):
         return prev, run.steps
 
     def step(self, action):
-        if self.skill is None:
+        if self._task is None:
             raise RuntimeError("call reset() before step()")
+        if self._task.done:
+            raise RuntimeError("the episode is over (terminated or truncated): call reset() before step()")
         a = np.asarray(action, dtype=float)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action has NaN/inf")
-        space = self.spaces_[self.skill]
-        delta = space.from_action(a)
-        if self.field_mask is not None:
-            delta = delta * self.field_mask
-        refined = space.apply(delta).skill  # non-cumulative: from the original every time
-        success = False
+        # Non-cumulative: from the original parameters every time.
+        refined = self.refiner.apply(self.skill, self.refiner.delta_from_action(self.skill, a))
+        ended = None  # the skill's end, if it comes within this macro-step
         for _ in range(self.macro_step):
             target_pos, target_quat = refined.step(self.world.ee_pose()[0])
             self.world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
             self._steps += 1
-            success = is_success(self.skill, self._start_scene, self.world.scene_state())
-            if success or self._steps >= self.max_skill_steps:
+            ended = self._task.feed(self._steps, self.world.scene_state()).ended
+            if ended is not None:
                 break
-        truncated = (not success) and self._steps >= self.max_skill_steps
+        success = ended is not None and ended.success
+        truncated = ended is not None and not ended.success  # the step limit ran out
         reward = self.success_reward if success else 0.0
         info: dict[str, Any] = {"skill": self.skill, "success": success, "steps": self._steps}
         return self._obs(), reward, success, truncated, info

@@ -1,5 +1,10 @@
 """Execute GMM skills (``skillgraph.skills.skill.Skill``) in the tabletop world: one skill, or a
-task (a sequence of skills run back to back from wherever the previous one ended)."""
+task (a sequence of skills run back to back from wherever the previous one ended).
+
+The in-process peer of the node graph: the loop steps the world and feeds the core's task
+state machine (``skillgraph.task_machine``, which the ``sequencer`` node drives too), and a
+refiner hook runs the core's macro-step routine (``skillgraph.sacngmm.macro_step``, as the
+``skill_refiner`` and ``skill_executor`` nodes do), so both give the same outcome."""
 
 from __future__ import annotations
 
@@ -10,11 +15,12 @@ import numpy as np
 
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion, is_success, sample_precondition
 from sim_bridge.tabletop.world import SceneState, TabletopWorld
-from skillgraph.skills.refinement import RefinementSpace
-from skillgraph.sacngmm.policies import RefinerObservation, safe_delta
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
+from skillgraph.sacngmm.policies import RefinerObservation, RefinerPolicy
 from skillgraph.seeding import make_rng
-from skillgraph.skills.skill import Skill
 from skillgraph.skill_ids import canonical_skill_id, completed_in_order, parse_task
+from skillgraph.skills.skill import Skill
+from skillgraph.task_machine import TaskMachine
 
 GRIPPER_CLOSED_M = 0.0
 
@@ -24,30 +30,36 @@ StepHook = Callable[[str, int, Skill], Skill]
 
 
 class RefinerHook:
-    """A ``StepHook`` that asks a refiner policy for a delta every ``macro_step`` control
-    steps (observation: EE pose + gripper image, rendered only then) and runs the refined
-    skill until the next decision -- the refinement env's and the graph's schedule."""
+    """A ``StepHook`` that asks a refiner policy for a delta at every macro-step decision
+    (observation: EE pose + gripper image, rendered only then) and runs the refined skill
+    until the next one: the routine of ``skillgraph.sacngmm.macro_step``, as on the graph."""
 
-    def __init__(self, world: TabletopWorld, policy, macro_step: int = 16, mask=None) -> None:
-        self.world, self.policy, self.macro_step = world, policy, int(macro_step)
-        self.mask = mask  # optional (K*10,) 0/1 array: fields the refiner may change (ablations)
-        self._space_of: dict[str, RefinementSpace] = {}
+    def __init__(self, world: TabletopWorld, policy: RefinerPolicy, macro_step: int = MACRO_STEP,
+                 mask: np.ndarray | None = None) -> None:
+        self.world, self.policy = world, policy
+        # mask: optional (K*10,) 0/1 array, the fields the refiner may change (ablations).
+        self.refiner = MacroStepRefiner(policy, macro_step, mask)
         self._active: Skill | None = None
-        self.warnings = 0
+
+    @property
+    def macro_step(self) -> int:
+        return self.refiner.macro_step
+
+    @property
+    def mask(self) -> np.ndarray | None:
+        return self.refiner.mask
+
+    @property
+    def warnings(self) -> int:
+        """Policy answers repaired so far (zero delta or clipped)."""
+        return self.refiner.warnings
 
     def __call__(self, sid: str, step: int, skill: Skill) -> Skill:
-        if step % self.macro_step:
+        if not self.refiner.is_decision(step):
             return self._active or skill
-        space = self._space_of.get(sid)
-        if space is None:  # built once per skill: a decision must not rebuild it
-            space = self._space_of[sid] = RefinementSpace(skill)
         pos, quat = self.world.ee_pose()
-        delta, warning = safe_delta(space, self.policy.act(
-            RefinerObservation(sid, step, pos, quat, self.world.gripper_image())))
-        if self.mask is not None:
-            delta = delta * self.mask
-        self.warnings += warning is not None
-        self._active = space.apply(delta).skill
+        decision = self.refiner.decide(RefinerObservation(sid, step, pos, quat, self.world.gripper_image()), skill)
+        self._active = self.refiner.apply(sid, decision.delta)
         return self._active
 
 
@@ -73,24 +85,38 @@ class TaskRun:
         return completed_in_order(r.success for r in self.runs)
 
 
+def _drive(world: TabletopWorld, machine: TaskMachine, skills: Mapping[str, Skill],
+           hook: StepHook | None = None, record_path: bool = False) -> list[SkillRun]:
+    """Step the world from its current state and feed ``machine`` each step until it is done:
+    one ``SkillRun`` per skill that ended. The sequencer node drives the same machine."""
+    runs: list[SkillRun] = []
+    now = machine.feed(0, world.scene_state())
+    path = [world.ee_pose()[0]] if record_path else None
+    step = 0
+    while not now.done:
+        sid = now.active
+        start = machine.start_scene
+        active = hook(sid, now.skill_step, skills[sid]) if hook else skills[sid]
+        target_pos, target_quat = active.step(world.ee_pose()[0])
+        world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
+        step += 1
+        scene = world.scene_state()
+        if path is not None:
+            path.append(world.ee_pose()[0])
+        now = machine.feed(step, scene)
+        if now.ended is not None:
+            r = now.ended
+            runs.append(SkillRun(r.skill, r.success, r.steps, start, scene, np.array(path) if path else None))
+            path = [world.ee_pose()[0]] if record_path else None
+    return runs
+
+
 def run_skill(world: TabletopWorld, skill: Skill, max_steps: int = SKILL_STEP_LIMIT,
               hook: StepHook | None = None, record_path: bool = False) -> SkillRun:
     """Run ``skill`` from the world's current state until its detector fires or ``max_steps``."""
     sid = skill.skill_id
-    start = world.scene_state()
-    path = [world.ee_pose()[0]] if record_path else None
-    now = start
-    for step in range(max_steps):
-        active = hook(sid, step, skill) if hook else skill
-        pos = world.ee_pose()[0]
-        target_pos, target_quat = active.step(pos)
-        world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
-        now = world.scene_state()
-        if path is not None:
-            path.append(world.ee_pose()[0])
-        if is_success(sid, start, now):
-            return SkillRun(sid, True, step + 1, start, now, np.array(path) if path else None)
-    return SkillRun(sid, False, max_steps, start, now, np.array(path) if path else None)
+    (run,) = _drive(world, TaskMachine([sid], is_success, max_steps), {sid: skill}, hook, record_path)
+    return run
 
 
 def reset_for(world: TabletopWorld, skills: list[str], seed: int,
@@ -112,13 +138,8 @@ def run_task(world: TabletopWorld, task: str, skills: Mapping[str, Skill], seed:
     if missing:
         raise KeyError(f"task {task}: no skill loaded for {missing}")
     reset_for(world, ids, seed, region)
-    out = TaskRun(task, seed)
-    for sid in ids:
-        run = run_skill(world, skills[sid], max_steps, hook)
-        out.runs.append(run)
-        if not run.success and stop_on_failure:
-            break
-    return out
+    machine = TaskMachine(ids, is_success, max_steps, stop_on_failure)
+    return TaskRun(task, seed, _drive(world, machine, skills, hook))
 
 
 def skill_success_rate(world: TabletopWorld, skill: Skill, seeds, max_steps: int = SKILL_STEP_LIMIT,

@@ -12,8 +12,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from sim_bridge.tabletop.layout import LAYOUT
 from sim_bridge.robot.frames import DOWN_QUAT_XYZW
+from sim_bridge.tabletop.layout import LAYOUT
 from sim_bridge.tabletop.scene_state import SceneState, scene_limits, with_lights
 from skillgraph.errors import SceneStateError
 from skillgraph.skill_ids import canonical_skill_id

@@ -20,11 +20,17 @@ with c_output_silenced(("stdout", "stderr")):
     from pybullet_utils import bullet_client
 
 from sim_bridge.robot import cameras
+from sim_bridge.robot.panda import DOWN_QUAT_XYZW, PandaArm, PoseTarget, validate_pose_target
 from sim_bridge.tabletop.desk_urdf import LIGHT_OFF_RGBA, LIGHT_ON_RGBA, build_desk_urdf
 from sim_bridge.tabletop.layout import (
-    CONTROL_DT_S, LAYOUT, LIGHTS, PHYSICS_DT_S, SCENE_JOINTS, SUBSTEPS, TabletopLayout,
+    CONTROL_DT_S,
+    LAYOUT,
+    LIGHTS,
+    PHYSICS_DT_S,
+    SCENE_JOINTS,
+    SUBSTEPS,
+    TabletopLayout,
 )
-from sim_bridge.robot.panda import DOWN_QUAT_XYZW, PandaArm, PoseTarget, validate_pose_target
 from sim_bridge.tabletop.scene_state import SceneState, scene_limits, with_lights  # noqa: F401 - re-exported
 from skillgraph.errors import PoseTargetError, SceneStateError
 

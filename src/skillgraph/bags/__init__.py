@@ -1,2 +1,10 @@
-"""rosbag2 MCAP bags without ROS: reading and writing with rosbags, demonstrations, and the
-recorder's split writer with crash recovery (``reindex``)."""
+"""rosbag2 MCAP bags without ROS.
+
+* ``rosbag``: :class:`BagWriter` (one-file bags, via rosbags) and reading (``read_bag``).
+* ``demo``: demonstration bags as numpy arrays (``read_demo``).
+* ``split``: the recorder's writer, whose bag may span several ``.mcap`` files.
+* ``mcap_records``: the MCAP opcodes, record layouts and chunk writer ``split`` uses.
+* ``metadata``: the rosbag2 ``metadata.yaml`` that ``split`` and ``reindex`` write.
+* ``reindex``: recovery of a bag whose recorder was killed.
+* ``typestore``: the one ROS 2 Jazzy typestore they share.
+"""

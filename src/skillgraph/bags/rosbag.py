@@ -9,7 +9,10 @@ payloads and embedded ``ros2msg`` schemas, so ``ros2 bag info``, Foxglove, the
   even through an exception or KeyboardInterrupt.
 * :func:`read_bag` deserialises with the types embedded in the bag and returns
   ``rosbags`` message dataclasses (numeric arrays come back as numpy arrays).
-* :func:`read_demo` turns a demonstration bag into numpy arrays (:class:`Demo`).
+* :func:`rgb8_image` turns an image message read back into a numpy array.
+
+Demonstrations as numpy arrays (``read_demo``) are :mod:`skillgraph.bags.demo`; the
+recorder's multi-file writer is :mod:`skillgraph.bags.split`.
 
 Stamps are integer nanoseconds of simulated time: the bag's log time of each
 message, which the recorder sets to the sim time of the sample.
@@ -21,8 +24,6 @@ import logging
 import shutil
 import struct
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -32,25 +33,23 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.serde import SerdeError
-from rosbags.typesys import Stores, TypesysError, get_typestore
+from rosbags.typesys import TypesysError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from skillgraph.wire import topics as tn
+from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, OutputExistsError
+from skillgraph.wire import topics as tn
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection, Qos
-    from rosbags.typesys.store import Typestore
 
 __all__ = [
-    "DEMO_OPTIONAL_TOPICS",
-    "DEMO_REQUIRED_TOPICS",
     "BagWriter",
-    "Demo",
     "bag_custom_data",
     "read_bag",
-    "read_demo",
+    "read_bag_and_custom_data",
+    "rgb8_image",
 ]
 
 logger = logging.getLogger(__name__)
@@ -72,21 +71,6 @@ _READ_ERRORS: tuple[type[BaseException], ...] = (
     AttributeError,
     UnicodeDecodeError,
 )
-
-DEMO_REQUIRED_TOPICS: tuple[str, ...] = (
-    tn.EE_POSE,
-    tn.JOINT_STATES,
-    tn.SCENE_JOINTS,
-    tn.SCENE_LIGHTS,
-    tn.GRIPPER_COMMAND,
-)
-DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE, tn.POSE_TARGET)
-
-
-@cache
-def _typestore() -> Typestore:
-    # Building the Jazzy typestore takes ~0.1 s; every writer shares one.
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _looks_like_bag(path: Path) -> bool:
@@ -191,7 +175,7 @@ class BagWriter:
             conn = writer.add_connection(
                 topic,
                 msgtype,
-                typestore=_typestore(),
+                typestore=typestore(),
                 offered_qos_profiles=list(offered_qos),
             )
         except (WriterError, TypesysError, KeyError) as exc:
@@ -309,7 +293,14 @@ def _custom_from_metadata(p: Path) -> dict[str, str]:
     return {str(k): str(v) for k, v in custom.items()}
 
 
-def _read(path: str | Path, topics: Iterable[str] | None) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
+def read_bag_and_custom_data(
+    path: str | Path, topics: Iterable[str] | None = None
+) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
+    """:func:`read_bag` and :func:`bag_custom_data` of one bag, in one call.
+
+    Returns (messages per topic as (log time ns, rosbags message) in time order, custom
+    data). Raises BagError naming the bag as :func:`read_bag` does.
+    """
     p = Path(path)
     _check_bag_dir(p)
     wanted = None if topics is None else set(topics)
@@ -337,7 +328,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
     lacks is simply absent from the result. Raises BagError naming the bag when it is
     missing, has no or corrupt metadata.yaml, or its MCAP is truncated/corrupt.
     """
-    return _read(path, topics)[0]
+    return read_bag_and_custom_data(path, topics)[0]
 
 
 def bag_custom_data(path: str | Path) -> dict[str, str]:
@@ -347,149 +338,18 @@ def bag_custom_data(path: str | Path) -> dict[str, str]:
     return _custom_from_metadata(p)
 
 
-@dataclass(frozen=True, eq=False)
-class Demo:
-    """One demonstration as arrays over the N ``/ee_pose`` samples (base frame, SI units).
+def rgb8_image(bag: Path, index: int, msg: Any, topic: str = tn.GRIPPER_IMAGE) -> np.ndarray:
+    """The pixels of a ``sensor_msgs/msg/Image`` as read by :func:`read_bag`: (H, W, 3) uint8, RGB.
 
-    Every other stream is aligned to the ``/ee_pose`` stamps by sample-and-hold (the
-    latest message at or before each stamp; samples before a stream's first message
-    take its first message). ``/joint_states`` must have exactly N messages and is
-    aligned by index.
+    Row padding (``step`` > 3 W) is dropped. ``bag``, ``topic`` and ``index`` (the
+    message's position on the topic) only name the message in the BagError raised when
+    it is not a valid ``rgb8`` image.
     """
-
-    t_ns: np.ndarray  # (N,) int64, log time of each /ee_pose sample
-    ee_position: np.ndarray  # (N, 3) m
-    ee_quat_xyzw: np.ndarray  # (N, 4) unit quaternions (x, y, z, w)
-    joint_names: tuple[str, ...]
-    joint_position: np.ndarray  # (N, J) rad (m for the finger joints)
-    scene_names: tuple[str, ...]
-    scene_position: np.ndarray  # (N, S) articulation positions (m or rad)
-    lights: np.ndarray  # (N, 2) bool, columns topic_names.LIGHT_NAMES (lightbulb, led)
-    gripper_command: np.ndarray  # (N,) float64
-    images: np.ndarray | None  # (N, H, W, 3) uint8 gripper camera (64x64 in the sim), or None
-    custom: dict[str, str] = field(default_factory=dict)
-    # The pose target commanded at each sample (/skill/pose_target, sample-and-hold), or None.
-    target_position: np.ndarray | None = None  # (N, 3) m
-    target_quat_xyzw: np.ndarray | None = None  # (N, 4)
-
-    def __len__(self) -> int:
-        return int(self.t_ns.shape[0])
-
-
-def _hold_index(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Index of the latest src sample at or before each t (clamped to the first sample)."""
-    idx = np.searchsorted(src_t, t, side="right") - 1
-    return np.clip(idx, 0, len(src_t) - 1)
-
-
-def _joint_matrix(bag: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[tuple[str, ...], np.ndarray]:
-    names = tuple(msgs[0][1].name)
-    rows = []
-    for i, (_, m) in enumerate(msgs):
-        if tuple(m.name) != names:
-            raise BagError(f"bag {bag}: {topic} message {i} has joint names {list(m.name)}, expected {list(names)}")
-        pos = np.asarray(m.position, dtype=np.float64)
-        if pos.shape != (len(names),):
-            raise BagError(f"bag {bag}: {topic} message {i} has {pos.size} positions for {len(names)} names")
-        rows.append(pos)
-    return names, np.stack(rows)
-
-
-def _image_array(bag: Path, i: int, m: Any) -> np.ndarray:
-    h, w, step = int(m.height), int(m.width), int(m.step)
-    data = np.asarray(m.data, dtype=np.uint8)
-    if m.encoding != "rgb8" or step < 3 * w or data.size != h * step:
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if msg.encoding != "rgb8" or step < 3 * w or data.size != h * step:
         raise BagError(
-            f"bag {bag}: {tn.GRIPPER_IMAGE} message {i} is not a valid rgb8 image "
-            f"(encoding={m.encoding!r}, {h}x{w}, step={step}, {data.size} bytes)"
+            f"bag {bag}: {topic} message {index} is not a valid rgb8 image "
+            f"(encoding={msg.encoding!r}, {h}x{w}, step={step}, {data.size} bytes)"
         )
     return data.reshape(h, step)[:, : 3 * w].reshape(h, w, 3)
-
-
-def read_demo(path: str | Path) -> Demo:
-    """Read a demonstration bag into a :class:`Demo`.
-
-    Requires ``DEMO_REQUIRED_TOPICS``; the gripper camera is optional. Raises
-    BagError naming the bag and the topic when a required topic is missing or empty,
-    when ``/joint_states`` and ``/ee_pose`` counts differ, or when streams are malformed.
-    """
-    p = Path(path)
-    msgs, custom = _read(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
-    for topic in DEMO_REQUIRED_TOPICS:
-        if not msgs.get(topic):
-            what = "has no messages on" if topic in msgs else "lacks the topic"
-            raise BagError(f"demo bag {p} {what} {topic}")
-
-    poses = msgs[tn.EE_POSE]
-    t_ns = np.array([s for s, _ in poses], dtype=np.int64)
-    n = len(t_ns)
-    pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
-    quat = np.array(
-        [[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w] for _, m in poses]
-    )
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
-        raise BagError(f"demo bag {p}: {tn.EE_POSE} contains NaN/inf")
-
-    js = msgs[tn.JOINT_STATES]
-    if len(js) != n:
-        raise BagError(
-            f"demo bag {p}: {tn.JOINT_STATES} has {len(js)} messages but {tn.EE_POSE} has {n}; "
-            "they must be recorded one-to-one"
-        )
-    joint_names, joint_position = _joint_matrix(p, tn.JOINT_STATES, js)
-
-    scene = msgs[tn.SCENE_JOINTS]
-    scene_names, scene_all = _joint_matrix(p, tn.SCENE_JOINTS, scene)
-    scene_position = scene_all[_hold_index(np.array([s for s, _ in scene], dtype=np.int64), t_ns)]
-
-    lights_msgs = msgs[tn.SCENE_LIGHTS]
-    light_rows = []
-    for i, (_, m) in enumerate(lights_msgs):
-        names = list(m.name)
-        missing = [x for x in tn.LIGHT_NAMES if x not in names]
-        if missing:
-            raise BagError(f"demo bag {p}: {tn.SCENE_LIGHTS} message {i} lacks {missing} (names {names})")
-        vals = np.asarray(m.position, dtype=np.float64)
-        light_rows.append([bool(vals[names.index(x)] > 0.5) for x in tn.LIGHT_NAMES])
-    lights_all = np.array(light_rows, dtype=bool).reshape(-1, len(tn.LIGHT_NAMES))
-    lights = lights_all[_hold_index(np.array([s for s, _ in lights_msgs], dtype=np.int64), t_ns)]
-
-    grip = msgs[tn.GRIPPER_COMMAND]
-    grip_all = np.array([float(m.data) for _, m in grip], dtype=np.float64)
-    gripper_command = grip_all[_hold_index(np.array([s for s, _ in grip], dtype=np.int64), t_ns)]
-
-    target_position = target_quat = None
-    tgt = msgs.get(tn.POSE_TARGET)
-    if tgt:
-        tp = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in tgt])
-        tq = np.array([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w]
-                       for _, m in tgt])
-        if not (np.all(np.isfinite(tp)) and np.all(np.isfinite(tq))):
-            raise BagError(f"demo bag {p}: {tn.POSE_TARGET} contains NaN/inf")
-        idx = _hold_index(np.array([s for s, _ in tgt], dtype=np.int64), t_ns)
-        target_position, target_quat = tp[idx], tq[idx]
-
-    images = None
-    img_msgs = msgs.get(tn.GRIPPER_IMAGE)
-    if img_msgs:
-        frames = [_image_array(p, i, m) for i, (_, m) in enumerate(img_msgs)]
-        if len({f.shape for f in frames}) != 1:
-            raise BagError(f"demo bag {p}: {tn.GRIPPER_IMAGE} images change size within the bag")
-        idx = _hold_index(np.array([s for s, _ in img_msgs], dtype=np.int64), t_ns)
-        images = np.stack(frames)[idx]
-
-    return Demo(
-        t_ns=t_ns,
-        ee_position=pos.reshape(n, 3),
-        ee_quat_xyzw=quat.reshape(n, 4),
-        joint_names=joint_names,
-        joint_position=joint_position,
-        scene_names=scene_names,
-        scene_position=scene_position,
-        lights=lights,
-        gripper_command=gripper_command,
-        images=images,
-        custom=custom,
-        target_position=target_position,
-        target_quat_xyzw=target_quat,
-    )

@@ -56,6 +56,14 @@ class SACConfig:
     extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
 
+def freeze_as_target(target: nn.Module, source: nn.Module) -> nn.Module:
+    """Make ``target`` a frozen copy of ``source``'s weights (a critic target: moved only by
+    Polyak steps, never by gradients). Returns ``target``."""
+    target.load_state_dict(source.state_dict())
+    target.requires_grad_(False)
+    return target
+
+
 def mlp(sizes: list[int]) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
@@ -110,10 +118,7 @@ class SAC:
         torch.manual_seed(cfg.seed)
         self.actor = Actor(cfg)
         self.critic = TwinQ(cfg)
-        self.critic_target = TwinQ(cfg)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        for p in self.critic_target.parameters():
-            p.requires_grad_(False)
+        self.critic_target = freeze_as_target(TwinQ(cfg), self.critic)
         self.critic_params = list(self.critic.parameters())
         self.target_params = list(self.critic_target.parameters())  # same order: the Polyak pairs
         # fused: one kernel per optimizer step instead of a Python loop of ops per tensor (CPU

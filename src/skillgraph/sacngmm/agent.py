@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
 from skillgraph.rl.replay import Batch, NonFiniteError, ReplayBuffer
 from skillgraph.rl.sac import SAC, CheckpointError, SACConfig
+from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
 
 IMAGE_SHAPE = (64, 64, 3)
 
@@ -82,7 +82,7 @@ def observation(skill_id: str, ee_position, ee_quat_xyzw, image: np.ndarray,
 
 def demo_images(paths) -> np.ndarray:
     """Every gripper-camera frame of the demonstration bags under ``paths`` (N, 64, 64, 3) uint8."""
-    from skillgraph.bags.rosbag import read_demo
+    from skillgraph.bags.demo import read_demo
     from skillgraph.sacngmm.rollout_bag import find_bags
 
     frames = [d.images for d in map(read_demo, find_bags(paths)) if d.images is not None]

@@ -24,9 +24,9 @@ from typing import Mapping, Protocol
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.skills.skill import Skill
-from skillgraph.skill_ids import canonical_skill_id
 
 log = logging.getLogger(__name__)
 

@@ -13,9 +13,10 @@ A rollout bag is an ordinary rosbag2 bag. Each refiner decision leaves:
 The learner's action is recovered from the delta (``RefinementSpace.to_action``, exact
 for float32 actions), the conditioning vector from the skill id and the skill files, so
 :func:`fill_replay` rebuilds the very buffer the online collector filled (a test checks
-it, array for array). Written by ``sim_bridge.tabletop.rollout_writer`` during SSP training; any
+it, array for array). Written by ``skillgraph.sacngmm.rollout_writer`` during SSP training; any
 bag with the same topics reads the same way -- a graph run recorded with the refiner
-(``skillgraph run --refiner AGENT --record``: the refiner publishes its transitions). Bags recorded without ``/refiner/transition`` cannot be learned from exactly
+(``skillgraph run --refiner AGENT --record``: the refiner publishes its transitions).
+Bags recorded without ``/refiner/transition`` cannot be learned from exactly
 and are refused with a message saying so.
 """
 
@@ -28,11 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from skillgraph.wire import topics as tn
-from skillgraph.bags.rosbag import _image_array, _read
-from skillgraph.errors import BagError
-from skillgraph.errors import DeltaError
+from skillgraph.bags.rosbag import read_bag_and_custom_data, rgb8_image
+from skillgraph.errors import BagError, DeltaError
 from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.wire import topics as tn
 from skillgraph.wire.delta import parse_delta_layout
 
 TRANSITION_NAME = "refiner_transition"
@@ -99,7 +99,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
     value is malformed.
     """
     bag = Path(path)
-    msgs, _ = _read(bag, ROLLOUT_TOPICS)
+    msgs, _ = read_bag_and_custom_data(bag, ROLLOUT_TOPICS)
     if not msgs.get(tn.REFINER_TRANSITION):
         raise BagError(f"bag {bag} has no {tn.REFINER_TRANSITION} messages: it holds no rewards or episode "
                        f"boundaries, so it cannot fill a replay buffer (record rollouts with skillgraph-train "
@@ -124,7 +124,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
             raise BagError(f"bag {bag}: transition {i}: no {tn.EE_POSE} and {tn.GRIPPER_IMAGE} at {what} "
                            f"stamp {stamp} ns")
         j, img = images[stamp]
-        return _pose(poses[stamp]), _image_array(bag, j, img)
+        return _pose(poses[stamp]), rgb8_image(bag, j, img)
 
     out = []
     for i, (_, m) in enumerate(msgs[tn.REFINER_TRANSITION]):

@@ -45,12 +45,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 from skillgraph.rl.replay import NonFiniteError
+from skillgraph.rl.sac import CheckpointError, freeze_as_target
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 from skillgraph.sacq.retrace import retrace_targets
-from skillgraph.rl.sac import CheckpointError
-from skillgraph.seeding import check_seed, versions
 from skillgraph.sacq.trajectory_replay import WindowBatch
+from skillgraph.seeding import check_seed, versions
 
 CHECKPOINT_FORMAT = "skillgraph-sac-q"
 # Floor of the normaliser's std: a feature that barely moved during warm-up (a resting
@@ -220,10 +220,7 @@ class SACQAgent:
         torch.manual_seed(cfg.seed)
         self.actor = IntentionNet(cfg)
         self.critic = Critic(cfg)
-        self.critic_target = Critic(cfg)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        for p in self.critic_target.parameters():
-            p.requires_grad_(False)
+        self.critic_target = freeze_as_target(Critic(cfg), self.critic)
         # fused: one kernel per step instead of a dozen small ops per tensor (~2.5x faster on CPU)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)

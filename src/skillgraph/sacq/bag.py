@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from skillgraph.wire import topics as tn
-from skillgraph.bags.rosbag import _read
+from skillgraph.bags.rosbag import read_bag_and_custom_data
 from skillgraph.errors import BagError
 from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
-from skillgraph.wire.sacq import RecordError, parse_record
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError
+from skillgraph.wire import topics as tn
+from skillgraph.wire.sacq import RecordError, parse_record
 
 
 @dataclass
@@ -65,7 +65,7 @@ def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None) ->
 def read_trajectories(path: str | Path) -> BagTrajectories:
     """Every complete episode of a stacking bag, by episode number (see module docstring)."""
     bag = Path(path)
-    msgs, _ = _read(bag, tn.SACQ_TOPICS)
+    msgs, _ = read_bag_and_custom_data(bag, tn.SACQ_TOPICS)
     if not msgs.get(tn.SACQ_OBSERVATION) or not msgs.get(tn.SACQ_REWARDS):
         raise BagError(f"bag {bag} lacks {tn.SACQ_OBSERVATION} or {tn.SACQ_REWARDS}: not a recording of the "
                        f"stacking graph")

@@ -21,8 +21,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, IntentionError, intention_index
 from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, IntentionError, intention_index
 
 SCHEDULER_FORMAT = "skillgraph-scheduler"
 

@@ -45,8 +45,8 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.scheduler import Scheduler, make_scheduler, scheduler_from_state
-from skillgraph.seeding import make_rng, versions
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay
+from skillgraph.seeding import make_rng, versions
 
 EVAL_SEED_OFFSET = 1_000_003  # eval resets are seeded apart from the training resets
 

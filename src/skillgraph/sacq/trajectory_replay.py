@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import IntentionError
 from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.intentions import IntentionError
 
 
 class BehaviourProbabilityError(SkillgraphError, ValueError):

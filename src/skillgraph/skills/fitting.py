@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from skillgraph.bags.rosbag import Demo, read_demo
+from skillgraph.bags.demo import Demo, read_demo
 from skillgraph.errors import BagError
-from skillgraph.skills.gmm import DegenerateDataError, FitResult, fit_gmm
 from skillgraph.seeding import check_seed, versions
-from skillgraph.skills.skill import MANIFOLD, Skill
 from skillgraph.skill_ids import canonical_skill_id
+from skillgraph.skills.gmm import DegenerateDataError, FitResult, fit_gmm
+from skillgraph.skills.skill import MANIFOLD, Skill
 
 log = logging.getLogger(__name__)
 

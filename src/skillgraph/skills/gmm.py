@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from skillgraph.skills import manifold as mf
 from skillgraph.errors import SkillgraphError
+from skillgraph.skills import manifold as mf
 
 log = logging.getLogger(__name__)
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillgraph.skills import manifold as mf
-from skillgraph.skills.gmm import LOG_2PI, ManifoldGMM
+from skillgraph.skills.gmm import ManifoldGMM
 
 FRECHET_ITERATIONS = 8  # at most; the conditionals sit close together and converge in 1-3
 # Stop once every query's Karcher step is below this (S^3 arc length). Near the mean the

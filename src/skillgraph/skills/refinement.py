@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skillgraph.skills import manifold as mf
 from skillgraph.errors import DeltaError
+from skillgraph.skills import manifold as mf
 from skillgraph.skills.gmm import ManifoldGMM
 from skillgraph.skills.skill import Skill
 

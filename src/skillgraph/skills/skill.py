@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.gmm import ManifoldGMM
 from skillgraph.skills.gmr import GMRModel
-from skillgraph.skill_ids import canonical_skill_id
 
 N_IN = 3  # GMR input: goal-centred current position
 MANIFOLD = "R3 x R3 x S3"  # (current position, next position target, next orientation)

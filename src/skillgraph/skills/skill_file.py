@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from skillgraph.errors import OutputExistsError, SkillgraphError, UnknownSkillError
+from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.gmm import ManifoldGMM
 from skillgraph.skills.skill import MANIFOLD, Skill
-from skillgraph.skill_ids import canonical_skill_id
 
 FORMAT = "skillgraph-skill"
 VERSION = 1

@@ -1,9 +1,9 @@
-"""Topic names and frame ids of the wire contract, as plain strings.
+"""Topic names, their ROS 2 message types and frame ids of the wire contract, as plain strings.
 
-This module is the single source of the topic strings. It imports nothing, so the
-ROS-free core (``skillgraph.bags.rosbag``) and the rclpy side (``msgs_py.topics``, which
-re-exports these and adds the message types) can both use it without the core
-depending on rclpy.
+This module is the single source of the topic strings and their type strings. It imports
+nothing, so the ROS-free core (``skillgraph.bags``, the rollout writer) and the rclpy side
+(``msgs_py.topics``, which re-exports these and adds the message classes) can both use it
+without the core depending on rclpy.
 """
 
 CLOCK = "/clock"
@@ -60,6 +60,26 @@ ALL_TOPICS: tuple[str, ...] = (
     SEQUENCER_RESULT,
     *SACQ_TOPICS,
 )
+
+# ROS 2 type string of each topic, in the "pkg/msg/Name" form rosbag2 and rosbags use.
+TOPIC_TYPES: dict[str, str] = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    EE_POSE: "geometry_msgs/msg/PoseStamped",
+    GRIPPER_IMAGE: "sensor_msgs/msg/Image",
+    STATIC_IMAGE: "sensor_msgs/msg/Image",
+    SCENE_JOINTS: "sensor_msgs/msg/JointState",
+    SCENE_LIGHTS: "sensor_msgs/msg/JointState",
+    SKILL_ACTIVE: "std_msgs/msg/String",
+    SKILL_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
+    POSE_TARGET: "geometry_msgs/msg/PoseStamped",
+    GRIPPER_COMMAND: "std_msgs/msg/Float64",
+    PARAM_DELTA: "std_msgs/msg/Float64MultiArray",
+    REFINER_TRANSITION: "diagnostic_msgs/msg/DiagnosticStatus",
+    SEQUENCER_PROGRESS: "diagnostic_msgs/msg/DiagnosticArray",
+    SEQUENCER_RESULT: "std_msgs/msg/String",
+    **{t: "std_msgs/msg/Float64MultiArray" for t in SACQ_TOPICS},
+}
 
 # Joint names carried by SCENE_LIGHTS, in this order.
 LIGHT_NAMES: tuple[str, ...] = ("lightbulb", "led")

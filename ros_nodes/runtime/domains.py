@@ -1,0 +1,136 @@
+"""A ROS domain of one's own: the one way to reserve a ``ROS_DOMAIN_ID``, and a bounded context on it.
+
+Every graph this project starts on this machine -- a test's, a benchmark's, a
+``skillgraph run`` -- runs in its own domain, so two of them never see each other's topics.
+An id is reserved by ``flock``-ing its lock file ``<tmp>/skillgraph-ros-domains/<id>.lock``
+(ids 1..100). The kernel drops the lock when the holder closes it or dies, however it dies,
+so a killed run never leaves an id reserved and nothing needs cleaning up. The lock file
+descriptor is not inherited by child processes (Python opens files non-inheritable), so
+the reservation is the reserving process's; it holds it while its nodes run.
+
+    with reserve_domain_id() as domain_id:      # for a block: a test, one launcher run
+        ...
+    domain_id = hold_domain_id()                 # for the rest of this process
+
+:class:`RclpyContext` is an in-process rclpy context on one domain, with spinning bounded
+by deadlines (``spin_until``, ``spin_for``): what tests and benchmarks use to talk to the
+nodes they started.
+"""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import itertools
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+from skillgraph.errors import SkillgraphError
+
+__all__ = [
+    "DOMAIN_IDS",
+    "LOCK_DIR",
+    "DomainError",
+    "DomainReservation",
+    "domain_env",
+    "hold_domain_id",
+    "reserve_domain_id",
+    "try_reserve",
+]
+
+# The ids handed out (ROS 2 allows 0..232 on Linux; 0 is everybody's default, so never it).
+DOMAIN_IDS = range(1, 101)
+LOCK_DIR = Path(tempfile.gettempdir()) / "skillgraph-ros-domains"
+_counter = itertools.count()
+
+
+class DomainError(SkillgraphError):
+    """No ROS domain id could be reserved; names the ids and the lock folder."""
+
+
+class DomainReservation:
+    """One reserved domain id: held until :meth:`release` (or the process ends). A context manager."""
+
+    def __init__(self, domain_id: int, fd: int) -> None:
+        self.domain_id = domain_id
+        self._fd: int | None = fd
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def release(self) -> None:
+        """Give the id back. Idempotent."""
+        if self._fd is None:
+            return
+        fd, self._fd = self._fd, None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+    def __enter__(self) -> DomainReservation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def __repr__(self) -> str:
+        return f"DomainReservation({self.domain_id}, {'held' if self.held else 'released'})"
+
+
+def try_reserve(domain_id: int, lock_dir: Path = LOCK_DIR) -> DomainReservation | None:
+    """Reserve exactly ``domain_id``, or None when another holder (any process, this one too) has it."""
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(lock_dir / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o600)
+    except OSError:  # e.g. a lock file of another user: not ours to take
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    return DomainReservation(domain_id, fd)
+
+
+def _reserve_free(ids: Sequence[int], lock_dir: Path) -> DomainReservation:
+    # Start from a pid-derived id, so processes started together start apart.
+    start = (os.getpid() * 7 + next(_counter)) % len(ids)
+    for i in range(len(ids)):
+        reservation = try_reserve(ids[(start + i) % len(ids)], lock_dir)
+        if reservation is not None:
+            return reservation
+    raise DomainError(f"every ROS domain id in {ids} is reserved (lock files in {lock_dir})")
+
+
+@contextmanager
+def reserve_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR) -> Iterator[int]:
+    """A ROS domain id that nobody else on this machine holds, reserved for the block.
+
+    Raises DomainError when every id in ``ids`` is held.
+    """
+    with _reserve_free(ids, lock_dir) as reservation:
+        yield reservation.domain_id
+
+
+def hold_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR) -> int:
+    """Reserve a free ROS domain id for the rest of this process (released at exit, or when it dies)."""
+    reservation = _reserve_free(ids, lock_dir)
+    atexit.register(reservation.release)  # also keeps the reservation referenced
+    return reservation.domain_id
+
+
+def domain_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment of a node process isolated on ``domain_id``: discovery on this host
+    only, unbuffered, uncoloured logs. ``ROS_STATIC_PEERS`` and the deprecated
+    ``ROS_LOCALHOST_ONLY`` are dropped: either would widen or conflict with the range."""
+    env = dict(os.environ if base is None else base)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+               RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+    env.pop("ROS_STATIC_PEERS", None)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env

@@ -1,0 +1,304 @@
+"""Recovery of a bag whose recorder was killed: :func:`reindex_bag` -- no ROS used here.
+
+Every ``.mcap`` of the bag that lacks its footer/summary is read record by record
+(``mcap.stream_reader.StreamReader``), every complete chunk (CRC-checked) is rewritten
+into a new valid ``.mcap`` under the original name, the original is kept as
+``<name>.mcap.broken``, and a new ``metadata.yaml`` covers all files. What is lost is
+what never reached a finished chunk (at most the chunk in progress at the kill; see
+:mod:`skillgraph.bags.split`). The command is ``skillgraph-reindex``
+(:mod:`skillgraph.cli.reindex`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from rosbags.typesys import TypesysError
+from ruamel.yaml.error import YAMLError
+
+from skillgraph.bags.mcap_records import LIBRARY, MCAP_MAGIC, MCAP_PROFILE, AppendFile
+from skillgraph.bags.metadata import FileMeta, TopicMeta, safe_yaml, write_metadata
+from skillgraph.bags.typestore import typestore
+from skillgraph.errors import BagError
+
+__all__ = ["FileReport", "ReindexReport", "reindex_bag"]
+
+_HEADER_READ_LIMIT_B = 2**20  # a header record is small; more means a garbled length field
+
+
+@dataclass
+class FileReport:
+    """What reindex found in one ``.mcap`` file."""
+
+    name: str
+    status: str  # "complete" (footer and summary present, kept as is) or "recovered"
+    messages: int
+    bad_chunks: int = 0  # chunks that failed their CRC or did not decompress (skipped)
+    lost_bytes: int = 0  # bytes after the last complete record (the truncated tail)
+    stopped_by: str = ""  # why reading stopped early, if it did
+    orphan_messages: int = 0  # messages whose channel record was lost (dropped)
+
+
+@dataclass
+class ReindexReport:
+    """Result of :func:`reindex_bag`: per-file status and per-topic message counts."""
+
+    bag: Path
+    files: list[FileReport]
+    topics: dict[str, int]
+    broken_kept: list[str] = field(default_factory=list)  # originals renamed to *.mcap.broken
+
+    def summary(self) -> str:
+        lines = [f"bag: {self.bag}"]
+        for f in self.files:
+            line = f"  {f.name}: {f.status}, {f.messages} messages"
+            if f.status == "recovered":
+                line += f"; {f.lost_bytes} bytes after the last complete record lost"
+                if f.bad_chunks:
+                    line += f"; {f.bad_chunks} corrupt chunks skipped"
+                if f.orphan_messages:
+                    line += f"; {f.orphan_messages} messages without a channel dropped"
+                if f.stopped_by:
+                    line += f" ({f.stopped_by})"
+            lines.append(line)
+        width = max((len(t) for t in self.topics), default=0)
+        lines.append("messages per topic:")
+        lines += [f"  {t:<{width}}  {n}" for t, n in sorted(self.topics.items())]
+        if self.broken_kept:
+            lines.append("originals kept as: " + ", ".join(self.broken_kept))
+        return "\n".join(lines)
+
+
+def _natural_key(p: Path) -> tuple[str, int, str]:
+    # rosbag2 order: name_2.mcap before name_10.mcap.
+    m = re.match(r"^(.*?)(\d+)\.mcap$", p.name)
+    return (m.group(1), int(m.group(2)), "") if m else (p.name, -1, p.name)
+
+
+def _check_magic(path: Path) -> None:
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise BagError(f"{path}: cannot read: {exc}") from exc
+    if head != MCAP_MAGIC:
+        what = "is empty" if not head else f"starts with {head!r}, not the MCAP magic"
+        raise BagError(f"{path}: not an MCAP file ({what})")
+    try:
+        with path.open("rb") as f:
+            first = next(iter(StreamReader(f, emit_chunks=True, record_size_limit=_HEADER_READ_LIMIT_B).records))
+    except (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError, StopIteration) as exc:
+        raise BagError(f"{path}: MCAP header is truncated or corrupt ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(first, Header):
+        raise BagError(f"{path}: MCAP file does not start with a header record")
+    if first.profile != MCAP_PROFILE:
+        raise BagError(f"{path}: MCAP profile is {first.profile!r}, not {MCAP_PROFILE!r} (not a ROS 2 bag)")
+
+
+def _topic_from_channel(channel: Channel, schema: Schema | None, where: Path) -> TopicMeta:
+    if channel.message_encoding != "cdr":
+        raise BagError(f"{where}: channel {channel.topic} has message encoding {channel.message_encoding!r}, not cdr")
+    qos_text = channel.metadata.get("offered_qos_profiles", "")
+    try:
+        qos = safe_yaml().load(qos_text) if qos_text.strip() else []
+    except YAMLError as exc:
+        raise BagError(f"{where}: channel {channel.topic} has unreadable offered_qos_profiles: {exc}") from exc
+    msgtype = schema.name if schema is not None else ""
+    type_hash = channel.metadata.get("type_description_hash", "")
+    if not type_hash and msgtype:
+        try:
+            type_hash = typestore().hash_rihs01(msgtype)
+        except (TypesysError, KeyError):
+            type_hash = ""
+    return TopicMeta(
+        channel.topic,
+        msgtype,
+        list(qos or []),
+        type_hash,
+        schema.encoding if schema is not None else "",
+        schema.data.decode("utf-8", "replace") if schema is not None else "",
+    )
+
+
+def _complete_file_topics(path: Path) -> tuple[FileMeta, list[tuple[TopicMeta, int]]] | None:
+    """Topics and counts of a file with a valid footer, summary and statistics; None otherwise."""
+    try:
+        with path.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except (McapError, struct.error, ValueError, OSError, EOFError):
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    stats = summary.statistics
+    meta = FileMeta(path.name, stats.message_start_time, stats.message_end_time, stats.message_count)
+    topics = [
+        (_topic_from_channel(ch, summary.schemas.get(ch.schema_id), path), stats.channel_message_counts.get(cid, 0))
+        for cid, ch in summary.channels.items()
+    ]
+    return meta, topics
+
+
+def _recover_file(src: Path, dst: Path) -> tuple[FileReport, FileMeta, list[tuple[TopicMeta, int]]]:
+    """Stream every complete record of ``src`` into a new valid MCAP at ``dst``."""
+    report = FileReport(src.name, "recovered", 0)
+    meta = FileMeta(src.name)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple[int, TopicMeta]] = {}  # source channel id -> (new id, topic)
+    counts: dict[int, int] = {}
+    new_schema_ids: dict[int, int] = {}
+    size = src.stat().st_size
+    with src.open("rb") as f, _open_new(dst) as out:
+        writer = McapWriter(out, compression=CompressionType.NONE)
+        writer.start(profile=MCAP_PROFILE, library=f"{LIBRARY} reindex")
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
+        records = iter(reader.records)
+        good_end = f.tell()
+
+        def handle(rec: Any) -> None:
+            if isinstance(rec, Schema) and rec.id not in schemas:
+                schemas[rec.id] = rec
+                new_schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel) and rec.id not in channels:
+                topic = _topic_from_channel(rec, schemas.get(rec.schema_id), src)
+                new_id = writer.register_channel(rec.topic, rec.message_encoding,
+                                                 new_schema_ids.get(rec.schema_id, 0), dict(rec.metadata))
+                channels[rec.id] = (new_id, topic)
+                counts[rec.id] = 0
+            elif isinstance(rec, Message):
+                entry = channels.get(rec.channel_id)
+                if entry is None:
+                    report.orphan_messages += 1
+                    return
+                writer.add_message(entry[0], rec.log_time, rec.data, rec.publish_time, rec.sequence)
+                counts[rec.channel_id] += 1
+                meta.note(rec.log_time)
+
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            except (EndOfFile, RecordLengthLimitExceeded, struct.error, EOFError):
+                report.stopped_by = "truncated: the file ends inside a record"
+                break
+            except (McapError, ValueError, UnicodeDecodeError, MemoryError) as exc:
+                report.stopped_by = f"corrupt record: {type(exc).__name__}: {exc}"
+                break
+            if isinstance(rec, Chunk):
+                try:
+                    inner = breakup_chunk(rec, validate_crc=True)
+                except Exception:  # noqa: BLE001 - CRC mismatch, bad compression, garbled records
+                    report.bad_chunks += 1
+                    good_end = f.tell()
+                    continue
+                for r in inner:
+                    handle(r)
+            else:
+                handle(rec)
+            good_end = f.tell()
+            if isinstance(rec, Footer):
+                break
+        writer.finish()
+    report.messages = meta.count
+    report.lost_bytes = max(0, size - good_end)
+    if not report.lost_bytes and report.stopped_by.startswith("truncated"):
+        report.stopped_by = "no footer: the writer never finished the file"
+    topics = [(topic, counts[cid]) for cid, (_, topic) in channels.items()]
+    return report, meta, topics
+
+
+class _open_new:
+    """Context manager: a new unbuffered output file, removed again if writing fails."""
+
+    def __init__(self, path: Path) -> None:
+        self._path = path
+
+    def __enter__(self) -> AppendFile:
+        self._path.unlink(missing_ok=True)
+        self._f = AppendFile(self._path)
+        return self._f
+
+    def __exit__(self, exc_type: type[BaseException] | None, *rest: object) -> None:
+        self._f.close()
+        if exc_type is not None:
+            self._path.unlink(missing_ok=True)
+
+
+def _old_custom_data(bag_dir: Path) -> dict[str, str]:
+    try:
+        doc = safe_yaml().load((bag_dir / "metadata.yaml").read_text(encoding="utf-8"))
+        custom = doc["rosbag2_bagfile_information"].get("custom_data") or {}
+        return {str(k): str(v) for k, v in custom.items()}
+    except Exception:  # noqa: BLE001 - a missing or damaged metadata.yaml is why we are here
+        return {}
+
+
+def reindex_bag(path: str | Path) -> ReindexReport:
+    """Rebuild a readable bag from the ``.mcap`` files of ``path`` (a bag directory or one of its files).
+
+    Files with a footer and summary are kept as they are. Every other file is
+    recovered: its complete records are rewritten into a new MCAP under the original
+    name, and the original is kept as ``<name>.mcap.broken``. Then metadata.yaml is
+    written for all files (custom_data of an old, readable metadata.yaml is kept).
+
+    Raises BagError naming the file when a path does not exist, a bag has no ``.mcap``
+    file, or a file is not MCAP at all (nothing is changed then).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"{p}: no such bag or file")
+    if p.is_file():
+        if p.suffix != ".mcap":
+            _check_magic(p)  # names the file in the error when it is not MCAP either
+            raise BagError(f"{p}: an MCAP file must be inside a bag directory and end in .mcap")
+        bag_dir, paths = p.parent, [p]
+    else:
+        bag_dir = p
+        paths = sorted((x for x in p.glob("*.mcap") if x.is_file()), key=_natural_key)
+        if not paths:
+            raise BagError(f"{p}: no .mcap file in this directory (is it a bag?)")
+    for f in paths:
+        _check_magic(f)  # all of them first: refuse before changing anything
+
+    custom = _old_custom_data(bag_dir)
+    topics: dict[tuple[str, str, str], TopicMeta] = {}
+    files: list[FileMeta] = []
+    reports: list[FileReport] = []
+    broken: list[str] = []
+    for f in paths:
+        complete = _complete_file_topics(f)
+        if complete is not None:
+            fmeta, ftopics = complete
+            report = FileReport(f.name, "complete", fmeta.count)
+        else:
+            tmp = f.with_name(f.name + ".recovering")
+            report, fmeta, ftopics = _recover_file(f, tmp)
+            kept = f.with_name(f.name + ".broken")
+            f.replace(kept)
+            tmp.replace(f)
+            broken.append(kept.name)
+        files.append(fmeta)
+        reports.append(report)
+        for topic, count in ftopics:
+            key = (topic.name, topic.msgtype, json.dumps(topic.qos, sort_keys=True, default=str))
+            merged = topics.setdefault(key, topic)
+            if merged is not topic:
+                merged.count += count
+            else:
+                merged.count = count
+    write_metadata(bag_dir, files, topics.values(), custom)
+    per_topic: dict[str, int] = {}
+    for t in topics.values():
+        per_topic[t.name] = per_topic.get(t.name, 0) + t.count
+    return ReindexReport(bag_dir, reports, per_topic, broken)

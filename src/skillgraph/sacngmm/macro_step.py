@@ -1,0 +1,115 @@
+"""The macro-step refinement routine: when a refiner decides, what it decides, and what runs.
+
+SAC-N-GMM refines the active skill once per macro-step: at steps 0, ``macro_step``,
+2 * ``macro_step``, ... of the skill (control steps; the paper's 16) a policy looks at
+the observation and answers a parameter delta, and the skill runs with that delta
+applied to its *original* parameters until the next decision (non-cumulative,
+``skillgraph.skills.refinement``). One ``MacroStepRefiner`` holds that routine for every
+place that refines:
+
+* the in-process evaluation's hook (``sim_bridge.tabletop.skill_rollout.RefinerHook``):
+  ``is_decision`` -> ``decide`` -> ``apply``;
+* the refinement env (``sim_bridge.tabletop.refine_env.RefineEnv``): its action is the
+  decision, ``delta_from_action`` -> ``apply``;
+* the graph: the ``skill_refiner`` node ``decide``s and publishes, the ``skill_executor``
+  node ``apply``s what arrives.
+
+A policy that raises, or answers NaN/inf or the wrong length, gets the zero delta with a
+warning (counted in ``warnings``); an out-of-bounds answer is clipped onto the bounds
+(``skillgraph.sacngmm.policies.safe_delta``). An optional 0/1 field mask (ablations,
+e.g. ``refinement.rotation_free_mask``) zeroes the fields the refiner may not change, on
+both the policy and the action path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from skillgraph.errors import DeltaError, SkillgraphError, UnknownSkillError
+from skillgraph.sacngmm.policies import RefinerObservation, RefinerPolicy, safe_delta
+from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.skills.skill import Skill
+
+MACRO_STEP = 16  # control steps per decision (the paper's macro-step)
+
+
+class MacroStepError(SkillgraphError, ValueError):
+    """A macro-step refiner built or used wrongly (macro_step < 1, a non-0/1 mask, no policy)."""
+
+
+@dataclass(frozen=True)
+class MacroDecision:
+    skill_id: str
+    delta: np.ndarray  # (K * 10,) within the bounds, mask applied
+    warning: str | None  # why the policy's answer was repaired, if it was
+
+
+class MacroStepRefiner:
+    """The decision schedule, one ``RefinementSpace`` per skill, the guarded policy call,
+    the field mask and the non-cumulative apply (see module docstring)."""
+
+    def __init__(self, policy: RefinerPolicy | None = None, macro_step: int = MACRO_STEP,
+                 mask: np.ndarray | None = None, skills: Mapping[str, Skill] | None = None) -> None:
+        if int(macro_step) < 1:
+            raise MacroStepError(f"macro-step refiner: macro_step must be >= 1, got {macro_step!r}")
+        self.policy = policy
+        self.macro_step = int(macro_step)
+        self.mask = None if mask is None else np.asarray(mask, dtype=float)
+        if self.mask is not None and not np.isin(self.mask, (0.0, 1.0)).all():
+            raise MacroStepError("macro-step refiner: the field mask must hold only 0 and 1")
+        # Built once per skill: a decision must not rebuild it.
+        self._spaces: dict[str, RefinementSpace] = {sid: RefinementSpace(s) for sid, s in (skills or {}).items()}
+        self.warnings = 0  # policy answers repaired (zero delta or clipped)
+
+    @property
+    def spaces(self) -> Mapping[str, RefinementSpace]:
+        return self._spaces
+
+    def is_decision(self, skill_step: int) -> bool:
+        """A decision falls at this control step of a skill (0, macro_step, 2 * macro_step, ...)."""
+        return skill_step % self.macro_step == 0
+
+    def space(self, skill_id: str, skill: Skill | None = None) -> RefinementSpace:
+        """The skill's refinement space; built from ``skill`` the first time one is given."""
+        space = self._spaces.get(skill_id)
+        if space is None:
+            if skill is None:
+                raise UnknownSkillError(f"macro-step refiner: no skill {skill_id!r} loaded "
+                                        f"(loaded: {sorted(self._spaces)})")
+            space = self._spaces[skill_id] = RefinementSpace(skill)
+        return space
+
+    def decide(self, obs: RefinerObservation, skill: Skill | None = None) -> MacroDecision:
+        """Ask the policy for ``obs.skill_id``'s delta: repaired if need be, masked."""
+        if self.policy is None:
+            raise MacroStepError("macro-step refiner: decide() needs a policy")
+        space = self.space(obs.skill_id, skill)  # before the policy: an unknown skill is not its fault
+        try:
+            raw = self.policy.act(obs)
+        except Exception as exc:  # noqa: BLE001 - a failing policy must not end the run
+            delta, warning = space.zero(), f"policy {self.policy.name} failed: {exc!r}: zero delta sent"
+        else:
+            delta, warning = safe_delta(space, raw)
+        self.warnings += warning is not None
+        return MacroDecision(obs.skill_id, self._masked(space, delta), warning)
+
+    def delta_from_action(self, skill_id: str, action) -> np.ndarray:
+        """A policy action in [-1, 1]^(K * 10) as the bounded, masked delta (the env's decision)."""
+        space = self.space(skill_id)
+        return self._masked(space, space.from_action(action))
+
+    def apply(self, skill_id: str, delta) -> Skill:
+        """The skill's original parameters with ``delta`` applied; DeltaError when it is
+        malformed or out of bounds."""
+        return self.space(skill_id).apply(delta).skill
+
+    def _masked(self, space: RefinementSpace, delta: np.ndarray) -> np.ndarray:
+        if self.mask is None:
+            return delta
+        if self.mask.shape != (space.size,):
+            raise DeltaError(f"{space.original.skill_id}: field mask has shape {self.mask.shape}, "
+                             f"the delta ({space.size},)")
+        return delta * self.mask
