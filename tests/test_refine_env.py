@@ -54,6 +54,7 @@ def test_observation_and_bad_actions(env):
     assert 1 <= info["steps"] <= 16
 
 
+@pytest.mark.slow  # a whole prefix skill simulated
 def test_chained_start_is_where_another_skill_left_the_world(world):
     """chain_prob=1: the episode starts from the pose and scene a raw run of another skill
     leaves (reproduced here by hand), the same for the same seed; a failed prefix falls back

@@ -81,6 +81,7 @@ def test_a_zero_or_failing_refiner_runs_the_raw_skills(world):
     assert failing_hook.warnings == sum(-(-r.steps // 16) for r in raw.runs)  # one per decision
 
 
+@pytest.mark.slow  # a command run end to end
 def test_fit_cli(tmp_path, capsys):
     out = tmp_path / "D.json"
     assert fit_cli.main(["--demos", str(REPO / "recordings" / "demos" / "D"), "--out", str(out)]) == 0
@@ -94,6 +95,7 @@ def test_fit_cli(tmp_path, capsys):
     assert "nope" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a command run end to end
 def test_eval_cli_small_run(tmp_path, capsys):
     out = tmp_path / "eval"
     rc = evaluate.main(["--skill-trials", "2", "--task-trials", "1", "--seeds", "0", "--tasks", "DA",

@@ -28,6 +28,7 @@ def tiny(**kw) -> SACNGMMConfig:
     return SACNGMMConfig(**base)
 
 
+@pytest.mark.slow  # SSP in two env processes
 def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
     summary = train.train(tiny(), 40, tmp_path, SKILLS_DIR, save_every=25, progress=False)
     assert summary["decisions"] == 40 and summary["stopped"] is None
@@ -47,6 +48,7 @@ def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
         SACNGMMAgent.load(tmp_path / "agent", act_dim=agent.act_dim + 1)
 
 
+@pytest.mark.slow  # SSP in two env processes
 def test_buffer_from_the_rollout_bag_equals_the_online_buffer(tmp_path):
     """Bag replay into the trainer: the same seed gives the same buffer, array for array,
     online (two worker processes, policy actions after learning_starts) and from the bag."""
@@ -79,6 +81,7 @@ def test_bag_without_transitions_is_refused_with_a_reason(tmp_path):
         fill_replay([demo], t.replay, t.spaces, t.low_of)
 
 
+@pytest.mark.slow  # SSP in two env processes
 def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     """--chain-starts 1: every finished episode says in log.csv which skill set its start (or
     "" where the prefix failed and the SSP start was used); the summary counts them."""

@@ -9,7 +9,9 @@
 SAC-N-GMM (the loop: ``skillgraph.sacngmm.ssp``): each episode draws a random skill and a
 random SSP start (scene in that skill's precondition) in the macro-step refinement
 environment (``sim_bridge.tabletop.refine_env``);
-``--steps`` counts decisions (macro-steps, 16 control steps each). ``--workers`` environment
+``--steps`` counts decisions (macro-steps, 16 control steps each). The SAC-N-GMM paper and
+its code count an *interaction* as one environment (control) step, so one decision is 16
+interactions and the paper's 500K interactions are 31,250 decisions. ``--workers`` environment
 processes step while this process runs the gradient updates, so collection and learning
 overlap on both cores (results are identical for a given seed and worker count). The
 first ``learning_starts`` decisions are random; then ``updates_per_step`` SAC updates per
@@ -169,7 +171,8 @@ def _add_ssp_parsers(sub) -> None:
 
 def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, required=True,
-                   help="decisions to collect (online) or gradient updates (--from-bags)")
+                   help="decisions to collect (online; 1 decision = 16 control steps = 16 interactions as the "
+                        "paper counts them) or gradient updates (--from-bags)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/train/sac-n-gmm-s<seed>)")
     p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
