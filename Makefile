@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test test-fast install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship clean help
+.PHONY: demo demos test test-fast install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -77,6 +77,12 @@ bench: bench-sim bench-gmm bench-graph bench-sac bench-sacq
 # Regenerate the demonstrations that ship in recordings/demos (small: no images).
 demos-ship: $(STAMP)
 	$(BIN)/skillgraph-demos --skill all --count 8 --seed 0 --out recordings/demos --overwrite
+
+# Regenerate recordings/demos_transitions: 2 demonstrations of each skill after each other
+# skill (where the expert for it left the world) and 4 from wide starts.
+demos-transitions-ship: $(STAMP)
+	$(BIN)/skillgraph-demos --skill all --count 2 --starts transitions --out recordings/demos_transitions --overwrite
+	$(BIN)/skillgraph-demos --skill all --count 4 --starts wide --out recordings/demos_transitions
 
 # Refit the shipped skills from the shipped demonstrations, and re-run the N-GMM baseline.
 skills: $(STAMP)

@@ -37,6 +37,7 @@ def test_reconstruction_improves_well_beyond_the_mean_image(images):
     assert z.shape == (5, 32) and np.all(np.abs(z) <= 1.0)
 
 
+@pytest.mark.slow  # trains the autoencoder
 def test_save_load_and_mismatch(tmp_path, images):
     ae = ImageAutoencoder(AEConfig(latent_dim=16, channels=(8, 8, 8, 8)))
     ae.train_step(images[:8])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -12,6 +13,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from ros_nodes.cli import demos as record_demos
+from sim_bridge.tabletop.expert_rollout import WIDE_REGION, transition_episode
+from sim_bridge.tabletop.transitions import TRANSITION_PAIRS
 from skillgraph.bags.demo import read_demo
 from skillgraph.skill_ids import SKILL_IDS, skill_info
 
@@ -103,6 +106,58 @@ def test_check_mode_measures_without_writing(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_ssp_bags_keep_their_metadata(demo_dir):
+    # The default start writes exactly the keys it always did (the shipped demos stay reproducible).
+    custom = read_demo(demo_dir / "D" / "D_seed40").custom
+    assert "start_kind" not in custom and json.loads(custom["ssp_region"])["center_m"] == [0.34, 0.0, 0.24]
+
+
+@pytest.mark.slow  # records demonstrations
+def test_transition_and_wide_demos_say_how_they_started(tmp_path):
+    out = tmp_path / "demos"
+    assert record_demos.main(["--skill", "D", "--starts", "transitions", "--prev", "A", "--prev", "B'",
+                              "--count", "1", "--out", str(out)]) == 0
+    assert record_demos.main(["--skill", "D", "--starts", "wide", "--count", "1", "--out", str(out)]) == 0
+    seed_a = 40_000 + 100 * TRANSITION_PAIRS.index(("A", "D"))
+    seed_b = 40_000 + 100 * TRANSITION_PAIRS.index(("B'", "D"))
+    assert sorted(p.name for p in (out / "D").iterdir()) == \
+        [f"D_after_A_seed{seed_a}", f"D_after_B_prime_seed{seed_b}", "D_wide_seed50000"]
+    after_a = read_demo(out / "D" / f"D_after_A_seed{seed_a}")
+    c = after_a.custom
+    assert (c["start_kind"], c["prefix_skill"], c["seed"], c["success"]) == ("transitions", "A", str(seed_a), "true")
+    assert int(c["prefix_steps"]) > 10 and "ssp_region" in c
+    prefix_start = json.loads(c["prefix_start_scene"])
+    start = json.loads(c["start_scene"])
+    assert start["drawer"] - prefix_start["drawer"] >= 0.12  # D starts where A opened the drawer
+    assert after_a.t_ns[0] == 0
+    wide = read_demo(out / "D" / "D_wide_seed50000").custom
+    assert wide["start_kind"] == "wide" and "ssp_region" not in wide
+    assert json.loads(wide["start_region"])["half_extent_m"] == list(WIDE_REGION.half_extent_m)
+    summary = json.loads((out / "summary_transitions.json").read_text())
+    assert [(s["prev"], s["skill"]) for s in summary["skills"]] == [("A", "D"), ("B'", "D")]
+
+
+def test_infeasible_transition_starts_are_skipped_and_reported(tmp_path, capsys, monkeypatch):
+    # An expert X cut off after 3 steps fails: every start is infeasible, none is a failure of Y.
+    monkeypatch.setattr(record_demos, "transition_episode", functools.partial(transition_episode, max_steps=3))
+    out = tmp_path / "none"
+    assert record_demos.main(["--skill", "B", "--starts", "transitions", "--prev", "C", "--count", "2",
+                              "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "C > B" in printed and "2 (C failed after 3 steps)" in printed
+    assert "infeasible starts: 2 of 2" in printed
+    assert not (out / "B").exists()
+    summary = json.loads((out / "summary_transitions.json").read_text())
+    assert summary["skills"][0]["attempts"] == 0 and summary["skills"][0]["infeasible"] == {"C failed after 3 steps": 2}
+
+
+def test_transition_check_prints_every_pair(capsys):
+    assert record_demos.main(["--skill", "A'", "--starts", "transitions", "--prev", "A", "--check", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "A > A'" in printed and "1/1" in printed and "no bags written" in printed
+
+
+@pytest.mark.slow  # every shipped bag decoded
 @pytest.mark.parametrize("skill", SKILL_IDS)
 def test_shipped_demonstrations_read_back(skill):
     folder = REPO / "recordings" / "demos" / skill_info(skill).slug
@@ -112,3 +167,14 @@ def test_shipped_demonstrations_read_back(skill):
         demo = read_demo(bag)
         assert demo.custom["skill"] == skill and demo.custom["success"] == "true"
         assert len(demo) >= 10
+
+
+@pytest.mark.slow  # every shipped transition and wide-start bag decoded
+@pytest.mark.parametrize("skill", SKILL_IDS)
+def test_shipped_transition_demonstrations_read_back(skill):
+    folder = REPO / "recordings" / "demos_transitions" / skill_info(skill).slug
+    customs = [read_demo(bag).custom for bag in sorted(folder.glob("*_seed*"))]
+    assert all(c["skill"] == skill and c["success"] == "true" for c in customs)
+    prefixes = {c["prefix_skill"] for c in customs if c["start_kind"] == "transitions"}
+    assert prefixes == set(SKILL_IDS) - {skill}, f"expected demos after every other skill in {folder}"
+    assert sum(c["start_kind"] == "wide" for c in customs) >= 4

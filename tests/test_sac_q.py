@@ -366,6 +366,7 @@ def test_auxiliary_intentions_carry_sac_q_to_the_main_reward_where_main_only_fai
 
 
 # -- Training loop ---------------------------------------------------------------------------
+@pytest.mark.slow  # a training run
 def test_train_sacq_writes_logs_curve_and_a_loadable_checkpoint(tmp_path):
     cfg = chain_cfg(method="sac-u", learning_starts=60)
     s = train_sacq(cfg, lambda: ChainEnv(), 200, tmp_path, eval_every=100, eval_episodes=2, progress=False)
@@ -382,6 +383,7 @@ def test_train_sacq_writes_logs_curve_and_a_loadable_checkpoint(tmp_path):
     assert agent.updates == summary["updates"] > 0 and sched.kind == "uniform"
 
 
+@pytest.mark.slow  # a training run
 def test_training_stops_on_nan_and_keeps_the_last_good_checkpoint(tmp_path):
     cfg = chain_cfg(learning_starts=40)
     s = train_sacq(cfg, lambda: ChainEnv(nan_after=130), 400, tmp_path, eval_every=60, eval_episodes=0,

@@ -195,7 +195,9 @@ def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny
                                  qos.qos_for(T.SACQ_INTENTION))
         pub_obs = node.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
         pub_int = node.create_publisher(Float64MultiArray, T.SACQ_INTENTION, qos.qos_for(T.SACQ_INTENTION))
-        ros.spin_until(lambda: pub_obs.get_subscription_count() >= 2 and pub_int.get_subscription_count() >= 1
+        # Intention subscribers: the probe's own and the actor's (>= 1 was met by the probe alone,
+        # and the bad intention could then go out before the actor had matched).
+        ros.spin_until(lambda: pub_obs.get_subscription_count() >= 2 and pub_int.get_subscription_count() >= 2
                        and node.count_publishers(T.SACQ_ACTION) and node.count_publishers(T.SACQ_INTENTION), 30,
                        "actor and scheduler on the graph")
         obs = np.zeros(STATE_SIZE)

@@ -33,6 +33,7 @@ def skill_d():
     return skill
 
 
+@pytest.mark.slow  # fits a skill from the shipped demonstrations
 def test_fit_records_provenance(skill_d):
     meta = skill_d.metadata
     assert skill_d.skill_id == "D" and skill_d.n_components == 4

@@ -19,6 +19,7 @@ SKILLS_DIR = REPO / "policies" / "skills"
 HELD_OUT = range(3000, 3008)  # neither demo (0-7) nor evaluation (10000+) seeds
 
 
+@pytest.mark.slow  # simulates whole skills
 @pytest.mark.parametrize("slug", ["A", "C_prime"])
 def test_shipped_skill_reaches_its_goal_from_held_out_starts(world, slug):
     skill = load_skill(SKILLS_DIR / f"{slug}.json")
@@ -93,6 +94,16 @@ def test_fit_cli(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
     assert fit_cli.main(["--demos", str(tmp_path / "nope"), "--out", str(tmp_path / "x.json")]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # a command run end to end
+def test_fit_cli_fits_several_folders_as_one_set(tmp_path, capsys):
+    out = tmp_path / "D.json"
+    folders = [REPO / "recordings" / "demos" / "D", REPO / "recordings" / "demos_transitions" / "D"]
+    assert fit_cli.main(["--demos", *map(str, folders), "--out", str(out)]) == 0
+    n_bags = sum(1 for f in folders for d in f.iterdir() if (d / "metadata.yaml").is_file())
+    assert f"D    {n_bags} demos" in capsys.readouterr().out
+    assert n_bags > 8  # the SSP demos and the transition demos together
 
 
 @pytest.mark.slow  # a command run end to end

@@ -14,11 +14,21 @@ standard deviation of the per-seed means are reported. Results: ``results.json``
     skillgraph-eval --policy sac-n-gmm --agents policies/sac_n_gmm/agent
     skillgraph-eval --policy sac-n-gmm --agents A0 A1 --no-quaternion --out recordings/eval/ablation
     skillgraph-eval --compare recordings/eval/n-gmm recordings/eval/sac-n-gmm --out recordings/eval/compare
+    skillgraph-eval --transitions --policy n-gmm --transition-trials 20 --seeds 0
+    skillgraph-eval --transitions --pairs "A>D" "C>B" --policy sac-n-gmm --agents policies/sac_n_gmm/agent
 
 Policies: ``n-gmm`` runs the raw GMM skills (no refinement): the baseline. ``sac-n-gmm``
 runs them refined every 16 control steps by a trained agent (``--agents``: one folder per
 training seed; seed set i uses agent i, so ``--seeds 0 1`` with two agents is the paper's
 "50 trials x 2 training seeds"); ``n-sac-gmm`` the same with one agent per skill.
+
+Transitions (``--transitions``, instead of the per-skill and per-task evaluation): for each
+ordered pair (X, Y) of two skills (default all 42; ``--pairs "A>D" ...``), Y's success rate
+when Y starts where X, run unrefined from a seeded SSP start, left the world (the other
+articulations random, as in the tasks), over ``--transition-trials`` starts per seed set;
+starts where X failed or Y's precondition does not hold are counted apart, never as
+failures. The scripted expert for Y runs on the same starts: the ceiling. Results:
+``transitions.json`` and the heatmap ``transitions.png`` in ``--out``.
 """
 
 from __future__ import annotations
@@ -39,11 +49,15 @@ from pathlib import Path
 from tqdm import tqdm
 
 from policies import SKILLS_DIR
+from sim_bridge.tabletop.expert_rollout import MAX_EXPERT_STEPS
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
 from sim_bridge.tabletop.skills import SSP_REGION
+from sim_bridge.tabletop.transition_trials import (SAME_START_TOL, pair_key, parse_pair, run_transition_trial,
+                                                   summarize_pairs)
+from sim_bridge.tabletop.transitions import TRANSITION_PAIRS
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import SkillgraphError
-from skillgraph.plots import plot_skills, plot_tasks
+from skillgraph.plots import plot_skills, plot_tasks, plot_transitions
 from skillgraph.sacngmm.policies import load_policy
 from skillgraph.seeding import versions
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
@@ -56,12 +70,17 @@ POLICIES = ("n-gmm", "sac-n-gmm", "n-sac-gmm")
 SKILL_SEED_BASE = 10_000  # held out: demos use 0-7, tests 1000-1019
 TASK_SEED_BASE = 20_000
 TASK_SEED_STRIDE = 1_000
+TRANSITION_SEED_BASE = 30_000  # + seed set * TASK_SEED_STRIDE: disjoint from skill, task and demo seeds
+POLICY_RATE_FLOOR = 0.80  # the printed table lists the pairs below these rates
+EXPERT_RATE_FLOOR = 0.95
 
 _worker: dict = {}
 
 
 def _init_worker(skills_dir: str, max_steps: int, agents: list[str], no_quaternion: bool) -> None:
-    logging.basicConfig(level=logging.ERROR)
+    # force: a forked worker inherits main()'s WARNING handler, and every clamped pose target
+    # of a skill pushing the table would be printed through the progress bar.
+    logging.basicConfig(level=logging.ERROR, force=True)
     import torch
 
     torch.set_num_threads(1)  # one evaluation process per core
@@ -97,6 +116,16 @@ def _task_job(task: str, seed_set: int, seeds: list[int]) -> tuple[str, int, lis
                        hook=_hook_for(seed_set))
         out.append({"seed": seed, "completed": run.completed, "skills": [[r.skill, r.success, r.steps] for r in run.runs]})
     return task, seed_set, out
+
+
+def _transition_job(prev: str, skill: str, seed_set: int, seeds: list[int]) -> list[dict]:
+    out = []
+    for seed in seeds:
+        # Seed set i runs with the agent of training seed i, as the tasks do.
+        trial = run_transition_trial(_worker["world"], _worker["skills"], prev, skill, seed,
+                                     hook=_hook_for(seed_set), max_steps=_worker["max_steps"])
+        out.append({"seed_set": seed_set, **trial.to_dict()})
+    return out
 
 
 def _chunks(seq: list[int], n: int) -> list[list[int]]:
@@ -158,6 +187,103 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
                                                         for t, d in per_task_runs.items()}}}
 
 
+def transition_seeds(seed_set: int, trials: int) -> list[int]:
+    base = TRANSITION_SEED_BASE + seed_set * TASK_SEED_STRIDE
+    return list(range(base, base + trials))
+
+
+def evaluate_transitions(skills_dir: Path, policy: str, trials: int, seed_sets: list[int],
+                         pairs: list[tuple[str, str]], workers: int, max_steps: int = SKILL_STEP_LIMIT,
+                         agents: list[str] | None = None, no_quaternion: bool = False) -> dict:
+    """The transition matrix (module docstring): per pair, ``trials`` starts per seed set."""
+    skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
+    agents = list(agents or [])
+    if (policy == "n-gmm") != (not agents):
+        raise SkillgraphError("--agents is required for sac-n-gmm / n-sac-gmm and meaningless for n-gmm")
+    for a in agents:
+        load_policy(a, skills)
+    jobs = [(x, y, ss, chunk) for x, y in pairs for ss in seed_sets
+            for chunk in _chunks(transition_seeds(ss, trials), 2)]
+    raw: list[dict] = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_init_worker,
+                             initargs=(str(skills_dir), max_steps, agents, no_quaternion)) as pool:
+        futures = [pool.submit(_transition_job, *j) for j in jobs]
+        for fut in tqdm(futures, desc=f"transitions {policy}", unit="job", file=sys.stderr, dynamic_ncols=True):
+            raw += fut.result()
+    order = {pair_key(x, y): i for i, (x, y) in enumerate(pairs)}
+    raw.sort(key=lambda t: (order[pair_key(t["prev"], t["skill"])], t["seed_set"], t["seed"]))
+    summary = summarize_pairs(raw)
+    mismatches = sum(p["start_mismatches"] for p in summary.values())
+    if mismatches:
+        log.warning("%d trials: the expert's rebuilt start differed from the policy's by more than %g",
+                    mismatches, SAME_START_TOL)
+    return {"pairs": summary,
+            "per_seed_set": {str(ss): summarize_pairs(t for t in raw if t["seed_set"] == ss) for ss in seed_sets},
+            "raw": raw}
+
+
+def print_transition_tables(result: dict, out=None) -> None:
+    """The pairs below POLICY_RATE_FLOOR (policy) and EXPERT_RATE_FLOOR (expert), worst first."""
+    out = out or sys.stdout
+    pairs = result["pairs"]
+    none = [k for k, p in pairs.items() if not p["feasible"]]
+    for who, floor in (("policy", POLICY_RATE_FLOOR), ("expert", EXPERT_RATE_FLOOR)):
+        low = sorted((p[f"{who}_rate"], k) for k, p in pairs.items()
+                     if p["feasible"] and p[f"{who}_rate"] < floor)
+        name = result.get("label", result["policy"]) if who == "policy" else "scripted expert"
+        print(f"\nTransitions below {100 * floor:.0f} % ({name}; {len(low)} of {len(pairs)} pairs)", file=out)
+        if low:
+            print(f"{'X>Y':<7} {'success':>9} {'rate':>7}  {'policy':>7} {'expert':>7} {'expert, longer':>15}",
+                  file=out)
+        for rate, k in low:
+            p = pairs[k]
+            print(f"{k:<7} {p[f'{who}_successes']:>4}/{p['feasible']:<4} {100 * rate:6.1f}%  "
+                  f"{100 * p['policy_rate']:6.1f}% {100 * p['expert_rate']:6.1f}% "
+                  f"{100 * p['expert_rate_extended']:14.1f}%", file=out)
+        if who == "expert":
+            print(f"(expert, longer: within {result['params']['expert_max_steps']} control steps, "
+                  f"not {result['params']['max_steps_per_skill']})", file=out)
+    if none:
+        print(f"\nNo feasible start in {result['params']['transition_trials']} trials: {', '.join(none)}", file=out)
+
+
+def _transitions_main(args, argv, label: str, out: Path) -> int:
+    try:
+        pairs = [parse_pair(p) for p in args.pairs] if args.pairs else list(TRANSITION_PAIRS)
+    except ValueError as exc:
+        print(f"skillgraph-eval: error: --pairs: {exc}", file=sys.stderr)
+        return 2
+    pairs = list(dict.fromkeys(pairs))  # a pair named twice is measured once
+    try:
+        if min(args.transition_trials, args.workers, args.max_steps) < 1:
+            raise SkillgraphError("--transition-trials, --workers and --max-steps must be >= 1")
+        t0 = time.perf_counter()
+        measured = evaluate_transitions(args.skills_dir, args.policy, args.transition_trials, args.seeds, pairs,
+                                        args.workers, args.max_steps, args.agents, args.no_quaternion)
+    except SkillgraphError as exc:
+        print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
+        return 2
+    result = {
+        "kind": "transitions",
+        **_provenance(args, label, argv),
+        "params": {"transition_trials": args.transition_trials, "seed_sets": args.seeds,
+                   "seeds": {str(ss): [s[0], s[-1]] for ss in args.seeds
+                             for s in [transition_seeds(ss, args.transition_trials)]},
+                   "pairs": [pair_key(x, y) for x, y in pairs], "prefix": "raw GMM skill (no refinement)",
+                   "max_steps_per_skill": args.max_steps, "expert_max_steps": max(MAX_EXPERT_STEPS, args.max_steps),
+                   "transition_seed_base": TRANSITION_SEED_BASE, "task_seed_stride": TASK_SEED_STRIDE,
+                   "no_quaternion": args.no_quaternion, "ssp_region": asdict(SSP_REGION)},
+        **_run_record(args, t0),
+        **measured,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "transitions.json").write_text(json.dumps(result, indent=1) + "\n")
+    plot_transitions(result, out / "transitions.png")
+    print_transition_tables(result)
+    print(f"\nresults: {out / 'transitions.json'}, heatmap: {out / 'transitions.png'} ({result['elapsed_s']} s)")
+    return 0
+
+
 def _first_failures(by_seed: dict[int, list[dict]]) -> dict[str, int]:
     """How often each skill was the one that broke the chain."""
     out: dict[str, int] = {}
@@ -177,6 +303,20 @@ def _agent_meta(folder: str) -> dict:
     doc = json.loads(f.read_text())
     return {"folder": folder, "seed": doc.get("config", {}).get("seed"), "decisions": doc.get("decisions"),
             "sha256": _file_sha(Path(folder) / "sac.pt") if (Path(folder) / "sac.pt").is_file() else None}
+
+
+def _provenance(args: argparse.Namespace, label: str, argv: list[str] | None) -> dict:
+    """What a result says about its policy and the command that made it."""
+    return {"policy": args.policy, "label": label, "agents": args.agents or [],
+            "agent_meta": [_agent_meta(a) for a in args.agents or []],
+            "command": " ".join(["skillgraph-eval"] + (argv if argv is not None else sys.argv[1:]))}
+
+
+def _run_record(args: argparse.Namespace, t0: float) -> dict:
+    """The skill files (by hash), wall time, date and versions a result was measured with."""
+    return {"skill_files": {s.skill_id: _file_sha(args.skills_dir / f"{s.slug}.json") for s in SKILLS},
+            "elapsed_s": round(time.perf_counter() - t0, 1),
+            "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "versions": versions()}
 
 
 def _file_sha(path: Path) -> str:
@@ -219,7 +359,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of evaluating: plot these results.json files (or their folders) side by side")
     p.add_argument("--label", default=None,
                    help="name in plots and --compare (default: the policy, + -no-quat for the ablation)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/eval/<label>)")
+    p.add_argument("--transitions", action="store_true",
+                   help="instead of per skill and per task: the transition matrix (Y after X, with the expert's "
+                        "rate on the same starts)")
+    p.add_argument("--transition-trials", type=int, default=20,
+                   help="--transitions: starts per pair and seed set (default 20)")
+    p.add_argument("--pairs", nargs="+", default=None, metavar="X>Y",
+                   help='--transitions: the pairs to measure, e.g. "A>D" "C\'>B" (default: all 42)')
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default recordings/eval/<label>, with --transitions "
+                        "recordings/eval/transitions-<label>)")
     return p
 
 
@@ -263,6 +412,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.compare:
             return compare(args.compare, args.out or Path("recordings/eval/compare"))
+        if args.transitions:
+            return _transitions_main(args, argv, label, args.out or Path("recordings/eval") / f"transitions-{label}")
         for t in args.tasks:
             parse_task(t)
         if min(args.skill_trials, args.task_trials, args.workers, args.max_steps) < 1:
@@ -274,19 +425,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2
     result = {
-        "policy": args.policy,
-        "label": label,
-        "agents": args.agents or [],
-        "agent_meta": [_agent_meta(a) for a in args.agents or []],
-        "command": " ".join(["skillgraph-eval"] + (argv if argv is not None else sys.argv[1:])),
+        **_provenance(args, label, argv),
         "params": {"skill_trials": args.skill_trials, "task_trials": args.task_trials, "seed_sets": args.seeds,
                    "tasks": args.tasks, "max_steps_per_skill": args.max_steps,
                    "skill_seed_base": SKILL_SEED_BASE, "task_seed_base": TASK_SEED_BASE,
                    "task_seed_stride": TASK_SEED_STRIDE, "ssp_region": asdict(SSP_REGION)},
-        "skill_files": {s.skill_id: _file_sha(args.skills_dir / f"{s.slug}.json") for s in SKILLS},
-        "elapsed_s": round(time.perf_counter() - t0, 1),
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "versions": versions(),
+        **_run_record(args, t0),
         **result,
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -3,6 +3,10 @@
     skillgraph-fit --demos recordings/demos/A --out policies/skills/A.json
     skillgraph-fit --all                      # every skill: recordings/demos/<slug> -> policies/skills/<slug>.json
     skillgraph-fit --demos recordings/demos/C --k 6 --init kmeans --seed 3 --out recordings/C6.json
+    skillgraph-fit --all --demos-root recordings/demos recordings/demos_transitions --k 6   # several roots
+
+Several folders (``--demos A B``, ``--demos-root R1 R2``) are fitted as one set of
+demonstrations: the union of their bags.
 """
 
 from __future__ import annotations
@@ -26,11 +30,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="skillgraph-fit", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--demos", type=Path, help="a folder of demonstration bags of one skill (or one bag)")
+    src.add_argument("--demos", type=Path, nargs="+",
+                     help="folders of demonstration bags of one skill (or bags), fitted together")
     src.add_argument("--all", action="store_true",
                      help=f"fit all 7 skills from --demos-root/<slug> into --out-dir/<slug>.json")
     p.add_argument("--out", type=Path, help="skill file to write (.json); required with --demos")
-    p.add_argument("--demos-root", type=Path, default=DEFAULT_DEMOS, help=f"with --all (default {DEFAULT_DEMOS})")
+    p.add_argument("--demos-root", type=Path, nargs="+", default=[DEFAULT_DEMOS],
+                   help="with --all: folders holding <slug>/ demonstration folders, fitted together "
+                        "(default: the shipped recordings/demos)")
     p.add_argument("--out-dir", type=Path, default=DEFAULT_SKILLS, help=f"with --all (default {DEFAULT_SKILLS})")
     p.add_argument("--skill", help="skill id if the bags do not say (they do when made by skillgraph-demos)")
     p.add_argument("--k", type=int, default=DEFAULT_COMPONENTS, help=f"mixture components (default {DEFAULT_COMPONENTS})")
@@ -42,8 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fit_one(args, demos: Path, out: Path, skill_id: str | None) -> str:
-    bags = find_demo_bags(demos)
+def _fit_one(args, demos: list[Path], out: Path, skill_id: str | None) -> str:
+    bags = [bag for folder in demos for bag in find_demo_bags(folder)]
     skill, res = fit_skill(bags, skill_id, n_components=args.k, seed=args.seed, init=args.init,
                            reg=args.reg, max_iter=args.max_iter)
     save_skill(skill, out, overwrite=args.overwrite)
@@ -59,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.demos is not None and args.out is None:
         print("skillgraph-fit: error: --out is required with --demos", file=sys.stderr)
         return 2
-    jobs = ([(args.demos_root / s.slug, args.out_dir / f"{s.slug}.json", s.skill_id) for s in SKILLS]
+    jobs = ([([root / s.slug for root in args.demos_root], args.out_dir / f"{s.slug}.json", s.skill_id)
+             for s in SKILLS]
             if args.all else [(args.demos, args.out, args.skill)])
     failed = 0
     for demos, out, sid in jobs:

@@ -11,6 +11,8 @@ matplotlib.use("Agg")  # headless: no display on robots and CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from skillgraph.skill_ids import SKILL_IDS  # noqa: E402
+
 
 def _grouped_bars(ax, groups: list[str], series: dict[str, tuple[list[float], list[float]]], ylabel: str,
                   ylim: float | None) -> None:
@@ -59,6 +61,55 @@ def plot_skills(results: list[dict], out: Path, title: str = "Per-skill success 
     _grouped_bars(ax, skills, series, "success (%)", ylim=105)
     ax.set_title(title)
     fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def _heat_panel(ax, skills: list[str], pairs: dict[str, dict], rate_key: str, successes_key: str,
+                title: str):
+    """One 7x7 panel: rows = first skill X, columns = next skill Y, cells = Y's success (%)."""
+    grid = np.full((len(skills), len(skills)), np.nan)
+    for i, x in enumerate(skills):
+        for j, y in enumerate(skills):
+            p = pairs.get(f"{x}>{y}")
+            if i == j or p is None:
+                continue
+            if p[rate_key] is not None:
+                grid[i, j] = 100.0 * p[rate_key]
+            text = f"{p[successes_key]}/{p['feasible']}" if p["feasible"] else "no\nstart"
+            ax.text(j, i, text, ha="center", va="center", fontsize=7)
+    # Grey: the diagonal, unmeasured pairs and pairs with no feasible start.
+    cmap = plt.get_cmap("RdYlGn").with_extremes(bad="#dddddd")
+    image = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=0.0, vmax=100.0)
+    ax.set_xticks(range(len(skills)), skills)
+    ax.set_yticks(range(len(skills)), skills)
+    ax.set_xlabel("next skill Y")
+    ax.set_ylabel("first skill X (raw GMM)")
+    ax.set_title(title, fontsize=10)
+    return image
+
+
+def plot_transitions(result: dict, out: Path, skills: list[str] | None = None) -> Path:
+    """The transition matrix as a heatmap: Y's success rate (%) when Y starts where X left the
+    world, with successes/feasible starts in each cell; left the policy, right the scripted
+    expert on the same starts (the ceiling). ``result``: the dict ``transitions.json`` holds
+    (``pairs`` keyed ``"X>Y"``, ``label`` or ``policy``, ``params.seed_sets``)."""
+    pairs = result["pairs"]
+    if skills is None:  # the skills the pairs name, in the order of SKILL_IDS
+        named = {s for p in pairs.values() for s in (p["prev"], p["skill"])}
+        skills = [s for s in SKILL_IDS if s in named]
+    name = _label(result)
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.9), layout="constrained")
+    _heat_panel(axes[0], skills, pairs, "policy_rate", "policy_successes", f"{name}: Y's success")
+    image = _heat_panel(axes[1], skills, pairs, "expert_rate", "expert_successes",
+                        "scripted expert on the same starts (ceiling)")
+    fig.colorbar(image, ax=list(axes), shrink=0.8, label="success (%)")
+    params = result.get("params", {})
+    seed_sets = params.get("seed_sets", [])
+    seeds = ("seed set " if len(seed_sets) == 1 else "seed sets ") + ", ".join(str(s) for s in seed_sets)
+    trials = f", {params['transition_trials']} starts per pair and seed set" if "transition_trials" in params else ""
+    fig.suptitle(f"Y started where X left the world: {name}, {seeds}{trials}")
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
