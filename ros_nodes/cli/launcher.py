@@ -396,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
             # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
             policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
             if args.policy is None:
-                print(f"policy {policy}" + (f" (the shipped agent {DEFAULT_AGENT})" if policy == "sac-n-gmm" else
+                print(f"policy {policy}" + (" (the shipped agent policies/sac_n_gmm/agent)" if policy == "sac-n-gmm" else
                                             " (no trained agent ships: raw skills)"))
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
