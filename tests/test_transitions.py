@@ -12,8 +12,8 @@ import pytest
 from policies import SKILLS_DIR
 from ros_nodes.cli import evaluate
 from sim_bridge.tabletop.skill_rollout import RefinerHook, SkillRun, run_skill
-from sim_bridge.tabletop.transition_trials import parse_pair, raw_prefix, run_transition_trial, summarize_pairs
-from sim_bridge.tabletop.transitions import TRANSITION_PAIRS, transition_start
+from sim_bridge.tabletop.transition_trials import parse_pair, run_transition_trial, summarize_pairs
+from sim_bridge.tabletop.transitions import TRANSITION_PAIRS, raw_prefix, transition_start
 from skillgraph.plots import plot_transitions
 from skillgraph.sacngmm.policies import ZeroPolicy
 from skillgraph.skills.skill_file import load_skills

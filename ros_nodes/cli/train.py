@@ -47,13 +47,14 @@ from policies import SKILLS_DIR
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacngmm.agent import SACNGMMConfig
+from skillgraph.sacngmm.macro_step import MACRO_STEP
 from skillgraph.sacngmm.rollout_bag import find_bags
-from skillgraph.sacngmm.ssp import MACRO_STEPS_PER_DECISION, SSPProgress, SSPTrainer
+from skillgraph.sacngmm.ssp import SSPProgress, SSPTrainer
 from skillgraph.seeding import check_seed, versions
 from skillgraph.skill_ids import SKILL_IDS
 from skillgraph.skills.skill_file import load_skills
 
-__all__ = ["MACRO_STEPS_PER_DECISION", "SSPTrainer", "main", "make_refine_env", "ssp_trainer", "train"]
+__all__ = ["SSPTrainer", "main", "make_refine_env", "ssp_trainer", "train"]
 
 
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
@@ -109,7 +110,7 @@ def _ssp_bar(steps: int, enabled: bool) -> Iterator[Callable[[SSPProgress], None
     with tqdm(total=steps, desc="SSP", unit="dec", file=sys.stderr, disable=not enabled, dynamic_ncols=True) as bar:
         def show(p: SSPProgress) -> None:
             bar.update(p.decisions - bar.n)
-            ctrl_s = MACRO_STEPS_PER_DECISION * p.decisions_per_s
+            ctrl_s = MACRO_STEP * p.decisions_per_s
             bar.set_postfix(dec_s=f"{p.decisions_per_s:.1f}", ctrl_s=f"{ctrl_s:.0f}",
                             success="-" if p.success_rate is None else f"{p.success_rate:.2f}")
 

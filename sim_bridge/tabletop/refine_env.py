@@ -37,9 +37,9 @@ from gymnasium import spaces
 
 from sim_bridge.robot.cameras import GRIPPER_CAMERA
 from sim_bridge.tabletop.gym_env import choose_episode
-from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, SkillRun, reset_for, run_skill
+from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
 from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success
-from sim_bridge.tabletop.transitions import transition_start
+from sim_bridge.tabletop.transitions import raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
@@ -71,6 +71,7 @@ class RefineEnv(gym.Env):
         if not np.isfinite(success_reward):
             raise ValueError(f"success_reward must be finite, got {success_reward!r}")
         self.skills = dict(skills)
+        self._prefix = raw_prefix(self.skills)  # chained starts: the other skill, unrefined
         # Ablations: field_mask, a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).
         # The graph's and the evaluation's routine: one decision = from_action * mask, then apply.
         self.refiner = MacroStepRefiner(macro_step=macro_step, mask=field_mask, skills=self.skills)
@@ -134,16 +135,13 @@ class RefineEnv(gym.Env):
         if rng.random() >= self.chain_prob:
             return None, 0
         prev = str(rng.choice([s for s in SKILL_IDS if s != self.skill]))
-        start = transition_start(self.world, prev, self.skill, episode_seed, self._raw_prefix,
+        start = transition_start(self.world, prev, self.skill, episode_seed, self._prefix,
                                  self.region, self.max_skill_steps)
         if not start.feasible:
             return None, start.prefix.steps
         self._start_scene = start.scene
         return prev, start.prefix.steps
 
-    def _raw_prefix(self, world: TabletopWorld, sid: str, max_steps: int) -> SkillRun:
-        """The prefix of a chained start: the other skill, unrefined, as a task runs it."""
-        return run_skill(world, self.skills[sid], max_steps)
 
     def step(self, action):
         if self._task is None:

@@ -27,7 +27,7 @@ import numpy as np
 from sim_bridge.tabletop.expert_rollout import EXPERT_RNG_STREAM, MAX_EXPERT_STEPS, run_expert_from_current
 from sim_bridge.tabletop.skill_rollout import SkillRun, StepHook, run_skill
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion
-from sim_bridge.tabletop.transitions import PrefixRunner, transition_start
+from sim_bridge.tabletop.transitions import PrefixRunner, raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import UnknownSkillError
 from skillgraph.skill_ids import canonical_skill_id
@@ -38,15 +38,6 @@ from skillgraph.skills.skill import Skill
 # PyBullet's contact cache, so the prefix X can end a few micrometres apart depending on what
 # the world ran before (measured: 3 of 387 n-gmm starts, 2.8e-6 m and 7e-5 rad).
 SAME_START_TOL = 1e-4
-
-
-def raw_prefix(skills: Mapping[str, Skill]) -> PrefixRunner:
-    """The prefix runner of a transition trial: skill X, unrefined, as a task runs it."""
-
-    def run(world: TabletopWorld, sid: str, max_steps: int) -> SkillRun:
-        return run_skill(world, skills[sid], max_steps)
-
-    return run
 
 
 def run_expert(world: TabletopWorld, skill: str, seed: int, max_steps: int = MAX_EXPERT_STEPS) -> SkillRun:

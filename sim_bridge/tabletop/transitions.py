@@ -21,19 +21,29 @@ and the SAC-N-GMM chained starts (``refine_env``), so all three mean the same st
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from sim_bridge.tabletop.skill_rollout import SkillRun, reset_for
+from sim_bridge.tabletop.skill_rollout import SkillRun, reset_for, run_skill
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion, precondition_holds
 from sim_bridge.tabletop.world import SceneState, TabletopWorld
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+from skillgraph.skills.skill import Skill
 
 # Every ordered pair (X, Y) of two different skills, in SKILL_IDS order.
 TRANSITION_PAIRS: tuple[tuple[str, str], ...] = tuple((x, y) for x in SKILL_IDS for y in SKILL_IDS if x != y)
 
 # prefix(world, skill id, max control steps) -> SkillRun: runs one skill from the world's state.
 PrefixRunner = Callable[[TabletopWorld, str, int], SkillRun]
+
+
+def raw_prefix(skills: Mapping[str, Skill]) -> PrefixRunner:
+    """The prefix runner tasks imply: skill X, unrefined, from the world's current state."""
+
+    def run(world: TabletopWorld, sid: str, max_steps: int) -> SkillRun:
+        return run_skill(world, skills[sid], max_steps)
+
+    return run
 
 
 @dataclass(frozen=True)

@@ -53,11 +53,10 @@ from skillgraph.skill_ids import SKILL_IDS
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.skills.skill import Skill
 
-__all__ = ["EpisodeLog", "LOG_COLUMNS", "MACRO_STEPS_PER_DECISION", "SSPProgress", "SSPTrainer", "VectorEnv"]
+__all__ = ["EpisodeLog", "LOG_COLUMNS", "SSPProgress", "SSPTrainer", "VectorEnv"]
 
 logger = logging.getLogger(__name__)
 
-MACRO_STEPS_PER_DECISION = MACRO_STEP  # control steps per decision, for the control-step rates only
 SUCCESS_WINDOW = 50  # episodes in the running success rate
 LOG_COLUMNS: tuple[str, ...] = ("episode", "decision", "env", "skill", "success", "control_steps", "return",
                                 "wall_s", "prev_skill", "episode_seed")
@@ -301,7 +300,7 @@ class SSPTrainer:
         return {
             "algorithm": "sac-n-gmm", "mode": "online", **self.run_info,
             "chained_episodes": run.chained, "prefix_control_steps": run.prefix_steps,
-            "decisions": run.decisions, "control_steps_approx": MACRO_STEPS_PER_DECISION * run.decisions,
+            "decisions": run.decisions, "control_steps_approx": MACRO_STEP * run.decisions,
             "episodes_finished": len(s), "workers": workers,
             "success_rate_last_50": float(np.mean(s[-SUCCESS_WINDOW:])) if s else None,
             "elapsed_s": round(elapsed, 1), "decisions_per_s": run.decisions / elapsed if elapsed else None,
