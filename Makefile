@@ -86,7 +86,7 @@ demos-transitions-ship: $(STAMP)
 
 # Refit the shipped skills from the shipped demonstrations, and re-run the N-GMM baseline.
 skills: $(STAMP)
-	$(BIN)/skillgraph-fit --all --overwrite
+	$(BIN)/skillgraph-fit --all --overwrite   # K=8 k-means from recordings/demos + recordings/demos_transitions
 
 eval-ngmm: $(STAMP)
 	$(BIN)/skillgraph-eval --policy n-gmm --out recordings/eval/n-gmm

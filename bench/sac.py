@@ -31,7 +31,9 @@ machine noise hits every line alike; medians reported; one torch thread everywhe
   warnings random deltas cause are silenced). And the physics alone: ``stepSimulation``
   calls/s of the same world (a decision is 16 control steps x 8 substeps).
 
-Projection for ``--interactions`` (500K) decisions on 2 cores, from the medians:
+Projection for ``--interactions`` (500K) on 2 cores, from the medians. An interaction is
+one control step, as the SAC-N-GMM paper and its code count it, and one decision holds for
+16 of them: N = interactions / 16 decisions (500K interactions = 31,250 decisions).
 
 * serial: ``N * (1/collect_2proc + t_act + t_agent_update)`` (collection at the 2-process
   rate, then one full agent update -- SAC + latents + AE -- per decision);
@@ -42,8 +44,10 @@ Projection for ``--interactions`` (500K) decisions on 2 cores, from the medians:
   agent; and the floors that no learner can beat: collection alone
   (``N / collect_2proc``) and the physics substeps alone (``N * 128 / steps_per_s / 2``).
 
-Goals (from the SAC-N-GMM issue): our updates/s >= SB3's; 500K interactions <= 1 hour on
-2 cores (the paper: 8.5 h on an RTX 2080 Ti). Results go to ``bench/sac.json``.
+Goals: our updates/s >= SB3's; SSP of 500K interactions <= 5 minutes of wall time on the
+2 cores (the skill-chaining issue; the paper: 8.5 h on an RTX 2080 Ti), reported with its
+ratio to the physics floor measured in the same run (``ssp_over_physics_floor``, the
+shipped recipe's two-core bound over the physics floor). Results go to ``bench/sac.json``.
 """
 
 from __future__ import annotations
@@ -232,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement per round")
     ap.add_argument("--buffer", type=int, default=10_000, help="random transitions in each SAC replay buffer")
     ap.add_argument("--image-buffer", type=int, default=2_048, help="transitions in our image replay")
-    ap.add_argument("--interactions", type=int, default=500_000, help="decisions for the projection")
+    ap.add_argument("--interactions", type=int, default=500_000,
+                    help="interactions (control steps) for the projection; decisions = interactions / 16")
     ap.add_argument("--skills-dir", type=Path, default=REPO / "policies" / "skills")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     # --sb3-worker mode (internal: the driver starts it in the peer interpreter)
@@ -396,7 +401,7 @@ def drive(args: argparse.Namespace) -> int:
 
     keys = [k for k in rounds[0] if k != "workers_2proc"]
     med = {k: statistics.median(r[k] for r in rounds) for k in keys}
-    N = args.interactions
+    N = args.interactions // env.macro_step  # decisions: one holds for macro_step interactions
     t_collect2 = 1.0 / med["decisions_per_s_2proc"]
     t_collect1 = 1.0 / med["decisions_per_s_1proc"]
     t_act = med["act_ms"] / 1e3
@@ -411,7 +416,9 @@ def drive(args: argparse.Namespace) -> int:
     parts = {"collection (2 procs)": N * t_collect2 / 3600, "policy act": N * t_act / 3600,
              "SAC update": N * t_sac / 3600, "AE step + batch latents": N * (t_upd - t_sac) / 3600}
     projection = {
-        "interactions": N,
+        "interactions": args.interactions,
+        "decisions": N,
+        "interactions_per_decision": env.macro_step,
         "serial_formula": "N * (1/decisions_per_s_2proc + act_s + agent_update_s)",
         "serial_hours": serial_h,
         "overlap_formula": "N * max(1/decisions_per_s_1proc + act_s, agent_update_s)  (collector core + learner core)",
@@ -426,8 +433,12 @@ def drive(args: argparse.Namespace) -> int:
         "physics_floor_formula": f"N * {substeps} substeps / physics_substeps_per_s / 2 cores",
         "physics_floor_hours": physics_floor_h,
         "paper_hours_rtx2080ti": 8.5,
+        "ssp_minutes_recipe_bound": recipe_bound_h * 60,
+        "physics_floor_minutes": physics_floor_h * 60,
+        "ssp_over_physics_floor": recipe_bound_h / physics_floor_h,
     }
     goals = {"ours_updates_at_least_sb3": med["ratio_ours_vs_sb3"] >= 1.0,
+             "ssp_500k_interactions_within_5min_recipe_bound": recipe_bound_h * 60 <= 5.0,
              "500k_interactions_within_1h_serial": serial_h <= 1.0,
              "500k_interactions_within_1h_overlap": overlap_h <= 1.0,
              "500k_interactions_within_1h_recipe_bound": recipe_bound_h <= 1.0}

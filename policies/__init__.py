@@ -14,3 +14,6 @@ SAC_Q_AGENT = ROOT / "sac_q" / "agent"  # the shipped SAC-Q stacking agent
 # The demonstrations the skills were fitted from: in a checkout (or an editable install)
 # they sit next to policies/ in recordings/demos; a wheel does not carry them.
 DEMOS_DIR = ROOT.parent / "recordings" / "demos"
+# Demonstrations from where the other skills end and from anywhere above the desk: the
+# shipped skills are fitted from both folders (skillgraph-fit --all).
+TRANSITION_DEMOS_DIR = ROOT.parent / "recordings" / "demos_transitions"

@@ -102,3 +102,34 @@ def test_a_step_after_the_end_is_refused(env):
         env.step(np.zeros(env.action_space.shape, np.float32))
     env.reset(options={"episode_seed": 10_003, "skill": "D"})  # and a reset starts the next one
     env.step(np.zeros(env.action_space.shape, np.float32))
+
+
+@pytest.mark.slow  # a four-skill task simulated
+def test_task_episode_is_the_task_trial_with_a_reward_per_skill(world):
+    """task="DACB" (fine-tuning): zero actions reproduce the evaluation's task trial of the
+    same seed -- skills completed, control steps -- with 10 per completed skill, the active
+    skill handed over in the observation, terminated only when the whole task is done."""
+    from sim_bridge.tabletop.skill_rollout import run_task
+
+    env = RefineEnv(SKILLS, task="DACB")
+    try:
+        obs, info = env.reset(options={"episode_seed": 20_001})
+        assert info["skill"] == "D" and obs["skill"].argmax() == 3
+        total, skills_seen, done = 0.0, ["D"], False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
+            total += reward
+            done = terminated or truncated
+            if not done and env.skill != skills_seen[-1]:
+                skills_seen.append(env.skill)
+                assert obs["skill"].argmax() == ["A", "B", "C", "D", "A'", "B'", "C'"].index(env.skill)
+        trial = run_task(world, "DACB", SKILLS, 20_001)
+        assert info["completed"] == trial.completed
+        assert info["steps"] == sum(r.steps for r in trial.runs)
+        assert total == 10.0 * trial.completed
+        assert terminated == (trial.completed == 4) and truncated == (trial.completed < 4)
+        assert skills_seen == list("DACB")[:len(trial.runs)]
+        with pytest.raises(ValueError, match="no skill or chain_prob"):
+            RefineEnv(SKILLS, task="AB", skill="A")
+    finally:
+        env.close()

@@ -130,3 +130,17 @@ def test_eval_cli_reports_a_bad_skill_file(tmp_path, capsys):
     assert "B.json" in capsys.readouterr().err
     assert evaluate.main(["--tasks", "AXB", "--out", str(tmp_path / "o")]) == 2
     assert "'X'" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # a K=8 fit
+def test_fit_cli_defaults_make_the_shipped_skill(tmp_path, capsys):
+    """The shipped skills are what `skillgraph-fit --all` makes from the shipped demonstrations
+    (K=8, k-means, SSP + transition demonstrations): refitting D gives D.json's mixture."""
+    out = tmp_path / "D.json"
+    folders = [REPO / "recordings" / "demos" / "D", REPO / "recordings" / "demos_transitions" / "D"]
+    assert fit_cli.main(["--demos", *map(str, folders), "--out", str(out)]) == 0
+    mine, shipped = load_skill(out), load_skill(SKILLS_DIR / "D.json")
+    assert mine.n_components == shipped.n_components == 8
+    np.testing.assert_allclose(mine.gmm.means_e, shipped.gmm.means_e, atol=1e-9)
+    np.testing.assert_allclose(mine.gmm.priors, shipped.gmm.priors, atol=1e-9)
+    np.testing.assert_allclose(mine.goal, shipped.goal, atol=1e-12)

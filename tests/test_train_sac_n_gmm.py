@@ -223,3 +223,41 @@ def test_the_core_loop_runs_any_vector_env_and_its_bag_gives_back_its_buffer(tmp
     with pytest.raises(SkillgraphError):
         SSPTrainer(tiny(), skills, tmp_path / "again", env_fn, record_bags=tmp_path / "bag").run(4)
     assert envs[-1].closed
+
+
+class _Sampled(Exception):
+    pass
+
+
+def test_snapshots_and_a_resumed_agent_that_never_acts_at_random(tmp_path):
+    """--snapshot-at keeps the agent at that decision count; a resumed agent (fine-tuning)
+    acts from its first decision: the action space is never sampled, even before
+    learning_starts."""
+    skills = load_skills(SKILLS_DIR)
+    trainer = SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "run", lambda: _FakeVectorEnv(skills),
+                         capacity=32)
+    trainer.run(12, save_every=100, snapshots=(6,))
+    snap = json.loads((tmp_path / "run" / "agent_at_6" / "agent.json").read_text())
+    assert snap["decisions"] == 6 and not (tmp_path / "run" / "agent_at_12").exists()
+
+    def no_sampling_env() -> _FakeVectorEnv:
+        env = _FakeVectorEnv(skills)
+        def sample(*_a, **_k):
+            raise _Sampled("the action space was sampled")
+
+        env.action_space.sample = sample
+        return env
+
+    resumed = SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "ft", no_sampling_env, capacity=32,
+                         resume=tmp_path / "run" / "agent")
+    assert not resumed.random_warmup
+    summary = resumed.run(8, save_every=100)
+    assert summary["decisions"] == 8 and summary["sac_updates"] == trainer.agent.sac.updates + 2 * 2
+    with pytest.raises(_Sampled):  # a fresh agent does sample during its warm-up
+        SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "fresh", no_sampling_env, capacity=32).run(2)
+
+
+def test_finetune_refuses_a_folder_without_an_agent(tmp_path, capsys):
+    assert train.main(["finetune", "--from", str(tmp_path), "--task", "BDCA", "--steps", "10"]) == 2
+    assert "not a saved agent folder" in capsys.readouterr().err
+    assert train.main(["finetune", "--from", str(tmp_path), "--task", "BXCA", "--steps", "10"]) == 2

@@ -1,12 +1,20 @@
 """``skillgraph-fit``: fit Riemannian GMM skills from demonstration bags.
 
     skillgraph-fit --demos recordings/demos/A --out policies/skills/A.json
-    skillgraph-fit --all                      # every skill: recordings/demos/<slug> -> policies/skills/<slug>.json
+    skillgraph-fit --all                      # every skill: the shipped skills from the shipped demonstrations
     skillgraph-fit --demos recordings/demos/C --k 6 --init kmeans --seed 3 --out recordings/C6.json
     skillgraph-fit --all --demos-root recordings/demos recordings/demos_transitions --k 6   # several roots
 
 Several folders (``--demos A B``, ``--demos-root R1 R2``) are fitted as one set of
 demonstrations: the union of their bags.
+
+The defaults are the shipped skills': K = 8 components initialised by k-means, fitted from
+the SSP demonstrations (``recordings/demos``) together with the ones that start where the
+other skills end and anywhere above the desk (``recordings/demos_transitions``). Why K = 8
+and not the official code's 4, measured on the transition matrix (raw skills, 5 starts per pair,
+seed set 0): pairs below 80 % were 30 of 42 for K = 4 from the SSP demonstrations (10 starts)
+alone, 14 for K = 8 with the transition demonstrations, 12 for K = 12 -- which broke A
+after C (0/5) and so the task CADB; see ``recordings/eval/transitions-refit-experiment``.
 """
 
 from __future__ import annotations
@@ -16,13 +24,15 @@ import logging
 import sys
 from pathlib import Path
 
-from policies import DEMOS_DIR, SKILLS_DIR
+from policies import DEMOS_DIR, SKILLS_DIR, TRANSITION_DEMOS_DIR
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import SKILLS
-from skillgraph.skills.fitting import DEFAULT_COMPONENTS, DEFAULT_REG, find_demo_bags, fit_skill
+from skillgraph.skills.fitting import DEFAULT_REG, find_demo_bags, fit_skill
 from skillgraph.skills.skill_file import save_skill
 
-DEFAULT_DEMOS = DEMOS_DIR
+DEFAULT_DEMOS = [DEMOS_DIR, TRANSITION_DEMOS_DIR]
+SHIPPED_COMPONENTS = 8  # see the module docstring
+SHIPPED_INIT = "kmeans"
 DEFAULT_SKILLS = SKILLS_DIR
 
 
@@ -35,13 +45,15 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--all", action="store_true",
                      help=f"fit all 7 skills from --demos-root/<slug> into --out-dir/<slug>.json")
     p.add_argument("--out", type=Path, help="skill file to write (.json); required with --demos")
-    p.add_argument("--demos-root", type=Path, nargs="+", default=[DEFAULT_DEMOS],
+    p.add_argument("--demos-root", type=Path, nargs="+", default=DEFAULT_DEMOS,
                    help="with --all: folders holding <slug>/ demonstration folders, fitted together "
-                        "(default: the shipped recordings/demos)")
+                        "(default: the shipped recordings/demos and recordings/demos_transitions)")
     p.add_argument("--out-dir", type=Path, default=DEFAULT_SKILLS, help=f"with --all (default {DEFAULT_SKILLS})")
     p.add_argument("--skill", help="skill id if the bags do not say (they do when made by skillgraph-demos)")
-    p.add_argument("--k", type=int, default=DEFAULT_COMPONENTS, help=f"mixture components (default {DEFAULT_COMPONENTS})")
-    p.add_argument("--init", choices=("time", "kmeans"), default="time", help="EM initialisation (default time)")
+    p.add_argument("--k", type=int, default=SHIPPED_COMPONENTS,
+                   help=f"mixture components (default {SHIPPED_COMPONENTS}, the shipped skills')")
+    p.add_argument("--init", choices=("time", "kmeans"), default=SHIPPED_INIT,
+                   help=f"EM initialisation (default {SHIPPED_INIT})")
     p.add_argument("--seed", type=int, default=0, help="fitting seed (k-means init; default 0)")
     p.add_argument("--reg", type=float, default=DEFAULT_REG, help=f"covariance regularisation (default {DEFAULT_REG})")
     p.add_argument("--max-iter", type=int, default=200, help="EM iterations at most (default 200)")

@@ -5,6 +5,7 @@
     skillgraph-train sac-n-gmm --steps 4000 --record-bags recordings/rollouts/s0   # keep the rollouts
     skillgraph-train sac-n-gmm --from-bags recordings/rollouts/s0 --steps 4000      # learn from them, no sim
     skillgraph-train sac-q --help                                                  # box stacking
+    skillgraph-train finetune --from recordings/train/sac-n-gmm-s0/agent --task BDCA --steps 15625
 
 SAC-N-GMM (the loop: ``skillgraph.sacngmm.ssp``): each episode draws a random skill and a
 random SSP start (scene in that skill's precondition) in the macro-step refinement
@@ -25,7 +26,15 @@ replay buffer from such bags and runs ``--steps`` gradient updates with no simul
 Written to ``--out``: ``log.csv`` (per episode), ``summary.json`` (config, seeds, versions,
 rates), ``curve.png`` (success rate), and the agent (``agent/``), saved every
 ``--save-every`` decisions and at the end; the last good checkpoint stays if training
-stops on NaN/inf. ``--resume DIR`` continues from a saved agent (its config wins).
+stops on NaN/inf. ``--resume DIR`` continues from a saved agent (its config wins);
+``--snapshot-at N`` also keeps the agent as it was after N decisions (``agent_at_<N>/``).
+
+Task fine-tuning (``finetune``, the paper's section 5.2): a pretrained agent goes on
+learning on one task (``--task``), each episode the whole task from a seeded task start,
+with the sparse reward of 10 per completed skill (``sim_bridge.tabletop.refine_env``,
+task episodes). The agent acts from its first decision (no random warm-up); the replay
+starts empty. The paper's split: 250K SSP interactions (15,625 decisions, ``--snapshot-at
+15625``) plus 250K of fine-tuning (``--steps 15625``) against 500K of SSP alone.
 """
 
 from __future__ import annotations
@@ -58,7 +67,7 @@ __all__ = ["SSPTrainer", "main", "make_refine_env", "ssp_trainer", "train"]
 
 
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
-                    chain_prob: float = 0.0):
+                    chain_prob: float = 0.0, task: str | None = None):
     """Top-level (picklable) factory for environment worker processes."""
     import logging
     import multiprocessing
@@ -74,13 +83,14 @@ def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bo
 
     skills = load_skills(Path(skills_dir))
     mask = rotation_free_mask(next(iter(skills.values()))) if no_quaternion else None
-    return RefineEnv(skills, skill=skill, field_mask=mask, chain_prob=chain_prob)
+    return RefineEnv(skills, skill=skill, field_mask=mask, chain_prob=chain_prob, task=task)
 
 
-def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool, chain_prob: float = 0.0):
+def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool, chain_prob: float = 0.0,
+                task: str | None = None):
     from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 
-    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob)] * workers
+    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob, task)] * workers
     # SAME_STEP: a finished episode's last observation comes back in info["final_obs"] and
     # the reset observation in obs, so every step yields one transition per worker.
     return AsyncVectorEnv(fns, context="spawn", autoreset_mode=AutoresetMode.SAME_STEP)
@@ -88,18 +98,21 @@ def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion
 
 def ssp_trainer(cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2, record_bags: Path | None = None,
                 resume: Path | None = None, capacity: int | None = None, skill: str | None = None,
-                no_quaternion: bool = False, chain_prob: float = 0.0) -> SSPTrainer:
+                no_quaternion: bool = False, chain_prob: float = 0.0, task: str | None = None) -> SSPTrainer:
     """An SSP trainer over ``workers`` refinement-env processes (``sim_bridge.tabletop.refine_env``).
 
     ``skill`` fixes the env's skill (n-sac-gmm), ``no_quaternion`` zeroes the deltas' rotation
-    fields, ``chain_prob`` is the fraction of chained starts (``--chain-starts``)."""
+    fields, ``chain_prob`` is the fraction of chained starts (``--chain-starts``), ``task``
+    makes every episode that whole task (fine-tuning)."""
     if workers < 1:
         raise SkillgraphError(f"--workers must be >= 1, got {workers}")
     if not 0.0 <= chain_prob <= 1.0:
         raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
-    env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob)
-    run_info = {"algorithm": "sac-n-gmm" if skill is None else f"n-sac-gmm/{skill}",
-                "no_quaternion": no_quaternion, "chain_starts": chain_prob}
+    env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob, task)
+    algorithm = "sac-n-gmm" if skill is None else f"n-sac-gmm/{skill}"
+    run_info = {"algorithm": algorithm if task is None else f"sac-n-gmm/finetune/{task}",
+                "no_quaternion": no_quaternion, "chain_starts": chain_prob, "task": task,
+                "resumed_from": None if resume is None else str(resume)}
     return SSPTrainer(cfg, load_skills(skills_dir), out, env_fn, record_bags=record_bags, resume=resume,
                       capacity=capacity, run_info=run_info)
 
@@ -117,10 +130,11 @@ def _ssp_bar(steps: int, enabled: bool) -> Iterator[Callable[[SSPProgress], None
         yield show
 
 
-def run_online(trainer: SSPTrainer, steps: int, save_every: int = 1000, progress: bool = True) -> dict:
+def run_online(trainer: SSPTrainer, steps: int, save_every: int = 1000, progress: bool = True,
+               snapshots: tuple[int, ...] = ()) -> dict:
     """``trainer.run`` with a progress bar, then ``curve.png`` from the run's ``log.csv``."""
     with _ssp_bar(steps, progress) as show:
-        summary = trainer.run(steps, save_every, show)
+        summary = trainer.run(steps, save_every, show, snapshots)
     _plot(_successes(trainer.out / "log.csv"), trainer.out / "curve.png")
     return summary
 
@@ -204,6 +218,8 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
                    help="learn from these rollout bags (or folders of bags), no simulator")
     p.add_argument("--resume", type=Path, default=None, help="continue from this saved agent folder")
+    p.add_argument("--snapshot-at", type=int, nargs="+", default=[], metavar="N",
+                   help="also keep the agent after N decisions in OUT/agent_at_<N>/ (e.g. 15625: 250K interactions)")
     p.add_argument("--no-quaternion", action="store_true",
                    help="ablation: no orientation refinement (the deltas' rotation fields are zeroed)")
     p.add_argument("--chain-starts", type=float, default=0.0, metavar="P",
@@ -243,7 +259,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
                               no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
         _pretrain(trainer, args)
-        summary = run_online(trainer, args.steps, args.save_every)
+        summary = run_online(trainer, args.steps, args.save_every, snapshots=tuple(args.snapshot_at))
         keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
     print(json.dumps({k: summary[k] for k in keys}, indent=1))
     print(f"written to {out}/ (summary.json, agent/{', log.csv, curve.png' if not args.from_bags else ''})")
@@ -287,12 +303,53 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
     return 0 if total["stopped"] is None else 1
 
 
+def _add_finetune_parser(sub) -> None:
+    p = sub.add_parser("finetune", help="task fine-tuning: a pretrained SAC-N-GMM agent goes on learning on one task",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--from", dest="from_agent", type=Path, required=True,
+                   help="the pretrained agent folder (e.g. recordings/train/sac-n-gmm-s0/agent_at_15625)")
+    p.add_argument("--task", required=True, help="the task string, e.g. BDCA or \"AB'C'D\"")
+    p.add_argument("--steps", type=int, required=True,
+                   help="decisions of fine-tuning (1 decision = 16 interactions: 15625 = 250K interactions)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the task starts and the updates (default 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default recordings/train/finetune-<task slug>-s<seed>)")
+    p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
+                   help="skill files: the ones the agent was pretrained on (default policies/skills)")
+    p.add_argument("--workers", type=int, default=2, help="environment processes (default 2: both cores)")
+    p.add_argument("--save-every", type=int, default=1000)
+
+
+def _run_finetune(args: argparse.Namespace) -> int:
+    from skillgraph.skill_ids import parse_task, skill_info
+
+    torch.set_num_threads(1)
+    seed = check_seed(args.seed, "--seed")
+    if args.steps < 1:
+        raise SkillgraphError("--steps must be >= 1")
+    ids = parse_task(args.task)
+    if not (args.from_agent / "agent.json").is_file():
+        raise SkillgraphError(f"--from {args.from_agent}: not a saved agent folder (no agent.json)")
+    slug = "-".join(skill_info(s).slug for s in ids)
+    out = args.out or Path("recordings/train") / f"finetune-{slug}-s{seed}"
+    cfg = SACNGMMConfig(seed=seed)  # only the seed is used: the pretrained agent's config wins
+    trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, resume=args.from_agent,
+                          capacity=min(cfg.buffer_size, args.steps), task="".join(ids))
+    summary = run_online(trainer, args.steps, args.save_every)
+    keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
+    print(json.dumps({k: summary[k] for k in keys}, indent=1))
+    print(f"written to {out}/ (summary.json, agent/, log.csv (return / 10 = skills completed), curve.png: "
+          f"whole-task success)")
+    return 0 if summary["stopped"] is None else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="skillgraph-train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="algorithm", required=True, metavar="{sac-n-gmm,n-sac-gmm,sac-q}")
+    sub = p.add_subparsers(dest="algorithm", required=True, metavar="{sac-n-gmm,n-sac-gmm,finetune,sac-q}")
     _add_ssp_parsers(sub)
-    runners = {"sac-n-gmm": _run_sac_n_gmm, "n-sac-gmm": _run_sac_n_gmm}
+    _add_finetune_parser(sub)
+    runners = {"sac-n-gmm": _run_sac_n_gmm, "n-sac-gmm": _run_sac_n_gmm, "finetune": _run_finetune}
     try:
         from ros_nodes.cli import train_sacq
     except ImportError:  # SAC-Q lives in its own module; without it only sac-n-gmm is offered

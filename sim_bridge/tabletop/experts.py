@@ -26,6 +26,10 @@ from sim_bridge.tabletop.world import SceneState
 from skillgraph.skill_ids import canonical_skill_id
 
 FREE_SPEED_M = 0.012  # per control step (0.36 m/s) in free space
+# Above the desk nothing can be hit: the transit moves faster, so a skill that starts at
+# another part (lift, across, down) still fits SKILL_STEP_LIMIT (at FREE_SPEED_M, five
+# transitions needed 129-155 steps and the skills learned from them ran out of steps).
+TRANSIT_SPEED_M = 0.02  # per control step (0.6 m/s)
 CONTACT_SPEED_M = 0.006  # per control step (0.18 m/s) while pushing or pulling
 TURN_SPEED_RAD = 0.06  # per control step
 GRIPPER_CLOSED_M = 0.0
@@ -184,8 +188,9 @@ def transit_waypoints(start: np.ndarray, first: Waypoint, scene: SceneState,
     if not transit_needed(start, first, scene, layout):
         return []
     z = max(TRANSIT_Z_M, float(start[2]))
-    return [Waypoint(np.array([start[0], start[1], z]), tolerance_m=TRANSIT_TOLERANCE_M),
-            Waypoint(np.array([first.position[0], first.position[1], z]), tolerance_m=TRANSIT_TOLERANCE_M)]
+    return [Waypoint(np.array([start[0], start[1], z]), speed_m=TRANSIT_SPEED_M, tolerance_m=TRANSIT_TOLERANCE_M),
+            Waypoint(np.array([first.position[0], first.position[1], z]), speed_m=TRANSIT_SPEED_M,
+                     tolerance_m=TRANSIT_TOLERANCE_M)]
 
 
 @dataclass(frozen=True)

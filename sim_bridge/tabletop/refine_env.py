@@ -25,6 +25,15 @@ handle after A is ~0.2 m from it), and a refiner trained only on SSP starts meet
 poses first at evaluation. A prefix skill that fails, or leaves the scene outside the
 episode skill's precondition, falls back to the plain SSP start of the same seed. Which
 episodes chain, and with what, follows from the episode seed alone.
+
+Task episodes (``task="BDCA"``: task-specific fine-tuning, paper section 5.2): one episode
+is the whole task from its seeded start (``skill_rollout.reset_for`` with the task's
+skills, so the same start as ``skillgraph-eval``'s task trials for a seed). Each skill that
+succeeds gives ``success_reward`` and hands over to the next one at the next decision (a
+decision never spans two skills: its delta belongs to one skill's parameters); the
+episode terminates when the last skill succeeds and is truncated at the first skill that
+runs out of steps, as a task trial ends there. ``info["completed"]`` counts the skills
+done in order; ``info["success"]`` is the whole task.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ from sim_bridge.tabletop.transitions import raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
-from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id
+from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id, parse_task
 from skillgraph.skills.refinement import N_FIELDS
 from skillgraph.skills.skill import Skill
 from skillgraph.task_machine import TaskMachine
@@ -59,10 +68,13 @@ class RefineEnv(gym.Env):
     def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
                  max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
                  region: StartRegion = SSP_REGION, render_mode: str | None = None,
-                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0) -> None:
+                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0, task: str | None = None) -> None:
         super().__init__()
         if not 0.0 <= chain_prob <= 1.0:
             raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
+        self.task = None if task is None else parse_task(task)
+        if self.task is not None and (skill is not None or chain_prob > 0):
+            raise ValueError("a task episode fixes its own skills and starts: no skill or chain_prob with task")
         missing = [s for s in SKILL_IDS if s not in skills]
         if missing:
             raise KeyError(f"RefineEnv needs all seven skills; missing {missing}")
@@ -118,12 +130,17 @@ class RefineEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
-        prev, prefix_steps = self._chained_start(episode_seed) if self.chain_prob > 0 else (None, 0)
-        if prev is None:
-            # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
-            self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
-        self._task = TaskMachine([self.skill], is_success, self.max_skill_steps)
+        if self.task is not None:
+            _, episode_seed = choose_episode(options, self.np_random, self.task[0])
+            self.skill, prev, prefix_steps = self.task[0], None, 0
+            self._start_scene = reset_for(self.world, self.task, episode_seed, self.region)
+        else:
+            self.skill, episode_seed = choose_episode(options, self.np_random, self.fixed_skill)
+            prev, prefix_steps = self._chained_start(episode_seed) if self.chain_prob > 0 else (None, 0)
+            if prev is None:
+                # Same start as the N-GMM evaluation for the same seed: the refiner's gain is comparable.
+                self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
+        self._task = TaskMachine(self.task or [self.skill], is_success, self.max_skill_steps)
         self._task.feed(0, self._start_scene)
         self._steps = 0
         return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0,
@@ -163,11 +180,14 @@ class RefineEnv(gym.Env):
             ended = self._task.feed(self._steps, self.world.scene_state()).ended
             if ended is not None:
                 break
-        success = ended is not None and ended.success
+        reward = self.success_reward if ended is not None and ended.success else 0.0
         truncated = ended is not None and not ended.success  # the step limit ran out
-        reward = self.success_reward if success else 0.0
-        info: dict[str, Any] = {"skill": self.skill, "success": success, "steps": self._steps}
-        return self._obs(), reward, success, truncated, info
+        terminated = self._task.done and not truncated  # the last skill succeeded
+        info: dict[str, Any] = {"skill": self.skill, "success": terminated, "steps": self._steps,
+                                "completed": self._task.completed}
+        if not self._task.done:
+            self.skill = self._task.active  # a task hands over to its next skill
+        return self._obs(), reward, terminated, truncated, info
 
     def render(self):
         return self.world.static_image() if self.render_mode == "rgb_array" else None

@@ -13,7 +13,7 @@ the next episode's reset observation in the observation itself. The refinement e
 ``sim_bridge.tabletop.refine_env`` is one; the command (``skillgraph-train``) builds it.
 
 The loop: each step the actions come from ``action_space.sample()`` for the first
-``learning_starts`` decisions (unless ``residual_init``), then from the agent. While the
+``learning_starts`` decisions (unless ``residual_init`` or a resumed agent), then from the agent. While the
 workers simulate, this process runs ``updates_per_step`` SAC updates per worker and
 decision (the autoencoder every ``ae_updates_every``): collection and learning overlap,
 and the result depends only on the seed and the worker count. Every worker's transition
@@ -191,6 +191,10 @@ class SSPTrainer:
         self.record_bags = record_bags
         self.run_info = dict(run_info or {})
         self.replay = ImageReplay(capacity or self.cfg.buffer_size, self.agent.low_dim, act_dim)
+        # A resumed (or fine-tuned) agent acts from its first decision: uniform random deltas
+        # would only undo what it learned. The replay still fills for learning_starts decisions.
+        self.random_warmup = resume is None and not self.cfg.residual_init
+        self._snapshots: tuple[int, ...] = ()
 
     def low_of(self, skill: str, ee_pose: np.ndarray) -> np.ndarray:
         """The image-free observation part from a skill id and pose (the bag reader's view)."""
@@ -200,9 +204,13 @@ class SSPTrainer:
 
     # -- online: collect + learn ------------------------------------------------------
     def run(self, steps: int, save_every: int = 1000,
-            progress: Callable[[SSPProgress], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[SSPProgress], None] | None = None,
+            snapshots: tuple[int, ...] = ()) -> dict[str, Any]:
         """Collect ``steps`` decisions (all workers together) and learn; returns the summary
-        written to ``out/summary.json``. ``progress`` is called after each step of all workers."""
+        written to ``out/summary.json``. ``progress`` is called after each step of all workers;
+        at each decision count in ``snapshots`` the agent is also kept in ``agent_at_<N>/``
+        (e.g. the half-budget agent that task fine-tuning starts from)."""
+        self._snapshots = tuple(sorted(int(n) for n in snapshots))
         if self.env_fn is None:
             raise SkillgraphError("this SSPTrainer has no env factory: it can only learn from bags")
         torch.set_num_threads(1)  # small batches on 2 shared cores: one thread is far faster
@@ -234,7 +242,7 @@ class SSPTrainer:
         obs, info = envs.reset(seed=cfg.seed)
         episodes = [self._start_episode(i, obs, info, run) for i in range(n)]
         while run.decisions < steps:
-            if run.decisions < cfg.learning_starts and not cfg.residual_init:
+            if run.decisions < cfg.learning_starts and self.random_warmup:
                 actions = envs.action_space.sample()
             else:
                 actions = agent.act_batch(obs)
@@ -249,6 +257,9 @@ class SSPTrainer:
             obs = step.next_obs
             if run.decisions // save_every != (run.decisions - n) // save_every:
                 self.agent.save(self.out / "agent", {"decisions": run.decisions})
+            for at in self._snapshots:
+                if run.decisions - n < at <= run.decisions:
+                    self.agent.save(self.out / f"agent_at_{at}", {"decisions": run.decisions})
             if progress is not None:
                 recent = run.successes[-SUCCESS_WINDOW:]
                 progress(SSPProgress(run.decisions, run.decisions / (time.perf_counter() - run.t0),

@@ -3,9 +3,9 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data:
     control_hz: '30'
-    control_steps: '97'
-    final_scene: '{"drawer": 0.12521274793021933, "slider": 0.03260133006708849, "switch":
-      0.18378022230821922, "button": 6.277094526108276e-20, "lightbulb": true, "led":
+    control_steps: '81'
+    final_scene: '{"drawer": 0.12521264866115484, "slider": 0.03260133006708849, "switch":
+      0.18378022230821922, "button": -4.684859657896958e-17, "lightbulb": true, "led":
       true}'
     generator: skillgraph-demos (scripted noisy waypoint expert)
     prefix_skill: D
@@ -26,15 +26,15 @@ rosbag2_bagfile_information:
       "3.2.7", "torch": "2.13.0+cpu", "rosbags": "0.11.9", "mcap": "1.6.0", "gymnasium":
       "1.4.0"}'
   duration:
-    nanoseconds: 3233333334
+    nanoseconds: 2700000000
   files:
   - duration:
-      nanoseconds: 3233333334
-    message_count: 687
+      nanoseconds: 2700000000
+    message_count: 575
     path: A_after_D_seed41801.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 687
+  message_count: 575
   relative_file_paths:
   - A_after_D_seed41801.mcap
   ros_distro: rosbags
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /scene/joint_states
       offered_qos_profiles:
@@ -134,7 +134,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /scene/lights
       offered_qos_profiles:
@@ -157,7 +157,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /gripper/command
       offered_qos_profiles:
@@ -180,7 +180,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 98
+  - message_count: 82
     topic_metadata:
       name: /skill/pose_target
       offered_qos_profiles:

@@ -3,10 +3,9 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data:
     control_hz: '30'
-    control_steps: '83'
+    control_steps: '63'
     final_scene: '{"drawer": 0.014547389020171143, "slider": 0.06787029681187255,
-      "switch": -0.0038504162339573025, "button": 0.0, "lightbulb": false, "led":
-      true}'
+      "switch": -0.003964577982425804, "button": 0.0, "lightbulb": false, "led": true}'
     generator: skillgraph-demos (scripted noisy waypoint expert)
     prefix_skill: C'
     prefix_start_scene: '{"drawer": 0.014547389020171143, "slider": 0.21864272674694896,
@@ -25,15 +24,15 @@ rosbag2_bagfile_information:
       "3.2.7", "torch": "2.13.0+cpu", "rosbags": "0.11.9", "mcap": "1.6.0", "gymnasium":
       "1.4.0"}'
   duration:
-    nanoseconds: 2766666667
+    nanoseconds: 2100000000
   files:
   - duration:
-      nanoseconds: 2766666667
-    message_count: 589
+      nanoseconds: 2100000000
+    message_count: 449
     path: B_prime_after_C_prime_seed44100.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 589
+  message_count: 449
   relative_file_paths:
   - B_prime_after_C_prime_seed44100.mcap
   ros_distro: rosbags
@@ -41,7 +40,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -64,7 +63,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -87,7 +86,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -110,7 +109,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /scene/joint_states
       offered_qos_profiles:
@@ -133,7 +132,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /scene/lights
       offered_qos_profiles:
@@ -156,7 +155,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /gripper/command
       offered_qos_profiles:
@@ -179,7 +178,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 84
+  - message_count: 64
     topic_metadata:
       name: /skill/pose_target
       offered_qos_profiles:

@@ -3,9 +3,9 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data:
     control_hz: '30'
-    control_steps: '46'
+    control_steps: '43'
     final_scene: '{"drawer": 0.11439073148939871, "slider": 0.21418653025098955, "switch":
-      0.27195004731183825, "button": -0.010448199360008742, "lightbulb": true, "led":
+      0.27195004731183825, "button": -0.010448182985855828, "lightbulb": true, "led":
       true}'
     generator: skillgraph-demos (scripted noisy waypoint expert)
     quaternion_order: xyzw
@@ -22,15 +22,15 @@ rosbag2_bagfile_information:
       "3.2.7", "torch": "2.13.0+cpu", "rosbags": "0.11.9", "mcap": "1.6.0", "gymnasium":
       "1.4.0"}'
   duration:
-    nanoseconds: 1533333333
+    nanoseconds: 1433333333
   files:
   - duration:
-      nanoseconds: 1533333333
-    message_count: 330
+      nanoseconds: 1433333333
+    message_count: 309
     path: D_wide_seed50002.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 330
+  message_count: 309
   relative_file_paths:
   - D_wide_seed50002.mcap
   ros_distro: rosbags
@@ -38,7 +38,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -61,7 +61,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -84,7 +84,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -107,7 +107,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /scene/joint_states
       offered_qos_profiles:
@@ -130,7 +130,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /scene/lights
       offered_qos_profiles:
@@ -153,7 +153,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /gripper/command
       offered_qos_profiles:
@@ -176,7 +176,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 47
+  - message_count: 44
     topic_metadata:
       name: /skill/pose_target
       offered_qos_profiles:
