@@ -10,6 +10,11 @@ from step t on) and ``/skill/active`` on every change, and at the end the per-sk
 result on ``/sequencer/result`` (JSON, latched). It prints the result and exits 0 —
 whatever the success; a non-zero exit means an internal error.
 
+Hostile input: a malformed scene state is counted (``malformed_inputs``) and logged at a
+limited rate; one stamped far ahead of the last judged step is not from this run
+(``future_stamps``) and never moves the task on; a second publisher on the scene topics
+is a foreign one (``ros_nodes.runtime.sources``). The counters go into the fault report.
+
     skillgraph-sequencer --ros-args -p task:=ABCD
     skillgraph-sequencer --ros-args -p task:="AB'C" -p max_steps:=200 -p stop_on_failure:=false
 """
@@ -30,12 +35,17 @@ from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
 from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
 from skillgraph.task_machine import TaskMachine, TaskStep
+from skillgraph.wire.faults import RejectLog
+
+# A scene state more control steps ahead of the last judged one than this is not from this run.
+FUTURE_MARGIN_STEPS = 300
 
 PARAMS = (
     Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
@@ -69,6 +79,8 @@ class Sequencer(Node):
         self._joints: dict[int, tuple[list[str], np.ndarray]] = {}
         self._lights: dict[int, dict[str, bool]] = {}
         self._active_published: str | None = None
+        self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
+        self.rejects = RejectLog(self.get_logger().warning)
         self.pub_progress = self.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS,
                                                   qos.qos_for(T.SEQUENCER_PROGRESS))
         self.pub_active = self.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
@@ -76,6 +88,7 @@ class Sequencer(Node):
         # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
         self.create_subscription(JointState, T.SCENE_JOINTS, self._on_joints, qos.qos_for(T.SCENE_JOINTS), raw=True)
         self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
+        self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
         self._started = False
         self._waiting_since = self.get_clock().now()
         self._start_timer = self.create_timer(0.05, self._check_start)
@@ -106,18 +119,30 @@ class Sequencer(Node):
         try:
             stamp, names, pos, _, _ = cdr.parse_joint_state_cdr(data)
         except SkillgraphError as exc:
-            self.get_logger().warning(f"malformed /scene/joint_states ignored: {exc}")
+            self._malformed("/scene/joint_states", exc)
             return
-        self._joints[stamp] = (names, pos)
-        self._drain()
+        self._keep(self._joints, stamp, (names, pos))
 
     def _on_lights(self, data: bytes) -> None:
         try:
             stamp, lights = cdr.parse_lights_cdr(data)
         except SkillgraphError as exc:
-            self.get_logger().warning(f"malformed /scene/lights ignored: {exc}")
+            self._malformed("/scene/lights", exc)
             return
-        self._lights[stamp] = lights
+        self._keep(self._lights, stamp, lights)
+
+    def _malformed(self, topic: str, exc: Exception) -> None:
+        self.counters["malformed_inputs"] += 1
+        self.rejects.warn(f"malformed {topic}", f"malformed {topic} ignored: {exc}")
+
+    def _keep(self, store: dict, stamp: int, value) -> None:
+        step = round(stamp * 1e-9 / CONTROL_DT_S)
+        if step > max(self._last_step, 0) + FUTURE_MARGIN_STEPS:
+            self.counters["future_stamps"] += 1
+            self.rejects.warn("future scene", f"scene state of step {step} while the task is at step "
+                                              f"{self._last_step}: ignored")
+            return
+        store.setdefault(stamp, value)
         self._drain()
 
     def _drain(self) -> None:
@@ -130,8 +155,14 @@ class Sequencer(Node):
             if step <= self._last_step:
                 continue  # a republished state we already judged
             names, pos = joints
-            self._judge(stamp, step, scene_from_arrays(names, pos, lights))
+            try:
+                scene = scene_from_arrays(names, pos, lights)
+            except (SkillgraphError, ValueError) as exc:
+                self._malformed("scene state", exc)
+                continue
+            self._judge(stamp, step, scene)
             self._last_step = step
+            self.counters["steps"] += 1
             # Halves of pairs older than the step just judged will never be completed.
             for old in [s for s in self._joints if s < stamp]:
                 del self._joints[old]

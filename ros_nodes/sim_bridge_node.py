@@ -14,8 +14,15 @@ Modes:
             a dead executor cannot hang the sim. Results do not depend on DDS timing.
   free      step at real_time_factor x 30 Hz with the latest target, whatever its stamp.
 
-A malformed target (NaN/inf, zero quaternion) is logged, counted and replaced by the
-last good one; the sim keeps running.
+Hostile input. A target is checked before it may take a step: NaN/inf, a zero or
+non-unit quaternion, or a ``frame_id`` other than the robot's base frame make it malformed
+-- counted (``malformed_targets``), logged at a limited rate, and the step still waits for a
+good target (after ``lockstep_timeout_s`` it holds the last good one, counted as a
+timeout). A second target for a step already taken is a counted duplicate
+(``duplicate_targets``), an answer to an older state a stale one. A second publisher on
+``/skill/pose_target`` or ``/gripper/command`` is a foreign one
+(``ros_nodes.runtime.sources``). Every fault ends up in the node's fault report, which
+the launcher sums (``skillgraph.wire.faults``).
 
     skillgraph-sim-bridge --ros-args -p task:=ABCD -p seed:=3
     skillgraph-sim-bridge --ros-args -p mode:=free -p real_time_factor:=2.0
@@ -38,6 +45,7 @@ from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.tabletop.skill_rollout import reset_for
@@ -46,6 +54,7 @@ from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill_ids import parse_task
+from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.topics import BASE_FRAME
 
 PARAMS = (
@@ -86,7 +95,10 @@ class SimBridge(Node):
         pos, quat = self.world.ee_pose()
         self._target = (pos, quat)  # last good target: hold the start pose
         self._gripper_m = 0.0
-        self.counters = {"steps": 0, "malformed_targets": 0, "stale_targets": 0, "timeouts": 0}
+        self.counters = {"steps": 0, "malformed_targets": 0, "stale_targets": 0, "duplicate_targets": 0,
+                         "timeouts": 0}
+        self.rejects = RejectLog(self.get_logger().warning)
+        self._last_stepped = -1  # stamp of the state whose target took the last step
         self._got_first_command = False
         self._published_at = time.monotonic()
 
@@ -105,6 +117,7 @@ class SimBridge(Node):
         self.create_subscription(Float64, T.GRIPPER_COMMAND, self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND),
                                  raw=True)
         self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET), raw=True)
+        self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
         if p["mode"] == "free":
             self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
@@ -151,31 +164,41 @@ class SimBridge(Node):
         self.published[topic] = self.published.get(topic, 0) + 1
 
     def _step(self, target_pos: np.ndarray, target_quat: np.ndarray) -> None:
+        self._last_stepped = self.world.sim_time_ns
         try:
             self.world.step(target_pos, target_quat, self._gripper_m)
             self._target = (target_pos, target_quat)
-        except SkillgraphError as exc:
+        except SkillgraphError as exc:  # checked on arrival already; the world's own check is the last line
             self.counters["malformed_targets"] += 1
-            self.get_logger().warning(f"malformed pose target ({exc}); holding the last good target "
-                                      f"({self.counters['malformed_targets']} so far)")
+            self.rejects.warn("malformed target", f"pose target refused by the world ({exc}); holding the last "
+                                                  "good target")
             self.world.step(*self._target, self._gripper_m)
         self.counters["steps"] += 1
         self.publish_state()
 
     # -- callbacks -------------------------------------------------------------------------
     def _on_target(self, data: bytes) -> None:
+        # Checked before it may take the step: a bad target never uses up a step.
         try:
-            # Values are checked by world.step (a NaN or zero quaternion is a malformed target).
-            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
-        except (ValueError, AttributeError) as exc:
+            stamp, frame, pos, quat = cdr.parse_pose_cdr(data)
+            cdr.check_pose(pos, quat)
+            if frame != BASE_FRAME:
+                raise ValueError(f"frame_id {frame!r}, expected {BASE_FRAME!r}")
+        except (ValueError, AttributeError, SkillgraphError) as exc:
             self.counters["malformed_targets"] += 1
-            self.get_logger().warning(f"unreadable pose target ignored: {exc}")
+            self.rejects.warn("malformed target", f"malformed pose target ignored ({exc}); "
+                                                  f"{self.counters['malformed_targets']} so far")
             return
         self._got_first_command = True
         if self.p["mode"] == "free":
             self._pending = (pos, quat)
             return
         now = self.world.sim_time_ns
+        if stamp == self._last_stepped:
+            self.counters["duplicate_targets"] += 1  # this step was taken already: a second source
+            self.rejects.warn("duplicate target", f"a second pose target for step stamp {stamp} ignored "
+                                                  "(two publishers on the topic?)")
+            return
         if stamp != now:
             self.counters["stale_targets"] += 1  # an answer to an older state (e.g. a republished one)
             return
@@ -184,13 +207,11 @@ class SimBridge(Node):
     def _on_gripper(self, data: bytes) -> None:
         try:
             value = cdr.parse_float64_cdr(data)
+            if not np.isfinite(value):
+                raise ValueError(f"value {value!r}")
         except ValueError as exc:
             self.counters["malformed_targets"] += 1
-            self.get_logger().warning(f"unreadable gripper command ignored: {exc}")
-            return
-        if not np.isfinite(value):
-            self.counters["malformed_targets"] += 1
-            self.get_logger().warning(f"malformed gripper command {value!r} ignored")
+            self.rejects.warn("malformed gripper", f"malformed gripper command ignored: {exc}")
             return
         self._gripper_m = value
 

@@ -10,8 +10,14 @@ exactly the step the sequencer judged, whatever the DDS timing).
 (``skillgraph.sacngmm.macro_step``, the refiner's decision schedule too): the refinement
 rule, bounded and non-cumulative, each delta applied to the skill's original parameters.
 A malformed delta (wrong layout or labels, wrong length, NaN/inf, out of bounds, for
-another skill) or an unknown skill id is logged with the reason, counted in
-``/skill/status`` and ignored: the node keeps executing on its last good parameters.
+another skill) or an unknown skill id is logged with the reason (at a limited rate: a
+flood costs a counter each, not a log line each), counted in ``/skill/status`` and ignored:
+the node keeps executing on its last good parameters. A delta is checked when it arrives,
+so a bad one never takes the place of the step's good one; in lockstep the first good
+delta for a decision step is the one applied, a second is a counted duplicate, one for a
+step already executed a counted stale one, one stamped far ahead of the run a counted
+future one. A second publisher on a topic the node reads is a foreign one
+(``ros_nodes.runtime.sources``); the counters go into the node's fault report.
 
     skillgraph-skill-executor --ros-args -p skills_dir:=policies/skills
 """
@@ -33,11 +39,18 @@ from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skills.skill import Skill
 from skillgraph.skills.skill_file import load_skills
+from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.topics import BASE_FRAME
+
+# A delta or progress stamped further ahead of the newest pose than this is not from this run.
+FUTURE_MARGIN_NS = 10 * 10**9
+# Rejects refresh /skill/status at most this often (a flood must not become a status flood).
+STATUS_ON_REJECT_EVERY_S = 1.0
 
 PARAMS = (
     Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
@@ -64,9 +77,13 @@ class SkillExecutor(Node):
         self.active: str = ""
         self.current: Skill | None = None  # the active skill with its last good delta applied
         self.step_in_skill = 0
-        self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "unknown_skills": 0,
+        self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
+                         "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
                          "wait_timeouts": 0, "repeated_states": 0}
         self.last_reject = ""
+        self.rejects = RejectLog(self.get_logger().warning)
+        self._status_on_reject_at = -float("inf")
+        self._newest_pose = -1
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._progress: dict[int, skill_msgs.Progress] = {}
         self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
@@ -88,6 +105,8 @@ class SkillExecutor(Node):
             self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
                                      qos.qos_for(T.SEQUENCER_PROGRESS))
             self.create_timer(0.05, self._watchdog)
+        self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
+                                   + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
         self.get_logger().info(f"loaded {len(self.skills)} skills from {folder}; lockstep={p['lockstep']}")
         # The first status goes out with the first step: one published at start-up would
         # reach nobody (volatile QoS) and only confuse publish/record accounting.
@@ -98,29 +117,34 @@ class SkillExecutor(Node):
             return
         if skill_id and skill_id not in self.skills:
             self.counters["unknown_skills"] += 1
-            self._reject(f"unknown skill {skill_id!r} (known: {sorted(self.skills)}); keeping {self.active or 'idle'}")
+            self._reject(f"unknown skill {skill_id!r} (known: {sorted(self.skills)}); keeping {self.active or 'idle'}",
+                         "unknown skill")
             return
         self.active = skill_id
         self.current = self.skills[skill_id] if skill_id else None  # a new skill starts unrefined
         self.step_in_skill = 0
         self._publish_status("running" if skill_id else "idle")
 
-    def _reject(self, reason: str) -> None:
+    def _reject(self, reason: str, kind: str) -> None:
         self.last_reject = reason
-        self.get_logger().warning(reason)
-        self._publish_status("running" if self.active else "idle", level=skill_msgs.STATUS_WARN)
+        self.rejects.warn(kind, reason)
+        now = time.monotonic()
+        if now - self._status_on_reject_at >= STATUS_ON_REJECT_EVERY_S:
+            self._status_on_reject_at = now
+            self._publish_status("running" if self.active else "idle", level=skill_msgs.STATUS_WARN)
 
     def _apply(self, d: skill_msgs.ParamDelta) -> None:
         if d.skill_id != self.active:
             self.counters["deltas_rejected"] += 1
-            self._reject(f"delta for skill {d.skill_id!r} while {self.active or 'no skill'} is active: ignored")
+            self._reject(f"delta for skill {d.skill_id!r} while {self.active or 'no skill'} is active: ignored",
+                         "delta for another skill")
             return
         try:
             self.current = self.refinement.apply(self.active, d.delta)
             self.counters["deltas_applied"] += 1
         except SkillgraphError as exc:
             self.counters["deltas_rejected"] += 1
-            self._reject(f"delta rejected, keeping the last good parameters: {exc}")
+            self._reject(f"delta rejected, keeping the last good parameters: {exc}", "bad delta")
 
     # -- callbacks ---------------------------------------------------------------------------
     def _on_active(self, msg: String) -> None:
@@ -131,41 +155,70 @@ class SkillExecutor(Node):
         try:
             prog = skill_msgs.msg_to_progress(msg)
         except SkillgraphError as exc:
-            self._reject(f"malformed sequencer progress ignored: {exc}")
+            self.counters["malformed_inputs"] += 1
+            self._reject(f"malformed sequencer progress ignored: {exc}", "malformed progress")
             return
-        self._progress[prog.stamp_ns] = prog
+        if self._is_future(prog.stamp_ns, "progress"):
+            return
+        if prog.stamp_ns <= self._last_answered:
+            return  # for a step answered already (a late or repeated one): nothing to do
+        self._progress.setdefault(prog.stamp_ns, prog)  # the first for a step counts
         self._seen_progress = True
         self._task_done = self._task_done or prog.state == "done"
         self._drain()
 
     def _on_delta(self, msg: Float64MultiArray) -> None:
+        # Fully checked on arrival: a bad delta is never stored where a good one belongs.
         try:
             d = skill_msgs.msg_to_delta(msg)
+            self.refinement.space(d.skill_id).check(d.delta)
         except SkillgraphError as exc:
             self.counters["deltas_rejected"] += 1
-            self._reject(f"malformed delta rejected: {exc}")
+            self._reject(f"malformed delta rejected: {exc}", "malformed delta")
             return
-        if self.p["lockstep"] and self.p["sync_refiner"]:
-            self._deltas[d.stamp_ns] = d
-            self._drain()
-        else:
+        if not (self.p["lockstep"] and self.p["sync_refiner"]):
             self._apply(d)
+            return
+        if d.stamp_ns <= self._last_answered:
+            self.counters["stale_deltas"] += 1
+            self._reject(f"delta for step stamp {d.stamp_ns}, already executed: ignored", "stale delta")
+            return
+        if self._is_future(d.stamp_ns, "delta"):
+            return
+        if d.stamp_ns in self._deltas:
+            self.counters["duplicate_deltas"] += 1
+            self._reject(f"a second delta for step stamp {d.stamp_ns} ignored (two publishers?)", "duplicate delta")
+            return
+        self._deltas[d.stamp_ns] = d
+        self._drain()
+
+    def _is_future(self, stamp: int, what: str) -> bool:
+        if self._newest_pose < 0 or stamp <= self._newest_pose + FUTURE_MARGIN_NS:
+            return False
+        self.counters["future_stamps"] += 1
+        self._reject(f"{what} stamped {stamp} ns, far ahead of the newest state ({self._newest_pose} ns): ignored",
+                     f"future {what}")
+        return True
 
     def _on_pose(self, data: bytes) -> None:
         try:
             stamp, _, pos, quat = cdr.parse_pose_cdr(data)
             cdr.check_pose(pos, quat)
         except (ValueError, SkillgraphError) as exc:
-            self._reject(f"malformed EE pose ignored: {exc}")
+            self.counters["malformed_inputs"] += 1
+            self._reject(f"malformed EE pose ignored: {exc}", "malformed pose")
             return
         if stamp <= self._last_answered:
             # A state answered already (the sim repeats its first state until someone answers).
             self.counters["repeated_states"] += 1
             return
+        if self._is_future(stamp, "EE pose"):
+            return
+        self._newest_pose = max(self._newest_pose, stamp)
         if not self.p["lockstep"]:
             self._compute(stamp, pos, quat)
             return
-        self._poses[stamp] = (pos, quat)
+        self._poses.setdefault(stamp, (pos, quat))
         self._drain()
 
     # -- the step ----------------------------------------------------------------------------

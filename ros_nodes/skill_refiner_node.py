@@ -10,6 +10,13 @@ schedule and the guarded policy call are the core's macro-step routine
 raises or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
 delta is clipped: this node never publishes a delta outside the bounds.
 
+Hostile input. Observations are kept by stamp, the store bounded; one stamped far ahead
+of the sequencer's progress is not from this run (counted, ``future_stamps``) and never
+decides what is kept. A decision whose observation is gone (a newer pose arrived, its own
+never did) is skipped and counted (``decisions_skipped``), never waited on. Malformed
+messages are counted (``malformed_inputs``) and logged at a limited rate; a second
+publisher on a topic the node reads is a foreign one (``ros_nodes.runtime.sources``).
+
 Every decision also becomes a learner's transition on ``/refiner/transition`` once its
 outcome is known (the next decision, or the sequencer's word that the skill ended:
 ``skillgraph.sacngmm.transitions``), so a recorded run fills a replay buffer
@@ -34,6 +41,7 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph.errors import SkillgraphError, UnknownSkillError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
@@ -41,6 +49,12 @@ from skillgraph.sacngmm.policies import RefinerObservation, load_policy
 from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
 from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 from skillgraph.skills.skill_file import load_skills
+from skillgraph.wire.faults import RejectLog
+
+# An observation stamped further ahead of the newest progress than this is not from this run.
+FUTURE_MARGIN_NS = 10 * 10**9
+# At most this many observations per kind are kept (a flood of odd stamps cannot grow them).
+MAX_STORED = 256
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
@@ -62,7 +76,10 @@ class SkillRefiner(Node):
         skills = load_skills(folder)
         self.policy = load_policy(p["policy"], skills)
         self.refiner = MacroStepRefiner(self.policy, p["macro_step"], skills=skills)
-        self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0}
+        self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0,
+                         "malformed_inputs": 0, "future_stamps": 0}
+        self.rejects = RejectLog(self.get_logger().warning)
+        self._newest_progress = -1
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._images: dict[int, np.ndarray] = {}
         self._decisions: dict[int, skill_msgs.Progress] = {}
@@ -74,39 +91,57 @@ class SkillRefiner(Node):
         self.create_subscription(Image, T.GRIPPER_IMAGE, self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
                                  qos.qos_for(T.SEQUENCER_PROGRESS))
+        self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            self._poses[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_pose(msg)
+            stamp, pose = convert.ns_from_stamp(msg.header.stamp), convert.msg_to_pose(msg)
         except (ValueError, SkillgraphError) as exc:
-            self.get_logger().warning(f"malformed EE pose ignored: {exc}")
+            self._malformed("malformed EE pose", exc)
             return
-        self._decide()
+        self._store(self._poses, stamp, pose, "EE pose")
 
     def _on_image(self, msg: Image) -> None:
         try:
-            self._images[convert.ns_from_stamp(msg.header.stamp)] = convert.msg_to_image(msg)
+            stamp, image = convert.ns_from_stamp(msg.header.stamp), convert.msg_to_image(msg)
         except (ValueError, SkillgraphError) as exc:
-            self.get_logger().warning(f"malformed gripper image ignored: {exc}")
+            self._malformed("malformed gripper image", exc)
             return
+        self._store(self._images, stamp, image, "gripper image")
+
+    def _malformed(self, kind: str, exc: Exception) -> None:
+        self.counters["malformed_inputs"] += 1
+        self.rejects.warn(kind, f"{kind} ignored: {exc}")
+
+    def _store(self, store: dict, stamp: int, value, what: str) -> None:
+        if self._newest_progress >= 0 and stamp > self._newest_progress + FUTURE_MARGIN_NS:
+            self.counters["future_stamps"] += 1
+            self.rejects.warn(f"future {what}", f"{what} stamped {stamp} ns, far ahead of the sequencer's "
+                                                f"progress ({self._newest_progress} ns): ignored")
+            return
+        store.setdefault(stamp, value)
+        while len(store) > MAX_STORED:
+            del store[min(store)]
         self._decide()
 
     def _on_progress(self, msg: DiagnosticArray) -> None:
         try:
             prog = skill_msgs.msg_to_progress(msg)
-        except SkillgraphError as exc:
-            self.get_logger().warning(f"malformed sequencer progress ignored: {exc}")
-            return
-        try:
             ended = parse_ended(prog.ended)
-        except ValueError as exc:
-            self.get_logger().warning(f"sequencer progress with a malformed 'ended' ignored: {exc}")
-            ended = None
+        except (SkillgraphError, ValueError) as exc:
+            self._malformed("malformed sequencer progress", exc)
+            return
+        if 0 <= self._newest_progress + FUTURE_MARGIN_NS < prog.stamp_ns:
+            self.counters["future_stamps"] += 1
+            self.rejects.warn("future progress", f"sequencer progress stamped {prog.stamp_ns} ns, far ahead of "
+                                                 f"the last ({self._newest_progress} ns): ignored")
+            return
+        self._newest_progress = max(self._newest_progress, prog.stamp_ns)
         if ended is not None:  # closes the last decision of the skill that ended here
             self._publish_transitions(self.transitions.ended(ended[0], ended[1], prog.stamp_ns))
         if prog.active and self.refiner.is_decision(prog.step):
-            self._decisions[prog.stamp_ns] = prog
+            self._decisions.setdefault(prog.stamp_ns, prog)
         self._decide()
 
     def _publish_transitions(self, transitions: list[dict]) -> None:
@@ -116,9 +151,21 @@ class SkillRefiner(Node):
             self.counters["transitions"] += 1
 
     def _decide(self) -> None:
+        newest_pose = max(self._poses, default=-1)
+        newest_image = max(self._images, default=-1)
         for stamp in sorted(self._decisions):
-            if stamp not in self._poses or (self.p["use_image"] and stamp not in self._images):
-                break  # wait for this step's observation
+            missing = stamp not in self._poses or (self.p["use_image"] and stamp not in self._images)
+            if missing:
+                # Gone for good once a newer one of the missing kind came: skip, never wait forever.
+                gone = ((stamp not in self._poses and newest_pose > stamp)
+                        or (self.p["use_image"] and stamp not in self._images and newest_image > stamp))
+                if not gone:
+                    break  # wait for this step's observation
+                prog = self._decisions.pop(stamp)
+                self.counters["decisions_skipped"] += 1
+                self.rejects.warn("observation gone", f"{prog.active} step {prog.step}: no decision: the "
+                                                      "observation of that step never arrived")
+                continue
             prog = self._decisions.pop(stamp)
             pos, quat = self._poses[stamp]
             obs = RefinerObservation(prog.active, prog.step, pos, quat, self._images.get(stamp))
@@ -126,16 +173,17 @@ class SkillRefiner(Node):
                 decision = self.refiner.decide(obs)
             except UnknownSkillError as exc:
                 self.counters["decisions_skipped"] += 1
-                self.get_logger().warning(f"step {prog.step}: no decision: {exc}")
+                self.rejects.warn("unknown skill", f"step {prog.step}: no decision: {exc}")
                 continue
             if decision.warning:
                 self.counters["repaired"] += 1
-                self.get_logger().warning(f"{prog.active} step {prog.step}: {decision.warning}")
+                self.rejects.warn("repaired", f"{prog.active} step {prog.step}: {decision.warning}")
             self.pub.publish(skill_msgs.delta_to_msg(prog.active, decision.delta, stamp))
             self.counters["deltas"] += 1
             self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
-        # Observations older than the oldest pending decision are no longer needed.
-        horizon = min(self._decisions) if self._decisions else max(self._poses, default=0)
+        # Observations older than the oldest pending decision (or than the newest progress, the
+        # run's own clock -- never an observation's stamp, which anyone can set) are not needed.
+        horizon = min(self._decisions) if self._decisions else self._newest_progress
         for store in (self._poses, self._images):
             for old in [s for s in store if s < horizon]:
                 del store[old]

@@ -43,6 +43,7 @@ __all__ = [
     "RosDomain",
     "reserve_domain_id",
     "ros_domain",
+    "pids_in_domain",
     "script",
     "wait_for",
 ]
@@ -66,6 +67,22 @@ def wait_for(predicate: Callable[[], T], timeout: float, what: str = "condition"
         if time.monotonic() >= deadline:
             raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(interval)
+
+
+def pids_in_domain(module: str, domain: int) -> list[int]:
+    """Processes whose command line holds ``module`` (e.g. ``ros_nodes.``) running in ROS domain ``domain``."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            env = (d / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if module in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
+            pids.append(int(d.name))
+    return pids
 
 
 def script(name: str) -> str:

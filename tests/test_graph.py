@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_helpers import reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
+from ros_helpers import pids_in_domain, reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli import launcher
 from ros_nodes.cli.evaluate import load_skills
 from sim_bridge.tabletop.skill_rollout import run_task as run_task_in_process
@@ -245,21 +245,6 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         assert reason in log, reason
 
 
-def _pids_in_domain(module: str, domain: int) -> list[int]:
-    pids = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            env = (d / "environ").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if module in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
-            pids.append(int(d.name))
-    return pids
-
-
 def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
     with reserve_domain_id() as domain:
         box = {}
@@ -267,7 +252,7 @@ def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
         def kill_sim_when_running():
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
-                pids = _pids_in_domain("ros_nodes.sim_bridge_node", domain)
+                pids = pids_in_domain("ros_nodes.sim_bridge_node", domain)
                 runs = list(tmp_path.glob("*/logs/sequencer.log"))
                 if pids and runs and "start" in runs[0].read_text():
                     time.sleep(0.3)
@@ -287,7 +272,7 @@ def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
         assert any(d.startswith("sim_bridge") for d in res.died), res.died
         assert not res.ok
         for module in ("sim_bridge_node", "skill_executor_node", "sequencer_node"):
-            assert not _pids_in_domain(f"ros_nodes.{module}", domain), f"{module} left running"
+            assert not pids_in_domain(f"ros_nodes.{module}", domain), f"{module} left running"
 
 
 def test_a_trained_agent_refines_on_the_graph(tmp_path):

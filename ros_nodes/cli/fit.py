@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--demos", type=Path, nargs="+",
                      help="folders of demonstration bags of one skill (or bags), fitted together")
     src.add_argument("--all", action="store_true",
-                     help=f"fit all 7 skills from --demos-root/<slug> into --out-dir/<slug>.json")
+                     help="fit all 7 skills from --demos-root/<slug> into --out-dir/<slug>.json")
     p.add_argument("--out", type=Path, help="skill file to write (.json); required with --demos")
     p.add_argument("--demos-root", type=Path, nargs="+", default=DEFAULT_DEMOS,
                    help="with --all: folders holding <slug>/ demonstration folders, fitted together "

@@ -13,6 +13,17 @@ after a grace period) when the sequencer finishes, on Ctrl-C, or when any node d
 then it says which one, with the end of its log. Each run gets a folder
 ``recordings/runs/<time>_<task>/`` with the nodes' logs, ``result.json`` and the bag.
 
+Trust. Every node counts what it rejected (malformed, stale, duplicate, future-stamped or
+foreign messages, timeouts: ``skillgraph.wire.faults``) and leaves a fault report in
+``<run>/reports/``; the launcher sums them and prints them under the result. A run with a
+fault counted, a node without a report, a node that did not exit 0, or a recording
+without a complete bag cannot be trusted: the launcher says why and exits 3.
+
+Exit codes: 0 a trusted result; 1 a node died or no result came; 2 a bad command line or
+setting; 3 a result that cannot be trusted; 130 interrupted (Ctrl-C or SIGTERM). The nodes
+run in their own process groups and get SIGTERM from the kernel if the launcher itself
+dies (``PR_SET_PDEATHSIG``), so no node outlives it, whatever signal it got.
+
 From Python (what the CLI calls)::
 
     from ros_nodes.cli.launcher import run_task
@@ -23,6 +34,7 @@ From Python (what the CLI calls)::
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import signal
@@ -39,6 +51,11 @@ from ros_nodes.runtime.domains import domain_env, reserve_domain_id
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
+from skillgraph.wire import faults
+
+# Valid ROS_DOMAIN_IDs for Fast DDS on Linux (its port formula overflows above 232).
+MAX_DOMAIN_ID = 232
+EXIT_UNTRUSTED = 3
 
 NODE_MODULES = {
     "sim_bridge": "ros_nodes.sim_bridge_node",
@@ -85,10 +102,11 @@ class RunResult:
     died: list[str] = field(default_factory=list)  # "name (exit code N)"
     interrupted: bool = False
     exit_codes: dict[str, int | None] = field(default_factory=dict)
+    faults: faults.FaultSummary = field(default_factory=faults.FaultSummary)
 
     @property
     def ok(self) -> bool:
-        return self.result is not None and not self.died and not self.interrupted
+        return self.result is not None and not self.died and not self.interrupted and self.faults.trusted
 
     def table(self) -> str:
         if self.result is None:
@@ -117,19 +135,24 @@ class Graph:
     def __init__(self, nodes: dict[str, dict], run_dir: Path, domain_id: int) -> None:
         self.run_dir = run_dir
         self.domain_id = domain_id
-        (run_dir / "logs").mkdir(parents=True, exist_ok=True)
-        self.procs = {name: NodeProc(name, [sys.executable, "-m", NODE_MODULES[name], *_args(params)],
+        self.reports_dir = run_dir / "reports"
+        for sub in ("logs", "reports"):
+            (run_dir / sub).mkdir(parents=True, exist_ok=True)
+        # -P: the working directory is not put on sys.path, so no file lying there (next to a
+        # bag, say) can stand in for a module a node imports.
+        self.procs = {name: NodeProc(name, [sys.executable, "-P", "-m", NODE_MODULES[name], *_args(params)],
                                      run_dir / "logs" / f"{name}.log")
                       for name, params in nodes.items()}
 
     def start(self) -> None:
-        env = domain_env(self.domain_id)
+        env = {**domain_env(self.domain_id), faults.REPORT_DIR_ENV: str(self.reports_dir.resolve())}
         # The recorder first, so it sees every topic from the first message on.
         for name in sorted(self.procs, key=lambda n: n != "recorder"):
             np_ = self.procs[name]
             log = open(np_.log_path, "w")
             np_.proc = subprocess.Popen(np_.argv, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL, start_new_session=True, cwd=os.getcwd())
+                                        stdin=subprocess.DEVNULL, start_new_session=True, cwd=os.getcwd(),
+                                        preexec_fn=_die_with_parent)
             log.close()
 
     def exited(self) -> dict[str, int]:
@@ -148,6 +171,15 @@ class Graph:
                 _signal_group(np_.proc, signal.SIGKILL)
                 np_.proc.wait(timeout=5)
         return {n: (p.proc.returncode if p.proc else None) for n, p in self.procs.items()}
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the launcher dies, even by SIGKILL (Linux prctl)."""
+    PR_SET_PDEATHSIG = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the process groups and the stop path remain
+        pass
 
 
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:
@@ -204,6 +236,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              log=print) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened."""
+    _check_domain_id(domain_id)
     ids = parse_task(task)
     seed = check_seed(seed)
     if policy == "sac-n-gmm":
@@ -219,8 +252,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
     if mode not in ("lockstep", "free"):
         raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(out) / f"{stamp}_{task.replace(chr(39), 'p')}_seed{seed}"
+    run_dir = _new_run_dir(out, f"{task.replace(chr(39), 'p')}_seed{seed}")
     lockstep = mode == "lockstep"
     # With a refiner the gripper image of every step is there for its decisions.
     image_every = (1 if refiner != "none" else 16) if images else 0
@@ -248,6 +280,7 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
               connect_timeout_s: float = 60.0, timeout_s: float = 600.0, log=print) -> RunResult:
     """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
     sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep."""
+    _check_domain_id(domain_id)
     seed = check_seed(seed)
     ckpt = Path(checkpoint)
     if not (ckpt / "config.json").is_file():
@@ -257,7 +290,7 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
         raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
     if episodes < 1:
         raise LaunchError("episodes must be >= 1")
-    run_dir = Path(out) / f"{time.strftime('%Y%m%d-%H%M%S')}_stack_seed{seed}"
+    run_dir = _new_run_dir(out, f"stack_seed{seed}")
     bag = run_dir / "bag" if record else None
     nodes: dict[str, dict] = {
         "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
@@ -273,10 +306,34 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
                           f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
 
 
+def _new_run_dir(out: Path | str, name: str) -> Path:
+    """A run folder of its own: ``<out>/<time>_<name>``, with ``_2``, ``_3``... when another run
+    (started in the same second) has that name. Created here, exclusively."""
+    base = f"{time.strftime('%Y%m%d-%H%M%S')}_{name}"
+    try:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for n in range(1, 1000):
+            run_dir = Path(out) / (base if n == 1 else f"{base}_{n}")
+            try:
+                run_dir.mkdir()
+                return run_dir
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise LaunchError(f"cannot create a run folder in {out}: {exc.strerror or exc}") from None
+    raise LaunchError(f"no free run folder name {base}_N in {out}")
+
+
+def _check_domain_id(domain_id: int | None) -> None:
+    if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise LaunchError(f"--domain-id {domain_id}: a ROS domain id is 0-{MAX_DOMAIN_ID}")
+
+
 @contextmanager
 def _run_domain(domain_id: int | None) -> Iterator[int]:
     """The run's ROS domain: ``domain_id`` as given, else a free one reserved until the run ends."""
     if domain_id is not None:
+        _check_domain_id(domain_id)
         yield domain_id
         return
     with reserve_domain_id() as reserved:
@@ -307,10 +364,10 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
         while True:
             monitor.spin(0.1)
             exited = graph.exited()
+            _check_deaths(graph, res, ender)  # first: a killed ender is a death, not the end
             if ender in exited:
                 monitor.spin(0.3)  # the latched result may still be on its way
                 break
-            _check_deaths(graph, res, ender)
             if res.died:
                 break
             if time.monotonic() > deadline:
@@ -345,6 +402,13 @@ def _finish(graph: Graph, monitor: _Monitor, res: RunResult, log) -> RunResult:
     for entry in res.died:
         name = entry.split(" ")[0]
         log(f"node {entry} died; the rest were stopped. End of its log:\n{graph.procs[name].tail()}")
+    res.faults = faults.summarize(faults.read_reports(graph.reports_dir), res.exit_codes)
+    if res.bag is not None and not (res.bag / "metadata.yaml").is_file():
+        res.faults.untrusted.append(f"recorder: the bag {res.bag} is not complete (no metadata.yaml); "
+                                    f"recover it with skillgraph-reindex {res.bag}")
+    (res.run_dir / "faults.json").write_text(json.dumps(
+        {"per_node": res.faults.per_node, "totals": res.faults.totals, "untrusted": res.faults.untrusted},
+        indent=1) + "\n")
     if res.result is not None:
         (res.run_dir / "result.json").write_text(json.dumps({**res.result, "seed": res.seed}, indent=1) + "\n")
     return res
@@ -382,8 +446,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _sigterm_as_interrupt(signum, frame) -> None:
+    # SIGTERM (systemd, a CI timeout, kill) stops the graph the way Ctrl-C does.
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         if args.scene == "stack":
             if args.policy not in (None, "sac-q"):
@@ -404,8 +474,13 @@ def main(argv: list[str] | None = None) -> int:
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the graph was up (once it is, run_task stops it and returns)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print()
     print(res.table())
+    print(res.faults.table())
     if res.bag is not None:
         print(f"\nbag: {res.bag}   (look at it: skillgraph-bag info {res.bag})")
     print(f"run folder: {res.run_dir}")
@@ -414,7 +489,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if res.interrupted:
         return 130
-    return 0 if res.result is not None else 1
+    if res.result is None:
+        return 1
+    if not res.faults.trusted:
+        print("the result above cannot be trusted: " + "; ".join(res.faults.untrusted), file=sys.stderr)
+        return EXIT_UNTRUSTED
+    return 0
 
 
 if __name__ == "__main__":

@@ -42,6 +42,10 @@ A node that must first take what already sits in its subscription queues (the re
 defines ``drain(spin_once)``: after a signal, run_node calls it with a function that spins
 once (argument: timeout in s); the node spins until it is idle, bounded by its own limit.
 
+Fault report. After the shutdown the node's ``counters`` (rejected and stale input, timeouts:
+``skillgraph.wire.faults``) are written to ``$SKILLGRAPH_REPORT_DIR/<node>.json`` when the
+launcher set that folder; the launcher sums them and says when a run cannot be trusted.
+
 Exit codes: 0 after a requested shutdown (signal, Ctrl-C, ``rclpy.shutdown()`` elsewhere),
 the node's ``exit_code`` when it set one, 1 when building the node or a callback raised,
 2 for a bad command line (argparse) or parameter value.
@@ -70,6 +74,7 @@ from rclpy.utilities import remove_ros_args
 
 from ros_nodes.runtime.spinner import DirectSpinner, RclpyInternalsError
 from skillgraph.errors import SkillgraphError
+from skillgraph.wire import faults
 
 __all__ = [
     "EXIT_ERROR",
@@ -267,10 +272,12 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         return EXIT_USAGE
     logger = rclpy.logging.get_logger("run_node")
     node: Node | None = None
+    node_name = ""
     executor: SingleThreadedExecutor | None = None
     code = EXIT_OK
     try:
         node = node_factory()
+        node_name = node.get_name()  # read now: the handle is gone after destroy_node
         logger = node.get_logger()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -310,7 +317,18 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         finally:
             rclpy.try_shutdown()
             stop.restore()
+    if node is not None:
+        _report(node_name, getattr(node, "counters", None) or {}, code, logger)
     return code
+
+
+def _report(node_name: str, counters: dict, code: int, logger: Any) -> None:
+    """The node's fault report for the launcher (``skillgraph.wire.faults``); a node without
+    ``counters`` reports none, but its report still says it shut down cleanly."""
+    try:
+        faults.write_report(node_name, counters, code)
+    except OSError as exc:  # a read-only run folder: the launcher will miss the report and say so
+        logger.error(f"cannot write the fault report: {exc}")
 
 
 def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s: float) -> None:

@@ -1,0 +1,312 @@
+"""A hostile graph: what a stranger on the domain publishes never takes a step, never displaces a
+good message, is counted, and makes the launcher say the run cannot be trusted (issue 13)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from ros_helpers import pids_in_domain, reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
+from skillgraph.wire import faults
+
+REPO = Path(__file__).resolve().parents[1]
+SKILLS_DIR = REPO / "policies" / "skills"
+STEP_NS = round(1e9 / 30)
+
+
+# ------------------------------------------------------------------ the core: reports and logs
+
+def test_reject_log_writes_a_flood_as_a_few_lines():
+    lines: list[str] = []
+    now = [0.0]
+    log = faults.RejectLog(lines.append, burst=5, every_s=5.0, clock=lambda: now[0])
+    for i in range(10_000):
+        now[0] = i * 1e-4  # 10,000 rejects in one second
+        log.warn("nan delta", f"delta {i} has NaN")
+    assert len(lines) == 5, lines  # the burst, then silence within the same 5 s
+    now[0] = 6.0
+    log.warn("nan delta", "one more")
+    assert len(lines) == 6 and "9996 more 'nan delta' rejects (10001 in all)" in lines[-1], lines[-1]
+    log.warn("other kind", "first of its kind")  # a new kind is logged at once
+    assert lines[-1] == "first of its kind"
+
+
+def test_fault_summary_names_every_reason_not_to_trust_a_run(tmp_path):
+    faults.write_report("sim_bridge", {"steps": 80, "malformed_targets": 3, "stale_targets": 2}, 0, tmp_path)
+    faults.write_report("skill_executor", {"steps": 80, "repeated_states": 4}, 0, tmp_path)
+    (tmp_path / "sequencer.json").write_text("{not json")
+    s = faults.summarize(faults.read_reports(tmp_path),
+                         {"sim_bridge": 0, "skill_executor": -9, "sequencer": 0, "recorder": -9})
+    assert not s.trusted
+    text = "\n".join(s.untrusted)
+    assert "sim_bridge: malformed_targets=3" in text
+    assert "stale_targets" not in text  # bookkeeping, not a fault
+    assert "skill_executor: exit code -9" in text
+    assert "sequencer: unreadable fault report (sequencer.json" in text
+    assert "recorder: no fault report" in text
+    assert s.totals["steps"] == 160
+    assert "malformed_targets=3" in s.table()
+    clean = tmp_path / "clean"
+    clean.mkdir()
+    faults.write_report("sim_bridge", {"steps": 80, "stale_targets": 2}, 0, clean)
+    ok = faults.summarize(faults.read_reports(clean), {"sim_bridge": 0})
+    assert ok.trusted and ok.table() == "faults (all nodes): none"
+
+
+# ------------------------------------------------------------------ one node, driven by a probe
+
+def _report(report_dir: Path, node: str) -> dict[str, int]:
+    path = report_dir / f"{node}.json"
+    assert path.is_file(), f"{node} left no fault report"
+    return json.loads(path.read_text())["counters"]
+
+
+def _raw_pose(stamp_ns: int, pos, quat, frame: str = convert.DEFAULT_FRAME):
+    """A PoseStamped built field by field: convert.pose_to_msg refuses NaN (rightly)."""
+    from geometry_msgs.msg import PoseStamped
+
+    m = PoseStamped()
+    m.header.stamp = convert.stamp_from_ns(stamp_ns)
+    m.header.frame_id = frame
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in pos)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = (float(v) for v in quat)
+    return m
+
+
+@pytest.mark.slow
+def test_a_bad_pose_target_never_takes_the_step_and_a_second_source_is_caught(ros_domain, tmp_path):
+    from geometry_msgs.msg import PoseStamped
+
+    sim = ros_domain.start_node(["skillgraph-sim-bridge", "--ros-args", "-p", "task:=A", "-p", "seed:=0",
+                                 "-p", "image_every:=0", "-p", "static_every:=0"],
+                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        poses: list = []
+        node.create_subscription(PoseStamped, T.EE_POSE, poses.append, qos.qos_for(T.EE_POSE))
+        pub = node.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: poses and pub.get_subscription_count(), 30, "the sim's first state")
+        first = poses[-1]
+        assert convert.ns_from_stamp(first.header.stamp) == 0
+        pos, quat = convert.msg_to_pose(first)
+        # Three bad targets for the current step (stamp 0): none may take it.
+        pub.publish(_raw_pose(0, [np.nan, 0, 0], quat))
+        pub.publish(_raw_pose(0, pos, [0, 0, 0, 0]))
+        pub.publish(_raw_pose(0, pos, quat, frame="world_upside_down"))
+        ros.spin_for(1.0)
+        assert all(convert.ns_from_stamp(m.header.stamp) == 0 for m in poses), "a bad target took the step"
+        # The good target for the same step still takes it ...
+        pub.publish(convert.pose_to_msg(pos, quat, 0))
+        ros.spin_until(lambda: any(convert.ns_from_stamp(m.header.stamp) == STEP_NS for m in poses), 10,
+                       "the step taken by the good target")
+        # ... a second answer to that step is a duplicate, and a second publisher a foreign one.
+        pub.publish(convert.pose_to_msg(pos, quat, 0))
+        intruder = ros.node("intruder")
+        pub2 = intruder.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: pub2.get_subscription_count(), 10, "the sim to see the intruder")
+        ros.spin_for(1.0)  # a few graph checks of the sim
+    assert sim.stop() == 0
+    counters = _report(tmp_path, "sim_bridge")
+    assert counters["steps"] == 1, counters
+    assert counters["malformed_targets"] == 3, counters
+    assert counters["duplicate_targets"] == 1, counters
+    assert counters["foreign_publishers"] == 1, counters
+    log = sim.output()
+    assert "world_upside_down" in log and "foreign publisher on /skill/pose_target: node /intruder" in log
+
+
+@pytest.mark.slow
+def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_domain, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray
+
+    from skillgraph.sacngmm.macro_step import MacroStepRefiner
+    from skillgraph.skills.skill_file import load_skills
+
+    skills = load_skills(SKILLS_DIR)
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "lockstep:=true", "-p", "sync_refiner:=true"],
+                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    size = skills["C"].n_components * 10
+    good = np.zeros(size)
+    good[0] = 0.01  # a small, in-bounds shift of the first mean: visible in the target
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_delta = node.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        targets: list = []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
+                       and pub_delta.get_subscription_count() and node.count_publishers(T.POSE_TARGET), 30,
+                       "the executor")
+        t = 5 * STEP_NS
+        pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(t, "C", 0, 0, "running"), "C"))
+        pub_delta.publish(skill_msgs.delta_to_msg("C", np.full(size, np.nan), t))  # first, and malformed
+        pub_delta.publish(skill_msgs.delta_to_msg("C", good, t))
+        pub_delta.publish(skill_msgs.delta_to_msg("C", -good, t))  # a second one for the same step
+        ros.spin_for(1.0)  # all three taken before the state comes
+        pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
+        pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], t))
+        ros.spin_until(lambda: targets, 10, "the target of the step")
+        # A flood of NaN deltas for the step just executed, and a good-looking stale one.
+        for _ in range(2000):
+            pub_delta.publish(skill_msgs.delta_to_msg("C", np.full(size, np.nan), t))
+        pub_delta.publish(skill_msgs.delta_to_msg("C", good, t))
+        ros.spin_for(2.0)
+    assert ex.stop() == 0
+    got, _ = convert.msg_to_pose(targets[0])
+    expected, _ = MacroStepRefiner(skills=skills).apply("C", good).step(pos)
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    counters = _report(tmp_path, "skill_executor")
+    assert counters["deltas_applied"] == 1, counters
+    assert counters["duplicate_deltas"] == 1, counters
+    assert counters["stale_deltas"] == 1, counters
+    # Every NaN delta counted (the flood may lose some in the keep-last queue, never to a count of 0).
+    assert 1 + 100 <= counters["deltas_rejected"] <= 1 + 2000, counters
+    log_lines = [ln for ln in ex.output().splitlines() if "malformed delta" in ln or "'malformed delta'" in ln]
+    assert len(log_lines) <= 8, f"{len(log_lines)} log lines for one flood"
+
+
+@pytest.mark.slow
+def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skipped(ros_domain, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray
+
+    ref = ros_domain.start_node(["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero",
+                                 "-p", f"skills_dir:={SKILLS_DIR}", "-p", "use_image:=false"],
+                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        deltas: list = []
+        node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
+                       and node.count_publishers(T.PARAM_DELTA), 30, "the refiner")
+        pos, quat = np.array([0.4, 0.0, 0.3]), np.array([1.0, 0, 0, 0])
+
+        def step(k: int, with_pose: bool = True) -> None:
+            t = k * STEP_NS
+            if with_pose:
+                pub_pose.publish(convert.pose_to_msg(pos, quat, t))
+            pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(t, "C", 0, k, "running"), "C"))
+            ros.spin_for(0.01)
+
+        step(0)
+        ros.spin_until(lambda: len(deltas) == 1, 10, "the first decision")
+        pub_pose.publish(convert.pose_to_msg(pos, quat, 1000 * 10**9))  # a stranger's pose, +1000 s
+        for k in range(1, 48):
+            step(k)
+        ros.spin_until(lambda: len(deltas) == 3, 10, "decisions at steps 16 and 32 despite the +1000 s pose")
+        step(48, with_pose=False)  # the decision's observation never comes ...
+        for k in range(49, 65):
+            step(k)  # ... and newer ones do: step 48 is skipped, step 64 decided
+        ros.spin_until(lambda: len(deltas) == 4, 10, "the decision at step 64")
+    assert ref.stop() == 0
+    stamps = [skill_msgs.msg_to_delta(m).stamp_ns for m in deltas]
+    assert stamps == [0, 16 * STEP_NS, 32 * STEP_NS, 64 * STEP_NS]
+    counters = _report(tmp_path, "skill_refiner")
+    assert counters["future_stamps"] == 1, counters
+    assert counters["decisions_skipped"] == 1, counters
+
+
+# ------------------------------------------------------------------ the launcher
+
+_INTRUDER = """
+import sys, time, rclpy
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+node = rclpy.create_node("intruder")
+pub = node.create_publisher(PoseStamped, "/skill/pose_target", 10)
+msg = PoseStamped()
+msg.header.frame_id = "world_upside_down"
+msg.pose.orientation.w = 1.0
+print("publishing", flush=True)
+while rclpy.ok():
+    pub.publish(msg)
+    rclpy.spin_once(node, timeout_sec=0.02)
+"""
+
+
+@pytest.mark.slow
+def test_a_foreign_publisher_makes_the_launcher_exit_untrusted(tmp_path, capsys):
+    from ros_nodes.cli import launcher
+    from ros_nodes.runtime.domains import domain_env
+
+    with reserve_domain_id() as domain:
+        intruder = subprocess.Popen([sys.executable, "-c", _INTRUDER], env=domain_env(domain),
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            assert intruder.stdout.readline().strip() == b"publishing"
+            rc = launcher.main(["run", "--task", "D", "--seed", "0", "--policy", "n-gmm", "--no-images",
+                                "--domain-id", str(domain), "--out", str(tmp_path), "--timeout", "120"])
+        finally:
+            os.killpg(intruder.pid, signal.SIGKILL)
+            intruder.wait(timeout=10)
+    out = capsys.readouterr()
+    assert rc == launcher.EXIT_UNTRUSTED, out
+    assert "NOT TRUSTED: sim_bridge: foreign_publishers=1" in out.out
+    assert "malformed_targets" in out.out  # its wrong-frame targets were counted, none was used
+    (run_dir,) = tmp_path.iterdir()
+    saved = json.loads((run_dir / "faults.json").read_text())
+    assert saved["per_node"]["sim_bridge"]["foreign_publishers"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_no_node_outlives_the_launcher_whatever_signal_it_gets(tmp_path, sig):
+    out = tmp_path / "runs"
+    with reserve_domain_id() as domain:
+        launcher_proc = subprocess.Popen(
+            [sys.executable, "-m", "ros_nodes.cli.launcher", "run", "--task", "ABCDA'B'C'", "--mode", "free",
+             "--policy", "n-gmm", "--no-images", "--domain-id", str(domain), "--out", str(out)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            wait_for(lambda: any("start" in p.read_text() for p in out.glob("*/logs/sequencer.log")), 60,
+                     "the task to start")
+            assert len(pids_in_domain("ros_nodes.", domain)) >= 3
+            launcher_proc.send_signal(sig)
+            code = launcher_proc.wait(timeout=30)
+            wait_for(lambda: not pids_in_domain("ros_nodes.", domain), 15, "every node to exit after the launcher")
+        finally:
+            if launcher_proc.poll() is None:
+                launcher_proc.kill()
+            for pid in pids_in_domain("ros_nodes.", domain):
+                os.kill(pid, signal.SIGKILL)
+    assert code == (-9 if sig == signal.SIGKILL else 130)
+
+
+def test_bad_domain_ids_and_unusable_run_folders_are_one_clear_line(tmp_path, capsys):
+    from ros_nodes.cli import launcher
+
+    for bad in ("-3", "500"):
+        assert launcher.main(["run", "--domain-id", bad, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"skillgraph run: error: --domain-id {bad}: a ROS domain id is 0-232", err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert launcher.main(["run", "--out", str(blocker / "runs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"skillgraph run: error: cannot create a run folder in {blocker / 'runs'}") and \
+        "\n" not in err, err
+
+
+def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):
+    from ros_nodes.cli.launcher import _new_run_dir
+
+    a, b = _new_run_dir(tmp_path, "ABCD_seed0"), _new_run_dir(tmp_path, "ABCD_seed0")
+    assert a != b and a.is_dir() and b.is_dir()
+    if a.name[:15] == b.name[:15]:  # the same second
+        assert b.name == a.name + "_2"
