@@ -8,6 +8,8 @@ hard-codes a topic string.
 
 from __future__ import annotations
 
+import re
+
 from skillgraph.wire.topics import (
     ALL_TOPICS,
     CLOCK,
@@ -64,12 +66,26 @@ __all__ = [
 ]
 
 
+# The interface packages a message type may come from: the ones this project's dependencies
+# install. A type name read from a bag or from DDS discovery is input: importing whatever
+# package it names would run any module of that name on sys.path (a file next to a bag,
+# say), so anything else is refused before an import is tried.
+INTERFACE_PACKAGES = frozenset({
+    "action_msgs", "actionlib_msgs", "builtin_interfaces", "diagnostic_msgs", "geometry_msgs",
+    "lifecycle_msgs", "nav_msgs", "rcl_interfaces", "rosgraph_msgs", "sensor_msgs", "service_msgs",
+    "shape_msgs", "std_msgs", "stereo_msgs", "trajectory_msgs", "type_description_interfaces",
+    "unique_identifier_msgs", "visualization_msgs",
+})
+_TYPE_NAME = re.compile(r"[A-Z][A-Za-z0-9]*")
+
+
 def msg_class(type_string: str) -> type:
     """The rclpy message class of a ``pkg/msg/Name`` type string (or of a contract topic).
 
     The wheels ship no rosidl_runtime_py, so this imports ``pkg.msg`` and takes the
-    attribute. Raises ValueError for a malformed string, ImportError/AttributeError
-    propagate for a type that is not installed.
+    attribute -- only for ``pkg`` in :data:`INTERFACE_PACKAGES`. Raises ValueError for a
+    malformed string or a package outside that list; ImportError/AttributeError propagate
+    for a type that is not installed.
     """
     import importlib
 
@@ -77,4 +93,7 @@ def msg_class(type_string: str) -> type:
     parts = type_string.split("/")
     if len(parts) != 3 or parts[1] != "msg" or not all(parts):
         raise ValueError(f"expected a message type like 'std_msgs/msg/String', got {type_string!r}")
+    if parts[0] not in INTERFACE_PACKAGES or not _TYPE_NAME.fullmatch(parts[2]):
+        raise ValueError(f"message type {type_string!r} is not one of the installed interface packages "
+                         f"({', '.join(sorted(INTERFACE_PACKAGES))}): refused, nothing imported")
     return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])

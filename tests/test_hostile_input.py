@@ -310,3 +310,29 @@ def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):
     assert a != b and a.is_dir() and b.is_dir()
     if a.name[:15] == b.name[:15]:  # the same second
         assert b.name == a.name + "_2"
+
+
+# ------------------------------------------------------------------ files and names that are input
+
+def test_a_type_name_from_a_bag_or_dds_never_imports_a_module(tmp_path, monkeypatch):
+    """A bag naming the type ``evilmod/msg/X``, with an ``evilmod`` package on sys.path (next to the
+    bag, the working directory of a ``python -m`` node): refused before any import."""
+    marker = tmp_path / "imported"
+    pkg = tmp_path / "evilmod"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(f"open({str(marker)!r}, 'w').write('ran')\n")
+    (pkg / "msg.py").write_text("class X: pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for bad in ("evilmod/msg/X", "std_msgs/msg/__class__", "os/msg/path"):
+        with pytest.raises(ValueError, match="refused, nothing imported"):
+            T.msg_class(bad)
+    assert not marker.exists(), "the module named by the type was imported"
+    assert T.msg_class("std_msgs/msg/String").__name__ == "String"
+
+
+def test_the_launcher_starts_nodes_without_the_working_directory_on_sys_path(tmp_path):
+    from ros_nodes.cli.launcher import Graph
+
+    g = Graph({"sequencer": {"task": "A"}}, tmp_path, 0)
+    argv = g.procs["sequencer"].argv
+    assert argv[1:4] == ["-P", "-m", "ros_nodes.sequencer_node"], argv

@@ -118,6 +118,14 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
     assert a["critic_loss"] == pytest.approx(b["critic_loss"], rel=1e-6)
     with pytest.raises(CheckpointError, match="obs_dim is 1, this agent needs 3"):
         SAC.load(path, expect=small(obs_dim=3))
+    # All-NaN weights load shape-wise; they are refused, naming the file and the tensor.
+    blob = torch.load(path, weights_only=True)
+    blob["model"] = {k: (torch.full_like(v, float("nan")) if v.is_floating_point() else v)
+                     for k, v in blob["model"].items()}
+    torch.save(blob, tmp_path / "nan.pt")
+    (tmp_path / "nan.json").write_text((tmp_path / "sac.json").read_text())
+    with pytest.raises(CheckpointError, match=r"nan\.pt: tensor '.*' holds \d+ NaN/inf"):
+        SAC.load(tmp_path / "nan.pt")
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     (tmp_path / "bad.json").write_text((tmp_path / "sac.json").read_text())
     with pytest.raises(CheckpointError, match="bad.pt"):

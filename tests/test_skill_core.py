@@ -127,6 +127,11 @@ def _tampered(skill, tmp_path, edit, name="bad.json") -> Path:
     (lambda d: d.__setitem__("skill_id", "Q"), "skill_id"),
     (lambda d: d.__setitem__("version", 99), "version"),
     (lambda d: d.__setitem__("n_components", 3), "priors"),
+    # Values that load and then fail silently (GMR divides by ~0) or kill the executor at step 1.
+    (lambda d: d.__setitem__("covariances", (1e-300 * np.eye(9)[None].repeat(4, 0)).tolist()), "covariances"),
+    (lambda d: d.__setitem__("covariances", (1e300 * np.eye(9)[None].repeat(4, 0)).tolist()), "covariances"),
+    (lambda d: d.__setitem__("goal", [1e308, 0.0, 0.0]), "goal"),
+    (lambda d: d["means"][0].__setitem__(0, 50.0), "means"),
 ])
 def test_tampered_skill_files_name_the_file_and_field(skill_d, tmp_path, edit, field):
     p = _tampered(skill_d, tmp_path, edit)
@@ -145,6 +150,26 @@ def test_corrupt_skill_files(tmp_path):
         load_skill(p)
     with pytest.raises(SkillFileError, match="does not exist"):
         load_skill(tmp_path / "missing.json")
+
+
+def test_a_skill_file_loaded_under_another_skills_name_is_refused(tmp_path):
+    import shutil
+
+    from skillgraph.skills.skill_file import load_skills
+
+    shipped = Path(__file__).resolve().parents[1] / "policies" / "skills"
+    folder = tmp_path / "skills"
+    shutil.copytree(shipped, folder)
+    shutil.copy(folder / "B.json", folder / "A.json")  # B's model would run as A
+    with pytest.raises(SkillFileError, match=r"A\.json: field 'skill_id' is 'B', but the file is loaded as skill 'A'"):
+        load_skills(folder)
+
+
+def test_deeply_nested_json_is_a_clear_error(tmp_path):
+    p = tmp_path / "deep.json"
+    p.write_text("[" * 200_000 + "]" * 200_000)
+    with pytest.raises(SkillFileError, match="deep.json: JSON nested too deeply"):
+        load_skill(p)
 
 
 def test_degenerate_demonstrations_are_refused():

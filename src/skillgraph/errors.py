@@ -36,3 +36,7 @@ class SceneStateError(SkillgraphError, ValueError):
 
 class DeltaError(SkillgraphError, ValueError):
     """A parameter delta that cannot be applied or parsed: wrong length or layout, NaN/inf, out of bounds."""
+
+
+class CheckpointError(SkillgraphError, ValueError):
+    """A checkpoint that does not fit this agent (dimensions, format) or is damaged; names what differs."""

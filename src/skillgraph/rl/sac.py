@@ -22,14 +22,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from skillgraph.errors import SkillgraphError
+from skillgraph.errors import CheckpointError
 from skillgraph.rl.replay import Batch, NonFiniteError
+from skillgraph.rl.weights import require_finite
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
-
-
-class CheckpointError(SkillgraphError, ValueError):
-    """A checkpoint that does not fit this agent (dimensions, format); names what differs."""
 
 
 @dataclass
@@ -242,6 +239,7 @@ class SAC:
             state = blob["model"]
         except Exception as exc:  # noqa: BLE001 - a corrupt file is reported by name
             raise CheckpointError(f"checkpoint {p}: cannot load tensors: {exc}") from exc
+        require_finite(state, f"checkpoint {p}")
         agent = cls(cfg)
         try:
             for prefix, module in (("actor", agent.actor), ("critic", agent.critic),

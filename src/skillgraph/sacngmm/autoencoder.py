@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from skillgraph.rl.replay import NonFiniteError
+from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError
 
 _INSTANCES = itertools.count()
@@ -116,8 +117,11 @@ class ImageAutoencoder(nn.Module):
         model = cls(cfg)
         try:
             blob = torch.load(p, weights_only=True)
+            require_finite(blob["model"], f"autoencoder {p}")
             model.load_state_dict(blob["model"])
             model.opt.load_state_dict(blob["opt"])
+        except CheckpointError:
+            raise
         except Exception as exc:  # noqa: BLE001 - a corrupt or mismatched file is reported by name
             raise CheckpointError(f"autoencoder {p}: cannot load: {exc}") from exc
         return model

@@ -46,6 +46,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from skillgraph.rl.replay import NonFiniteError
+from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
 from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 from skillgraph.sacq.retrace import retrace_targets
@@ -412,6 +413,9 @@ class SACQAgent:
             blob = torch.load(d / "weights.pt", weights_only=True)  # tensors and plain containers: no code runs
         except Exception as exc:  # noqa: BLE001 - a missing or corrupt file is reported by name
             raise CheckpointError(f"checkpoint {d}: cannot load {d / 'weights.pt'}: {exc}") from exc
+        for part in ("actor", "critic", "critic_target"):
+            if isinstance(blob, dict) and isinstance(blob.get(part), dict):
+                require_finite(blob[part], f"checkpoint {d} ({part})")
         agent = cls(cfg)
         try:
             agent.actor.load_state_dict(blob["actor"])

@@ -27,6 +27,11 @@ FORMAT = "skillgraph-skill"
 VERSION = 1
 QUAT_UNIT_TOLERANCE = 1e-6
 PRIOR_SUM_TOLERANCE = 1e-6
+# Values a skill of this robot can have. A file outside them loads "fine" and then fails
+# silently (1e-300 covariances: GMR divides by zero) or kills the executor (a goal at
+# 1e308 m), so it is refused at load time instead, naming the field.
+MAX_POSITION_M = 10.0  # goal and mean positions, robot base frame
+COV_EIGEN_RANGE = (1e-12, 1e3)  # tangent-space covariance eigenvalues (m^2, rad^2)
 
 
 class SkillFileError(SkillgraphError, ValueError):
@@ -107,6 +112,11 @@ def skill_from_dict(doc: Any, where: str = "skill") -> Skill:
     bad = np.flatnonzero(np.abs(qn - 1.0) > QUAT_UNIT_TOLERANCE)
     if bad.size:
         raise SkillFileError(f"{where}: field 'means' component {int(bad[0])}: quaternion norm {qn[bad[0]]:.9f} is not 1")
+    for key, values in (("goal", goal), ("means", means[:, :6])):
+        if np.abs(values).max() > MAX_POSITION_M:
+            raise SkillFileError(f"{where}: field '{key}' holds a position of {np.abs(values).max():.3g} m; "
+                                 f"a skill's positions lie within {MAX_POSITION_M:g} m of the robot base")
+    lo, hi = COV_EIGEN_RANGE
     for j in range(k):
         c = covs[j]
         if not np.allclose(c, c.T, atol=1e-10, rtol=1e-8):
@@ -115,6 +125,10 @@ def skill_from_dict(doc: Any, where: str = "skill") -> Skill:
             np.linalg.cholesky(c)
         except np.linalg.LinAlgError:
             raise SkillFileError(f"{where}: field 'covariances' component {j} is not positive definite") from None
+        eig = np.linalg.eigvalsh(c)
+        if eig[0] < lo or eig[-1] > hi:
+            raise SkillFileError(f"{where}: field 'covariances' component {j} has eigenvalues in "
+                                 f"[{eig[0]:.3g}, {eig[-1]:.3g}], outside [{lo:g}, {hi:g}] (m^2, rad^2)")
     metadata = doc.get("metadata", {})
     if not isinstance(metadata, dict):
         raise SkillFileError(f"{where}: field 'metadata' must be an object")
@@ -122,8 +136,12 @@ def skill_from_dict(doc: Any, where: str = "skill") -> Skill:
     return Skill(skill_id, gmm, goal, metadata)
 
 
-def load_skill(path: str | Path) -> Skill:
-    """Load and validate a skill file; SkillFileError names the file and the bad field."""
+def load_skill(path: str | Path, expected_id: str | None = None) -> Skill:
+    """Load and validate a skill file; SkillFileError names the file and the bad field.
+
+    ``expected_id``: the skill the file is loaded as (``load_skills`` passes the one its name
+    says): a file holding another skill -- B.json copied over A.json -- is refused.
+    """
     p = Path(path)
     if not p.is_file():
         raise SkillFileError(f"skill file {p} does not exist")
@@ -131,16 +149,22 @@ def load_skill(path: str | Path) -> Skill:
         doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SkillFileError(f"skill file {p} is not valid JSON: {exc}") from exc
+    except RecursionError:
+        raise SkillFileError(f"skill file {p}: JSON nested too deeply to be a skill file") from None
     except ValueError as exc:
         raise SkillFileError(f"skill file {p}: {exc}") from exc
-    return skill_from_dict(doc, where=f"skill file {p}")
+    skill = skill_from_dict(doc, where=f"skill file {p}")
+    if expected_id is not None and skill.skill_id != expected_id:
+        raise SkillFileError(f"skill file {p}: field 'skill_id' is {skill.skill_id!r}, but the file is loaded as "
+                             f"skill {expected_id!r} (its name): a copy of another skill's file?")
+    return skill
 
 
 def load_skills(folder: str | Path) -> dict[str, Skill]:
     """The seven skills' files ``<folder>/<slug>.json``, by skill id (SkillFileError names a bad one)."""
     from skillgraph.skill_ids import SKILLS
 
-    return {s.skill_id: load_skill(Path(folder) / f"{s.slug}.json") for s in SKILLS}
+    return {s.skill_id: load_skill(Path(folder) / f"{s.slug}.json", s.skill_id) for s in SKILLS}
 
 
 def _reject_constant(name: str) -> float:
