@@ -336,3 +336,21 @@ def test_the_launcher_starts_nodes_without_the_working_directory_on_sys_path(tmp
     g = Graph({"sequencer": {"task": "A"}}, tmp_path, 0)
     argv = g.procs["sequencer"].argv
     assert argv[1:4] == ["-P", "-m", "ros_nodes.sequencer_node"], argv
+
+
+def test_a_domain_id_held_by_another_run_is_refused(tmp_path, capsys):
+    from ros_nodes.cli import launcher
+
+    holder_src = ("import sys, time\nfrom ros_nodes.runtime.domains import try_reserve, DOMAIN_IDS\n"
+                  "for d in reversed(DOMAIN_IDS):\n    r = try_reserve(d)\n    if r: break\n"
+                  "print(d, flush=True)\ntime.sleep(60)\n")
+    holder = subprocess.Popen([sys.executable, "-c", holder_src], stdout=subprocess.PIPE)
+    try:
+        domain = int(holder.stdout.readline())
+        rc = launcher.main(["run", "--task", "A", "--policy", "n-gmm", "--domain-id", str(domain),
+                            "--out", str(tmp_path)])
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    assert rc == 2
+    assert f"ROS domain {domain} is in use by another skillgraph run" in capsys.readouterr().err

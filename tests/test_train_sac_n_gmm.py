@@ -261,3 +261,16 @@ def test_finetune_refuses_a_folder_without_an_agent(tmp_path, capsys):
     assert train.main(["finetune", "--from", str(tmp_path), "--task", "BDCA", "--steps", "10"]) == 2
     assert "not a saved agent folder" in capsys.readouterr().err
     assert train.main(["finetune", "--from", str(tmp_path), "--task", "BXCA", "--steps", "10"]) == 2
+
+
+def test_training_never_overwrites_a_previous_run_silently(tmp_path, capsys):
+    out = tmp_path / "run"
+    (out / "agent").mkdir(parents=True)
+    (out / "agent" / "agent.json").write_text("{}")
+    for argv in (["sac-n-gmm", "--steps", "1", "--out", str(out)],
+                 ["n-sac-gmm", "--steps", "7", "--out", str(out)],
+                 ["finetune", "--from", str(out / "agent"), "--task", "AB", "--steps", "1", "--out", str(out)]):
+        assert train.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"{out} holds a previous run" in err and "--overwrite" in err, err
+    assert (out / "agent" / "agent.json").read_text() == "{}"  # untouched

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SKILLS_DIR
-from ros_nodes.runtime.domains import domain_env, reserve_domain_id
+from ros_nodes.runtime.domains import domain_env, reserve_domain_id, use_domain_id
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
@@ -334,7 +334,8 @@ def _run_domain(domain_id: int | None) -> Iterator[int]:
     """The run's ROS domain: ``domain_id`` as given, else a free one reserved until the run ends."""
     if domain_id is not None:
         _check_domain_id(domain_id)
-        yield domain_id
+        with use_domain_id(domain_id):  # a second run on the same id is refused, not mixed in
+            yield domain_id
         return
     with reserve_domain_id() as reserved:
         yield reserved

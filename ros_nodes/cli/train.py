@@ -53,6 +53,7 @@ import torch
 from tqdm import tqdm
 
 from policies import SKILLS_DIR
+from ros_nodes.cli.outputs import refuse_previous_run
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacngmm.agent import SACNGMMConfig
@@ -190,6 +191,7 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                         "paper counts them) or gradient updates (--from-bags)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/train/sac-n-gmm-s<seed>)")
+    p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
     p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
                    help="skill files (default: the shipped ones, policies/skills)")
     p.add_argument("--workers", type=int, default=2, help="environment processes (default 2: both cores)")
@@ -244,6 +246,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
                         seed=seed)
     variant = ("-noquat" if args.no_quaternion else "") + ("-chain" if args.chain_starts else "")
     out = args.out or Path("recordings/train") / f"{args.algorithm}{variant}-s{seed}"
+    refuse_previous_run(out, args.overwrite, args.resume)
     if args.no_quaternion and args.record_bags:
         raise SkillgraphError("--record-bags with --no-quaternion is refused: the zeroed rotation fields would "
                               "not give back the policy's actions")
@@ -314,6 +317,7 @@ def _add_finetune_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the task starts and the updates (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default recordings/train/finetune-<task slug>-s<seed>)")
+    p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
     p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
                    help="skill files: the ones the agent was pretrained on (default policies/skills)")
     p.add_argument("--workers", type=int, default=2, help="environment processes (default 2: both cores)")
@@ -332,6 +336,7 @@ def _run_finetune(args: argparse.Namespace) -> int:
         raise SkillgraphError(f"--from {args.from_agent}: not a saved agent folder (no agent.json)")
     slug = "-".join(skill_info(s).slug for s in ids)
     out = args.out or Path("recordings/train") / f"finetune-{slug}-s{seed}"
+    refuse_previous_run(out, args.overwrite)
     cfg = SACNGMMConfig(seed=seed)  # only the seed is used: the pretrained agent's config wins
     trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, resume=args.from_agent,
                           capacity=min(cfg.buffer_size, args.steps), task="".join(ids))

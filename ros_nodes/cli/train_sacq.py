@@ -25,7 +25,8 @@ import json
 import sys
 from pathlib import Path
 
-from skillgraph.errors import OutputExistsError, SkillgraphError
+from ros_nodes.cli.outputs import refuse_previous_run
+from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 
 DEFAULT_ENV = "skillgraph/Stack-v0"
@@ -111,9 +112,7 @@ def main(args: argparse.Namespace) -> int:
         if args.eval_episodes < 0:
             raise SkillgraphError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
         out = args.out or Path("recordings/train") / f"{args.method}-s{seed}"
-        if (out / "summary.json").exists() or (out / "agent").exists():
-            if not args.overwrite:
-                raise OutputExistsError(f"{out} holds a previous run; pass --overwrite or another --out")
+        refuse_previous_run(out, args.overwrite)
         if args.from_bags:
             return _from_bags(args, seed, out)
         env = _make_env(args.env_id, args.max_steps)

@@ -39,12 +39,14 @@ __all__ = [
     "hold_domain_id",
     "reserve_domain_id",
     "try_reserve",
+    "use_domain_id",
 ]
 
 # The ids handed out (ROS 2 allows 0..232 on Linux; 0 is everybody's default, so never it).
 DOMAIN_IDS = range(1, 101)
 LOCK_DIR = Path(tempfile.gettempdir()) / "skillgraph-ros-domains"
 _counter = itertools.count()
+_held_here: set[int] = set()  # ids this process holds (a second flock of one's own lock would fail)
 
 
 class DomainError(SkillgraphError):
@@ -67,6 +69,7 @@ class DomainReservation:
         if self._fd is None:
             return
         fd, self._fd = self._fd, None
+        _held_here.discard(self.domain_id)
         try:
             fcntl.flock(fd, fcntl.LOCK_UN)
         finally:
@@ -94,7 +97,24 @@ def try_reserve(domain_id: int, lock_dir: Path = LOCK_DIR) -> DomainReservation 
     except BlockingIOError:
         os.close(fd)
         return None
+    _held_here.add(domain_id)
     return DomainReservation(domain_id, fd)
+
+
+@contextmanager
+def use_domain_id(domain_id: int, lock_dir: Path = LOCK_DIR) -> Iterator[int]:
+    """Use exactly ``domain_id`` for the block: reserved here unless this process holds it
+    already (a test that reserved it and hands it on). DomainError when another process
+    holds it -- two runs on one domain would mix their topics and results."""
+    if domain_id in _held_here:
+        yield domain_id
+        return
+    reservation = try_reserve(domain_id, lock_dir)
+    if reservation is None:
+        raise DomainError(f"ROS domain {domain_id} is in use by another skillgraph run or test on this machine "
+                          f"(lock {lock_dir / f'{domain_id}.lock'}); choose another id or let one be picked")
+    with reservation:
+        yield domain_id
 
 
 def _reserve_free(ids: Sequence[int], lock_dir: Path) -> DomainReservation:
