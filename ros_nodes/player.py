@@ -36,7 +36,10 @@ need a few milliseconds more before it accepts the player's samples, and best ef
 resends, so give ``start_delay_s`` when the first best-effort samples matter. At the end of the bag the player waits (at most ``ack_timeout_s``)
 until reliable subscribers acknowledged every message -- Fast DDS acknowledges on its
 heartbeat, every 3 s, so this wait is often ~3 s; in lockstep an answered last step already
-proves delivery and there is no wait -- then logs what it played and exits 0.
+proves delivery and there is no wait -- then logs what it played and exits 0; it exits 1
+when it played fewer or more messages than the bag's metadata lists for the selected
+topics (a damaged bag, or a metadata.yaml that lies), and 2 when the selection matches
+none of the bag's topics.
 """
 
 from __future__ import annotations
@@ -187,6 +190,12 @@ class Player(Node):
             if qos.reliability == ReliabilityPolicy.RELIABLE:
                 self._reliable.append(pub)
         self._connections = [c for c in self._reader.connections if c.topic in chosen and chosen[c.topic] is c]
+        # What the bag's metadata says the selection holds: the end checks it was all played.
+        self._expected = sum(c.msgcount for c in self._connections)
+        if not self._connections and self._reader.message_count:
+            raise ParameterError(f"nothing to play: the selection (topics {p['topics'] or 'all'}"
+                                 f"{', minus ' + self._lockstep_topic if self._lockstep else ''}) matches none of the "
+                                 f"bag's topics {sorted(bag_types)}")
         self._published: dict[str, int] = dict.fromkeys(self._replay_pubs, 0)
 
         self._clock_pub = None
@@ -425,6 +434,12 @@ class Player(Node):
         self._state = "done"
         self._timer.cancel()
         self.exit_code = 0
+        if total != self._expected:
+            # The files hold other than what the metadata says: a damaged or edited bag.
+            self.get_logger().error(f"played {total} of the {self._expected} messages the bag's metadata lists for "
+                                    f"the selected topics: {self._bag_path} is damaged or its metadata.yaml is wrong "
+                                    f"(skillgraph-reindex rebuilds it from the files)")
+            self.exit_code = 1
 
     # ---- counters and shutdown
 

@@ -353,8 +353,12 @@ class Recorder(Node):
         if self._closed:
             return
         self._closed = True
+        # What the log times are, for readers of the bag (skillgraph-bag info labels them by it).
+        self._bag.set_metadata("skillgraph.log_time", "sim" if self._sim_time else "wall")
         self._bag.close()
         stats = self.stats()
+        self.counters = {"recorded": sum(r.received for r in self._recordings.values()),
+                         "recorder_lost_messages": sum(r.seq_gaps for r in self._recordings.values())}
         stats["closed"] = True
         (self._bag.path / "stats.json").write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
         total = sum(r.received for r in self._recordings.values())

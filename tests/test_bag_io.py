@@ -247,7 +247,7 @@ def test_overwrite_replaces_bag(small_bag: Path) -> None:
         _register(bag, T.CLOCK)
         bag.write(T.CLOCK, 1, cv.to_cdr(cv.clock_to_msg(1)))
     assert {t: len(v) for t, v in read_bag(small_bag).items()} == {T.CLOCK: 1}
-    assert bag_custom_data(small_bag) == {}
+    assert bag_custom_data(small_bag) == {"skillgraph.writer": "skillgraph BagWriter"}  # never empty: rosbags writes {} as null
 
 
 def test_overwrite_replaces_interrupted_bag(tmp_path: Path) -> None:

@@ -354,3 +354,29 @@ def test_a_domain_id_held_by_another_run_is_refused(tmp_path, capsys):
         holder.wait(timeout=10)
     assert rc == 2
     assert f"ROS domain {domain} is in use by another skillgraph run" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ ROS 2 conventions
+
+@pytest.mark.slow
+def test_ros2_param_set_of_a_parameter_read_once_is_refused(ros_domain):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    sim = ros_domain.start_node(["skillgraph-sim-bridge", "--ros-args", "-p", "mode:=free", "-p", "image_every:=0",
+                                 "-p", "static_every:=0", "-p", "real_time_factor:=1.0"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        setter = node.create_client(SetParameters, "/sim_bridge/set_parameters")
+        getter = node.create_client(GetParameters, "/sim_bridge/get_parameters")
+        ros.spin_until(lambda: setter.service_is_ready() and getter.service_is_ready(), 30, "the sim's services")
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+        future = setter.call_async(SetParameters.Request(parameters=[Parameter(name="real_time_factor",
+                                                                                value=value)]))
+        ros.spin_until(future.done, 10, "the set_parameters answer")
+        (result,) = future.result().results
+        assert not result.successful and "read-only" in result.reason, result
+        future = getter.call_async(GetParameters.Request(names=["real_time_factor"]))
+        ros.spin_until(future.done, 10, "the get_parameters answer")
+        assert future.result().values[0].double_value == 1.0
+    assert sim.stop() == 0

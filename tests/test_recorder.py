@@ -721,3 +721,43 @@ def test_declare_params_coerces_and_rejects(ros_domain: RosDomain) -> None:
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_player_says_when_it_played_other_than_the_bag_lists(ros_domain: RosDomain, tmp_path: Path) -> None:
+    import yaml
+
+    bag = tmp_path / "bag"
+    _replay_bag(bag, 4)
+    meta_path = bag / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    for entry in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if entry["topic_metadata"]["name"] == T.EE_POSE:
+            entry["message_count"] += 61  # the metadata promises 65 poses; the file holds 4
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    player = ros_domain.start_node(["skillgraph-play", str(bag), "--ros-args", "-p", "rate:=0.0"], name="player")
+    assert player.wait(30) == 1, player.output()
+    assert "played 9 of the 70 messages the bag's metadata lists" in player.output()
+    nothing = ros_domain.start_node(["skillgraph-play", str(bag), "--ros-args", "-p", "topics:=/no_such_topic"],
+                                    name="player-nothing")
+    assert nothing.wait(30) == 2, nothing.output()
+    assert "nothing to play" in nothing.output()
+
+
+def test_bag_info_counts_the_files_and_says_when_the_metadata_disagrees(tmp_path: Path, capsys) -> None:
+    import yaml
+
+    from skillgraph.cli import bag as bag_cli
+
+    bag = tmp_path / "bag"
+    _replay_bag(bag, 4)
+    meta_path = bag / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    assert isinstance(meta["rosbag2_bagfile_information"]["custom_data"], dict)  # rosbag2 refuses null
+    for entry in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if entry["topic_metadata"]["name"] == T.EE_POSE:
+            entry["message_count"] = 65
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    assert bag_cli.main(["info", str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert f"WARNING: {T.EE_POSE}: metadata.yaml lists 65 messages, the files hold 4" in out
+    assert "messages:  9" in out and "(log time)" in out  # no recorder said which clock: no claim

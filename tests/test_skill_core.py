@@ -182,3 +182,16 @@ def test_degenerate_demonstrations_are_refused():
     nan = [type(d)(**{**d.__dict__, "ee_position": d.ee_position * np.nan}) for d in demos]
     with pytest.raises(DegenerateDataError, match="NaN"):
         training_data(nan)
+
+
+def test_fit_refuses_a_demo_folder_holding_an_interrupted_recording(tmp_path):
+    import shutil
+
+    from skillgraph.errors import BagError
+
+    folder = tmp_path / "D"
+    shutil.copytree(DEMOS / "D", folder)
+    victim = sorted(folder.iterdir())[0]
+    (victim / "metadata.yaml").unlink()  # what a killed recorder leaves
+    with pytest.raises(BagError, match=f"{victim.name} hold MCAP files but no metadata.yaml"):
+        find_demo_bags(folder)

@@ -158,15 +158,18 @@ def _coerce(param: Param, value: Any) -> Any:
 def declare_params(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     """Declare ``params`` on ``node`` (with their descriptions) and return their values.
 
-    Values are read once, here: ``--ros-args -p name:=value`` overrides apply, later
-    ``ros2 param set`` calls do not change what the node uses. Raises ParameterError
+    Values are read once, here: ``--ros-args -p name:=value`` overrides apply; the
+    parameters are declared read-only, so a later ``ros2 param set`` is refused (with
+    rclpy's "read-only" reason) rather than accepted and ignored. Raises ParameterError
     naming the parameter when an override has the wrong type.
     """
     values: dict[str, Any] = {}
     for p in params:
         # dynamic_typing: rclpy would otherwise type `[]` as a byte array and refuse
         # `-p rate:=2` for a float; _coerce checks the type instead, with a clear message.
-        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True)
+        # read_only: values are read once, here; a `ros2 param set` that changed nothing but
+        # answered "successful" would lie, so the set is refused instead.
+        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True, read_only=True)
         initial = None if isinstance(p.default, list) and not p.default else p.default
         node.declare_parameter(p.name, initial, descriptor)
         try:

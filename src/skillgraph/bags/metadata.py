@@ -113,7 +113,7 @@ def metadata_document(files: Sequence[FileMeta], topics: Iterable[TopicMeta], cu
                 }
                 for f in files
             ],
-            "custom_data": dict(custom) or None,
+            "custom_data": dict(custom),  # a mapping, even empty: rosbag2 refuses null ("bad conversion")
             "ros_distro": "jazzy",
         }
     }

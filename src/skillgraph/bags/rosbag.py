@@ -210,7 +210,8 @@ class BagWriter:
         if writer is None:
             return
         self._closed = True
-        for key, value in self._custom.items():
+        # Never an empty custom_data: rosbags writes that as `null`, which rosbag2 refuses.
+        for key, value in (self._custom or {"skillgraph.writer": "skillgraph BagWriter"}).items():
             writer.set_custom_data(key, value)
         try:
             writer.close()

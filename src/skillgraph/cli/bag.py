@@ -29,24 +29,39 @@ def find_bags(path: Path) -> list[Path]:
     return bags
 
 
+_TIME_LABELS = {"sim": "simulated time", "wall": "wall time, as received"}
+
+
 def describe(bag: Path) -> str:
-    """Topics, types, counts, duration and custom data of one bag, as text."""
+    """Topics, types, counts, duration and custom data of one bag, as text.
+
+    The counts are read from the files and checked against metadata.yaml's: a mismatch
+    (a damaged bag, or metadata that lies) is printed as a warning per topic.
+    """
+    custom = bag_custom_data(bag)
+    time_label = _TIME_LABELS.get(custom.get("skillgraph.log_time", ""), "log time")
     try:
         with AnyReader([bag]) as reader:
+            counted = dict.fromkeys((c.id for c in reader.connections), 0)
+            for c, _, _ in reader.messages():
+                counted[c.id] += 1
             lines = [f"bag:       {bag}",
-                     f"duration:  {reader.duration / 1e9:.3f} s (simulated time)",
-                     f"messages:  {reader.message_count}",
+                     f"duration:  {reader.duration / 1e9:.3f} s ({time_label})",
+                     f"messages:  {sum(counted.values())}",
                      "topics:"]
             width = max((len(c.topic) for c in reader.connections), default=0)
+            warnings = []
             for c in sorted(reader.connections, key=lambda c: c.topic):
-                lines.append(f"  {c.topic:<{width}}  {c.msgcount:>6}  {c.msgtype}")
+                lines.append(f"  {c.topic:<{width}}  {counted[c.id]:>6}  {c.msgtype}")
+                if counted[c.id] != c.msgcount:
+                    warnings.append(f"WARNING: {c.topic}: metadata.yaml lists {c.msgcount} messages, the files hold "
+                                    f"{counted[c.id]} (skillgraph-reindex {bag} rebuilds the metadata)")
     except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name
         raise BagError(f"cannot read bag {bag}: {type(exc).__name__}: {exc}") from exc
-    custom = bag_custom_data(bag)
     if custom:
         lines.append("custom_data:")
         lines += [f"  {k}: {v}" for k, v in custom.items()]
-    return "\n".join(lines)
+    return "\n".join(lines + warnings)
 
 
 def main(argv: list[str] | None = None) -> int:

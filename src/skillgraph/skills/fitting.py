@@ -78,6 +78,13 @@ def find_demo_bags(folder: str | Path) -> list[Path]:
     if not p.is_dir():
         raise BagError(f"demonstration folder {p} does not exist")
     bags = sorted(d for d in p.iterdir() if (d / "metadata.yaml").is_file())
+    # A folder of MCAP files without metadata.yaml is a bag whose recorder was killed: fitting
+    # without it would silently learn from fewer demonstrations than the user gave.
+    broken = sorted(d for d in p.iterdir() if d.is_dir() and not (d / "metadata.yaml").is_file()
+                    and any(d.glob("*.mcap*")))
+    if broken:
+        raise BagError(f"demonstration folder {p}: {', '.join(d.name for d in broken)} hold MCAP files but no "
+                       f"metadata.yaml (an interrupted recording); recover with skillgraph-reindex, or move them out")
     if not bags:
         raise BagError(f"no demonstration bags (directories with metadata.yaml) in {p}")
     return bags
