@@ -33,7 +33,7 @@ from std_msgs.msg import String
 
 from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.graph_wait import recorder_listens
+from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
@@ -55,6 +55,8 @@ PARAMS = (
     Param("linger_s", 0.5, "seconds to keep publishing after the end so the result reaches everyone"),
     Param("expected_subscribers", 1, "wait until /sequencer/progress has this many subscribers before the "
           "first step (executor, + refiner, + recorder), so nobody misses the start"),
+    Param("expected_nodes", [], "also wait until each of these nodes subscribes to /sequencer/progress (the "
+          "launcher names them: a count alone is filled by any viewer)"),
     Param("wait_for_recorder", False, "also wait until the recorder subscribes to every contract topic "
           "that has a publisher"),
     Param("start_timeout_s", 30.0, "start anyway after this long without them (logged)"),
@@ -100,7 +102,8 @@ class Sequencer(Node):
         have = self.pub_progress.get_subscription_count()
         waited = (self.get_clock().now() - self._waiting_since).nanoseconds * 1e-9
         recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self)
-        if have >= self.p["expected_subscribers"] and recorder_ok:
+        named_ok = nodes_listen(self, T.SEQUENCER_PROGRESS, self.p["expected_nodes"])
+        if have >= self.p["expected_subscribers"] and recorder_ok and named_ok:
             if not hasattr(self, "_ready_at"):
                 self._ready_at = waited
             if waited - self._ready_at < 0.5:  # let a recorder finish subscribing to the rest

@@ -43,7 +43,7 @@ from std_msgs.msg import Float64
 
 from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
-from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
+from ros_nodes.runtime.graph_wait import nodes_listen, publishers_matched, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.panda import JOINT_NAMES
@@ -70,6 +70,8 @@ PARAMS = (
     Param("wait_for_subscribers", 0, "publish nothing until /ee_pose has this many subscribers (executor, "
           "refiner, recorder), so a recorder sees the very first state; 0 = start at once"),
     Param("wait_for_recorder", False, "also wait until the recorder subscribes to every topic this node publishes"),
+    Param("wait_for_nodes", [], "publish nothing until each of these nodes subscribes to /ee_pose (the launcher "
+          "names the graph's nodes: a count would be filled by any viewer)"),
 )
 
 
@@ -122,7 +124,7 @@ class SimBridge(Node):
             self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
             self.create_timer(0.05, self._lockstep_watchdog)
-        self._started = p["wait_for_subscribers"] <= 0 and not p["wait_for_recorder"]
+        self._started = p["wait_for_subscribers"] <= 0 and not p["wait_for_recorder"] and not p["wait_for_nodes"]
         if self._started:
             self.publish_state()
         else:
@@ -223,6 +225,8 @@ class SimBridge(Node):
 
     def _wait_for_subscribers(self) -> None:
         if self._started or self.pub_ee.get_subscription_count() < self.p["wait_for_subscribers"]:
+            return
+        if not nodes_listen(self, T.EE_POSE, self.p["wait_for_nodes"]):
             return
         if self.p["wait_for_recorder"] and not recorder_listens(self, [pub.topic_name for pub in self.publishers
                                                                        if pub.topic_name in T.ALL_TOPICS]):

@@ -380,3 +380,23 @@ def test_ros2_param_set_of_a_parameter_read_once_is_refused(ros_domain):
         ros.spin_until(future.done, 10, "the get_parameters answer")
         assert future.result().values[0].double_value == 1.0
     assert sim.stop() == 0
+
+
+@pytest.mark.slow
+def test_the_sim_waits_for_the_named_nodes_not_for_any_subscriber(ros_domain):
+    from geometry_msgs.msg import PoseStamped
+
+    sim = ros_domain.start_node(["skillgraph-sim-bridge", "--ros-args", "-p", "image_every:=0", "-p",
+                                 "static_every:=0", "-p", "wait_for_subscribers:=1",
+                                 "-p", "wait_for_nodes:=['skill_executor']"])
+    with ros_domain.context() as ros:
+        viewer = ros.node("viewer")  # a passive viewer, there before the graph starts
+        seen: list = []
+        viewer.create_subscription(PoseStamped, T.EE_POSE, seen.append, qos.qos_for(T.EE_POSE))
+        ros.spin_until(lambda: viewer.count_publishers(T.EE_POSE), 30, "the sim on the graph")
+        ros.spin_for(2.0)
+        assert not seen, "the sim started for a viewer"
+        executor = ros.node("skill_executor")
+        executor.create_subscription(PoseStamped, T.EE_POSE, lambda _m: None, qos.qos_for(T.EE_POSE))
+        ros.spin_until(lambda: seen, 15, "the first state once the named node listens")
+    assert sim.stop() == 0

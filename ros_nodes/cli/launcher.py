@@ -120,6 +120,11 @@ class RunResult:
         return format_result(self.result)
 
 
+def _str_list(names: list[str]) -> str:
+    """A string[] parameter value on the command line (``-p name:=['a', 'b']``)."""
+    return "[" + ", ".join(f"'{n}'" for n in names) + "]"
+
+
 def _args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for k, v in params.items():
@@ -256,13 +261,17 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     lockstep = mode == "lockstep"
     # With a refiner the gripper image of every step is there for its decisions.
     image_every = (1 if refiner != "none" else 16) if images else 0
+    # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
+    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * record
+    progress_readers = ["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none") + ["recorder"] * record
     nodes: dict[str, dict] = {
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
-                       "static_every": 30 if images else 0,
-                       "wait_for_subscribers": 1 + (refiner != "none") + record, "wait_for_recorder": record},
+                       "static_every": 30 if images else 0, "wait_for_nodes": _str_list(pose_readers),
+                       "wait_for_subscribers": len(pose_readers), "wait_for_recorder": record},
         "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
-                      "expected_subscribers": lockstep + (refiner != "none") + record, "wait_for_recorder": record},
+                      "expected_nodes": _str_list(progress_readers),
+                      "expected_subscribers": len(progress_readers), "wait_for_recorder": record},
     }
     if refiner != "none":
         nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}

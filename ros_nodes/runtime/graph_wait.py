@@ -23,6 +23,14 @@ def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: 
     return True
 
 
+def nodes_listen(node: Node, topic: str, names: Iterable[str]) -> bool:
+    """Does each node in ``names`` subscribe to ``topic``? Names, not a count of subscribers:
+    a passive viewer subscribed before start would otherwise fill the count, and the graph
+    would start before a node it needs (the refiner) listens."""
+    have = {info.node_name for info in node.get_subscriptions_info_by_topic(topic)}
+    return set(names) <= have
+
+
 def publishers_matched(node: Node) -> bool:
     """Is every subscriber the graph lists for each of ``node``'s publishers matched to it?
 
