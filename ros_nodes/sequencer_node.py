@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from dataclasses import asdict
 
 import numpy as np
@@ -34,7 +35,8 @@ from std_msgs.msg import String
 from msgs_py import cdr, convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
+from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
+                                         steady_timer)
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
 from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
@@ -92,15 +94,15 @@ class Sequencer(Node):
         self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
         self._started = False
-        self._waiting_since = self.get_clock().now()
-        self._start_timer = self.create_timer(0.05, self._check_start)
+        self._waiting_since = time.monotonic()
+        self._start_timer = steady_timer(self, 0.05, self._check_start)
         self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p['max_steps']} steps per skill; "
                                f"waiting for {p['expected_subscribers']} subscriber(s) of the progress")
 
     def _check_start(self) -> None:
         """Hold the first step until every expected node listens (then a short settle)."""
         have = self.pub_progress.get_subscription_count()
-        waited = (self.get_clock().now() - self._waiting_since).nanoseconds * 1e-9
+        waited = time.monotonic() - self._waiting_since
         recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self)
         named_ok = nodes_listen(self, T.SEQUENCER_PROGRESS, self.p["expected_nodes"])
         if have >= self.p["expected_subscribers"] and recorder_ok and named_ok:

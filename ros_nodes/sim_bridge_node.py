@@ -44,7 +44,7 @@ from std_msgs.msg import Float64
 from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, publishers_matched, recorder_listens
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
@@ -121,14 +121,14 @@ class SimBridge(Node):
         self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET), raw=True)
         self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
         if p["mode"] == "free":
-            self.create_timer(CONTROL_DT_S / p["real_time_factor"], self._free_tick)
+            steady_timer(self, CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
-            self.create_timer(0.05, self._lockstep_watchdog)
+            steady_timer(self, 0.05, self._lockstep_watchdog)
         self._started = p["wait_for_subscribers"] <= 0 and not p["wait_for_recorder"] and not p["wait_for_nodes"]
         if self._started:
             self.publish_state()
         else:
-            self.create_timer(0.05, self._wait_for_subscribers)
+            steady_timer(self, 0.05, self._wait_for_subscribers)
         self.get_logger().info(
             f"tabletop ready: {p['mode']} mode, task {p['task'] or '(random scene)'}, seed {seed}, "
             f"scene {self.world.scene_state().as_dict()}")

@@ -38,7 +38,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
@@ -104,7 +104,7 @@ class SkillExecutor(Node):
         if p["lockstep"]:
             self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
                                      qos.qos_for(T.SEQUENCER_PROGRESS))
-            self.create_timer(0.05, self._watchdog)
+            steady_timer(self, 0.05, self._watchdog)
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
                                    + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
         self.get_logger().info(f"loaded {len(self.skills)} skills from {folder}; lockstep={p['lockstep']}")

@@ -18,17 +18,22 @@ stalls the loop).
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from msgs_py import qos, sacq_msgs
+from msgs_py import cdr, qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, finish_run, parse_cli, run_node
+from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
+                                         steady_timer)
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import INTENTIONS, action_index
+
+ACTION_DT_NS = round(1e9 / 15)  # SUBSTEPS_PER_ACTION (16) physics steps at 240 Hz
 
 PARAMS = (
     Param("seed", 0, "episode E starts from seed + E"),
@@ -55,6 +60,9 @@ class StackBridge(Node):
         self.env = StackEnv(max_steps=p["max_steps"])
         self.pub_obs = self.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
         self.pub_rew = self.create_publisher(Float64MultiArray, T.SACQ_REWARDS, qos.qos_for(T.SACQ_REWARDS))
+        # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
+        self.pub_clock = self.create_publisher(Clock, T.CLOCK, qos.qos_for(T.CLOCK))
+        self.sim_time_ns = 0
         self.create_subscription(Float64MultiArray, T.SACQ_ACTION, self._on_action, qos.qos_for(T.SACQ_ACTION))
         self.counters = {"steps": 0, "malformed": 0, "stale": 0, "republished": 0}
         self.episode, self.step = 0, 0
@@ -63,9 +71,9 @@ class StackBridge(Node):
         self._obs: np.ndarray | None = None
         self._started = False
         self._done = False
-        self._last_publish = self.get_clock().now()
+        self._last_publish = time.monotonic()
         self.exit_code: int | None = None
-        self.create_timer(0.05, self._tick)
+        steady_timer(self, 0.05, self._tick)
 
     # -- start-up and watchdog ------------------------------------------------------------
     def _tick(self) -> None:
@@ -82,7 +90,7 @@ class StackBridge(Node):
             self.get_logger().info(f"starting {self.p['episodes']} episodes of {self.p['max_steps']} steps")
             self._reset()
             return
-        waited = (self.get_clock().now() - self._last_publish).nanoseconds * 1e-9
+        waited = time.monotonic() - self._last_publish
         if waited > self.p["action_timeout_s"]:
             self.counters["republished"] += 1
             self.get_logger().warning(f"no action for episode {self.episode} step {self.step} in {waited:.1f} s: "
@@ -97,8 +105,9 @@ class StackBridge(Node):
         self._publish_obs()
 
     def _publish_obs(self) -> None:
+        self.pub_clock.publish(cdr.clock_cdr(self.sim_time_ns))
         self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step))
-        self._last_publish = self.get_clock().now()
+        self._last_publish = time.monotonic()
 
     # -- the loop -----------------------------------------------------------------------------
     def _on_action(self, msg: Float64MultiArray) -> None:
@@ -115,6 +124,7 @@ class StackBridge(Node):
             self.counters["stale"] += 1  # a repeat after a republished observation, or a stray
             return
         obs, _, terminated, truncated, info = self.env.step(action)
+        self.sim_time_ns += ACTION_DT_NS
         self.counters["steps"] += 1
         rewards = info["rewards"]
         self._fired |= rewards > 0

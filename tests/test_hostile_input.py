@@ -15,7 +15,7 @@ import pytest
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_helpers import pids_in_domain, reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
+from ros_helpers import reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
 from skillgraph.wire import faults
 
 REPO = Path(__file__).resolve().parents[1]
@@ -264,26 +264,49 @@ def test_a_foreign_publisher_makes_the_launcher_exit_untrusted(tmp_path, capsys)
     assert saved["per_node"]["sim_bridge"]["foreign_publishers"] == 1
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:  # field 4: the parent's pid
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_no_node_outlives_the_launcher_whatever_signal_it_gets(tmp_path, sig):
     out = tmp_path / "runs"
-    with reserve_domain_id() as domain:
-        launcher_proc = subprocess.Popen(
-            [sys.executable, "-m", "ros_nodes.cli.launcher", "run", "--task", "ABCDA'B'C'", "--mode", "free",
-             "--policy", "n-gmm", "--no-images", "--domain-id", str(domain), "--out", str(out)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            wait_for(lambda: any("start" in p.read_text() for p in out.glob("*/logs/sequencer.log")), 60,
-                     "the task to start")
-            assert len(pids_in_domain("ros_nodes.", domain)) >= 3
-            launcher_proc.send_signal(sig)
-            code = launcher_proc.wait(timeout=30)
-            wait_for(lambda: not pids_in_domain("ros_nodes.", domain), 15, "every node to exit after the launcher")
-        finally:
-            if launcher_proc.poll() is None:
-                launcher_proc.kill()
-            for pid in pids_in_domain("ros_nodes.", domain):
+    # The launcher reserves its own domain (a test-held one would be refused as in use).
+    launcher_proc = subprocess.Popen(
+        [sys.executable, "-m", "ros_nodes.cli.launcher", "run", "--task", "ABCDA'B'C'", "--mode", "free",
+         "--policy", "n-gmm", "--no-images", "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    nodes: list[int] = []
+    try:
+        wait_for(lambda: any("start" in p.read_text() for p in out.glob("*/logs/sequencer.log")), 60,
+                 "the task to start")
+        nodes = _children(launcher_proc.pid)
+        assert len(nodes) >= 3, nodes
+        launcher_proc.send_signal(sig)
+        code = launcher_proc.wait(timeout=30)
+        wait_for(lambda: not any(_alive(p) for p in nodes), 15, "every node to exit after the launcher")
+    finally:
+        if launcher_proc.poll() is None:
+            launcher_proc.kill()
+        for pid in nodes:
+            if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
     assert code == (-9 if sig == signal.SIGKILL else 130)
 
@@ -400,3 +423,27 @@ def test_the_sim_waits_for_the_named_nodes_not_for_any_subscriber(ros_domain):
         executor.create_subscription(PoseStamped, T.EE_POSE, lambda _m: None, qos.qos_for(T.EE_POSE))
         ros.spin_until(lambda: seen, 15, "the first state once the named node listens")
     assert sim.stop() == 0
+
+
+@pytest.mark.slow
+def test_the_graph_runs_on_sim_time_and_the_bag_says_so(tmp_path, capsys):
+    from ros_nodes.cli import launcher
+    from skillgraph.cli import bag as bag_cli
+
+    with reserve_domain_id() as domain:
+        sim = launcher.run_task("D", 0, record=True, refiner="zero", out=tmp_path / "sim", domain_id=domain,
+                                timeout_s=120, images=False, sim_time=True, log=lambda *_: None)
+        wall = launcher.run_task("D", 0, out=tmp_path / "wall", domain_id=domain, timeout_s=120, images=False,
+                                 log=lambda *_: None)
+    assert sim.ok and wall.ok, (sim.faults.untrusted, sim.died, wall.faults.untrusted)
+    assert sim.result["skills"] == wall.result["skills"]  # the same lockstep run, on either clock
+    assert bag_cli.main(["info", str(sim.bag)]) == 0
+    assert "(simulated time)" in capsys.readouterr().out
+    # Log times are the sim's clock: each state is logged within a few steps of its own stamp.
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([sim.bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == T.EE_POSE]
+        lags = [log_ns - convert.ns_from_stamp(reader.deserialize(raw, c.msgtype).header.stamp)
+                for c, log_ns, raw in reader.messages(connections=conns)]
+    assert lags and max(abs(x) for x in lags) <= 3 * STEP_NS, (min(lags), max(lags))

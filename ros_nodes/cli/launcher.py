@@ -239,8 +239,11 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              refiner: str = "none", mode: str = "lockstep", skills_dir: str | Path = SKILLS_DIR,
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
-             log=print) -> RunResult:
-    """Run one task on the graph (see the module docstring); returns what happened."""
+             sim_time: bool = False, log=print) -> RunResult:
+    """Run one task on the graph (see the module docstring); returns what happened.
+
+    ``sim_time``: every node runs with ``use_sim_time:=true`` on the sim's ``/clock`` (the
+    recorder's log times are then simulated time too)."""
     _check_domain_id(domain_id)
     ids = parse_task(task)
     seed = check_seed(seed)
@@ -278,6 +281,8 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     bag = run_dir / "bag" if record else None
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
+    if sim_time:
+        nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
     with _run_domain(domain_id) as domain_id:
         return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
                           f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
@@ -452,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID, used as is (default: a free one in 1-100, "
                                                                  "reserved for the run)")
     r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
+    r.add_argument("--use-sim-time", action="store_true",
+                   help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
+                        "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
     return p
 
@@ -480,7 +488,7 @@ def main(argv: list[str] | None = None) -> int:
                                             " (no trained agent ships: raw skills)"))
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
-                           images=not args.no_images)
+                           images=not args.no_images, sim_time=args.use_sim_time)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

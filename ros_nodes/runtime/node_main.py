@@ -89,6 +89,7 @@ __all__ = [
     "finish_run",
     "parse_cli",
     "run_node",
+    "steady_timer",
 ]
 
 EXIT_OK = 0
@@ -334,6 +335,16 @@ def _report(node_name: str, counters: dict, code: int, logger: Any) -> None:
         logger.error(f"cannot write the fault report: {exc}")
 
 
+def steady_timer(node: Node, period_s: float, callback: Callable[[], Any]) -> Any:
+    """A timer on the steady (wall, monotonic) clock. The graph's watchdogs, start-up waits
+    and the free-running sim are timed in wall seconds: on the node's default clock they
+    would follow ``/clock`` under ``use_sim_time:=true`` -- a clock the sim itself only
+    starts once those timers fire, so nothing would ever run."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s: float) -> None:
     """End a node's run: write ``result`` as JSON to ``result_path`` (if set), print the table
     a person reads, and exit with code 0 after ``linger_s`` (so the last messages go out)."""
@@ -347,4 +358,4 @@ def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s:
     def _exit() -> None:
         node.exit_code = 0
 
-    node.create_timer(linger_s, _exit)
+    steady_timer(node, linger_s, _exit)

@@ -19,6 +19,8 @@ from collections.abc import Iterable
 
 from rclpy.node import Node
 
+from ros_nodes.runtime.node_main import steady_timer
+
 __all__ = ["SourceWatch"]
 
 CHECK_PERIOD_S = 0.2
@@ -35,7 +37,7 @@ class SourceWatch:
         counters.setdefault("foreign_publishers", 0)
         self.trusted: dict[str, bytes] = {}  # topic -> GID of the graph's own publisher
         self.foreign: dict[str, set[bytes]] = {}
-        self._timer = node.create_timer(period_s, self.check)
+        self._timer = steady_timer(node, period_s, self.check)
 
     def check(self) -> None:
         for topic in self._topics:
