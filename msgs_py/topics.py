@@ -63,7 +63,15 @@ __all__ = [
     "STATIC_IMAGE",
     "TOPIC_TYPES",
     "msg_class",
+    "relative",
 ]
+
+
+def relative(topic: str) -> str:
+    """A contract topic as the graph's nodes create it: relative ("ee_pose"), so that
+    ``-r __ns:=/robot1`` moves a node's topics with it and two robots can share a domain.
+    In the root namespace it resolves to the contract name ("/ee_pose")."""
+    return topic.lstrip("/")
 
 
 # The interface packages a message type may come from: the ones this project's dependencies

@@ -85,13 +85,13 @@ class Sequencer(Node):
         self._active_published: str | None = None
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
-        self.pub_progress = self.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS,
+        self.pub_progress = self.create_publisher(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS),
                                                   qos.qos_for(T.SEQUENCER_PROGRESS))
-        self.pub_active = self.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
-        self.pub_result = self.create_publisher(String, T.SEQUENCER_RESULT, qos.qos_for(T.SEQUENCER_RESULT))
+        self.pub_active = self.create_publisher(String, T.relative(T.SKILL_ACTIVE), qos.qos_for(T.SKILL_ACTIVE))
+        self.pub_result = self.create_publisher(String, T.relative(T.SEQUENCER_RESULT), qos.qos_for(T.SEQUENCER_RESULT))
         # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
-        self.create_subscription(JointState, T.SCENE_JOINTS, self._on_joints, qos.qos_for(T.SCENE_JOINTS), raw=True)
-        self.create_subscription(JointState, T.SCENE_LIGHTS, self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self._on_joints, qos.qos_for(T.SCENE_JOINTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
         self._started = False
         self._waiting_since = time.monotonic()

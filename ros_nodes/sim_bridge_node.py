@@ -105,21 +105,23 @@ class SimBridge(Node):
         self._published_at = time.monotonic()
 
         self.published: dict[str, int] = {}  # per topic, logged at shutdown (drop accounting)
-        self.pub_clock = self.create_publisher(Clock, T.CLOCK, qos.qos_for(T.CLOCK))
-        self.pub_joints = self.create_publisher(JointState, T.JOINT_STATES, qos.qos_for(T.JOINT_STATES))
-        self.pub_ee = self.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        self.pub_scene = self.create_publisher(JointState, T.SCENE_JOINTS, qos.qos_for(T.SCENE_JOINTS))
-        self.pub_lights = self.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
-        self.pub_image = self.create_publisher(Image, T.GRIPPER_IMAGE, qos.qos_for(T.GRIPPER_IMAGE))
-        self.pub_static = self.create_publisher(Image, T.STATIC_IMAGE, qos.qos_for(T.STATIC_IMAGE))
+        self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
+        self.pub_joints = self.create_publisher(JointState, T.relative(T.JOINT_STATES), qos.qos_for(T.JOINT_STATES))
+        self.pub_ee = self.create_publisher(PoseStamped, T.relative(T.EE_POSE), qos.qos_for(T.EE_POSE))
+        self.pub_scene = self.create_publisher(JointState, T.relative(T.SCENE_JOINTS), qos.qos_for(T.SCENE_JOINTS))
+        self.pub_lights = self.create_publisher(JointState, T.relative(T.SCENE_LIGHTS), qos.qos_for(T.SCENE_LIGHTS))
+        self.pub_image = self.create_publisher(Image, T.relative(T.GRIPPER_IMAGE), qos.qos_for(T.GRIPPER_IMAGE))
+        self.pub_static = self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
         # Raw (CDR bytes, msgs_py.cdr) on the lockstep path: no message objects. The gripper
         # subscription comes first: when both commands of a step are waiting, the direct
         # spinner drains subscriptions in creation order, so the gripper value of step t
         # is set before the target of step t steps the sim.
-        self.create_subscription(Float64, T.GRIPPER_COMMAND, self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND),
+        self.create_subscription(Float64, T.relative(T.GRIPPER_COMMAND), self._on_gripper, qos.qos_for(T.GRIPPER_COMMAND),
                                  raw=True)
-        self.create_subscription(PoseStamped, T.POSE_TARGET, self._on_target, qos.qos_for(T.POSE_TARGET), raw=True)
+        self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target, qos.qos_for(T.POSE_TARGET), raw=True)
         self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
+        self._contract_topics = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.SCENE_JOINTS, T.SCENE_LIGHTS, T.GRIPPER_IMAGE,
+                                 T.STATIC_IMAGE)  # what it publishes, for the recorder wait
         if p["mode"] == "free":
             steady_timer(self, CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:
@@ -228,8 +230,7 @@ class SimBridge(Node):
             return
         if not nodes_listen(self, T.EE_POSE, self.p["wait_for_nodes"]):
             return
-        if self.p["wait_for_recorder"] and not recorder_listens(self, [pub.topic_name for pub in self.publishers
-                                                                       if pub.topic_name in T.ALL_TOPICS]):
+        if self.p["wait_for_recorder"] and not recorder_listens(self, self._contract_topics):
             return
         if not publishers_matched(self):
             return

@@ -94,15 +94,15 @@ class SkillExecutor(Node):
         self._last_answered = -1
 
         self._gripper_cdr = cdr.float64_cdr(p["gripper_m"])  # a parameter: the same bytes every step
-        self.pub_target = self.create_publisher(PoseStamped, T.POSE_TARGET, qos.qos_for(T.POSE_TARGET))
-        self.pub_gripper = self.create_publisher(Float64, T.GRIPPER_COMMAND, qos.qos_for(T.GRIPPER_COMMAND))
-        self.pub_status = self.create_publisher(DiagnosticStatus, T.SKILL_STATUS, qos.qos_for(T.SKILL_STATUS))
+        self.pub_target = self.create_publisher(PoseStamped, T.relative(T.POSE_TARGET), qos.qos_for(T.POSE_TARGET))
+        self.pub_gripper = self.create_publisher(Float64, T.relative(T.GRIPPER_COMMAND), qos.qos_for(T.GRIPPER_COMMAND))
+        self.pub_status = self.create_publisher(DiagnosticStatus, T.relative(T.SKILL_STATUS), qos.qos_for(T.SKILL_STATUS))
         # Raw (CDR bytes, msgs_py.cdr): the pose is on the lockstep loop's critical path.
-        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE), raw=True)
-        self.create_subscription(String, T.SKILL_ACTIVE, self._on_active, qos.qos_for(T.SKILL_ACTIVE))
-        self.create_subscription(Float64MultiArray, T.PARAM_DELTA, self._on_delta, qos.qos_for(T.PARAM_DELTA))
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.qos_for(T.EE_POSE), raw=True)
+        self.create_subscription(String, T.relative(T.SKILL_ACTIVE), self._on_active, qos.qos_for(T.SKILL_ACTIVE))
+        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta, qos.qos_for(T.PARAM_DELTA))
         if p["lockstep"]:
-            self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
+            self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.qos_for(T.SEQUENCER_PROGRESS))
             steady_timer(self, 0.05, self._watchdog)
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)

@@ -83,13 +83,13 @@ class SkillRefiner(Node):
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._images: dict[int, np.ndarray] = {}
         self._decisions: dict[int, skill_msgs.Progress] = {}
-        self.pub = self.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
-        self.pub_transition = self.create_publisher(DiagnosticStatus, T.REFINER_TRANSITION,
+        self.pub = self.create_publisher(Float64MultiArray, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
+        self.pub_transition = self.create_publisher(DiagnosticStatus, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
         self.transitions = RefinerTransitions(seed=p["seed"], control_dt_ns=round(CONTROL_DT_S * 1e9))
-        self.create_subscription(PoseStamped, T.EE_POSE, self._on_pose, qos.qos_for(T.EE_POSE))
-        self.create_subscription(Image, T.GRIPPER_IMAGE, self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
-        self.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, self._on_progress,
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.qos_for(T.EE_POSE))
+        self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
+        self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                  qos.qos_for(T.SEQUENCER_PROGRESS))
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")

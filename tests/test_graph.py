@@ -375,3 +375,30 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
         cdr.pose_cdr([0, 0, np.nan], [0, 0, 0, 1], 1, "x")
     with pytest.raises(convert.ConversionError):
         cdr.pose_cdr([0, 0, 0], [0, 0, 0, 2], 1, "x")
+
+
+def test_two_namespaced_graphs_share_a_domain_without_mixing(ros_domain, tmp_path):
+    """-r __ns:=/robotN moves every node's topics: two graphs in one domain, each its own result."""
+    seeds = {"robot1": 0, "robot2": 1}
+    seqs = {}
+    for ns, seed in seeds.items():
+        remap = ["-r", f"__ns:=/{ns}"]
+        ros_domain.start_node(["skillgraph-sim-bridge", "--ros-args", *remap, "-p", "task:=D", "-p", f"seed:={seed}",
+                               "-p", "image_every:=0", "-p", "static_every:=0", "-p", "wait_for_subscribers:=1",
+                               "-p", "wait_for_nodes:=['skill_executor']"], name=f"sim-{ns}")
+        ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", *remap, "-p", f"skills_dir:={SKILLS_DIR}"],
+                              name=f"executor-{ns}")
+        seqs[ns] = ros_domain.start_node(
+            ["skillgraph-sequencer", "--ros-args", *remap, "-p", "task:=D", "-p", "expected_subscribers:=1",
+             "-p", "expected_nodes:=['skill_executor']", "-p", f"result_path:={tmp_path / ns}.json"], name=f"seq-{ns}")
+    for ns, proc in seqs.items():
+        assert proc.wait(120) == 0, proc.output()[-2000:]
+    world = TabletopWorld()
+    try:
+        skills = load_skills(SKILLS_DIR)
+        for ns, seed in seeds.items():
+            got = json.loads((tmp_path / f"{ns}.json").read_text())["skills"]
+            run = run_task_in_process(world, "D", skills, seed)
+            assert got == [{"skill": r.skill, "success": r.success, "steps": r.steps} for r in run.runs], ns
+    finally:
+        world.close()

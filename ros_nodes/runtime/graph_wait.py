@@ -15,9 +15,11 @@ def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: 
     """Does the recorder subscribe to each of ``topics``? (default: every contract topic that
     has a publisher right now). The recorder discovers topics periodically, so a node that
     publishes before this holds would lose its first messages from the bag."""
+    # Contract names resolved in the node's namespace (the graph's topics are relative).
+    resolved = [node.resolve_topic_name(T.relative(t)) for t in (T.ALL_TOPICS if topics is None else topics)]
     if topics is None:
-        topics = [t for t in T.ALL_TOPICS if node.count_publishers(t) > 0]
-    for topic in topics:
+        resolved = [t for t in resolved if node.count_publishers(t) > 0]
+    for topic in resolved:
         if not any(info.node_name == recorder for info in node.get_subscriptions_info_by_topic(topic)):
             return False
     return True
@@ -27,7 +29,7 @@ def nodes_listen(node: Node, topic: str, names: Iterable[str]) -> bool:
     """Does each node in ``names`` subscribe to ``topic``? Names, not a count of subscribers:
     a passive viewer subscribed before start would otherwise fill the count, and the graph
     would start before a node it needs (the refiner) listens."""
-    have = {info.node_name for info in node.get_subscriptions_info_by_topic(topic)}
+    have = {info.node_name for info in node.get_subscriptions_info_by_topic(node.resolve_topic_name(T.relative(topic)))}
     return set(names) <= have
 
 

@@ -32,7 +32,7 @@ class SourceWatch:
     def __init__(self, node: Node, topics: Iterable[str], counters: dict[str, int],
                  period_s: float = CHECK_PERIOD_S) -> None:
         self._node = node
-        self._topics = [node.resolve_topic_name(t) for t in topics]
+        self._topics = [node.resolve_topic_name(t.lstrip("/")) for t in topics]  # in the node's namespace
         self._counters = counters
         counters.setdefault("foreign_publishers", 0)
         self.trusted: dict[str, bytes] = {}  # topic -> GID of the graph's own publisher
