@@ -57,6 +57,7 @@ PARAMS = (
     Param("linger_s", 0.5, "seconds to keep publishing after the end so the result reaches everyone"),
     Param("expected_subscribers", 1, "wait until /sequencer/progress has this many subscribers before the "
           "first step (executor, + refiner, + recorder), so nobody misses the start"),
+    Param("recorder_include", [], "the recorder's include regexes: wait only for those topics (empty: all)"),
     Param("expected_nodes", [], "also wait until each of these nodes subscribes to /sequencer/progress (the "
           "launcher names them: a count alone is filled by any viewer)"),
     Param("wait_for_recorder", False, "also wait until the recorder subscribes to every contract topic "
@@ -103,7 +104,7 @@ class Sequencer(Node):
         """Hold the first step until every expected node listens (then a short settle)."""
         have = self.pub_progress.get_subscription_count()
         waited = time.monotonic() - self._waiting_since
-        recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self)
+        recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self, include=self.p["recorder_include"])
         named_ok = nodes_listen(self, T.SEQUENCER_PROGRESS, self.p["expected_nodes"])
         if have >= self.p["expected_subscribers"] and recorder_ok and named_ok:
             if not hasattr(self, "_ready_at"):

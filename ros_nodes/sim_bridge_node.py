@@ -70,6 +70,7 @@ PARAMS = (
     Param("wait_for_subscribers", 0, "publish nothing until /ee_pose has this many subscribers (executor, "
           "refiner, recorder), so a recorder sees the very first state; 0 = start at once"),
     Param("wait_for_recorder", False, "also wait until the recorder subscribes to every topic this node publishes"),
+    Param("recorder_include", [], "the recorder's include regexes: wait only for those topics (empty: all)"),
     Param("wait_for_nodes", [], "publish nothing until each of these nodes subscribes to /ee_pose (the launcher "
           "names the graph's nodes: a count would be filled by any viewer)"),
 )
@@ -230,7 +231,8 @@ class SimBridge(Node):
             return
         if not nodes_listen(self, T.EE_POSE, self.p["wait_for_nodes"]):
             return
-        if self.p["wait_for_recorder"] and not recorder_listens(self, self._contract_topics):
+        if self.p["wait_for_recorder"] and not recorder_listens(self, self._contract_topics,
+                                                                include=self.p["recorder_include"]):
             return
         if not publishers_matched(self):
             return

@@ -402,3 +402,16 @@ def test_two_namespaced_graphs_share_a_domain_without_mixing(ros_domain, tmp_pat
             assert got == [{"skill": r.skill, "success": r.success, "steps": r.steps} for r in run.runs], ns
     finally:
         world.close()
+
+
+def test_recorder_options_pass_through_the_launcher(tmp_path):
+    with reserve_domain_id() as domain:
+        res = launcher.run_task("D", 0, record=True, out=tmp_path, domain_id=domain, timeout_s=120, images=False,
+                                recorder={"include": ["/ee_pose", "/skill/pose_target"], "max_duration_s": 0.5},
+                                log=lambda *_: None)
+    assert res.ok, (res.faults.untrusted, res.died)
+    with AnyReader([res.bag]) as reader:
+        assert {c.topic for c in reader.connections} == {T.EE_POSE, T.POSE_TARGET}
+    assert len(list(res.bag.glob("*.mcap"))) >= 2  # split by duration
+    with pytest.raises(launcher.LaunchError, match="need --record"):
+        launcher.run_task("D", 0, out=tmp_path, recorder={"max_duration_s": 1.0})

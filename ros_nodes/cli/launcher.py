@@ -120,6 +120,16 @@ class RunResult:
         return format_result(self.result)
 
 
+RECORDER_OPTIONS = ("max_bag_size_mb", "max_duration_s", "include")
+
+
+def _recorder_params(opts: dict) -> dict:
+    unknown = sorted(set(opts) - set(RECORDER_OPTIONS))
+    if unknown:
+        raise LaunchError(f"unknown recorder option(s) {unknown}: {', '.join(RECORDER_OPTIONS)}")
+    return {k: (_str_list(v) if isinstance(v, list) else v) for k, v in opts.items() if v not in (None, [])}
+
+
 def _str_list(names: list[str]) -> str:
     """A string[] parameter value on the command line (``-p name:=['a', 'b']``)."""
     return "[" + ", ".join(f"'{n}'" for n in names) + "]"
@@ -239,11 +249,12 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              refiner: str = "none", mode: str = "lockstep", skills_dir: str | Path = SKILLS_DIR,
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
-             sim_time: bool = False, log=print) -> RunResult:
+             sim_time: bool = False, recorder: dict | None = None, log=print) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
     ``sim_time``: every node runs with ``use_sim_time:=true`` on the sim's ``/clock`` (the
-    recorder's log times are then simulated time too)."""
+    recorder's log times are then simulated time too). ``recorder``: more recorder parameters
+    (``max_bag_size_mb``, ``max_duration_s``, ``include``, ``exclude``; see skillgraph-record)."""
     _check_domain_id(domain_id)
     ids = parse_task(task)
     seed = check_seed(seed)
@@ -280,7 +291,13 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}
     bag = run_dir / "bag" if record else None
     if record:
-        nodes["recorder"] = {"output": str(bag), "compress": True}
+        nodes["recorder"] = {"output": str(bag), "compress": True, **_recorder_params(recorder or {})}
+    elif recorder:
+        raise LaunchError("recorder options need --record")
+    if record and (recorder or {}).get("include"):
+        # The start-up waits for the recorder cover only the topics it is told to record.
+        for name in ("sim_bridge", "sequencer"):
+            nodes[name]["recorder_include"] = _str_list(recorder["include"])
     if sim_time:
         nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
     with _run_domain(domain_id) as domain_id:
@@ -457,11 +474,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID, used as is (default: a free one in 1-100, "
                                                                  "reserved for the run)")
     r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
+    r.add_argument("--record-max-mb", type=float, default=None, metavar="MB",
+                   help="with --record: start a new .mcap file at this size (recorder max_bag_size_mb)")
+    r.add_argument("--record-max-s", type=float, default=None, metavar="S",
+                   help="with --record: start a new .mcap file after this many seconds (max_duration_s)")
+    r.add_argument("--record-topics", nargs="+", default=None, metavar="REGEX",
+                   help="with --record: record only topics matching these regexes (recorder include)")
     r.add_argument("--use-sim-time", action="store_true",
                    help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
                         "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
     return p
+
+
+def _recorder_options(args: argparse.Namespace) -> dict:
+    opts = {"max_bag_size_mb": args.record_max_mb, "max_duration_s": args.record_max_s,
+            "include": args.record_topics}
+    return {k: v for k, v in opts.items() if v is not None}
 
 
 def _sigterm_as_interrupt(signum, frame) -> None:
@@ -488,7 +517,8 @@ def main(argv: list[str] | None = None) -> int:
                                             " (no trained agent ships: raw skills)"))
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
-                           images=not args.no_images, sim_time=args.use_sim_time)
+                           images=not args.no_images, sim_time=args.use_sim_time,
+                           recorder=_recorder_options(args))
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 
 from rclpy.node import Node
@@ -11,14 +12,18 @@ from msgs_py import topics as T
 RECORDER_NODE = "recorder"
 
 
-def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: str = RECORDER_NODE) -> bool:
+def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: str = RECORDER_NODE,
+                     include: Iterable[str] = ()) -> bool:
     """Does the recorder subscribe to each of ``topics``? (default: every contract topic that
-    has a publisher right now). The recorder discovers topics periodically, so a node that
+    has a publisher right now), of those matching ``include`` when given. The recorder discovers topics periodically, so a node that
     publishes before this holds would lose its first messages from the bag."""
     # Contract names resolved in the node's namespace (the graph's topics are relative).
     resolved = [node.resolve_topic_name(T.relative(t)) for t in (T.ALL_TOPICS if topics is None else topics)]
     if topics is None:
         resolved = [t for t in resolved if node.count_publishers(t) > 0]
+    patterns = [re.compile(p) for p in include]  # the recorder's include: it records only these
+    if patterns:
+        resolved = [t for t in resolved if any(p.fullmatch(t) for p in patterns)]
     for topic in resolved:
         if not any(info.node_name == recorder for info in node.get_subscriptions_info_by_topic(topic)):
             return False
