@@ -761,3 +761,26 @@ def test_bag_info_counts_the_files_and_says_when_the_metadata_disagrees(tmp_path
     out = capsys.readouterr().out
     assert f"WARNING: {T.EE_POSE}: metadata.yaml lists 65 messages, the files hold 4" in out
     assert "messages:  9" in out and "(log time)" in out  # no recorder said which clock: no claim
+
+
+def test_recorded_files_carry_what_rosbag2_jazzy_writes_and_reads(tmp_path: Path) -> None:
+    """Checked against rosbag2's own MCAP storage plugin (rosbag2_storage_mcap, mcap_storage.cpp):
+    channel metadata ``offered_qos_profiles`` and ``topic_type_hash``, and a Metadata record
+    ``rosbag2`` with ``ROS_DISTRO`` in every file."""
+    bag = tmp_path / "bag"
+    _write_bag_file(bag, 30).close()
+    (path,) = bag.glob("*.mcap")
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        channels = list(summary.channels.values())
+        assert channels and all(set(c.metadata) == {"offered_qos_profiles", "topic_type_hash"} for c in channels)
+        assert all(c.metadata["topic_type_hash"].startswith("RIHS01_") for c in channels)
+        metadata = list(reader.iter_metadata())
+    assert [(m.name, m.metadata) for m in metadata] == [("rosbag2", {"ROS_DISTRO": "jazzy"})]
+    assert summary.statistics.metadata_count == 1
+    # The reindexer reads the hash back from the Jazzy key into metadata.yaml.
+    (bag / "metadata.yaml").unlink()
+    reindex_bag(bag)
+    topics = _metadata(bag)["topics_with_message_count"]
+    assert topics and all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_") for t in topics)

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from mcap.data_stream import RecordBuilder
-from mcap.records import Channel, ChunkIndex, DataEnd, Header, Schema, Statistics, SummaryOffset
+from mcap.records import Channel, ChunkIndex, DataEnd, Header, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset
 
 __all__ = [
     "CHUNK_HEAD",
@@ -67,9 +67,15 @@ class Opcode(enum.IntEnum):
     MESSAGE_INDEX = 0x07
     CHUNK_INDEX = 0x08
     STATISTICS = 0x0B
+    METADATA = 0x0C
+    METADATA_INDEX = 0x0D
     SUMMARY_OFFSET = 0x0E
     DATA_END = 0x0F
 
+
+# rosbag2 (Jazzy) writes one Metadata record "rosbag2" with the ROS distribution per file.
+ROSBAG2_METADATA_NAME = "rosbag2"
+ROS_DISTRO = "jazzy"
 
 # opcode (uint8), record length (uint64): the bytes of the record after these two fields
 RECORD_PREFIX = struct.Struct("<BQ")
@@ -283,6 +289,10 @@ class McapFile:
     def finish(self) -> dict[int, int]:
         """Last chunk, DataEnd, summary, footer; returns the last chunk's messages per channel id."""
         last = self.flush_chunk()
+        # The record rosbag2's MCAP storage plugin writes (and reads ROS_DISTRO from).
+        meta_start = self._out.tell()
+        self._write(Metadata(name=ROSBAG2_METADATA_NAME, metadata={"ROS_DISTRO": ROS_DISTRO}))
+        meta_index = MetadataIndex(offset=meta_start, length=self._out.tell() - meta_start, name=ROSBAG2_METADATA_NAME)
         self._write(DataEnd(0))  # 0: no data CRC, as the mcap writer's default
         summary_start = self._out.tell()
         builder = RecordBuilder()
@@ -290,11 +300,11 @@ class McapFile:
         stats = Statistics(
             attachment_count=0, channel_count=len(self._channels), channel_message_counts=dict(self.channel_counts),
             chunk_count=len(self._chunk_indexes), message_count=self.message_count,
-            message_end_time=self.end_ns, message_start_time=self.start_ns, metadata_count=0,
+            message_end_time=self.end_ns, message_start_time=self.start_ns, metadata_count=1,
             schema_count=len(self._schemas))
         groups: list[tuple[Opcode, Sequence[Any]]] = [
             (Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels), (Opcode.STATISTICS, [stats]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes)]
+            (Opcode.CHUNK_INDEX, self._chunk_indexes), (Opcode.METADATA_INDEX, [meta_index])]
         for opcode, group in groups:
             if not group:
                 continue

@@ -49,11 +49,13 @@ class TopicMeta:
     def channel_metadata(self) -> dict[str, str]:
         """rosbag2's MCAP channel metadata: the offered QoS as a YAML string, and the type hash.
 
-        rosbags and rosbag2 read the QoS back from it; the hash is written as Jazzy writes it.
+        rosbags and rosbag2 read the QoS back from it; the hash goes under ``topic_type_hash``,
+        the key Jazzy's MCAP storage plugin writes and reads (rosbag2_storage_mcap's
+        mcap_storage.cpp; the metadata.yaml field is ``type_description_hash``).
         """
         meta = {"offered_qos_profiles": yaml_text(self.qos).strip()}
         if self.type_hash:
-            meta["type_description_hash"] = self.type_hash
+            meta["topic_type_hash"] = self.type_hash
         return meta
 
 

@@ -115,7 +115,8 @@ def _topic_from_channel(channel: Channel, schema: Schema | None, where: Path) ->
     except YAMLError as exc:
         raise BagError(f"{where}: channel {channel.topic} has unreadable offered_qos_profiles: {exc}") from exc
     msgtype = schema.name if schema is not None else ""
-    type_hash = channel.metadata.get("type_description_hash", "")
+    # Jazzy's key; files written before it matched rosbag2 used the metadata.yaml field name.
+    type_hash = channel.metadata.get("topic_type_hash") or channel.metadata.get("type_description_hash", "")
     if not type_hash and msgtype:
         try:
             type_hash = typestore().hash_rihs01(msgtype)
