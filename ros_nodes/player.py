@@ -2,7 +2,9 @@
 
     skillgraph-play recordings/run1                                   # recorded timing
     skillgraph-play recordings/run1 --ros-args -p rate:=0.0           # as fast as possible
-    skillgraph-play recordings/run1 --ros-args -p lockstep:=true -p lockstep_topic:=/skill/pose_target
+    # a graph run's bag drives a fresh skill_executor again, step by step (what the tests do):
+    skillgraph-play recordings/runs/<run>/bag --ros-args -p lockstep:=true -p step_by:=header_stamp \
+        -p wait_for_subscribers:=true -p "topics:=['/ee_pose', '/sequencer/progress', '/skill/param_delta']"
 
 Node "player". Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)``
 publishes serialised data in rclpy 7; nothing is deserialised), one publisher per topic.
@@ -101,7 +103,10 @@ times. Exits 0 at the end of the bag.
 examples:
   skillgraph-play recordings/run1
   skillgraph-play recordings/run1 --ros-args -p rate:=0.0
-  skillgraph-play recordings/run1 --ros-args -p lockstep:=true -p lockstep_topic:=/skill/pose_target"""
+  skillgraph-play recordings/runs/<run>/bag --ros-args -p lockstep:=true -p step_by:=header_stamp \
+      -p wait_for_subscribers:=true -p "topics:=['/ee_pose', '/sequencer/progress', '/skill/param_delta']"
+  (a graph bag's log times are receive times: step by header stamp; replay only what the
+  node under test reads, and wait until it subscribes, or its first steps are lost)"""
 
 _BATCH = 200  # messages per timer callback at rate 0: other callbacks still get their turn
 _MAX_SLEEP_NS = 100_000_000  # re-check at least every 0.1 s
