@@ -164,3 +164,20 @@ def test_installed_executable_answers_help(workspace, exe):
     done = _in_workspace(ws / "install", env, *cmd)
     assert done.returncode == 0, f"{exe} --help: rc {done.returncode}\n{done.stderr[-4000:]}"
     assert f"usage: {exe}" in done.stdout
+
+
+def test_installed_launcher_runs_a_task_from_another_directory(workspace, tmp_path):
+    """The shipped skills are found from the installed package, not the working directory."""
+    ws, env = workspace
+    path = ws / "install" / PKG / "lib" / PKG / "skillgraph"
+    same_env = Path(_colcon()).parent == Path(sys.executable).parent
+    cmd = [path] if same_env else [sys.executable, path]
+    out = tmp_path / "runs"
+    done = _in_workspace(ws / "install", env, *cmd, "run", "--task", "D", "--policy", "n-gmm", "--no-images",
+                         "--out", out, timeout=180)
+    assert done.returncode == 0, f"rc {done.returncode}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
+    assert "task D: " in done.stdout and "faults (all nodes): none" in done.stdout
+    (run_dir,) = out.iterdir()
+    log = (run_dir / "logs" / "skill_executor.log").read_text()
+    # From the workspace's copy (symlink-install: its src/ tree), never the repository's.
+    assert f"loaded 7 skills from {ws.resolve()}" in log, log[-1000:]
