@@ -245,14 +245,16 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         assert reason in log, reason
 
 
-def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
+@pytest.mark.parametrize("victim", ["sim_bridge", "sequencer"])
+def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path, victim):
+    """Any node, the sequencer (whose exit normally ends the run) too: named, and the run fails."""
     with reserve_domain_id() as domain:
         box = {}
 
-        def kill_sim_when_running():
+        def kill_when_running():
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
-                pids = pids_in_domain("ros_nodes.sim_bridge_node", domain)
+                pids = pids_in_domain(f"ros_nodes.{victim}_node", domain)
                 runs = list(tmp_path.glob("*/logs/sequencer.log"))
                 if pids and runs and "start" in runs[0].read_text():
                     time.sleep(0.3)
@@ -262,14 +264,14 @@ def test_a_killed_node_stops_the_rest_and_is_reported(tmp_path):
                     return
                 time.sleep(0.05)
 
-        killer = threading.Thread(target=kill_sim_when_running, daemon=True)
+        killer = threading.Thread(target=kill_when_running, daemon=True)
         killer.start()
         # A long task in free mode at real time: it is still running when the sim is killed.
         res = launcher.run_task("ABCDA'B'C'", 1, mode="free", skills_dir=str(SKILLS_DIR), out=tmp_path,
                                 domain_id=domain, timeout_s=90, log=lambda *_: None)
         killer.join(timeout=5)
-        assert box.get("killed"), "the sim_bridge was never seen running"
-        assert any(d.startswith("sim_bridge") for d in res.died), res.died
+        assert box.get("killed"), f"the {victim} was never seen running"
+        assert any(d.startswith(victim) for d in res.died), res.died
         assert not res.ok
         for module in ("sim_bridge_node", "skill_executor_node", "sequencer_node"):
             assert not pids_in_domain(f"ros_nodes.{module}", domain), f"{module} left running"
@@ -415,3 +417,27 @@ def test_recorder_options_pass_through_the_launcher(tmp_path):
     assert len(list(res.bag.glob("*.mcap"))) >= 2  # split by duration
     with pytest.raises(launcher.LaunchError, match="need --record"):
         launcher.run_task("D", 0, out=tmp_path, recorder={"max_duration_s": 1.0})
+
+
+def test_a_stopped_recorder_makes_the_run_untrusted_and_says_why(tmp_path):
+    """SIGSTOP the recorder: the launcher SIGKILLs it after the grace period and must not call the
+    run good -- the bag has no metadata.yaml and the recorder no fault report."""
+    with reserve_domain_id() as domain:
+        def stop_recorder_when_running():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                runs = list(tmp_path.glob("*/logs/sequencer.log"))
+                pids = pids_in_domain("ros_nodes.recorder", domain)
+                if pids and runs and "start" in runs[0].read_text():
+                    for pid in pids:
+                        os.kill(pid, signal.SIGSTOP)
+                    return
+                time.sleep(0.05)
+
+        threading.Thread(target=stop_recorder_when_running, daemon=True).start()
+        res = launcher.run_task("DA", 0, record=True, skills_dir=str(SKILLS_DIR), out=tmp_path, domain_id=domain,
+                                timeout_s=120, images=False, log=lambda *_: None)
+    assert res.result is not None and not res.ok
+    text = "\n".join(res.faults.untrusted)
+    assert "recorder: no fault report" in text and "is not complete (no metadata.yaml)" in text, text
+    assert res.exit_codes["recorder"] == -9

@@ -273,3 +273,10 @@ def test_sacq_record_with_nan_or_wrong_size_is_refused():
         parse_record(sacq_msgs.observation_to_msg(np.array([0.0, np.nan]), 3, 4), "observation")
     with pytest.raises(RecordError, match="expected 5"):
         parse_record(sacq_msgs.observation_to_msg(np.zeros(4), 3, 4), "observation", 5)
+
+
+def test_the_stacking_graph_publishes_its_simulated_time(stack_run):
+    """/clock advances 1/15 s per action over both episodes (nodes on use_sim_time need it)."""
+    clocks = [convert.msg_to_clock(m) for _, m in read_bag(stack_run.bag, [T.CLOCK])[T.CLOCK]]
+    assert clocks == sorted(clocks) and clocks[0] == 0
+    assert clocks[-1] == 2 * STEPS * round(1e9 / 15)
