@@ -44,10 +44,10 @@ from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
 from skillgraph.task_machine import TaskMachine, TaskStep
-from skillgraph.wire.faults import RejectLog
+from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 
-# A scene state more control steps ahead of the last judged one than this is not from this run.
-FUTURE_MARGIN_STEPS = 300
+# The shared margin in control steps: a scene state further ahead of the last judged one is not from this run.
+FUTURE_MARGIN_STEPS = round(FUTURE_MARGIN_NS * 1e-9 / CONTROL_DT_S)
 
 PARAMS = (
     Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),

@@ -44,11 +44,9 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skills.skill import Skill
 from skillgraph.skills.skill_file import load_skills
-from skillgraph.wire.faults import RejectLog
+from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 from skillgraph.wire.topics import BASE_FRAME
 
-# A delta or progress stamped further ahead of the newest pose than this is not from this run.
-FUTURE_MARGIN_NS = 10 * 10**9
 # Rejects refresh /skill/status at most this often (a flood must not become a status flood).
 STATUS_ON_REJECT_EVERY_S = 1.0
 

@@ -49,10 +49,8 @@ from skillgraph.sacngmm.policies import RefinerObservation, load_policy
 from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
 from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 from skillgraph.skills.skill_file import load_skills
-from skillgraph.wire.faults import RejectLog
+from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 
-# An observation stamped further ahead of the newest progress than this is not from this run.
-FUTURE_MARGIN_NS = 10 * 10**9
 # At most this many observations per kind are kept (a flood of odd stamps cannot grow them).
 MAX_STORED = 256
 

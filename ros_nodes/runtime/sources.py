@@ -19,6 +19,7 @@ from collections.abc import Iterable
 
 from rclpy.node import Node
 
+from msgs_py import topics as T
 from ros_nodes.runtime.node_main import steady_timer
 
 __all__ = ["SourceWatch"]
@@ -32,7 +33,7 @@ class SourceWatch:
     def __init__(self, node: Node, topics: Iterable[str], counters: dict[str, int],
                  period_s: float = CHECK_PERIOD_S) -> None:
         self._node = node
-        self._topics = [node.resolve_topic_name(t.lstrip("/")) for t in topics]  # in the node's namespace
+        self._topics = [node.resolve_topic_name(T.relative(t)) for t in topics]  # in the node's namespace
         self._counters = counters
         counters.setdefault("foreign_publishers", 0)
         self.trusted: dict[str, bytes] = {}  # topic -> GID of the graph's own publisher

@@ -25,6 +25,7 @@ from pathlib import Path
 
 __all__ = [
     "FAULTS",
+    "FUTURE_MARGIN_NS",
     "REPORT_DIR_ENV",
     "FaultSummary",
     "RejectLog",
@@ -34,6 +35,9 @@ __all__ = [
 ]
 
 REPORT_DIR_ENV = "SKILLGRAPH_REPORT_DIR"
+# A message stamped further ahead of the run's own time than this is not from this run
+# (the executor, refiner and sequencer drop and count it as ``future_stamps``).
+FUTURE_MARGIN_NS = 10 * 10**9
 
 # Counter name -> what it means for the run. Any of these above zero: the result is not trusted.
 FAULTS: dict[str, str] = {
