@@ -13,8 +13,8 @@ other subscriber see no difference. (``rclpy.serialization.serialize_message`` r
 trailing bytes; the published messages have none.)
 
 Covered: geometry_msgs/PoseStamped, sensor_msgs/JointState, rosgraph_msgs/Clock,
-std_msgs/Float64. Encoders validate like their ``msgs_py.convert`` counterparts
-(finite values, unit quaternion, stamp range); decoders check the structure and raise
+std_msgs/Float64, and the reading of std_msgs/Float64MultiArray (parameter deltas).
+Encoders validate like their ``msgs_py.convert`` counterparts (finite values, unit quaternion, stamp range); decoders check the structure and raise
 :class:`msgs_py.convert.ConversionError` for bytes that are not such a message, and
 leave value checks (NaN, quaternion norm) to the caller, as the message path does.
 """
@@ -25,6 +25,7 @@ import functools
 import math
 import struct
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,11 +34,13 @@ from msgs_py.convert import ConversionError, _check_ns, _check_quat, _names, _ve
 from msgs_py.topics import LIGHT_NAMES
 
 __all__ = [
+    "ArrayDim",
     "check_pose",
     "clock_cdr",
     "float64_cdr",
     "joint_state_cdr",
     "parse_float64_cdr",
+    "parse_float64_multiarray_cdr",
     "parse_joint_state_cdr",
     "parse_lights_cdr",
     "parse_pose_cdr",
@@ -255,3 +258,55 @@ def parse_float64_cdr(data: bytes | memoryview) -> float:
     except struct.error as exc:
         raise ConversionError(f"not a Float64 CDR message ({len(data)} bytes)") from exc
     return float(v)
+
+
+# --------------------------------------------------------------------------- Float64MultiArray
+
+
+@dataclass(frozen=True)
+class ArrayDim:
+    """One std_msgs/MultiArrayDimension as read from CDR (the fields the delta layout reads)."""
+
+    label: str
+    size: int
+    stride: int
+
+
+_MAX_DIMS = 16  # a delta has 2; a longer sequence is garbage, read no further
+
+
+def parse_float64_multiarray_cdr(data: bytes | memoryview) -> tuple[list[ArrayDim], int, np.ndarray]:
+    """(dims, data_offset, data (n,) float64) of a std_msgs/Float64MultiArray's CDR bytes.
+
+    Structure only, like the other decoders: values are not judged here. Cheap enough to
+    reject a flood of malformed deltas without building rclpy message objects.
+    """
+    n_bytes = len(data)
+    try:
+        (n_dims,) = _U32.unpack_from(data, 4)
+        if n_dims > _MAX_DIMS:
+            raise ConversionError(f"Float64MultiArray CDR: {n_dims} dimensions")
+        off = 8
+        dims = []
+        for _ in range(n_dims):
+            (n,) = _U32.unpack_from(data, off)
+            end = off + 4 + n
+            if n == 0 or end > n_bytes:
+                raise ConversionError(f"Float64MultiArray CDR: bad label length {n}")
+            label = bytes(data[off + 4:end - 1]).decode("utf-8")
+            off = end + _pad(end - 4, 4)
+            size, stride = _U32.unpack_from(data, off)[0], _U32.unpack_from(data, off + 4)[0]
+            dims.append(ArrayDim(label, size, stride))
+            off += 8
+        (data_offset,) = _U32.unpack_from(data, off)
+        (n_values,) = _U32.unpack_from(data, off + 4)
+        off += 8
+        off += _pad(off - 4, 8)
+        if off + 8 * n_values > n_bytes:
+            raise ConversionError(f"Float64MultiArray CDR: {n_values} values in {n_bytes} bytes")
+    except struct.error as exc:
+        raise ConversionError(f"not a Float64MultiArray CDR message ({n_bytes} bytes)") from exc
+    except UnicodeDecodeError as exc:
+        raise ConversionError(f"Float64MultiArray CDR: label is not UTF-8: {exc}") from exc
+    values = np.frombuffer(data, dtype="<f8", count=n_values, offset=off) if n_values else np.zeros(0)
+    return dims, int(data_offset), values.astype(np.float64, copy=True)

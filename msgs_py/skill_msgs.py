@@ -81,6 +81,18 @@ def msg_to_delta(msg: Any) -> ParamDelta:
     return ParamDelta(skill, stamp, data)
 
 
+def cdr_to_delta(data: bytes | memoryview) -> ParamDelta:
+    """:func:`msg_to_delta` on a delta's CDR bytes (a ``raw=True`` subscription)."""
+    from msgs_py.cdr import parse_float64_multiarray_cdr
+
+    dims, data_offset, values = parse_float64_multiarray_cdr(data)
+    try:
+        skill, stamp, values = parse_delta_layout(dims, data_offset, values)
+    except DeltaError as exc:
+        raise ConversionError(str(exc)) from None
+    return ParamDelta(skill, stamp, values)
+
+
 def status_to_msg(name: str, level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
     msg = DiagnosticStatus()
     msg.level = bytes([_level_int(level)])

@@ -56,9 +56,9 @@ class SACQActor(Node):
         self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0}
         self._last_action = 0
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.qos_for(T.SACQ_OBSERVATION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
-                                 qos.qos_for(T.SACQ_INTENTION))
+                                 qos.reader_qos(T.SACQ_INTENTION))
         self.get_logger().info(f"SAC-Q policy {p['checkpoint']} ({self.agent.cfg.method}), "
                                f"{'greedy' if p['greedy'] else 'sampled'} actions")
 

@@ -59,7 +59,7 @@ class SACQScheduler(Node):
         self.decided: set[tuple[int, int]] = set()
         self.counters = {"decisions": 0, "malformed": 0}
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.qos_for(T.SACQ_OBSERVATION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
 
     def _probabilities(self, history: list[int]) -> np.ndarray:
         if self.p["mode"] == "main":

@@ -91,8 +91,8 @@ class Sequencer(Node):
         self.pub_active = self.create_publisher(String, T.relative(T.SKILL_ACTIVE), qos.qos_for(T.SKILL_ACTIVE))
         self.pub_result = self.create_publisher(String, T.relative(T.SEQUENCER_RESULT), qos.qos_for(T.SEQUENCER_RESULT))
         # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
-        self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self._on_joints, qos.qos_for(T.SCENE_JOINTS), raw=True)
-        self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self._on_lights, qos.qos_for(T.SCENE_LIGHTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self._on_joints, qos.reader_qos(T.SCENE_JOINTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self._on_lights, qos.reader_qos(T.SCENE_LIGHTS), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
         self._started = False
         self._waiting_since = time.monotonic()

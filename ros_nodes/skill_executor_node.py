@@ -96,12 +96,14 @@ class SkillExecutor(Node):
         self.pub_gripper = self.create_publisher(Float64, T.relative(T.GRIPPER_COMMAND), qos.qos_for(T.GRIPPER_COMMAND))
         self.pub_status = self.create_publisher(DiagnosticStatus, T.relative(T.SKILL_STATUS), qos.qos_for(T.SKILL_STATUS))
         # Raw (CDR bytes, msgs_py.cdr): the pose is on the lockstep loop's critical path.
-        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.qos_for(T.EE_POSE), raw=True)
-        self.create_subscription(String, T.relative(T.SKILL_ACTIVE), self._on_active, qos.qos_for(T.SKILL_ACTIVE))
-        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta, qos.qos_for(T.PARAM_DELTA))
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE), raw=True)
+        self.create_subscription(String, T.relative(T.SKILL_ACTIVE), self._on_active, qos.reader_qos(T.SKILL_ACTIVE))
+        # Raw: a flood of malformed deltas is rejected from its bytes, without building messages.
+        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta, qos.reader_qos(T.PARAM_DELTA),
+                                 raw=True)
         if p["lockstep"]:
             self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
-                                     qos.qos_for(T.SEQUENCER_PROGRESS))
+                                     qos.reader_qos(T.SEQUENCER_PROGRESS))
             steady_timer(self, 0.05, self._watchdog)
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
                                    + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
@@ -165,10 +167,10 @@ class SkillExecutor(Node):
         self._task_done = self._task_done or prog.state == "done"
         self._drain()
 
-    def _on_delta(self, msg: Float64MultiArray) -> None:
+    def _on_delta(self, data: bytes) -> None:
         # Fully checked on arrival: a bad delta is never stored where a good one belongs.
         try:
-            d = skill_msgs.msg_to_delta(msg)
+            d = skill_msgs.cdr_to_delta(data)
             self.refinement.space(d.skill_id).check(d.delta)
         except SkillgraphError as exc:
             self.counters["deltas_rejected"] += 1

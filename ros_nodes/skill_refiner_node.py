@@ -73,6 +73,10 @@ class SkillRefiner(Node):
         folder = Path(p["skills_dir"] or SKILLS_DIR)
         skills = load_skills(folder)
         self.policy = load_policy(p["policy"], skills)
+        if self.policy.needs_image and not p["use_image"]:
+            # Refused here: otherwise every decision fails and is "repaired" to the zero delta.
+            raise ParameterError(f"policy {self.policy.name} ({p['policy']}) needs the gripper image: "
+                                 "set use_image:=true (and make the sim publish it), or use another policy")
         self.refiner = MacroStepRefiner(self.policy, p["macro_step"], skills=skills)
         self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0,
                          "malformed_inputs": 0, "future_stamps": 0}
@@ -85,10 +89,10 @@ class SkillRefiner(Node):
         self.pub_transition = self.create_publisher(DiagnosticStatus, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
         self.transitions = RefinerTransitions(seed=p["seed"], control_dt_ns=round(CONTROL_DT_S * 1e9))
-        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.qos_for(T.EE_POSE))
-        self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), self._on_image, qos.qos_for(T.GRIPPER_IMAGE))
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE))
+        self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), self._on_image, qos.reader_qos(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
-                                 qos.qos_for(T.SEQUENCER_PROGRESS))
+                                 qos.reader_qos(T.SEQUENCER_PROGRESS))
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 

@@ -63,7 +63,7 @@ class StackBridge(Node):
         # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
         self.sim_time_ns = 0
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action, qos.qos_for(T.SACQ_ACTION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action, qos.reader_qos(T.SACQ_ACTION))
         self.counters = {"steps": 0, "malformed": 0, "stale": 0, "republished": 0}
         self.episode, self.step = 0, 0
         self.results: list[dict] = []

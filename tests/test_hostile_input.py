@@ -264,6 +264,53 @@ def test_a_foreign_publisher_makes_the_launcher_exit_untrusted(tmp_path, capsys)
     assert saved["per_node"]["sim_bridge"]["foreign_publishers"] == 1
 
 
+_FLOODER = """
+import sys, time, rclpy
+import numpy as np
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64MultiArray
+from msgs_py import qos, skill_msgs
+rate = float(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node("flooder")
+pub = node.create_publisher(Float64MultiArray, "/skill/param_delta", qos.qos_for("/skill/param_delta"))
+data = serialize_message(skill_msgs.delta_to_msg("D", np.zeros(70), 0))  # 7 components: wrong length
+print("publishing", flush=True)
+n, t0, burst = 0, time.monotonic(), max(1, int(rate / 100))
+while rclpy.ok():
+    for _ in range(burst):
+        pub.publish(data)
+    n += burst
+    time.sleep(max(0.0, n / rate - (time.monotonic() - t0)))
+"""
+
+
+@pytest.mark.slow
+def test_a_flood_of_bad_deltas_never_pushes_the_refiners_out_of_the_queue(tmp_path, capsys):
+    # 6K msg/s, the rate that lost 5 of 12 real deltas in the keep-last-10 queue.
+    from ros_nodes.cli import launcher
+    from ros_nodes.runtime.domains import domain_env
+
+    with reserve_domain_id() as domain:
+        flooder = subprocess.Popen([sys.executable, "-c", _FLOODER, "6000"], env=domain_env(domain), cwd=REPO,
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            assert flooder.stdout.readline().strip() == b"publishing"
+            rc = launcher.main(["run", "--task", "D", "--seed", "0", "--policy", "sac-n-gmm",
+                                "--domain-id", str(domain), "--out", str(tmp_path), "--timeout", "180"])
+        finally:
+            os.killpg(flooder.pid, signal.SIGKILL)
+            flooder.wait(timeout=10)
+    out = capsys.readouterr()
+    assert rc == launcher.EXIT_UNTRUSTED, out  # a stranger published: never a trusted run
+    (run_dir,) = tmp_path.iterdir()
+    per_node = json.loads((run_dir / "faults.json").read_text())["per_node"]
+    ex, ref = per_node["skill_executor"], per_node["skill_refiner"]
+    assert ex["deltas_rejected"] > 1000, ex  # the flood reached the executor ...
+    assert ex["deltas_applied"] == ref["deltas"] >= 2, (ex, ref)  # ... and every real delta was applied
+    assert ex["wait_timeouts"] == 0 and per_node["sim_bridge"]["timeouts"] == 0, per_node
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for d in Path("/proc").iterdir():
@@ -324,6 +371,12 @@ def test_bad_domain_ids_and_unusable_run_folders_are_one_clear_line(tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"skillgraph run: error: cannot create a run folder in {blocker / 'runs'}") and \
         "\n" not in err, err
+    # A trained agent decides from the gripper image: without images every decision would be
+    # "repaired" to zero, so the contradiction is refused before anything starts.
+    assert launcher.main(["run", "--policy", "sac-n-gmm", "--no-images", "--out", str(tmp_path / "runs2")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--no-images" in err and "gripper image" in err and "\n" not in err, err
+    assert not (tmp_path / "runs2").exists()
 
 
 def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):

@@ -59,6 +59,8 @@ def test_skillgraph_run_help_lists_the_options():
     (["skillgraph-scheduler", "--ros-args", "-p", "mode:=greedy"], "mode"),
     (["skillgraph-actor", "--ros-args", "-p", "checkpoint:=no/such/agent"], "checkpoint"),
     (["skillgraph-stack-bridge", "--ros-args", "-p", "episodes:=0"], "episodes"),
+    (["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=policies/sac_n_gmm/agent", "-p", "use_image:=false"],
+     "needs the gripper image"),
 ])
 def test_bad_parameters_are_clear_errors(args, message, tmp_path):
     import os

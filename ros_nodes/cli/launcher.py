@@ -271,6 +271,9 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
     if mode not in ("lockstep", "free"):
         raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
+    if not images and Path(refiner).is_dir():
+        raise LaunchError(f"--no-images: the refiner {refiner} is a trained agent, which decides from the gripper "
+                          "image; drop --no-images, or use --policy n-gmm")
     run_dir = _new_run_dir(out, f"{task.replace(chr(39), 'p')}_seed{seed}")
     lockstep = mode == "lockstep"
     # With a refiner the gripper image of every step is there for its decisions.

@@ -46,6 +46,7 @@ class RefinerObservation:
 
 class RefinerPolicy(Protocol):
     name: str
+    needs_image: bool  # True: act() raises without obs.gripper_image
 
     def act(self, obs: RefinerObservation) -> np.ndarray:
         """A flat delta (K * 10,) for ``obs.skill_id``."""
@@ -53,6 +54,7 @@ class RefinerPolicy(Protocol):
 
 class ZeroPolicy:
     name = "zero"
+    needs_image = False
 
     def __init__(self, skills: Mapping[str, Skill]) -> None:
         self._sizes = {sid: RefinementSpace(s).size for sid, s in skills.items()}
@@ -63,6 +65,7 @@ class ZeroPolicy:
 
 class ConstantPolicy:
     name = "constant"
+    needs_image = False
 
     def __init__(self, path: Path, skills: Mapping[str, Skill]) -> None:
         try:
@@ -96,6 +99,7 @@ class SACPolicy:
     """A trained SAC-N-GMM agent (``skillgraph-train`` output folder) as a refiner policy."""
 
     name = "sac-n-gmm"
+    needs_image = True  # the agent's encoder reads the gripper image of every decision
 
     def __init__(self, folder: Path, skills: Mapping[str, Skill]) -> None:
         from skillgraph.sacngmm.agent import SACNGMMAgent, conditioning_vectors
@@ -124,6 +128,7 @@ class PerSkillSACPolicy:
     holding its ``agent/``)."""
 
     name = "n-sac-gmm"
+    needs_image = True
 
     def __init__(self, folder: Path, skills: Mapping[str, Skill]) -> None:
         from skillgraph.skill_ids import skill_info
