@@ -311,6 +311,45 @@ def test_a_flood_of_bad_deltas_never_pushes_the_refiners_out_of_the_queue(tmp_pa
     assert ex["wait_timeouts"] == 0 and per_node["sim_bridge"]["timeouts"] == 0, per_node
 
 
+@pytest.mark.slow
+def test_a_recorder_started_by_hand_gets_every_message_of_the_run(tmp_path):
+    # A separately started recorder missed 3 of 13 topics, or got nothing (another domain):
+    # with --wait-for-recorder the graph waits for it, and the run says how to start it.
+    from ros_nodes.cli import launcher
+    from ros_nodes.runtime.domains import domain_env
+    from skillgraph.bags.rosbag import read_bag
+
+    bag = tmp_path / "bag"
+    recorder: list[subprocess.Popen] = []
+
+    def log(line: str) -> None:
+        if "skillgraph-record" in line:
+            command = line.splitlines()[-1].split()
+            env = dict(domain_env(0), **dict(kv.split("=", 1) for kv in command[:2]))
+            assert command[2] == "skillgraph-record"
+            recorder.append(subprocess.Popen([str(Path(sys.executable).parent / "skillgraph-record"),
+                                              "--ros-args", "-p", f"output:={bag}"], env=env,
+                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                             start_new_session=True))
+
+    try:
+        res = launcher.run_task("D", seed=0, policy="n-gmm", images=False, out=tmp_path / "runs",
+                                external_recorder=True, timeout_s=120, log=log)
+    finally:
+        for p in recorder:
+            p.send_signal(signal.SIGINT)
+            p.wait(timeout=30)
+    assert recorder and recorder[0].returncode == 0
+    assert res.result is not None and res.faults.trusted, res.faults.untrusted
+    published: dict[str, int] = {}
+    for node in ("sim_bridge", "skill_executor"):
+        line = next(ln for ln in (res.run_dir / "logs" / f"{node}.log").read_text().splitlines() if "published {" in ln)
+        published.update(json.loads(line.split("published ", 1)[1]))
+    counts = {topic: len(msgs) for topic, msgs in read_bag(bag).items()}
+    for topic, n in published.items():
+        assert counts.get(topic) == n, (topic, counts.get(topic), n)
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for d in Path("/proc").iterdir():

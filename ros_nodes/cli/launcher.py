@@ -2,6 +2,7 @@
 
     skillgraph run --task ABCD                  # sim_bridge + skill_executor + sequencer, lockstep
     skillgraph run --task ABCD --record         # + the recorder: one bag of the whole run
+    skillgraph run --task ABCD --wait-for-recorder   # your own skillgraph-record (it prints how)
     skillgraph run --task "CA'" --seed 7 --refiner zero
     skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
 
@@ -249,13 +250,17 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              refiner: str = "none", mode: str = "lockstep", skills_dir: str | Path = SKILLS_DIR,
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
-             sim_time: bool = False, recorder: dict | None = None, log=print) -> RunResult:
+             sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
+             log=print) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
     ``sim_time``: every node runs with ``use_sim_time:=true`` on the sim's ``/clock`` (the
     recorder's log times are then simulated time too). ``recorder``: more recorder parameters
-    (``max_bag_size_mb``, ``max_duration_s``, ``include``, ``exclude``; see skillgraph-record)."""
+    (``max_bag_size_mb``, ``max_duration_s``, ``include``, ``exclude``; see skillgraph-record).
+    ``external_recorder``: the graph waits, before its first message, for a recorder the user
+    starts (a node named ``recorder`` subscribed to every topic; the log says how)."""
     _check_domain_id(domain_id)
+    _check_recorder_choice(record, external_recorder)
     ids = parse_task(task)
     seed = check_seed(seed)
     if policy == "sac-n-gmm":
@@ -279,16 +284,17 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     # With a refiner the gripper image of every step is there for its decisions.
     image_every = (1 if refiner != "none" else 16) if images else 0
     # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
-    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * record
-    progress_readers = ["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none") + ["recorder"] * record
+    recorded = record or external_recorder
+    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorded
+    progress_readers = ["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorded
     nodes: dict[str, dict] = {
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
                        "static_every": 30 if images else 0, "wait_for_nodes": _str_list(pose_readers),
-                       "wait_for_subscribers": len(pose_readers), "wait_for_recorder": record},
+                       "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
         "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
                       "expected_nodes": _str_list(progress_readers),
-                      "expected_subscribers": len(progress_readers), "wait_for_recorder": record},
+                      "expected_subscribers": len(progress_readers), "wait_for_recorder": recorded},
     }
     if refiner != "none":
         nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}
@@ -304,17 +310,37 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     if sim_time:
         nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
     with _run_domain(domain_id) as domain_id:
+        if external_recorder:
+            _announce_external_recorder(domain_id, run_dir, log)
         return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
                           f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
+
+
+def _check_recorder_choice(record: bool, external_recorder: bool) -> None:
+    if record and external_recorder:
+        raise LaunchError("--record starts the run's own recorder; --wait-for-recorder is for one you start "
+                          "yourself: give one of them")
+
+
+def _announce_external_recorder(domain_id: int, run_dir: Path, log) -> None:
+    # The run's domain is reserved here, so a recorder started with the default domain
+    # would see nothing: say exactly how to start it.
+    log(f"waiting for your recorder: the graph publishes nothing until a node named 'recorder' in ROS domain "
+        f"{domain_id} subscribes to every topic. Start it with:\n"
+        f"  ROS_DOMAIN_ID={domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST skillgraph-record "
+        f"--ros-args -p output:={run_dir / 'bag'}")
 
 
 def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
               scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
               out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
-              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, log=print) -> RunResult:
+              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, external_recorder: bool = False,
+              log=print) -> RunResult:
     """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
-    sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep."""
+    sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep.
+    ``external_recorder`` as for :func:`run_task`."""
     _check_domain_id(domain_id)
+    _check_recorder_choice(record, external_recorder)
     seed = check_seed(seed)
     ckpt = Path(checkpoint)
     if not (ckpt / "config.json").is_file():
@@ -328,7 +354,8 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     bag = run_dir / "bag" if record else None
     nodes: dict[str, dict] = {
         "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
-                         "wait_for_subscribers": 2 + record, "wait_for_recorder": record,
+                         "wait_for_subscribers": 2 + (record or external_recorder),
+                         "wait_for_recorder": record or external_recorder,
                          "result_path": str(run_dir / "result.json")},
         "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
         "sacq_actor": {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed},
@@ -336,6 +363,8 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
     with _run_domain(domain_id) as domain_id:
+        if external_recorder:
+            _announce_external_recorder(domain_id, run_dir, log)
         return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
                           f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
 
@@ -483,6 +512,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --record: start a new .mcap file after this many seconds (max_duration_s)")
     r.add_argument("--record-topics", nargs="+", default=None, metavar="REGEX",
                    help="with --record: record only topics matching these regexes (recorder include)")
+    r.add_argument("--wait-for-recorder", action="store_true",
+                   help="publish nothing until a recorder you start yourself (skillgraph-record, node name "
+                        "'recorder') subscribes to every topic; the run prints the command for its domain")
     r.add_argument("--use-sim-time", action="store_true",
                    help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
                         "simulated time")
@@ -509,7 +541,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.policy not in (None, "sac-q"):
                 raise LaunchError(f"--scene stack runs --policy sac-q, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
-                            greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout)
+                            greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
+                            external_recorder=args.wait_for_recorder)
         else:
             if args.policy == "sac-q":
                 raise LaunchError("--policy sac-q is for --scene stack")
@@ -521,7 +554,7 @@ def main(argv: list[str] | None = None) -> int:
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images, sim_time=args.use_sim_time,
-                           recorder=_recorder_options(args))
+                           recorder=_recorder_options(args), external_recorder=args.wait_for_recorder)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2
