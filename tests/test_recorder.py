@@ -267,6 +267,41 @@ def test_reindex_recovers_every_complete_chunk_of_a_truncated_file(tmp_path: Pat
     assert _anyreader_counts(tmp_path / "live") == {T.EE_POSE: 300, T.SKILL_ACTIVE: 30}
 
 
+def test_reindex_keeps_the_compression_and_the_recorders_custom_data(tmp_path: Path) -> None:
+    # A recovered zstd bag was written uncompressed (314 KB -> 2.4 MB) and lost custom_data.
+    from mcap.reader import make_reader
+
+    live = tmp_path / "live"
+    w = SplitBagWriter(live, chunk_bytes=4000, compress=True).open()
+    w.set_metadata("recorded_by", "skillgraph test")
+    w.add_topic(T.EE_POSE, T.TOPIC_TYPES[T.EE_POSE], offered_qos(T.EE_POSE))
+    for i in range(400):
+        w.write(T.EE_POSE, 1_000_000 * (i + 1), cv.to_cdr(_pose_msg(i)))
+        if i == 100:
+            w.set_metadata("task", "ABCD")  # set while recording, as the sequencer's task is
+    snapshot = (live / "live_0.mcap").read_bytes()  # the "kill": no footer, no metadata.yaml
+    durable = w.durable_counts[T.EE_POSE]
+    w.close()
+    bag = tmp_path / "killed"
+    bag.mkdir()
+    (bag / "killed_0.mcap").write_bytes(snapshot)
+    report = reindex_bag(bag)
+    assert report.files[0].status == "recovered" and report.topics == {T.EE_POSE: durable}
+    custom = _metadata(bag)["custom_data"]
+    assert custom == {"recorded_by": "skillgraph test", "task": "ABCD"}, custom
+    with (bag / "killed_0.mcap").open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        names = [m.name for m in reader.iter_metadata()]
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    assert "rosbag2" in names  # what Jazzy's storage plugin reads ROS_DISTRO from
+    assert (bag / "killed_0.mcap").stat().st_size < 1.5 * len(snapshot)
+    # A complete bag whose metadata.yaml was lost gets its custom data back from the file too.
+    (live / "metadata.yaml").unlink()
+    reindex_bag(live)
+    assert _metadata(live)["custom_data"] == {"recorded_by": "skillgraph test", "task": "ABCD"}
+
+
 def test_reindex_names_a_corrupt_or_foreign_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "bag"
     _write_bag_file(bag, 20).close()

@@ -76,6 +76,9 @@ class Opcode(enum.IntEnum):
 # rosbag2 (Jazzy) writes one Metadata record "rosbag2" with the ROS distribution per file.
 ROSBAG2_METADATA_NAME = "rosbag2"
 ROS_DISTRO = "jazzy"
+# metadata.yaml's custom_data, also written into each file as it is set (Metadata records of
+# this name, outside chunks): a recorder killed before metadata.yaml keeps it for reindex.
+CUSTOM_DATA_METADATA_NAME = "skillgraph.custom_data"
 
 # opcode (uint8), record length (uint64): the bytes of the record after these two fields
 RECORD_PREFIX = struct.Struct("<BQ")
@@ -172,6 +175,7 @@ class McapFile:
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
         self.channel_counts: dict[int, int] = {}  # messages in finished chunks, per channel id
         self.message_count = 0
         self.start_ns = self.end_ns = 0
@@ -198,6 +202,12 @@ class McapFile:
         """Write a Channel record into the data section (outside any chunk) and list it in the summary."""
         self._channels.append(channel)
         self._write(channel)
+
+    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        """Write a Metadata record into the data section now (outside any chunk) and index it."""
+        start = self._out.tell()
+        self._write(Metadata(name=name, metadata=dict(metadata)))
+        self._metadata_indexes.append(MetadataIndex(offset=start, length=self._out.tell() - start, name=name))
 
     @property
     def pending_bytes(self) -> int:
@@ -290,9 +300,7 @@ class McapFile:
         """Last chunk, DataEnd, summary, footer; returns the last chunk's messages per channel id."""
         last = self.flush_chunk()
         # The record rosbag2's MCAP storage plugin writes (and reads ROS_DISTRO from).
-        meta_start = self._out.tell()
-        self._write(Metadata(name=ROSBAG2_METADATA_NAME, metadata={"ROS_DISTRO": ROS_DISTRO}))
-        meta_index = MetadataIndex(offset=meta_start, length=self._out.tell() - meta_start, name=ROSBAG2_METADATA_NAME)
+        self.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
         self._write(DataEnd(0))  # 0: no data CRC, as the mcap writer's default
         summary_start = self._out.tell()
         builder = RecordBuilder()
@@ -300,11 +308,11 @@ class McapFile:
         stats = Statistics(
             attachment_count=0, channel_count=len(self._channels), channel_message_counts=dict(self.channel_counts),
             chunk_count=len(self._chunk_indexes), message_count=self.message_count,
-            message_end_time=self.end_ns, message_start_time=self.start_ns, metadata_count=1,
+            message_end_time=self.end_ns, message_start_time=self.start_ns, metadata_count=len(self._metadata_indexes),
             schema_count=len(self._schemas))
         groups: list[tuple[Opcode, Sequence[Any]]] = [
             (Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels), (Opcode.STATISTICS, [stats]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes), (Opcode.METADATA_INDEX, [meta_index])]
+            (Opcode.CHUNK_INDEX, self._chunk_indexes), (Opcode.METADATA_INDEX, self._metadata_indexes)]
         for opcode, group in groups:
             if not group:
                 continue

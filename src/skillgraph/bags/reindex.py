@@ -20,14 +20,22 @@ from typing import Any
 
 from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.typesys import TypesysError
 from ruamel.yaml.error import YAMLError
 
-from skillgraph.bags.mcap_records import LIBRARY, MCAP_MAGIC, MCAP_PROFILE, AppendFile
+from skillgraph.bags.mcap_records import (
+    CUSTOM_DATA_METADATA_NAME,
+    LIBRARY,
+    MCAP_MAGIC,
+    MCAP_PROFILE,
+    ROS_DISTRO,
+    ROSBAG2_METADATA_NAME,
+    AppendFile,
+)
 from skillgraph.bags.metadata import FileMeta, TopicMeta, safe_yaml, write_metadata
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError
@@ -132,11 +140,17 @@ def _topic_from_channel(channel: Channel, schema: Schema | None, where: Path) ->
     )
 
 
-def _complete_file_topics(path: Path) -> tuple[FileMeta, list[tuple[TopicMeta, int]]] | None:
-    """Topics and counts of a file with a valid footer, summary and statistics; None otherwise."""
+def _complete_file_topics(path: Path, custom: dict[str, str]) -> tuple[FileMeta, list[tuple[TopicMeta, int]]] | None:
+    """Topics and counts of a file with a valid footer, summary and statistics; None otherwise.
+    The recorder's custom data found in the file goes into ``custom``."""
     try:
         with path.open("rb") as f:
-            summary = make_reader(f).get_summary()
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            if summary is not None and summary.statistics is not None:
+                for record in reader.iter_metadata():
+                    if record.name == CUSTOM_DATA_METADATA_NAME:
+                        custom.update(record.metadata)
     except (McapError, struct.error, ValueError, OSError, EOFError):
         return None
     if summary is None or summary.statistics is None:
@@ -150,24 +164,52 @@ def _complete_file_topics(path: Path) -> tuple[FileMeta, list[tuple[TopicMeta, i
     return meta, topics
 
 
-def _recover_file(src: Path, dst: Path) -> tuple[FileReport, FileMeta, list[tuple[TopicMeta, int]]]:
-    """Stream every complete record of ``src`` into a new valid MCAP at ``dst``."""
+_COMPRESSION = {"": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+
+
+class _LazyWriter:
+    """An MCAP writer started at the first chunk, so the recovered file keeps the original's
+    chunk compression (a zstd bag recovered uncompressed grew 314 KB -> 2.4 MB)."""
+
+    def __init__(self, out: AppendFile) -> None:
+        self._out = out
+        self.writer: McapWriter | None = None
+
+    def get(self, compression: str = "") -> McapWriter:
+        if self.writer is None:
+            self.writer = McapWriter(self._out, compression=_COMPRESSION.get(compression, CompressionType.NONE))
+            self.writer.start(profile=MCAP_PROFILE, library=f"{LIBRARY} reindex")
+        return self.writer
+
+
+def _recover_file(src: Path, dst: Path,
+                  custom: dict[str, str]) -> tuple[FileReport, FileMeta, list[tuple[TopicMeta, int]]]:
+    """Stream every complete record of ``src`` into a new valid MCAP at ``dst``; the recorder's
+    custom data found in it goes into ``custom`` (and into the new file)."""
     report = FileReport(src.name, "recovered", 0)
     meta = FileMeta(src.name)
     schemas: dict[int, Schema] = {}
     channels: dict[int, tuple[int, TopicMeta]] = {}  # source channel id -> (new id, topic)
     counts: dict[int, int] = {}
     new_schema_ids: dict[int, int] = {}
+    found_custom: dict[str, str] = {}
     size = src.stat().st_size
     with src.open("rb") as f, _open_new(dst) as out:
-        writer = McapWriter(out, compression=CompressionType.NONE)
-        writer.start(profile=MCAP_PROFILE, library=f"{LIBRARY} reindex")
+        lazy = _LazyWriter(out)
+        pending: list[Any] = []  # schemas and channels before the first chunk says the compression
         reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
         records = iter(reader.records)
         good_end = f.tell()
 
         def handle(rec: Any) -> None:
-            if isinstance(rec, Schema) and rec.id not in schemas:
+            if lazy.writer is None:
+                pending.append(rec)
+                return
+            writer = lazy.writer
+            if isinstance(rec, Metadata) and rec.name == CUSTOM_DATA_METADATA_NAME:
+                found_custom.update(rec.metadata)
+                writer.add_metadata(rec.name, dict(rec.metadata))
+            elif isinstance(rec, Schema) and rec.id not in schemas:
                 schemas[rec.id] = rec
                 new_schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
             elif isinstance(rec, Channel) and rec.id not in channels:
@@ -196,6 +238,10 @@ def _recover_file(src: Path, dst: Path) -> tuple[FileReport, FileMeta, list[tupl
             except (McapError, ValueError, UnicodeDecodeError, MemoryError) as exc:
                 report.stopped_by = f"corrupt record: {type(exc).__name__}: {exc}"
                 break
+            if isinstance(rec, Chunk) and lazy.writer is None:
+                lazy.get(rec.compression)
+                for early in pending:
+                    handle(early)
             if isinstance(rec, Chunk):
                 try:
                     inner = breakup_chunk(rec, validate_crc=True)
@@ -210,7 +256,13 @@ def _recover_file(src: Path, dst: Path) -> tuple[FileReport, FileMeta, list[tupl
             good_end = f.tell()
             if isinstance(rec, Footer):
                 break
-        writer.finish()
+        if lazy.writer is None:  # no chunk survived: an uncompressed file with what there is
+            lazy.get("")
+            for early in pending:
+                handle(early)
+        lazy.writer.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
+        lazy.writer.finish()
+    custom.update(found_custom)
     report.messages = meta.count
     report.lost_bytes = max(0, size - good_end)
     if not report.lost_bytes and report.stopped_by.startswith("truncated"):
@@ -251,7 +303,9 @@ def reindex_bag(path: str | Path) -> ReindexReport:
     Files with a footer and summary are kept as they are. Every other file is
     recovered: its complete records are rewritten into a new MCAP under the original
     name, and the original is kept as ``<name>.mcap.broken``. Then metadata.yaml is
-    written for all files (custom_data of an old, readable metadata.yaml is kept).
+    written for all files. custom_data comes from the files (the recorder writes each entry
+    into the file as it sets it) and from an old, readable metadata.yaml, which wins. A
+    recovered file keeps the original's chunk compression.
 
     Raises BagError naming the file when a path does not exist, a bag has no ``.mcap``
     file, or a file is not MCAP at all (nothing is changed then).
@@ -272,19 +326,19 @@ def reindex_bag(path: str | Path) -> ReindexReport:
     for f in paths:
         _check_magic(f)  # all of them first: refuse before changing anything
 
-    custom = _old_custom_data(bag_dir)
+    custom: dict[str, str] = {}  # from the files' own records, then metadata.yaml's (if readable) wins
     topics: dict[tuple[str, str, str], TopicMeta] = {}
     files: list[FileMeta] = []
     reports: list[FileReport] = []
     broken: list[str] = []
     for f in paths:
-        complete = _complete_file_topics(f)
+        complete = _complete_file_topics(f, custom)
         if complete is not None:
             fmeta, ftopics = complete
             report = FileReport(f.name, "complete", fmeta.count)
         else:
             tmp = f.with_name(f.name + ".recovering")
-            report, fmeta, ftopics = _recover_file(f, tmp)
+            report, fmeta, ftopics = _recover_file(f, tmp, custom)
             kept = f.with_name(f.name + ".broken")
             f.replace(kept)
             tmp.replace(f)
@@ -298,6 +352,7 @@ def reindex_bag(path: str | Path) -> ReindexReport:
                 merged.count += count
             else:
                 merged.count = count
+    custom.update(_old_custom_data(bag_dir))
     write_metadata(bag_dir, files, topics.values(), custom)
     per_topic: dict[str, int] = {}
     for t in topics.values():

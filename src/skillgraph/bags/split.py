@@ -30,7 +30,7 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import TypesysError
 
-from skillgraph.bags.mcap_records import LIBRARY, AppendFile, McapFile
+from skillgraph.bags.mcap_records import CUSTOM_DATA_METADATA_NAME, LIBRARY, AppendFile, McapFile
 from skillgraph.bags.metadata import FileMeta, TopicMeta, write_metadata
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, OutputExistsError
@@ -159,6 +159,8 @@ class SplitBagWriter:
             sid = self._schema_ids[topic.msgtype]
             self._register(topic, sid not in written)
             written.add(sid)
+        if self._custom:
+            self._mcap.add_metadata(CUSTOM_DATA_METADATA_NAME, self._custom)
 
     def _register(self, topic: TopicMeta, with_schema: bool) -> None:
         """Write the topic's channel (and its schema, the first time in this file) into the current file."""
@@ -212,6 +214,8 @@ class SplitBagWriter:
         if not isinstance(key, str) or not key or not isinstance(value, str):
             raise ValueError(f"custom_data needs a non-empty str key and a str value, got {key!r}: {value!r}")
         self._custom[key] = value
+        if self._mcap is not None:  # into the file now: reindex recovers it after a kill
+            self._mcap.add_metadata(CUSTOM_DATA_METADATA_NAME, {key: value})
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
         """Register ``topic`` of type ``msgtype`` ('pkg/msg/Name') with its publishers' QoS."""
