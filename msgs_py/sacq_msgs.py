@@ -1,7 +1,8 @@
 """SAC-Q messages (``/sacq/observation``, ``/sacq/intention``, ``/sacq/action``,
 ``/sacq/rewards``): std_msgs/Float64MultiArray with the labelled layout of
 ``skillgraph.wire.sacq`` (read its docstring for the format). Parsing is the core's
-(``parse_record``), so a bag reader and a node read a record the same way."""
+(``parse_record``), so a bag reader and a node read a record the same way. ``stamp_ns``:
+the record's simulated time (see ``skillgraph.wire.sacq``)."""
 
 from __future__ import annotations
 
@@ -25,19 +26,22 @@ def _msg(label: str, data: Sequence[float] | np.ndarray) -> Float64MultiArray:
     return msg
 
 
-def observation_to_msg(obs: np.ndarray, episode: int, step: int) -> Float64MultiArray:
-    return _msg(make_label("observation", episode=episode, step=step), obs)
+def observation_to_msg(obs: np.ndarray, episode: int, step: int, stamp_ns: int | None = None) -> Float64MultiArray:
+    return _msg(make_label("observation", stamp_ns, episode=episode, step=step), obs)
 
 
-def intention_to_msg(intention: int, probabilities: np.ndarray, episode: int, step: int) -> Float64MultiArray:
-    return _msg(make_label("intention", name=INTENTIONS[intention], episode=episode, step=step), probabilities)
+def intention_to_msg(intention: int, probabilities: np.ndarray, episode: int, step: int,
+                     stamp_ns: int | None = None) -> Float64MultiArray:
+    return _msg(make_label("intention", stamp_ns, name=INTENTIONS[intention], episode=episode, step=step),
+                probabilities)
 
 
-def action_to_msg(action: int, behaviour_prob: float, intention: int, episode: int, step: int) -> Float64MultiArray:
-    return _msg(make_label("action", intention=INTENTIONS[intention], episode=episode, step=step),
+def action_to_msg(action: int, behaviour_prob: float, intention: int, episode: int, step: int,
+                  stamp_ns: int | None = None) -> Float64MultiArray:
+    return _msg(make_label("action", stamp_ns, intention=INTENTIONS[intention], episode=episode, step=step),
                 [float(action), float(behaviour_prob)])
 
 
 def rewards_to_msg(rewards: np.ndarray, episode: int, step: int, terminated: bool,
-                   truncated: bool) -> Float64MultiArray:
-    return _msg(rewards_label(episode, step, terminated, truncated), rewards)
+                   truncated: bool, stamp_ns: int | None = None) -> Float64MultiArray:
+    return _msg(rewards_label(episode, step, terminated, truncated, stamp_ns=stamp_ns), rewards)

@@ -71,7 +71,7 @@ class SACQActor(Node):
             return
         key = (values["episode"], values["step"])
         self.answered.discard(key)  # a republished observation: the bridge lost our action, answer again
-        self.pending[key] = data
+        self.pending[key] = (data, values["stamp_ns"])
         self._act()
 
     def _on_intention(self, msg: Float64MultiArray) -> None:
@@ -91,7 +91,7 @@ class SACQActor(Node):
             slot = (ep, step - step % self.p["xi"])
             if slot not in self.intentions:
                 break  # wait for the scheduler's choice of this segment
-            obs = self.pending.pop(key)
+            obs, stamp = self.pending.pop(key)
             intention = self.intentions[slot]
             try:
                 action, prob = self.agent.act(obs, intention, self.rng, greedy=self.p["greedy"])
@@ -100,7 +100,7 @@ class SACQActor(Node):
                 self.counters["policy_errors"] += 1
                 self.get_logger().error(f"policy failed at episode {ep} step {step}: {exc}; last action repeated")
                 action, prob = self._last_action, 1.0
-            self.pub.publish(sacq_msgs.action_to_msg(action, prob, intention, ep, step))
+            self.pub.publish(sacq_msgs.action_to_msg(action, prob, intention, ep, step, stamp))
             self.answered.add(key)
             self.counters["actions"] += 1
             # Memory stays bounded on long runs: older episodes are over.

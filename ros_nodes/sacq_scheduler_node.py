@@ -85,7 +85,7 @@ class SACQScheduler(Node):
         choice = int(min(np.searchsorted(np.cumsum(probs), self.rng.random(), side="right"), len(probs) - 1))
         history.append(choice)
         self.decided.add((ep, step))
-        self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step))
+        self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step, values["stamp_ns"]))
         self.counters["decisions"] += 1
         for old in [e for e in self.history if e < ep - 1]:  # keep memory bounded on long runs
             del self.history[old]

@@ -106,7 +106,7 @@ class StackBridge(Node):
 
     def _publish_obs(self) -> None:
         self.pub_clock.publish(cdr.clock_cdr(self.sim_time_ns))
-        self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step))
+        self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step, self.sim_time_ns))
         self._last_publish = time.monotonic()
 
     # -- the loop -----------------------------------------------------------------------------
@@ -128,7 +128,8 @@ class StackBridge(Node):
         self.counters["steps"] += 1
         rewards = info["rewards"]
         self._fired |= rewards > 0
-        self.pub_rew.publish(sacq_msgs.rewards_to_msg(rewards, self.episode, self.step, terminated, truncated))
+        self.pub_rew.publish(sacq_msgs.rewards_to_msg(rewards, self.episode, self.step, terminated, truncated,
+                                                     self.sim_time_ns))
         self.step += 1
         self._obs = obs
         self._publish_obs()  # the final observation too: a learner's next_obs of the last step

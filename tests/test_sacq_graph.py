@@ -256,6 +256,9 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     ("rewards;episode=0;step=1", [0.0] * 5, "has keys"),
     ("observation;episode=-1;step=0", [0.0] * 5, "episode must be >= 0"),
     ("observation;episode=x;step=0", [0.0] * 5, "not an integer"),
+    ("observation;episode=0;step=0;stamp_ns=soon", [0.0] * 5, "stamp_ns='soon' is not an integer"),
+    ("observation;episode=0;step=0;stamp_ns=-5", [0.0] * 5, "stamp_ns must be >= 0"),
+    ("observation;episode=0;stamp_ns=5;step=0", [0.0] * 5, "has keys"),
 ])
 def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message):
     from skillgraph.wire.sacq import RecordError
@@ -280,3 +283,27 @@ def test_the_stacking_graph_publishes_its_simulated_time(stack_run):
     clocks = [convert.msg_to_clock(m) for _, m in read_bag(stack_run.bag, [T.CLOCK])[T.CLOCK]]
     assert clocks == sorted(clocks) and clocks[0] == 0
     assert clocks[-1] == 2 * STEPS * round(1e9 / 15)
+
+
+def test_sacq_records_carry_the_simulated_time_of_their_step(stack_run):
+    """Every /sacq record is stamped (issue 13): an observation, its intention and its action
+    with the time of that state, the rewards with the time after the step, on /clock's time line."""
+    msgs = read_bag(stack_run.bag, list(T.SACQ_TOPICS))
+    kinds = {T.SACQ_OBSERVATION: "observation", T.SACQ_INTENTION: "intention", T.SACQ_ACTION: "action",
+             T.SACQ_REWARDS: "rewards"}
+    stamps = {kind: {(v["episode"], v["step"]): v["stamp_ns"] for v, _ in (parse_record(m, kind) for _, m in msgs[t])}
+              for t, kind in kinds.items()}
+    dt = round(1e9 / 15)
+    obs = stamps["observation"]
+    assert obs[(0, 0)] == 0 and obs[(1, 0)] == STEPS * dt  # the clock runs on over episodes
+    for (ep, step), stamp in obs.items():
+        assert stamp == (ep * STEPS + step) * dt, (ep, step, stamp)
+    for key, stamp in stamps["action"].items():
+        assert stamp == obs[key]
+    for key, stamp in stamps["intention"].items():
+        assert stamp == obs[key]
+    for (ep, step), stamp in stamps["rewards"].items():
+        assert stamp == obs[(ep, step + 1)]
+    # A record without a stamp (bags from before) still reads, as None.
+    old = sacq_msgs.observation_to_msg(np.zeros(3), 0, 0)
+    assert parse_record(old, "observation")[0]["stamp_ns"] is None

@@ -12,7 +12,11 @@ the trajectories exactly (``skillgraph.sacq.bag``)::
                                                                      data = one reward per intention
 
 ``step`` T of an action or a reward is the step it was taken in (observation T ->
-action T -> rewards T, observation T+1). These label functions are ROS-free so the
+action T -> rewards T, observation T+1). Every label may end in ``;stamp_ns=N``: the
+simulated time of the record (an observation's and its intention's and action's: the time
+of that state; rewards: the time after the step), so the records line up in time with
+``/clock`` and each other in a bag viewer. The bridge and nodes write it; bags recorded
+before it was added read as before (``stamp_ns`` is then None). These label functions are ROS-free so the
 core's bag reader and ``msgs_py`` (which builds the messages) share one definition.
 """
 
@@ -36,11 +40,13 @@ KINDS: dict[str, tuple[str, ...]] = {
     "rewards": ("intentions", "episode", "step", "terminated", "truncated"),
 }
 INT_KEYS = ("episode", "step")
+STAMP_KEY = "stamp_ns"  # optional, always last
 FLAG_KEYS = ("terminated", "truncated")
 
 
-def make_label(kind: str, **values: object) -> str:
-    """``kind;key=value;...`` with the keys of ``KINDS[kind]`` in order (bools as true/false)."""
+def make_label(kind: str, stamp_ns: int | None = None, **values: object) -> str:
+    """``kind;key=value;...`` with the keys of ``KINDS[kind]`` in order (bools as true/false),
+    then ``stamp_ns`` when given."""
     keys = KINDS[kind]
     if set(values) != set(keys):
         raise RecordError(f"{kind} label needs keys {keys}, got {sorted(values)}")
@@ -51,6 +57,10 @@ def make_label(kind: str, **values: object) -> str:
         if ";" in text or "=" in text:
             raise RecordError(f"{kind} label value {k}={text!r} may not contain ';' or '='")
         parts.append(f"{k}={text}")
+    if stamp_ns is not None:
+        if int(stamp_ns) < 0:
+            raise RecordError(f"{kind} label stamp_ns must be >= 0, got {stamp_ns}")
+        parts.append(f"{STAMP_KEY}={int(stamp_ns)}")
     return ";".join(parts)
 
 
@@ -64,9 +74,17 @@ def parse_label(label: str, kind: str) -> dict[str, object]:
     except ValueError:
         raise RecordError(f"{kind} label {label!r} has a part without '='") from None
     keys = KINDS[kind]
-    if tuple(kv) != keys:
-        raise RecordError(f"{kind} label {label!r} has keys {tuple(kv)}, expected {keys}")
+    if tuple(kv) not in (keys, (*keys, STAMP_KEY)):
+        raise RecordError(f"{kind} label {label!r} has keys {tuple(kv)}, expected {keys} (+ {STAMP_KEY})")
     out: dict[str, object] = dict(kv)
+    out[STAMP_KEY] = None
+    if STAMP_KEY in kv:
+        try:
+            out[STAMP_KEY] = int(kv[STAMP_KEY])
+        except ValueError:
+            raise RecordError(f"{kind} label {label!r}: {STAMP_KEY}={kv[STAMP_KEY]!r} is not an integer") from None
+        if out[STAMP_KEY] < 0:
+            raise RecordError(f"{kind} label {label!r}: {STAMP_KEY} must be >= 0")
     for k in INT_KEYS:
         try:
             out[k] = int(kv[k])
@@ -85,8 +103,8 @@ def parse_label(label: str, kind: str) -> dict[str, object]:
 
 
 def rewards_label(episode: int, step: int, terminated: bool, truncated: bool,
-                  intentions: Sequence[str] = INTENTIONS) -> str:
-    return make_label("rewards", intentions=",".join(intentions), episode=episode, step=step,
+                  intentions: Sequence[str] = INTENTIONS, stamp_ns: int | None = None) -> str:
+    return make_label("rewards", stamp_ns, intentions=",".join(intentions), episode=episode, step=step,
                       terminated=bool(terminated), truncated=bool(truncated))
 
 
