@@ -39,13 +39,14 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, publishers_matched, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
+from sim_bridge.robot.description import panda_urdf
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.tabletop.skill_rollout import reset_for
@@ -113,6 +114,10 @@ class SimBridge(Node):
         self.pub_lights = self.create_publisher(JointState, T.relative(T.SCENE_LIGHTS), qos.qos_for(T.SCENE_LIGHTS))
         self.pub_image = self.create_publisher(Image, T.relative(T.GRIPPER_IMAGE), qos.qos_for(T.GRIPPER_IMAGE))
         self.pub_static = self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
+        # Latched, once: with /joint_states what RViz/Foxglove (via robot_state_publisher) draw.
+        self.pub_description = self.create_publisher(String, T.relative(T.ROBOT_DESCRIPTION),
+                                                      qos.qos_for(T.ROBOT_DESCRIPTION))
+        self.pub_description.publish(String(data=panda_urdf()))
         # Raw (CDR bytes, msgs_py.cdr) on the lockstep path: no message objects. The gripper
         # subscription comes first: when both commands of a step are waiting, the direct
         # spinner drains subscriptions in creation order, so the gripper value of step t
@@ -122,7 +127,7 @@ class SimBridge(Node):
         self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target, qos.reader_qos(T.POSE_TARGET), raw=True)
         self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
         self._contract_topics = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.SCENE_JOINTS, T.SCENE_LIGHTS, T.GRIPPER_IMAGE,
-                                 T.STATIC_IMAGE)  # what it publishes, for the recorder wait
+                                 T.STATIC_IMAGE, T.ROBOT_DESCRIPTION)  # what it publishes, for the recorder wait
         if p["mode"] == "free":
             steady_timer(self, CONTROL_DT_S / p["real_time_factor"], self._free_tick)
         else:

@@ -93,6 +93,56 @@ def test_bag_has_every_topic_with_the_published_counts(recorded_run):
     assert counts[T.PARAM_DELTA] >= 2
 
 
+def _compose(a, b):
+    """(t, q) of frame b expressed through a: a * b, quaternions x, y, z, w."""
+    (ta, qa), (tb, qb) = a, b
+
+    def rot(q, v):
+        x, y, z, w = q
+        u = np.array([x, y, z])
+        return v + 2 * np.cross(u, np.cross(u, v) + w * v)
+
+    x1, y1, z1, w1 = qa
+    x2, y2, z2, w2 = qb
+    q = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                  w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+    return ta + rot(np.asarray(qa), np.asarray(tb)), q
+
+
+def test_a_bag_draws_the_robot_from_its_description_and_tf(recorded_run, tmp_path):
+    """/robot_description is latched into the bag; skillgraph-bag tf adds /tf from /joint_states,
+    and the URDF chain base -> grasp target it gives is the recorded /ee_pose (issue 13)."""
+    from skillgraph.bags.rosbag import read_bag
+    from skillgraph.cli.bag import main as bag_main
+
+    out = tmp_path / "with_tf"
+    assert bag_main(["tf", str(recorded_run.bag), "--out", str(out)]) == 0
+    assert bag_main(["tf", str(recorded_run.bag), "--out", str(out)]) == 2  # exists: refused, not overwritten
+    msgs = read_bag(out, [T.ROBOT_DESCRIPTION, T.TF, T.JOINT_STATES, T.EE_POSE])
+    ((_, desc),) = msgs[T.ROBOT_DESCRIPTION]
+    assert '<robot name="panda"' in desc.data and "package://" not in desc.data and "file://" in desc.data
+    assert len(msgs[T.TF]) == len(msgs[T.JOINT_STATES])
+    ee = {convert.ns_from_stamp(m.header.stamp): m.pose for _, m in msgs[T.EE_POSE]}
+    checked = 0
+    for _, tf in msgs[T.TF][::10]:
+        edges = {t.child_frame_id: t for t in tf.transforms}
+        frame, chain = "panda_grasptarget", []
+        while frame in edges:
+            chain.append(edges[frame])
+            frame = edges[frame].header.frame_id
+        assert frame == "panda_link0"  # the base frame of every pose
+        pose = (np.zeros(3), np.array([0.0, 0, 0, 1]))
+        for t in reversed(chain):
+            tr, r = t.transform.translation, t.transform.rotation
+            pose = _compose(pose, (np.array([tr.x, tr.y, tr.z]), np.array([r.x, r.y, r.z, r.w])))
+        stamp = convert.ns_from_stamp(tf.transforms[0].header.stamp)
+        if stamp in ee:
+            p = ee[stamp].position
+            np.testing.assert_allclose(pose[0], [p.x, p.y, p.z], atol=1e-4)
+            checked += 1
+    assert checked >= 5
+
+
 def test_lockstep_stream_is_one_answer_per_state(recorded_run):
     res = recorded_run
     with AnyReader([res.bag]) as reader:

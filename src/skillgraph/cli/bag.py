@@ -3,6 +3,7 @@
     skillgraph-bag info recordings/demos/A/A_seed0
     skillgraph-bag info recordings/demos/A          # every bag under a folder
     skillgraph-bag echo recordings/demos/A/A_seed0 /ee_pose --limit 3
+    skillgraph-bag tf recordings/runs/RUN/bag --out recordings/runs/RUN/bag_tf   # + /tf for Foxglove/RViz
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 from rosbags.highlevel import AnyReader
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
-from skillgraph.errors import BagError
+from skillgraph.errors import BagError, SkillgraphError
 
 
 def find_bags(path: Path) -> list[Path]:
@@ -73,17 +74,30 @@ def main(argv: list[str] | None = None) -> int:
     echo.add_argument("path", type=Path, help="a bag directory")
     echo.add_argument("topic")
     echo.add_argument("--limit", type=int, default=10, help="print at most this many (default 10)")
+    tf = sub.add_parser("tf", help="write a copy of a bag with /tf computed from its /joint_states",
+                        description="Write a copy of BAG with /tf (tf2_msgs/msg/TFMessage) computed from its "
+                                    "/joint_states through the Panda's URDF: with /robot_description, Foxglove "
+                                    "and RViz draw the arm from the bag. (The live graph cannot publish /tf: the "
+                                    "Jazzy wheels lack tf2_msgs.)")
+    tf.add_argument("path", type=Path, help="a bag directory")
+    tf.add_argument("--out", type=Path, required=True, help="the new bag directory")
+    tf.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     args = parser.parse_args(argv)
     try:
         if args.command == "info":
             print("\n\n".join(describe(b) for b in find_bags(args.path)))
+        elif args.command == "tf":
+            from skillgraph.bags.tf import add_tf
+
+            n = add_tf(args.path, args.out, overwrite=args.overwrite)
+            print(f"wrote {args.out}: every message of {args.path} and {n} /tf messages")
         else:
             msgs = read_bag(args.path, [args.topic]).get(args.topic)
             if msgs is None:
                 raise BagError(f"bag {args.path} has no topic {args.topic}")
             for stamp, msg in msgs[: args.limit]:
                 print(f"[{stamp / 1e9:.3f} s] {msg}")
-    except BagError as exc:
+    except SkillgraphError as exc:  # BagError, an existing --out
         print(f"skillgraph-bag: error: {exc}", file=sys.stderr)
         return 2
     return 0

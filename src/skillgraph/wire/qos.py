@@ -6,8 +6,8 @@ Five classes of topic:
   sample is worthless;
 * state (reliable, keep last 10, volatile): joint states, ee pose, gripper camera, scene
   joint states -- each one is a step of the lockstep loop (see ``STATE``);
-* latched (reliable, keep last 1, transient local): ``/skill/active`` and
-  ``/sequencer/result`` -- a node that joins late must still learn the current value;
+* latched (reliable, keep last 1, transient local): ``/skill/active``,
+  ``/sequencer/result`` and ``/robot_description`` -- a node that joins late must still learn the current value;
 * latched state (reliable, keep last 10, transient local): ``/scene/lights`` (see
   ``LATCHED_STATE``);
 * commands (reliable, keep last 10, volatile): status, pose target, gripper command,
@@ -86,6 +86,7 @@ TOPIC_QOS: dict[str, QosClass] = {
     t.REFINER_TRANSITION: COMMAND,
     t.SEQUENCER_PROGRESS: COMMAND,
     t.SEQUENCER_RESULT: LATCHED,
+    t.ROBOT_DESCRIPTION: LATCHED,
     # Reliable, keep-last 10: a learner needs every step (the lockstep loop waits on them).
     **{topic: COMMAND for topic in t.SACQ_TOPICS},
 }

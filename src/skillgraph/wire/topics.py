@@ -38,6 +38,12 @@ SACQ_ACTION = "/sacq/action"
 SACQ_REWARDS = "/sacq/rewards"
 SACQ_TOPICS: tuple[str, ...] = (SACQ_OBSERVATION, SACQ_INTENTION, SACQ_ACTION, SACQ_REWARDS)
 
+# std_msgs/String holding the Panda's URDF, latched (what robot_state_publisher publishes):
+# with /joint_states what RViz and Foxglove draw the robot from (sim_bridge.robot.description).
+ROBOT_DESCRIPTION = "/robot_description"
+# tf2_msgs/TFMessage: written into bags by ``skillgraph-bag tf`` (the wheels lack tf2_msgs,
+# so nothing on the live graph publishes it); not one of ALL_TOPICS.
+TF = "/tf"
 # std_msgs/String (JSON per-topic counts) from the recorder; never recorded itself, so not
 # one of ALL_TOPICS (the topics of the graph's contract).
 RECORDER_STATS = "/recorder/stats"
@@ -58,6 +64,7 @@ ALL_TOPICS: tuple[str, ...] = (
     REFINER_TRANSITION,
     SEQUENCER_PROGRESS,
     SEQUENCER_RESULT,
+    ROBOT_DESCRIPTION,
     *SACQ_TOPICS,
 )
 
@@ -78,6 +85,7 @@ TOPIC_TYPES: dict[str, str] = {
     REFINER_TRANSITION: "diagnostic_msgs/msg/DiagnosticStatus",
     SEQUENCER_PROGRESS: "diagnostic_msgs/msg/DiagnosticArray",
     SEQUENCER_RESULT: "std_msgs/msg/String",
+    ROBOT_DESCRIPTION: "std_msgs/msg/String",
     **{t: "std_msgs/msg/Float64MultiArray" for t in SACQ_TOPICS},
 }
 
