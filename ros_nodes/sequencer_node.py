@@ -33,12 +33,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from msgs_py import cdr, convert, qos, skill_msgs
+from msgs_py.convert import ConversionError
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
 from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
                                          steady_timer)
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
+from sim_bridge.tabletop.layout import SCENE_JOINTS as SCENE_JOINT_NAMES
 from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
 from skillgraph.errors import SkillgraphError
@@ -124,6 +126,12 @@ class Sequencer(Node):
     def _on_joints(self, data: bytes) -> None:
         try:
             stamp, names, pos, _, _ = cdr.parse_joint_state_cdr(data)
+            # Checked here, not when judged: a bad state kept for a step would displace the good one.
+            missing = [n for n in SCENE_JOINT_NAMES if n not in names]
+            if missing:
+                raise ConversionError(f"lacks joints {missing} (has {names})")
+            if not np.all(np.isfinite(pos)):
+                raise ConversionError(f"positions must be finite, got {pos.tolist()}")
         except SkillgraphError as exc:
             self._malformed("/scene/joint_states", exc)
             return

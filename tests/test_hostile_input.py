@@ -222,6 +222,50 @@ def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skip
     assert counters["decisions_skipped"] == 1, counters
 
 
+@pytest.mark.slow
+def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ros_domain, tmp_path):
+    # A scene state lacking joints, one with NaN, and one stamped 1000 s ahead are counted
+    # and never kept: the good state that follows for the same step is the one judged.
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    from msgs_py import cdr
+    from sim_bridge.tabletop.layout import SCENE_JOINTS
+
+    seq = ros_domain.start_node(["skillgraph-sequencer", "--ros-args", "-p", "task:=A", "-p", "expected_subscribers:=1"],
+                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    good = np.zeros(len(SCENE_JOINTS))
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_j = node.create_publisher(JointState, T.SCENE_JOINTS, qos.qos_for(T.SCENE_JOINTS))
+        pub_l = node.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
+        progress: list = []
+        node.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, progress.append,
+                                 qos.qos_for(T.SEQUENCER_PROGRESS))
+        ros.spin_until(lambda: pub_j.get_subscription_count() and pub_l.get_subscription_count()
+                       and node.count_publishers(T.SEQUENCER_PROGRESS), 30, "the sequencer")
+
+        def lights(t: int) -> None:
+            pub_l.publish(cdr.joint_state_cdr(T.LIGHT_NAMES, [0.0, 0.0], stamp_ns=t))
+
+        for step in range(3):
+            t = step * STEP_NS
+            pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS[:-1], good[:-1], stamp_ns=t))  # a joint short
+            marked = cdr.joint_state_cdr(SCENE_JOINTS, np.full(len(SCENE_JOINTS), 0.123456789), stamp_ns=t)
+            pub_j.publish(marked.replace(np.float64(0.123456789).tobytes(), np.float64(np.nan).tobytes()))  # NaN
+            pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t + 1000 * 10**9))  # far ahead
+            pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t))
+            lights(t)
+            ros.spin_until(lambda: len(progress) > step, 10, f"the progress of step {step}")
+    assert seq.stop() == 0
+    stamps = [skill_msgs.msg_to_progress(m).stamp_ns for m in progress]
+    assert stamps == [0, STEP_NS, 2 * STEP_NS], stamps
+    counters = _report(tmp_path, "sequencer")
+    assert counters["malformed_inputs"] == 6, counters
+    assert counters["future_stamps"] == 3, counters
+    assert counters["steps"] == 3, counters
+
+
 # ------------------------------------------------------------------ the launcher
 
 _INTRUDER = """
