@@ -146,8 +146,7 @@ class Sequencer(Node):
         self._keep(self._lights, stamp, lights)
 
     def _malformed(self, topic: str, exc: Exception) -> None:
-        self.counters["malformed_inputs"] += 1
-        self.rejects.warn(f"malformed {topic}", f"malformed {topic} ignored: {exc}")
+        self.rejects.count(self.counters, "malformed_inputs", f"malformed {topic}", f"malformed {topic} ignored: {exc}")
 
     def _keep(self, store: dict, stamp: int, value) -> None:
         step = round(stamp * 1e-9 / CONTROL_DT_S)

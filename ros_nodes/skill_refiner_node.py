@@ -113,8 +113,7 @@ class SkillRefiner(Node):
         self._store(self._images, stamp, image, "gripper image")
 
     def _malformed(self, kind: str, exc: Exception) -> None:
-        self.counters["malformed_inputs"] += 1
-        self.rejects.warn(kind, f"{kind} ignored: {exc}")
+        self.rejects.count(self.counters, "malformed_inputs", kind, f"{kind} ignored: {exc}")
 
     def _store(self, store: dict, stamp: int, value, what: str) -> None:
         if self._newest_progress >= 0 and stamp > self._newest_progress + FUTURE_MARGIN_NS:

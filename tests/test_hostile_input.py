@@ -513,6 +513,7 @@ def test_a_domain_id_held_by_another_run_is_refused(tmp_path, capsys):
         holder.wait(timeout=10)
     assert rc == 2
     assert f"ROS domain {domain} is in use by another skillgraph run" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # no empty run folder left behind
 
 
 # ------------------------------------------------------------------ ROS 2 conventions

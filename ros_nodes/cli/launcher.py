@@ -43,7 +43,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -309,7 +309,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
             nodes[name]["recorder_include"] = _str_list(recorder["include"])
     if sim_time:
         nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
-    with _run_domain(domain_id) as domain_id:
+    with _run_domain(domain_id, run_dir) as domain_id:
         if external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
         return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
@@ -362,7 +362,7 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     }
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
-    with _run_domain(domain_id) as domain_id:
+    with _run_domain(domain_id, run_dir) as domain_id:
         if external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
         return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
@@ -393,14 +393,22 @@ def _check_domain_id(domain_id: int | None) -> None:
 
 
 @contextmanager
-def _run_domain(domain_id: int | None) -> Iterator[int]:
-    """The run's ROS domain: ``domain_id`` as given, else a free one reserved until the run ends."""
-    if domain_id is not None:
-        _check_domain_id(domain_id)
-        with use_domain_id(domain_id):  # a second run on the same id is refused, not mixed in
-            yield domain_id
-        return
-    with reserve_domain_id() as reserved:
+def _run_domain(domain_id: int | None, run_dir: Path) -> Iterator[int]:
+    """The run's ROS domain: ``domain_id`` as given, else a free one reserved until the run ends.
+    A refused domain leaves no empty run folder behind."""
+    stack = ExitStack()
+    try:
+        if domain_id is not None:
+            _check_domain_id(domain_id)
+            # A second run on the same id is refused, not mixed in.
+            reserved = stack.enter_context(use_domain_id(domain_id))
+        else:
+            reserved = stack.enter_context(reserve_domain_id())
+    except SkillgraphError:
+        with suppress(OSError):
+            run_dir.rmdir()  # only if still empty
+        raise
+    with stack:
         yield reserved
 
 

@@ -161,6 +161,11 @@ class RejectLog:
         self._last_summary: dict[str, float] = {}
         self.lines = 0  # log lines written (what the flood test checks)
 
+    def count(self, counters: dict[str, int], counter: str, kind: str, message: str) -> None:
+        """One rejected input: ``counters[counter]`` goes up by one and ``message`` is logged as ``kind``."""
+        counters[counter] = counters.get(counter, 0) + 1
+        self.warn(kind, message)
+
     def warn(self, kind: str, message: str) -> None:
         n = self._seen.get(kind, 0) + 1
         self._seen[kind] = n
