@@ -35,7 +35,7 @@ def test_topics_reexport_core_names_and_every_topic_has_a_type_and_qos() -> None
     assert T.EE_POSE == topic_names.EE_POSE == "/ee_pose"
     assert T.GRIPPER_IMAGE == "/gripper_camera/image_raw"
     assert set(T.TOPIC_TYPES) == set(T.ALL_TOPICS)
-    assert len(set(T.ALL_TOPICS)) == len(T.ALL_TOPICS) == 19  # no name twice
+    assert len(set(T.ALL_TOPICS)) == len(T.ALL_TOPICS) == 20  # no name twice
     for topic, typ in T.TOPIC_TYPES.items():
         cls = T.msg_class(typ)
         assert cls.__name__ == typ.rsplit("/", 1)[1]
@@ -54,7 +54,7 @@ def test_qos_classes() -> None:
     s = qos_for(T.STATIC_IMAGE)
     assert (s.reliability, s.durability, s.depth) == (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 5)
     state = qos_for(T.EE_POSE)  # a lockstep step: must not be dropped
-    assert (state.reliability, state.durability, state.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 10)
+    assert (state.reliability, state.durability, state.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 100)
     latched = qos_for(T.SKILL_ACTIVE)
     assert (latched.reliability, latched.durability, latched.depth) == (
         ReliabilityPolicy.RELIABLE,
@@ -62,7 +62,7 @@ def test_qos_classes() -> None:
         1,
     )
     cmd = qos_for(T.PARAM_DELTA)
-    assert (cmd.reliability, cmd.durability, cmd.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 10)
+    assert (cmd.reliability, cmd.durability, cmd.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 100)
     # a copy each time: mutating one must not leak into the table
     s.depth = 99
     assert qos_for(T.STATIC_IMAGE).depth == 5

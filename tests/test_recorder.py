@@ -516,7 +516,10 @@ def test_sigkilled_recorder_is_recovered_by_reindex(ros_domain: RosDomain, tmp_p
         # A few small messages last, so the chunk in progress is never empty at the kill.
         _publish_paced(ros, {T.EE_POSE: pubs[T.EE_POSE]}, _stream_msgs(), 5, rate_hz=400)
         sent = {t: n + (5 if t == T.EE_POSE else 0) + stats.base.get(t, 0) for t in STREAMS}
-        ros.spin_until(lambda: all(stats.received(t) == sent[t] for t in STREAMS), 10, "stats")
+        try:
+            ros.spin_until(lambda: all(stats.received(t) == sent[t] for t in STREAMS), 10, "stats")
+        except TimeoutError:  # say which topic lost what (and whether DDS saw a gap)
+            raise AssertionError(f"sent {sent}; the recorder's stats: {json.dumps(stats.latest)}") from None
         durable = {t: stats.durable(t) for t in STREAMS}
     rec.kill()
     assert not (out / "metadata.yaml").exists()

@@ -3,16 +3,19 @@
 The graph cannot publish ``/tf`` (the Jazzy wheels on PyPI lack ``tf2_msgs``), yet Foxglove
 and RViz place a URDF's links from ``/tf``. This writes a copy of a bag with every message
 as it was, plus one ``tf2_msgs/msg/TFMessage`` on ``/tf`` per ``/joint_states`` message: the
-parent-to-child transform of every joint of the Panda's URDF
-(:class:`sim_bridge.robot.description.PandaKinematics`), stamped with the joint state's
-header stamp and logged at its log time. With the bag's ``/robot_description`` a viewer
-draws the arm as it moved.
+parent-to-child transform of every joint of the bag's own ``/robot_description`` URDF
+(:class:`UrdfKinematics`: revolute, continuous, prismatic and fixed joints, as
+robot_state_publisher computes them), stamped with the joint state's header stamp and
+logged at its log time. A viewer then draws the robot as it moved.
 """
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from rosbags.highlevel import AnyReader
 
 from skillgraph.bags.rosbag import BagWriter, bag_custom_data
@@ -20,9 +23,107 @@ from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, SkillgraphError
 from skillgraph.wire import topics as tn
 
-__all__ = ["TF_TYPE", "add_tf"]
+__all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "add_tf"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+
+
+@dataclass(frozen=True)
+class LinkTransform:
+    """The pose of ``child`` in ``parent`` (one URDF joint), translation in m, quaternion x, y, z, w."""
+
+    parent: str
+    child: str
+    translation: tuple[float, float, float]
+    rotation_xyzw: tuple[float, float, float, float]
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    x1, y1, z1, w1 = a
+    x2, y2, z2, w2 = b
+    return np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    u, w = q[:3], q[3]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def _rpy_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF rpy (fixed axes x, y, z): R = Rz(yaw) Ry(pitch) Rx(roll), as x, y, z, w."""
+    cr, sr, cp, sp, cy, sy = (np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2),
+                              np.cos(yaw / 2), np.sin(yaw / 2))
+    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
+
+
+def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
+    if text is None:
+        return np.full(n, default)
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError:
+        raise BagError(f"robot description: {where} {text!r} is not {n} numbers") from None
+    if values.shape != (n,) or not np.all(np.isfinite(values)):
+        raise BagError(f"robot description: {where} {text!r} is not {n} finite numbers")
+    return values
+
+
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    xyz: np.ndarray
+    quat: np.ndarray
+    axis: np.ndarray
+
+
+class UrdfKinematics:
+    """Parent-to-child transforms of a URDF's joints for given joint positions."""
+
+    def __init__(self, urdf: str) -> None:
+        try:
+            root = ET.fromstring(urdf)
+        except ET.ParseError as exc:
+            raise BagError(f"robot description is not valid URDF XML: {exc}") from None
+        self.joints: list[_Joint] = []
+        for j in root.iter("joint"):
+            name, kind = j.get("name", "?"), j.get("type", "")
+            if kind not in ("revolute", "continuous", "prismatic", "fixed"):
+                raise BagError(f"robot description: joint {name} has type {kind!r}, not revolute, continuous, "
+                               "prismatic or fixed")
+            parent, child = j.find("parent"), j.find("child")
+            if parent is None or child is None:
+                raise BagError(f"robot description: joint {name} lacks its parent or child link")
+            origin, axis = j.find("origin"), j.find("axis")
+            xyz = _floats(origin.get("xyz") if origin is not None else None, 3, 0.0, f"joint {name} origin xyz")
+            rpy = _floats(origin.get("rpy") if origin is not None else None, 3, 0.0, f"joint {name} origin rpy")
+            ax = _floats(axis.get("xyz") if axis is not None else "1 0 0", 3, 0.0, f"joint {name} axis")
+            norm = np.linalg.norm(ax)
+            if kind != "fixed" and norm == 0:
+                raise BagError(f"robot description: joint {name} has a zero axis")
+            self.joints.append(_Joint(name, kind, parent.get("link", ""), child.get("link", ""), xyz,
+                                      _rpy_quat(*rpy), ax / (norm or 1.0)))
+        self._q = {j.name: 0.0 for j in self.joints}
+
+    def transforms(self, names, positions) -> list[LinkTransform]:
+        """Every joint's transform; joints not named keep their last value (0 at first)."""
+        for name, q in zip(names, positions):
+            if name in self._q and np.isfinite(q):
+                self._q[name] = float(q)
+        out = []
+        for j in self.joints:
+            t, r = j.xyz, j.quat
+            q = self._q[j.name]
+            if j.kind in ("revolute", "continuous"):
+                r = _quat_mul(r, np.concatenate([j.axis * np.sin(q / 2), [np.cos(q / 2)]]))
+            elif j.kind == "prismatic":
+                t = t + _rotate(r, j.axis * q)
+            out.append(LinkTransform(j.parent, j.child, tuple(float(v) for v in t), tuple(float(v) for v in r)))
+        return out
 
 
 def _tf_message(store, transforms, stamp) -> object:
@@ -44,13 +145,10 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
     Returns the number of ``/tf`` messages written. BagError names the bag when it cannot
     be read, has no ``/joint_states``, or already holds a ``/tf`` topic.
     """
-    from sim_bridge.robot.description import PandaKinematics
-
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
         raise BagError(f"{dst}: the output must be a new bag, not the input")
     store = typestore()
-    kin = PandaKinematics()
     n_tf = 0
     try:
         with AnyReader([src]) as reader:
@@ -59,6 +157,11 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
                 raise BagError(f"bag {src} has no {tn.JOINT_STATES}: nothing to compute /tf from")
             if tn.TF in topics:
                 raise BagError(f"bag {src} already has {tn.TF}")
+            if tn.ROBOT_DESCRIPTION not in topics:
+                raise BagError(f"bag {src} has no {tn.ROBOT_DESCRIPTION}: no URDF to compute /tf with")
+            desc = [reader.deserialize(raw, c.msgtype).data
+                    for c, _, raw in reader.messages(connections=[topics[tn.ROBOT_DESCRIPTION]])]
+            kin = UrdfKinematics(desc[-1])
             with BagWriter(dst, overwrite=overwrite, compress=True) as out:
                 for c in reader.connections:
                     if c.topic not in out.topics:
@@ -78,6 +181,4 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
         raise
     except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name
         raise BagError(f"cannot read bag {src}: {type(exc).__name__}: {exc}") from exc
-    finally:
-        kin.close()
     return n_tf

@@ -4,13 +4,13 @@ Five classes of topic:
 
 * sensor data (best effort, keep last 5, volatile): clock, the static camera -- a late
   sample is worthless;
-* state (reliable, keep last 10, volatile): joint states, ee pose, gripper camera, scene
+* state (reliable, keep last 100, volatile): joint states, ee pose, gripper camera, scene
   joint states -- each one is a step of the lockstep loop (see ``STATE``);
 * latched (reliable, keep last 1, transient local): ``/skill/active``,
   ``/sequencer/result`` and ``/robot_description`` -- a node that joins late must still learn the current value;
 * latched state (reliable, keep last 10, transient local): ``/scene/lights`` (see
   ``LATCHED_STATE``);
-* commands (reliable, keep last 10, volatile): status, pose target, gripper command,
+* commands (reliable, keep last 100, volatile): status, pose target, gripper command,
   parameter deltas, refiner transitions, sequencer progress, the SAC-Q records -- every
   one must arrive.
 
@@ -56,13 +56,16 @@ class QosClass:
 
 SENSOR = QosClass("sensor", QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE)
 LATCHED = QosClass("latched", QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)
-COMMAND = QosClass("command", QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE)
+# Keep last 100, not 10: a reliable writer overwrites a sample it could not yet deliver
+# once its history is full, and a reader starved of CPU (two busy loops on the 2 cores)
+# lost messages of a 400 Hz stream at 10 (25 ms of slack; 100 gives 250 ms).
+COMMAND = QosClass("command", QosHistory.KEEP_LAST, 100, QosReliability.RELIABLE, QosDurability.VOLATILE)
 
-# Robot and scene state: reliable (keep last 10), not best effort as DESIGN.md sketched.
+# Robot and scene state: reliable (keep last 100, as COMMAND), not best effort as DESIGN.md sketched.
 # In lockstep every state message is one step of the loop: a dropped /ee_pose would stall
 # the step until its timeout and make a run depend on DDS timing. A reliable publisher
 # still serves best-effort subscribers (Foxglove, rqt), so nothing is lost for viewers.
-STATE = QosClass("state", QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE)
+STATE = QosClass("state", QosHistory.KEEP_LAST, 100, QosReliability.RELIABLE, QosDurability.VOLATILE)
 
 # Scene lights: latched for late joiners, and published every step (stamped) so the
 # sequencer can pair them with that step's joints; depth 10 so a busy subscriber does
@@ -87,7 +90,7 @@ TOPIC_QOS: dict[str, QosClass] = {
     t.SEQUENCER_PROGRESS: COMMAND,
     t.SEQUENCER_RESULT: LATCHED,
     t.ROBOT_DESCRIPTION: LATCHED,
-    # Reliable, keep-last 10: a learner needs every step (the lockstep loop waits on them).
+    # Reliable, keep-last 100: a learner needs every step (the lockstep loop waits on them).
     **{topic: COMMAND for topic in t.SACQ_TOPICS},
 }
 
