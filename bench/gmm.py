@@ -67,6 +67,7 @@ import numpy as np  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))  # run from a checkout without installing
 sys.path.insert(0, str(REPO))
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from skillgraph.bags.demo import read_demo  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
@@ -232,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gmr-skill", default="A", help="skill whose model the GMR rates use")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     try:
         import gmr  # noqa: F401
     except ImportError:
@@ -407,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
         "rounds": rounds,
         "total_seconds": time.perf_counter() - t_start,
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
 
     print(f"\nEM fit (K={k}), median of {args.rounds} rounds")
@@ -426,7 +429,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {n:>6} {qps_med[f'ours_batch_{n}']:>16.0f} {qps_med[f'gmr_batch_{n}']:>16.0f} "
               f"{ratios['batch_ours_over_gmr_by_n'][str(n)]:>9.2f}")
     print("\nratios: " + json.dumps({k_: v for k_, v in ratios.items() if not isinstance(v, dict)}, indent=2))
-    print("goals_met: " + json.dumps(goals, indent=2))
+    print("goals_met: " + json.dumps(result["goals_met"], indent=2))
     print(f"saved {args.out} ({result['total_seconds']:.0f} s)")
     return 0
 

@@ -88,6 +88,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 sys.path.insert(0, str(REPO / "src"))
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from ros_nodes.cli.evaluate import load_skills  # noqa: E402
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
@@ -631,6 +632,7 @@ def main(argv: list[str] | None = None) -> int:
     skills = load_skills(SKILLS_DIR)
     rounds: list[dict] = []
     t_all = time.monotonic()
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     try:
         for r in range(args.rounds):
             rd = work / f"round{r}"
@@ -758,6 +760,7 @@ def main(argv: list[str] | None = None) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2, default=str) + "\n")
     print_table(result)
     print(f"saved {args.out}")
@@ -803,7 +806,7 @@ def print_table(result: dict) -> None:
     w = 50
     print(f"\n{'measurement':<{w}} {'graph/ROS':>11} {'peer':>11} {'ratio':>7}  goal")
     for name, a, b, ratio, goal, ok in rows:
-        oks = "" if ok is None else ("  met" if ok else "  NOT met")
+        oks = "" if ok is None else ("  met" if ok is True else "  NOT met" if ok is False else "  not judged: busy machine")
         nd = 1 if "MB/s" in name else 0
         print(f"{name:<{w}} {_fmt(a, nd):>11} {_fmt(b, nd):>11} {_fmt(ratio, 3):>7}  {goal}{oks}")
     print(f"\nlatency pose target(t) -> state(t+1) published, no images: p50 "

@@ -69,6 +69,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 SB3_INSTALL_HINT = ("install it with `make bench-sac` (or: python3.11 -m venv .venv-bench && "
                     ".venv-bench/bin/pip install \"torch==2.13.0\" \"stable-baselines3==2.9.2\")")
@@ -247,6 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.add_argument(name, type=typ, help=argparse.SUPPRESS)
     ap.add_argument("--hidden", type=int, nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     if args.sb3_worker:
         return sb3_worker(args)
     if not Path(args.peer_python).exists():
@@ -461,8 +463,9 @@ def drive(args: argparse.Namespace) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({"median": med, "projection": projection, "goals_met": goals}, indent=2))
+    print(json.dumps({"median": med, "projection": projection, "goals_met": result["goals_met"]}, indent=2))
     print(f"saved {args.out}")
     return 0
 

@@ -36,6 +36,7 @@ import gymnasium as gym
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 import sim_bridge.envs  # noqa: E402,F401 - registers the env ids
 from sim_bridge.stacking.env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
@@ -73,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=4.0, help="seconds per measurement per round")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
 
     load_at_start = os.getloadavg() if hasattr(os, "getloadavg") else None
     envs = {
@@ -123,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "ratios": ratios,
         "rounds": rounds,
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({"median": median, "ratios": ratios, "ik_cache": result["ik_cache"]}, indent=2))
     print(f"saved {args.out}")

@@ -37,6 +37,7 @@ import torch
 from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
 from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path(__file__).with_name("sacq_updates.json"))
     args = p.parse_args(argv)
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     torch.set_num_threads(1)
     kw = {"obs_dim": args.obs_dim, "batch": args.batch, "n_steps": args.n_steps, "seed": args.seed}
     if args.hidden:
@@ -160,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                 "(B*(N+1) rows for the actor and the target critic) and add the Retrace recursion over n_steps; "
                 "one-step SAC passes s and s' separately (2*B*N rows)",
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("ratio_sacq_over_one_step", "act_per_s")} |
                      {"sacq_median": med_q, "one_step_median": med_p}, indent=1))

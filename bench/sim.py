@@ -37,6 +37,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from sim_bridge.robot.panda import DOWN_QUAT_XYZW  # noqa: E402
 from sim_bridge.tabletop.gym_env import TabletopSkillEnv  # noqa: E402
@@ -141,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=3.0, help="seconds per measurement per round")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
+    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     if not Path(args.peer_python).exists():
         print(f"bench/sim.py: peer interpreter {args.peer_python} not found; run `make bench-sim`", file=sys.stderr)
         return 2
@@ -188,8 +190,9 @@ def main(argv: list[str] | None = None) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
+    finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({"median": result["median"], "ratios": ratios, "goals_met": goals}, indent=2))
+    print(json.dumps({"median": result["median"], "ratios": ratios, "goals_met": result["goals_met"]}, indent=2))
     print(f"saved {args.out}")
     return 0
 
