@@ -594,6 +594,22 @@ def _fmt(v, nd=0):
     return f"{v:,.{nd}f}"
 
 
+def prepare_environment() -> None:
+    """What every graph measurement needs: SIGTERM runs the ``finally`` blocks that stop the
+    nodes; the nodes start from the repository, discover on this machine only."""
+
+    def _term(signum, frame):  # a SIGTERM must still run every `finally` that stops the nodes
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _term)
+    os.chdir(REPO)  # the launcher starts `python -m ros_nodes.<module>` in the working directory
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "src"), os.environ.get("PYTHONPATH", "")])
+    logging.getLogger("sim_bridge").setLevel(logging.ERROR)  # workspace-clamp warnings, as in the node logs
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rounds", type=int, default=5)
@@ -614,17 +630,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="also measure sim_bridge <-> executor (lockstep:=false, fixed skill A) without the sequencer")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
-
-    def _term(signum, frame):  # a SIGTERM must still run every `finally` that stops the nodes
-        raise SystemExit(128 + signum)
-
-    signal.signal(signal.SIGTERM, _term)
-    os.chdir(REPO)  # the launcher starts `python -m ros_nodes.<module>` in the working directory
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.pop("ROS_STATIC_PEERS", None)
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    os.environ["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "src"), os.environ.get("PYTHONPATH", "")])
-    logging.getLogger("sim_bridge").setLevel(logging.ERROR)  # workspace-clamp warnings, as in the node logs
+    prepare_environment()
 
     task = TASK_UNIT * args.task_repeat
     work = Path(tempfile.mkdtemp(prefix="skillgraph-bench-graph-"))
