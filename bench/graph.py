@@ -24,7 +24,8 @@ What is measured:
    probe (best-effort, depth-1 ``/ee_pose`` subscription, not spun during the window)
    samples the stamp twice, ``--seconds`` apart; rate = simulated steps between the two
    samples / the wall time between their DDS source timestamps (when the sim published
-   them). Peer: the same skills and task in one process without ROS -- the loop body of
+   them). Peer (measured with the graph paused by SIGSTOP, right before and after the window:
+   the host's speed drifts over minutes): the same skills and task in one process without ROS -- the loop body of
    ``sim_bridge.tabletop.skill_rollout.run_skill`` (``skill.step`` + ``world.step`` + scene state +
    success detector), with ``gripper_image()`` every 16 steps for the second number.
    Optionally (``--two-node``) also the two-process loop sim_bridge <-> executor with
@@ -329,10 +330,36 @@ def control_nodes(task: str, seed: int, image_every: int, static_every: int, two
     return nodes
 
 
+def _paused(graph, measure):
+    """``measure()`` while every node of ``graph`` is stopped (SIGSTOP ... SIGCONT): the peer
+    runs seconds from the graph's window on an otherwise idle machine. (The host's speed
+    drifts by up to ~1.8x over minutes on these shared machines -- the same 300 physics
+    steps took 1.6 ms and 2.9 ms a step -- so a peer measured before the graph's start-up
+    is not the same machine as the window.)"""
+    procs = [p.proc for p in graph.procs.values() if p.proc is not None]
+    for proc in procs:
+        _signal_group(proc, signal.SIGSTOP)
+    try:
+        return measure()
+    finally:
+        for proc in procs:
+            _signal_group(proc, signal.SIGCONT)
+
+
+def _signal_group(proc, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 def measure_control_graph(run_dir: Path, task: str, seed: int, image_every: int, seconds: float,
                           latency_s: float, warmup_steps: int, two_node: bool = False,
-                          active_skill: str = "A") -> dict:
-    """Steady-state rate (passive probe), then latency (active probe) of one lockstep graph."""
+                          active_skill: str = "A", peer=None) -> dict:
+    """Steady-state rate (passive probe), then latency (active probe) of one lockstep graph.
+
+    ``peer``: the in-process rate (a callable), measured with the graph paused right before
+    and right after the window; ``res["peer_steps_per_s"]`` is their mean."""
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
@@ -366,9 +393,14 @@ def measure_control_graph(run_dir: Path, task: str, seed: int, image_every: int,
             _spin_until(ctx, graph, lambda: last["n"] > n0, 10, "a fresh /ee_pose")
             return last["stamp"], last["src"]
 
+        peers = [_paused(graph, peer)] if peer is not None else []
         s0, src0 = sample()
         time.sleep(seconds)  # nothing spins here: the probe costs the graph nothing
         s1, src1 = sample()
+        if peer is not None:
+            peers.append(_paused(graph, peer))
+            res["peer_steps_per_s_before_after"] = peers
+            res["peer_steps_per_s"] = sum(peers) / len(peers)
         _check_alive(graph)
         steps = _step_of(s1) - _step_of(s0)
         res["window_s"] = (src1 - src0) / 1e9
@@ -643,16 +675,21 @@ def main(argv: list[str] | None = None) -> int:
         for r in range(args.rounds):
             rd = work / f"round{r}"
             rnd: dict = {"physics": physics_times(world, skills, args.seed)}
-            rnd["inproc_none"] = inprocess_rate(world, skills, TASK_UNIT, args.seed, args.seconds / 2)
-            rnd["graph_none"] = measure_control_graph(rd / "none", task, args.seed, 0, args.seconds,
-                                                      args.latency_seconds, args.warmup_steps)
-            rnd["inproc_img16"] = inprocess_rate(world, skills, TASK_UNIT, args.seed, args.seconds / 2, MACRO_STEP)
-            rnd["graph_img16"] = measure_control_graph(rd / "img16", task, args.seed, MACRO_STEP, args.seconds,
-                                                       args.latency_seconds, args.warmup_steps)
+            # Each peer runs with its graph paused, right before and after the graph's window.
+            rnd["graph_none"] = measure_control_graph(
+                rd / "none", task, args.seed, 0, args.seconds, args.latency_seconds, args.warmup_steps,
+                peer=lambda: inprocess_rate(world, skills, TASK_UNIT, args.seed, args.seconds / 2))
+            rnd["inproc_none"] = rnd["graph_none"]["peer_steps_per_s"]
+            rnd["graph_img16"] = measure_control_graph(
+                rd / "img16", task, args.seed, MACRO_STEP, args.seconds, args.latency_seconds, args.warmup_steps,
+                peer=lambda: inprocess_rate(world, skills, TASK_UNIT, args.seed, args.seconds / 2, MACRO_STEP))
+            rnd["inproc_img16"] = rnd["graph_img16"]["peer_steps_per_s"]
             if args.two_node:
-                rnd["inproc_two_node"] = inprocess_rate(world, skills, "A", args.seed, args.seconds / 2, judge=False)
-                rnd["graph_two_node"] = measure_control_graph(rd / "two", "A", args.seed, 0, args.seconds,
-                                                              args.latency_seconds, args.warmup_steps, two_node=True)
+                rnd["graph_two_node"] = measure_control_graph(
+                    rd / "two", "A", args.seed, 0, args.seconds, args.latency_seconds, args.warmup_steps,
+                    two_node=True,
+                    peer=lambda: inprocess_rate(world, skills, "A", args.seed, args.seconds / 2, judge=False))
+                rnd["inproc_two_node"] = rnd["graph_two_node"]["peer_steps_per_s"]
             rnd["recorder_graph"] = measure_recorder_graph(rd / "rec", task, args.seed, args.record_static_every,
                                                            args.seconds, args.warmup_steps)
             rnd["recorder_synthetic"] = measure_recorder_synthetic(rd / "syn", world, args.synthetic_seconds,

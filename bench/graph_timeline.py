@@ -28,7 +28,9 @@ From these, per step (medians and p90 over all steps, microseconds):
 * ``step``: /scene/joint_states(t) -> /scene/joint_states(t+1), the whole step.
 
 Beside it: each process's CPU time per step over the window (all threads, DDS included, from
-/proc), and the in-process ``world.step`` time, so the graph's share can be read off. The
+/proc), the in-process ``world.step`` time, and the in-process loop's rate measured with the
+graph paused right before and after (``bench/graph.py``'s peer), so the graph's share can be
+read off. The
 probe's readers cost each publisher one more delivery; the graph's rate with the probe is
 reported beside the one ``bench/graph.py`` measures with a passive probe.
 Results go to ``bench/graph_timeline.json`` (with the machine's load, bench/machine_load.py).
@@ -57,8 +59,9 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
     return {"p50": bench_graph._pct(values, 50), "p90": bench_graph._pct(values, 90), "n": len(values)}
 
 
-def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int) -> dict:
-    """One lockstep graph: the per-step source-stamp timeline over ``steps`` steps."""
+def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int, peer) -> dict:
+    """One lockstep graph: the per-step source-stamp timeline over ``steps`` steps; ``peer()``
+    (the in-process rate) runs with the graph paused right before and after them."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -81,6 +84,7 @@ def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int) -> dict:
             probe.create_subscription(cls, topic, on, deep, raw=True)
         bench_graph._spin_until(ctx, graph, lambda: max(stamps[T.EE_POSE], default=-1) >= warmup_steps, 60,
                                 f"{warmup_steps} lockstep steps")
+        peers = [bench_graph._paused(graph, peer)]
         pids = {name: p.proc.pid for name, p in graph.procs.items()}
         cpu0 = {n: bench_graph._proc_cpu_s(pid) for n, pid in pids.items()}
         first = max(stamps[T.EE_POSE])
@@ -89,6 +93,7 @@ def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int) -> dict:
                                 120, f"{steps} more steps")
         wall = time.monotonic() - t0
         cpu1 = {n: bench_graph._proc_cpu_s(pid) for n, pid in pids.items()}
+        peers.append(bench_graph._paused(graph, peer))
         bench_graph._check_alive(graph)
     s = stamps
     seg: dict[str, list[float]] = {k: [] for k in ("sim_publish", "sequencer", "executor_after_last_input",
@@ -110,6 +115,8 @@ def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int) -> dict:
         seg["sim_after_loop"].append((joints - ee) / 1e3)
         seg["step"].append((scene_next - scene) / 1e3)
     res["steps_timed"] = counted
+    res["inprocess_steps_per_s"] = sum(peers) / len(peers)
+    res["inprocess_before_after"] = peers
     res["segments_us"] = {k: _percentiles(v) for k, v in seg.items()}
     res["progress_last_fraction"] = progress_last / counted if counted else None
     res["steps_per_s_with_probe"] = steps / wall
@@ -135,16 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for g in range(args.graphs):
         phys = bench_graph.physics_times(world, skills, args.seed)
-        inproc = bench_graph.inprocess_rate(world, skills, bench_graph.TASK_UNIT, args.seed, 1.5)
-        run = timeline(work / f"graph{g}", args.steps, args.seed, args.warmup_steps)
-        run["inprocess_steps_per_s"] = inproc
+        run = timeline(work / f"graph{g}", args.steps, args.seed, args.warmup_steps,
+                       lambda: bench_graph.inprocess_rate(world, skills, bench_graph.TASK_UNIT, args.seed, 1.0))
+        run["ratio"] = run["steps_per_s_with_probe"] / run["inprocess_steps_per_s"]
         run["control_step_us_p50"] = phys["control_step_us_p50"]
         runs.append(run)
         seg = run["segments_us"]
         print(f"graph {g + 1}/{args.graphs}: step p50 {seg['step']['p50']:.0f} us = sim step "
               f"{seg['sim_step']['p50']:.0f} + publish {seg['sim_publish']['p50']:.0f} + executor "
               f"{seg['executor_after_last_input']['p50']:.0f} (+ waits); sequencer {seg['sequencer']['p50']:.0f}; "
-              f"in-process world.step {run['control_step_us_p50']:.0f} us; CPU ms/step {run['cpu_ms_per_step']}",
+              f"in-process world.step {run['control_step_us_p50']:.0f} us; CPU ms/step {run['cpu_ms_per_step']}; "
+              f"{run['steps_per_s_with_probe']:.0f} vs {run['inprocess_steps_per_s']:.0f} steps/s ({run['ratio']:.2f}x)",
               flush=True)
     keys = runs[0]["segments_us"].keys()
     median = {k: bench_graph._median([r["segments_us"][k]["p50"] for r in runs]) for k in keys}
@@ -162,13 +170,14 @@ def main(argv: list[str] | None = None) -> int:
         "control_step_us_p50": bench_graph._median([r["control_step_us_p50"] for r in runs]),
         "inprocess_steps_per_s": bench_graph._median([r["inprocess_steps_per_s"] for r in runs]),
         "graph_steps_per_s_with_probe": bench_graph._median([r["steps_per_s_with_probe"] for r in runs]),
+        "ratio_with_probe": bench_graph._median([r["ratio"] for r in runs]),
         "runs": runs,
     }
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2, default=str) + "\n")
     print(json.dumps({k: result[k] for k in ("median_of_p50_us", "progress_last_fraction", "cpu_ms_per_step",
                                              "control_step_us_p50", "inprocess_steps_per_s",
-                                             "graph_steps_per_s_with_probe")}, indent=1))
+                                             "graph_steps_per_s_with_probe", "ratio_with_probe")}, indent=1))
     print(f"saved {args.out}")
     return 0
 

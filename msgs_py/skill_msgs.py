@@ -124,17 +124,43 @@ def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
     arr = DiagnosticArray()
     arr.header.stamp = stamp_from_ns(p.stamp_ns)
     arr.status = [status_to_msg("sequencer", STATUS_OK, f"{task}: {p.state} {p.active or '-'}",
-                                {"task": task, "active": p.active, "index": p.index, "step": p.step,
-                                 "state": p.state, "ended": p.ended})]
+                                dict(_progress_values(p, task)))]
     return arr
+
+
+def _progress_values(p: Progress, task: str) -> list[tuple[str, str]]:
+    return [("task", task), ("active", p.active), ("index", str(p.index)), ("step", str(p.step)),
+            ("state", p.state), ("ended", p.ended)]
+
+
+def progress_to_cdr(p: Progress, task: str) -> bytes:
+    """:func:`progress_to_msg` as CDR bytes (``msgs_py.cdr``): the same message, without building
+    rclpy objects -- the sequencer's publish is on the lockstep loop's critical path."""
+    from msgs_py.cdr import diagnostic_array_cdr
+
+    return diagnostic_array_cdr(p.stamp_ns, [(STATUS_OK, "sequencer", f"{task}: {p.state} {p.active or '-'}",
+                                              "skillgraph", _progress_values(p, task))])
+
+
+def _progress_from(stamp_ns: int, v: dict[str, str]) -> Progress:
+    try:
+        return Progress(stamp_ns, v["active"], int(v["index"]), int(v["step"]), v["state"], v.get("ended", ""))
+    except (KeyError, ValueError) as exc:
+        raise ConversionError(f"malformed sequencer progress: {exc}") from exc
+
+
+def cdr_to_progress(data: bytes | memoryview) -> Progress:
+    """:func:`msg_to_progress` on a progress message's CDR bytes (a ``raw=True`` subscription)."""
+    from msgs_py.cdr import parse_diagnostic_array_cdr
+
+    stamp, statuses = parse_diagnostic_array_cdr(data)
+    if len(statuses) != 1:
+        raise ConversionError(f"sequencer progress must hold one status, got {len(statuses)}")
+    return _progress_from(stamp, statuses[0][4])
 
 
 def msg_to_progress(msg: Any) -> Progress:
     if len(msg.status) != 1:
         raise ConversionError(f"sequencer progress must hold one status, got {len(msg.status)}")
     _, _, _, v = msg_to_status(msg.status[0])
-    try:
-        return Progress(ns_from_stamp(msg.header.stamp), v["active"], int(v["index"]), int(v["step"]), v["state"],
-                        v.get("ended", ""))
-    except (KeyError, ValueError) as exc:
-        raise ConversionError(f"malformed sequencer progress: {exc}") from exc
+    return _progress_from(ns_from_stamp(msg.header.stamp), v)

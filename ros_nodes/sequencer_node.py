@@ -206,7 +206,8 @@ class Sequencer(Node):
     def _publish(self, stamp: int, now: TaskStep) -> None:
         prog = skill_msgs.Progress(stamp, now.active, now.index, now.skill_step,
                                    "done" if now.done else "running", now.ended_label)
-        self.pub_progress.publish(skill_msgs.progress_to_msg(prog, self.task_str))
+        # CDR bytes: building the rclpy message cost ~0.4 ms, on the loop's critical path.
+        self.pub_progress.publish(skill_msgs.progress_to_cdr(prog, self.task_str))
         if now.active != self._active_published:
             self.pub_active.publish(convert.string_to_msg(now.active))
             self._active_published = now.active

@@ -1,7 +1,7 @@
 """skill_executor: runs the active GMM skill through GMR and publishes pose targets.
 
-For every ``/ee_pose`` (stamp t) it publishes ``/gripper/command`` and a
-``/skill/pose_target`` stamped t: the active skill's GMR output, or the current pose
+For every ``/ee_pose`` (stamp t) it publishes a ``/skill/pose_target`` stamped t (and
+``/gripper/command``, a constant, with the first target and then once a second): the active skill's GMR output, or the current pose
 (hold) when no skill is active. Which skill is active comes from ``/skill/active``, and
 in lockstep from ``/sequencer/progress`` stamped t (so the skill switch happens at
 exactly the step the sequencer judged, whatever the DDS timing).
@@ -49,6 +49,7 @@ from skillgraph.wire.topics import BASE_FRAME
 
 # Rejects refresh /skill/status at most this often (a flood must not become a status flood).
 STATUS_ON_REJECT_EVERY_S = 1.0
+GRIPPER_RESEND_STEPS = 30  # the constant gripper command, once a second of simulated time
 
 PARAMS = (
     Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
@@ -77,12 +78,14 @@ class SkillExecutor(Node):
         self.step_in_skill = 0
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
-                         "wait_timeouts": 0, "repeated_states": 0}
+                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0}
         self.last_reject = ""
         self.rejects = RejectLog(self.get_logger().warning)
         self._status_on_reject_at = -float("inf")
         self._newest_pose = -1
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # (stamp, skill, target) computed while the step waited for its progress (see _on_pose)
+        self._speculated: tuple[int, object, tuple[np.ndarray, np.ndarray] | None] = (-1, None, None)
         self._progress: dict[int, skill_msgs.Progress] = {}
         self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
         self._waiting_since: float | None = None
@@ -91,7 +94,8 @@ class SkillExecutor(Node):
         self._task_done = False  # the sequencer said "done": no more progress will come
         self._last_answered = -1
 
-        self._gripper_cdr = cdr.float64_cdr(p["gripper_m"])  # a parameter: the same bytes every step
+        self._gripper_cdr = cdr.float64_cdr(p["gripper_m"])  # a parameter: the same bytes every time
+        self.gripper_published = 0
         self.pub_target = self.create_publisher(PoseStamped, T.relative(T.POSE_TARGET), qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.relative(T.GRIPPER_COMMAND), qos.qos_for(T.GRIPPER_COMMAND))
         self.pub_status = self.create_publisher(DiagnosticStatus, T.relative(T.SKILL_STATUS), qos.qos_for(T.SKILL_STATUS))
@@ -103,7 +107,7 @@ class SkillExecutor(Node):
                                  raw=True)
         if p["lockstep"]:
             self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
-                                     qos.reader_qos(T.SEQUENCER_PROGRESS))
+                                     qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
             steady_timer(self, 0.05, self._watchdog)
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
                                    + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
@@ -151,9 +155,9 @@ class SkillExecutor(Node):
         if not self.p["lockstep"]:
             self._activate(msg.data.strip())
 
-    def _on_progress(self, msg: DiagnosticArray) -> None:
+    def _on_progress(self, data: bytes) -> None:
         try:
-            prog = skill_msgs.msg_to_progress(msg)
+            prog = skill_msgs.cdr_to_progress(data)
         except SkillgraphError as exc:
             self.counters["malformed_inputs"] += 1
             self._reject(f"malformed sequencer progress ignored: {exc}", "malformed progress")
@@ -220,6 +224,12 @@ class SkillExecutor(Node):
             return
         self._poses.setdefault(stamp, (pos, quat))
         self._drain()
+        if stamp in self._poses and self.current is not None and self._speculated[0] != stamp:
+            # Still waiting for the step's progress (most steps: the sequencer answers after
+            # the pose arrives): compute the target of the skill running now meanwhile. Skill.step
+            # is a pure function of the position, so if progress keeps this skill (and no delta
+            # changes it) the target is the one computed after it, only sooner.
+            self._speculated = (stamp, self.current, self.current.step(pos))
 
     # -- the step ----------------------------------------------------------------------------
     def _ready(self, stamp: int) -> bool:
@@ -271,16 +281,26 @@ class SkillExecutor(Node):
 
     def _compute(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
         self._last_answered = stamp
+        spec_stamp, spec_skill, spec_target = self._speculated
         if self.current is not None:
-            target_pos, target_quat = self.current.step(pos)
+            if spec_stamp == stamp and spec_skill is self.current:
+                target_pos, target_quat = spec_target
+                self.counters["speculated_targets"] += 1
+            else:
+                target_pos, target_quat = self.current.step(pos)
             self.step_in_skill += 1
         else:
             target_pos, target_quat = pos, quat  # idle: hold where we are
         # CDR bytes (msgs_py.cdr): the same messages without rclpy message objects. The
-        # gripper first: the sim applies it before the target of the same step.
-        self.pub_gripper.publish(self._gripper_cdr)
+        # gripper opening is a parameter, so it goes out with the first target and then once
+        # a second (for a late-joining sim), not every step: a publish on the critical path
+        # costs more than the rest of the executor's work. When sent it goes first: the sim
+        # applies it before the target of the same step.
+        if self.counters["steps"] % GRIPPER_RESEND_STEPS == 0:
+            self.pub_gripper.publish(self._gripper_cdr)
+            self.gripper_published += 1
         self.pub_target.publish(cdr.pose_cdr(target_pos, target_quat, stamp, BASE_FRAME))
-        self.counters["steps"] += 1  # = pose targets and gripper commands published
+        self.counters["steps"] += 1  # = pose targets published
         if self.counters["steps"] == 1 or self.counters["steps"] % self.p["status_every"] == 0:
             self._publish_status("running" if self.active else "idle")
 
@@ -293,7 +313,7 @@ class SkillExecutor(Node):
 
     def destroy_node(self) -> bool:
         self.get_logger().info("published " + json.dumps({T.POSE_TARGET: self.counters["steps"],
-                                                          T.GRIPPER_COMMAND: self.counters["steps"],
+                                                          T.GRIPPER_COMMAND: self.gripper_published,
                                                           T.SKILL_STATUS: self.status_published}, sort_keys=True))
         self.get_logger().info(f"skill_executor stopping: {self.counters}")
         return super().destroy_node()

@@ -92,7 +92,7 @@ class SkillRefiner(Node):
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE))
         self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), self._on_image, qos.reader_qos(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
-                                 qos.reader_qos(T.SEQUENCER_PROGRESS))
+                                 qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 
@@ -126,9 +126,9 @@ class SkillRefiner(Node):
             del store[min(store)]
         self._decide()
 
-    def _on_progress(self, msg: DiagnosticArray) -> None:
+    def _on_progress(self, data: bytes) -> None:
         try:
-            prog = skill_msgs.msg_to_progress(msg)
+            prog = skill_msgs.cdr_to_progress(data)
             ended = parse_ended(prog.ended)
         except (SkillgraphError, ValueError) as exc:
             self._malformed("malformed sequencer progress", exc)

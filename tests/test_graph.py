@@ -419,8 +419,23 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
         7, {"lightbulb": True, "led": False})
     assert cdr.clock_cdr(42_000_000_007) == serialize_message(convert.clock_to_msg(42_000_000_007))
     assert cdr.float64_cdr(0.25) == serialize_message(convert.float64_to_msg(0.25))
+    # The sequencer's progress (DiagnosticArray) and the refiner's deltas (Float64MultiArray).
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64MultiArray
+
+    for prog, task in ((skill_msgs.Progress(123_456_789, "C'", 2, 17, "running"), "ABC'D"),
+                       (skill_msgs.Progress(5, "", -1, 0, "done", "A:success"), "A")):
+        data = skill_msgs.progress_to_cdr(prog, task)
+        assert deserialize_message(data, DiagnosticArray) == skill_msgs.progress_to_msg(prog, task)
+        store.deserialize_cdr(data, "diagnostic_msgs/msg/DiagnosticArray")
+        assert skill_msgs.cdr_to_progress(serialize_message(skill_msgs.progress_to_msg(prog, task))) == prog
+    for k in (1, 8):
+        delta = rng.normal(size=10 * k)
+        parsed = skill_msgs.cdr_to_delta(serialize_message(skill_msgs.delta_to_msg("B'", delta, 99)))
+        assert (parsed.skill_id, parsed.stamp_ns) == ("B'", 99) and np.array_equal(parsed.delta, delta)
+    deserialize_message(serialize_message(skill_msgs.delta_to_msg("A", np.zeros(10), 0)), Float64MultiArray)
     for bad in (b"", b"\x00\x01\x00\x00", cdr.pose_cdr([0, 0, 0], [0, 0, 0, 1], 1, "x")[:30], b"\x00\x01\x00\x00" + b"\xff" * 40):
-        for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr):
+        for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr, skill_msgs.cdr_to_progress, skill_msgs.cdr_to_delta):
             with pytest.raises(convert.ConversionError):
                 parse(bad)
     with pytest.raises(convert.ConversionError):
