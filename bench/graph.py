@@ -51,14 +51,14 @@ What is measured:
    again with ``skillgraph.bags.rosbag.BagWriter`` (same CDR bytes, in-process, as fast as
    possible). The recorder there is bound by the graph's rate, so (b) also against a
    synthetic fast publisher: this process publishes pre-serialised 64x64 rgb8 Images and
-   PoseStamped (alternately, reliable keep-last 10 like the graph's) as fast as it can for
+   PoseStamped (alternately, reliable keep-last 100 like the graph's) as fast as it can for
    ``--synthetic-seconds``; the recorder's rate is its received count over the span of
    its receive stamps (the bag's log times), peer: BagWriter writing the same bytes.
    Beside it: the recorder process's CPU time per recorded message (all its threads,
    DDS included, from /proc) and the DDS sequence-number gaps it saw -- messages lost
    before they reached its subscription queue.
    The publisher stays up until the recorder stops receiving, so what is missing was
-   really dropped (reliable keep-last 10 under overload). A paced run
+   really dropped (reliable keep-last 100 under overload). A paced run
    (``--synthetic-paced-rate``, default 4000 msgs/s = 2000 images/s, ~25 MB/s) checks
    that below saturation nothing is dropped.
 
@@ -325,6 +325,8 @@ def control_nodes(task: str, seed: int, image_every: int, static_every: int, two
                        "static_every": static_every},
         "skill_executor": {"skills_dir": str(SKILLS_DIR), "lockstep": not two_node},
     }
+    if not two_node:  # as the launcher runs it: the executor judges the scene itself
+        nodes["skill_executor"].update(judge_scene=True, task=task, stop_on_failure=False)
     if not two_node:
         nodes["sequencer"] = {"task": task, "stop_on_failure": False, "expected_subscribers": 1}
     return nodes
@@ -867,7 +869,7 @@ def print_table(result: dict) -> None:
           f"(median over rounds) -> zero reliable drops: {_fmt(g['zero_reliable_drops_at_design_rate'])}; "
           f"kept up: {_fmt(g['recorder_kept_up_with_graph'])}")
     print(f"fast publisher: {_fmt(m['synthetic_publisher_msgs_per_s'])} msgs/s offered, "
-          f"{_fmt(m['synthetic_dropped'])} not recorded (median; reliable keep-last 10 under overload), "
+          f"{_fmt(m['synthetic_dropped'])} not recorded (median; reliable keep-last 100 under overload), "
           f"{_fmt(m.get('synthetic_dds_seq_gaps'))} of them lost before the recorder's queue (DDS sequence gaps); "
           f"recorder CPU {_fmt(m.get('recorder_synthetic_cpu_us_per_msg'), 1)} us/message (all threads)")
     if m.get("paced_offered_msgs_per_s") is not None:

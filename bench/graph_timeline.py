@@ -46,7 +46,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graph as bench_graph  # noqa: E402 - bench/graph.py: the graph, its helpers and the in-process peer

@@ -248,13 +248,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.add_argument(name, type=typ, help=argparse.SUPPRESS)
     ap.add_argument("--hidden", type=int, nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
     if args.sb3_worker:
         return sb3_worker(args)
     if not Path(args.peer_python).exists():
         print(f"bench/sac.py: peer interpreter {args.peer_python} not found; {SB3_INSTALL_HINT}", file=sys.stderr)
         return 2
-    return drive(args)
+    return drive(args, start())  # the machine's load before, during and after (bench/machine_load.py)
 
 
 def _random_image_replay(ir: Any, rng: np.random.Generator) -> Any:
@@ -269,7 +268,7 @@ def _random_image_replay(ir: Any, rng: np.random.Generator) -> Any:
     return ir
 
 
-def drive(args: argparse.Namespace) -> int:
+def drive(args: argparse.Namespace, load_watch: Any) -> int:
     import multiprocessing as mp
 
     import torch

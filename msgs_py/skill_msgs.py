@@ -120,6 +120,12 @@ class Progress:
     ended: str = ""
 
 
+def progress_of(stamp_ns: int, now: Any) -> Progress:
+    """The progress of a judged step (a ``skillgraph.task_machine.TaskStep``) stamped ``stamp_ns``."""
+    return Progress(stamp_ns, now.active, now.index, now.skill_step, "done" if now.done else "running",
+                    now.ended_label)
+
+
 def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
     arr = DiagnosticArray()
     arr.header.stamp = stamp_from_ns(p.stamp_ns)

@@ -26,30 +26,23 @@ import sys
 import time
 from dataclasses import asdict
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from msgs_py import cdr, convert, qos, skill_msgs
-from msgs_py.convert import ConversionError
+from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
 from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
                                          steady_timer)
+from ros_nodes.runtime.scene_judge import SceneJudge
 from ros_nodes.runtime.sources import SourceWatch
-from sim_bridge.robot.timing import CONTROL_DT_S
-from sim_bridge.tabletop.layout import SCENE_JOINTS as SCENE_JOINT_NAMES
-from sim_bridge.tabletop.scene_state import SceneState, scene_from_arrays
-from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, is_success
+from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
-from skillgraph.task_machine import TaskMachine, TaskStep
-from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
-
-# The shared margin in control steps: a scene state further ahead of the last judged one is not from this run.
-FUTURE_MARGIN_STEPS = round(FUTURE_MARGIN_NS * 1e-9 / CONTROL_DT_S)
+from skillgraph.task_machine import TaskStep
+from skillgraph.wire.faults import RejectLog
 
 PARAMS = (
     Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
@@ -81,20 +74,22 @@ class Sequencer(Node):
         self.p = p
         self.task_str = p["task"]
         self.exit_code: int | None = None
-        self.machine = TaskMachine(self.task, is_success, p["max_steps"], p["stop_on_failure"])
-        self._last_step = -1
-        self._joints: dict[int, tuple[list[str], np.ndarray]] = {}
-        self._lights: dict[int, dict[str, bool]] = {}
         self._active_published: str | None = None
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
+        self.judge = SceneJudge(self.task, p["max_steps"], p["stop_on_failure"], self.counters, self.rejects,
+                                self._judge)
+        self.judge.started = False  # states are kept until every expected node listens
+        self.machine = self.judge.machine
         self.pub_progress = self.create_publisher(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS),
                                                   qos.qos_for(T.SEQUENCER_PROGRESS))
         self.pub_active = self.create_publisher(String, T.relative(T.SKILL_ACTIVE), qos.qos_for(T.SKILL_ACTIVE))
         self.pub_result = self.create_publisher(String, T.relative(T.SEQUENCER_RESULT), qos.qos_for(T.SEQUENCER_RESULT))
         # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
-        self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self._on_joints, qos.reader_qos(T.SCENE_JOINTS), raw=True)
-        self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self._on_lights, qos.reader_qos(T.SCENE_LIGHTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self.judge.on_joints,
+                                 qos.reader_qos(T.SCENE_JOINTS), raw=True)
+        self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self.judge.on_lights,
+                                 qos.reader_qos(T.SCENE_LIGHTS), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
         self._started = False
         self._waiting_since = time.monotonic()
@@ -120,71 +115,12 @@ class Sequencer(Node):
                                       f"{waited:.1f} s; starting anyway")
         self._started = True
         self._start_timer.cancel()
-        self._drain()
-
-    # -- inputs ------------------------------------------------------------------------------
-    def _on_joints(self, data: bytes) -> None:
-        try:
-            stamp, names, pos, _, _ = cdr.parse_joint_state_cdr(data)
-            # Checked here, not when judged: a bad state kept for a step would displace the good one.
-            missing = [n for n in SCENE_JOINT_NAMES if n not in names]
-            if missing:
-                raise ConversionError(f"lacks joints {missing} (has {names})")
-            if not np.all(np.isfinite(pos)):
-                raise ConversionError(f"positions must be finite, got {pos.tolist()}")
-        except SkillgraphError as exc:
-            self._malformed("/scene/joint_states", exc)
-            return
-        self._keep(self._joints, stamp, (names, pos))
-
-    def _on_lights(self, data: bytes) -> None:
-        try:
-            stamp, lights = cdr.parse_lights_cdr(data)
-        except SkillgraphError as exc:
-            self._malformed("/scene/lights", exc)
-            return
-        self._keep(self._lights, stamp, lights)
-
-    def _malformed(self, topic: str, exc: Exception) -> None:
-        self.rejects.count(self.counters, "malformed_inputs", f"malformed {topic}", f"malformed {topic} ignored: {exc}")
-
-    def _keep(self, store: dict, stamp: int, value) -> None:
-        step = round(stamp * 1e-9 / CONTROL_DT_S)
-        if step > max(self._last_step, 0) + FUTURE_MARGIN_STEPS:
-            self.counters["future_stamps"] += 1
-            self.rejects.warn("future scene", f"scene state of step {step} while the task is at step "
-                                              f"{self._last_step}: ignored")
-            return
-        store.setdefault(stamp, value)
-        self._drain()
-
-    def _drain(self) -> None:
-        if not self._started:
-            return
-        for stamp in sorted(set(self._joints) & set(self._lights)):
-            joints = self._joints.pop(stamp)
-            lights = self._lights.pop(stamp)
-            step = round(stamp * 1e-9 / CONTROL_DT_S)
-            if step <= self._last_step:
-                continue  # a republished state we already judged
-            names, pos = joints
-            try:
-                scene = scene_from_arrays(names, pos, lights)
-            except (SkillgraphError, ValueError) as exc:
-                self._malformed("scene state", exc)
-                continue
-            self._judge(stamp, step, scene)
-            self._last_step = step
-            self.counters["steps"] += 1
-            # Halves of pairs older than the step just judged will never be completed.
-            for old in [s for s in self._joints if s < stamp]:
-                del self._joints[old]
-            for old in [s for s in self._lights if s < stamp]:
-                del self._lights[old]
+        self.judge.started = True
+        self.judge.drain()
 
     # -- the task ----------------------------------------------------------------------------
-    def _judge(self, stamp: int, step: int, scene: SceneState) -> None:
-        now = self.machine.feed(step, scene)
+    def _judge(self, stamp: int, step: int, now: TaskStep) -> None:
+        self.counters["steps"] += 1
         if now.ended is not None:
             r = now.ended
             self.get_logger().info(f"step {step}: {r.skill} {'succeeded' if r.success else 'FAILED'} "
@@ -204,8 +140,7 @@ class Sequencer(Node):
         finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
 
     def _publish(self, stamp: int, now: TaskStep) -> None:
-        prog = skill_msgs.Progress(stamp, now.active, now.index, now.skill_step,
-                                   "done" if now.done else "running", now.ended_label)
+        prog = skill_msgs.progress_of(stamp, now)
         # CDR bytes: building the rclpy message cost ~0.4 ms, on the loop's critical path.
         self.pub_progress.publish(skill_msgs.progress_to_cdr(prog, self.task_str))
         if now.active != self._active_published:

@@ -38,6 +38,7 @@ import argparse
 import ctypes
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -52,6 +53,7 @@ from ros_nodes.runtime.domains import domain_env, reserve_domain_id, use_domain_
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
+from skillgraph.wire import topics as tn
 from skillgraph.wire import faults
 
 # Valid ROS_DOMAIN_IDs for Fast DDS on Linux (its port formula overflows above 232).
@@ -285,13 +287,25 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     image_every = (1 if refiner != "none" else 16) if images else 0
     # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
     recorded = record or external_recorder
-    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorded
-    progress_readers = ["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorded
+    try:
+        include = [re.compile(p) for p in (recorder or {}).get("include") or []]
+    except re.error as exc:
+        raise LaunchError(f"--record-topics: {exc.pattern!r} is not a regular expression: {exc}") from None
+
+    def recorder_reads(topic: str) -> bool:  # a recorder told to record other topics never subscribes to it
+        return recorded and (not include or any(p.fullmatch(topic) for p in include))
+
+    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorder_reads(tn.EE_POSE)
+    progress_readers = (["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none")
+                        + ["recorder"] * recorder_reads(tn.SEQUENCER_PROGRESS))
     nodes: dict[str, dict] = {
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
                        "static_every": 30 if images else 0, "wait_for_nodes": _str_list(pose_readers),
                        "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
-        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
+        # In lockstep the executor judges each step's scene itself (the sequencer's judge) and
+        # checks the sequencer's progress against it: the sequencer is off the critical path.
+        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none",
+                           "judge_scene": lockstep, "task": task},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
                       "expected_nodes": _str_list(progress_readers),
                       "expected_subscribers": len(progress_readers), "wait_for_recorder": recorded},
