@@ -636,6 +636,8 @@ def test_player_replays_every_message_in_order_as_fast_as_possible(ros_domain: R
 def test_player_keeps_the_recorded_timing_scaled_by_rate(ros_domain: RosDomain, tmp_path: Path) -> None:
     if qos_for(T.EE_POSE).reliability.name != "RELIABLE":
         pytest.skip("the timing check needs every message: /ee_pose is not reliable in the contract")
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
     bag, rate = tmp_path / "bag", 2.0
     period_ns, n = 20_000_000, 26  # 0.5 s of bag time, played in 0.25 s
     with BagWriter(bag) as w:
@@ -643,15 +645,22 @@ def test_player_keeps_the_recorded_timing_scaled_by_rate(ros_domain: RosDomain, 
         for i in range(n):
             w.write(T.EE_POSE, 5 * 10**9 + i * period_ns, cv.to_cdr(_pose_msg(i)))
     with ros_domain.context() as ros:
-        got = _raw_sink(ros.node("listener"), [T.EE_POSE, T.CLOCK])
+        node = ros.node("listener")
+        got = _raw_sink(node, [T.CLOCK])
+        # When the player published each pose (the DDS source stamp), not when this process got
+        # to it: under load a late first arrival made the received span look short (0.16 s).
+        published: list[int] = []
+        node.create_subscription(T.msg_class(T.TOPIC_TYPES[T.EE_POSE]), T.EE_POSE,
+                                 lambda raw, info: published.append(info["source_timestamp"]),
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         player = ros_domain.start_node(["skillgraph-play", str(bag), "--ros-args", "-p", f"rate:={rate}",
                                         "-p", "wait_for_subscribers:=true", "-p", "clock_rate_hz:=0.0"], name="player")
-        ros.spin_until(lambda: player.poll() is not None and len(got[T.EE_POSE]) == n, START_S, "the player")
+        ros.spin_until(lambda: player.poll() is not None and len(published) == n, START_S, "the player")
     assert player.wait(10) == 0, player.output()
-    arrival = np.array([t for t, _ in got[T.EE_POSE]])
+    sent_at = np.array(published) / 1e9
     expected = (n - 1) * period_ns / 1e9 / rate
-    assert 0.95 * expected <= arrival[-1] - arrival[0] <= expected + 0.5, (arrival[-1] - arrival[0], expected)
-    assert np.median(np.diff(arrival)) == pytest.approx(period_ns / 1e9 / rate, abs=0.005)
+    assert 0.95 * expected <= sent_at[-1] - sent_at[0] <= expected + 0.5, (sent_at[-1] - sent_at[0], expected)
+    assert np.median(np.diff(sent_at)) == pytest.approx(period_ns / 1e9 / rate, abs=0.005)
     # /clock is synthesised from the bag's log times: one per new time with clock_rate_hz:=0
     # (best effort: the first ones may go before this reader accepted the player)
     clock = [cv.msg_to_clock(cv.from_cdr(raw, T.TOPIC_TYPES[T.CLOCK])) for _, raw in got[T.CLOCK]]
