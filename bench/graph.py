@@ -325,8 +325,6 @@ def control_nodes(task: str, seed: int, image_every: int, static_every: int, two
                        "static_every": static_every},
         "skill_executor": {"skills_dir": str(SKILLS_DIR), "lockstep": not two_node},
     }
-    if not two_node:  # as the launcher runs it: the executor judges the scene itself
-        nodes["skill_executor"].update(judge_scene=True, task=task, stop_on_failure=False)
     if not two_node:
         nodes["sequencer"] = {"task": task, "stop_on_failure": False, "expected_subscribers": 1}
     return nodes

@@ -33,20 +33,16 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
-from ros_nodes.runtime.scene_judge import SceneJudge
 from ros_nodes.runtime.sources import SourceWatch
-from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skills.skill import Skill
-from skillgraph.skill_ids import parse_task
 from skillgraph.skills.skill_file import load_skills
 from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 from skillgraph.wire.topics import BASE_FRAME
@@ -54,11 +50,6 @@ from skillgraph.wire.topics import BASE_FRAME
 # Rejects refresh /skill/status at most this often (a flood must not become a status flood).
 STATUS_ON_REJECT_EVERY_S = 1.0
 GRIPPER_RESEND_STEPS = 30  # the constant gripper command, once a second of simulated time
-JUDGED_KEPT = 600  # own judgements kept for the sequencer's check (20 s of steps)
-# judge_scene: a step waits when the sequencer's progress is more than this far behind (30
-# steps, 1 s of simulated time: well inside its 10 s future-stamp margin; it is one step
-# behind on a quiet machine, so this holds the loop only when the sequencer is starved).
-SEQUENCER_LEAD_NS = 30 * round(1e9 / 30)
 
 PARAMS = (
     Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
@@ -69,12 +60,6 @@ PARAMS = (
           "(a safety net: any timeout makes the run depend on timing)"),
     Param("gripper_m", 0.0, "gripper opening commanded while a skill runs (skills keep it closed)"),
     Param("status_every", 30, "publish /skill/status every N steps (and on every change)"),
-    Param("judge_scene", False, "lockstep: judge each step's scene itself (the sequencer's task machine on "
-          "/scene/*, parameters task, max_steps, stop_on_failure as the sequencer's) instead of waiting for "
-          "/sequencer/progress, which is then checked against it (a mismatch is a fault)"),
-    Param("task", "", "judge_scene: the sequencer's task"),
-    Param("max_steps", SKILL_STEP_LIMIT, "judge_scene: the sequencer's max_steps"),
-    Param("stop_on_failure", True, "judge_scene: the sequencer's stop_on_failure"),
 )
 
 
@@ -84,8 +69,6 @@ class SkillExecutor(Node):
         p = declare_params(self, PARAMS)
         if p["macro_step"] < 1 or p["status_every"] < 1 or p["wait_timeout_s"] <= 0:
             raise ParameterError("parameters 'macro_step' and 'status_every' must be >= 1, 'wait_timeout_s' > 0")
-        if p["judge_scene"] and not p["lockstep"]:
-            raise ParameterError("parameter 'judge_scene' needs lockstep:=true")
         self.p = p
         folder = Path(p["skills_dir"] or SKILLS_DIR)
         self.skills: dict[str, Skill] = load_skills(folder)
@@ -95,8 +78,7 @@ class SkillExecutor(Node):
         self.step_in_skill = 0
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
-                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0,
-                         "progress_mismatches": 0}
+                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0}
         self.last_reject = ""
         self.rejects = RejectLog(self.get_logger().warning)
         self._status_on_reject_at = -float("inf")
@@ -104,11 +86,7 @@ class SkillExecutor(Node):
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # (stamp, skill, target) computed while the step waited for its progress (see _on_pose)
         self._speculated: tuple[int, object, tuple[np.ndarray, np.ndarray] | None] = (-1, None, None)
-        self._progress: dict[int, skill_msgs.Progress] = {}  # what each waiting step runs (from t on)
-        self._judged: dict[int, skill_msgs.Progress] = {}  # judge_scene: own judgements, to check the sequencer's
-        self._unchecked: dict[int, skill_msgs.Progress] = {}  # the sequencer's, for steps not judged here yet
-        self._last_judged = -1
-        self._sequencer_stamp = -1  # newest progress stamp from the sequencer
+        self._progress: dict[int, skill_msgs.Progress] = {}
         self._deltas: dict[int, skill_msgs.ParamDelta | None] = {}
         self._waiting_since: float | None = None
         self.status_published = 0
@@ -131,22 +109,8 @@ class SkillExecutor(Node):
             self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
             steady_timer(self, 0.05, self._watchdog)
-        watched = (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA) + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ())
-        if p["judge_scene"]:
-            # The sequencer's judge on the same scene stream: the step need not wait for the
-            # sequencer's hop (scene_judge.py says why).
-            try:
-                task = parse_task(p["task"])
-                self.judge = SceneJudge(task, p["max_steps"], p["stop_on_failure"], self.counters, self.rejects,
-                                        self._on_judged)
-            except SkillgraphError as exc:
-                raise ParameterError(f"judge_scene: {exc}") from exc
-            self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self.judge.on_joints,
-                                     qos.reader_qos(T.SCENE_JOINTS), raw=True)
-            self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self.judge.on_lights,
-                                     qos.reader_qos(T.SCENE_LIGHTS), raw=True)
-            watched += (T.SCENE_JOINTS, T.SCENE_LIGHTS)
-        self.sources = SourceWatch(self, watched, self.counters)
+        self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
+                                   + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
         self.get_logger().info(f"loaded {len(self.skills)} skills from {folder}; lockstep={p['lockstep']}")
         # The first status goes out with the first step: one published at start-up would
         # reach nobody (volatile QoS) and only confuse publish/record accounting.
@@ -200,47 +164,12 @@ class SkillExecutor(Node):
             return
         if self._is_future(prog.stamp_ns, "progress"):
             return
-        if self.p["judge_scene"]:
-            self._check_progress(prog)
-            self._seen_progress = True  # the sequencer has started: waiting may now time out
-            if prog.stamp_ns > self._sequencer_stamp:
-                self._sequencer_stamp = prog.stamp_ns
-                self._drain()  # a step held back for the sequencer to catch up may go now
-            return
         if prog.stamp_ns <= self._last_answered:
             return  # for a step answered already (a late or repeated one): nothing to do
         self._progress.setdefault(prog.stamp_ns, prog)  # the first for a step counts
         self._seen_progress = True
         self._task_done = self._task_done or prog.state == "done"
         self._drain()
-
-    def _on_judged(self, stamp: int, step: int, now) -> None:
-        prog = skill_msgs.progress_of(stamp, now)
-        self._last_judged = stamp
-        theirs = self._unchecked.pop(stamp, None)
-        if theirs is not None:  # the sequencer's came first
-            self._compare(prog, theirs)
-        else:
-            self._judged[stamp] = prog
-            while len(self._judged) > JUDGED_KEPT:  # the sequencer's check comes within a step or two
-                del self._judged[min(self._judged)]
-        if prog.stamp_ns > self._last_answered:
-            self._progress.setdefault(stamp, prog)
-            self._task_done = self._task_done or prog.state == "done"
-            self._drain()
-
-    def _check_progress(self, prog: skill_msgs.Progress) -> None:
-        """The sequencer's progress against this node's own judgement of the step."""
-        own = self._judged.pop(prog.stamp_ns, None)
-        if own is not None:
-            self._compare(own, prog)
-        elif prog.stamp_ns > self._last_judged and len(self._unchecked) < JUDGED_KEPT:
-            self._unchecked.setdefault(prog.stamp_ns, prog)  # compared once this node has judged the step
-
-    def _compare(self, own: skill_msgs.Progress, theirs: skill_msgs.Progress) -> None:
-        if own != theirs:
-            self.rejects.count(self.counters, "progress_mismatches", "progress mismatch",
-                               f"step stamp {own.stamp_ns}: the sequencer judged {theirs}, this node {own}")
 
     def _on_delta(self, data: bytes) -> None:
         # Fully checked on arrival: a bad delta is never stored where a good one belongs.
@@ -306,10 +235,6 @@ class SkillExecutor(Node):
     def _ready(self, stamp: int) -> bool:
         prog = self._progress.get(stamp)
         if prog is None:
-            return False
-        if self.p["judge_scene"] and not (0 <= self._sequencer_stamp >= stamp - SEQUENCER_LEAD_NS):
-            # Own judgement, but never far ahead of the sequencer: it has started (its first
-            # progress gates the run, as before) and keeps within its future-stamp margin.
             return False
         if self.p["sync_refiner"] and prog.active and self.refinement.is_decision(prog.step):
             return stamp in self._deltas

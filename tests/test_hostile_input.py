@@ -266,49 +266,6 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
     assert counters["steps"] == 3, counters
 
 
-@pytest.mark.slow
-def test_an_executor_judging_the_scene_itself_counts_a_progress_that_disagrees(ros_domain, tmp_path):
-    # judge_scene (what the launcher runs in lockstep): the executor's own judgement of the
-    # scene drives the step; a sequencer progress saying otherwise is a counted fault.
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseStamped
-    from sensor_msgs.msg import JointState
-
-    from msgs_py import cdr
-    from sim_bridge.tabletop.layout import SCENE_JOINTS
-    from skillgraph.skills.skill_file import load_skills
-
-    skills = load_skills(SKILLS_DIR)
-    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
-                                "-p", "lockstep:=true", "-p", "judge_scene:=true", "-p", "task:=A"],
-                               env={faults.REPORT_DIR_ENV: str(tmp_path)})
-    with ros_domain.context() as ros:
-        node = ros.node("probe")
-        pub_j = node.create_publisher(JointState, T.SCENE_JOINTS, qos.qos_for(T.SCENE_JOINTS))
-        pub_l = node.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
-        targets: list = []
-        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
-        ros.spin_until(lambda: all(p.get_subscription_count() for p in (pub_j, pub_l, pub_pose, pub_prog))
-                       and node.count_publishers(T.POSE_TARGET), 30, "the executor")
-        pos = skills["A"].goal + np.array([0.05, 0.05, 0.1])
-        pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, np.zeros(len(SCENE_JOINTS)), stamp_ns=0))
-        pub_l.publish(cdr.joint_state_cdr(T.LIGHT_NAMES, [0.0, 0.0], stamp_ns=0))
-        pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], 0))
-        ros.spin_for(0.5)
-        assert not targets  # own judgement alone: still waits for the sequencer to have started
-        # A progress for step 0 that says B runs (the sequencer says A for task A).
-        pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(0, "B", 0, 0, "running"), "A"))
-        ros.spin_until(lambda: targets, 10, "the target of step 0")
-    assert ex.stop() == 0
-    got, _ = convert.msg_to_pose(targets[0])
-    expected, _ = skills["A"].step(pos)  # skill A ran, as judged from the scene
-    np.testing.assert_allclose(got, expected, atol=1e-12)
-    counters = _report(tmp_path, "skill_executor")
-    assert counters["progress_mismatches"] == 1, counters
-
-
 # ------------------------------------------------------------------ the launcher
 
 _INTRUDER = """

@@ -302,10 +302,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
                        "static_every": 30 if images else 0, "wait_for_nodes": _str_list(pose_readers),
                        "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
-        # In lockstep the executor judges each step's scene itself (the sequencer's judge) and
-        # checks the sequencer's progress against it: the sequencer is off the critical path.
-        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none",
-                           "judge_scene": lockstep, "task": task},
+        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
                       "expected_nodes": _str_list(progress_readers),
                       "expected_subscribers": len(progress_readers), "wait_for_recorder": recorded},

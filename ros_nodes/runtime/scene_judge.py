@@ -1,13 +1,15 @@
-"""Judging the task from the published scene state, one step at a time, for any node.
+"""Judging the task from the published scene state, one step at a time: the sequencer's intake.
 
 :class:`SceneJudge` takes ``/scene/joint_states`` and ``/scene/lights`` as CDR bytes, checks
 each on arrival (a short, NaN or far-future state is counted and never kept, so it cannot
 displace the good one for its step), pairs them by stamp and feeds the core's task machine
 (:class:`skillgraph.task_machine.TaskMachine`, with the skills' success detectors) one scene
-per step, in order. The sequencer publishes what it judges as ``/sequencer/progress``; a
-lockstep executor runs the same judge on the same stream, so it need not wait for that
-progress on every step (the sequencer hop was on the loop's critical path in 80 % of the
-steps) -- and checks its judgement against the sequencer's when the progress arrives.
+per step, in order; the sequencer publishes what it judges as ``/sequencer/progress``.
+
+(Tried and measured: a lockstep executor running this same judge on the same stream, so
+that no step waits for the sequencer's hop. It made the step slower, 6.1 ms against 4.4 --
+the executor's extra parsing sat on the critical path and a third process woke for every
+scene message on two cores -- so the executor waits for the progress, as before.)
 """
 
 from __future__ import annotations

@@ -45,7 +45,6 @@ FAULTS: dict[str, str] = {
     "duplicate_targets": "a second pose target for a step already taken (a second publisher?)",
     "timeouts": "the sim stepped without a command for the step (the result depends on timing)",
     "wait_timeouts": "the executor went on without the step's progress or delta (the result depends on timing)",
-    "progress_mismatches": "the executor judged a step's scene otherwise than the sequencer (different inputs?)",
     "deltas_rejected": "parameter deltas rejected (malformed, out of bounds, for another skill)",
     "duplicate_deltas": "a second delta for a decision that already had one (a second publisher?)",
     "stale_deltas": "deltas for steps already executed",
