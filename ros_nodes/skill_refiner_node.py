@@ -28,6 +28,7 @@ outcome is known (the next decision, or the sequencer's word that the skill ende
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,8 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.graph_wait import publishers_matched
+from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph.errors import SkillgraphError, UnknownSkillError
@@ -53,6 +55,7 @@ from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 
 # At most this many observations per kind are kept (a flood of odd stamps cannot grow them).
 MAX_STORED = 256
+MATCH_WAIT_S = 5.0  # longest hold of the first decision for the delta publisher to match
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
@@ -94,6 +97,11 @@ class SkillRefiner(Node):
         self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                  qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
+        # A delta published before the executor's subscription is matched is lost (volatile),
+        # and a lockstep executor then waits 10 s for it: hold decisions until it is matched.
+        self._delta_matched = False
+        self._waiting_since: float | None = None
+        steady_timer(self, 0.02, self._decide_when_matched)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -151,7 +159,24 @@ class SkillRefiner(Node):
                 TRANSITION_NAME, skill_msgs.STATUS_OK, "decision", transition_values(**t)))
             self.counters["transitions"] += 1
 
+    def _decide_when_matched(self) -> None:
+        if self._decisions and not self._delta_matched:
+            self._decide()
+
     def _decide(self) -> None:
+        if not self._delta_matched:
+            # Every subscriber the graph lists matched to our publishers -- for at most
+            # MATCH_WAIT_S: a stranger's subscription that never matches must not stall us.
+            now = time.monotonic()
+            if self._waiting_since is None:
+                self._waiting_since = now
+            self._delta_matched = self.pub.get_subscription_count() > 0 and publishers_matched(self)
+            if not self._delta_matched and now - self._waiting_since > MATCH_WAIT_S:
+                self.get_logger().warning(f"the delta publisher is not matched to every listed subscriber after "
+                                          f"{MATCH_WAIT_S:g} s; deciding anyway")
+                self._delta_matched = True
+            if not self._delta_matched:
+                return
         newest_pose = max(self._poses, default=-1)
         newest_image = max(self._images, default=-1)
         for stamp in sorted(self._decisions):
