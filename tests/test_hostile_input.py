@@ -178,23 +178,31 @@ def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_
     assert len(log_lines) <= 8, f"{len(log_lines)} log lines for one flood"
 
 
+_REFINER_ZERO = ["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero", "-p", f"skills_dir:={SKILLS_DIR}",
+                 "-p", "use_image:=false"]
+
+
+def _refiner_inputs(node):
+    """The probe's publishers of what a refiner decides from: (/ee_pose, /sequencer/progress)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+
+    return (node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE)),
+            node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS)))
+
+
 @pytest.mark.slow
 def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_domain, tmp_path):
     # A delta published before the executor's subscription matched was lost (volatile), and a
     # lockstep executor waited 10 s for it. It is held -- but a stranger's subscription that
     # never matches (transient local against a volatile publisher) cannot stall it for good.
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseStamped
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
-    ref = ros_domain.start_node(["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero",
-                                 "-p", f"skills_dir:={SKILLS_DIR}", "-p", "use_image:=false"],
-                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    ref = ros_domain.start_node(_REFINER_ZERO, env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
         node = ros.node("probe")
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_pose, pub_prog = _refiner_inputs(node)
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count(), 30,
                        "the refiner")
         pos, quat = np.array([0.4, 0.0, 0.3]), np.array([1.0, 0, 0, 0])
@@ -211,14 +219,12 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
         stranger.create_subscription(Float64MultiArray, T.PARAM_DELTA, lambda m: None, latched)
     assert ref.stop() == 0
     assert [skill_msgs.msg_to_delta(m).stamp_ns for m in deltas] == [0]
-    ref2 = ros_domain.start_node(["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero",
-                                  "-p", f"skills_dir:={SKILLS_DIR}", "-p", "use_image:=false"], name="refiner2")
+    ref2 = ros_domain.start_node(_REFINER_ZERO, name="refiner2")
     with ros_domain.context() as ros:
         node = ros.node("probe2")
         stranger = ros.node("stranger2")
         stranger.create_subscription(Float64MultiArray, T.PARAM_DELTA, lambda m: None, latched)
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_pose, pub_prog = _refiner_inputs(node)
         deltas2: list = []
         node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas2.append, qos.qos_for(T.PARAM_DELTA))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
@@ -232,17 +238,12 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
 
 @pytest.mark.slow
 def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skipped(ros_domain, tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64MultiArray
 
-    ref = ros_domain.start_node(["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero",
-                                 "-p", f"skills_dir:={SKILLS_DIR}", "-p", "use_image:=false"],
-                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    ref = ros_domain.start_node(_REFINER_ZERO, env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
         node = ros.node("probe")
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_pose, pub_prog = _refiner_inputs(node)
         deltas: list = []
         node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
