@@ -101,7 +101,7 @@ class SkillRefiner(Node):
         # and a lockstep executor then waits 10 s for it: hold decisions until it is matched.
         self._delta_matched = False
         self._waiting_since: float | None = None
-        steady_timer(self, 0.02, self._decide_when_matched)
+        self._match_timer = steady_timer(self, 0.02, self._decide_when_matched)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -177,6 +177,7 @@ class SkillRefiner(Node):
                 self._delta_matched = True
             if not self._delta_matched:
                 return
+            self._match_timer.cancel()  # matched for good: no more wake-ups for it
         newest_pose = max(self._poses, default=-1)
         newest_image = max(self._images, default=-1)
         for stamp in sorted(self._decisions):
