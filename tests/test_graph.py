@@ -488,20 +488,28 @@ def test_a_stopped_recorder_makes_the_run_untrusted_and_says_why(tmp_path):
     """SIGSTOP the recorder: the launcher SIGKILLs it after the grace period and must not call the
     run good -- the bag has no metadata.yaml and the recorder no fault report."""
     with reserve_domain_id() as domain:
+        connected = threading.Event()
+
         def stop_recorder_when_running():
-            deadline = time.monotonic() + 60
+            # Only once the launcher has seen the whole graph: a recorder stopped during discovery is a
+            # start-up failure (LaunchError), not the mid-run fault this test is about.
+            deadline = time.monotonic() + 90
             while time.monotonic() < deadline:
                 runs = list(tmp_path.glob("*/logs/sequencer.log"))
                 pids = pids_in_domain("ros_nodes.recorder", domain)
-                if pids and runs and "start" in runs[0].read_text():
+                if connected.is_set() and pids and runs and "start" in runs[0].read_text():
                     for pid in pids:
                         os.kill(pid, signal.SIGSTOP)
                     return
                 time.sleep(0.05)
 
+        def log(line: str) -> None:
+            if line.startswith("graph connected"):
+                connected.set()
+
         threading.Thread(target=stop_recorder_when_running, daemon=True).start()
         res = launcher.run_task("DA", 0, record=True, skills_dir=str(SKILLS_DIR), out=tmp_path, domain_id=domain,
-                                timeout_s=120, images=False, log=lambda *_: None)
+                                timeout_s=120, images=False, log=log)
     assert res.result is not None and not res.ok
     text = "\n".join(res.faults.untrusted)
     assert "recorder: no fault report" in text and "is not complete (no metadata.yaml)" in text, text

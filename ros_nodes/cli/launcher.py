@@ -226,6 +226,7 @@ class _Monitor:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.result: dict | None = None
+        self._seen: set[str] = set()
         self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result, qos.qos_for(T.SEQUENCER_RESULT))
 
     def _on_result(self, msg) -> None:
@@ -235,7 +236,10 @@ class _Monitor:
             self.result = {"error": f"unreadable result: {msg.data[:200]!r}"}
 
     def node_names(self) -> set[str]:
-        return {n for n, _ in self.node.get_node_names_and_namespaces()}
+        """Every node seen on the graph so far: one that was seen and then stalled (SIGSTOP) has connected;
+        its fault is the run's to report, not a start-up failure."""
+        self._seen |= {n for n, _ in self.node.get_node_names_and_namespaces()}
+        return set(self._seen)
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
