@@ -57,6 +57,7 @@ bench-gmm: $(STAMP)
 bench-graph: $(STAMP)
 	$(BIN)/python bench/graph.py
 	$(BIN)/python bench/graph_timeline.py
+	$(BIN)/python bench/recorder_cameras.py
 
 # stable-baselines3 (the SAC peer) also lives in the bench venv, torch pinned to the CPU
 # build on disk (any other pin downloads gigabytes); our side runs in .venv.

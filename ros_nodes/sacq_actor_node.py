@@ -1,4 +1,4 @@
-"""sacq_actor: runs a trained SAC-Q policy on the graph -- one action per observation.
+"""sacq_actor: runs a trained SAC-Q policy (or the scripted expert) on the graph -- one action per observation.
 
 Subscribes ``/sacq/observation`` and ``/sacq/intention``; for observation (E, T) it waits
 for the intention scheduled at (E, T - T % xi), then publishes ``/sacq/action`` (E, T):
@@ -7,7 +7,13 @@ the action index and its behaviour probability b(a|s) under the intention's poli
 bag later. A policy that returns NaN is an error logged and counted; the step is
 answered with the last good action's index so the loop never stalls.
 
+``policy:=expert`` acts with the scripted stacking expert made epsilon-soft
+(``sim_bridge.stacking.expert.EpsilonSoftExpert``): the expert's action with probability
+1 - ``epsilon``, a uniform one otherwise, and b(a|s) = (1 - epsilon) [a = expert] +
+epsilon / 8 published with it, so its bags are demonstrations SAC-Q can learn from exactly.
+
     skillgraph-actor --ros-args -p checkpoint:=policies/sac_q/agent -p xi:=40
+    skillgraph-actor --ros-args -p policy:=expert -p epsilon:=0.2
 """
 
 from __future__ import annotations
@@ -26,11 +32,29 @@ from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng
 
 PARAMS = (
+    Param("policy", "sac-q", "sac-q (the agent in checkpoint) or expert (the scripted expert, epsilon-soft)"),
+    Param("epsilon", 0.2, "policy:=expert: probability of a uniform action instead of the expert's (0..1)"),
     Param("checkpoint", "", "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
     Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
     Param("greedy", False, "take the most probable action instead of sampling"),
     Param("seed", 0, "seed of the action sampling"),
 )
+
+
+class _ExpertPolicy:
+    """The scripted expert behind the agent's ``act`` interface (the intention is ignored: it stacks)."""
+
+    def __init__(self, epsilon: float) -> None:
+        from types import SimpleNamespace
+
+        from sim_bridge.stacking.env import STATE_SIZE
+        from sim_bridge.stacking.expert import EpsilonSoftExpert, StackExpert
+
+        self.policy = EpsilonSoftExpert(StackExpert(), epsilon)  # StackEnv's default cell and box sizes
+        self.cfg = SimpleNamespace(obs_dim=STATE_SIZE, method=f"expert (epsilon {epsilon:g})")
+
+    def act(self, obs, intention: int, rng, greedy: bool = False) -> tuple[int, float]:
+        return self.policy.act(obs, rng)
 
 
 class SACQActor(Node):
@@ -40,15 +64,22 @@ class SACQActor(Node):
         if p["xi"] < 1:
             raise ParameterError("parameter 'xi' must be >= 1")
         self.p = p
-        import torch
+        if p["policy"] == "expert":
+            if not 0.0 <= p["epsilon"] <= 1.0:
+                raise ParameterError(f"parameter 'epsilon' must be in [0, 1], got {p['epsilon']}")
+            self.agent = _ExpertPolicy(p["epsilon"])
+        elif p["policy"] == "sac-q":
+            import torch
 
-        from skillgraph.sacq.agent import SACQAgent
+            from skillgraph.sacq.agent import SACQAgent
 
-        torch.set_num_threads(1)
-        try:
-            self.agent = SACQAgent.load(p["checkpoint"] or SAC_Q_AGENT)
-        except (SkillgraphError, OSError) as exc:
-            raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
+            torch.set_num_threads(1)
+            try:
+                self.agent = SACQAgent.load(p["checkpoint"] or SAC_Q_AGENT)
+            except (SkillgraphError, OSError) as exc:
+                raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
+        else:
+            raise ParameterError(f"parameter 'policy' must be sac-q or expert, got {p['policy']!r}")
         self.rng = make_rng(p["seed"], "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
         self.pending: dict[tuple[int, int], object] = {}
@@ -59,8 +90,11 @@ class SACQActor(Node):
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
                                  qos.reader_qos(T.SACQ_INTENTION))
-        self.get_logger().info(f"SAC-Q policy {p['checkpoint']} ({self.agent.cfg.method}), "
-                               f"{'greedy' if p['greedy'] else 'sampled'} actions")
+        if p["policy"] == "expert":
+            self.get_logger().info(f"scripted expert, epsilon-soft with epsilon {p['epsilon']:g}")
+        else:
+            self.get_logger().info(f"SAC-Q policy {p['checkpoint']} ({self.agent.cfg.method}), "
+                                   f"{'greedy' if p['greedy'] else 'sampled'} actions")
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
         try:

@@ -113,6 +113,68 @@ def test_trainer_learns_from_the_recorded_bag_with_no_simulator(stack_run, tmp_p
     assert (out / "agent" / "scheduler.json").is_file()
 
 
+@pytest.fixture(scope="module")
+def expert_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("expert_runs")
+    with reserve_domain_id() as domain:
+        res = run_stack(episodes=1, seed=SEED, record=True, policy="expert", epsilon=0.3, xi=XI, max_steps=STEPS,
+                        out=out, domain_id=domain, timeout_s=180, log=lambda *a: None)
+    assert res.ok, f"expert run failed: died={res.died}, logs in {res.run_dir}"
+    return res
+
+
+def test_expert_bags_carry_the_epsilon_soft_probability_of_every_action(expert_run):
+    from sim_bridge.stacking.env import StackEnv
+    from sim_bridge.stacking.expert import StackExpert
+
+    (tr,) = read_trajectories(expert_run.bag).trajectories
+    assert len(tr) == STEPS and (tr.intentions == INTENTIONS.index("stack")).all()
+    expert = StackExpert()
+    env = StackEnv(max_steps=STEPS)
+    try:
+        obs, _ = env.reset(seed=SEED)
+        for t in range(STEPS):
+            np.testing.assert_array_equal(tr.obs[t], obs)
+            took_expert = tr.actions[t] == expert.act(obs)
+            # b = (1 - eps) [a = expert] + eps / 8 with eps = 0.3: never 0, as Retrace needs
+            assert tr.behaviour_probs[t] == pytest.approx(0.7 + 0.3 / 8 if took_expert else 0.3 / 8)
+            obs, _, _, _, info = env.step(int(tr.actions[t]))
+            np.testing.assert_array_equal(tr.rewards[t], info["rewards"])
+    finally:
+        env.close()
+
+
+def test_trainer_mixes_the_expert_bag_into_online_training(expert_run, tmp_path):
+    from ros_nodes.cli.train import main as train_main
+
+    out = tmp_path / "mixed"
+    code = train_main(["sac-q", "--from-bags", str(expert_run.bag), "--mix", "0.5", "--steps", "60",
+                       "--learning-starts", "20", "--batch", "4", "--n-steps", "4", "--xi", str(XI),
+                       "--max-steps", str(STEPS), "--hidden", "16", "16", "--eval-every", "60",
+                       "--eval-episodes", "1", "--no-progress", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_steps"] == 60 and summary["episodes"] == 2  # the third episode did not fit
+    assert summary["demonstrations"]["episodes"] == 1 and summary["demonstrations"]["windows_per_update"] == 2
+    assert summary["demonstrations"]["sources"] == [str(expert_run.bag)]
+    assert summary["updates"] > 0
+    # A mix outside [0, 1], or one without bags, is refused with the reason (exit 2).
+    assert train_main(["sac-q", "--from-bags", str(expert_run.bag), "--mix", "1.5", "--steps", "10",
+                       "--out", str(tmp_path / "bad")]) == 2
+    assert train_main(["sac-q", "--mix", "0.5", "--steps", "10", "--out", str(tmp_path / "bad2")]) == 2
+
+
+def test_run_stack_refuses_a_bad_epsilon_or_a_scheduler_for_the_expert(tmp_path):
+    from ros_nodes.cli.launcher import LaunchError
+
+    with pytest.raises(LaunchError, match="epsilon"):
+        run_stack(policy="expert", epsilon=1.5, out=tmp_path)
+    with pytest.raises(LaunchError, match="scheduler main"):
+        run_stack(policy="expert", scheduler="uniform", out=tmp_path)
+    with pytest.raises(LaunchError, match="sac-q or expert"):
+        run_stack(policy="greedy", out=tmp_path)
+
+
 def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
     with BagWriter(path) as bag:
         topics = [T.SACQ_OBSERVATION, T.SACQ_REWARDS] + ([T.SACQ_ACTION] if with_actions else [])

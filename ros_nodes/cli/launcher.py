@@ -5,6 +5,7 @@
     skillgraph run --task ABCD --wait-for-recorder   # your own skillgraph-record (it prints how)
     skillgraph run --task "CA'" --seed 7 --refiner zero
     skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
+    skillgraph run --scene stack --policy expert --episodes 100 --record   # epsilon-soft expert demonstrations
 
 The nodes run in one isolated ROS domain (a free ROS_DOMAIN_ID reserved for the run with
 ``ros_nodes.runtime.domains``, so runs and tests never share one, unless --domain-id;
@@ -350,15 +351,24 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
               scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
               out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
               connect_timeout_s: float = 60.0, timeout_s: float = 600.0, external_recorder: bool = False,
-              log=print) -> RunResult:
+              policy: str = "sac-q", epsilon: float = 0.2, log=print) -> RunResult:
     """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
     sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep.
-    ``external_recorder`` as for :func:`run_task`."""
+    ``policy="expert"``: the scripted expert, epsilon-soft (``epsilon``), always on the main
+    intention -- with ``record`` its bags are demonstrations for ``skillgraph-train sac-q
+    --from-bags``. ``external_recorder`` as for :func:`run_task`."""
     _check_domain_id(domain_id)
     _check_recorder_choice(record, external_recorder)
     seed = check_seed(seed)
     ckpt = Path(checkpoint)
-    if not (ckpt / "config.json").is_file():
+    if policy not in ("sac-q", "expert"):
+        raise LaunchError(f"--scene stack runs --policy sac-q or expert, not {policy}")
+    if policy == "expert":
+        if not 0.0 <= epsilon <= 1.0:
+            raise LaunchError(f"--epsilon must be in [0, 1], got {epsilon}")
+        if scheduler != "main":
+            raise LaunchError("--policy expert always acts on the main (stack) intention: use --scheduler main")
+    elif not (ckpt / "config.json").is_file():
         raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {ckpt}. Train one: "
                           f"skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
     if scheduler not in ("main", "checkpoint", "uniform"):
@@ -373,7 +383,8 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
                          "wait_for_recorder": record or external_recorder,
                          "result_path": str(run_dir / "result.json")},
         "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
-        "sacq_actor": {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed},
+        "sacq_actor": ({"policy": "expert", "epsilon": float(epsilon), "xi": xi, "seed": seed} if policy == "expert"
+                       else {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed}),
     }
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
@@ -512,9 +523,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack"),
                    help="tabletop: a skill task (default); stack: box stacking with SAC-Q")
-    r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q"),
+    r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q", "expert"),
                    help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
-                        f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there)")
+                        f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there) or expert "
+                        "(the scripted expert, epsilon-soft: record demonstrations for skillgraph-train sac-q "
+                        "--from-bags)")
+    r.add_argument("--epsilon", type=float, default=0.2,
+                   help="stack, --policy expert: probability of a uniform action instead of the expert's, "
+                        "recorded with each action's probability (default 0.2)")
     r.add_argument("--episodes", type=int, default=10, help="stack: episodes to run (default 10)")
     r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
                    help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
@@ -561,14 +577,15 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         if args.scene == "stack":
-            if args.policy not in (None, "sac-q"):
-                raise LaunchError(f"--scene stack runs --policy sac-q, not {args.policy}")
+            if args.policy not in (None, "sac-q", "expert"):
+                raise LaunchError(f"--scene stack runs --policy sac-q or expert, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
                             greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
-                            external_recorder=args.wait_for_recorder)
+                            external_recorder=args.wait_for_recorder, policy=args.policy or "sac-q",
+                            epsilon=args.epsilon)
         else:
-            if args.policy == "sac-q":
-                raise LaunchError("--policy sac-q is for --scene stack")
+            if args.policy in ("sac-q", "expert"):
+                raise LaunchError(f"--policy {args.policy} is for --scene stack")
             # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
             policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
             if args.policy is None:

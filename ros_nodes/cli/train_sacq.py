@@ -16,6 +16,14 @@ actions and at the end; the last good checkpoint stays if training stops on NaN/
 ``--from-bags DIR...`` learns off-policy from recorded stacking graphs instead
 (``skillgraph run --scene stack --record``: every complete episode, with the behaviour
 probabilities Retrace needs), with no simulator; ``--steps`` then counts gradient updates.
+
+``--from-bags DIR... --mix P`` trains online as above and draws the fraction P of every
+update's windows from the recorded episodes, e.g. an epsilon-soft expert's
+(``skillgraph run --scene stack --policy expert --episodes 100 --record``); ``--steps``
+counts env actions again. Retrace's c = lambda min(1, pi/b), with each recorded step's b,
+makes those episodes count for the policy being learned without any special case.
+
+    skillgraph-train sac-q --from-bags recordings/runs/*_stack_seed*/bag --mix 0.25 --steps 60000
 """
 
 from __future__ import annotations
@@ -49,6 +57,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--env-id", default=DEFAULT_ENV, help=f"gymnasium id (default {DEFAULT_ENV})")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
                    help="learn from these recorded bags (or folders of bags) with no simulator; --steps = updates")
+    p.add_argument("--mix", type=float, default=None, metavar="P",
+                   help="with --from-bags: train online and draw this fraction (0..1) of every update's windows "
+                        "from the bags' episodes (default: learn from the bags only, no simulator)")
     p.add_argument("--max-steps", type=int, default=d.horizon, help=f"episode horizon in actions (default {d.horizon})")
     g = p.add_argument_group("SAC-Q")
     g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
@@ -113,8 +124,15 @@ def main(args: argparse.Namespace) -> int:
             raise SkillgraphError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
         out = args.out or Path("recordings/train") / f"{args.method}-s{seed}"
         refuse_previous_run(out, args.overwrite)
-        if args.from_bags:
+        mix = args.mix
+        if mix is not None and not 0.0 <= mix <= 1.0:
+            raise SkillgraphError(f"--mix must be a fraction in [0, 1] (the share of each update's windows drawn "
+                                  f"from the bags), got {mix}")
+        if mix is not None and not args.from_bags:
+            raise SkillgraphError("--mix needs --from-bags (the recorded episodes to mix in)")
+        if args.from_bags and mix is None:
             return _from_bags(args, seed, out)
+        demos, sources = _demos(args.from_bags) if args.from_bags else (None, None)
         env = _make_env(args.env_id, args.max_steps)
         try:
             cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n))
@@ -124,7 +142,8 @@ def main(args: argparse.Namespace) -> int:
         made = [env]  # the env made above (to read its spaces) is the one training uses
         summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
                              eval_episodes=args.eval_episodes, progress=not args.no_progress,
-                             save_every=args.save_every, env_name=args.env_id)
+                             save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
+                             demo_sources=sources)
     except (SkillgraphError, ValueError) as exc:
         print(f"skillgraph-train: error: {exc}", file=sys.stderr)
         return 2
@@ -152,6 +171,20 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
                           eval_greedy=args.eval_greedy, extra={"env_id": args.env_id})
     except (ValueError, TypeError) as exc:
         raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
+
+
+def _demos(paths: list[Path]):
+    """Every complete episode of the bags under ``paths`` (refused with the reason when a bag has no
+    behaviour probabilities or a different action set) and the bags' names."""
+    from skillgraph.sacngmm.rollout_bag import find_bags
+    from skillgraph.sacq.bag import read_trajectories
+
+    bags = find_bags(paths)
+    demos = [tr for b in bags for tr in read_trajectories(b).trajectories]
+    if not demos:
+        raise SkillgraphError(f"no complete stacking episodes in {', '.join(map(str, bags))}")
+    print(f"mixing in {len(demos)} recorded episodes ({sum(len(t) for t in demos)} steps) from {len(bags)} bag(s)")
+    return demos, [str(b) for b in bags]
 
 
 def _from_bags(args: argparse.Namespace, seed: int, out: Path) -> int:

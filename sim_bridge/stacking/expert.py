@@ -83,6 +83,71 @@ class StackExpert:
         return CLOSE
 
 
+class EpsilonSoftExpert:
+    """The expert as a behaviour policy with a known probability of every action.
+
+    With probability 1 - ``epsilon`` it takes the expert's action, otherwise one of the
+    ``n_actions`` uniformly (the expert's included), so
+
+        b(a|s) = (1 - epsilon) [a = expert(s)] + epsilon / n_actions
+
+    -- never 0, which is what Retrace's c = lambda min(1, pi/b) needs to learn from its
+    episodes off-policy. ``act`` returns the action and that b.
+    """
+
+    def __init__(self, expert: StackExpert, epsilon: float, n_actions: int = len(ACTIONS)) -> None:
+        if not 0.0 <= float(epsilon) <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+        if n_actions < 2:
+            raise ValueError(f"n_actions must be >= 2, got {n_actions}")
+        self.expert = expert
+        self.epsilon = float(epsilon)
+        self.n_actions = int(n_actions)
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        """b(.|s) over the actions."""
+        p = np.full(self.n_actions, self.epsilon / self.n_actions)
+        p[self.expert.act(obs)] += 1.0 - self.epsilon
+        return p
+
+    def act(self, obs: np.ndarray, rng: np.random.Generator) -> tuple[int, float]:
+        """(action, b(action|obs))."""
+        best = self.expert.act(obs)
+        action = best if rng.random() >= self.epsilon else int(rng.integers(self.n_actions))
+        b = self.epsilon / self.n_actions + (1.0 - self.epsilon if action == best else 0.0)
+        return action, b
+
+
+def expert_trajectories(env, policy: EpsilonSoftExpert, episodes: int, first_seed: int,
+                        rng: np.random.Generator) -> list:
+    """``episodes`` full-horizon episodes of ``policy`` on ``env`` (resets seeded ``first_seed`` ...),
+    as :class:`skillgraph.sacq.bag.Trajectory` -- what a recorded expert bag gives, without the graph
+    (for tests and in-process studies). Every step is labelled with the main intention."""
+    from skillgraph.sacq.bag import Trajectory
+    from skillgraph.sacq.intentions import MAIN_INTENTION
+
+    main = INTENTIONS.index(MAIN_INTENTION)
+    out = []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=first_seed + ep)
+        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "b", "rewards", "terminated", "truncated")}
+        rows["obs"].append(obs)
+        done = False
+        while not done:
+            action, b = policy.act(obs, rng)
+            obs, _, terminated, truncated, info = env.step(action)
+            for k, v in (("obs", obs), ("actions", action), ("b", b), ("rewards", info["rewards"]),
+                         ("terminated", terminated), ("truncated", truncated)):
+                rows[k].append(v)
+            done = bool(terminated or truncated)
+        n = len(rows["actions"])
+        out.append(Trajectory(ep, np.asarray(rows["obs"], np.float32), np.asarray(rows["actions"], np.int64),
+                              np.asarray(rows["b"], np.float64), np.full(n, main, np.int64),
+                              np.asarray(rows["rewards"], np.float32), np.asarray(rows["terminated"], bool),
+                              np.asarray(rows["truncated"], bool)))
+    return out
+
+
 def run_episodes(episodes: int = 50, first_seed: int = 0, max_steps: int = 120) -> dict:
     """Success rate and episode lengths of the expert over seeds ``first_seed ...``."""
     from sim_bridge.stacking.env import StackEnv

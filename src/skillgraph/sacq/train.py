@@ -45,7 +45,8 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.scheduler import Scheduler, make_scheduler, scheduler_from_state
-from skillgraph.sacq.trajectory_replay import TrajectoryReplay
+from skillgraph.sacq.bag import Trajectory
+from skillgraph.sacq.trajectory_replay import TrajectoryReplay, concat_batches
 from skillgraph.seeding import make_rng, versions
 
 EVAL_SEED_OFFSET = 1_000_003  # eval resets are seeded apart from the training resets
@@ -136,13 +137,49 @@ def load_checkpoint(path: str | Path, expect: SACQConfig | None = None) -> tuple
     return agent, (scheduler_from_state(json.loads(s.read_text())) if s.exists() else None)
 
 
+def demo_replay(demos: list[Trajectory], cfg: SACQConfig) -> TrajectoryReplay:
+    """A replay holding every step of ``demos`` (recorded episodes with their behaviour probabilities)."""
+    if not demos:
+        raise SkillgraphError("no demonstration episodes to mix in")
+    dims = {tr.obs.shape[1] for tr in demos}
+    if dims != {cfg.obs_dim}:
+        raise EnvContractError(f"the demonstrations' observations have {sorted(dims)} values, the agent takes "
+                               f"{cfg.obs_dim}")
+    replay = TrajectoryReplay(max(sum(len(tr) for tr in demos), 2), cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
+    for tr in demos:
+        replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
+                              tr.terminated, tr.truncated, tr.obs[1:])
+    return replay
+
+
+def check_mix(mix: float, demos: list | None) -> float:
+    """``mix`` as a fraction of each update's windows drawn from ``demos``; refused outside [0, 1]."""
+    mix = float(mix)
+    if not 0.0 <= mix <= 1.0 or not np.isfinite(mix):
+        raise ValueError(f"mix must be a fraction in [0, 1] (the share of each batch drawn from the bags), got {mix}")
+    if mix > 0 and not demos:
+        raise ValueError(f"mix {mix} needs recorded episodes to draw from (--from-bags)")
+    return mix
+
+
 def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str | Path, eval_every: int = 10_000,
                eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
-               env_name: str = "") -> dict:
-    """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/."""
+               env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
+               demo_sources: list[str] | None = None) -> dict:
+    """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
+
+    ``demos`` (recorded episodes, e.g. an epsilon-soft expert's bags) with ``mix`` > 0: every
+    update draws ``round(mix * batch)`` of its windows from them and the rest from the online
+    replay. Nothing else changes: Retrace's c = lambda min(1, pi/b) with each step's recorded
+    b corrects for the policy that acted, whoever it was. The input standardisation is then
+    fitted on the warm-up data and the demonstrations together.
+    """
     torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
+    mix = check_mix(mix, demos)
+    demo = demo_replay(demos, cfg) if demos else None
+    n_demo = int(round(mix * cfg.batch)) if demo is not None else 0
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rng = make_rng(cfg.seed, "SACQConfig.seed")
@@ -218,7 +255,10 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                 else:
                     if not normalized:  # once, from the random warm-up data, before any update
                         if cfg.obs_norm:
-                            agent.fit_obs_normalizer(replay.obs[: len(replay)])
+                            seen = replay.obs[: len(replay)]
+                            if n_demo:
+                                seen = np.concatenate([seen, demo.obs[: len(demo)]])
+                            agent.fit_obs_normalizer(seen)
                         normalized = True
                     action, b = agent.act(obs, intention, rng)
                 next_obs, _, terminated, truncated, info = env.step(action)
@@ -233,7 +273,14 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                 done = bool(terminated or truncated)
                 if normalized and env_steps % cfg.update_every == 0:
                     for _ in range(cfg.updates_per_round):
-                        last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng))
+                        if n_demo == 0:
+                            windows = replay.sample(cfg.batch, cfg.n_steps, rng)
+                        elif n_demo == cfg.batch:
+                            windows = demo.sample(cfg.batch, cfg.n_steps, rng)
+                        else:
+                            windows = concat_batches(replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
+                                                     demo.sample(n_demo, cfg.n_steps, rng))
+                        last = agent.update(windows)
                 bar.update(1)
             if not done:
                 break  # the step budget ended mid-episode: that partial episode is not stored
@@ -301,6 +348,10 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         "checkpoint": "agent" if saved_at is not None else None, "checkpoint_env_steps": saved_at,
         "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": stopped,
         "last_losses": last,
+        "demonstrations": None if demo is None else {
+            "episodes": len(demos), "steps": len(demo), "mix": mix, "windows_per_update": n_demo,
+            "successful_episodes": int(sum(tr.rewards[:, cfg.main_index].max() > 0 for tr in demos)),
+            "sources": demo_sources or []},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     _plot(evals, tuple(cfg.intentions[i] for i in cfg.trained_intentions), out / "curve.png",

@@ -41,6 +41,13 @@ class WindowBatch:
     mask: np.ndarray            # (B, N) bool: step j belongs to the window's trajectory
 
 
+def concat_batches(a: WindowBatch, b: WindowBatch) -> WindowBatch:
+    """The windows of ``a`` then those of ``b`` (same ``n_steps``): one batch from two replays."""
+    if a.obs.shape[1:] != b.obs.shape[1:]:
+        raise ValueError(f"windows of different shapes: {a.obs.shape[1:]} and {b.obs.shape[1:]}")
+    return WindowBatch(**{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in WindowBatch.__dataclass_fields__})
+
+
 class TrajectoryReplay:
     """Ring buffer of steps grouped in trajectories; ``sample`` returns ``WindowBatch``."""
 
