@@ -23,9 +23,10 @@ import time
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
-from msgs_py import cdr, qos, sacq_msgs
+from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
 from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
@@ -45,6 +46,8 @@ PARAMS = (
     Param("action_timeout_s", 5.0, "republish the observation when no action came for this long"),
     Param("result_path", "", "also write the result JSON to this file"),
     Param("linger_s", 0.5, "seconds to stay up after the last episode"),
+    Param("static_every", 0, "publish the static camera (/static_camera/image_raw) every N actions, for videos "
+          "of a run; 0 = never (rendering costs more than a step)"),
 )
 
 
@@ -54,6 +57,8 @@ class StackBridge(Node):
         p = declare_params(self, PARAMS)
         if p["episodes"] < 1 or p["max_steps"] < 1:
             raise ParameterError("parameters 'episodes' and 'max_steps' must be >= 1")
+        if p["static_every"] < 0:
+            raise ParameterError("parameter 'static_every' must be >= 0")
         self.p = p
         from sim_bridge.stacking.env import StackEnv
 
@@ -62,6 +67,8 @@ class StackBridge(Node):
         self.pub_rew = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_REWARDS), qos.qos_for(T.SACQ_REWARDS))
         # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
+        self.pub_static = (self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
+                           if p["static_every"] else None)
         self.sim_time_ns = 0
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action, qos.reader_qos(T.SACQ_ACTION))
         self.counters = {"steps": 0, "malformed": 0, "stale": 0, "republished": 0}
@@ -84,7 +91,8 @@ class StackBridge(Node):
                 return
             # Every /sacq topic, the actor's and scheduler's too: a bag without the first actions
             # would lose whole episodes for a learner (their behaviour probabilities).
-            if self.p["wait_for_recorder"] and not recorder_listens(self, T.SACQ_TOPICS):
+            wanted = T.SACQ_TOPICS + ((T.STATIC_IMAGE,) if self.pub_static is not None else ())
+            if self.p["wait_for_recorder"] and not recorder_listens(self, wanted):
                 return
             self._started = True
             self.get_logger().info(f"starting {self.p['episodes']} episodes of {self.p['max_steps']} steps")
@@ -106,6 +114,9 @@ class StackBridge(Node):
 
     def _publish_obs(self) -> None:
         self.pub_clock.publish(cdr.clock_cdr(self.sim_time_ns))
+        if self.pub_static is not None and self.step % self.p["static_every"] == 0:
+            self.pub_static.publish(convert.image_to_msg(self.env.world.static_image(), self.sim_time_ns,
+                                                         "static_camera"))
         self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step, self.sim_time_ns))
         self._last_publish = time.monotonic()
 

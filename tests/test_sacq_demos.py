@@ -173,3 +173,32 @@ def test_mix_fraction_is_checked_and_batches_concatenate():
     np.testing.assert_array_equal(both.actions[3:], b.actions)
     with pytest.raises(Exception, match="observations"):
         demo_replay(trajectories, SACQConfig(obs_dim=3, n_actions=A, intentions=("stack",), main_intention="stack"))
+
+
+def test_gif_from_a_bag_image_topic(tmp_path):
+    from PIL import Image as PILImage
+
+    from msgs_py import convert, qos
+    from msgs_py import topics as T
+    from skillgraph.bags.gif import write_gif
+    from skillgraph.bags.rosbag import BagWriter
+    from skillgraph.cli.bag import main as bag_main
+    from skillgraph.errors import BagError
+
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        w.add_topic(T.STATIC_IMAGE, T.TOPIC_TYPES[T.STATIC_IMAGE], qos.offered_qos(T.STATIC_IMAGE))
+        for i in range(6):
+            img = np.zeros((8, 10, 3), np.uint8)
+            img[:, i] = (255, 0, 0)  # a red column that moves: every frame differs
+            w.write(T.STATIC_IMAGE, 1000 + i, convert.to_cdr(convert.image_to_msg(img, 1000 + i, "static_camera")))
+    out = tmp_path / "run.gif"
+    assert write_gif(bag, T.STATIC_IMAGE, out, fps=5, every=2) == 3
+    gif = PILImage.open(out)
+    assert gif.size == (10, 8) and gif.n_frames == 3
+    first = np.asarray(gif.convert("RGB"))
+    assert tuple(first[0, 0]) == (255, 0, 0) and tuple(first[0, 1]) == (0, 0, 0)  # rgb8 order kept
+    with pytest.raises(BagError, match="no messages on /nope"):
+        write_gif(bag, "/nope", out)
+    assert bag_main(["gif", str(bag), "--out", str(tmp_path / "cli.gif"), "--fps", "0"]) == 2
+    assert bag_main(["gif", str(bag), "--out", str(tmp_path / "cli.gif")]) == 0

@@ -118,7 +118,7 @@ def expert_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("expert_runs")
     with reserve_domain_id() as domain:
         res = run_stack(episodes=1, seed=SEED, record=True, policy="expert", epsilon=0.3, xi=XI, max_steps=STEPS,
-                        out=out, domain_id=domain, timeout_s=180, log=lambda *a: None)
+                        out=out, domain_id=domain, timeout_s=180, static_every=5, log=lambda *a: None)
     assert res.ok, f"expert run failed: died={res.died}, logs in {res.run_dir}"
     return res
 
@@ -142,6 +142,15 @@ def test_expert_bags_carry_the_epsilon_soft_probability_of_every_action(expert_r
             np.testing.assert_array_equal(tr.rewards[t], info["rewards"])
     finally:
         env.close()
+
+
+def test_stack_run_records_the_static_camera_for_a_gif(expert_run, tmp_path):
+    from skillgraph.bags.gif import image_array, write_gif
+
+    frames = read_bag(expert_run.bag, [T.STATIC_IMAGE]).get(T.STATIC_IMAGE, [])
+    assert 1 <= len(frames) <= 6  # steps 0, 5, ..., 25 (best effort: one may be lost)
+    assert image_array(frames[0][1], "frame 0").shape == (200, 200, 3)
+    assert write_gif(expert_run.bag, T.STATIC_IMAGE, tmp_path / "ep.gif") == len(frames)
 
 
 def test_trainer_mixes_the_expert_bag_into_online_training(expert_run, tmp_path):

@@ -351,12 +351,13 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
               scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
               out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
               connect_timeout_s: float = 60.0, timeout_s: float = 600.0, external_recorder: bool = False,
-              policy: str = "sac-q", epsilon: float = 0.2, log=print) -> RunResult:
+              policy: str = "sac-q", epsilon: float = 0.2, static_every: int = 0, log=print) -> RunResult:
     """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
     sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep.
     ``policy="expert"``: the scripted expert, epsilon-soft (``epsilon``), always on the main
     intention -- with ``record`` its bags are demonstrations for ``skillgraph-train sac-q
-    --from-bags``. ``external_recorder`` as for :func:`run_task`."""
+    --from-bags``. ``static_every`` > 0 publishes the static camera every that many actions
+    (for a video of the run). ``external_recorder`` as for :func:`run_task`."""
     _check_domain_id(domain_id)
     _check_recorder_choice(record, external_recorder)
     seed = check_seed(seed)
@@ -381,7 +382,7 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
         "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
                          "wait_for_subscribers": 2 + (record or external_recorder),
                          "wait_for_recorder": record or external_recorder,
-                         "result_path": str(run_dir / "result.json")},
+                         "result_path": str(run_dir / "result.json"), "static_every": int(static_every)},
         "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
         "sacq_actor": ({"policy": "expert", "epsilon": float(epsilon), "xi": xi, "seed": seed} if policy == "expert"
                        else {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed}),
@@ -538,6 +539,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stack: main = always the stack intention (evaluation, default); checkpoint = the "
                         "trained Boltzmann scheduler; uniform = SAC-U's")
     r.add_argument("--sample", action="store_true", help="stack: sample actions instead of the greedy policy")
+    r.add_argument("--camera-every", type=int, default=0, metavar="N",
+                   help="stack: publish (and with --record, record) the static camera every N actions, for a "
+                        "video of the run: skillgraph-bag gif BAG (default 0: no camera)")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
     r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
@@ -582,7 +586,7 @@ def main(argv: list[str] | None = None) -> int:
             res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
                             greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
                             external_recorder=args.wait_for_recorder, policy=args.policy or "sac-q",
-                            epsilon=args.epsilon)
+                            epsilon=args.epsilon, static_every=args.camera_every)
         else:
             if args.policy in ("sac-q", "expert"):
                 raise LaunchError(f"--policy {args.policy} is for --scene stack")

@@ -60,6 +60,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--mix", type=float, default=None, metavar="P",
                    help="with --from-bags: train online and draw this fraction (0..1) of every update's windows "
                         "from the bags' episodes (default: learn from the bags only, no simulator)")
+    p.add_argument("--demo-episodes", type=int, default=None, metavar="N",
+                   help="with --mix: use only the first N recorded episodes (default: all)")
     p.add_argument("--max-steps", type=int, default=d.horizon, help=f"episode horizon in actions (default {d.horizon})")
     g = p.add_argument_group("SAC-Q")
     g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
@@ -132,7 +134,7 @@ def main(args: argparse.Namespace) -> int:
             raise SkillgraphError("--mix needs --from-bags (the recorded episodes to mix in)")
         if args.from_bags and mix is None:
             return _from_bags(args, seed, out)
-        demos, sources = _demos(args.from_bags) if args.from_bags else (None, None)
+        demos, sources = _demos(args.from_bags, args.demo_episodes) if args.from_bags else (None, None)
         env = _make_env(args.env_id, args.max_steps)
         try:
             cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n))
@@ -173,9 +175,10 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
         raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
 
 
-def _demos(paths: list[Path]):
-    """Every complete episode of the bags under ``paths`` (refused with the reason when a bag has no
-    behaviour probabilities or a different action set) and the bags' names."""
+def _demos(paths: list[Path], limit: int | None = None):
+    """The complete episodes of the bags under ``paths`` (refused with the reason when a bag has no
+    behaviour probabilities or a different action set), the first ``limit`` of them in bag and
+    episode order when given, and the bags' names."""
     from skillgraph.sacngmm.rollout_bag import find_bags
     from skillgraph.sacq.bag import read_trajectories
 
@@ -183,6 +186,12 @@ def _demos(paths: list[Path]):
     demos = [tr for b in bags for tr in read_trajectories(b).trajectories]
     if not demos:
         raise SkillgraphError(f"no complete stacking episodes in {', '.join(map(str, bags))}")
+    if limit is not None:
+        if limit < 1:
+            raise SkillgraphError(f"--demo-episodes must be >= 1, got {limit}")
+        if limit > len(demos):
+            raise SkillgraphError(f"--demo-episodes {limit}: the bags hold only {len(demos)} complete episodes")
+        demos = demos[:limit]
     print(f"mixing in {len(demos)} recorded episodes ({sum(len(t) for t in demos)} steps) from {len(bags)} bag(s)")
     return demos, [str(b) for b in bags]
 

@@ -4,6 +4,7 @@
     skillgraph-bag info recordings/demos/A          # every bag under a folder
     skillgraph-bag echo recordings/demos/A/A_seed0 /ee_pose --limit 3
     skillgraph-bag tf recordings/runs/RUN/bag --out recordings/runs/RUN/bag_tf   # + /tf for Foxglove/RViz
+    skillgraph-bag gif recordings/runs/RUN/bag --out run.gif   # the static camera as a looping GIF
 """
 
 from __future__ import annotations
@@ -82,10 +83,23 @@ def main(argv: list[str] | None = None) -> int:
     tf.add_argument("path", type=Path, help="a bag directory")
     tf.add_argument("--out", type=Path, required=True, help="the new bag directory")
     tf.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
+    gif = sub.add_parser("gif", help="write a looping GIF from an image topic (the static camera by default)")
+    gif.add_argument("path", type=Path, help="a bag directory")
+    gif.add_argument("--topic", default="/static_camera/image_raw", help="a sensor_msgs/Image topic "
+                                                                         "(default /static_camera/image_raw)")
+    gif.add_argument("--out", type=Path, required=True, help="the GIF to write")
+    gif.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    gif.add_argument("--every", type=int, default=1, help="keep one image in N (default 1: all)")
+    gif.add_argument("--max-frames", type=int, default=300, help="at most this many frames (default 300)")
     args = parser.parse_args(argv)
     try:
         if args.command == "info":
             print("\n\n".join(describe(b) for b in find_bags(args.path)))
+        elif args.command == "gif":
+            from skillgraph.bags.gif import write_gif
+
+            n = write_gif(args.path, args.topic, args.out, args.fps, args.every, args.max_frames)
+            print(f"wrote {args.out}: {n} frames of {args.topic}")
         elif args.command == "tf":
             from skillgraph.bags.tf import add_tf
 
@@ -97,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise BagError(f"bag {args.path} has no topic {args.topic}")
             for stamp, msg in msgs[: args.limit]:
                 print(f"[{stamp / 1e9:.3f} s] {msg}")
-    except SkillgraphError as exc:  # BagError, an existing --out
+    except (SkillgraphError, ValueError) as exc:  # BagError, an existing --out, a bad --fps
         print(f"skillgraph-bag: error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -1,0 +1,113 @@
+"""Held-out evaluation of SAC-Q agents on the stacking env: success of each intention's own head.
+
+    python -m ros_nodes.cli.sacq_eval recordings/train/sacq_demos/d100/sac-q-s0/agent \\
+        --episodes 100 --first-seed 900000 --out recordings/eval/sac-q-demos
+
+For every agent folder (``skillgraph-train sac-q`` output's ``agent/``), ``--episodes``
+episodes from reset seeds ``--first-seed ...`` -- seeds no training run uses: training
+resets are drawn from the run's own generator, its evaluations use
+``skillgraph.sacq.train.EVAL_SEED_OFFSET`` + 10000 x seed + i, expert demonstrations the
+seeds their ``skillgraph run --seed`` gave -- once acting greedily (argmax) and once
+sampling, each with the head of the main intention (stack) and, with ``--all-intentions``,
+every other head too. Success = the intention's reward fired at least once in the
+episode; "stacked at the end" is reported for the main task as well. Writes
+``results.json`` (per agent, mode and intention, with the seeds, the agent's provenance
+and the versions) and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.seeding import check_seed, make_rng, versions
+
+
+def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int,
+                   seed: int = 0) -> dict:
+    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``."""
+    from sim_bridge.stacking.env import StackEnv
+    from skillgraph.sacq.agent import SACQAgent
+    from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION
+
+    agent = SACQAgent.load(agent_dir)
+    names = INTENTIONS if all_intentions else (MAIN_INTENTION,)
+    env = StackEnv(max_steps=max_steps)
+    out: dict = {"agent": str(agent_dir), "method": agent.cfg.method, "updates": agent.updates,
+                 "provenance": agent.cfg.extra, "modes": {}}
+    t0 = time.perf_counter()
+    try:
+        for mode in ("greedy", "sampled"):
+            rng = make_rng(seed, "--seed")
+            res = {}
+            for name in names:
+                k = INTENTIONS.index(name)
+                fired, stacked_end = [], []
+                for ep in range(episodes):
+                    obs, _ = env.reset(seed=first_seed + ep)
+                    hit, info, done = False, {}, False
+                    while not done:
+                        a, _ = agent.act(obs, k, rng, greedy=mode == "greedy")
+                        obs, _, terminated, truncated, info = env.step(a)
+                        hit = hit or info["rewards"][k] > 0
+                        done = terminated or truncated
+                    fired.append(hit)
+                    stacked_end.append(bool(info.get("success", False)))
+                res[name] = {"success_rate": float(np.mean(fired)), "successes": int(np.sum(fired)),
+                             "stacked_at_end_rate": float(np.mean(stacked_end))}
+            out["modes"][mode] = res
+    finally:
+        env.close()
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m ros_nodes.cli.sacq_eval", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("agents", type=Path, nargs="+", help="agent folders (a training run's agent/)")
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per agent, mode and intention (default 100)")
+    ap.add_argument("--first-seed", type=int, default=900_000,
+                    help="first reset seed; held out from every training run (default 900000)")
+    ap.add_argument("--max-steps", type=int, default=120, help="episode horizon in actions (default 120)")
+    ap.add_argument("--all-intentions", action="store_true", help="also evaluate every auxiliary head")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled actions (default 0)")
+    ap.add_argument("--out", type=Path, default=None, help="folder for results.json (default: print only)")
+    args = ap.parse_args(argv)
+    try:
+        check_seed(args.first_seed, "--first-seed")
+        check_seed(args.seed, "--seed")
+        if args.episodes < 1 or args.max_steps < 1:
+            raise SkillgraphError("--episodes and --max-steps must be >= 1")
+        for a in args.agents:
+            if not (a / "config.json").is_file():
+                raise SkillgraphError(f"{a} is not a SAC-Q agent folder (no config.json): give a training run's agent/")
+        results = []
+        for a in args.agents:
+            r = evaluate_agent(a, args.episodes, args.first_seed, args.all_intentions, args.max_steps, args.seed)
+            results.append(r)
+            line = "  ".join(f"{mode} {name} {v['success_rate']:.2f}" for mode, per in r["modes"].items()
+                             for name, v in per.items())
+            print(f"{a}: {line}  ({r['wall_s']} s)", flush=True)
+    except SkillgraphError as exc:
+        print(f"sacq_eval: error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        doc = {"protocol": {"episodes": args.episodes, "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
+                            "max_steps": args.max_steps, "action_seed": args.seed,
+                            "success": "the intention's reward fired at least once in the episode"},
+               "results": results, "versions": versions()}
+        (args.out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
+        print(f"written to {args.out}/results.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
