@@ -103,7 +103,6 @@ CONTROL_HZ = 30
 TASK_UNIT = "ABCDA'B'C'"
 SKILLS_DIR = REPO / "policies" / "skills"
 GOAL_GRAPH_RATIO = 0.5
-GOAL_RECORDER_RATIO = 0.8
 
 
 # --------------------------------------------------------------------------- small helpers
@@ -782,9 +781,10 @@ def main(argv: list[str] | None = None) -> int:
         "zero_reliable_drops_at_design_rate": all_drops_zero,
         "recorder_kept_up_with_graph": all_drops_zero and all(
             x["recorder_graph"]["dropped_best_effort"] == 0 for x in rounds),
-        "recorder_at_least_0.8x_direct_write_saturated":
-            ratios["recorder_synthetic_vs_direct_msgs"] >= GOAL_RECORDER_RATIO,
     }
+    # The recorder's goals as issue 18 restated them (two VGA cameras, the highest lossless
+    # paced rate against the offered one) are judged by bench/recorder_cameras.py; the
+    # synthetic ratio against a direct write of what it received is kept as information.
     result = {
         "benchmark": "bench/graph.py",
         "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -841,8 +841,8 @@ def print_table(result: dict) -> None:
         ("recorder on graph, img every step (MB/s)", m["recorder_graph_mb_per_s"],
          m["direct_write_graph_bag_mb_per_s"], r["recorder_graph_vs_direct_mb"], "(graph-bound)", None),
         ("recorder vs fast publisher (msgs/s)", m["recorder_synthetic_msgs_per_s"],
-         m["direct_write_synthetic_msgs_per_s"], r["recorder_synthetic_vs_direct_msgs"], "recorder / direct >= 0.8",
-         g["recorder_at_least_0.8x_direct_write_saturated"]),
+         m["direct_write_synthetic_msgs_per_s"], r["recorder_synthetic_vs_direct_msgs"],
+         "(info; goals: bench/recorder_cameras.py)", None),
         ("recorder vs fast publisher (MB/s)", m["recorder_synthetic_mb_per_s"],
          m["direct_write_synthetic_mb_per_s"], r["recorder_synthetic_vs_direct_mb"], "(info)", None),
     ]
