@@ -318,6 +318,15 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     assert res["main-only"]["0"]["last_success"] == {"stack": 0.0}
     assert (tmp_path / "out" / "curves.png").stat().st_size > 1000
     assert report_main([str(tmp_path / "nothing-here"), "--out", str(tmp_path / "o2")]) == 2
+    # --compare: one method's runs from two folders side by side
+    assert report_main(["--compare", f"few={tmp_path / 'runs'}", f"same={tmp_path / 'runs'}", "--out",
+                        str(tmp_path / "cmp")]) == 0
+    cmp = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert set(cmp["runs"]) == {"few", "same"} and cmp["runs"]["few"]["1"]["last_success"] == {"reach": 0.9}
+    assert (tmp_path / "cmp" / "compare.png").stat().st_size > 1000
+    assert report_main(["--compare", "no-equals-sign", "--out", str(tmp_path / "o3")]) == 2
+    assert report_main(["--compare", f"x={tmp_path / 'runs'}", "--method", "sac-u", "--out",
+                        str(tmp_path / "o4")]) == 2  # no sac-u runs there
 
 
 @pytest.mark.parametrize("label, data, message", [
@@ -378,3 +387,19 @@ def test_sacq_records_carry_the_simulated_time_of_their_step(stack_run):
     # A record without a stamp (bags from before) still reads, as None.
     old = sacq_msgs.observation_to_msg(np.zeros(3), 0, 0)
     assert parse_record(old, "observation")[0]["stamp_ns"] is None
+
+
+def test_held_out_evaluation_reports_greedy_and_sampled_success(tiny_checkpoint, tmp_path):
+    from ros_nodes.cli.sacq_eval import main as eval_main
+
+    out = tmp_path / "eval"
+    assert eval_main([str(tiny_checkpoint), "--episodes", "2", "--max-steps", "5", "--first-seed", "900000",
+                      "--all-intentions", "--out", str(out)]) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["protocol"]["seeds"] == "900000..900001"
+    (res,) = doc["results"]
+    assert set(res["modes"]) == {"greedy", "sampled"} and set(res["modes"]["greedy"]) == set(INTENTIONS)
+    for per in res["modes"].values():
+        for v in per.values():
+            assert 0.0 <= v["success_rate"] <= 1.0 and v["successes"] == round(2 * v["success_rate"])
+    assert eval_main([str(tmp_path / "not-an-agent")]) == 2

@@ -1,12 +1,18 @@
 """Compare SAC-Q, SAC-U and main-only runs: learning curves per intention, final success.
 
     python -m ros_nodes.cli.sacq_report recordings/train/sacq --out recordings/eval/sac-q
+    python -m ros_nodes.cli.sacq_report --compare "0 demos=recordings/train/sacq" \
+        "100 demos=recordings/train/sacq_demos/d100" --method sac-q --out recordings/eval/sac-q-demos
 
 Reads every ``<method>-s<seed>/eval.csv`` under the folder (written by ``skillgraph-train
 sac-q``, also while a run is still going), plots the success rate of each intention's own
 head against environment actions -- mean over seeds, the band spans the seeds -- and
 writes ``results.json`` (per method and seed: last evaluation, actions, wall time, the
 first evaluation where each intention reached 80 %) and ``curves.png``.
+
+``--compare LABEL=FOLDER ...`` puts one method's runs from several folders (e.g. trained
+with 0, 20 or 100 expert episodes mixed in, or with expert bags of different epsilon) on
+one plot per intention: ``compare.png`` and ``compare.json``.
 """
 
 from __future__ import annotations
@@ -103,13 +109,69 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
     return path
 
 
+def compare(settings: dict[str, dict[str, dict[int, dict]]], method: str, out: Path) -> dict:
+    """One method's curves from several folders (``settings``: label -> runs), one panel per
+    intention: mean over seeds, band min-max. Writes ``compare.png``; returns the summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    chosen = {label: runs[method] for label, runs in settings.items() if method in runs}
+    if not chosen:
+        raise SkillgraphError(f"no {method} runs in any of {', '.join(settings)}")
+    seen = {k for seeds in chosen.values() for r in seeds.values() for k in r["curve"]}
+    intentions = [k for k in INTENTIONS if k in seen]
+    fig, axes = plt.subplots(1, len(intentions), figsize=(3.2 * len(intentions), 3.0), sharey=True)
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(chosen)))
+    for ax, name in zip(np.atleast_1d(axes), intentions):
+        for colour, (label, seeds) in zip(colours, chosen.items()):
+            curves = [r["curve"][name] for r in seeds.values() if name in r["curve"]]
+            n = min(len(c) for c in curves)
+            x = np.array([s for s, _ in curves[0][:n]])
+            y = np.array([[v for _, v in c[:n]] for c in curves])
+            ax.plot(x, y.mean(0), color=colour, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+            ax.fill_between(x, y.min(0), y.max(0), color=colour, alpha=0.2)
+        ax.set_title(name)
+        ax.set_xlabel("environment actions")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("success rate (own head)")
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"{method}: success of each intention vs actions (band: min-max over seeds)", fontsize=9)
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "compare.png", dpi=110)
+    plt.close(fig)
+    return {label: summarise({method: seeds})[method] for label, seeds in chosen.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ros_nodes.cli.sacq_report", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("folder", type=Path, help="folder of <method>-s<seed> training runs")
+    p.add_argument("folder", type=Path, nargs="?", help="folder of <method>-s<seed> training runs")
+    p.add_argument("--compare", nargs="+", metavar="LABEL=FOLDER", default=None,
+                   help="compare one method's runs from several folders (see --method)")
+    p.add_argument("--method", default="sac-q", help="with --compare: the method to compare (default sac-q)")
     p.add_argument("--out", type=Path, default=Path("recordings/eval/sac-q"), help="where results.json/curves.png go")
     args = p.parse_args(argv)
+    if (args.folder is None) == (args.compare is None):
+        p.error("give either a folder of runs or --compare LABEL=FOLDER ...")
     try:
+        if args.compare is not None:
+            settings = {}
+            for item in args.compare:
+                label, sep, folder = item.partition("=")
+                if not sep or not label or not folder:
+                    raise SkillgraphError(f"--compare takes LABEL=FOLDER, got {item!r}")
+                settings[label] = read_runs(Path(folder))
+            summary = compare(settings, args.method, args.out)
+            (args.out / "compare.json").write_text(json.dumps(
+                {"method": args.method, "settings": {k: str(v) for k, v in
+                                                     (i.partition("=")[::2] for i in args.compare)},
+                 "runs": summary, "versions": versions()}, indent=1) + "\n")
+            print(f"written: {args.out / 'compare.json'}, {args.out / 'compare.png'}")
+            return 0
         runs = read_runs(args.folder)
     except (SkillgraphError, OSError, ValueError, KeyError) as exc:
         print(f"sacq_report: error: {exc}", file=sys.stderr)
