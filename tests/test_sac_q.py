@@ -4,12 +4,14 @@ auxiliary intention, and the training loop (toy chain env; the stacking env if p
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
+from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
@@ -383,6 +385,54 @@ def test_train_sacq_writes_logs_curve_and_a_loadable_checkpoint(tmp_path):
     assert agent.updates == summary["updates"] > 0 and sched.kind == "uniform"
 
 
+def _rows(path: Path) -> list[list[str]]:
+    """A training CSV without its wall-clock column (the only thing a resumed run may change)."""
+    rows = [r.split(",") for r in path.read_text().splitlines()]
+    return [r[:-1] for r in rows]
+
+
+def test_a_resumed_run_equals_one_that_was_never_stopped(tmp_path):
+    cfg = chain_cfg(method="sac-q", learning_starts=60)
+    kw = dict(eval_every=100, eval_episodes=2, progress=False, save_every=100)
+    whole = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "whole", **kw)
+    train_sacq(cfg, lambda: ChainEnv(), 200, tmp_path / "split", **kw)
+    # what a run killed after its last checkpoint leaves behind: rows past it, to be done again
+    with open(tmp_path / "split" / "log.csv", "a") as f:
+        f.write("99,999,0,x,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0\n")
+    resumed = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "split", resume=True, **kw)
+    assert (resumed["env_steps"], resumed["episodes"], resumed["updates"]) == \
+           (whole["env_steps"], whole["episodes"], whole["updates"]) == (400, 20, whole["updates"])
+    for name in ("log.csv", "eval.csv"):
+        assert _rows(tmp_path / "split" / name) == _rows(tmp_path / "whole" / name), name
+    a = torch.load(tmp_path / "whole" / "agent" / "weights.pt", weights_only=True)
+    b = torch.load(tmp_path / "split" / "agent" / "weights.pt", weights_only=True)
+    for part in ("actor", "critic"):
+        for key, value in a[part].items():
+            assert torch.equal(value, b[part][key]), (part, key)
+    assert resumed["final_eval"] == whole["final_eval"]
+    # refused: other settings, or nothing to resume from
+    with pytest.raises(SkillgraphError, match="other settings.*gamma"):
+        train_sacq(chain_cfg(method="sac-q", learning_starts=60, gamma=0.5), lambda: ChainEnv(), 500,
+                   tmp_path / "split", resume=True, **kw)
+    with pytest.raises(SkillgraphError, match="no readable"):
+        train_sacq(cfg, lambda: ChainEnv(), 100, tmp_path / "fresh", resume=True, **kw)
+
+
+def test_replay_file_round_trip_and_a_corrupt_one_is_named(tmp_path):
+    replay = TrajectoryReplay(50, 3, K, N_ACTIONS)
+    rng = np.random.default_rng(0)
+    states = rng.random((11, 3))
+    replay.add_trajectory(states[:-1], rng.integers(0, N_ACTIONS, 10), np.full(10, 0.5), np.zeros((10, K)),
+                          np.zeros(10, np.int64), np.zeros(10, bool), np.eye(10, dtype=bool)[9], states[1:])
+    replay.save(tmp_path / "r.npz")
+    back = TrajectoryReplay.load(tmp_path / "r.npz")
+    assert (back.size, back.pos, back.trajectories, back.capacity) == (10, 10, 1, 50)
+    np.testing.assert_array_equal(back.obs, replay.obs)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(SkillgraphError, match="bad.npz"):
+        TrajectoryReplay.load(tmp_path / "bad.npz")
+
+
 @pytest.mark.slow  # a training run
 def test_training_stops_on_nan_and_keeps_the_last_good_checkpoint(tmp_path):
     cfg = chain_cfg(learning_starts=40)
@@ -414,9 +464,13 @@ def test_cli_trains_briefly_on_the_stacking_env(tmp_path):
 
     parser = argparse.ArgumentParser(prog="skillgraph-train")
     add_parser(parser.add_subparsers(dest="algorithm", required=True))
-    args = parser.parse_args(["sac-q", "--steps", "240", "--seed", "1", "--out", str(tmp_path / "run"),
-                              "--learning-starts", "120", "--eval-every", "100000", "--eval-episodes", "1",
-                              "--hidden", "32", "32", "--no-progress"])
+
+    def command(steps: int, *extra: str) -> list[str]:
+        return ["sac-q", "--steps", str(steps), "--seed", "1", "--out", str(tmp_path / "run"), "--learning-starts",
+                "120", "--eval-every", "100000", "--eval-episodes", "1", "--hidden", "32", "32", "--save-every",
+                "120", "--no-progress", *extra]
+
+    args = parser.parse_args(command(240))
     assert args.func(args) == 0
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["env_steps"] == 240 and summary["episodes"] == 2 and summary["updates"] > 0
@@ -425,3 +479,10 @@ def test_cli_trains_briefly_on_the_stacking_env(tmp_path):
     load_checkpoint(tmp_path / "run" / "agent")
     # A second run into the same folder is refused unless --overwrite.
     assert args.func(args) == 2
+    # --resume continues it from its last checkpoint (240) to the new total; not with --overwrite.
+    more = parser.parse_args(command(360, "--resume"))
+    assert more.func(more) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["env_steps"] == 360 and summary["episodes"] == 3
+    both = parser.parse_args(command(480, "--resume", "--overwrite"))
+    assert both.func(both) == 2

@@ -13,6 +13,10 @@ actions (1/15 s of simulated time each). Written to ``--out``: ``log.csv`` (per 
 (``agent/``: weights.pt, config.json, scheduler.json), saved every ``--save-every``
 actions and at the end; the last good checkpoint stays if training stops on NaN/inf.
 
+``--resume`` continues the run in ``--out`` from its last checkpoint (every ``--save-every``
+actions: weights, optimiser, scheduler, replay, counters and generator states), with the
+same settings and ``--steps`` as the new total; the result equals an uninterrupted run.
+
 ``--from-bags DIR...`` learns off-policy from recorded stacking graphs instead
 (``skillgraph run --scene stack --record``: every complete episode, with the behaviour
 probabilities Retrace needs), with no simulator; ``--steps`` then counts gradient updates.
@@ -54,6 +58,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="sac-q: learned Boltzmann scheduler; sac-u: uniform; main-only: main task only (default sac-q)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/train/<method>-s<seed>)")
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint (same settings; --steps is the total)")
     p.add_argument("--env-id", default=DEFAULT_ENV, help=f"gymnasium id (default {DEFAULT_ENV})")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
                    help="learn from these recorded bags (or folders of bags) with no simulator; --steps = updates")
@@ -125,7 +131,12 @@ def main(args: argparse.Namespace) -> int:
         if args.eval_episodes < 0:
             raise SkillgraphError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
         out = args.out or Path("recordings/train") / f"{args.method}-s{seed}"
-        refuse_previous_run(out, args.overwrite)
+        if args.resume and args.overwrite:
+            raise SkillgraphError("--resume continues the run in --out; --overwrite would start it again: give one")
+        if args.resume and args.from_bags and args.mix is None:
+            raise SkillgraphError("--resume continues online training; learning from bags alone has nothing to resume")
+        if not args.resume:
+            refuse_previous_run(out, args.overwrite)
         mix = args.mix
         if mix is not None and not 0.0 <= mix <= 1.0:
             raise SkillgraphError(f"--mix must be a fraction in [0, 1] (the share of each update's windows drawn "
@@ -145,7 +156,7 @@ def main(args: argparse.Namespace) -> int:
         summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
                              eval_episodes=args.eval_episodes, progress=not args.no_progress,
                              save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
-                             demo_sources=sources)
+                             demo_sources=sources, resume=args.resume)
     except (SkillgraphError, ValueError) as exc:
         print(f"skillgraph-train: error: {exc}", file=sys.stderr)
         return 2

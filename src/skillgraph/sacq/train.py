@@ -162,10 +162,65 @@ def check_mix(mix: float, demos: list | None) -> float:
     return mix
 
 
+RESUME_DIR = "resume"
+
+
+def _save_resume(out: Path, replay: TrajectoryReplay, cfg: SACQConfig, demo_info: dict | None,
+                 state: dict) -> None:
+    """The replay and the loop's counters at a checkpoint (an episode boundary), written aside then renamed."""
+    d = out / RESUME_DIR
+    d.mkdir(exist_ok=True)
+    replay.save(d / "replay.npz")
+    doc = {**state, "config": cfg.to_json(), "demonstrations": demo_info}
+    tmp = d / "state.json.tmp"
+    tmp.write_text(json.dumps(doc) + "\n")
+    tmp.replace(d / "state.json")
+
+
+def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> dict:
+    """The state of ``out``'s last checkpoint; SkillgraphError when there is none or it was made otherwise."""
+    f = out / RESUME_DIR / "state.json"
+    try:
+        state = json.loads(f.read_text())
+    except (OSError, ValueError) as exc:
+        raise SkillgraphError(f"cannot resume {out}: no readable {f} ({exc}); start without --resume") from exc
+    saved = SACQConfig.from_json(state["config"])
+    if saved.to_json() != cfg.to_json():
+        diff = sorted(k for k, v in cfg.to_json().items() if saved.to_json().get(k) != v)
+        raise SkillgraphError(f"cannot resume {out}: its run had other settings ({', '.join(diff)}); resume with "
+                              "the same ones")
+    if state.get("demonstrations") != demo_info:
+        raise SkillgraphError(f"cannot resume {out}: its run mixed in {state.get('demonstrations')}, this one "
+                              f"{demo_info}; give the same --from-bags, --mix and --demo-episodes")
+    return state
+
+
+def _grown(replay: TrajectoryReplay, capacity: int) -> TrajectoryReplay:
+    """``replay`` with room for ``capacity`` steps when a resumed run has a larger budget (it never wrapped)."""
+    if capacity <= replay.capacity or replay.size == replay.capacity:
+        return replay
+    bigger = TrajectoryReplay(capacity, replay.obs_dim, replay.n_intentions, replay.n_actions)
+    for name in TrajectoryReplay._ARRAYS:
+        getattr(bigger, name)[: replay.size] = getattr(replay, name)[: replay.size]
+    bigger.pos, bigger.size, bigger.trajectories = replay.pos, replay.size, replay.trajectories
+    return bigger
+
+
+def _truncate_csv(path: Path, keep) -> None:
+    """Rewrite ``path`` (a CSV with a header) with only the rows ``keep(row)`` accepts."""
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames, [r for r in reader if keep(r)]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str | Path, eval_every: int = 10_000,
                eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
                env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
-               demo_sources: list[str] | None = None) -> dict:
+               demo_sources: list[str] | None = None, resume: bool = False) -> dict:
     """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
 
     ``demos`` (recorded episodes, e.g. an epsilon-soft expert's bags) with ``mix`` > 0: every
@@ -173,6 +228,12 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     replay. Nothing else changes: Retrace's c = lambda min(1, pi/b) with each step's recorded
     b corrects for the policy that acted, whoever it was. The input standardisation is then
     fitted on the warm-up data and the demonstrations together.
+
+    Every checkpoint also writes ``out/resume/`` (the replay as NPZ, the counters, the
+    evaluations so far and both generators' states). ``resume=True`` continues from there
+    with the same settings, up to ``steps`` in all: the run then equals one that was never
+    stopped (tested), whatever happened after the checkpoint (rows logged after it are
+    dropped and done again).
     """
     torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
     if steps < 1:
@@ -193,23 +254,37 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         raise EnvContractError(f"env observation space {env.observation_space} is not a flat Box of "
                                f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
     k = len(cfg.intentions)
-    agent = SACQAgent(cfg)
-    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
-    replay = TrajectoryReplay(min(cfg.buffer_size, steps + cfg.horizon), cfg.obs_dim, k, cfg.n_actions)
+    capacity = min(cfg.buffer_size, steps + cfg.horizon)
+    demo_info = None if demo is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
+    state = _load_resume(out, cfg, demo_info) if resume else None
+    if state is None:
+        agent = SACQAgent(cfg)
+        scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
+        replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
+    else:
+        agent, scheduler = load_checkpoint(out / "agent", expect=cfg)
+        replay = _grown(TrajectoryReplay.load(out / RESUME_DIR / "replay.npz"), capacity)
+        rng.bit_generator.state = state["rng"]
+        eval_rng.bit_generator.state = state["eval_rng"]
     eval_seeds = [EVAL_SEED_OFFSET + cfg.seed * 10_000 + i for i in range(eval_episodes)]
     save_every = save_every or max(eval_every, 1)
     run_info = {"env": env_name, "method": cfg.method}
 
-    log_f = open(out / "log.csv", "w", newline="")
-    log = csv.writer(log_f)
-    log.writerow(["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
+    log_header = ["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
                   "success", "critic_loss", "actor_loss", *[f"entropy_{n}" for n in cfg.intentions],
-                  *[f"q_{n}" for n in cfg.intentions], "wall_s"])
-    eval_f = open(out / "eval.csv", "w", newline="")
+                  *[f"q_{n}" for n in cfg.intentions], "wall_s"]
+    eval_header = ["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate", "wall_s"]
+    if state is not None:  # keep what the checkpoint covers; what came after it is done again
+        _truncate_csv(out / "log.csv", lambda row: int(row["episode"]) < state["episode"])
+        _truncate_csv(out / "eval.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
+    log_f = open(out / "log.csv", "a" if state else "w", newline="")
+    log = csv.writer(log_f)
+    eval_f = open(out / "eval.csv", "a" if state else "w", newline="")
     eval_log = csv.writer(eval_f)
-    eval_log.writerow(["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate",
-                       "wall_s"])
-    evals: list[dict] = []
+    if state is None:
+        log.writerow(log_header)
+        eval_log.writerow(eval_header)
+    evals: list[dict] = state["evals"] if state else []
     t0 = time.perf_counter()
     eval_time = 0.0
 
@@ -234,12 +309,17 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     env_steps, episode, saved_at = 0, 0, None
     successes: list[bool] = []
     last: dict[str, float] = {}
-    next_eval = 0
     normalized = False
+    if state is not None:
+        env_steps, episode, saved_at = state["env_steps"], state["episode"], state["env_steps"]
+        successes, normalized = state["successes"], state["normalized"]
+        next_eval, next_save = state["next_eval"], state["next_save"]
+        bar.update(env_steps)
     try:
-        run_eval(0)
-        next_eval = eval_every
-        next_save = save_every
+        if state is None:
+            run_eval(0)
+            next_eval = eval_every
+            next_save = save_every
         while env_steps < steps:
             obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
             ep: dict[str, list] = {n: [] for n in ("obs", "actions", "b", "rewards", "intentions", "terminated",
@@ -309,6 +389,10 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                                                                   "episodes": episode})
                 saved_at = env_steps
                 next_save = (env_steps // save_every + 1) * save_every
+                _save_resume(out, replay, cfg, demo_info, {
+                    "env_steps": env_steps, "episode": episode, "successes": successes, "normalized": normalized,
+                    "next_eval": next_eval, "next_save": next_save, "evals": evals,
+                    "rng": rng.bit_generator.state, "eval_rng": eval_rng.bit_generator.state})
             elapsed = time.perf_counter() - t0 - eval_time
             recent = successes[-20:]
             post = {"act_s": f"{env_steps / max(elapsed, 1e-9):.0f}", "upd": agent.updates,

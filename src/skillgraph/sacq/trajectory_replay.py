@@ -13,7 +13,9 @@ starts near the end is shorter), nor into a trajectory that overwrote the ring.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -149,6 +151,36 @@ class TrajectoryReplay:
         self.trajectories += 1
         self.pos = int((self.pos + t) % self.capacity)
         self.size = min(self.size + t, self.capacity)
+
+    _ARRAYS = ("obs", "next_obs", "actions", "behaviour_probs", "rewards", "intentions", "terminated", "truncated",
+               "traj_id")
+
+    def save(self, path: str | Path) -> None:
+        """Write the replay to ``path`` (NPZ, written aside then renamed): what :meth:`load` restores."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            np.savez(f, capacity=self.capacity, pos=self.pos, size=self.size, trajectories=self.trajectories,
+                     shape=np.array([self.obs_dim, self.n_intentions, self.n_actions]),
+                     **{name: getattr(self, name) for name in self._ARRAYS})
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrajectoryReplay":
+        """A replay written by :meth:`save` (no pickle); SkillgraphError naming the file otherwise."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                obs_dim, k, n_actions = (int(v) for v in z["shape"])
+                replay = cls(int(z["capacity"]), obs_dim, k, n_actions)
+                for name in cls._ARRAYS:
+                    value = z[name]
+                    if value.shape != getattr(replay, name).shape:
+                        raise ValueError(f"{name} has shape {value.shape}, expected {getattr(replay, name).shape}")
+                    setattr(replay, name, value.astype(getattr(replay, name).dtype, copy=False))
+                replay.pos, replay.size, replay.trajectories = int(z["pos"]), int(z["size"]), int(z["trajectories"])
+        except (OSError, KeyError, ValueError) as exc:
+            raise SkillgraphError(f"replay file {path}: cannot be read ({exc})") from exc
+        return replay
 
     def sample(self, batch: int, n_steps: int, rng: np.random.Generator) -> WindowBatch:
         """``batch`` windows of up to ``n_steps`` consecutive steps of one trajectory each."""
