@@ -1,8 +1,8 @@
 """One lockstep ratio (graph / in-process, no images) per call: for A/B runs of two checkouts.
 
-    git worktree add /tmp/base HEAD~1          # the "before" code, beside this checkout
+    git worktree add ../base HEAD~1            # the "before" code, beside this checkout
     for r in 1 2 3 4; do
-        (cd /tmp/base && python bench/graph_ab.py before) ; python bench/graph_ab.py after
+        (cd ../base && python bench/graph_ab.py before) ; python bench/graph_ab.py after
     done
 
 Each call measures one graph of *its own* checkout (``bench/graph.py``'s
