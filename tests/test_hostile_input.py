@@ -347,8 +347,12 @@ def test_a_foreign_publisher_makes_the_launcher_exit_untrusted(tmp_path, capsys)
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             assert intruder.stdout.readline().strip() == b"publishing"
-            rc = launcher.main(["run", "--task", "D", "--seed", "0", "--policy", "n-gmm", "--no-images",
-                                "--domain-id", str(domain), "--out", str(tmp_path), "--timeout", "120"])
+            # Free mode (30 steps a second, not as fast as the machine can): the run lasts seconds on any host,
+            # long enough for the intruder -- started first, but starved of CPU on a busy machine -- to be
+            # discovered; a lockstep "D" took ~0.2 s on a fast host and ended before that (CI, 2026-12-17).
+            rc = launcher.main(["run", "--task", "DA", "--seed", "0", "--policy", "n-gmm", "--no-images",
+                                "--mode", "free", "--domain-id", str(domain), "--out", str(tmp_path),
+                                "--timeout", "120"])
         finally:
             os.killpg(intruder.pid, signal.SIGKILL)
             intruder.wait(timeout=10)
