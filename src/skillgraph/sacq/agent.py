@@ -225,6 +225,12 @@ class SACQAgent:
         # fused: one kernel per step instead of a dozen small ops per tensor (~2.5x faster on CPU)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
+        # The parameter lists, gathered once: walking the modules for them on every update
+        # (gradient clipping, the Polyak step) cost ~4 % of an update. Loading a checkpoint
+        # copies into these same tensors, so the lists stay valid.
+        self._actor_params = list(self.actor.parameters())
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
         # Per-intention loss weights: main-only trains the main heads alone.
         w = torch.zeros(len(cfg.intentions))
         w[list(cfg.trained_intentions)] = 1.0
@@ -325,7 +331,7 @@ class SACQAgent:
             per_intention = (((q_taken - target) ** 2) * maskf).sum((0, 1)) / n_valid  # (K,)
             critic_loss = critic_loss + 0.5 * (per_intention * weight).sum()
         self._check(critic_loss=critic_loss)
-        self._step(self.opt_critic, critic_loss, self.critic)
+        self._step(self.opt_critic, critic_loss, self._critic_params)
 
         # Actor: the critic's values from the pass above (before its step), detached; the
         # expectation over the 8 actions is exact, so no reparameterisation is needed.
@@ -334,7 +340,7 @@ class SACQAgent:
         per_state = (pi * (cfg.alpha * logp - q_pi.detach())).sum(-1)  # (B, N, K)
         actor_loss = (((per_state * maskf).sum((0, 1)) / n_valid) * weight).sum()
         self._check(actor_loss=actor_loss)
-        self._step(self.opt_actor, actor_loss, self.actor)
+        self._step(self.opt_actor, actor_loss, self._actor_params)
 
         self.updates += 1
         with torch.no_grad():
@@ -342,8 +348,7 @@ class SACQAgent:
                 if self.updates % cfg.target_period == 0:
                     self.critic_target.load_state_dict(self.critic.state_dict())
             else:
-                torch._foreach_lerp_(list(self.critic_target.parameters()),
-                                     [p.detach() for p in self.critic.parameters()], cfg.tau)
+                torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
             entropy = -(pi * logp).sum(-1)  # (B, N, K)
             ent = (entropy * maskf).sum((0, 1)) / n_valid
             qm = (q_taken_t * maskf).sum((0, 1)) / n_valid
@@ -353,12 +358,12 @@ class SACQAgent:
             out[f"q_{name}"] = float(qm[i])
         return out
 
-    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, net: nn.Module) -> None:
-        """One gradient step of ``net`` on ``loss``, its gradient norm clipped when ``grad_clip`` > 0."""
+    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[torch.Tensor]) -> None:
+        """One gradient step of ``opt`` on ``loss``, the gradient norm of ``params`` clipped when ``grad_clip`` > 0."""
         opt.zero_grad()
         loss.backward()
         if self.cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(net.parameters(), self.cfg.grad_clip)
+            nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
         opt.step()
 
     def _check(self, **losses: torch.Tensor) -> None:
