@@ -140,10 +140,10 @@ def load_checkpoint(path: str | Path, expect: SACQConfig | None = None) -> tuple
 def demo_replay(demos: list[Trajectory], cfg: SACQConfig) -> TrajectoryReplay:
     """A replay holding every step of ``demos`` (recorded episodes with their behaviour probabilities)."""
     if not demos:
-        raise SkillgraphError("no demonstration episodes to mix in")
+        raise SkillgraphError("no recorded episodes to learn from")
     dims = {tr.obs.shape[1] for tr in demos}
     if dims != {cfg.obs_dim}:
-        raise EnvContractError(f"the demonstrations' observations have {sorted(dims)} values, the agent takes "
+        raise EnvContractError(f"the recorded episodes' observations have {sorted(dims)} values, the agent takes "
                                f"{cfg.obs_dim}")
     replay = TrajectoryReplay(max(sum(len(tr) for tr in demos), 2), cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
     for tr in demos:
@@ -468,17 +468,12 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
         dropped += got.dropped_partial
     if not trajectories:
         raise SkillgraphError(f"no complete episodes in {', '.join(map(str, bags))} ({dropped} partial ones dropped)")
-    dims = {tr.obs.shape[1] for tr in trajectories}
-    if dims != {cfg.obs_dim}:
-        raise EnvContractError(f"the bags' observations have {sorted(dims)} values, the agent takes {cfg.obs_dim}")
-    steps = sum(len(tr) for tr in trajectories)
-    replay = TrajectoryReplay(max(steps, 2), cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
+    replay = demo_replay(trajectories, cfg)  # refuses observations of another size
+    steps = len(replay)
     agent = SACQAgent(cfg)
     scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
     main = cfg.intentions.index(cfg.main_intention)
     for tr in trajectories:
-        replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
-                              tr.terminated, tr.truncated, tr.obs[1:])
         scheduler.update([int(i) for i in tr.intentions[::cfg.xi]], tr.rewards[:, main])
     if cfg.obs_norm:
         agent.fit_obs_normalizer(replay.obs[: len(replay)])
