@@ -195,17 +195,6 @@ def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> dict:
     return state
 
 
-def _grown(replay: TrajectoryReplay, capacity: int) -> TrajectoryReplay:
-    """``replay`` with room for ``capacity`` steps when a resumed run has a larger budget (it never wrapped)."""
-    if capacity <= replay.capacity or replay.size == replay.capacity:
-        return replay
-    bigger = TrajectoryReplay(capacity, replay.obs_dim, replay.n_intentions, replay.n_actions)
-    for name in TrajectoryReplay._ARRAYS:
-        getattr(bigger, name)[: replay.size] = getattr(replay, name)[: replay.size]
-    bigger.pos, bigger.size, bigger.trajectories = replay.pos, replay.size, replay.trajectories
-    return bigger
-
-
 def _truncate_csv(path: Path, keep) -> None:
     """Rewrite ``path`` (a CSV with a header) with only the rows ``keep(row)`` accepts."""
     with open(path, newline="") as f:
@@ -263,7 +252,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
     else:
         agent, scheduler = load_checkpoint(out / "agent", expect=cfg)
-        replay = _grown(TrajectoryReplay.load(out / RESUME_DIR / "replay.npz"), capacity)
+        replay = TrajectoryReplay.load(out / RESUME_DIR / "replay.npz").grown(capacity)
         rng.bit_generator.state = state["rng"]
         eval_rng.bit_generator.state = state["eval_rng"]
     eval_seeds = [EVAL_SEED_OFFSET + cfg.seed * 10_000 + i for i in range(eval_episodes)]

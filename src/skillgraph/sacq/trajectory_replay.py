@@ -182,6 +182,17 @@ class TrajectoryReplay:
             raise SkillgraphError(f"replay file {path}: cannot be read ({exc})") from exc
         return replay
 
+    def grown(self, capacity: int) -> "TrajectoryReplay":
+        """This replay with room for ``capacity`` steps (a resumed run with a larger budget); itself
+        when it is large enough already or has wrapped (its order is then the ring's)."""
+        if capacity <= self.capacity or self.size == self.capacity:
+            return self
+        bigger = TrajectoryReplay(capacity, self.obs_dim, self.n_intentions, self.n_actions)
+        for name in self._ARRAYS:
+            getattr(bigger, name)[: self.size] = getattr(self, name)[: self.size]
+        bigger.pos, bigger.size, bigger.trajectories = self.pos, self.size, self.trajectories
+        return bigger
+
     def sample(self, batch: int, n_steps: int, rng: np.random.Generator) -> WindowBatch:
         """``batch`` windows of up to ``n_steps`` consecutive steps of one trajectory each."""
         if self.size == 0:
