@@ -9,7 +9,10 @@ noise hits every variant alike, medians reported:
   (``obs_mode="state"``) and head-camera images (``obs_mode="image"``, two 64x64 renders
   per action); resets at the 120-action horizon are included;
 * ``skillgraph/TabletopSkill-v0`` (``skill="A"``) env steps/s with random actions in the
-  same run, as the yardstick of our other env.
+  same run, as the yardstick of our other env;
+* ``skillgraph/Assembly-v0`` (the gear scene, 300-action horizon) actions/s with random actions
+  and with the scripted expert's (which keeps parts moving in the hand: the heavier case),
+  state observations; goal >= 100 actions/s, and its ratio to the stacking env in the same round.
 
 Before the rounds, the stack env's IK cache is filled for every workspace cell (a one-time
 cost per process, reported as ``ik_cache_fill_s``), so the rounds measure steady state.
@@ -39,26 +42,35 @@ sys.path.insert(0, str(REPO))  # run from a checkout without installing
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 import sim_bridge.envs  # noqa: E402,F401 - registers the env ids
+from sim_bridge.assembly.env import AssemblyEnv  # noqa: E402
+from sim_bridge.assembly.expert import AssemblyExpert  # noqa: E402
 from sim_bridge.stacking.env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
 
 REPORT_ACTIONS_PER_S = 0.17  # the report's SAC-Q on a Toyota HSR in Gazebo (its number)
 
 
-def _rate(env: gym.Env, seconds: float) -> dict[str, float]:
-    """Random-action steps per second (wall and CPU time) over at least ``seconds``."""
+def _rate(env: gym.Env, seconds: float, policy=None) -> dict[str, float]:
+    """Steps per second (wall and CPU time) over at least ``seconds``, with random actions or
+    ``policy(obs)``'s."""
     n, t0, c0 = 0, time.perf_counter(), time.process_time()
+    obs = getattr(env, "_bench_obs", None)
     while True:
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        action = env.action_space.sample() if policy is None or obs is None else policy(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
         n += 1
         if terminated or truncated:
-            env.reset()
+            obs, _ = env.reset()
+        env._bench_obs = obs
         dt = time.perf_counter() - t0
         if dt >= seconds:
             return {"wall": n / dt, "cpu": n / max(time.process_time() - c0, 1e-9)}
 
 
-def fill_ik_cache(env: StackEnv) -> tuple[int, float]:
+ASSEMBLY_GOAL_ACTIONS_PER_S = 100.0
+
+
+def fill_ik_cache(env) -> tuple[int, float]:
     """Solve the IK of every workspace cell; returns (cells, seconds)."""
     t0 = time.perf_counter()
     ranges = [range(lo, hi + 1) for lo, hi in zip(env.cell_low, env.cell_high)]
@@ -81,16 +93,20 @@ def main(argv: list[str] | None = None) -> int:
         "stack_state": StackEnv(obs_mode="state"),
         "stack_image": StackEnv(obs_mode="image"),
         "tabletop_skill_A": gym.make("skillgraph/TabletopSkill-v0", skill="A"),
+        "assembly_state": AssemblyEnv(obs_mode="state"),
+        "assembly_expert": AssemblyEnv(obs_mode="state"),
     }
+    policies = {"assembly_expert": AssemblyExpert().act}
     n_cells, fill_s = fill_ik_cache(envs["stack_state"])
+    n_cells_asm, fill_s_asm = fill_ik_cache(envs["assembly_state"])
     for name, env in envs.items():
-        env.reset(seed=0)
+        env._bench_obs, _ = env.reset(seed=0)
         env.action_space.seed(0)
-        _rate(env, 0.3)  # warm-up
+        _rate(env, 0.3, policies.get(name))  # warm-up
     rounds = []
     try:
         for r in range(args.rounds):
-            row = {name: _rate(env, args.seconds) for name, env in envs.items()}
+            row = {name: _rate(env, args.seconds, policies.get(name)) for name, env in envs.items()}
             rounds.append(row)
             print(f"round {r + 1}/{args.rounds}: " + ", ".join(f"{k} {v['wall']:.0f}/s" for k, v in row.items()),
                   flush=True)
@@ -108,7 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         "stack_image_vs_report": med(lambda row: row["stack_image"]["wall"] / REPORT_ACTIONS_PER_S),
         "stack_state_vs_tabletop": med(lambda row: row["stack_state"]["wall"] / row["tabletop_skill_A"]["wall"]),
         "stack_image_vs_tabletop": med(lambda row: row["stack_image"]["wall"] / row["tabletop_skill_A"]["wall"]),
+        "assembly_state_vs_stack_state": med(lambda row: row["assembly_state"]["wall"] / row["stack_state"]["wall"]),
+        "assembly_expert_vs_stack_state": med(lambda row: row["assembly_expert"]["wall"] / row["stack_state"]["wall"]),
     }
+    goals = {"assembly_actions_per_s_min": ASSEMBLY_GOAL_ACTIONS_PER_S,
+             "assembly_state_met": median["assembly_state_actions_per_s"] >= ASSEMBLY_GOAL_ACTIONS_PER_S,
+             "assembly_expert_met": median["assembly_expert_actions_per_s"] >= ASSEMBLY_GOAL_ACTIONS_PER_S}
     result = {
         "benchmark": "bench/sacq_env.py",
         "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -119,15 +140,18 @@ def main(argv: list[str] | None = None) -> int:
         "report_note": "SAC-Q on a Toyota HSR in Gazebo, as stated in the report (not measured here)",
         "params": {"rounds": args.rounds, "seconds": args.seconds, "actions": "uniform random",
                    "stack_physics_substeps_per_action": SUBSTEPS_PER_ACTION, "stack_max_steps": 120,
-                   "tabletop_env": "skillgraph/TabletopSkill-v0 skill=A, state observations"},
-        "ik_cache": {"cells": n_cells, "ik_cache_fill_s": fill_s},
+                   "tabletop_env": "skillgraph/TabletopSkill-v0 skill=A, state observations",
+                   "assembly_max_steps": 300, "assembly_expert_order": "forward"},
+        "ik_cache": {"cells": n_cells, "ik_cache_fill_s": fill_s, "assembly_cells": n_cells_asm,
+                     "assembly_ik_cache_fill_s": fill_s_asm},
         "median": median,
         "ratios": ratios,
+        "goals": goals,
         "rounds": rounds,
     }
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({"median": median, "ratios": ratios, "ik_cache": result["ik_cache"]}, indent=2))
+    print(json.dumps({"median": median, "ratios": ratios, "goals": goals, "ik_cache": result["ik_cache"]}, indent=2))
     print(f"saved {args.out}")
     return 0
 

@@ -50,7 +50,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     d = SACQConfig(obs_dim=1)  # defaults shown in --help come from the config itself
     p = subparsers.add_parser("sac-q", help="SAC-Q / SAC-U / main-only (Scheduled Auxiliary Control) on the "
-                                            "stacking env", description=__doc__,
+                                            "stacking or gear-assembly env", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, required=True, help="env actions to collect (evaluation not counted)")
     p.add_argument("--seed", type=int, default=0, help="seed of networks, scheduler, actions and resets (default 0)")
@@ -60,7 +60,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint (same settings; --steps is the total)")
-    p.add_argument("--env-id", default=DEFAULT_ENV, help=f"gymnasium id (default {DEFAULT_ENV})")
+    p.add_argument("--env-id", default=DEFAULT_ENV,
+                   help=f"gymnasium id: {DEFAULT_ENV} or skillgraph/Assembly-v0 (the gear scene); the env names "
+                        f"its intentions and horizon (default {DEFAULT_ENV})")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
                    help="learn from these recorded bags (or folders of bags) with no simulator; --steps = updates")
     p.add_argument("--mix", type=float, default=None, metavar="P",
@@ -68,7 +70,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "from the bags' episodes (default: learn from the bags only, no simulator)")
     p.add_argument("--demo-episodes", type=int, default=None, metavar="N",
                    help="with --mix: use only the first N recorded episodes (default: all)")
-    p.add_argument("--max-steps", type=int, default=d.horizon, help=f"episode horizon in actions (default {d.horizon})")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="episode horizon in actions (default: the env's: 120 for stacking, 300 for assembly)")
     g = p.add_argument_group("SAC-Q")
     g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
     g.add_argument("--eta", type=float, default=d.eta, help=f"scheduler temperature (default {d.eta})")
@@ -108,15 +111,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _make_env(env_id: str, max_steps: int):
+def _make_env(env_id: str, max_steps: int | None):
     import gymnasium
 
     import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
 
     try:
-        return gymnasium.make(env_id, max_steps=max_steps)
+        env = gymnasium.make(env_id, **({} if max_steps is None else {"max_steps": max_steps}))
     except gymnasium.error.Error as exc:
         raise SkillgraphError(f"cannot make env {env_id!r}: {exc}") from exc
+    if not hasattr(env.unwrapped, "intentions") or not hasattr(env.unwrapped, "max_steps"):
+        env.close()
+        raise SkillgraphError(f"env {env_id!r} does not say its intentions and horizon (env.intentions, "
+                              f"env.max_steps): not a SAC-Q scene")
+    return env
 
 
 def main(args: argparse.Namespace) -> int:
@@ -126,7 +134,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         seed = check_seed(args.seed, "--seed")
         for name in ("steps", "max_steps", "eval_every"):
-            if getattr(args, name) < 1:
+            if getattr(args, name) is not None and getattr(args, name) < 1:
                 raise SkillgraphError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
         if args.eval_episodes < 0:
             raise SkillgraphError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
@@ -145,11 +153,14 @@ def main(args: argparse.Namespace) -> int:
             raise SkillgraphError("--mix needs --from-bags (the recorded episodes to mix in)")
         if args.from_bags and mix is None:
             return _from_bags(args, seed, out)
-        demos, sources = _demos(args.from_bags, args.demo_episodes) if args.from_bags else (None, None)
         env = _make_env(args.env_id, args.max_steps)
         try:
-            cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n))
-        except (SkillgraphError, AttributeError, TypeError):
+            scene = env.unwrapped
+            demos, sources = (_demos(args.from_bags, args.demo_episodes, tuple(scene.intentions))
+                              if args.from_bags else (None, None))
+            cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n),
+                          tuple(scene.intentions), scene.main_intention, int(scene.max_steps))
+        except (SkillgraphError, ValueError, AttributeError, TypeError):
             env.close()
             raise
         made = [env]  # the env made above (to read its spaces) is the one training uses
@@ -169,16 +180,18 @@ def main(args: argparse.Namespace) -> int:
     return 0 if summary["stopped"] is None else 1
 
 
-def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
+def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, intentions: tuple[str, ...],
+            main: str, horizon: int):
     from skillgraph.sacq.agent import SACQConfig
 
     try:
-        return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, hidden=tuple(args.hidden),
+        return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
+                          hidden=tuple(args.hidden),
                           head_hidden=args.head_hidden, twin=not args.no_twin, lr_actor=args.lr,
                           lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
                           batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
                           seed=seed, method=args.method, xi=args.xi, eta=args.eta,
-                          scheduler_lr=args.scheduler_lr, horizon=args.max_steps,
+                          scheduler_lr=args.scheduler_lr, horizon=horizon,
                           update_every=args.update_every, updates_per_round=args.updates_per_round,
                           learning_starts=args.learning_starts, buffer_size=args.buffer_size,
                           eval_greedy=args.eval_greedy, extra={"env_id": args.env_id})
@@ -186,7 +199,7 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int):
         raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
 
 
-def _demos(paths: list[Path], limit: int | None = None):
+def _demos(paths: list[Path], limit: int | None, intentions: tuple[str, ...]):
     """The complete episodes of the bags under ``paths`` (refused with the reason when a bag has no
     behaviour probabilities or a different action set), the first ``limit`` of them in bag and
     episode order when given, and the bags' names."""
@@ -194,9 +207,9 @@ def _demos(paths: list[Path], limit: int | None = None):
     from skillgraph.sacq.bag import read_trajectories
 
     bags = find_bags(paths)
-    demos = [tr for b in bags for tr in read_trajectories(b).trajectories]
+    demos = [tr for b in bags for tr in read_trajectories(b, intentions).trajectories]
     if not demos:
-        raise SkillgraphError(f"no complete stacking episodes in {', '.join(map(str, bags))}")
+        raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
     if limit is not None:
         if limit < 1:
             raise SkillgraphError(f"--demo-episodes must be >= 1, got {limit}")
@@ -210,14 +223,16 @@ def _demos(paths: list[Path], limit: int | None = None):
 def _from_bags(args: argparse.Namespace, seed: int, out: Path) -> int:
     from skillgraph.sacngmm.rollout_bag import find_bags
     from skillgraph.sacq.bag import read_trajectories
-    from skillgraph.sacq.intentions import N_ACTIONS
+    from skillgraph.sacq.intentions import N_ACTIONS, main_of
     from skillgraph.sacq.train import train_sacq_from_bags
 
     bags = find_bags(args.from_bags)
-    first = next((tr for b in bags for tr in read_trajectories(b).trajectories), None)
-    if first is None:
-        raise SkillgraphError(f"no complete stacking episodes in {', '.join(map(str, bags))}")
-    cfg = _config(args, seed, int(first.obs.shape[1]), N_ACTIONS)
+    got = next((g for g in (read_trajectories(b) for b in bags) if g.trajectories), None)
+    if got is None:
+        raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
+    first = got.trajectories[0]
+    horizon = args.max_steps if args.max_steps is not None else len(first)
+    cfg = _config(args, seed, int(first.obs.shape[1]), N_ACTIONS, got.intentions, main_of(got.intentions), horizon)
     summary = train_sacq_from_bags(cfg, bags, args.steps, out, progress=not args.no_progress)
     print(json.dumps({k: summary[k] for k in ("episodes", "steps", "dropped_partial", "updates", "wall_s",
                                               "stopped")}, indent=1))

@@ -32,10 +32,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sim_bridge.robot.grid_actions import apply_action, cell_limits
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
 from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
 from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
-from skillgraph.sacq.intentions import ACTIONS, INTENTIONS, N_ACTIONS, action_index
+from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS
 
 # Flat state observation: (name, size) in order.
 STATE_LAYOUT: tuple[tuple[str, int], ...] = (
@@ -62,8 +63,6 @@ START_POSITION_M = np.array([0.50, 0.0, 0.11])
 # y -0.15..0.15, z 0.02..0.14: small, so random exploration meets the cubes (see _cell_limits).
 WORKSPACE_LOW_M = np.array([0.38, -0.15, 0.02])
 WORKSPACE_HIGH_M = np.array([0.62, 0.15, 0.14])
-_MOVES = {0: (0, 1), 1: (0, -1), 2: (1, 1), 3: (1, -1), 4: (2, 1), 5: (2, -1)}  # action -> (axis, sign)
-OPEN, CLOSE = ACTIONS.index("open"), ACTIONS.index("close")
 
 # Joint bounds of the observation: the Panda URDF's limits, padded ~0.07 rad where the
 # position motors may overshoot them a little.
@@ -93,6 +92,9 @@ class StackEnv(gym.Env):
     """Stack the green cube on the red one with 8 discrete actions (see the module docstring)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+    # What SAC-Q reads from the env: the order of info["rewards"] and its main task.
+    intentions: tuple[str, ...] = INTENTIONS
+    main_intention = "stack"
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 120, step_m: float = 0.03,
                  reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
@@ -147,9 +149,7 @@ class StackEnv(gym.Env):
 
     def _cell_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Integer cell bounds of the workspace box for this step size."""
-        low = np.ceil((WORKSPACE_LOW_M - GRID_ORIGIN) / self.step_m - 1e-9).astype(int)
-        high = np.floor((WORKSPACE_HIGH_M - GRID_ORIGIN) / self.step_m + 1e-9).astype(int)
-        return low, high
+        return cell_limits(WORKSPACE_LOW_M, WORKSPACE_HIGH_M, GRID_ORIGIN, self.step_m)
 
     # -- observation / rewards ----------------------------------------------------------
     def _read(self) -> tuple[np.ndarray, np.ndarray, StackState]:
@@ -208,14 +208,8 @@ class StackEnv(gym.Env):
         physics steps; returns the stack reward, terminated=False, truncated at max_steps."""
         if self._cell is None:
             raise RuntimeError("call reset() before step()")
-        a = action_index(action)
-        if a in _MOVES:
-            axis, sign = _MOVES[a]
-            self._cell[axis] = np.clip(self._cell[axis] + sign, self.cell_low[axis], self.cell_high[axis])
-        elif a == OPEN:
-            self._gripper_target_m = MAX_GRIPPER_WIDTH_M
-        else:
-            self._gripper_target_m = 0.0
+        self._gripper_target_m = apply_action(action, self._cell, self._gripper_target_m, self.cell_low,
+                                              self.cell_high)
         self.world.step(self.world.grid_position(self._cell), self._gripper_target_m, SUBSTEPS_PER_ACTION)
         self._steps += 1
         joints, velocities, s = self._read()

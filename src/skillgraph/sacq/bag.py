@@ -1,6 +1,6 @@
 """SAC-Q trajectories from a recorded bag, for off-policy training with no simulator.
 
-A bag of the stacking graph (``skillgraph run --scene stack --record``) holds the four
+A bag of a SAC-Q graph (``skillgraph run --scene stack|assembly --record``) holds the four
 ``/sacq/*`` records of ``skillgraph.wire.sacq``: observation T, the action taken at T
 with its behaviour probability b and the intention that acted, the rewards of every
 intention for step T with the episode's terminated/truncated flags, and observation T+1.
@@ -36,7 +36,7 @@ class Trajectory:
     actions: np.ndarray  # (T,) int64
     behaviour_probs: np.ndarray  # (T,) float64
     intentions: np.ndarray  # (T,) int64
-    rewards: np.ndarray  # (T, len(INTENTIONS)) float32
+    rewards: np.ndarray  # (T, number of the scene's intentions) float32
     terminated: np.ndarray  # (T,) bool
     truncated: np.ndarray  # (T,) bool
 
@@ -49,21 +49,35 @@ class BagTrajectories:
     trajectories: list[Trajectory] = field(default_factory=list)
     dropped_partial: int = 0  # episodes the bag holds only a part of
     missing_actions: int = 0  # steps of dropped episodes whose action (and b) the bag lacks
+    intentions: tuple[str, ...] = INTENTIONS  # the scene's intentions, in reward order, as recorded
 
 
-def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None) -> dict[tuple[int, int], tuple]:
+def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None,
+             intentions: tuple[str, ...] = INTENTIONS) -> dict[tuple[int, int], tuple]:
     out = {}
     for i, (_, m) in enumerate(msgs.get(topic, [])):
         try:
-            values, data = parse_record(m, kind, size)
+            values, data = parse_record(m, kind, size, intentions)
         except RecordError as exc:
             raise BagError(f"bag {bag}: {topic} message {i}: {exc}") from exc
         out[(values["episode"], values["step"])] = (values, data)
     return out
 
 
-def read_trajectories(path: str | Path) -> BagTrajectories:
-    """Every complete episode of a stacking bag, by episode number (see module docstring)."""
+def _recorded_intentions(bag: Path, msgs) -> tuple[str, ...]:
+    """The intention set named by the bag's first rewards record (its scene's)."""
+    _, first = msgs[tn.SACQ_REWARDS][0]
+    try:
+        values, _ = parse_record(first, "rewards", intentions=None)
+    except RecordError as exc:
+        raise BagError(f"bag {bag}: {tn.SACQ_REWARDS} message 0: {exc}") from exc
+    return tuple(str(values["intentions"]).split(","))
+
+
+def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = None) -> BagTrajectories:
+    """Every complete episode of a bag of a SAC-Q graph (stacking or assembly), by episode
+    number (see module docstring). The scene's intentions come from the bag's rewards records;
+    with ``intentions`` given, a bag of another intention set is refused with both named."""
     bag = Path(path)
     msgs, _ = read_bag_and_custom_data(bag, tn.SACQ_TOPICS)
     if not msgs.get(tn.SACQ_OBSERVATION) or not msgs.get(tn.SACQ_REWARDS):
@@ -73,10 +87,14 @@ def read_trajectories(path: str | Path) -> BagTrajectories:
         raise BehaviourProbabilityError(
             f"bag {bag} has no {tn.SACQ_ACTION} records: without the actions and their behaviour "
             f"probabilities b(a|s) it cannot be used for Retrace")
+    recorded = _recorded_intentions(bag, msgs)
+    if intentions is not None and tuple(intentions) != recorded:
+        raise BagError(f"bag {bag} records the intentions {','.join(recorded)}; expected {','.join(intentions)} "
+                       f"(a bag of another scene)")
     obs = _records(bag, msgs, tn.SACQ_OBSERVATION, "observation")
     actions = _records(bag, msgs, tn.SACQ_ACTION, "action", 2)
-    rewards = _records(bag, msgs, tn.SACQ_REWARDS, "rewards", len(INTENTIONS))
-    result = BagTrajectories()
+    rewards = _records(bag, msgs, tn.SACQ_REWARDS, "rewards", len(recorded), recorded)
+    result = BagTrajectories(intentions=recorded)
     for ep in sorted({e for e, _ in rewards}):
         steps = sorted(s for e, s in rewards if e == ep)
         t = len(steps)
@@ -95,7 +113,8 @@ def read_trajectories(path: str | Path) -> BagTrajectories:
         if not np.array_equal(acts, np.round(acts)) or acts.min() < 0 or acts.max() >= N_ACTIONS:
             raise BagError(f"bag {bag}: episode {ep} has action indices outside 0..{N_ACTIONS - 1}")
         try:
-            ints = np.array([intention_index(actions[(ep, s)][0]["intention"]) for s in range(t)], np.int64)
+            ints = np.array([intention_index(actions[(ep, s)][0]["intention"], recorded) for s in range(t)],
+                            np.int64)
         except IntentionError as exc:
             raise BagError(f"bag {bag}: episode {ep}: {exc}") from exc
         dims = {obs[(ep, s)][1].size for s in range(t + 1)}
@@ -117,11 +136,12 @@ def read_trajectories(path: str | Path) -> BagTrajectories:
     return result
 
 
-def fill_trajectory_replay(bags: Iterable[str | Path], replay) -> tuple[int, int]:
+def fill_trajectory_replay(bags: Iterable[str | Path], replay,
+                           intentions: tuple[str, ...] | None = None) -> tuple[int, int]:
     """Add every complete episode of ``bags`` to a ``TrajectoryReplay``; (episodes, steps)."""
     episodes = steps = 0
     for bag in bags:
-        for tr in read_trajectories(bag).trajectories:
+        for tr in read_trajectories(bag, intentions).trajectories:
             replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
                                   tr.terminated, tr.truncated, tr.obs[1:])
             episodes += 1

@@ -6,9 +6,12 @@ thing in the env, the agent, a checkpoint and a bag.
 
 from __future__ import annotations
 
+import numpy as np
+
 from skillgraph.errors import SkillgraphError
 
-# Auxiliary intentions first, the main task last (SAC-Q learns one head per entry). The
+# Auxiliary intentions first, the main task last (SAC-Q learns one head per entry; every
+# scene keeps this convention: the gear scene's set is in sim_bridge.assembly.rewards). The
 # report's Reach, Move, Lift, plus Hover (the green box held above the red one): without
 # it the step from "lifted" to "stacked" is ~8 right actions in a row that random
 # exploration never finds (measured: 0 stack rewards in 150K actions with the report's set).
@@ -34,15 +37,34 @@ class IntentionError(SkillgraphError, ValueError):
     """An intention name or index that does not exist."""
 
 
-def intention_index(name: str | int) -> int:
-    """Index of an intention given by name ("lift") or index; IntentionError otherwise."""
-    if isinstance(name, int) and not isinstance(name, bool):
-        if 0 <= name < len(INTENTIONS):
-            return name
-        raise IntentionError(f"intention index {name} out of range 0..{len(INTENTIONS) - 1}")
-    if isinstance(name, str) and name in INTENTIONS:
-        return INTENTIONS.index(name)
-    raise IntentionError(f"unknown intention {name!r}: expected one of {', '.join(INTENTIONS)}")
+def intention_index(name: str | int, intentions: tuple[str, ...] = INTENTIONS) -> int:
+    """Index of an intention given by name ("lift") or index in ``intentions`` (the stacking
+    set by default; another scene passes its own); IntentionError otherwise."""
+    if isinstance(name, (int, np.integer)) and not isinstance(name, bool):
+        if 0 <= name < len(intentions):
+            return int(name)
+        raise IntentionError(f"intention index {name} out of range 0..{len(intentions) - 1}")
+    if isinstance(name, str) and name in intentions:
+        return intentions.index(name)
+    shown = ", ".join(intentions) if len(intentions) <= 8 else ", ".join(intentions[:8]) + ", ..."
+    raise IntentionError(f"unknown intention {name!r}: expected one of {shown}")
+
+
+def main_of(intentions) -> str:
+    """A scene's main task: the last of its intentions (auxiliaries first, by convention)."""
+    return check_intentions(intentions)[-1]
+
+
+def check_intentions(intentions, main: str | None = None) -> tuple[str, ...]:
+    """A scene's intention names as a tuple: non-empty, unique strings, ``main`` among them."""
+    names = tuple(intentions)
+    if not names or not all(isinstance(n, str) and n for n in names):
+        raise IntentionError(f"intentions must be a non-empty list of names, got {intentions!r}")
+    if len(set(names)) != len(names):
+        raise IntentionError(f"intentions must be unique, got {list(names)}")
+    if main is not None and main not in names:
+        raise IntentionError(f"main intention {main!r} is not among the intentions {list(names)}")
+    return names
 
 
 def action_index(action) -> int:

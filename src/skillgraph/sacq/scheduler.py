@@ -22,16 +22,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX, IntentionError, intention_index
+from skillgraph.sacq.intentions import (
+    INTENTIONS,
+    MAIN_INTENTION,
+    IntentionError,
+    check_intentions,
+    intention_index,
+)
 
 SCHEDULER_FORMAT = "skillgraph-scheduler"
-
-
-def _indices(seq: Sequence[str | int], where: str) -> tuple[int, ...]:
-    try:
-        return tuple(intention_index(x) for x in seq)
-    except IntentionError as exc:
-        raise IntentionError(f"{where}: {exc}") from None
 
 
 def segment_returns(main_rewards: Sequence[float] | np.ndarray, xi: int, gamma: float) -> np.ndarray:
@@ -61,9 +60,8 @@ class Scheduler:
     kind = "base"
 
     def __init__(self, intentions: Sequence[str] = INTENTIONS, xi: int = 40, horizon: int = 120) -> None:
-        if tuple(intentions) != INTENTIONS:
-            # Indices are shared with the env's reward vector and the agent's heads.
-            raise IntentionError(f"scheduler intentions {tuple(intentions)} differ from {INTENTIONS}")
+        # Indices are shared with the env's reward vector and the agent's heads: the scene's order.
+        intentions = check_intentions(intentions)
         if xi < 1 or horizon < 1:
             raise ValueError(f"xi and horizon must be >= 1, got xi={xi}, horizon={horizon}")
         self.intentions = tuple(intentions)
@@ -71,6 +69,12 @@ class Scheduler:
         self.xi = int(xi)
         self.horizon = int(horizon)
         self.n_points = -(-self.horizon // self.xi)  # H: scheduling points per episode
+
+    def _indices(self, seq: Sequence[str | int], where: str) -> tuple[int, ...]:
+        try:
+            return tuple(intention_index(x, self.intentions) for x in seq)
+        except IntentionError as exc:
+            raise IntentionError(f"{where}: {exc}") from None
 
     def probabilities(self, history: Sequence[str | int]) -> np.ndarray:
         raise NotImplementedError
@@ -82,7 +86,7 @@ class Scheduler:
 
     def update(self, intentions: Sequence[str | int], main_rewards: Sequence[float] | np.ndarray) -> None:
         """Learn from one finished episode (its scheduled intentions, its per-step main rewards)."""
-        _indices(intentions, "update: intentions")
+        self._indices(intentions, "update: intentions")
 
     def state_dict(self) -> dict[str, Any]:
         return {"format": SCHEDULER_FORMAT, "kind": self.kind, "intentions": list(self.intentions),
@@ -106,7 +110,7 @@ class UniformScheduler(Scheduler):
     kind = "uniform"
 
     def probabilities(self, history: Sequence[str | int]) -> np.ndarray:
-        _indices(history, "probabilities: history")
+        self._indices(history, "probabilities: history")
         return np.full(self.k, 1.0 / self.k)
 
 
@@ -115,19 +119,19 @@ class FixedScheduler(Scheduler):
 
     kind = "fixed"
 
-    def __init__(self, intention: str | int = MAIN_INDEX, intentions: Sequence[str] = INTENTIONS, xi: int = 40,
+    def __init__(self, intention: str | int = MAIN_INTENTION, intentions: Sequence[str] = INTENTIONS, xi: int = 40,
                  horizon: int = 120) -> None:
         super().__init__(intentions, xi, horizon)
-        self.intention = intention_index(intention)
+        self.intention = intention_index(intention, self.intentions)
 
     def probabilities(self, history: Sequence[str | int]) -> np.ndarray:
-        _indices(history, "probabilities: history")
+        self._indices(history, "probabilities: history")
         p = np.zeros(self.k)
         p[self.intention] = 1.0
         return p
 
     def choose(self, history: Sequence[str | int], rng: np.random.Generator) -> int:
-        _indices(history, "choose: history")
+        self._indices(history, "choose: history")
         return self.intention  # draws nothing: rng streams stay as without a scheduler
 
     def state_dict(self) -> dict[str, Any]:
@@ -135,7 +139,7 @@ class FixedScheduler(Scheduler):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
-        if intention_index(state.get("intention", "")) != self.intention:
+        if intention_index(state.get("intention", ""), self.intentions) != self.intention:
             raise IntentionError(f"scheduler state fixes {state.get('intention')!r}, "
                                  f"this one {self.intentions[self.intention]!r}")
 
@@ -162,7 +166,7 @@ class BoltzmannScheduler(Scheduler):
 
     def values(self, history: Sequence[str | int]) -> np.ndarray:
         """Q_S(history, .): the estimated main return of each next choice (zeros if unseen)."""
-        h = _indices(history, "values: history")
+        h = self._indices(history, "values: history")
         return self.table.get(h, np.zeros(self.k)).copy()
 
     def probabilities(self, history: Sequence[str | int]) -> np.ndarray:
@@ -171,7 +175,7 @@ class BoltzmannScheduler(Scheduler):
         return z / z.sum()
 
     def update(self, intentions: Sequence[str | int], main_rewards: Sequence[float] | np.ndarray) -> None:
-        seq = _indices(intentions, "update: intentions")
+        seq = self._indices(intentions, "update: intentions")
         returns = segment_returns(main_rewards, self.xi, self.gamma)
         if len(seq) < len(returns):
             raise ValueError(f"update: {len(main_rewards)} steps with xi={self.xi} reach {len(returns)} scheduling "
@@ -195,7 +199,7 @@ class BoltzmannScheduler(Scheduler):
         table, visits = {}, {}
         for name, store, dtype in (("table", table, np.float64), ("visits", visits, np.int64)):
             for key, row in state.get(name, {}).items():
-                h = _indices(key.split(",") if key else [], f"scheduler state {name} key {key!r}")
+                h = self._indices(key.split(",") if key else [], f"scheduler state {name} key {key!r}")
                 arr = np.asarray(row, dtype)
                 if arr.shape != (self.k,) or not np.isfinite(arr).all():
                     raise ValueError(f"scheduler state {name}[{key!r}] must be {self.k} finite numbers, got {row}")
@@ -205,21 +209,25 @@ class BoltzmannScheduler(Scheduler):
 
 
 def make_scheduler(method: str, xi: int, horizon: int, eta: float = 1.0, lr: float = 0.1,
-                   gamma: float = 0.98) -> Scheduler:
-    """The scheduler of a SAC-X variant: "sac-q", "sac-u" or "main-only"."""
+                   gamma: float = 0.98, intentions: Sequence[str] = INTENTIONS,
+                   main: str = MAIN_INTENTION) -> Scheduler:
+    """The scheduler of a SAC-X variant: "sac-q", "sac-u" or "main-only", over a scene's
+    ``intentions`` (the stacking set by default) with its ``main`` task."""
+    intentions = check_intentions(intentions, main)
     if method == "sac-q":
-        return BoltzmannScheduler(xi=xi, horizon=horizon, eta=eta, lr=lr, gamma=gamma)
+        return BoltzmannScheduler(intentions, xi=xi, horizon=horizon, eta=eta, lr=lr, gamma=gamma)
     if method == "sac-u":
-        return UniformScheduler(xi=xi, horizon=horizon)
+        return UniformScheduler(intentions, xi=xi, horizon=horizon)
     if method == "main-only":
-        return FixedScheduler(MAIN_INDEX, xi=xi, horizon=horizon)
+        return FixedScheduler(main, intentions, xi=xi, horizon=horizon)
     raise ValueError(f"unknown method {method!r}: expected sac-q, sac-u or main-only")
 
 
 def scheduler_from_state(state: dict[str, Any]) -> Scheduler:
-    """Rebuild a scheduler saved with ``state_dict`` (JSON)."""
+    """Rebuild a scheduler saved with ``state_dict`` (JSON), over the intentions it names."""
     kind = state.get("kind")
-    common = dict(xi=int(state["xi"]), horizon=int(state["horizon"]))
+    common = dict(intentions=check_intentions(state.get("intentions", ())), xi=int(state["xi"]),
+                  horizon=int(state["horizon"]))
     if kind == "boltzmann":
         s: Scheduler = BoltzmannScheduler(**common, eta=state["eta"], lr=state["lr"], gamma=state["gamma"])
     elif kind == "uniform":

@@ -248,7 +248,8 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     state = _load_resume(out, cfg, demo_info) if resume else None
     if state is None:
         agent = SACQAgent(cfg)
-        scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
+        scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
+                                   intentions=cfg.intentions, main=cfg.main_intention)
         replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
     else:
         agent, scheduler = load_checkpoint(out / "agent", expect=cfg)
@@ -452,7 +453,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     t0 = time.perf_counter()
     trajectories, dropped = [], 0
     for bag in bags:
-        got = read_trajectories(bag)
+        got = read_trajectories(bag, cfg.intentions)
         trajectories += got.trajectories
         dropped += got.dropped_partial
     if not trajectories:
@@ -460,7 +461,8 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     replay = demo_replay(trajectories, cfg)  # refuses observations of another size
     steps = len(replay)
     agent = SACQAgent(cfg)
-    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma)
+    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
+                               intentions=cfg.intentions, main=cfg.main_intention)
     main = cfg.intentions.index(cfg.main_intention)
     for tr in trajectories:
         scheduler.update([int(i) for i in tr.intentions[::cfg.xi]], tr.rewards[:, main])

@@ -64,8 +64,10 @@ def make_label(kind: str, stamp_ns: int | None = None, **values: object) -> str:
     return ";".join(parts)
 
 
-def parse_label(label: str, kind: str) -> dict[str, object]:
-    """The values of a ``kind`` label (episode/step as int, flags as bool); RecordError otherwise."""
+def parse_label(label: str, kind: str, intentions: Sequence[str] | None = INTENTIONS) -> dict[str, object]:
+    """The values of a ``kind`` label (episode/step as int, flags as bool); RecordError otherwise.
+    A rewards label must name exactly ``intentions`` (the stacking set by default; None
+    accepts any scene's set, e.g. to learn which one a bag holds)."""
     parts = label.split(";")
     if parts[0] != kind:
         raise RecordError(f"label {label!r} is not a {kind} record")
@@ -97,8 +99,8 @@ def parse_label(label: str, kind: str) -> dict[str, object]:
             if kv[k] not in ("true", "false"):
                 raise RecordError(f"{kind} label {label!r}: {k}={kv[k]!r} is not true/false")
             out[k] = kv[k] == "true"
-    if kind == "rewards" and tuple(kv["intentions"].split(",")) != INTENTIONS:
-        raise RecordError(f"rewards label {label!r}: intentions must be {','.join(INTENTIONS)}")
+    if kind == "rewards" and intentions is not None and tuple(kv["intentions"].split(",")) != tuple(intentions):
+        raise RecordError(f"rewards label {label!r}: intentions must be {','.join(intentions)}")
     return out
 
 
@@ -108,15 +110,16 @@ def rewards_label(episode: int, step: int, terminated: bool, truncated: bool,
                       terminated=bool(terminated), truncated=bool(truncated))
 
 
-def parse_record(msg, kind: str, size: int | None = None):
+def parse_record(msg, kind: str, size: int | None = None, intentions: Sequence[str] | None = INTENTIONS):
     """(label values, data as float64 array) of a ``/sacq/*`` Float64MultiArray (rclpy's or
-    rosbags'); RecordError when the layout or the data length is wrong."""
+    rosbags'); RecordError when the layout or the data length is wrong (``intentions``: see
+    ``parse_label``)."""
     import numpy as np
 
     dims = list(msg.layout.dim)
     if len(dims) != 1:
         raise RecordError(f"{kind} record must have 1 layout dimension, got {len(dims)}")
-    values = parse_label(dims[0].label, kind)
+    values = parse_label(dims[0].label, kind, intentions)
     data = np.asarray(msg.data, dtype=np.float64)
     if dims[0].size != data.size or msg.layout.data_offset != 0:
         raise RecordError(f"{kind} record says {dims[0].size} values (offset {msg.layout.data_offset}) "
