@@ -31,17 +31,19 @@ def observation_to_msg(obs: np.ndarray, episode: int, step: int, stamp_ns: int |
 
 
 def intention_to_msg(intention: int, probabilities: np.ndarray, episode: int, step: int,
-                     stamp_ns: int | None = None) -> Float64MultiArray:
-    return _msg(make_label("intention", stamp_ns, name=INTENTIONS[intention], episode=episode, step=step),
+                     stamp_ns: int | None = None, intentions: Sequence[str] = INTENTIONS) -> Float64MultiArray:
+    """``intentions``: the scene's names (stacking's by default), indexed by ``intention``."""
+    return _msg(make_label("intention", stamp_ns, name=intentions[intention], episode=episode, step=step),
                 probabilities)
 
 
 def action_to_msg(action: int, behaviour_prob: float, intention: int, episode: int, step: int,
-                  stamp_ns: int | None = None) -> Float64MultiArray:
-    return _msg(make_label("action", stamp_ns, intention=INTENTIONS[intention], episode=episode, step=step),
+                  stamp_ns: int | None = None, intentions: Sequence[str] = INTENTIONS) -> Float64MultiArray:
+    return _msg(make_label("action", stamp_ns, intention=intentions[intention], episode=episode, step=step),
                 [float(action), float(behaviour_prob)])
 
 
 def rewards_to_msg(rewards: np.ndarray, episode: int, step: int, terminated: bool,
-                   truncated: bool, stamp_ns: int | None = None) -> Float64MultiArray:
-    return _msg(rewards_label(episode, step, terminated, truncated, stamp_ns=stamp_ns), rewards)
+                   truncated: bool, stamp_ns: int | None = None,
+                   intentions: Sequence[str] = INTENTIONS) -> Float64MultiArray:
+    return _msg(rewards_label(episode, step, terminated, truncated, intentions, stamp_ns=stamp_ns), rewards)

@@ -7,13 +7,15 @@ the action index and its behaviour probability b(a|s) under the intention's poli
 bag later. A policy that returns NaN is an error logged and counted; the step is
 answered with the last good action's index so the loop never stalls.
 
-``policy:=expert`` acts with the scripted stacking expert made epsilon-soft
+``policy:=expert`` acts with the scene's scripted expert (``scene:=stack`` or ``assembly``,
+``order:=`` for the assembly's) made epsilon-soft
 (``sim_bridge.stacking.expert.EpsilonSoftExpert``): the expert's action with probability
 1 - ``epsilon``, a uniform one otherwise, and b(a|s) = (1 - epsilon) [a = expert] +
 epsilon / 8 published with it, so its bags are demonstrations SAC-Q can learn from exactly.
 
     skillgraph-actor --ros-args -p checkpoint:=policies/sac_q/agent -p xi:=40
     skillgraph-actor --ros-args -p policy:=expert -p epsilon:=0.2
+    skillgraph-actor --ros-args -p policy:=expert -p scene:=assembly -p order:=reverse
 """
 
 from __future__ import annotations
@@ -28,12 +30,15 @@ from msgs_py import topics as T
 from policies import SAC_Q_AGENT
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
+from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng
 
 PARAMS = (
     Param("policy", "sac-q", "sac-q (the agent in checkpoint) or expert (the scripted expert, epsilon-soft)"),
     Param("epsilon", 0.2, "policy:=expert: probability of a uniform action instead of the expert's (0..1)"),
+    Param("scene", "stack", "the scene (stack or assembly): its expert, observation size and intentions"),
+    Param("order", "", "policy:=expert, scene:=assembly: forward, reverse or spacers-first (default forward)"),
     Param("checkpoint", "", "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
     Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
     Param("greedy", False, "take the most probable action instead of sampling"),
@@ -42,16 +47,18 @@ PARAMS = (
 
 
 class _ExpertPolicy:
-    """The scripted expert behind the agent's ``act`` interface (the intention is ignored: it stacks)."""
+    """The scene's scripted expert behind the agent's ``act`` interface (the intention is ignored:
+    it does the main task)."""
 
-    def __init__(self, epsilon: float) -> None:
+    def __init__(self, scene_name: str, epsilon: float, order: str = "") -> None:
         from types import SimpleNamespace
 
-        from sim_bridge.stacking.env import STATE_SIZE
-        from sim_bridge.stacking.expert import EpsilonSoftExpert, StackExpert
+        from sim_bridge.stacking.expert import EpsilonSoftExpert
 
-        self.policy = EpsilonSoftExpert(StackExpert(), epsilon)  # StackEnv's default cell and box sizes
-        self.cfg = SimpleNamespace(obs_dim=STATE_SIZE, method=f"expert (epsilon {epsilon:g})")
+        scene = sacq_scene(scene_name)
+        self.policy = EpsilonSoftExpert(scene.make_expert(order=order), epsilon)
+        self.cfg = SimpleNamespace(obs_dim=scene.state_size(), method=f"expert (epsilon {epsilon:g})",
+                                   intentions=scene.intentions())
 
     def act(self, obs, intention: int, rng, greedy: bool = False) -> tuple[int, float]:
         return self.policy.act(obs, rng)
@@ -64,10 +71,17 @@ class SACQActor(Node):
         if p["xi"] < 1:
             raise ParameterError("parameter 'xi' must be >= 1")
         self.p = p
+        try:
+            scene = sacq_scene(p["scene"])
+        except SkillgraphError as exc:
+            raise ParameterError(f"parameter 'scene': {exc}") from exc
         if p["policy"] == "expert":
             if not 0.0 <= p["epsilon"] <= 1.0:
                 raise ParameterError(f"parameter 'epsilon' must be in [0, 1], got {p['epsilon']}")
-            self.agent = _ExpertPolicy(p["epsilon"])
+            try:
+                self.agent = _ExpertPolicy(p["scene"], p["epsilon"], p["order"])
+            except (SkillgraphError, ValueError) as exc:
+                raise ParameterError(f"parameter 'order': {exc}") from exc
         elif p["policy"] == "sac-q":
             import torch
 
@@ -78,8 +92,12 @@ class SACQActor(Node):
                 self.agent = SACQAgent.load(p["checkpoint"] or SAC_Q_AGENT)
             except (SkillgraphError, OSError) as exc:
                 raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
+            if tuple(self.agent.cfg.intentions) != scene.intentions():
+                raise ParameterError(f"parameter 'checkpoint': the agent was trained with the intentions "
+                                     f"{','.join(self.agent.cfg.intentions)}, not the {p['scene']} scene's")
         else:
             raise ParameterError(f"parameter 'policy' must be sac-q or expert, got {p['policy']!r}")
+        self.intention_names = tuple(self.agent.cfg.intentions)
         self.rng = make_rng(p["seed"], "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
         self.pending: dict[tuple[int, int], object] = {}
@@ -111,7 +129,7 @@ class SACQActor(Node):
     def _on_intention(self, msg: Float64MultiArray) -> None:
         try:
             values, _ = sacq_msgs.parse_record(msg, "intention")
-            idx = intention_index(values["name"])
+            idx = intention_index(values["name"], self.intention_names)
         except SkillgraphError as exc:
             self.counters["malformed"] += 1
             self.get_logger().warning(f"malformed intention ignored: {exc}")
@@ -134,7 +152,7 @@ class SACQActor(Node):
                 self.counters["policy_errors"] += 1
                 self.get_logger().error(f"policy failed at episode {ep} step {step}: {exc}; last action repeated")
                 action, prob = self._last_action, 1.0
-            self.pub.publish(sacq_msgs.action_to_msg(action, prob, intention, ep, step, stamp))
+            self.pub.publish(sacq_msgs.action_to_msg(action, prob, intention, ep, step, stamp, self.intention_names))
             self.answered.add(key)
             self.counters["actions"] += 1
             # Memory stays bounded on long runs: older episodes are over.

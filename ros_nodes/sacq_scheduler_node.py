@@ -23,11 +23,12 @@ from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INDEX
+from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.seeding import make_rng
 
 PARAMS = (
-    Param("mode", "main", "main (always stack), checkpoint (the trained Boltzmann scheduler) or uniform"),
+    Param("mode", "main", "main (always the main task), checkpoint (the trained Boltzmann scheduler) or uniform"),
+    Param("scene", "stack", "the scene (stack or assembly): its intentions and main task"),
     Param("checkpoint", "", "SAC-Q agent folder whose scheduler.json mode:=checkpoint uses"),
     Param("xi", 40, "steps between scheduling decisions"),
     Param("seed", 0, "seed of the scheduler's choices"),
@@ -42,6 +43,11 @@ class SACQScheduler(Node):
             raise ParameterError("parameter 'xi' must be >= 1")
         self.p = p
         self.scheduler = None
+        try:
+            self.intentions = sacq_scene(p["scene"]).intentions()
+        except SkillgraphError as exc:
+            raise ParameterError(f"parameter 'scene': {exc}") from exc
+        self.main_index = len(self.intentions) - 1  # every scene lists its main task last
         if p["mode"] == "checkpoint":
             import json
 
@@ -52,6 +58,9 @@ class SACQScheduler(Node):
                 self.scheduler = scheduler_from_state(json.loads(f.read_text()))
             except (OSError, ValueError, KeyError) as exc:
                 raise ParameterError(f"parameter 'checkpoint': cannot read the scheduler {f}: {exc}") from exc
+            if self.scheduler.intentions != self.intentions:
+                raise ParameterError(f"parameter 'checkpoint': {f} schedules other intentions than the "
+                                     f"{p['scene']} scene's")
         elif p["mode"] not in ("main", "uniform"):
             raise ParameterError(f"parameter 'mode' must be main, checkpoint or uniform, got {p['mode']!r}")
         self.rng = make_rng(p["seed"], "parameter 'seed'")
@@ -62,12 +71,13 @@ class SACQScheduler(Node):
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
 
     def _probabilities(self, history: list[int]) -> np.ndarray:
+        k = len(self.intentions)
         if self.p["mode"] == "main":
-            probs = np.zeros(len(INTENTIONS))
-            probs[MAIN_INDEX] = 1.0
+            probs = np.zeros(k)
+            probs[self.main_index] = 1.0
             return probs
         if self.p["mode"] == "uniform":
-            return np.full(len(INTENTIONS), 1.0 / len(INTENTIONS))
+            return np.full(k, 1.0 / k)
         return self.scheduler.probabilities(history)
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
@@ -85,7 +95,7 @@ class SACQScheduler(Node):
         choice = int(min(np.searchsorted(np.cumsum(probs), self.rng.random(), side="right"), len(probs) - 1))
         history.append(choice)
         self.decided.add((ep, step))
-        self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step, values["stamp_ns"]))
+        self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step, values["stamp_ns"], self.intentions))
         self.counters["decisions"] += 1
         for old in [e for e in self.history if e < ep - 1]:  # keep memory bounded on long runs
             del self.history[old]

@@ -6,6 +6,7 @@
     skillgraph run --task "CA'" --seed 7 --refiner zero
     skillgraph run --scene stack --policy sac-q --episodes 10 --record   # box stacking, trained SAC-Q
     skillgraph run --scene stack --policy expert --episodes 100 --record   # epsilon-soft expert demonstrations
+    skillgraph run --scene assembly --policy expert --episodes 100 --record   # gear-assembly demonstrations
 
 The nodes run in one isolated ROS domain (a free ROS_DOMAIN_ID reserved for the run with
 ``ros_nodes.runtime.domains``, so runs and tests never share one, unless --domain-id;
@@ -68,11 +69,12 @@ NODE_MODULES = {
     "sequencer": "ros_nodes.sequencer_node",
     "recorder": "ros_nodes.recorder",
     "stack_bridge": "ros_nodes.stack_bridge_node",
+    "assembly_bridge": "ros_nodes.assembly_bridge_node",
     "sacq_scheduler": "ros_nodes.sacq_scheduler_node",
     "sacq_actor": "ros_nodes.sacq_actor_node",
 }
-STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "sacq_scheduler",
-              "sacq_actor", "recorder")  # recorder last
+STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "assembly_bridge",
+              "sacq_scheduler", "sacq_actor", "recorder")  # recorder last
 DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint
 GRACE_S = 10.0
 DEFAULT_AGENT = SAC_N_GMM_AGENT  # where a shipped SAC-N-GMM agent goes
@@ -98,7 +100,7 @@ class NodeProc:
 
 @dataclass
 class RunResult:
-    task: str  # the task string, or "stack" for the stacking scene
+    task: str  # the task string, or "stack" / "assembly" for a SAC-Q scene
     seed: int
     run_dir: Path
     result: dict | None = None
@@ -115,8 +117,8 @@ class RunResult:
     def table(self) -> str:
         if self.result is None:
             return f"task {self.task}: no result"
-        if self.result.get("scene") == "stack":
-            from ros_nodes.stack_bridge_node import format_result as format_stack
+        if self.result.get("scene") in ("stack", "assembly"):
+            from ros_nodes.sacq_bridge_node import format_result as format_stack
 
             return format_stack(self.result)
         from ros_nodes.sequencer_node import format_result
@@ -348,27 +350,41 @@ def _announce_external_recorder(domain_id: int, run_dir: Path, log) -> None:
 
 
 def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
-              scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 120,
+              scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 0,
               out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
               connect_timeout_s: float = 60.0, timeout_s: float = 600.0, external_recorder: bool = False,
-              policy: str = "sac-q", epsilon: float = 0.2, static_every: int = 0, log=print) -> RunResult:
-    """Run a trained SAC-Q agent on the stacking scene: stack_bridge + sacq_scheduler +
-    sacq_actor (+ recorder) as separate processes, ``episodes`` episodes in lockstep.
-    ``policy="expert"``: the scripted expert, epsilon-soft (``epsilon``), always on the main
-    intention -- with ``record`` its bags are demonstrations for ``skillgraph-train sac-q
+              policy: str = "sac-q", epsilon: float = 0.2, static_every: int = 0, scene: str = "stack",
+              order: str = "", log=print) -> RunResult:
+    """Run a trained SAC-Q agent on a SAC-Q scene (``stack``: box stacking, ``assembly``: the
+    gear assembly): <scene>_bridge + sacq_scheduler + sacq_actor (+ recorder) as separate
+    processes, ``episodes`` episodes in lockstep. ``policy="expert"``: the scene's scripted
+    expert, epsilon-soft (``epsilon``; ``order`` picks the assembly's valid order), always on the
+    main intention -- with ``record`` its bags are demonstrations for ``skillgraph-train sac-q
     --from-bags``. ``static_every`` > 0 publishes the static camera every that many actions
-    (for a video of the run). ``external_recorder`` as for :func:`run_task`."""
+    (for a video of the run). ``max_steps`` 0: the scene's horizon. ``external_recorder`` as for
+    :func:`run_task`."""
+    from sim_bridge.sacq_scenes import SCENES
+
     _check_domain_id(domain_id)
     _check_recorder_choice(record, external_recorder)
     seed = check_seed(seed)
     ckpt = Path(checkpoint)
+    if scene not in SCENES:
+        raise LaunchError(f"unknown SAC-Q scene {scene!r}: expected one of {', '.join(SCENES)}")
     if policy not in ("sac-q", "expert"):
-        raise LaunchError(f"--scene stack runs --policy sac-q or expert, not {policy}")
+        raise LaunchError(f"--scene {scene} runs --policy sac-q or expert, not {policy}")
+    if order and (policy != "expert" or scene != "assembly"):
+        raise LaunchError("--order picks the assembly expert's order: it needs --scene assembly --policy expert")
     if policy == "expert":
         if not 0.0 <= epsilon <= 1.0:
             raise LaunchError(f"--epsilon must be in [0, 1], got {epsilon}")
         if scheduler != "main":
-            raise LaunchError("--policy expert always acts on the main (stack) intention: use --scheduler main")
+            raise LaunchError(f"--policy expert always acts on the main ({scene}) intention: use --scheduler main")
+        if order:
+            from sim_bridge.assembly.expert import ORDERS
+
+            if order not in ORDERS:
+                raise LaunchError(f"--order must be one of {', '.join(sorted(ORDERS))}, got {order!r}")
     elif not (ckpt / "config.json").is_file():
         raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {ckpt}. Train one: "
                           f"skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
@@ -376,24 +392,27 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
         raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
     if episodes < 1:
         raise LaunchError("episodes must be >= 1")
-    run_dir = _new_run_dir(out, f"stack_seed{seed}")
+    bridge = f"{scene}_bridge"
+    run_dir = _new_run_dir(out, f"{scene}_seed{seed}")
     bag = run_dir / "bag" if record else None
     nodes: dict[str, dict] = {
-        "stack_bridge": {"seed": seed, "episodes": episodes, "max_steps": max_steps,
-                         "wait_for_subscribers": 2 + (record or external_recorder),
-                         "wait_for_recorder": record or external_recorder,
-                         "result_path": str(run_dir / "result.json"), "static_every": int(static_every)},
-        "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed},
-        "sacq_actor": ({"policy": "expert", "epsilon": float(epsilon), "xi": xi, "seed": seed} if policy == "expert"
-                       else {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed}),
+        bridge: {"seed": seed, "episodes": episodes, "max_steps": int(max_steps),
+                 "wait_for_subscribers": 2 + (record or external_recorder),
+                 "wait_for_recorder": record or external_recorder,
+                 "result_path": str(run_dir / "result.json"), "static_every": int(static_every)},
+        "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed, "scene": scene},
+        "sacq_actor": ({"policy": "expert", "epsilon": float(epsilon), "xi": xi, "seed": seed, "scene": scene,
+                        **({"order": order} if order else {})} if policy == "expert"
+                       else {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed, "scene": scene}),
     }
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True}
+    noun = "stacking" if scene == "stack" else "assembly"
     with _run_domain(domain_id, run_dir) as domain_id:
         if external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
-        return _run_graph(nodes, run_dir, domain_id, RunResult("stack", seed, run_dir, bag=bag), "stack_bridge",
-                          f"{episodes} stacking episodes", connect_timeout_s, timeout_s, log)
+        return _run_graph(nodes, run_dir, domain_id, RunResult(scene, seed, run_dir, bag=bag), bridge,
+                          f"{episodes} {noun} episodes", connect_timeout_s, timeout_s, log)
 
 
 def _new_run_dir(out: Path | str, name: str) -> Path:
@@ -522,8 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--task", default="ABCD", help="skills in order, e.g. ABCD or AB'C (default ABCD)")
     r.add_argument("--seed", type=int, default=0, help="start pose and scene seed (default 0)")
     r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
-    r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack"),
-                   help="tabletop: a skill task (default); stack: box stacking with SAC-Q")
+    r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack", "assembly"),
+                   help="tabletop: a skill task (default); stack: box stacking with SAC-Q; assembly: the gear "
+                        "assembly with SAC-Q")
     r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q", "expert"),
                    help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
                         f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there) or expert "
@@ -532,7 +552,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--epsilon", type=float, default=0.2,
                    help="stack, --policy expert: probability of a uniform action instead of the expert's, "
                         "recorded with each action's probability (default 0.2)")
-    r.add_argument("--episodes", type=int, default=10, help="stack: episodes to run (default 10)")
+    r.add_argument("--order", default="", help="assembly, --policy expert: the expert's valid order: forward "
+                                               "(shafts a, b, c), reverse or spacers-first (default forward)")
+    r.add_argument("--episodes", type=int, default=10, help="stack, assembly: episodes to run (default 10)")
     r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
                    help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
     r.add_argument("--scheduler", default="main", choices=("main", "checkpoint", "uniform"),
@@ -580,16 +602,17 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
-        if args.scene == "stack":
+        if args.scene in ("stack", "assembly"):
             if args.policy not in (None, "sac-q", "expert"):
-                raise LaunchError(f"--scene stack runs --policy sac-q or expert, not {args.policy}")
+                raise LaunchError(f"--scene {args.scene} runs --policy sac-q or expert, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
                             greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
                             external_recorder=args.wait_for_recorder, policy=args.policy or "sac-q",
-                            epsilon=args.epsilon, static_every=args.camera_every)
+                            epsilon=args.epsilon, static_every=args.camera_every, scene=args.scene,
+                            order=args.order)
         else:
             if args.policy in ("sac-q", "expert"):
-                raise LaunchError(f"--policy {args.policy} is for --scene stack")
+                raise LaunchError(f"--policy {args.policy} is for --scene stack or assembly")
             # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
             policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
             if args.policy is None:

@@ -1,0 +1,97 @@
+"""The SAC-Q scenes by name, for the graph's bridge and actor nodes and the launcher.
+
+``stack`` (``skillgraph/Stack-v0``): the green cube on the red one, 5 intentions, 120 actions.
+``assembly`` (``skillgraph/Assembly-v0``): three spacers and three gears on their shafts,
+19 intentions, 300 actions. Both share the eight discrete actions and the flat state
+observation layout of their env module; each has a scripted expert.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from skillgraph.errors import SkillgraphError
+
+
+class SceneError(SkillgraphError, ValueError):
+    """A SAC-Q scene name that does not exist, or an expert option it does not have."""
+
+
+@dataclass(frozen=True)
+class SacqScene:
+    name: str
+    env_id: str
+    noun: str  # what success is called in a run's log: "stacked", "assembled"
+    make_env: Callable[..., Any]
+    make_expert: Callable[..., Any]  # (**options) -> object with act(obs) -> int
+    state_size: Callable[[], int]
+    intentions: Callable[[], tuple[str, ...]]
+
+
+def _stack_env(max_steps: int | None = None, **kw):
+    from sim_bridge.stacking.env import StackEnv
+
+    return StackEnv(**({} if max_steps is None else {"max_steps": max_steps}), **kw)
+
+
+def _stack_expert(order: str = ""):
+    from sim_bridge.stacking.expert import StackExpert
+
+    if order:
+        raise SceneError(f"the stacking expert has no order (got {order!r}): it stacks green on red")
+    return StackExpert()  # StackEnv's default cell and box sizes
+
+
+def _stack_size() -> int:
+    from sim_bridge.stacking.env import STATE_SIZE
+
+    return STATE_SIZE
+
+
+def _stack_intentions() -> tuple[str, ...]:
+    from skillgraph.sacq.intentions import INTENTIONS
+
+    return INTENTIONS
+
+
+def _assembly_env(max_steps: int | None = None, **kw):
+    from sim_bridge.assembly.env import AssemblyEnv
+
+    return AssemblyEnv(**({} if max_steps is None else {"max_steps": max_steps}), **kw)
+
+
+def _assembly_expert(order: str = ""):
+    from sim_bridge.assembly.expert import ORDERS, AssemblyExpert
+
+    if order and order not in ORDERS:
+        raise SceneError(f"unknown assembly order {order!r}: expected one of {', '.join(sorted(ORDERS))}")
+    return AssemblyExpert(ORDERS[order or "forward"])
+
+
+def _assembly_size() -> int:
+    from sim_bridge.assembly.env import STATE_SIZE
+
+    return STATE_SIZE
+
+
+def _assembly_intentions() -> tuple[str, ...]:
+    from sim_bridge.assembly.rewards import INTENTIONS
+
+    return INTENTIONS
+
+
+SCENES: dict[str, SacqScene] = {
+    "stack": SacqScene("stack", "skillgraph/Stack-v0", "stacked", _stack_env, _stack_expert, _stack_size,
+                       _stack_intentions),
+    "assembly": SacqScene("assembly", "skillgraph/Assembly-v0", "assembled", _assembly_env, _assembly_expert,
+                          _assembly_size, _assembly_intentions),
+}
+
+
+def scene(name: str) -> SacqScene:
+    """The scene called ``name``; SceneError naming the known ones otherwise."""
+    try:
+        return SCENES[name]
+    except KeyError:
+        raise SceneError(f"unknown SAC-Q scene {name!r}: expected one of {', '.join(SCENES)}") from None
