@@ -15,6 +15,7 @@ import pytest
 
 from ros_helpers import reserve_domain_id
 from ros_nodes.cli.launcher import LaunchError, run_stack
+from sim_bridge.assembly.parts import PART_NAMES
 from sim_bridge.assembly.rewards import INTENTIONS, MAIN_INDEX
 from skillgraph.sacq.bag import read_trajectories
 
@@ -88,11 +89,15 @@ def test_trainer_learns_from_the_assembly_bag(assembly_run, tmp_path):
     mixed = tmp_path / "mixed"
     code = train_main(["sac-q", "--env-id", "skillgraph/Assembly-v0", "--from-bags", str(assembly_run.bag),
                        "--mix", "0.5", "--steps", "240", "--learning-starts", "120", "--max-steps", str(STEPS),
-                       "--xi", str(XI), "--hidden", "16", "16", "--eval-episodes", "0", "--eval-every", "240",
-                       "--no-progress", "--out", str(mixed)])
+                       "--xi", str(XI), "--hidden", "16", "16", "--eval-episodes", "1", "--eval-every", "240",
+                       "--eval-intentions", "main", "--no-progress", "--out", str(mixed)])
     assert code == 0
     summary = json.loads((mixed / "summary.json").read_text())
     assert summary["env_steps"] == 240 and summary["updates"] > 0
+    assert summary["eval_protocol"]["intentions"] == ["assemble"], "only the main head is evaluated"
+    rows = (mixed / "eval_parts.csv").read_text().splitlines()
+    assert rows[0] == "env_steps,intention,part,placed_at_end_rate"
+    assert {r.split(",")[2] for r in rows[1:]} == set(PART_NAMES) and {r.split(",")[0] for r in rows[1:]} == {"0", "240"}
 
 
 def test_a_bag_of_one_scene_is_refused_for_the_other(assembly_run, tmp_path, capsys):

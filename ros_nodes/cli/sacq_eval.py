@@ -1,4 +1,4 @@
-"""Held-out evaluation of SAC-Q agents on the stacking env: success of each intention's own head.
+"""Held-out evaluation of SAC-Q agents (stacking or gear assembly): success of each intention's own head.
 
     python -m ros_nodes.cli.sacq_eval recordings/train/sacq_demos/d100/sac-q-s0/agent \\
         --episodes 100 --first-seed 900000 --out recordings/eval/sac-q-demos
@@ -9,8 +9,10 @@ resets are drawn from the run's own generator, its evaluations use
 ``skillgraph.sacq.train.EVAL_SEED_OFFSET`` + 10000 x seed + i, expert demonstrations the
 seeds their ``skillgraph run --seed`` gave -- once acting greedily (argmax) and once
 sampling, each with the head of the main intention (stack) and, with ``--all-intentions``,
-every other head too. Success = the intention's reward fired at least once in the
-episode; "stacked at the end" is reported for the main task as well. Writes
+every other head too. The env is the one the agent was trained on (its config's ``env_id``).
+Success = the intention's reward fired at least once in the episode; success at the end
+(stacked / assembled when the episode ends) is reported too, and for the assembly each
+part's rate of being placed at the end. Writes
 ``results.json`` (per agent, mode and intention, with the seeds, the agent's provenance
 and the versions) and prints a table.
 """
@@ -29,26 +31,34 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng, versions
 
 
-def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int,
+def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
                    seed: int = 0) -> dict:
-    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``."""
-    from sim_bridge.stacking.env import StackEnv
+    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
+    (``max_steps`` None: the horizon the agent was trained with)."""
+    import gymnasium
+
+    import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
     from skillgraph.sacq.agent import SACQAgent
-    from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION
 
     agent = SACQAgent.load(agent_dir)
-    names = INTENTIONS if all_intentions else (MAIN_INTENTION,)
-    env = StackEnv(max_steps=max_steps)
-    out: dict = {"agent": str(agent_dir), "method": agent.cfg.method, "updates": agent.updates,
-                 "provenance": agent.cfg.extra, "modes": {}}
+    cfg = agent.cfg
+    intentions = tuple(cfg.intentions)
+    names = intentions if all_intentions else (cfg.main_intention,)
+    env_id = cfg.extra.get("env_id", "skillgraph/Stack-v0")
+    env = gymnasium.make(env_id, max_steps=max_steps or cfg.horizon).unwrapped
+    if tuple(env.intentions) != intentions:
+        env.close()
+        raise SkillgraphError(f"{agent_dir}: the agent's intentions differ from {env_id}'s")
+    out: dict = {"agent": str(agent_dir), "method": cfg.method, "updates": agent.updates, "env": env_id,
+                 "max_steps": env.max_steps, "provenance": cfg.extra, "modes": {}}
     t0 = time.perf_counter()
     try:
         for mode in ("greedy", "sampled"):
             rng = make_rng(seed, "--seed")
             res = {}
             for name in names:
-                k = INTENTIONS.index(name)
-                fired, stacked_end = [], []
+                k = intentions.index(name)
+                fired, stacked_end, placed = [], [], []
                 for ep in range(episodes):
                     obs, _ = env.reset(seed=first_seed + ep)
                     hit, info, done = False, {}, False
@@ -59,8 +69,15 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
                         done = terminated or truncated
                     fired.append(hit)
                     stacked_end.append(bool(info.get("success", False)))
+                    if "placed" in info:
+                        placed.append(set(info["placed"]))
                 res[name] = {"success_rate": float(np.mean(fired)), "successes": int(np.sum(fired)),
-                             "stacked_at_end_rate": float(np.mean(stacked_end))}
+                             "success_at_end_rate": float(np.mean(stacked_end))}
+                if env_id == "skillgraph/Stack-v0":
+                    res[name]["stacked_at_end_rate"] = res[name]["success_at_end_rate"]
+                if placed:
+                    res[name]["placed_at_end"] = {p: float(np.mean([p in s for s in placed]))
+                                                  for p in getattr(env, "part_names", sorted(set().union(*placed)))}
             out["modes"][mode] = res
     finally:
         env.close()
@@ -75,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per agent, mode and intention (default 100)")
     ap.add_argument("--first-seed", type=int, default=900_000,
                     help="first reset seed; held out from every training run (default 900000)")
-    ap.add_argument("--max-steps", type=int, default=120, help="episode horizon in actions (default 120)")
+    ap.add_argument("--max-steps", type=int, default=None,
+                    help="episode horizon in actions (default: the agent's training horizon)")
     ap.add_argument("--all-intentions", action="store_true", help="also evaluate every auxiliary head")
     ap.add_argument("--seed", type=int, default=0, help="seed of the sampled actions (default 0)")
     ap.add_argument("--out", type=Path, default=None, help="folder for results.json (default: print only)")
@@ -83,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_seed(args.first_seed, "--first-seed")
         check_seed(args.seed, "--seed")
-        if args.episodes < 1 or args.max_steps < 1:
+        if args.episodes < 1 or (args.max_steps is not None and args.max_steps < 1):
             raise SkillgraphError("--episodes and --max-steps must be >= 1")
         for a in args.agents:
             if not (a / "config.json").is_file():

@@ -105,6 +105,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
     e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
     e.add_argument("--eval-greedy", action="store_true", help="evaluate with argmax actions (default: sampled)")
+    e.add_argument("--eval-intentions", nargs="+", default=None, metavar="NAME",
+                   help="evaluate only these heads ('main' for the main task's; default: every trained head). "
+                        "The assembly has 19 heads of 300 actions each: 'main' keeps evaluation affordable, and "
+                        "its episodes still give each part's placement rate (eval_parts.csv)")
     e.add_argument("--save-every", type=int, default=None, help="actions between checkpoints (default --eval-every)")
     e.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.set_defaults(func=main)
@@ -163,11 +167,12 @@ def main(args: argparse.Namespace) -> int:
         except (SkillgraphError, ValueError, AttributeError, TypeError):
             env.close()
             raise
+        heads = _eval_heads(args.eval_intentions, cfg) if args.eval_intentions else None
         made = [env]  # the env made above (to read its spaces) is the one training uses
         summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
                              eval_episodes=args.eval_episodes, progress=not args.no_progress,
                              save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
-                             demo_sources=sources, resume=args.resume)
+                             demo_sources=sources, resume=args.resume, eval_intentions=heads)
     except (SkillgraphError, ValueError) as exc:
         print(f"skillgraph-train: error: {exc}", file=sys.stderr)
         return 2
@@ -178,6 +183,20 @@ def main(args: argparse.Namespace) -> int:
                       "stopped": summary["stopped"]}, indent=1))
     print(f"written to {out}/ (log.csv, eval.csv, summary.json, curve.png, agent/)")
     return 0 if summary["stopped"] is None else 1
+
+
+def _eval_heads(names: list[str], cfg) -> tuple[int, ...]:
+    """Indices of the heads ``--eval-intentions`` names ('main': the main task's)."""
+    out = []
+    for n in names:
+        name = cfg.main_intention if n == "main" else n
+        if name not in cfg.intentions:
+            raise SkillgraphError(f"--eval-intentions: {n!r} is not an intention of this env "
+                                  f"({', '.join(cfg.intentions)})")
+        if cfg.intentions.index(name) not in cfg.trained_intentions:
+            raise SkillgraphError(f"--eval-intentions: {name!r} is not trained by --method {cfg.method}")
+        out.append(cfg.intentions.index(name))
+    return tuple(dict.fromkeys(out))
 
 
 def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, intentions: tuple[str, ...],

@@ -100,6 +100,7 @@ class AssemblyEnv(gym.Env):
     # What SAC-Q reads from the env: the order of info["rewards"] and its main task.
     intentions: tuple[str, ...] = INTENTIONS
     main_intention = INTENTIONS[MAIN_INDEX]
+    part_names: tuple[str, ...] = PART_NAMES  # what info["placed"] lists
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,

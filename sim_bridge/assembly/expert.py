@@ -8,6 +8,7 @@ order works (spacer before gear on each shaft, see ``parts.valid_order``):
 
     python -m sim_bridge.assembly.expert --episodes 100                 # shafts a, b, c
     python -m sim_bridge.assembly.expert --episodes 100 --order reverse  # c, b, a
+    python -m sim_bridge.assembly.expert --episodes 1 --pictures DIR     # static camera, start and end
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -116,11 +118,13 @@ class AssemblyExpert:
         return DOWN if k > grasp_k else CLOSE
 
 
-def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300, order: str = "forward") -> dict:
-    """Success rate, episode lengths and per-part placement of the expert over seeds ``first_seed ...``."""
+def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300, order: str = "forward",
+                 pictures: Path | None = None) -> dict:
+    """Success rate, episode lengths and per-part placement of the expert over seeds ``first_seed ...``;
+    with ``pictures``, the static camera's view of the first episode's start and end as PNGs there."""
     from sim_bridge.assembly.env import AssemblyEnv
 
-    env = AssemblyEnv(max_steps=max_steps)
+    env = AssemblyEnv(max_steps=max_steps, render_mode="rgb_array")
     expert = AssemblyExpert(ORDERS[order])
     lengths, failures = [], []
     placed_at_end = {name: 0 for name in PART_NAMES}
@@ -130,6 +134,8 @@ def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300,
     try:
         for ep in range(episodes):
             obs, info = env.reset(seed=first_seed + ep)
+            if pictures is not None and ep == 0:
+                _save_png(env.render(), pictures / f"assembly_start_seed{first_seed}.png")
             seen = set()
             for t in range(1, max_steps + 1):
                 obs, _, _, truncated, info = env.step(expert.act(obs))
@@ -142,6 +148,8 @@ def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300,
                 if truncated:
                     failures.append({"seed": first_seed + ep, "placed": info["placed"]})
                     break
+            if pictures is not None and ep == 0:
+                _save_png(env.render(), pictures / f"assembly_end_seed{first_seed}_{order}.png")
             for n in info["placed"]:
                 placed_at_end[n] += 1
             for n in seen:
@@ -158,6 +166,13 @@ def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300,
     }
 
 
+def _save_png(image: np.ndarray, path: Path) -> None:
+    from PIL import Image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(image).save(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=100)
@@ -165,8 +180,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, default=300)
     ap.add_argument("--order", choices=sorted(ORDERS), default="forward",
                     help="which valid order of parts to assemble in")
+    ap.add_argument("--pictures", type=Path, default=None, metavar="DIR",
+                    help="save the static camera's view of the first episode's start and end here")
+    ap.add_argument("--out", type=Path, default=None, help="also write the result JSON to this file")
     args = ap.parse_args(argv)
-    print(json.dumps(run_episodes(args.episodes, args.first_seed, args.max_steps, args.order), indent=2))
+    result = run_episodes(args.episodes, args.first_seed, args.max_steps, args.order, args.pictures)
+    text = json.dumps(result, indent=2)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+    print(text)
     return 0
 
 

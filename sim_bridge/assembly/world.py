@@ -51,11 +51,12 @@ SHAFT_FRICTION = 0.2
 PLATE_RGBA = (0.55, 0.55, 0.58, 1.0)
 SHAFT_RGBA = (0.80, 0.80, 0.82, 1.0)
 
-# Static camera for pictures and videos: from the robot's left front, high enough to see
-# every shaft and part past the arm. Larger than the stacking view: six small parts.
-STATIC_CAMERA = cameras.CameraSpec(320, 240, fov_deg=50.0)
-_STATIC_EYE = (0.95, -0.45, 0.55)
-_STATIC_TARGET = (0.50, 0.0, 0.02)
+# Static camera for pictures and videos: from across the table, facing the robot, so the arm
+# is behind the parts (from the robot's side its hand hides a part at the start). Larger than
+# the stacking view: six small parts.
+STATIC_CAMERA = cameras.CameraSpec(320, 240, fov_deg=45.0)
+_STATIC_EYE = (1.05, 0.0, 0.60)
+_STATIC_TARGET = (0.50, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

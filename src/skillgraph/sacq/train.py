@@ -70,11 +70,13 @@ def _rewards(info: dict, k: int, step: int) -> np.ndarray:
 
 def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, greedy: bool,
              intentions: tuple[int, ...]) -> dict[str, dict[str, float]]:
-    """Per intention: success rate (its reward fired at least once), mean return, mean main success."""
+    """Per intention: success rate (its reward fired at least once), mean return, mean main
+    success; for a scene that reports the parts placed at the end of an episode
+    (``info["placed"]``, the assembly), also each part's rate of being placed then."""
     cfg = agent.cfg
     out = {}
     for t in intentions:
-        fired, returns, main_success = [], [], []
+        fired, returns, main_success, placed = [], [], [], []
         for seed in seeds:
             obs, _ = env.reset(seed=int(seed))
             done, total, hit, success = False, 0.0, False, False
@@ -91,8 +93,13 @@ def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, 
             fired.append(hit)
             returns.append(total)
             main_success.append(success)
+            if "placed" in info:
+                placed.append(set(info["placed"]))
         out[cfg.intentions[t]] = {"success_rate": float(np.mean(fired)), "mean_return": float(np.mean(returns)),
                                   "main_success_rate": float(np.mean(main_success))}
+        if placed:
+            parts = sorted(set().union(*placed) | set(getattr(env.unwrapped, "part_names", ())))
+            out[cfg.intentions[t]]["placed_at_end"] = {p: float(np.mean([p in s for s in placed])) for p in parts}
     return out
 
 
@@ -209,8 +216,13 @@ def _truncate_csv(path: Path, keep) -> None:
 def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str | Path, eval_every: int = 10_000,
                eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
                env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
-               demo_sources: list[str] | None = None, resume: bool = False) -> dict:
+               demo_sources: list[str] | None = None, resume: bool = False,
+               eval_intentions: tuple[int, ...] | None = None) -> dict:
     """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
+
+    Evaluation runs ``eval_episodes`` episodes with each head of ``eval_intentions`` (default:
+    every trained one); a scene reporting placed parts also gets ``eval_parts.csv`` (the rate
+    of each part placed at the end of an evaluation episode, per head).
 
     ``demos`` (recorded episodes, e.g. an epsilon-soft expert's bags) with ``mix`` > 0: every
     update draws ``round(mix * batch)`` of its windows from them and the rest from the online
@@ -269,6 +281,11 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         _truncate_csv(out / "eval.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
     log_f = open(out / "log.csv", "a" if state else "w", newline="")
     log = csv.writer(log_f)
+    heads = tuple(eval_intentions) if eval_intentions is not None else cfg.trained_intentions
+    if state and (out / "eval_parts.csv").exists():
+        _truncate_csv(out / "eval_parts.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
+    elif not state and (out / "eval_parts.csv").exists():
+        (out / "eval_parts.csv").unlink()  # a previous run's (with --overwrite)
     eval_f = open(out / "eval.csv", "a" if state else "w", newline="")
     eval_log = csv.writer(eval_f)
     if state is None:
@@ -283,12 +300,19 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         if eval_episodes < 1:
             return
         te = time.perf_counter()
-        res = evaluate(agent, env, eval_seeds, eval_rng, cfg.eval_greedy, cfg.trained_intentions)
+        res = evaluate(agent, env, eval_seeds, eval_rng, cfg.eval_greedy, heads)
         eval_time += time.perf_counter() - te
         evals.append({"env_steps": env_steps, "updates": agent.updates, "results": res})
         for name, r in res.items():
             eval_log.writerow([env_steps, agent.updates, name, r["success_rate"], r["mean_return"],
                                r["main_success_rate"], round(time.perf_counter() - t0, 2)])
+            if "placed_at_end" in r:
+                new = not (out / "eval_parts.csv").exists()
+                with open(out / "eval_parts.csv", "a", newline="") as f:
+                    w = csv.writer(f)
+                    if new:
+                        w.writerow(["env_steps", "intention", "part", "placed_at_end_rate"])
+                    w.writerows([env_steps, name, part, rate] for part, rate in r["placed_at_end"].items())
         eval_f.flush()
 
     from tqdm import tqdm
@@ -416,6 +440,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         "best_eval_success": {n: max(e["results"][n]["success_rate"] for e in evals)
                               for n in (evals[0]["results"] if evals else {})},
         "eval_protocol": {"episodes_per_intention": eval_episodes, "greedy": cfg.eval_greedy,
+                          "intentions": [cfg.intentions[i] for i in heads],
                           "success": "the intention's reward fired at least once in the episode",
                           "seeds": "fixed per run" if eval_seeds else None},
         "scheduler": scheduler.state_dict(),
@@ -428,7 +453,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
             "sources": demo_sources or []},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    _plot(evals, tuple(cfg.intentions[i] for i in cfg.trained_intentions), out / "curve.png",
+    _plot(evals, tuple(cfg.intentions[i] for i in heads), out / "curve.png",
           f"{cfg.method} on {env_name or 'env'} (seed {cfg.seed}, "
           f"{'greedy' if cfg.eval_greedy else 'sampled'} eval, {eval_episodes} ep.)")
     return summary
