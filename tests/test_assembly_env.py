@@ -324,3 +324,18 @@ def test_registered_id_renders():
         assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8 and frame.std() > 5
     finally:
         e.close()
+
+
+def test_scene_registry():
+    from sim_bridge.sacq_scenes import SCENES, SceneError, scene
+
+    assert set(SCENES) == {"stack", "assembly"}
+    asm = scene("assembly")
+    assert asm.intentions() == INTENTIONS and asm.state_size() == 91 and asm.env_id == "skillgraph/Assembly-v0"
+    assert asm.make_expert(order="reverse").order[0] == "spacer_c"
+    with pytest.raises(SceneError, match="unknown assembly order"):
+        asm.make_expert(order="sideways")
+    with pytest.raises(SceneError, match="has no order"):
+        scene("stack").make_expert(order="reverse")
+    with pytest.raises(SceneError, match="unknown SAC-Q scene 'kitchen'"):
+        scene("kitchen")

@@ -50,7 +50,7 @@ from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SKILLS_DIR
+from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
 from ros_nodes.runtime.domains import domain_env, reserve_domain_id, use_domain_id
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
@@ -75,7 +75,8 @@ NODE_MODULES = {
 }
 STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "assembly_bridge",
               "sacq_scheduler", "sacq_actor", "recorder")  # recorder last
-DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint
+DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint (stacking)
+DEFAULT_SACQ_AGENTS = {"stack": SAC_Q_AGENT, "assembly": SAC_Q_ASSEMBLY_AGENT}  # per scene
 GRACE_S = 10.0
 DEFAULT_AGENT = SAC_N_GMM_AGENT  # where a shipped SAC-N-GMM agent goes
 
@@ -555,8 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--order", default="", help="assembly, --policy expert: the expert's valid order: forward "
                                                "(shafts a, b, c), reverse or spacers-first (default forward)")
     r.add_argument("--episodes", type=int, default=10, help="stack, assembly: episodes to run (default 10)")
-    r.add_argument("--checkpoint", default=str(DEFAULT_SACQ_AGENT),
-                   help=f"stack: SAC-Q agent folder (default {DEFAULT_SACQ_AGENT})")
+    r.add_argument("--checkpoint", default=None,
+                   help="stack, assembly: SAC-Q agent folder (default: the scene's shipped agent, "
+                        "policies/sac_q/agent or policies/sac_q_assembly/agent)")
     r.add_argument("--scheduler", default="main", choices=("main", "checkpoint", "uniform"),
                    help="stack: main = always the stack intention (evaluation, default); checkpoint = the "
                         "trained Boltzmann scheduler; uniform = SAC-U's")
@@ -605,7 +607,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.scene in ("stack", "assembly"):
             if args.policy not in (None, "sac-q", "expert"):
                 raise LaunchError(f"--scene {args.scene} runs --policy sac-q or expert, not {args.policy}")
-            res = run_stack(args.episodes, args.seed, args.record, args.checkpoint, args.scheduler,
+            res = run_stack(args.episodes, args.seed, args.record,
+                            args.checkpoint or DEFAULT_SACQ_AGENTS[args.scene], args.scheduler,
                             greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
                             external_recorder=args.wait_for_recorder, policy=args.policy or "sac-q",
                             epsilon=args.epsilon, static_every=args.camera_every, scene=args.scene,

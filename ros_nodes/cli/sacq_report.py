@@ -6,7 +6,8 @@
 
 Reads every ``<method>-s<seed>/eval.csv`` under the folder (written by ``skillgraph-train
 sac-q``, also while a run is still going), plots the success rate of each intention's own
-head against environment actions -- mean over seeds, the band spans the seeds -- and
+head against environment actions -- mean over seeds, the band spans the seeds; for the
+gear assembly also each part's rate of being placed at the end (``eval_parts.csv``) -- and
 writes ``results.json`` (per method and seed: last evaluation, actions, wall time, the
 first evaluation where each intention reached 80 %) and ``curves.png``.
 
@@ -46,6 +47,11 @@ def read_runs(folder: Path) -> dict[str, dict[int, dict]]:
         with open(d / "eval.csv", newline="") as f:
             for row in csv.DictReader(f):
                 curve[row["intention"]].append((int(row["env_steps"]), float(row["success_rate"])))
+        if (d / "eval_parts.csv").is_file():  # the assembly: each part placed at the end of the main head's episodes
+            with open(d / "eval_parts.csv", newline="") as f:
+                for row in csv.DictReader(f):
+                    curve[f"{row['part']} placed ({row['intention']})"].append(
+                        (int(row["env_steps"]), float(row["placed_at_end_rate"])))
         wall = 0.0
         if (d / "log.csv").is_file():
             with open(d / "log.csv", newline="") as f:
@@ -101,7 +107,7 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             labels.setdefault(label, handle)
     np.atleast_1d(axes)[0].legend(list(labels.values()), list(labels), fontsize=7, loc="upper left")
-    fig.suptitle("Box stacking: success of each intention vs actions (band: min-max over seeds)", fontsize=9)
+    fig.suptitle("Success of each intention's own head vs actions (band: min-max over seeds)", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
