@@ -311,8 +311,14 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
         rows = ["env_steps,updates,intention,success_rate,mean_return,main_success_rate,wall_s"]
         rows += [f"{i * 100},0,{'reach' if 'sac-q' in name else 'stack'},{r},0,0,{i}" for i, r in enumerate(rates)]
         (d / "eval.csv").write_text("\n".join(rows) + "\n")
+    # training episodes: the first lift at 240 actions, lift in 2 of 3 episodes, stack never
+    (tmp_path / "runs" / "sac-q-s0" / "log.csv").write_text(
+        "episode,env_steps,return_lift,return_stack,wall_s\n0,120,0.0,0.0,1\n1,240,3.0,0.0,2\n2,360,1.0,0.0,3\n")
     assert report_main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     res = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
+    assert res["sac-q"]["0"]["training_rewards"] == {
+        "lift": {"first_fired_at_actions": 240, "episodes_fired": 2, "episodes": 3},
+        "stack": {"first_fired_at_actions": None, "episodes_fired": 0, "episodes": 3}}
     assert res["sac-q"]["0"]["first_actions_at_80pct"] == {"reach": 200}
     assert res["sac-q"]["1"]["first_actions_at_80pct"] == {"reach": 100}
     assert res["main-only"]["0"]["last_success"] == {"stack": 0.0}

@@ -52,16 +52,31 @@ def read_runs(folder: Path) -> dict[str, dict[int, dict]]:
                 for row in csv.DictReader(f):
                     curve[f"{row['part']} placed ({row['intention']})"].append(
                         (int(row["env_steps"]), float(row["placed_at_end_rate"])))
-        wall = 0.0
+        wall, fired = 0.0, {}
         if (d / "log.csv").is_file():
             with open(d / "log.csv", newline="") as f:
                 rows = list(csv.DictReader(f))
             wall = float(rows[-1]["wall_s"]) if rows else 0.0
+            fired = training_rewards(rows)
         summary = json.loads((d / "summary.json").read_text()) if (d / "summary.json").is_file() else None
-        runs[m.group(1)][int(m.group(2))] = {"curve": dict(curve), "wall_s": wall, "summary": summary}
+        runs[m.group(1)][int(m.group(2))] = {"curve": dict(curve), "wall_s": wall, "summary": summary,
+                                             "training_rewards": fired}
     if not runs:
         raise SkillgraphError(f"{folder}: no <method>-s<seed>/eval.csv runs under it")
     return runs
+
+
+def training_rewards(rows: list[dict]) -> dict[str, dict]:
+    """Per intention, from a run's log.csv (one row per training episode, whatever intention
+    acted): the actions at the end of the first episode in which its reward fired, and the
+    number of episodes in which it fired -- when the first stack happened, and how rare the
+    rewards on the way are."""
+    out = {}
+    for key in (k for k in (rows[0] if rows else {}) if k.startswith("return_")):
+        hits = [int(r["env_steps"]) for r in rows if float(r[key]) > 0]
+        out[key[len("return_"):]] = {"first_fired_at_actions": hits[0] if hits else None,
+                                     "episodes_fired": len(hits), "episodes": len(rows)}
+    return out
 
 
 def summarise(runs: dict[str, dict[int, dict]], threshold: float = 0.8) -> dict:
@@ -74,7 +89,8 @@ def summarise(runs: dict[str, dict[int, dict]], threshold: float = 0.8) -> dict:
             actions = max((v[-1][0] for v in run["curve"].values()), default=0)
             out[method][str(seed)] = {"last_eval_actions": actions, "last_success": last,
                                       f"first_actions_at_{int(threshold * 100)}pct": first,
-                                      "wall_s": run["wall_s"], "finished": run["summary"] is not None}
+                                      "wall_s": run["wall_s"], "finished": run["summary"] is not None,
+                                      "training_rewards": run.get("training_rewards", {})}
     return out
 
 
