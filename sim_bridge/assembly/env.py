@@ -40,7 +40,8 @@ from sim_bridge.assembly.rewards import (
 )
 from sim_bridge.assembly.world import GRID_ORIGIN, AssemblyWorld
 from sim_bridge.robot import cameras
-from sim_bridge.robot.grid_actions import apply_action, cell_limits
+from sim_bridge.robot.grid_actions import act_on_grid, cell_limits
+from sim_bridge.robot.grid_env import check_env_args, joint_state, joint_state_space, state_bounds
 from sim_bridge.robot.grid_world import TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
 from skillgraph.sacq.intentions import N_ACTIONS
@@ -58,7 +59,6 @@ STATE_LAYOUT: tuple[tuple[str, int], ...] = (
 ) + tuple((f"{part}_{field}", n) for part in PART_NAMES for field, n in _PART_FIELDS)
 STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18
-OBS_MODES = ("state", "image")
 Observation = Union[np.ndarray, dict[str, np.ndarray]]
 
 SUBSTEPS_PER_ACTION = 16
@@ -69,28 +69,6 @@ WORKSPACE_HIGH_M = np.array([0.62, 0.18, 0.135])
 SEAT_CENTRES = {n: np.array([*PARTS[n].shaft_xy, PARTS[n].seat_z_m + PARTS[n].height_m / 2.0])
                 for n in PART_NAMES}
 IMAGE_CAMERA = cameras.CameraSpec(96, 96, fov_deg=50.0)
-
-_JOINT_LOW = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671, 0.0, 0.0])
-_JOINT_HIGH = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671, 0.04, 0.04])
-_POS_BOUND_M = 3.0
-_MAX_JOINT_SPEED = 20.0
-
-
-def _state_bounds() -> tuple[np.ndarray, np.ndarray]:
-    low, high = [], []
-    for name, size in STATE_LAYOUT:
-        if name == "joint_positions":
-            lo, hi = _JOINT_LOW, _JOINT_HIGH
-        elif name == "gripper_width":
-            lo, hi = np.zeros(1), np.full(1, MAX_GRIPPER_WIDTH_M)
-        elif name.endswith("quat_xyzw"):
-            lo, hi = -np.ones(4), np.ones(4)
-        else:
-            bound = 2 * _POS_BOUND_M if "minus" in name else _POS_BOUND_M
-            lo, hi = np.full(size, -bound), np.full(size, bound)
-        low.append(lo)
-        high.append(hi)
-    return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
 
 
 class AssemblyEnv(gym.Env):
@@ -106,12 +84,7 @@ class AssemblyEnv(gym.Env):
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,
                  gui: bool = False) -> None:
         super().__init__()
-        if obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {', '.join(OBS_MODES)}, got {obs_mode!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         if step_m != 0.03:
             # The scene is laid out on 3 cm cells: shafts and part cells sit on them.
             raise ValueError(f"the assembly scene is laid out for step_m=0.03 m, got {step_m!r}")
@@ -125,15 +98,13 @@ class AssemblyEnv(gym.Env):
         self.render_mode = render_mode
         self.world = AssemblyWorld(gui=gui, step_m=self.step_m)
         self.cell_low, self.cell_high = cell_limits(WORKSPACE_LOW_M, WORKSPACE_HIGH_M, GRID_ORIGIN, self.step_m)
-        low, high = _state_bounds()
+        low, high = state_bounds(STATE_LAYOUT)
         self._state_low, self._state_high = low, high
         if obs_mode == "state":
             self.observation_space = spaces.Box(low, high, dtype=np.float32)
         else:
-            jl = np.concatenate([_JOINT_LOW, np.full(9, -_MAX_JOINT_SPEED)]).astype(np.float32)
-            jh = np.concatenate([_JOINT_HIGH, np.full(9, _MAX_JOINT_SPEED)]).astype(np.float32)
             self.observation_space = spaces.Dict({
-                "state": spaces.Box(jl, jh, dtype=np.float32),
+                "state": joint_state_space(),
                 "images": spaces.Box(0, 255, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3), np.uint8),
             })
         self.action_space = spaces.Discrete(N_ACTIONS)
@@ -158,11 +129,7 @@ class AssemblyEnv(gym.Env):
 
     def _observation(self, joints, velocities, grasp, s: AssemblyState) -> Observation:
         if self.obs_mode == "image":
-            vec = np.concatenate([np.clip(joints, _JOINT_LOW, _JOINT_HIGH),
-                                  np.clip(velocities, -_MAX_JOINT_SPEED, _MAX_JOINT_SPEED)])
-            view = self.world._p.computeViewMatrix((0.95, 0.0, 0.45), (0.50, 0.0, 0.0), (0.0, 0.0, 1.0))
-            image = cameras.render(self.world._p, IMAGE_CAMERA, view)
-            return {"state": vec.astype(np.float32), "images": image[None]}
+            return {"state": joint_state(joints, velocities), "images": self.world.observation_image(IMAGE_CAMERA)[None]}
         chunks = [joints, grasp, [float(joints[7] + joints[8])]]
         for name in PART_NAMES:
             p = s.parts[name]
@@ -198,9 +165,8 @@ class AssemblyEnv(gym.Env):
         physics steps; returns the assembly reward, terminated=False, truncated at max_steps."""
         if self._cell is None:
             raise RuntimeError("call reset() before step()")
-        self._gripper_target_m = apply_action(action, self._cell, self._gripper_target_m, self.cell_low,
-                                              self.cell_high)
-        self.world.step(self.world.grid_position(self._cell), self._gripper_target_m, SUBSTEPS_PER_ACTION)
+        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
+                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
         self._steps += 1
         joints, velocities, grasp, s = self._read()
         self._stable = self._stable + 1 if assembly_condition(s, self.reward_config) else 0

@@ -165,6 +165,11 @@ class AssemblyWorld(GridPandaWorld):
         lin, _ = self._p.getBaseVelocity(body)
         return BodyState(np.array(pos), np.array(quat), np.array(lin))
 
+    def observation_image(self, spec: cameras.CameraSpec) -> np.ndarray:
+        """The image observation: across the table, a little lower than the static camera."""
+        view = self._p.computeViewMatrix((0.95, 0.0, 0.45), (0.50, 0.0, 0.0), (0.0, 0.0, 1.0))
+        return cameras.render(self._p, spec, view)
+
     def touched_parts(self) -> set[int]:
         """Bodies of the parts a finger touches now (one contact query per finger)."""
         out = set()

@@ -29,3 +29,13 @@ def apply_action(action, cell: np.ndarray, gripper_target_m: float, cell_low: np
         cell[axis] = np.clip(cell[axis] + sign, cell_low[axis], cell_high[axis])
         return gripper_target_m
     return MAX_GRIPPER_WIDTH_M if a == OPEN else 0.0
+
+
+def act_on_grid(world, action, cell: np.ndarray, gripper_target_m: float, cell_low: np.ndarray,
+                cell_high: np.ndarray, substeps: int) -> float:
+    """One action of a grid scene: update the hand's target cell (in place) and the gripper's
+    target, drive ``world`` (a ``GridPandaWorld``) toward them for ``substeps`` physics steps;
+    returns the new gripper target."""
+    width = apply_action(action, cell, gripper_target_m, cell_low, cell_high)
+    world.step(world.grid_position(cell), width, substeps)
+    return width

@@ -32,7 +32,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sim_bridge.robot.grid_actions import apply_action, cell_limits
+from sim_bridge.robot.grid_actions import act_on_grid, cell_limits
+from sim_bridge.robot.grid_env import check_env_args, joint_state, joint_state_space, state_bounds
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
 from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
 from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
@@ -51,7 +52,6 @@ STATE_LAYOUT: tuple[tuple[str, int], ...] = (
 )
 STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18  # joint positions + velocities in obs_mode "image"
-OBS_MODES = ("state", "image")
 Observation = Union[np.ndarray, dict[str, np.ndarray]]
 
 SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz
@@ -63,30 +63,6 @@ START_POSITION_M = np.array([0.50, 0.0, 0.11])
 # y -0.15..0.15, z 0.02..0.14: small, so random exploration meets the cubes (see _cell_limits).
 WORKSPACE_LOW_M = np.array([0.38, -0.15, 0.02])
 WORKSPACE_HIGH_M = np.array([0.62, 0.15, 0.14])
-
-# Joint bounds of the observation: the Panda URDF's limits, padded ~0.07 rad where the
-# position motors may overshoot them a little.
-_JOINT_LOW = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671, 0.0, 0.0])
-_JOINT_HIGH = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671, 0.04, 0.04])
-_POS_BOUND_M = 3.0  # positions are clipped to +-this: a box knocked to the floor stays in range
-_MAX_JOINT_SPEED = 20.0  # rad/s, m/s: velocities in the image-mode state are clipped to this
-
-
-def _state_bounds() -> tuple[np.ndarray, np.ndarray]:
-    """Low and high of the flat state observation, entry by entry of STATE_LAYOUT."""
-    special = {
-        "joint_positions": (_JOINT_LOW, _JOINT_HIGH),
-        "gripper_width": (np.zeros(1), np.full(1, MAX_GRIPPER_WIDTH_M)),
-        "green_quat_xyzw": (-np.ones(4), np.ones(4)),
-    }
-    low, high = [], []
-    for name, size in STATE_LAYOUT:
-        bound = 2 * _POS_BOUND_M if "minus" in name else _POS_BOUND_M  # differences of positions
-        lo, hi = special.get(name, (np.full(size, -bound), np.full(size, bound)))
-        low.append(lo)
-        high.append(hi)
-    return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
-
 
 class StackEnv(gym.Env):
     """Stack the green cube on the red one with 8 discrete actions (see the module docstring)."""
@@ -100,12 +76,7 @@ class StackEnv(gym.Env):
                  reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
                  gui: bool = False) -> None:
         super().__init__()
-        if obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {', '.join(OBS_MODES)}, got {obs_mode!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         if not np.isfinite(step_m) or not 0.005 <= step_m <= 0.06:
             raise ValueError(f"step_m must be in [0.005, 0.06] m, got {step_m!r}")
         self.reward_config = reward_config if reward_config is not None else StackRewardConfig()
@@ -126,16 +97,13 @@ class StackEnv(gym.Env):
         self.start_cell = np.clip(np.round((START_POSITION_M - GRID_ORIGIN) / self.step_m).astype(int),
                                   self.cell_low, self.cell_high)
 
-        low, high = _state_bounds()
+        low, high = state_bounds(STATE_LAYOUT)
         state_space = spaces.Box(low, high, dtype=np.float32)
         if obs_mode == "state":
             self.observation_space = state_space
         else:
-            n_vel = IMAGE_STATE_SIZE - len(_JOINT_LOW)
-            jl = np.concatenate([_JOINT_LOW, np.full(n_vel, -_MAX_JOINT_SPEED)]).astype(np.float32)
-            jh = np.concatenate([_JOINT_HIGH, np.full(n_vel, _MAX_JOINT_SPEED)]).astype(np.float32)
             self.observation_space = spaces.Dict({
-                "state": spaces.Box(jl, jh, dtype=np.float32),
+                "state": joint_state_space(),
                 "images": spaces.Box(0, 255, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3), np.uint8),
             })
         self._state_low, self._state_high = low, high
@@ -170,9 +138,7 @@ class StackEnv(gym.Env):
 
     def _observation(self, joints: np.ndarray, velocities: np.ndarray, s: StackState) -> Observation:
         if self.obs_mode == "image":
-            vec = np.concatenate([np.clip(joints, _JOINT_LOW, _JOINT_HIGH),
-                                  np.clip(velocities, -_MAX_JOINT_SPEED, _MAX_JOINT_SPEED)])
-            return {"state": vec.astype(np.float32), "images": self.world.head_images()}
+            return {"state": joint_state(joints, velocities), "images": self.world.head_images()}
         vec = np.concatenate([
             joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
             s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position,
@@ -208,9 +174,8 @@ class StackEnv(gym.Env):
         physics steps; returns the stack reward, terminated=False, truncated at max_steps."""
         if self._cell is None:
             raise RuntimeError("call reset() before step()")
-        self._gripper_target_m = apply_action(action, self._cell, self._gripper_target_m, self.cell_low,
-                                              self.cell_high)
-        self.world.step(self.world.grid_position(self._cell), self._gripper_target_m, SUBSTEPS_PER_ACTION)
+        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
+                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
         self._steps += 1
         joints, velocities, s = self._read()
         self._stable = self._stable + 1 if stack_condition(s, self.reward_config) else 0
