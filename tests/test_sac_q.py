@@ -418,6 +418,38 @@ def test_a_resumed_run_equals_one_that_was_never_stopped(tmp_path):
         train_sacq(cfg, lambda: ChainEnv(), 100, tmp_path / "fresh", resume=True, **kw)
 
 
+def test_a_run_killed_while_saving_resumes_from_a_whole_checkpoint(tmp_path, monkeypatch):
+    """The resume checkpoint is one unit: a kill in the middle of writing one leaves the
+    previous checkpoint whole (agent, replay and counters of the same moment), and the resumed
+    run still equals one that was never stopped."""
+    cfg = chain_cfg(method="sac-q", learning_starts=60)
+    kw = dict(eval_every=100, eval_episodes=2, progress=False, save_every=100)
+    whole = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "whole", **kw)
+    calls = {"n": 0}
+    real_save = TrajectoryReplay.save
+
+    def dies_on_the_third_save(self, path):
+        calls["n"] += 1
+        if calls["n"] == 3:  # the third checkpoint: its agent is written, then the process "dies"
+            raise KeyboardInterrupt
+        return real_save(self, path)
+
+    monkeypatch.setattr(TrajectoryReplay, "save", dies_on_the_third_save)
+    with pytest.raises(KeyboardInterrupt):
+        train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "killed", **kw)
+    monkeypatch.setattr(TrajectoryReplay, "save", real_save)
+    state = json.loads((tmp_path / "killed" / "resume" / "state.json").read_text())
+    assert state["env_steps"] == 200, "the last whole checkpoint is the second one"
+    assert (tmp_path / "killed" / "resume" / "agent" / "weights.pt").is_file()
+    resumed = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "killed", resume=True, **kw)
+    assert (resumed["env_steps"], resumed["updates"]) == (whole["env_steps"], whole["updates"])
+    assert _rows(tmp_path / "killed" / "eval.csv") == _rows(tmp_path / "whole" / "eval.csv")
+    # killed between the two renames: resume/ gone, resume.new/ complete -- found and used
+    (tmp_path / "killed" / "resume").rename(tmp_path / "killed" / "resume.new")
+    again = train_sacq(cfg, lambda: ChainEnv(), 500, tmp_path / "killed", resume=True, **kw)
+    assert again["env_steps"] == 500 and not (tmp_path / "killed" / "resume.new").exists()
+
+
 def test_replay_file_round_trip_and_a_corrupt_one_is_named(tmp_path):
     replay = TrajectoryReplay(50, 3, K, N_ACTIONS)
     rng = np.random.default_rng(0)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -172,21 +173,45 @@ def check_mix(mix: float, demos: list | None) -> float:
 RESUME_DIR = "resume"
 
 
-def _save_resume(out: Path, replay: TrajectoryReplay, cfg: SACQConfig, demo_info: dict | None,
-                 state: dict) -> None:
-    """The replay and the loop's counters at a checkpoint (an episode boundary), written aside then renamed."""
-    d = out / RESUME_DIR
-    d.mkdir(exist_ok=True)
-    replay.save(d / "replay.npz")
-    doc = {**state, "config": cfg.to_json(), "demonstrations": demo_info}
-    tmp = d / "state.json.tmp"
-    tmp.write_text(json.dumps(doc) + "\n")
-    tmp.replace(d / "state.json")
+def _save_resume(out: Path, agent: SACQAgent, scheduler: Scheduler, replay: TrajectoryReplay, cfg: SACQConfig,
+                 demo_info: dict | None, state: dict, extra: dict[str, Any]) -> None:
+    """One checkpoint to resume from (at an episode boundary), written as ONE unit: the agent
+    with its scheduler, the replay and the loop's counters go to ``resume.new/`` (the counters
+    last), which then replaces ``resume/``. A run killed while saving leaves the previous
+    checkpoint whole, or the new one complete beside it (found by ``_resume_dir``) -- never an
+    agent of one checkpoint with the replay or counters of another."""
+    new, cur, old = out / (RESUME_DIR + ".new"), out / RESUME_DIR, out / (RESUME_DIR + ".old")
+    for d in (new, old):
+        if d.exists():
+            shutil.rmtree(d)
+    new.mkdir()
+    save_checkpoint(agent, scheduler, new / "agent", extra)
+    replay.save(new / "replay.npz")
+    doc = {**state, "updates": agent.updates, "config": cfg.to_json(), "demonstrations": demo_info}
+    (new / "state.json").write_text(json.dumps(doc) + "\n")  # last: marks the unit complete
+    if cur.exists():
+        cur.rename(old)
+    new.rename(cur)
+    if old.exists():
+        shutil.rmtree(old)
 
 
-def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> dict:
-    """The state of ``out``'s last checkpoint; SkillgraphError when there is none or it was made otherwise."""
-    f = out / RESUME_DIR / "state.json"
+def _resume_dir(out: Path) -> Path:
+    """The folder of ``out``'s last complete checkpoint: ``resume/``, or ``resume.new/`` when the
+    run was killed between the two renames of ``_save_resume``."""
+    cur, new = out / RESUME_DIR, out / (RESUME_DIR + ".new")
+    if (cur / "state.json").is_file():
+        return cur
+    if (new / "state.json").is_file() and (new / "replay.npz").is_file():
+        return new
+    return cur
+
+
+def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> tuple[dict, Path]:
+    """The state of ``out``'s last checkpoint and its folder; SkillgraphError when there is none
+    or it was made otherwise."""
+    d = _resume_dir(out)
+    f = d / "state.json"
     try:
         state = json.loads(f.read_text())
     except (OSError, ValueError) as exc:
@@ -199,7 +224,7 @@ def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> dict:
     if state.get("demonstrations") != demo_info:
         raise SkillgraphError(f"cannot resume {out}: its run mixed in {state.get('demonstrations')}, this one "
                               f"{demo_info}; give the same --from-bags, --mix and --demo-episodes")
-    return state
+    return state, d
 
 
 def _truncate_csv(path: Path, keep) -> None:
@@ -257,15 +282,20 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     k = len(cfg.intentions)
     capacity = min(cfg.buffer_size, steps + cfg.horizon)
     demo_info = None if demo is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
-    state = _load_resume(out, cfg, demo_info) if resume else None
+    state, resume_from = _load_resume(out, cfg, demo_info) if resume else (None, None)
     if state is None:
         agent = SACQAgent(cfg)
         scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
                                    intentions=cfg.intentions, main=cfg.main_intention)
         replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
     else:
-        agent, scheduler = load_checkpoint(out / "agent", expect=cfg)
-        replay = TrajectoryReplay.load(out / RESUME_DIR / "replay.npz").grown(capacity)
+        # The checkpoint's own agent (runs saved before checkpoints were one unit: out/agent).
+        agent_dir = resume_from / "agent" if (resume_from / "agent").is_dir() else out / "agent"
+        agent, scheduler = load_checkpoint(agent_dir, expect=cfg)
+        if "updates" in state and agent.updates != state["updates"]:
+            raise SkillgraphError(f"cannot resume {out}: {agent_dir} has {agent.updates} updates but the resume "
+                                  f"state {state['updates']} (the run was stopped while saving); start again")
+        replay = TrajectoryReplay.load(resume_from / "replay.npz").grown(capacity)
         rng.bit_generator.state = state["rng"]
         eval_rng.bit_generator.state = state["eval_rng"]
     eval_seeds = [EVAL_SEED_OFFSET + cfg.seed * 10_000 + i for i in range(eval_episodes)]
@@ -403,10 +433,11 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                                                                   "episodes": episode})
                 saved_at = env_steps
                 next_save = (env_steps // save_every + 1) * save_every
-                _save_resume(out, replay, cfg, demo_info, {
+                _save_resume(out, agent, scheduler, replay, cfg, demo_info, {
                     "env_steps": env_steps, "episode": episode, "successes": successes, "normalized": normalized,
                     "next_eval": next_eval, "next_save": next_save, "evals": evals,
-                    "rng": rng.bit_generator.state, "eval_rng": eval_rng.bit_generator.state})
+                    "rng": rng.bit_generator.state, "eval_rng": eval_rng.bit_generator.state},
+                    {**run_info, "env_steps": env_steps, "episodes": episode})
             elapsed = time.perf_counter() - t0 - eval_time
             recent = successes[-20:]
             post = {"act_s": f"{env_steps / max(elapsed, 1e-9):.0f}", "upd": agent.updates,
