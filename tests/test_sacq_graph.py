@@ -214,10 +214,14 @@ def test_bag_without_behaviour_probabilities_is_refused_for_retrace(tmp_path):
         read_trajectories(tmp_path / "bad")
 
 
-def test_bridge_ignores_and_counts_malformed_actions(ros_domain):
+@pytest.mark.parametrize("scene", ["stack", "assembly"])
+def test_bridge_ignores_and_counts_malformed_actions(ros_domain, scene):
     from std_msgs.msg import Float64MultiArray
 
-    bridge = ros_domain.start_node([script("skillgraph-stack-bridge"), "--ros-args", "-p", "episodes:=1",
+    from sim_bridge.sacq_scenes import scene as sacq_scene
+
+    intentions = sacq_scene(scene).intentions()
+    bridge = ros_domain.start_node([script(f"skillgraph-{scene}-bridge"), "--ros-args", "-p", "episodes:=1",
                                     "-p", "max_steps:=2", "-p", "wait_for_subscribers:=1"])
     with ros_domain.context() as ros:
         node = ros.node("probe")
@@ -239,7 +243,7 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain):
         for step in range(2):  # the loop goes on with good actions
             pub.publish(sacq_msgs.action_to_msg(4, 1.0, 0, 0, step))
             ros.spin_until(lambda: len(rewards) > step, 10, f"rewards of step {step}")
-        values, _ = parse_record(rewards[-1], "rewards", len(INTENTIONS))
+        values, _ = parse_record(rewards[-1], "rewards", len(intentions), intentions)
         assert values["truncated"] and values["step"] == 1
     assert bridge.wait(30) == 0
     log = bridge.output()
