@@ -41,9 +41,7 @@ import os
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
-from multiprocessing import get_context
 from pathlib import Path
 
 from tqdm import tqdm
@@ -59,6 +57,7 @@ from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import SkillgraphError
 from skillgraph.plots import plot_skills, plot_tasks, plot_transitions
 from skillgraph.sacngmm.policies import load_policy
+from skillgraph.scale.engines import ENGINES, check_engine, job_pool
 from skillgraph.seeding import versions
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
 from skillgraph.skills.refinement import rotation_free_mask
@@ -135,7 +134,7 @@ def _chunks(seq: list[int], n: int) -> list[list[int]]:
 
 def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int, seed_sets: list[int],
              tasks: list[str], workers: int, max_steps: int = SKILL_STEP_LIMIT, agents: list[str] | None = None,
-             no_quaternion: bool = False) -> dict:
+             no_quaternion: bool = False, engine: str = "local", ray_address: str | None = None) -> dict:
     skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
     agents = list(agents or [])
     if (policy == "n-gmm") != (not agents):
@@ -153,9 +152,8 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
             jobs += [("task", task, ss, chunk) for chunk in _chunks(list(range(base, base + task_trials)), 2)]
     per_skill_runs: dict[str, list[dict]] = {s.skill_id: [] for s in SKILLS}
     per_task_runs: dict[str, dict[int, list[dict]]] = {t: {ss: [] for ss in seed_sets} for t in tasks}
-    ctx = get_context("fork")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(str(skills_dir), max_steps, agents, no_quaternion)) as pool:
+    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion),
+                  ray_address) as pool:
         futures = [pool.submit(_skill_job, *j[1:]) if j[0] == "skill" else pool.submit(_task_job, *j[1:])
                    for j in jobs]
         for fut in tqdm(futures, desc=f"eval {policy}", unit="job", file=sys.stderr, dynamic_ncols=True):
@@ -194,7 +192,8 @@ def transition_seeds(seed_set: int, trials: int) -> list[int]:
 
 def evaluate_transitions(skills_dir: Path, policy: str, trials: int, seed_sets: list[int],
                          pairs: list[tuple[str, str]], workers: int, max_steps: int = SKILL_STEP_LIMIT,
-                         agents: list[str] | None = None, no_quaternion: bool = False) -> dict:
+                         agents: list[str] | None = None, no_quaternion: bool = False, engine: str = "local",
+                         ray_address: str | None = None) -> dict:
     """The transition matrix (module docstring): per pair, ``trials`` starts per seed set."""
     skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
     agents = list(agents or [])
@@ -205,8 +204,8 @@ def evaluate_transitions(skills_dir: Path, policy: str, trials: int, seed_sets: 
     jobs = [(x, y, ss, chunk) for x, y in pairs for ss in seed_sets
             for chunk in _chunks(transition_seeds(ss, trials), 2)]
     raw: list[dict] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_init_worker,
-                             initargs=(str(skills_dir), max_steps, agents, no_quaternion)) as pool:
+    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion),
+                  ray_address) as pool:
         futures = [pool.submit(_transition_job, *j) for j in jobs]
         for fut in tqdm(futures, desc=f"transitions {policy}", unit="job", file=sys.stderr, dynamic_ncols=True):
             raw += fut.result()
@@ -257,9 +256,11 @@ def _transitions_main(args, argv, label: str, out: Path) -> int:
     try:
         if min(args.transition_trials, args.workers, args.max_steps) < 1:
             raise SkillgraphError("--transition-trials, --workers and --max-steps must be >= 1")
+        check_engine(args.engine, args.workers, args.ray_address)
         t0 = time.perf_counter()
         measured = evaluate_transitions(args.skills_dir, args.policy, args.transition_trials, args.seeds, pairs,
-                                        args.workers, args.max_steps, args.agents, args.no_quaternion)
+                                        args.workers, args.max_steps, args.agents, args.no_quaternion,
+                                        args.engine, args.ray_address)
     except SkillgraphError as exc:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2
@@ -316,6 +317,7 @@ def _run_record(args: argparse.Namespace, t0: float) -> dict:
     """The skill files (by hash), wall time, date and versions a result was measured with."""
     return {"skill_files": {s.skill_id: _file_sha(args.skills_dir / f"{s.slug}.json") for s in SKILLS},
             "elapsed_s": round(time.perf_counter() - t0, 1),
+            "engine": {"engine": args.engine, "workers": args.workers, "ray_address": args.ray_address},
             "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "versions": versions()}
 
 
@@ -349,7 +351,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="evaluation seed sets (default 0 1)")
     p.add_argument("--tasks", nargs="+", default=list(EVAL_TASKS), help="task strings (default: the paper's 8)")
     p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT, help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="processes, or Ray actors with --engine ray (default: all cores here)")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local: a process pool on this machine (default); ray: Ray actors, on this machine "
+                        "(started for the run) or on the cluster of --ray-address; same seeds, same results")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="--engine ray: join this cluster ('auto' or host:port of 'ray start --head') instead of "
+                        "starting Ray here")
     p.add_argument("--agents", nargs="+", default=None,
                    help="sac-n-gmm: skillgraph-train agent folders, one per training seed (seed set i uses "
                         "agent i); n-sac-gmm: folders holding one agent per skill")
@@ -419,8 +428,10 @@ def main(argv: list[str] | None = None) -> int:
         if min(args.skill_trials, args.task_trials, args.workers, args.max_steps) < 1:
             raise SkillgraphError("--skill-trials, --task-trials, --workers and --max-steps must be >= 1")
         t0 = time.perf_counter()
+        check_engine(args.engine, args.workers, args.ray_address)
         result = evaluate(args.skills_dir, args.policy, args.skill_trials, args.task_trials, args.seeds,
-                          args.tasks, args.workers, args.max_steps, args.agents, args.no_quaternion)
+                          args.tasks, args.workers, args.max_steps, args.agents, args.no_quaternion,
+                          args.engine, args.ray_address)
     except SkillgraphError as exc:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2

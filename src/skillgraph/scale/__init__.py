@@ -1,0 +1,1 @@
+"""Scaling out: where independent jobs run (a local process pool or Ray)."""
