@@ -6,8 +6,8 @@ its address named, and no Ray process is left behind."""
 from __future__ import annotations
 
 import json
-import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
@@ -19,8 +19,18 @@ ray = pytest.importorskip("ray")
 
 
 def _ray_processes() -> list[str]:
-    out = subprocess.run(["pgrep", "-fa", "raylet|gcs_server|ray::"], capture_output=True, text=True).stdout
-    return [line for line in out.splitlines() if "pgrep" not in line]
+    """Command lines of Ray's processes on this machine (read from /proc: no pgrep needed)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+        if any(k in cmd for k in ("raylet", "gcs_server", "ray::")):
+            found.append(f"{entry.name} {cmd[:120]}")
+    return found
 
 
 @pytest.fixture(autouse=True)
