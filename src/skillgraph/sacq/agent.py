@@ -352,10 +352,12 @@ class SACQAgent:
             entropy = -(pi * logp).sum(-1)  # (B, N, K)
             ent = (entropy * maskf).sum((0, 1)) / n_valid
             qm = (q_taken_t * maskf).sum((0, 1)) / n_valid
-        out = {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach())}
+            # One conversion for every statistic: a float() per value was 2K + 2 tensor reads.
+            stats = torch.cat([torch.stack([critic_loss.detach(), actor_loss.detach()]), ent, qm]).tolist()
+        out = {"critic_loss": stats[0], "actor_loss": stats[1]}
         for i, name in enumerate(cfg.intentions):
-            out[f"entropy_{name}"] = float(ent[i])
-            out[f"q_{name}"] = float(qm[i])
+            out[f"entropy_{name}"] = stats[2 + i]
+            out[f"q_{name}"] = stats[2 + k + i]
         return out
 
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[torch.Tensor]) -> None:
