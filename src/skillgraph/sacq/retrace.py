@@ -55,15 +55,12 @@ def retrace_targets(q_taken: torch.Tensor, v_next: torch.Tensor, rewards: torch.
     ratio = pi_taken / b_taken.unsqueeze(-1)
     c = lam * torch.clamp(ratio, max=1.0) * mask.unsqueeze(-1).to(q_taken.dtype)
     discount = gamma * (1.0 - terminated.to(q_taken.dtype)).unsqueeze(-1)
-    # r_j + gamma_j E_pi Q(s_{j+1}) for every j at once; the loop adds only the trace term.
-    base = rewards + discount * v_next
-    # Per-step views, made once: indexing inside the loop cost a third of the recursion.
-    base_j, disc_j, c_j, q_j = base.unbind(1), discount.unbind(1), c.unbind(1), q_taken.unbind(1)
-    out: list[torch.Tensor] = [base_j[n - 1]] * n
-    for j in range(n - 2, -1, -1):
-        # carry of step j+1: c_{j+1} (Q_ret_{j+1} - Q(s_{j+1}, a_{j+1}))
-        out[j] = base_j[j] + disc_j[j] * (c_j[j + 1] * (out[j + 1] - q_j[j + 1]))
-    return torch.stack(out, 1)
+    targets = torch.empty_like(q_taken)
+    carry = torch.zeros_like(q_taken[:, 0])  # c_{j+1} (Q_ret_{j+1} - Q_{j+1})
+    for j in range(n - 1, -1, -1):
+        targets[:, j] = rewards[:, j] + discount[:, j] * (v_next[:, j] + carry)
+        carry = c[:, j] * (targets[:, j] - q_taken[:, j])
+    return targets
 
 
 def retrace_window_numpy(q_taken: np.ndarray, v_next: np.ndarray, rewards: np.ndarray, pi_taken: np.ndarray,
