@@ -195,7 +195,8 @@ def format_result(result: dict) -> str:
             lines.append(f"{r['episode']:<4} {r['seed']:<8} {'yes' if r['assembled_at_end'] else 'no':<10} "
                          f"{len(r['placed_at_end'])}/6     {' '.join(r['placed_at_end']) or '-'}")
         return "\n".join(lines)
-    names = result.get("intentions") or [k[:-len("_fired")] for k in eps[0] if k.endswith("_fired")] if eps else []
+    # Results written before the intentions were saved with them: the names from the columns.
+    names = result.get("intentions") or ([k[:-len("_fired")] for k in eps[0] if k.endswith("_fired")] if eps else [])
     lines = [f"stacking: {sum(r['stacked_at_end'] for r in eps)}/{len(eps)} episodes stacked at the end",
              f"{'ep':<4} {'seed':<6} {'stacked':<8} " + " ".join(f"{k:<6}" for k in names)]
     for r in eps:
