@@ -39,6 +39,7 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
 
     import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
     from skillgraph.sacq.agent import SACQAgent
+    from skillgraph.sacq.train import placed_rates
 
     agent = SACQAgent.load(agent_dir)
     cfg = agent.cfg
@@ -76,8 +77,7 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
                 if env_id == "skillgraph/Stack-v0":
                     res[name]["stacked_at_end_rate"] = res[name]["success_at_end_rate"]
                 if placed:
-                    res[name]["placed_at_end"] = {p: float(np.mean([p in s for s in placed]))
-                                                  for p in getattr(env, "part_names", sorted(set().union(*placed)))}
+                    res[name]["placed_at_end"] = placed_rates(placed, env)
             out["modes"][mode] = res
     finally:
         env.close()

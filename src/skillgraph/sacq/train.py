@@ -69,6 +69,14 @@ def _rewards(info: dict, k: int, step: int) -> np.ndarray:
     return r
 
 
+def placed_rates(placed: list[set[str]], env) -> dict[str, float]:
+    """Each part's rate of being placed at the end of the episodes whose placed sets are
+    ``placed``, in the scene's part order (``env.part_names``; parts it does not name after)."""
+    names = list(getattr(env.unwrapped, "part_names", ()))
+    names += sorted(set().union(*placed) - set(names))
+    return {p: float(np.mean([p in s for s in placed])) for p in names}
+
+
 def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, greedy: bool,
              intentions: tuple[int, ...]) -> dict[str, dict[str, float]]:
     """Per intention: success rate (its reward fired at least once), mean return, mean main
@@ -99,8 +107,7 @@ def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, 
         out[cfg.intentions[t]] = {"success_rate": float(np.mean(fired)), "mean_return": float(np.mean(returns)),
                                   "main_success_rate": float(np.mean(main_success))}
         if placed:
-            parts = sorted(set().union(*placed) | set(getattr(env.unwrapped, "part_names", ())))
-            out[cfg.intentions[t]]["placed_at_end"] = {p: float(np.mean([p in s for s in placed])) for p in parts}
+            out[cfg.intentions[t]]["placed_at_end"] = placed_rates(placed, env)
     return out
 
 
