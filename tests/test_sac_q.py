@@ -354,6 +354,37 @@ def test_act_probabilities_and_non_finite_losses():
     assert all(torch.equal(x, y) for x, y in zip(before, agent.critic.parameters()))  # not applied
 
 
+def test_critic_targets_are_clamped_to_the_range_of_0_1_returns():
+    """A target critic that has run away (Q = 1e4 everywhere) pulls the critic towards
+    1 / (1 - gamma) at most with clip_targets, towards 1e4 without; old configs had no clamp."""
+    rng = np.random.default_rng(0)
+    losses = {}
+    for clip in (True, False):
+        cfg = chain_cfg(obs_dim=6, clip_targets=clip, gamma=0.9)
+        agent = SACQAgent(cfg)
+        with torch.no_grad():
+            for net in agent.critic_target.nets:
+                for x in net.parameters():
+                    x.zero_()
+                net.heads.second_bias.fill_(1e4)
+        batch = _filled_replay(cfg, np.random.default_rng(1)).sample(8, 4, rng)
+        losses[clip] = agent.update(batch)["critic_loss"]
+    k = len(chain_cfg(obs_dim=6).intentions)
+    # twin critics near 0: 2 x 0.5 x K x target^2, target 10 (= 1 / (1 - 0.9)) or ~1e4
+    assert losses[True] == pytest.approx(k * 10.0 ** 2, rel=0.3)
+    assert losses[False] > 1e4 * losses[True]
+    assert SACQConfig.from_json({"obs_dim": 6}).clip_targets is False
+    assert SACQConfig(obs_dim=6).clip_targets is True
+
+
+def test_rewards_outside_0_1_are_refused_with_the_step():
+    from skillgraph.sacq.collect import EnvContractError, step_rewards
+
+    assert step_rewards({"rewards": [0, 1]}, 2, 3).tolist() == [0.0, 1.0]
+    with pytest.raises(EnvContractError, match=r"env step 7: .*outside \[0, 1\]"):
+        step_rewards({"rewards": [0, 2]}, 2, 7)
+
+
 @pytest.mark.slow  # trains for tens of seconds
 def test_auxiliary_intentions_carry_sac_q_to_the_main_reward_where_main_only_fails(tmp_path):
     results = {}

@@ -64,9 +64,11 @@ def test_ray_evaluation_equals_the_local_pool(local_result):
     assert local_result["per_task"]["AB"]["trials_per_seed"] == 1
 
 
-def test_two_node_cluster_on_loopback_gives_the_same_results(local_result):
+def test_two_node_cluster_on_loopback_gives_the_same_results(local_result, tmp_path):
     from ray.cluster_utils import Cluster
 
+    rc, trained_here = _train(tmp_path, "here", "--workers", "2")
+    assert rc == 0
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     try:
         cluster.add_node(num_cpus=1)
@@ -75,6 +77,9 @@ def test_two_node_cluster_on_loopback_gives_the_same_results(local_result):
             nodes = {p.split(":")[0] for p in pool.placement()}
             assert len(nodes) == 2, f"one actor per node expected, got {pool.placement()}"
         assert _evaluate(engine="ray", ray_address=cluster.address) == local_result
+        rc, on_cluster = _train(tmp_path, "cluster", "--workers", "2", "--engine", "ray", "--ray-address",
+                                cluster.address)
+        assert rc == 0 and on_cluster == trained_here
     finally:
         if ray.is_initialized():
             ray.shutdown()
@@ -109,3 +114,90 @@ def test_the_eval_cli_refuses_bad_engine_options(capsys):
     assert "127.0.0.1:1 does not answer" in capsys.readouterr().err
     assert main(["--ray-address", "auto", "--tasks", "A", "--out", "/nonexistent-never-written"]) == 2
     assert "--ray-address needs --engine ray" in capsys.readouterr().err
+
+
+# -- SAC-Q collection workers (skillgraph.sacq.collect) ---------------------------------------
+def _stack_collection():
+    """A frozen policy (seeded init, its snapshot), the env factory and four jobs: two warm-up
+    (uniform) and two with the policy."""
+    import functools
+
+    from ros_nodes.cli.train_sacq import _make_env
+    from skillgraph.sacq.agent import SACQAgent, SACQConfig
+    from skillgraph.sacq.collect import EpisodeJob, take_snapshot
+    from skillgraph.sacq.scheduler import make_scheduler
+
+    env_fn = functools.partial(_make_env, "skillgraph/Stack-v0", 40)
+    env = env_fn()
+    cfg = SACQConfig(obs_dim=int(env.observation_space.shape[0]), horizon=40, xi=10, seed=5)
+    env.close()
+    agent = SACQAgent(cfg)
+    snap = take_snapshot(agent, make_scheduler(cfg.method, cfg.xi, cfg.horizon, intentions=cfg.intentions,
+                                               main=cfg.main_intention))
+    jobs = [EpisodeJob(index=i, reset_seed=100 + i, action_seed=200 + i, random=i < 2) for i in range(4)]
+    return env_fn, cfg, snap, jobs
+
+
+def _same_episodes(a, b) -> None:
+    import numpy as np
+
+    assert [e.job for e in a] == [e.job for e in b]
+    for x, y in zip(a, b):
+        assert x.schedule == y.schedule and x.success == y.success
+        for name in x.steps:
+            np.testing.assert_array_equal(x.steps[name], y.steps[name], err_msg=f"episode {x.job.index}: {name}")
+
+
+def test_collected_episodes_do_not_depend_on_the_engine_and_survive_a_dead_worker():
+    from skillgraph.sacq.collect import collect, init_worker
+
+    env_fn, cfg, snap, jobs = _stack_collection()
+    with job_pool("local", 2, init_worker, (env_fn, cfg)) as pool:
+        local = collect(pool, jobs, snap)
+    assert [len(e) for e in local] == [40] * 4
+    assert all(set(e.steps["b"][:5]) == {1 / 8} for e in local[:2])  # warm-up: uniform actions
+    assert all((e.steps["b"] > 0).all() and (e.steps["b"] <= 1).all() for e in local[2:])
+    assert not (local[2].steps["actions"] == local[3].steps["actions"]).all()  # seeds differ, episodes too
+    with job_pool("ray", 2, init_worker, (env_fn, cfg)) as pool:
+        _same_episodes(collect(pool, jobs, snap), local)
+        pool.kill_one()  # its replacement builds its own env and gives the same episodes
+        _same_episodes(collect(pool, jobs, snap), local)
+        assert pool.restarts >= 1
+
+
+def _train(tmp_path: Path, name: str, *extra: str) -> tuple[int, list[dict]]:
+    import csv
+
+    from ros_nodes.cli.train_sacq import build_parser
+
+    args = build_parser().parse_args(["sac-q", "--steps", "480", "--max-steps", "40", "--xi", "10", "--seed", "3",
+                                      "--learning-starts", "120", "--eval-every", "240", "--eval-episodes", "1",
+                                      "--no-progress", "--out", str(tmp_path / name), *extra])
+    rc = args.func(args)
+    rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(open(tmp_path / name / "log.csv"))]
+    return rc, rows
+
+
+def test_training_with_ray_workers_equals_local_workers_and_resume_keeps_the_worker_count(tmp_path, capsys):
+    rc, local = _train(tmp_path, "local", "--workers", "2")
+    assert rc == 0 and len(local) == 12
+    rc, on_ray = _train(tmp_path, "ray", "--workers", "2", "--engine", "ray")
+    assert rc == 0 and on_ray == local
+    summary = json.loads((tmp_path / "ray" / "summary.json").read_text())
+    assert summary["collection"]["engine"] == "ray" and summary["collection"]["workers"] == 2
+    rc, inline = _train(tmp_path, "inline")
+    assert rc == 0 and inline != local  # in-learner collection updates within episodes: another run
+    rc, _ = _train(tmp_path, "local", "--workers", "1", "--resume")
+    assert rc == 2 and "collected with 2 worker(s)" in capsys.readouterr().err
+
+
+def test_the_train_cli_refuses_bad_engine_options(tmp_path, capsys):
+    from ros_nodes.cli.train_sacq import build_parser
+
+    for extra, msg in ((["--engine", "ray", "--ray-address", "127.0.0.1:1"], "127.0.0.1:1 does not answer"),
+                       (["--ray-address", "auto"], "--ray-address needs --engine ray"),
+                       (["--workers", "0"], "workers must be >= 1")):
+        args = build_parser().parse_args(["sac-q", "--steps", "100", "--out", str(tmp_path / "x"), "--overwrite",
+                                          *extra])
+        assert args.func(args) == 2
+        assert msg in capsys.readouterr().err

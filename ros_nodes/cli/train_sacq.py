@@ -28,17 +28,29 @@ counts env actions again. Retrace's c = lambda min(1, pi/b), with each recorded 
 makes those episodes count for the policy being learned without any special case.
 
     skillgraph-train sac-q --from-bags recordings/runs/*_stack_seed*/bag --mix 0.25 --steps 60000
+
+``--workers N [--engine ray [--ray-address ADDR]]`` collects on N workers (processes here, or
+Ray actors on this machine or a cluster), each owning one env: rounds of N whole episodes
+with the policy of the round's start, their seeds drawn by the learner, merged in episode
+order; the learner (this process) then runs the updates those steps are due. Same seeds,
+same run, on either engine.
+
+    skillgraph-train sac-q --steps 300000 --workers 2 --engine ray
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
+import os
 import sys
 from pathlib import Path
 
 from ros_nodes.cli.outputs import refuse_previous_run
 from skillgraph.errors import SkillgraphError
+from skillgraph.scale.engines import ENGINES
 from skillgraph.seeding import check_seed
 
 DEFAULT_ENV = "skillgraph/Stack-v0"
@@ -90,6 +102,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--head-hidden", type=int, default=d.head_hidden,
                    help=f"hidden units of each intention head, 0 for linear heads (default {d.head_hidden})")
     g.add_argument("--no-twin", action="store_true", help="one critic instead of twin critics")
+    g.add_argument("--no-clip-targets", action="store_true",
+                   help="do not clamp the critic's targets to [0, 1/(1-gamma)], the range of 0/1-reward returns")
     g.add_argument("--tau", type=float, default=d.tau, help=f"Polyak step of the target critic (default {d.tau})")
     g.add_argument("--target-period", type=int, default=d.target_period,
                    help="hard target copy every N updates instead of Polyak (default 0: Polyak)")
@@ -101,6 +115,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"random actions stored before updates start (default {d.learning_starts})")
     g.add_argument("--buffer-size", type=int, default=d.buffer_size,
                    help=f"replay capacity in steps (default {d.buffer_size})")
+    c = p.add_argument_group("collection workers (scale-out)")
+    c.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="collect with N worker processes (--engine local) or Ray actors (--engine ray), each "
+                        "owning one env and a copy of the policy, in rounds of N whole episodes with the policy "
+                        "of the round's start (default: collect in the learner itself; with --engine ray: "
+                        "this machine's cores). The same seeds give the same run on either engine")
+    c.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local: forked processes here (default); ray: Ray actors, on this machine (started for "
+                        "the run, no dashboard) or on the cluster of --ray-address")
+    c.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="--engine ray: join this cluster ('auto' or host:port of 'ray start --head'); an address "
+                        "that does not answer fails within 30 s")
     e = p.add_argument_group("evaluation and output")
     e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
     e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
@@ -169,10 +195,16 @@ def main(args: argparse.Namespace) -> int:
             raise
         heads = _eval_heads(args.eval_intentions, cfg) if args.eval_intentions else None
         made = [env]  # the env made above (to read its spaces) is the one training uses
-        summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
-                             eval_episodes=args.eval_episodes, progress=not args.no_progress,
-                             save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
-                             demo_sources=sources, resume=args.resume, eval_intentions=heads)
+        with _collection_pool(args, cfg) as (pool, workers):
+            summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
+                                 eval_episodes=args.eval_episodes, progress=not args.no_progress,
+                                 save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
+                                 demo_sources=sources, resume=args.resume, eval_intentions=heads, pool=pool,
+                                 workers=workers)
+            if pool is not None:
+                summary["collection"] = {"engine": args.engine, "workers": workers, "ray_address": args.ray_address,
+                                         "worker_restarts": getattr(pool, "restarts", 0)}
+                (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     except (SkillgraphError, ValueError) as exc:
         print(f"skillgraph-train: error: {exc}", file=sys.stderr)
         return 2
@@ -183,6 +215,26 @@ def main(args: argparse.Namespace) -> int:
                       "stopped": summary["stopped"]}, indent=1))
     print(f"written to {out}/ (log.csv, eval.csv, summary.json, curve.png, agent/)")
     return 0 if summary["stopped"] is None else 1
+
+
+@contextlib.contextmanager
+def _collection_pool(args: argparse.Namespace, cfg):
+    """(pool, workers) of --engine/--workers, or (None, 0) to collect in the learner."""
+    from skillgraph.sacq.collect import init_worker
+    from skillgraph.scale.engines import check_engine, job_pool
+
+    workers = args.workers
+    if workers is None and args.engine == "ray":
+        workers = os.cpu_count() or 1
+    if workers is None:
+        if args.ray_address is not None:
+            raise SkillgraphError("--ray-address needs --engine ray")
+        yield None, 0
+        return
+    check_engine(args.engine, workers, args.ray_address)
+    env_fn = functools.partial(_make_env, args.env_id, args.max_steps)
+    with job_pool(args.engine, workers, init_worker, (env_fn, cfg), args.ray_address) as pool:
+        yield pool, workers
 
 
 def _eval_heads(names: list[str], cfg) -> tuple[int, ...]:
@@ -206,7 +258,8 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
     try:
         return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
                           hidden=tuple(args.hidden),
-                          head_hidden=args.head_hidden, twin=not args.no_twin, lr_actor=args.lr,
+                          head_hidden=args.head_hidden, twin=not args.no_twin,
+                          clip_targets=not args.no_clip_targets, lr_actor=args.lr,
                           lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
                           batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
                           seed=seed, method=args.method, xi=args.xi, eta=args.eta,

@@ -85,6 +85,11 @@ class SACQConfig:
     tau: float = 0.005  # Polyak step of the target critic per update ...
     target_period: int = 0  # ... or, if > 0, a hard copy every target_period updates instead
     grad_clip: float = 10.0  # max gradient norm per network (0: off)
+    # Clamp the Retrace targets to [0, 1 / (1 - gamma)], the range of any return of 0/1
+    # rewards. Early it lifts a random critic's negative targets to 0, later it holds Q
+    # down: on the gear assembly (19 heads, 300-step episodes) online Q grew to 3.7x that
+    # bound by 100K actions without it.
+    clip_targets: bool = True
     # Standardise observations with the mean/std of the random warm-up data (fixed after
     # that, saved with the weights): the stacking state mixes radians with centimetre
     # offsets, and the offsets that matter would otherwise be tiny inputs.
@@ -142,6 +147,7 @@ class SACQConfig:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> "SACQConfig":
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        known.setdefault("clip_targets", False)  # saved before the clamp existed: those runs had none
         return cls(**known)
 
 
@@ -323,6 +329,8 @@ class SACQAgent:
             target = retrace_targets(q_taken_t, v_next, torch.as_tensor(batch.rewards), pi_taken,
                                      torch.as_tensor(batch.behaviour_probs), torch.as_tensor(batch.terminated),
                                      mask, cfg.gamma, cfg.retrace_lambda)
+            if cfg.clip_targets:
+                target.clamp_(0.0, 1.0 / (1.0 - cfg.gamma))
         obs = states.view(b_, n_ + 1, -1)[:, :n_].reshape(b_ * n_, -1)
         qs = [q.view(b_, n_, k, a_) for q in self.critic(obs)]
         critic_loss = torch.zeros(())

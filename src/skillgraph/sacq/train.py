@@ -47,26 +47,15 @@ from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.scheduler import Scheduler, make_scheduler, scheduler_from_state
 from skillgraph.sacq.bag import Trajectory
+from skillgraph.sacq.collect import (
+    STEP_FIELDS, EnvContractError, EpisodeJob, collect, step_rewards, take_snapshot,
+)
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay, concat_batches
 from skillgraph.seeding import make_rng, versions
 
 EVAL_SEED_OFFSET = 1_000_003  # eval resets are seeded apart from the training resets
 
 
-class EnvContractError(SkillgraphError, ValueError):
-    """The environment does not offer what SAC-Q needs (discrete actions, info["rewards"])."""
-
-
-def _rewards(info: dict, k: int, step: int) -> np.ndarray:
-    r = info.get("rewards")
-    if r is None:
-        raise EnvContractError(f"env step {step}: info has no 'rewards' (one reward per intention needed)")
-    r = np.asarray(r, np.float32)
-    if r.shape != (k,):
-        raise EnvContractError(f"env step {step}: info['rewards'] has shape {r.shape}, expected ({k},)")
-    if not np.isfinite(r).all():
-        raise NonFiniteError(f"env step {step}: info['rewards'] has NaN/inf: {r}")
-    return r
 
 
 def placed_rates(placed: list[set[str]], env) -> dict[str, float]:
@@ -93,7 +82,7 @@ def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, 
             while not done:
                 a, _ = agent.act(obs, t, rng, greedy=greedy)
                 obs, _, terminated, truncated, info = env.step(a)
-                r = _rewards(info, len(cfg.intentions), step)
+                r = step_rewards(info, len(cfg.intentions), step)
                 total += float(r[t])
                 hit = hit or r[t] > 0
                 success = success or bool(info.get("success", r[cfg.main_index] > 0))
@@ -160,6 +149,9 @@ def demo_replay(demos: list[Trajectory], cfg: SACQConfig) -> TrajectoryReplay:
     if dims != {cfg.obs_dim}:
         raise EnvContractError(f"the recorded episodes' observations have {sorted(dims)} values, the agent takes "
                                f"{cfg.obs_dim}")
+    bad = [i for i, tr in enumerate(demos) if tr.rewards.size and (tr.rewards.min() < 0 or tr.rewards.max() > 1)]
+    if bad:
+        raise EnvContractError(f"recorded episodes {bad[:5]} have rewards outside [0, 1] (SAC-Q's sparse rewards)")
     replay = TrajectoryReplay(max(sum(len(tr) for tr in demos), 2), cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
     for tr in demos:
         replay.add_trajectory(tr.obs[:-1], tr.actions, tr.behaviour_probs, tr.rewards, tr.intentions,
@@ -249,7 +241,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
                env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
                demo_sources: list[str] | None = None, resume: bool = False,
-               eval_intentions: tuple[int, ...] | None = None) -> dict:
+               eval_intentions: tuple[int, ...] | None = None, pool: Any = None, workers: int = 0) -> dict:
     """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
 
     Evaluation runs ``eval_episodes`` episodes with each head of ``eval_intentions`` (default:
@@ -267,6 +259,14 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     with the same settings, up to ``steps`` in all: the run then equals one that was never
     stopped (tested), whatever happened after the checkpoint (rows logged after it are
     dropped and done again).
+
+    ``pool`` (``skillgraph.scale.engines.job_pool`` of ``workers`` processes or Ray actors,
+    each initialised with ``skillgraph.sacq.collect.init_worker``) collects instead of this
+    process: rounds of ``workers`` whole episodes, each a pure function of its seeds and of
+    the policy snapshot taken at the round's start, merged in job order; then the updates
+    those steps are due (``update_every``), evaluation and checkpoints at round ends. The run
+    is the same on every engine (tested); it differs from the in-process collection, where
+    the policy changes within an episode.
     """
     torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
     if steps < 1:
@@ -289,7 +289,13 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     k = len(cfg.intentions)
     capacity = min(cfg.buffer_size, steps + cfg.horizon)
     demo_info = None if demo is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
+    if pool is not None and workers < 1:
+        raise ValueError(f"a collection pool needs workers >= 1, got {workers}")
+    workers = workers if pool is not None else 0
     state, resume_from = _load_resume(out, cfg, demo_info) if resume else (None, None)
+    if state is not None and state.get("workers", 0) != workers:
+        raise SkillgraphError(f"cannot resume {out}: its run collected with {state.get('workers', 0)} worker(s) "
+                              f"(0: in the learner), this one with {workers}; give the same --workers")
     if state is None:
         agent = SACQAgent(cfg)
         scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
@@ -366,71 +372,123 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         successes, normalized = state["successes"], state["normalized"]
         next_eval, next_save = state["next_eval"], state["next_save"]
         bar.update(env_steps)
+    collect_wait = 0.0
+
+    def fit_normalizer() -> None:
+        nonlocal normalized
+        if cfg.obs_norm:  # once, from the random warm-up data, before any update
+            seen = replay.obs[: len(replay)]
+            if n_demo:
+                seen = np.concatenate([seen, demo.obs[: len(demo)]])
+            agent.fit_obs_normalizer(seen)
+        normalized = True
+
+    def update_round() -> None:
+        nonlocal last
+        for _ in range(cfg.updates_per_round):
+            if n_demo == 0:
+                windows = replay.sample(cfg.batch, cfg.n_steps, rng)
+            elif n_demo == cfg.batch:
+                windows = demo.sample(cfg.batch, cfg.n_steps, rng)
+            else:
+                windows = concat_batches(replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
+                                         demo.sample(n_demo, cfg.n_steps, rng))
+            last = agent.update(windows)
+
+    def collect_inline() -> tuple[dict[str, np.ndarray], list[int], bool] | None:
+        """One episode in this process, updating every update_every steps; None when the
+        step budget ends within it."""
+        nonlocal env_steps
+        obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
+        ep: dict[str, list] = {n: [] for n in STEP_FIELDS}
+        schedule: list[int] = []
+        done, t, info = False, 0, {}
+        while not done and env_steps < steps:
+            if t % cfg.xi == 0:
+                schedule.append(scheduler.choose(schedule, rng))
+            intention = schedule[-1]
+            if len(replay) < max(cfg.learning_starts, 2):
+                action, b = int(rng.integers(cfg.n_actions)), 1.0 / cfg.n_actions
+            else:
+                if not normalized:
+                    fit_normalizer()
+                action, b = agent.act(obs, intention, rng)
+            next_obs, _, terminated, truncated, info = env.step(action)
+            r = step_rewards(info, k, t)
+            for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs)):
+                ep[name].append(v)
+            obs = next_obs
+            t += 1
+            env_steps += 1
+            done = bool(terminated or truncated)
+            if normalized and env_steps % cfg.update_every == 0:
+                update_round()
+            bar.update(1)
+        if not done:
+            return None
+        arrays = {n: np.asarray(v, np.float32 if n in ("obs", "rewards", "next_obs") else None)
+                  for n, v in ep.items()}
+        success = bool(info.get("success", arrays["rewards"][:, cfg.main_index].max() > 0))
+        return arrays, schedule, success
+
+    def collect_round() -> bool:
+        """Up to ``workers`` whole episodes on the pool, stored in job order, then the updates
+        their steps are due; False when the budget holds no whole episode more."""
+        nonlocal env_steps
+        n_jobs = min(workers, (steps - env_steps) // cfg.horizon)
+        if n_jobs < 1:
+            return False
+        if not normalized and len(replay) >= max(cfg.learning_starts, 2):
+            fit_normalizer()
+        jobs = [EpisodeJob(index=episode + i, reset_seed=int(rng.integers(2**31)),
+                           action_seed=int(rng.integers(2**31)), random=not normalized) for i in range(n_jobs)]
+        nonlocal collect_wait
+        tw = time.perf_counter()
+        episodes = collect(pool, jobs, take_snapshot(agent, scheduler) if normalized else None)
+        collect_wait += time.perf_counter() - tw  # the learner waits on its workers
+        for ep in episodes:
+            before, env_steps = env_steps, env_steps + len(ep)
+            store(ep.steps, ep.schedule, ep.success)
+            if normalized:
+                for _ in range(env_steps // cfg.update_every - before // cfg.update_every):
+                    update_round()
+            log_episode(ep.steps, ep.schedule, ep.success)
+            bar.update(len(ep))
+        return True
+
+    def store(ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+        replay.add_trajectory(ep["obs"], ep["actions"], ep["b"], ep["rewards"], ep["intentions"], ep["terminated"],
+                              ep["truncated"], ep["next_obs"])
+        if len(replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
+            scheduler.update(schedule, ep["rewards"][:, cfg.main_index])
+        successes.append(success)
+
+    def log_episode(ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+        nonlocal episode
+        log.writerow([episode, env_steps, agent.updates, ">".join(cfg.intentions[i] for i in schedule),
+                      *[round(float(x), 3) for x in ep["rewards"].sum(0)], int(success),
+                      round(last.get("critic_loss", float("nan")), 5),
+                      round(last.get("actor_loss", float("nan")), 5),
+                      *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
+                      *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
+                      round(time.perf_counter() - t0, 2)])
+        episode += 1
+
     try:
         if state is None:
             run_eval(0)
             next_eval = eval_every
             next_save = save_every
         while env_steps < steps:
-            obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
-            ep: dict[str, list] = {n: [] for n in ("obs", "actions", "b", "rewards", "intentions", "terminated",
-                                                   "truncated", "next_obs")}
-            schedule: list[int] = []
-            done, t, info = False, 0, {}
-            while not done and env_steps < steps:
-                if t % cfg.xi == 0:
-                    schedule.append(scheduler.choose(schedule, rng))
-                intention = schedule[-1]
-                if len(replay) < max(cfg.learning_starts, 2):
-                    action, b = int(rng.integers(cfg.n_actions)), 1.0 / cfg.n_actions
-                else:
-                    if not normalized:  # once, from the random warm-up data, before any update
-                        if cfg.obs_norm:
-                            seen = replay.obs[: len(replay)]
-                            if n_demo:
-                                seen = np.concatenate([seen, demo.obs[: len(demo)]])
-                            agent.fit_obs_normalizer(seen)
-                        normalized = True
-                    action, b = agent.act(obs, intention, rng)
-                next_obs, _, terminated, truncated, info = env.step(action)
-                r = _rewards(info, k, t)
-                for name, v in (("obs", obs), ("actions", action), ("b", b), ("rewards", r),
-                                ("intentions", intention), ("terminated", terminated), ("truncated", truncated),
-                                ("next_obs", next_obs)):
-                    ep[name].append(v)
-                obs = next_obs
-                t += 1
-                env_steps += 1
-                done = bool(terminated or truncated)
-                if normalized and env_steps % cfg.update_every == 0:
-                    for _ in range(cfg.updates_per_round):
-                        if n_demo == 0:
-                            windows = replay.sample(cfg.batch, cfg.n_steps, rng)
-                        elif n_demo == cfg.batch:
-                            windows = demo.sample(cfg.batch, cfg.n_steps, rng)
-                        else:
-                            windows = concat_batches(replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
-                                                     demo.sample(n_demo, cfg.n_steps, rng))
-                        last = agent.update(windows)
-                bar.update(1)
-            if not done:
-                break  # the step budget ended mid-episode: that partial episode is not stored
-            rewards = np.asarray(ep["rewards"], np.float32)
-            replay.add_trajectory(np.asarray(ep["obs"], np.float32), np.asarray(ep["actions"]), np.asarray(ep["b"]),
-                                  rewards, np.asarray(ep["intentions"]), np.asarray(ep["terminated"]),
-                                  np.asarray(ep["truncated"]), np.asarray(ep["next_obs"], np.float32))
-            if len(replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
-                scheduler.update(schedule, rewards[:, cfg.main_index])
-            success = bool(info.get("success", rewards[:, cfg.main_index].max() > 0))
-            successes.append(success)
-            log.writerow([episode, env_steps, agent.updates, ">".join(cfg.intentions[i] for i in schedule),
-                          *[round(float(x), 3) for x in rewards.sum(0)], int(success),
-                          round(last.get("critic_loss", float("nan")), 5),
-                          round(last.get("actor_loss", float("nan")), 5),
-                          *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
-                          *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
-                          round(time.perf_counter() - t0, 2)])
-            episode += 1
+            if pool is not None:
+                if not collect_round():
+                    break
+            else:
+                got = collect_inline()
+                if got is None:
+                    break  # the step budget ended mid-episode: that partial episode is not stored
+                store(*got)
+                log_episode(*got)
             if env_steps >= next_eval:
                 run_eval(env_steps)
                 log_f.flush()
@@ -442,6 +500,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                 next_save = (env_steps // save_every + 1) * save_every
                 _save_resume(out, agent, scheduler, replay, cfg, demo_info, {
                     "env_steps": env_steps, "episode": episode, "successes": successes, "normalized": normalized,
+                    "workers": workers,
                     "next_eval": next_eval, "next_save": next_save, "evals": evals,
                     "rng": rng.bit_generator.state, "eval_rng": eval_rng.bit_generator.state},
                     {**run_info, "env_steps": env_steps, "episodes": episode})
@@ -473,6 +532,8 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         "updates": agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
         "wall_s": round(wall, 1), "eval_s": round(eval_time, 1),
         "actions_per_s": env_steps / train_time if train_time > 0 else None,
+        "workers": workers,
+        "learner_idle_fraction": round(collect_wait / train_time, 4) if workers and train_time > 0 else None,
         "train_success_rate_last_20": float(np.mean(successes[-20:])) if successes else None,
         "final_eval": evals[-1] if evals else None,
         "best_eval_success": {n: max(e["results"][n]["success_rate"] for e in evals)

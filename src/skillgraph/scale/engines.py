@@ -12,6 +12,9 @@ with ``submit(fn, *args) -> concurrent.futures.Future``, like ``ProcessPoolExecu
   any of its nodes. An address that does not answer fails within ``connect_timeout_s`` with
   the address named, and nothing is left running.
 
+``RayPool.share(obj)`` stores a large argument (a policy snapshot for many episode jobs)
+once in Ray's object store; the local pool has no ``share`` and pickles it with each job.
+
 Jobs must be deterministic functions of their arguments and of the worker's initial state
 (the evaluator's are: every trial resets its world from its seed), so which worker runs a
 job -- and on which engine -- never changes its result. A Ray actor that dies is replaced
@@ -77,7 +80,8 @@ class RayPool:
                     init(*args)
 
             def run(self, fn, args):
-                return fn(*args)
+                # Arguments put once with share() arrive as references: fetch them here.
+                return fn(*[ray.get(a) if isinstance(a, ray.ObjectRef) else a for a in args])
 
             def node(self) -> str:
                 return f"{ray.get_runtime_context().get_node_id()}:{os.getpid()}"
@@ -89,6 +93,11 @@ class RayPool:
         self._next = itertools.cycle(range(workers))
         self._lock = threading.Lock()
         self.restarts = 0
+
+    def share(self, obj: Any) -> Any:
+        """``obj`` stored once in Ray's object store, for many jobs' arguments (a policy
+        snapshot sent with every episode job is copied once, not once per job)."""
+        return self._ray.put(obj)
 
     def placement(self) -> list[str]:
         """node id:pid of every actor (which nodes of a cluster the work went to)."""

@@ -1,0 +1,158 @@
+"""SAC-Q episodes collected away from the learner: by worker processes or Ray actors.
+
+The split follows RLlib's EnvRunner design: each worker owns one environment and a copy of
+the policy; the learner (one process) sends it a job -- which episode, its reset seed and
+its action seed -- with a snapshot of the current policy (actor weights, the input
+standardisation and the scheduler's table), and gets back the whole episode with every
+step's behaviour probability b(a|s), which is what Retrace needs from whoever acted.
+
+An episode is a pure function of (job, snapshot): the worker's own generator is seeded
+from the job, never shared, so which worker ran it, on which engine or node, and in which
+order the results arrived never changes it. The learner merges results by job index.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.rl.replay import NonFiniteError
+from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.scheduler import Scheduler, make_scheduler
+from skillgraph.seeding import make_rng
+
+class EnvContractError(SkillgraphError, ValueError):
+    """The environment does not offer what SAC-Q needs (discrete actions, info["rewards"])."""
+
+
+def step_rewards(info: dict, k: int, step: int) -> np.ndarray:
+    """The K rewards of one env step from ``info["rewards"]``, checked: K finite values in [0, 1]."""
+    r = info.get("rewards")
+    if r is None:
+        raise EnvContractError(f"env step {step}: info has no 'rewards' (one reward per intention needed)")
+    r = np.asarray(r, np.float32)
+    if r.shape != (k,):
+        raise EnvContractError(f"env step {step}: info['rewards'] has shape {r.shape}, expected ({k},)")
+    if not np.isfinite(r).all():
+        raise NonFiniteError(f"env step {step}: info['rewards'] has NaN/inf: {r}")
+    if r.min() < 0.0 or r.max() > 1.0:  # the critic's targets are bounded by 1 / (1 - gamma)
+        raise EnvContractError(f"env step {step}: info['rewards'] outside [0, 1] (SAC-Q's sparse rewards): {r}")
+    return r
+
+
+STEP_FIELDS = ("obs", "actions", "b", "rewards", "intentions", "terminated", "truncated", "next_obs")
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    index: int  # the run's episode number: results are merged in this order
+    reset_seed: int
+    action_seed: int  # seeds the worker's generator for the scheduler and the actions
+    random: bool = False  # warm-up: uniform actions (b = 1/n_actions), no policy needed
+
+
+@dataclass
+class PolicySnapshot:
+    """What a worker needs to act like the learner's current policy."""
+
+    version: int  # the learner's update count when taken
+    actor: dict[str, np.ndarray]
+    obs_mean: np.ndarray
+    obs_std: np.ndarray
+    scheduler: dict[str, Any]
+
+
+@dataclass
+class Episode:
+    job: EpisodeJob
+    steps: dict[str, np.ndarray]  # STEP_FIELDS, one row per step
+    schedule: list[int]  # the intention of each xi-step segment
+    success: bool
+    info: dict[str, Any] = field(default_factory=dict)  # the last step's info, minus the rewards
+
+    def __len__(self) -> int:
+        return len(self.steps["actions"])
+
+
+def take_snapshot(agent: SACQAgent, scheduler: Scheduler) -> PolicySnapshot:
+    return PolicySnapshot(version=agent.updates,
+                          actor={k: v.detach().numpy().copy() for k, v in agent.actor.state_dict().items()},
+                          obs_mean=agent.obs_mean.numpy().copy(), obs_std=agent.obs_std.numpy().copy(),
+                          scheduler=scheduler.state_dict())
+
+
+def load_snapshot(agent: SACQAgent, scheduler: Scheduler, snap: PolicySnapshot) -> None:
+    agent.actor.load_state_dict({k: torch.as_tensor(v) for k, v in snap.actor.items()})
+    agent.obs_mean = torch.as_tensor(snap.obs_mean)
+    agent.obs_std = torch.as_tensor(snap.obs_std)
+    scheduler.load_state_dict(snap.scheduler)
+
+
+def collect_episode(env, agent: SACQAgent, scheduler: Scheduler, job: EpisodeJob) -> Episode:
+    """One whole episode of ``env`` from ``job``'s seeds with ``agent``'s policy (or uniform
+    actions for a warm-up job) and ``scheduler``'s intentions every xi steps."""
+    cfg = agent.cfg
+    rng = make_rng(job.action_seed, "EpisodeJob.action_seed")
+    obs, _ = env.reset(seed=job.reset_seed)
+    ep: dict[str, list] = {n: [] for n in STEP_FIELDS}
+    schedule: list[int] = []
+    done, t, info = False, 0, {}
+    while not done:
+        if t % cfg.xi == 0:
+            schedule.append(scheduler.choose(schedule, rng))
+        intention = schedule[-1]
+        if job.random:
+            action, b = int(rng.integers(cfg.n_actions)), 1.0 / cfg.n_actions
+        else:
+            action, b = agent.act(obs, intention, rng)
+        next_obs, _, terminated, truncated, info = env.step(action)
+        r = step_rewards(info, len(cfg.intentions), t)
+        for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs)):
+            ep[name].append(v)
+        obs = next_obs
+        t += 1
+        done = bool(terminated or truncated)
+    steps = {"obs": np.asarray(ep["obs"], np.float32), "actions": np.asarray(ep["actions"]),
+             "b": np.asarray(ep["b"]), "rewards": np.asarray(ep["rewards"], np.float32),
+             "intentions": np.asarray(ep["intentions"]), "terminated": np.asarray(ep["terminated"]),
+             "truncated": np.asarray(ep["truncated"]), "next_obs": np.asarray(ep["next_obs"], np.float32)}
+    success = bool(info.get("success", steps["rewards"][:, cfg.main_index].max() > 0))
+    return Episode(job=job, steps=steps, schedule=schedule, success=success,
+                   info={k: v for k, v in info.items() if k != "rewards"})
+
+
+# -- the worker side: one env and one policy copy per process --------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def init_worker(env_fn: Callable[[], Any], cfg: SACQConfig) -> None:
+    """Run once in each worker process (pool initializer / Ray actor constructor)."""
+    torch.set_num_threads(1)
+    _WORKER.clear()
+    _WORKER.update(env=env_fn(), agent=SACQAgent(cfg), version=None,
+                   scheduler=make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
+                                            intentions=cfg.intentions, main=cfg.main_intention))
+
+
+def run_job(job: EpisodeJob, snap: PolicySnapshot | None) -> Episode:
+    """The worker's job: load ``snap`` when it is newer than what it holds, collect one episode."""
+    if not _WORKER:
+        raise RuntimeError("run_job: this process has no env (init_worker was not run)")
+    if snap is not None:
+        load_snapshot(_WORKER["agent"], _WORKER["scheduler"], snap)
+        _WORKER["version"] = snap.version
+    elif not job.random:
+        raise ValueError(f"episode {job.index}: a policy job needs a snapshot")
+    return collect_episode(_WORKER["env"], _WORKER["agent"], _WORKER["scheduler"], job)
+
+
+def collect(pool: Any, jobs: list[EpisodeJob], snap: PolicySnapshot | None) -> list[Episode]:
+    """Run ``jobs`` on ``pool`` (``skillgraph.scale.engines.job_pool``) with one shared copy of
+    ``snap``; the episodes in job order, whatever order they finished in."""
+    shared = pool.share(snap) if hasattr(pool, "share") else snap
+    futures = [pool.submit(run_job, job, shared) for job in jobs]
+    return [f.result() for f in futures]
