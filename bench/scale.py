@@ -203,11 +203,11 @@ def main() -> int:
                          "rounds": args.rounds, "policy": f"SAC-Q agent, seeded init (seed {args.seed}), frozen",
                          "cluster": "ray.cluster_utils.Cluster, head + 1 node, 1 CPU each, loopback"},
               "decisions_per_s_median": {k: round(v, 1) for k, v in median.items()},
-              "ratios": ratios, "goals": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
+              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
               "broadcast": broadcast, "learner": idle}
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("decisions_per_s_median", "ratios", "goals", "broadcast", "learner")},
+    print(json.dumps({k: result[k] for k in ("decisions_per_s_median", "ratios", "goals_met", "broadcast", "learner")},
                      indent=2))
     print(f"saved {args.out}")
     return 0
