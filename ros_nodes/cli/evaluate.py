@@ -47,6 +47,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from policies import SKILLS_DIR
+from ros_nodes.cli.engine_args import add_engine_arguments
 from sim_bridge.tabletop.expert_rollout import MAX_EXPERT_STEPS
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
 from sim_bridge.tabletop.skills import SSP_REGION
@@ -57,7 +58,7 @@ from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import SkillgraphError
 from skillgraph.plots import plot_skills, plot_tasks, plot_transitions
 from skillgraph.sacngmm.policies import load_policy
-from skillgraph.scale.engines import ENGINES, check_engine, job_pool
+from skillgraph.scale.engines import check_engine, job_pool
 from skillgraph.seeding import versions
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
 from skillgraph.skills.refinement import rotation_free_mask
@@ -351,14 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="evaluation seed sets (default 0 1)")
     p.add_argument("--tasks", nargs="+", default=list(EVAL_TASKS), help="task strings (default: the paper's 8)")
     p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT, help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                   help="processes, or Ray actors with --engine ray (default: all cores here)")
-    p.add_argument("--engine", choices=ENGINES, default="local",
-                   help="local: a process pool on this machine (default); ray: Ray actors, on this machine "
-                        "(started for the run) or on the cluster of --ray-address; same seeds, same results")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="--engine ray: join this cluster ('auto' or host:port of 'ray start --head') instead of "
-                        "starting Ray here")
+    add_engine_arguments(p, os.cpu_count() or 1, "processes, or Ray actors with --engine ray (default: all cores "
+                                                  "here)")
     p.add_argument("--agents", nargs="+", default=None,
                    help="sac-n-gmm: skillgraph-train agent folders, one per training seed (seed set i uses "
                         "agent i); n-sac-gmm: folders holding one agent per skill")

@@ -48,9 +48,9 @@ import os
 import sys
 from pathlib import Path
 
+from ros_nodes.cli.engine_args import add_engine_arguments
 from ros_nodes.cli.outputs import refuse_previous_run
 from skillgraph.errors import SkillgraphError
-from skillgraph.scale.engines import ENGINES
 from skillgraph.seeding import check_seed
 
 DEFAULT_ENV = "skillgraph/Stack-v0"
@@ -116,17 +116,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--buffer-size", type=int, default=d.buffer_size,
                    help=f"replay capacity in steps (default {d.buffer_size})")
     c = p.add_argument_group("collection workers (scale-out)")
-    c.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="collect with N worker processes (--engine local) or Ray actors (--engine ray), each "
-                        "owning one env and a copy of the policy, in rounds of N whole episodes with the policy "
-                        "of the round's start (default: collect in the learner itself; with --engine ray: "
-                        "this machine's cores). The same seeds give the same run on either engine")
-    c.add_argument("--engine", choices=ENGINES, default="local",
-                   help="local: forked processes here (default); ray: Ray actors, on this machine (started for "
-                        "the run, no dashboard) or on the cluster of --ray-address")
-    c.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="--engine ray: join this cluster ('auto' or host:port of 'ray start --head'); an address "
-                        "that does not answer fails within 30 s")
+    add_engine_arguments(c, None, "collect with N worker processes (--engine local) or Ray actors (--engine ray), "
+                         "each owning one env and a copy of the policy, in rounds of N whole episodes with the "
+                         "policy of the round's start (default: collect in the learner itself; with --engine "
+                         "ray: this machine's cores)")
     e = p.add_argument_group("evaluation and output")
     e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
     e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
