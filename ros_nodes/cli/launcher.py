@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
-from ros_nodes.runtime.domains import domain_env, reserve_domain_id, use_domain_id
+from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
@@ -154,9 +154,10 @@ def _args(params: dict) -> list[str]:
 class Graph:
     """The node processes of one run: start, watch, stop. Usable as a context manager."""
 
-    def __init__(self, nodes: dict[str, dict], run_dir: Path, domain_id: int) -> None:
+    def __init__(self, nodes: dict[str, dict], run_dir: Path, domain_id: int, joined: bool = False) -> None:
         self.run_dir = run_dir
         self.domain_id = domain_id
+        self.joined = joined
         self.reports_dir = run_dir / "reports"
         for sub in ("logs", "reports"):
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
@@ -167,7 +168,7 @@ class Graph:
                       for name, params in nodes.items()}
 
     def start(self) -> None:
-        env = {**domain_env(self.domain_id), faults.REPORT_DIR_ENV: str(self.reports_dir.resolve())}
+        env = {**domain_env(self.domain_id, joined=self.joined), faults.REPORT_DIR_ENV: str(self.reports_dir.resolve())}
         # The recorder first, so it sees every topic from the first message on.
         for name in sorted(self.procs, key=lambda n: n != "recorder"):
             np_ = self.procs[name]
@@ -214,7 +215,7 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
 class _Monitor:
     """An rclpy node of the launcher's own, in the run's domain: sees the graph, takes the result."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, joined: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
         from std_msgs.msg import String
@@ -222,7 +223,7 @@ class _Monitor:
         from msgs_py import qos
         from msgs_py import topics as T
 
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = domain_env(domain_id, joined=joined)["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         self._rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
@@ -261,8 +262,12 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
-             log=print) -> RunResult:
+             log=print, only: list[str] | None = None, join_domain: int | None = None) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
+
+    ``only`` with ``join_domain``: start only these nodes of the graph, in that ROS domain,
+    shared with the launchers (on this host or others) that start the rest; wait until the
+    whole graph is up, run until the task's result is published, stop the nodes started here.
 
     ``sim_time``: every node runs with ``use_sim_time:=true`` on the sim's ``/clock`` (the
     recorder's log times are then simulated time too). ``recorder``: more recorder parameters
@@ -271,6 +276,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     starts (a node named ``recorder`` subscribed to every topic; the log says how)."""
     _check_domain_id(domain_id)
     _check_recorder_choice(record, external_recorder)
+    _check_part(only, join_domain, domain_id)
     ids = parse_task(task)
     seed = check_seed(seed)
     if policy == "sac-n-gmm":
@@ -328,11 +334,36 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
             nodes[name]["recorder_include"] = _str_list(recorder["include"])
     if sim_time:
         nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
+    what = f"task {task} ({' -> '.join(ids)})"
+    if only is not None:
+        unknown = sorted(set(only) - set(nodes))
+        if unknown:
+            raise LaunchError(f"--nodes: {', '.join(unknown)} not in this run's graph ({', '.join(nodes)})")
+        with join_domain_id(join_domain) as domain_id:
+            return _run_graph({n: nodes[n] for n in nodes if n in only}, run_dir, domain_id,
+                              RunResult(task, seed, run_dir, bag=bag), "sequencer", what, connect_timeout_s,
+                              timeout_s, log, expected=set(nodes))
     with _run_domain(domain_id, run_dir) as domain_id:
         if external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
         return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
-                          f"task {task} ({' -> '.join(ids)})", connect_timeout_s, timeout_s, log)
+                          what, connect_timeout_s, timeout_s, log)
+
+
+def _check_part(only: list[str] | None, join_domain: int | None, domain_id: int | None) -> None:
+    """A part of a graph joins the domain its other parts run in, and says so: --join-domain."""
+    if only is None and join_domain is None:
+        return
+    if only is None:
+        raise LaunchError("--join-domain is for a launcher that starts part of a graph: give --nodes too")
+    if join_domain is None:
+        raise LaunchError("--nodes starts part of a graph whose other nodes run elsewhere: give the domain they "
+                          "share with --join-domain ID (on purpose: a whole-graph run reserves a domain of its own)")
+    if domain_id is not None:
+        raise LaunchError("--domain-id is for a whole graph; a part joins with --join-domain")
+    if not only:
+        raise LaunchError("--nodes needs at least one node name")
+    _check_domain_id(join_domain)
 
 
 def _check_recorder_choice(record: bool, external_recorder: bool) -> None:
@@ -460,17 +491,22 @@ def _run_domain(domain_id: int | None, run_dir: Path) -> Iterator[int]:
 
 
 def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
-               connect_timeout_s: float, timeout_s: float, log) -> RunResult:
-    """Start ``nodes``, wait until all are on the graph, run until ``ender`` exits, stop."""
-    graph = Graph(nodes, run_dir, domain_id)
-    monitor = _Monitor(domain_id)
-    log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})")
+               connect_timeout_s: float, timeout_s: float, log, expected: set[str] | None = None) -> RunResult:
+    """Start ``nodes``, wait until all of ``expected`` (default: ``nodes``) are on the graph, run
+    until ``ender`` exits -- or, when it runs elsewhere, until the result is published -- stop."""
+    expected = set(nodes) if expected is None else expected
+    elsewhere = sorted(expected - set(nodes))
+    graph = Graph(nodes, run_dir, domain_id, joined=bool(elsewhere))
+    monitor = _Monitor(domain_id, joined=bool(elsewhere))
+    log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})"
+        + (f"; joining {', '.join(elsewhere)} started elsewhere" if elsewhere else ""))
     graph.start()
     try:
-        expected = set(nodes)
         deadline = time.monotonic() + connect_timeout_s
         # A node that already finished cleanly (a short task's sequencer) was connected too.
         while not expected <= monitor.node_names() | {n for n, c in graph.exited().items() if c == 0}:
+            if ender not in nodes and monitor.result is not None:
+                break  # the part elsewhere already ran the task (its short-lived nodes may never be seen)
             monitor.spin(0.1)
             _check_deaths(graph, res, ender)
             if res.died:
@@ -487,6 +523,8 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
             if ender in exited:
                 monitor.spin(0.3)  # the latched result may still be on its way
                 break
+            if ender not in nodes and monitor.result is not None:
+                break  # the ender runs elsewhere: its published result ends this part
             if res.died:
                 break
             if time.monotonic() > deadline:
@@ -572,6 +610,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
     r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID, used as is (default: a free one in 1-100, "
                                                                  "reserved for the run)")
+    r.add_argument("--nodes", nargs="+", default=None, metavar="NAME",
+                   help="tabletop: start only these nodes (e.g. sim_bridge) and join the rest, started by another "
+                        "launcher here or on another host, in the domain of --join-domain")
+    r.add_argument("--join-domain", type=int, default=None, metavar="ID",
+                   help="with --nodes: the ROS_DOMAIN_ID the graph's parts share (joined on purpose; whole-graph "
+                        "runs reserve their own and refuse a joined one)")
     r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
     r.add_argument("--record-max-mb", type=float, default=None, metavar="MB",
                    help="with --record: start a new .mcap file at this size (recorder max_bag_size_mb)")
@@ -605,6 +649,8 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         if args.scene in ("stack", "assembly"):
+            if args.nodes or args.join_domain is not None:
+                raise LaunchError("--nodes / --join-domain split the tabletop graph; not --scene " + args.scene)
             if args.policy not in (None, "sac-q", "expert"):
                 raise LaunchError(f"--scene {args.scene} runs --policy sac-q or expert, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record,
@@ -624,7 +670,8 @@ def main(argv: list[str] | None = None) -> int:
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images, sim_time=args.use_sim_time,
-                           recorder=_recorder_options(args), external_recorder=args.wait_for_recorder)
+                           recorder=_recorder_options(args), external_recorder=args.wait_for_recorder,
+                           only=args.nodes, join_domain=args.join_domain)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

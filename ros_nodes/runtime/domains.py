@@ -37,7 +37,9 @@ __all__ = [
     "DomainReservation",
     "domain_env",
     "hold_domain_id",
+    "join_domain_id",
     "reserve_domain_id",
+    "reserve_shared_domain_id",
     "try_reserve",
     "use_domain_id",
 ]
@@ -75,6 +77,12 @@ class DomainReservation:
         finally:
             os.close(fd)
 
+    def share(self) -> None:
+        """Turn this whole reservation into a share (``join_domain_id``): the launchers of a
+        split graph may then join the id, while whole-graph runs stay out of it."""
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_SH)
+
     def __enter__(self) -> DomainReservation:
         return self
 
@@ -85,15 +93,17 @@ class DomainReservation:
         return f"DomainReservation({self.domain_id}, {'held' if self.held else 'released'})"
 
 
-def try_reserve(domain_id: int, lock_dir: Path = LOCK_DIR) -> DomainReservation | None:
-    """Reserve exactly ``domain_id``, or None when another holder (any process, this one too) has it."""
+def try_reserve(domain_id: int, lock_dir: Path = LOCK_DIR, shared: bool = False) -> DomainReservation | None:
+    """Reserve exactly ``domain_id``, or None when another holder (any process, this one too) has it.
+    ``shared``: a share of it, for a launcher starting part of a graph whose other parts other
+    launchers start in the same domain; shares coexist, and exclude a whole reservation."""
     lock_dir.mkdir(parents=True, exist_ok=True)
     try:
         fd = os.open(lock_dir / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o600)
     except OSError:  # e.g. a lock file of another user: not ours to take
         return None
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
         return None
@@ -113,6 +123,19 @@ def use_domain_id(domain_id: int, lock_dir: Path = LOCK_DIR) -> Iterator[int]:
     if reservation is None:
         raise DomainError(f"ROS domain {domain_id} is in use by another skillgraph run or test on this machine "
                           f"(lock {lock_dir / f'{domain_id}.lock'}); choose another id or let one be picked")
+    with reservation:
+        yield domain_id
+
+
+@contextmanager
+def join_domain_id(domain_id: int, lock_dir: Path = LOCK_DIR) -> Iterator[int]:
+    """Share ``domain_id`` with the other launchers of one graph split over processes or hosts
+    (``skillgraph run --nodes ... --join-domain ID``). DomainError when a whole-graph run or
+    test holds it: joining would mix this graph's topics into that run's."""
+    reservation = try_reserve(domain_id, lock_dir, shared=True)
+    if reservation is None:
+        raise DomainError(f"ROS domain {domain_id} is reserved by a whole-graph skillgraph run or test on this "
+                          f"machine (lock {lock_dir / f'{domain_id}.lock'}); join another domain")
     with reservation:
         yield domain_id
 
@@ -137,6 +160,15 @@ def reserve_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR
         yield reservation.domain_id
 
 
+@contextmanager
+def reserve_shared_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR) -> Iterator[int]:
+    """A free id, reserved and then shared for the block: for a graph split over several
+    launchers (each joins it with ``join_domain_id``) that no whole-graph run may enter."""
+    with _reserve_free(ids, lock_dir) as reservation:
+        reservation.share()
+        yield reservation.domain_id
+
+
 def hold_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR) -> int:
     """Reserve a free ROS domain id for the rest of this process (released at exit, or when it dies)."""
     reservation = _reserve_free(ids, lock_dir)
@@ -144,13 +176,19 @@ def hold_domain_id(ids: Sequence[int] = DOMAIN_IDS, lock_dir: Path = LOCK_DIR) -
     return reservation.domain_id
 
 
-def domain_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+def domain_env(domain_id: int, base: Mapping[str, str] | None = None, joined: bool = False) -> dict[str, str]:
     """The environment of a node process isolated on ``domain_id``: discovery on this host
     only, unbuffered, uncoloured logs. ``ROS_STATIC_PEERS`` and the deprecated
-    ``ROS_LOCALHOST_ONLY`` are dropped: either would widen or conflict with the range."""
+    ``ROS_LOCALHOST_ONLY`` are dropped: either would widen or conflict with the range.
+    ``joined`` (part of a graph split over hosts): the discovery range and static peers are
+    the user's (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, ``ROS_STATIC_PEERS``), LOCALHOST if unset."""
     env = dict(os.environ if base is None else base)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
-               RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+    peers = env.get("ROS_STATIC_PEERS")
+    reach = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE=reach if joined else "LOCALHOST",
+               PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0", RCUTILS_LOGGING_BUFFERED_STREAM="0")
     env.pop("ROS_STATIC_PEERS", None)
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if joined and peers:
+        env["ROS_STATIC_PEERS"] = peers
     return env
