@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -28,8 +29,11 @@ def _part(domain: int, out, *nodes: str) -> subprocess.Popen:
 
 def test_two_launchers_run_one_graph_in_a_shared_domain(tmp_path):
     with reserve_shared_domain_id() as domain:  # the parts join it; whole-graph runs and tests stay out
-        parts = [_part(domain, tmp_path / "host_a", "sim_bridge"),
-                 _part(domain, tmp_path / "host_b", "skill_executor", "sequencer")]
+        parts = [_part(domain, tmp_path / "host_a", "sim_bridge")]
+        # Apart by a moment, as on two hosts: DDS participants started in the same instant on
+        # one host can race for the same participant port (seen: one launcher then saw nobody).
+        time.sleep(3.0)
+        parts.append(_part(domain, tmp_path / "host_b", "skill_executor", "sequencer"))
         outs = []
         try:
             for p in parts:
