@@ -26,8 +26,10 @@ def _msg(label: str, data: Sequence[float] | np.ndarray) -> Float64MultiArray:
     return msg
 
 
-def observation_to_msg(obs: np.ndarray, episode: int, step: int, stamp_ns: int | None = None) -> Float64MultiArray:
-    return _msg(make_label("observation", stamp_ns, episode=episode, step=step), obs)
+def observation_to_msg(obs: np.ndarray, episode: int, step: int, stamp_ns: int | None = None,
+                       seed: int | None = None) -> Float64MultiArray:
+    """``seed``: the episode's reset seed (recorded so bags merge by it)."""
+    return _msg(make_label("observation", stamp_ns, seed=seed, episode=episode, step=step), obs)
 
 
 def intention_to_msg(intention: int, probabilities: np.ndarray, episode: int, step: int,

@@ -125,7 +125,8 @@ class SacqBridge(Node):
         if self.pub_static is not None and self.step % self.p["static_every"] == 0:
             self.pub_static.publish(convert.image_to_msg(self.env.world.static_image(), self.sim_time_ns,
                                                          "static_camera"))
-        self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step, self.sim_time_ns))
+        self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step, self.sim_time_ns,
+                                                          seed=self.p["seed"] + self.episode))
         self._last_publish = time.monotonic()
 
     # -- the loop -----------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from skillgraph.errors import BagError
 from skillgraph.sacq.bag import fill_trajectory_replay, read_trajectories
 from skillgraph.sacq.intentions import INTENTIONS
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
-from skillgraph.wire.sacq import parse_record
+from skillgraph.wire.sacq import RecordError, make_label, parse_record
 
 pytestmark = pytest.mark.slow  # separate node processes on DDS
 
@@ -349,6 +349,10 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     ("observation;episode=0;step=0;stamp_ns=soon", [0.0] * 5, "stamp_ns='soon' is not an integer"),
     ("observation;episode=0;step=0;stamp_ns=-5", [0.0] * 5, "stamp_ns must be >= 0"),
     ("observation;episode=0;stamp_ns=5;step=0", [0.0] * 5, "has keys"),
+    ("observation;episode=0;step=0;stamp_ns=5;seed=3", [0.0] * 5, "has keys"),
+    ("observation;episode=0;step=0;seed=x", [0.0] * 5, "seed='x' is not an integer"),
+    ("observation;episode=0;step=0;seed=-2", [0.0] * 5, "seed must be >= 0"),
+    ("action;intention=lift;episode=0;step=0;seed=3", [0.0] * 2, "has keys"),
 ])
 def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message):
     from skillgraph.wire.sacq import RecordError
@@ -397,6 +401,28 @@ def test_sacq_records_carry_the_simulated_time_of_their_step(stack_run):
     # A record without a stamp (bags from before) still reads, as None.
     old = sacq_msgs.observation_to_msg(np.zeros(3), 0, 0)
     assert parse_record(old, "observation")[0]["stamp_ns"] is None
+
+
+def test_bag_episodes_carry_their_reset_seed_and_merge_by_it(stack_run):
+    """Observations record the episode's reset seed (seed + episode), so bags from many robots
+    merge by seed and stamp whatever order they are given or read in; seedless ones follow."""
+    import dataclasses
+
+    from skillgraph.sacq.bag import merge_order
+
+    trs = read_trajectories(stack_run.bag).trajectories
+    assert [t.seed for t in trs] == [SEED, SEED + 1]
+    assert [t.stamp_ns for t in trs] == [0, STEPS * round(1e9 / 15)] and trs[0].bag == str(stack_run.bag)
+    other = [dataclasses.replace(t, seed=t.seed - 1, bag="robot2") for t in trs]  # seeds 4, 5 from elsewhere
+    old = [dataclasses.replace(t, seed=None, stamp_ns=None, bag="before") for t in trs]
+    merged = [id(t) for t in merge_order([*old, *trs, *other])]
+    assert [id(t) for t in merge_order([*other, *old, *trs[::-1]])] == merged  # the given order does not matter
+    by_id = {id(t): t for t in [*old, *trs, *other]}
+    assert [(by_id[i].seed, by_id[i].bag) for i in merged[:4]] == [
+        (4, "robot2"), (5, str(stack_run.bag)), (5, "robot2"), (6, str(stack_run.bag))]
+    assert merged[4:] == [id(t) for t in old]  # seedless episodes (older bags) follow, in the order given
+    with pytest.raises(RecordError, match="observation records only"):
+        make_label("action", seed=3, intention="lift", episode=0, step=0)
 
 
 def test_held_out_evaluation_reports_greedy_and_sampled_success(tiny_checkpoint, tmp_path):

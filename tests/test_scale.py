@@ -201,3 +201,27 @@ def test_the_train_cli_refuses_bad_engine_options(tmp_path, capsys):
                                           *extra])
         assert args.func(args) == 2
         assert msg in capsys.readouterr().err
+
+
+def test_bags_read_on_ray_workers_equal_those_read_here(tmp_path):
+    """--from-bags DIR... with --engine ray reads one bag per job and merges them in the same
+    order as reading them here (seedless shipped bags: the order given), array for array."""
+    import numpy as np
+
+    from ros_nodes.cli.train_sacq import build_parser
+    from skillgraph.sacq.bag import read_many
+
+    bags = sorted(Path("recordings/demos_stack").glob("*/bag"))
+    assert len(bags) == 2
+    here, dropped_here = read_many(bags)
+    with job_pool("ray", 2) as pool:
+        there, dropped_there = read_many(bags, pool=pool)
+    assert dropped_here == dropped_there and len(here) == len(there) == 200
+    for a, b in zip(here, there):
+        assert (a.bag, a.episode, a.seed) == (b.bag, b.episode, b.seed)
+        for name in ("obs", "actions", "behaviour_probs", "intentions", "rewards", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    args = build_parser().parse_args(["sac-q", "--from-bags", *map(str, bags), "--steps", "20", "--engine", "ray",
+                                      "--workers", "2", "--no-progress", "--out", str(tmp_path / "offline")])
+    assert args.func(args) == 0
+    assert json.loads((tmp_path / "offline" / "summary.json").read_text())["episodes"] == 200

@@ -119,7 +119,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_engine_arguments(c, None, "collect with N worker processes (--engine local) or Ray actors (--engine ray), "
                          "each owning one env and a copy of the policy, in rounds of N whole episodes with the "
                          "policy of the round's start (default: collect in the learner itself; with --engine "
-                         "ray: this machine's cores)")
+                         "ray: this machine's cores). --from-bags: the bags are read on them too, one job "
+                         "per bag, and merged by their recorded seeds and stamps")
     e = p.add_argument_group("evaluation and output")
     e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
     e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
@@ -179,16 +180,17 @@ def main(args: argparse.Namespace) -> int:
         env = _make_env(args.env_id, args.max_steps)
         try:
             scene = env.unwrapped
-            demos, sources = (_demos(args.from_bags, args.demo_episodes, tuple(scene.intentions))
-                              if args.from_bags else (None, None))
             cfg = _config(args, seed, int(env.observation_space.shape[0]), int(env.action_space.n),
                           tuple(scene.intentions), scene.main_intention, int(scene.max_steps))
+            heads = _eval_heads(args.eval_intentions, cfg) if args.eval_intentions else None
         except (SkillgraphError, ValueError, AttributeError, TypeError):
             env.close()
             raise
-        heads = _eval_heads(args.eval_intentions, cfg) if args.eval_intentions else None
         made = [env]  # the env made above (to read its spaces) is the one training uses
         with _collection_pool(args, cfg) as (pool, workers):
+            # the collection workers read the bags too, one job per bag, when there are any
+            demos, sources = (_demos(args.from_bags, args.demo_episodes, tuple(scene.intentions), pool)
+                              if args.from_bags else (None, None))
             summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
                                  eval_episodes=args.eval_episodes, progress=not args.no_progress,
                                  save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
@@ -210,24 +212,47 @@ def main(args: argparse.Namespace) -> int:
     return 0 if summary["stopped"] is None else 1
 
 
-@contextlib.contextmanager
-def _collection_pool(args: argparse.Namespace, cfg):
-    """(pool, workers) of --engine/--workers, or (None, 0) to collect in the learner."""
-    from skillgraph.sacq.collect import init_worker
-    from skillgraph.scale.engines import check_engine, job_pool
+def _engine_workers(args: argparse.Namespace) -> int | None:
+    """The workers of --engine/--workers (--engine ray alone: this machine's cores), or None
+    when the learner does it all itself."""
+    from skillgraph.scale.engines import check_engine
 
-    workers = args.workers
-    if workers is None and args.engine == "ray":
-        workers = os.cpu_count() or 1
-    if workers is None:
+    if args.workers is None and args.engine != "ray":
         if args.ray_address is not None:
             raise SkillgraphError("--ray-address needs --engine ray")
+        return None
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    check_engine(args.engine, workers, args.ray_address)
+    return workers
+
+
+@contextlib.contextmanager
+def _collection_pool(args: argparse.Namespace, cfg):
+    """(pool, workers) of --engine/--workers, each worker owning an env, or (None, 0) to
+    collect in the learner."""
+    from skillgraph.sacq.collect import init_worker
+    from skillgraph.scale.engines import job_pool
+
+    workers = _engine_workers(args)
+    if workers is None:
         yield None, 0
         return
-    check_engine(args.engine, workers, args.ray_address)
     env_fn = functools.partial(_make_env, args.env_id, args.max_steps)
     with job_pool(args.engine, workers, init_worker, (env_fn, cfg), args.ray_address) as pool:
         yield pool, workers
+
+
+@contextlib.contextmanager
+def _reading_pool(args: argparse.Namespace):
+    """A job pool of --engine/--workers to read bags in parallel (learning from bags alone), or None."""
+    from skillgraph.scale.engines import job_pool
+
+    workers = _engine_workers(args)
+    if workers is None:
+        yield None
+        return
+    with job_pool(args.engine, workers, address=args.ray_address) as pool:
+        yield pool
 
 
 def _eval_heads(names: list[str], cfg) -> tuple[int, ...]:
@@ -264,15 +289,16 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
         raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
 
 
-def _demos(paths: list[Path], limit: int | None, intentions: tuple[str, ...]):
+def _demos(paths: list[Path], limit: int | None, intentions: tuple[str, ...], pool=None):
     """The complete episodes of the bags under ``paths`` (refused with the reason when a bag has no
-    behaviour probabilities or a different action set), the first ``limit`` of them in bag and
-    episode order when given, and the bags' names."""
+    behaviour probabilities or a different action set) in their merge order (by recorded seed
+    and stamp; read in parallel on ``pool`` when given), the first ``limit`` of them when
+    given, and the bags' names."""
     from skillgraph.sacngmm.rollout_bag import find_bags
-    from skillgraph.sacq.bag import read_trajectories
+    from skillgraph.sacq.bag import read_many
 
     bags = find_bags(paths)
-    demos = [tr for b in bags for tr in read_trajectories(b, intentions).trajectories]
+    demos, _ = read_many(bags, intentions, pool)
     if not demos:
         raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
     if limit is not None:
@@ -298,7 +324,8 @@ def _from_bags(args: argparse.Namespace, seed: int, out: Path) -> int:
     first = got.trajectories[0]
     horizon = args.max_steps if args.max_steps is not None else len(first)
     cfg = _config(args, seed, int(first.obs.shape[1]), N_ACTIONS, got.intentions, main_of(got.intentions), horizon)
-    summary = train_sacq_from_bags(cfg, bags, args.steps, out, progress=not args.no_progress)
+    with _reading_pool(args) as pool:
+        summary = train_sacq_from_bags(cfg, bags, args.steps, out, progress=not args.no_progress, pool=pool)
     print(json.dumps({k: summary[k] for k in ("episodes", "steps", "dropped_partial", "updates", "wall_s",
                                               "stopped")}, indent=1))
     print(f"written to {out}/ (summary.json, agent/)")

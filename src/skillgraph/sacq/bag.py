@@ -13,9 +13,10 @@ says so.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,9 @@ class Trajectory:
     rewards: np.ndarray  # (T, number of the scene's intentions) float32
     terminated: np.ndarray  # (T,) bool
     truncated: np.ndarray  # (T,) bool
+    seed: int | None = None  # the episode's reset seed, where the bag records it
+    stamp_ns: int | None = None  # simulated time of its first observation, where recorded
+    bag: str = ""  # the bag it was read from
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -132,8 +136,32 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
             rewards=np.stack([rewards[(ep, s)][1] for s in range(t)]).astype(np.float32),
             terminated=np.array([f["terminated"] for f in flags]),
             truncated=np.array([f["truncated"] for f in flags]),
+            seed=obs[(ep, 0)][0].get("seed"), stamp_ns=obs[(ep, 0)][0].get("stamp_ns"), bag=str(bag),
         ))
     return result
+
+
+def merge_order(trajectories: list[Trajectory]) -> list[Trajectory]:
+    """Episodes of many bags in one order that does not depend on the order the bags were
+    read or given: by recorded reset seed, then first stamp, bag and episode number. Episodes
+    of bags recorded before seeds were (no seed) follow, in the order given."""
+    seeded = sorted((t for t in trajectories if t.seed is not None),
+                    key=lambda t: (t.seed, t.stamp_ns if t.stamp_ns is not None else -1, t.bag, t.episode))
+    return seeded + [t for t in trajectories if t.seed is None]
+
+
+def read_many(bags: Sequence[str | Path], intentions: tuple[str, ...] | None = None,
+              pool: Any = None) -> tuple[list[Trajectory], int]:
+    """(every complete episode of ``bags`` in ``merge_order``, partial episodes dropped),
+    each bag read as one job of ``pool`` (``skillgraph.scale.engines.job_pool``: processes or
+    Ray workers, e.g. bags recorded on many robots) or here when None."""
+    if pool is None:
+        results = [read_trajectories(b, intentions) for b in bags]
+    else:
+        futures = [pool.submit(read_trajectories, str(b), intentions) for b in bags]
+        results = [f.result() for f in futures]
+    trajectories = [t for r in results for t in r.trajectories]
+    return merge_order(trajectories), sum(r.dropped_partial for r in results)
 
 
 def fill_trajectory_replay(bags: Iterable[str | Path], replay,

@@ -559,15 +559,18 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
 
 
 def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: str | Path,
-                         progress: bool = True) -> dict:
+                         progress: bool = True, pool: Any = None) -> dict:
     """Off-policy SAC-Q from recorded bags only (``skillgraph.sacq.bag``): no simulator.
 
     The replay is filled with every complete episode of ``bags`` (behaviour probabilities
     included: Retrace needs them), the input standardisation is fitted on those
     observations, the scheduler learns from the episodes' intention sequences and main
     rewards, then ``updates`` gradient updates run. Writes ``summary.json`` and ``agent/``.
+    ``pool`` (a ``job_pool``) reads the bags in parallel, one job per bag; the episodes are
+    merged by their recorded seeds and stamps (``skillgraph.sacq.bag.merge_order``), never
+    by the order the reads finished.
     """
-    from skillgraph.sacq.bag import read_trajectories
+    from skillgraph.sacq.bag import read_many
 
     torch.set_num_threads(1)
     if updates < 1:
@@ -575,11 +578,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    trajectories, dropped = [], 0
-    for bag in bags:
-        got = read_trajectories(bag, cfg.intentions)
-        trajectories += got.trajectories
-        dropped += got.dropped_partial
+    trajectories, dropped = read_many(bags, cfg.intentions, pool)
     if not trajectories:
         raise SkillgraphError(f"no complete episodes in {', '.join(map(str, bags))} ({dropped} partial ones dropped)")
     replay = demo_replay(trajectories, cfg)  # refuses observations of another size

@@ -15,7 +15,9 @@ the trajectories exactly (``skillgraph.sacq.bag``)::
 action T -> rewards T, observation T+1). Every label may end in ``;stamp_ns=N``: the
 simulated time of the record (an observation's and its intention's and action's: the time
 of that state; rewards: the time after the step), so the records line up in time with
-``/clock`` and each other in a bag viewer. The bridge and nodes write it; bags recorded
+``/clock`` and each other in a bag viewer. An observation label may also carry
+``;seed=S`` before the stamp: the reset seed of its episode, so bags recorded on many
+robots are merged by seed (``skillgraph.sacq.bag.read_many``), not by arrival. The bridge and nodes write it; bags recorded
 before it was added read as before (``stamp_ns`` is then None). These label functions are ROS-free so the
 core's bag reader and ``msgs_py`` (which builds the messages) share one definition.
 """
@@ -40,13 +42,14 @@ KINDS: dict[str, tuple[str, ...]] = {
     "rewards": ("intentions", "episode", "step", "terminated", "truncated"),
 }
 INT_KEYS = ("episode", "step")
+SEED_KEY = "seed"  # optional, observations only: the episode's reset seed, before stamp_ns
 STAMP_KEY = "stamp_ns"  # optional, always last
 FLAG_KEYS = ("terminated", "truncated")
 
 
-def make_label(kind: str, stamp_ns: int | None = None, **values: object) -> str:
+def make_label(kind: str, stamp_ns: int | None = None, seed: int | None = None, **values: object) -> str:
     """``kind;key=value;...`` with the keys of ``KINDS[kind]`` in order (bools as true/false),
-    then ``stamp_ns`` when given."""
+    then ``seed`` (observations: the episode's reset seed) and ``stamp_ns`` when given."""
     keys = KINDS[kind]
     if set(values) != set(keys):
         raise RecordError(f"{kind} label needs keys {keys}, got {sorted(values)}")
@@ -57,6 +60,10 @@ def make_label(kind: str, stamp_ns: int | None = None, **values: object) -> str:
         if ";" in text or "=" in text:
             raise RecordError(f"{kind} label value {k}={text!r} may not contain ';' or '='")
         parts.append(f"{k}={text}")
+    if seed is not None:
+        if kind != "observation" or int(seed) < 0:
+            raise RecordError(f"{kind} label: a seed (>= 0) goes on observation records only, got {seed}")
+        parts.append(f"{SEED_KEY}={int(seed)}")
     if stamp_ns is not None:
         if int(stamp_ns) < 0:
             raise RecordError(f"{kind} label stamp_ns must be >= 0, got {stamp_ns}")
@@ -76,10 +83,22 @@ def parse_label(label: str, kind: str, intentions: Sequence[str] | None = INTENT
     except ValueError:
         raise RecordError(f"{kind} label {label!r} has a part without '='") from None
     keys = KINDS[kind]
-    if tuple(kv) not in (keys, (*keys, STAMP_KEY)):
-        raise RecordError(f"{kind} label {label!r} has keys {tuple(kv)}, expected {keys} (+ {STAMP_KEY})")
+    allowed = [keys, (*keys, STAMP_KEY)]
+    if kind == "observation":
+        allowed += [(*keys, SEED_KEY), (*keys, SEED_KEY, STAMP_KEY)]
+    if tuple(kv) not in allowed:
+        extra = f"{SEED_KEY}, {STAMP_KEY}" if kind == "observation" else STAMP_KEY
+        raise RecordError(f"{kind} label {label!r} has keys {tuple(kv)}, expected {keys} (+ {extra})")
     out: dict[str, object] = dict(kv)
     out[STAMP_KEY] = None
+    out[SEED_KEY] = None
+    if SEED_KEY in kv:
+        try:
+            out[SEED_KEY] = int(kv[SEED_KEY])
+        except ValueError:
+            raise RecordError(f"{kind} label {label!r}: {SEED_KEY}={kv[SEED_KEY]!r} is not an integer") from None
+        if out[SEED_KEY] < 0:
+            raise RecordError(f"{kind} label {label!r}: {SEED_KEY} must be >= 0")
     if STAMP_KEY in kv:
         try:
             out[STAMP_KEY] = int(kv[STAMP_KEY])
