@@ -225,3 +225,47 @@ def test_bags_read_on_ray_workers_equal_those_read_here(tmp_path):
                                       "--workers", "2", "--no-progress", "--out", str(tmp_path / "offline")])
     assert args.func(args) == 0
     assert json.loads((tmp_path / "offline" / "summary.json").read_text())["episodes"] == 200
+
+
+# -- SSP (SAC-N-GMM) collection on Ray actors (skillgraph.scale.ray_vector_env) ---------------
+def test_ssp_on_ray_actors_equals_ssp_on_async_vector_env_and_on_a_two_node_cluster(tmp_path):
+    """Same seeds: the same SSP run with its 2 envs in local processes (AsyncVectorEnv), in Ray
+    actors here, and in Ray actors on the two nodes of a loopback cluster -- logged episode for
+    episode and the replay array for array."""
+    import csv
+
+    import numpy as np
+    from ray.cluster_utils import Cluster
+
+    from policies import SKILLS_DIR
+    from ros_nodes.cli import train
+    from skillgraph.sacngmm.agent import SACNGMMConfig
+
+    cfg = SACNGMMConfig(latent_dim=8, ae_channels=(8, 8, 8, 8), hidden=(32, 32), learning_starts=10, batch_size=8,
+                        buffer_size=1000, seed=3)
+
+    def run(name: str, **engine):
+        trainer = train.ssp_trainer(cfg, SKILLS_DIR, tmp_path / name, workers=2, capacity=64, **engine)
+        summary = trainer.run(30, save_every=1000)
+        assert summary["decisions"] == 30 and summary["stopped"] is None
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(open(tmp_path / name / "log.csv"))]
+        return rows, trainer.replay.flat.contents()
+
+    local_rows, local_replay = run("local")
+    assert local_rows, "the run should finish episodes"
+
+    def same(rows, replay):
+        assert rows == local_rows
+        for field in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(replay, field), getattr(local_replay, field), err_msg=field)
+
+    same(*run("ray", engine="ray"))
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        same(*run("cluster", engine="ray", ray_address=cluster.address))
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        cluster.shutdown()

@@ -53,6 +53,7 @@ import torch
 from tqdm import tqdm
 
 from policies import SKILLS_DIR
+from ros_nodes.cli.engine_args import add_engine_arguments
 from ros_nodes.cli.outputs import refuse_previous_run
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.sac import CheckpointError
@@ -88,31 +89,42 @@ def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bo
 
 
 def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool, chain_prob: float = 0.0,
-                task: str | None = None):
+                task: str | None = None, engine: str = "local", ray_address: str | None = None):
     from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 
     fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob, task)] * workers
     # SAME_STEP: a finished episode's last observation comes back in info["final_obs"] and
     # the reset observation in obs, so every step yields one transition per worker.
+    if engine == "ray":  # the same vector env with its envs in Ray actors, here or on a cluster
+        from skillgraph.scale.ray_vector_env import RayVectorEnv
+
+        return RayVectorEnv(fns, address=ray_address, autoreset_mode=AutoresetMode.SAME_STEP)
     return AsyncVectorEnv(fns, context="spawn", autoreset_mode=AutoresetMode.SAME_STEP)
 
 
 def ssp_trainer(cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2, record_bags: Path | None = None,
                 resume: Path | None = None, capacity: int | None = None, skill: str | None = None,
-                no_quaternion: bool = False, chain_prob: float = 0.0, task: str | None = None) -> SSPTrainer:
+                no_quaternion: bool = False, chain_prob: float = 0.0, task: str | None = None,
+                engine: str = "local", ray_address: str | None = None) -> SSPTrainer:
     """An SSP trainer over ``workers`` refinement-env processes (``sim_bridge.tabletop.refine_env``).
 
     ``skill`` fixes the env's skill (n-sac-gmm), ``no_quaternion`` zeroes the deltas' rotation
     fields, ``chain_prob`` is the fraction of chained starts (``--chain-starts``), ``task``
-    makes every episode that whole task (fine-tuning)."""
+    makes every episode that whole task (fine-tuning); ``engine`` "ray" puts the envs in Ray
+    actors (here, or on the cluster at ``ray_address``) instead of local processes."""
+    from skillgraph.scale.engines import check_engine
+
     if workers < 1:
         raise SkillgraphError(f"--workers must be >= 1, got {workers}")
+    check_engine(engine, workers, ray_address)
     if not 0.0 <= chain_prob <= 1.0:
         raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
-    env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob, task)
+    env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob, task, engine,
+                               ray_address)
     algorithm = "sac-n-gmm" if skill is None else f"n-sac-gmm/{skill}"
     run_info = {"algorithm": algorithm if task is None else f"sac-n-gmm/finetune/{task}",
                 "no_quaternion": no_quaternion, "chain_starts": chain_prob, "task": task,
+                "engine": engine, "ray_address": ray_address,
                 "resumed_from": None if resume is None else str(resume)}
     return SSPTrainer(cfg, load_skills(skills_dir), out, env_fn, record_bags=record_bags, resume=resume,
                       capacity=capacity, run_info=run_info)
@@ -194,7 +206,8 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
     p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
                    help="skill files (default: the shipped ones, policies/skills)")
-    p.add_argument("--workers", type=int, default=2, help="environment processes (default 2: both cores)")
+    add_engine_arguments(p, 2, "environment processes, or Ray actors with --engine ray (default 2: both cores); "
+                               "the learner keeps the policy and steps them all at once")
     p.add_argument("--hidden", type=int, nargs="+", default=[1024, 1024], help="SAC layer sizes (default 1024 1024)")
     p.add_argument("--latent", type=int, default=256, help="image latent size (default 256)")
     p.add_argument("--ae-channels", type=int, nargs=4, default=[32, 64, 128, 256],
@@ -260,7 +273,8 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
     else:
         cap = min(cfg.buffer_size, max(args.steps, 1))
         trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
-                              no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
+                              no_quaternion=args.no_quaternion, chain_prob=args.chain_starts, engine=args.engine,
+                              ray_address=args.ray_address)
         _pretrain(trainer, args)
         summary = run_online(trainer, args.steps, args.save_every, snapshots=tuple(args.snapshot_at))
         keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
@@ -290,7 +304,8 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
         sub = out / skill_info(sid).slug
         print(f"n-sac-gmm: skill {sid}: {per_skill} decisions -> {sub}", file=sys.stderr)
         trainer = ssp_trainer(cfg, args.skills_dir, sub, args.workers, capacity=min(cfg.buffer_size, per_skill),
-                              skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts)
+                              skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts,
+                              engine=args.engine, ray_address=args.ray_address)
         _pretrain(trainer, args)
         summaries[sid] = run_online(trainer, per_skill, args.save_every)
     total = {"algorithm": "n-sac-gmm", "decisions_per_skill": per_skill,
@@ -320,7 +335,8 @@ def _add_finetune_parser(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
     p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
                    help="skill files: the ones the agent was pretrained on (default policies/skills)")
-    p.add_argument("--workers", type=int, default=2, help="environment processes (default 2: both cores)")
+    add_engine_arguments(p, 2, "environment processes, or Ray actors with --engine ray (default 2: both cores); "
+                               "the learner keeps the policy and steps them all at once")
     p.add_argument("--save-every", type=int, default=1000)
 
 
@@ -339,7 +355,8 @@ def _run_finetune(args: argparse.Namespace) -> int:
     refuse_previous_run(out, args.overwrite)
     cfg = SACNGMMConfig(seed=seed)  # only the seed is used: the pretrained agent's config wins
     trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, resume=args.from_agent,
-                          capacity=min(cfg.buffer_size, args.steps), task="".join(ids))
+                          capacity=min(cfg.buffer_size, args.steps), task="".join(ids), engine=args.engine,
+                          ray_address=args.ray_address)
     summary = run_online(trainer, args.steps, args.save_every)
     keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
     print(json.dumps({k: summary[k] for k in keys}, indent=1))

@@ -137,15 +137,10 @@ class RayPool:
 
 
 @contextlib.contextmanager
-def job_pool(engine: str, workers: int, initializer: Callable | None = None, initargs: Sequence[Any] = (),
-             address: str | None = None, connect_timeout_s: float = 30.0) -> Iterator[Any]:
-    """The pool of ``engine`` (module docstring); shut down, with its processes, on exit."""
-    check_engine(engine, workers, address)
-    if engine == "local":
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=initializer,
-                                 initargs=tuple(initargs)) as pool:
-            yield pool
-        return
+def ray_runtime(workers: int, address: str | None = None, connect_timeout_s: float = 30.0) -> Iterator[Any]:
+    """Ray for a block: started on this machine with ``workers`` CPUs (``address=None``) or
+    joined at ``address``, and stopped at the end when this block started it; yields the
+    ``ray`` module. An address that does not answer fails (EngineError) within ``connect_timeout_s``."""
     try:
         import ray
     except ImportError as exc:
@@ -169,7 +164,21 @@ def job_pool(engine: str, workers: int, initializer: Callable | None = None, ini
                 ray.shutdown()
             raise EngineError(f"cannot join the Ray cluster at {address}: {exc}") from None
     try:
-        yield RayPool(workers, initializer, initargs)
+        yield ray
     finally:
         if started_here:
             ray.shutdown()
+
+
+@contextlib.contextmanager
+def job_pool(engine: str, workers: int, initializer: Callable | None = None, initargs: Sequence[Any] = (),
+             address: str | None = None, connect_timeout_s: float = 30.0) -> Iterator[Any]:
+    """The pool of ``engine`` (module docstring); shut down, with its processes, on exit."""
+    check_engine(engine, workers, address)
+    if engine == "local":
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=initializer,
+                                 initargs=tuple(initargs)) as pool:
+            yield pool
+        return
+    with ray_runtime(workers, address, connect_timeout_s):
+        yield RayPool(workers, initializer, initargs)

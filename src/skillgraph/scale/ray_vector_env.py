@@ -1,0 +1,118 @@
+"""A gymnasium vector env whose sub-envs live in Ray actors: ``AsyncVectorEnv`` on a cluster.
+
+SSP (SAC-N-GMM) decides from the gripper image in one batched forward pass per step, so its
+learner keeps the policy and the workers only simulate: each actor owns one env and runs its
+macro-steps, this process sends every worker its action at once (``step_async``), learns
+while they simulate, and collects the results (``step_wait``). The batching, autoreset and
+info merging are gymnasium's own ``SyncVectorEnv`` code over proxies of the remote envs, so
+the observations, rewards and infos equal ``AsyncVectorEnv``'s for the same seeds, array for
+array (tested). A step that ends an episode is reset in the same remote call (autoreset
+``SAME_STEP``: the reset uses the env's own generator, no seed, as gymnasium does).
+
+Ray is started here for the vector env (``workers`` CPUs) or joined at ``address`` and shut
+down by ``close()`` when it was started here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector.utils import iterate
+
+from skillgraph.scale.engines import ray_runtime
+
+__all__ = ["RayVectorEnv"]
+
+
+class _EnvHost:
+    """The actor's side: one env."""
+
+    def __init__(self, env_fn: Callable[[], Any]) -> None:
+        self.env = env_fn()
+
+    def spaces(self) -> tuple[Any, Any, dict, Any]:
+        return self.env.observation_space, self.env.action_space, dict(self.env.metadata), self.env.render_mode
+
+    def reset(self, seed: int | None, options: dict | None):
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action, autoreset: bool):
+        out = self.env.step(action)
+        # SAME_STEP autoreset in the same call: the vector env will ask for the reset next.
+        reset = self.env.reset() if autoreset and (out[2] or out[3]) else None
+        return out, reset
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class _RemoteEnv:
+    """What ``SyncVectorEnv`` sees of one actor: an env whose step may already be under way."""
+
+    def __init__(self, ray, actor, autoreset: bool) -> None:
+        self._ray, self._actor, self._autoreset = ray, actor, autoreset
+        self.observation_space, self.action_space, self.metadata, self.render_mode = ray.get(actor.spaces.remote())
+        self._pending = None
+        self._reset_ready = None
+
+    def send(self, action) -> None:
+        self._pending = self._actor.step.remote(action, self._autoreset)
+
+    def step(self, action):
+        ref, self._pending = self._pending, None
+        if ref is None:  # stepped without step_async: run it now
+            ref = self._actor.step.remote(action, self._autoreset)
+        out, self._reset_ready = self._ray.get(ref)
+        return out
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is None and options is None and self._reset_ready is not None:
+            ready, self._reset_ready = self._reset_ready, None
+            return ready
+        self._reset_ready = None
+        return self._ray.get(self._actor.reset.remote(seed, options))
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._ray.get(self._actor.close.remote(), timeout=10)
+
+
+class RayVectorEnv(SyncVectorEnv):
+    """``len(env_fns)`` envs, one per Ray actor (1 CPU each), stepped in parallel."""
+
+    def __init__(self, env_fns: Sequence[Callable[[], Any]], address: str | None = None,
+                 autoreset_mode: AutoresetMode = AutoresetMode.SAME_STEP, connect_timeout_s: float = 30.0) -> None:
+        self._runtime = contextlib.ExitStack()
+        ray = self._runtime.enter_context(ray_runtime(len(env_fns), address, connect_timeout_s))
+        try:
+            host = ray.remote(num_cpus=1)(_EnvHost)
+            actors = [host.remote(fn) for fn in env_fns]
+            same_step = AutoresetMode(autoreset_mode) == AutoresetMode.SAME_STEP
+            proxies = [_RemoteEnv(ray, a, same_step) for a in actors]
+            super().__init__([lambda p=p: p for p in proxies], autoreset_mode=autoreset_mode)
+        except BaseException:
+            self._runtime.close()
+            raise
+        self._actions = None
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+        for env, action in zip(self.envs, iterate(self.action_space, actions)):
+            env.send(action)
+
+    def step_wait(self, **kwargs):
+        if self._actions is None:
+            raise RuntimeError("step_wait without step_async")
+        actions, self._actions = self._actions, None
+        return self.step(actions)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        try:
+            for env in self.envs:
+                env.close()
+        finally:
+            self._runtime.close()
