@@ -12,7 +12,10 @@ variants interleaved so machine noise hits each alike, medians reported:
 * ``ray_2`` / ``ray_1``: ``skillgraph.sacq.collect`` on 2 / 1 Ray actors (Ray started here);
 * ``local_2``: the same jobs on 2 forked processes (``--engine local``);
 * ``cluster_2``: 2 Ray actors on the two nodes of a loopback test cluster
-  (``ray.cluster_utils.Cluster``, one CPU per node), after the rounds above.
+  (``ray.cluster_utils.Cluster``, one CPU per node), after the rounds above;
+* ``ssp_*``: SSP (SAC-N-GMM) decisions/s -- one decision is a 16-control-step macro-step of
+  the refinement env -- of the trainer's vector env with random actions: ``AsyncVectorEnv``
+  with 2 env processes against ``RayVectorEnv`` with 2 and 1 actors.
 
 Pools are started (actors, env, torch import) and warmed up with one round before timing:
 the rates are steady state. Also measured: the weight broadcast (a job carrying the policy
@@ -20,7 +23,8 @@ snapshot through ``share()`` against the same job without it, round trip, median
 the learner's idle fraction in a short ``skillgraph-train sac-q --workers 2 --engine ray``
 run (the time it waits on the workers over its training time).
 
-Goals (issue 16): ray_2 / async_vector_2 >= 0.9; ray_2 / ray_1 >= 1.7; cluster_2 / ray_2 >= 0.85.
+Goals (issue 16): ray_2 / async_vector_2 >= 0.9; ray_2 / ray_1 >= 1.7; cluster_2 / ray_2 >= 0.85;
+the same two for SSP.
 """
 
 from __future__ import annotations
@@ -109,6 +113,30 @@ def _async_vector_rate(env_fn, cfg, snap, episodes: int, first: int) -> float:
         vec.close()
 
 
+def _ssp_rate(engine: str, workers: int, decisions: int, address=None) -> float:
+    """SSP decisions/s (one decision = one 16-control-step macro-step of the refinement env)
+    of the vector env the SAC-N-GMM trainer builds, random actions, after a warm-up step."""
+    from gymnasium.vector import AutoresetMode
+
+    from ros_nodes.cli.train import _vector_env
+    from policies import SKILLS_DIR
+
+    envs = _vector_env(SKILLS_DIR, workers, None, False, engine=engine, ray_address=address)
+    try:
+        assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        envs.action_space.seed(0)
+        envs.reset(seed=0)
+        envs.step(envs.action_space.sample())  # warm-up
+        n, t0 = 0, time.perf_counter()
+        while n < decisions:
+            envs.step_async(envs.action_space.sample())
+            envs.step_wait()
+            n += workers
+        return n / (time.perf_counter() - t0)
+    finally:
+        envs.close()
+
+
 def _broadcast_latency(env_fn, cfg, snap, repeats: int = 20) -> dict[str, float]:
     """Round trip of a job with the snapshot (put once with share()) minus one without it."""
     def touch(x):
@@ -150,6 +178,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=16, help="episodes per measurement (even)")
     ap.add_argument("--train-steps", type=int, default=6000, help="actions of the idle-fraction training run")
+    ap.add_argument("--ssp-decisions", type=int, default=60, help="SSP decisions per measurement")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args()
@@ -186,24 +215,36 @@ def main() -> int:
         if ray.is_initialized():
             ray.shutdown()
         cluster.shutdown()
+    ssp_rounds = []
+    for r in range(args.rounds):
+        row = {"ssp_async_vector_2": _ssp_rate("local", 2, args.ssp_decisions),
+               "ssp_ray_2": _ssp_rate("ray", 2, args.ssp_decisions),
+               "ssp_ray_1": _ssp_rate("ray", 1, args.ssp_decisions)}
+        ssp_rounds.append({k: round(v, 2) for k, v in row.items()})
+        print(f"ssp round {r}: {ssp_rounds[-1]}", flush=True)
     broadcast = _broadcast_latency(env_fn, cfg, snap)
     idle = _learner_idle(args.train_steps)
 
     median = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
     median["cluster_2"] = statistics.median(cluster_rates)
+    median.update({k: statistics.median(r[k] for r in ssp_rounds) for k in ssp_rounds[0]})
     ratios = {"ray_2_over_async_vector_2": round(median["ray_2"] / median["async_vector_2"], 3),
               "ray_2_over_ray_1": round(median["ray_2"] / median["ray_1"], 3),
               "cluster_2_over_ray_2": round(median["cluster_2"] / median["ray_2"], 3),
-              "local_2_over_async_vector_2": round(median["local_2"] / median["async_vector_2"], 3)}
+              "local_2_over_async_vector_2": round(median["local_2"] / median["async_vector_2"], 3),
+              "ssp_ray_2_over_async_vector_2": round(median["ssp_ray_2"] / median["ssp_async_vector_2"], 3),
+              "ssp_ray_2_over_ray_1": round(median["ssp_ray_2"] / median["ssp_ray_1"], 3)}
     goals = {"ray_2_over_async_vector_2 >= 0.9": ratios["ray_2_over_async_vector_2"] >= 0.9,
              "ray_2_over_ray_1 >= 1.7": ratios["ray_2_over_ray_1"] >= 1.7,
-             "cluster_2_over_ray_2 >= 0.85": ratios["cluster_2_over_ray_2"] >= 0.85}
+             "cluster_2_over_ray_2 >= 0.85": ratios["cluster_2_over_ray_2"] >= 0.85,
+             "ssp_ray_2_over_async_vector_2 >= 0.9": ratios["ssp_ray_2_over_async_vector_2"] >= 0.9,
+             "ssp_ray_2_over_ray_1 >= 1.7": ratios["ssp_ray_2_over_ray_1"] >= 1.7}
     result = {"benchmark": "scale", "script": "bench/scale.py", "versions": versions(),
               "params": {"env": ENV_ID, "horizon": HORIZON, "episodes_per_measurement": args.episodes,
                          "rounds": args.rounds, "policy": f"SAC-Q agent, seeded init (seed {args.seed}), frozen",
                          "cluster": "ray.cluster_utils.Cluster, head + 1 node, 1 CPU each, loopback"},
               "decisions_per_s_median": {k: round(v, 1) for k, v in median.items()},
-              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
+              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates, "ssp_rounds": ssp_rounds,
               "broadcast": broadcast, "learner": idle}
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
