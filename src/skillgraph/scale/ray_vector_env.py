@@ -57,6 +57,7 @@ class _RemoteEnv:
         self._ray, self._actor, self._autoreset = ray, actor, autoreset
         self.observation_space, self.action_space, self.metadata, self.render_mode = ray.get(actor.spaces.remote())
         self._pending = None
+        self._arrived = None  # the result of the pending step, fetched with the others
         self._reset_ready = None
 
     def send(self, action) -> None:
@@ -66,7 +67,8 @@ class _RemoteEnv:
         ref, self._pending = self._pending, None
         if ref is None:  # stepped without step_async: run it now
             ref = self._actor.step.remote(action, self._autoreset)
-        out, self._reset_ready = self._ray.get(ref)
+        got, self._arrived = (self._arrived, None) if self._arrived is not None else (self._ray.get(ref), None)
+        out, self._reset_ready = got
         return out
 
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -94,6 +96,7 @@ class RayVectorEnv(SyncVectorEnv):
             same_step = AutoresetMode(autoreset_mode) == AutoresetMode.SAME_STEP
             proxies = [_RemoteEnv(ray, a, same_step) for a in actors]
             super().__init__([lambda p=p: p for p in proxies], autoreset_mode=autoreset_mode)
+            self._ray = ray
         except BaseException:
             self._runtime.close()
             raise
@@ -108,6 +111,9 @@ class RayVectorEnv(SyncVectorEnv):
         if self._actions is None:
             raise RuntimeError("step_wait without step_async")
         actions, self._actions = self._actions, None
+        # One wait for all the workers' results, not one round trip per worker.
+        for env, got in zip(self.envs, self._ray.get([env._pending for env in self.envs])):
+            env._arrived = got
         return self.step(actions)
 
     def close_extras(self, **kwargs: Any) -> None:
