@@ -26,7 +26,7 @@ def test_registered_id_and_render():
     try:
         env.reset(seed=0)
         frame = env.render()
-        assert frame.shape == (200, 200, 3) and frame.dtype == np.uint8
+        assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
     finally:
         env.close()
 

@@ -175,5 +175,5 @@ def test_cameras_render_only_on_request_and_show_the_lights(world):
     off = world.static_image()
     world.set_scene_state(with_lights(replace(world.scene_state(), switch=0.3)))
     on = world.static_image()
-    assert off.shape == (200, 200, 3)
+    assert off.shape == (240, 320, 3)
     assert np.abs(on.astype(int) - off.astype(int)).sum() > 0, "the lightbulb must look different when on"

@@ -262,10 +262,12 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
-             log=print, only: list[str] | None = None, join_domain: int | None = None) -> RunResult:
+             log=print, only: list[str] | None = None, join_domain: int | None = None,
+             static_every: int | None = None) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
-    ``only`` with ``join_domain``: start only these nodes of the graph, in that ROS domain,
+    ``static_every``: the static camera every that many control steps (default 30; 1 for a
+    smooth video). ``only`` with ``join_domain``: start only these nodes of the graph, in that ROS domain,
     shared with the launchers (on this host or others) that start the rest; wait until the
     whole graph is up, run until the task's result is published, stop the nodes started here.
 
@@ -314,7 +316,8 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
                         + ["recorder"] * recorder_reads(tn.SEQUENCER_PROGRESS))
     nodes: dict[str, dict] = {
         "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
-                       "static_every": 30 if images else 0, "wait_for_nodes": _str_list(pose_readers),
+                       "static_every": (static_every or 30) if images else 0,
+                       "wait_for_nodes": _str_list(pose_readers),
                        "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
         "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
@@ -602,8 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "trained Boltzmann scheduler; uniform = SAC-U's")
     r.add_argument("--sample", action="store_true", help="stack: sample actions instead of the greedy policy")
     r.add_argument("--camera-every", type=int, default=0, metavar="N",
-                   help="stack: publish (and with --record, record) the static camera every N actions, for a "
-                        "video of the run: skillgraph-bag gif BAG (default 0: no camera)")
+                   help="publish (and with --record, record) the static camera every N actions (stack, "
+                        "assembly; default 0: no camera) or control steps (tabletop; default 30), for a video "
+                        "of the run: skillgraph-bag video BAG")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
     r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
@@ -671,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images, sim_time=args.use_sim_time,
                            recorder=_recorder_options(args), external_recorder=args.wait_for_recorder,
-                           only=args.nodes, join_domain=args.join_domain)
+                           only=args.nodes, join_domain=args.join_domain, static_every=args.camera_every or None)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

@@ -18,11 +18,15 @@ class CameraSpec:
 
 GRIPPER_CAMERA = CameraSpec(64, 64, fov_deg=75.0)
 STATIC_CAMERA = CameraSpec(200, 200, fov_deg=55.0)
+# The tabletop's static camera is for people (videos, reports), not for learning: wider, and
+# from the robot's right so that the drawer, button, lever, slider and the lights all show
+# (from behind the robot, as before, the arm hid the desk for most of a task).
+TABLETOP_STATIC_CAMERA = CameraSpec(320, 240, fov_deg=55.0)
 
 # Gripper camera pose in the hand frame: beside the fingers, looking along the fingers (+z).
 _GRIPPER_EYE_IN_HAND = np.array([0.06, 0.0, 0.01])
-_STATIC_EYE = (-0.25, -0.45, 1.05)  # above and behind the robot, looking over the desk
-_STATIC_TARGET = (0.50, 0.02, 0.05)
+_STATIC_EYE = (0.30, -1.05, 1.05)  # above, to the robot's right, looking across the desk
+_STATIC_TARGET = (0.52, 0.08, 0.10)
 
 
 def _rotation(client, quat_xyzw) -> np.ndarray:

@@ -192,9 +192,9 @@ class TabletopWorld:
         return cameras.render(self._p, cameras.GRIPPER_CAMERA, cameras.gripper_view(self._p, pos, quat))
 
     def static_image(self) -> np.ndarray:
-        """200x200 RGB from the static camera in front of the desk."""
+        """320x240 RGB from the static camera, to the robot's right, across the desk."""
         self._draw_lights()
-        return cameras.render(self._p, cameras.STATIC_CAMERA, cameras.static_view(self._p))
+        return cameras.render(self._p, cameras.TABLETOP_STATIC_CAMERA, cameras.static_view(self._p))
 
     def close(self) -> None:
         try:

@@ -254,7 +254,8 @@ def _check_bag_dir(path: Path) -> None:
     if not path.is_dir():
         raise BagError(f"bag {path} is not a directory (a rosbag2 bag is a directory)")
     if not (path / "metadata.yaml").is_file():
-        raise BagError(f"bag {path} has no metadata.yaml (an interrupted recording? reindex it first)")
+        raise BagError(f"bag {path} has no metadata.yaml (an interrupted recording? recover it with "
+                       f"skillgraph-reindex {path})")
 
 
 def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:

@@ -5,6 +5,7 @@
     skillgraph-bag echo recordings/demos/A/A_seed0 /ee_pose --limit 3
     skillgraph-bag tf recordings/runs/RUN/bag --out recordings/runs/RUN/bag_tf   # + /tf for Foxglove/RViz
     skillgraph-bag gif recordings/runs/RUN/bag --out run.gif   # the static camera as a looping GIF
+    skillgraph-bag video recordings/runs/RUN/bag               # an MP4 with the active skill written on it
 """
 
 from __future__ import annotations
@@ -91,9 +92,24 @@ def main(argv: list[str] | None = None) -> int:
     gif.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
     gif.add_argument("--every", type=int, default=1, help="keep one image in N (default 1: all)")
     gif.add_argument("--max-frames", type=int, default=300, help="at most this many frames (default 300)")
+    video = sub.add_parser("video", help="write an H.264 MP4 (or --gif) of an image topic with the active skill, "
+                                         "step and outcome written on every frame")
+    video.add_argument("path", type=Path, help="a bag directory")
+    video.add_argument("--topic", default="/static_camera/image_raw",
+                       help="a sensor_msgs/Image topic (default /static_camera/image_raw)")
+    video.add_argument("--out", type=Path, default=None,
+                       help="the file to write (default: video.mp4, or video.gif, beside the bag)")
+    video.add_argument("--fps", type=float, default=10.0, help="frames per second of the video (default 10)")
+    video.add_argument("--gif", action="store_true", help="a small looping GIF (at most 320 px wide) instead")
     args = parser.parse_args(argv)
     try:
-        if args.command == "info":
+        if args.command == "video":
+            from skillgraph.bags.video import write_video
+
+            res = write_video(args.path, args.out, args.topic, args.fps, gif=args.gif)
+            print(f"wrote {res.path}: {res.frames} frames of {args.topic} ({res.width}x{res.height}, {res.fps:g} fps, "
+                  f"overlay: {res.overlay}) in {res.encode_s:.2f} s")
+        elif args.command == "info":
             print("\n\n".join(describe(b) for b in find_bags(args.path)))
         elif args.command == "gif":
             from skillgraph.bags.gif import write_gif

@@ -1,0 +1,84 @@
+"""How fast ``skillgraph-bag video`` writes a 4-skill task's video, on one core.
+
+    python bench/video.py            # ~1 minute, writes bench/video.json
+
+Records task ABCD on the node graph with the static camera on every second control step
+(``skillgraph run --task ABCD --record --camera-every 2``, the shipped agent), then, pinned
+to one CPU (``sched_setaffinity``), writes its MP4 (H.264 through PyAV, the overlay drawn on
+every frame) and, as the peer in the same run, the plain GIF of the same frames with
+``skillgraph-bag gif`` (Pillow, no overlay), ``--rounds`` times each, interleaved. Reported:
+seconds per 100 frames (reading the bag included), medians, and their ratio.
+
+Goal (issue 17): the MP4 in <= 2 s per 100 frames on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+
+from ros_nodes.cli.launcher import run_task  # noqa: E402
+from skillgraph.bags.gif import write_gif  # noqa: E402
+from skillgraph.bags.video import write_video  # noqa: E402
+from skillgraph.seeding import versions  # noqa: E402
+from skillgraph.wire import topics as tn  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--camera-every", type=int, default=2, help="control steps between static camera frames")
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        res = run_task("ABCD", seed=0, record=True, policy="sac-n-gmm", out=Path(d), static_every=args.camera_every,
+                       log=lambda *a: None)
+        if not res.ok or res.bag is None:
+            raise SystemExit(f"the recording run failed: {res.died} {res.result}")
+        completed = sum(bool(s["success"]) for s in res.result["skills"])
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core from here on
+        load_watch = start()
+        rounds = []
+        for r in range(args.rounds):
+            t0 = time.perf_counter()
+            v = write_video(res.bag, Path(d) / f"v{r}.mp4", tn.STATIC_IMAGE, fps=15)
+            t_mp4 = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            n_gif = write_gif(res.bag, tn.STATIC_IMAGE, Path(d) / f"g{r}.gif", fps=15, max_frames=10_000)
+            t_gif = time.perf_counter() - t0
+            assert n_gif == v.frames
+            rounds.append({"frames": v.frames, "mp4_s": round(t_mp4, 3), "gif_s": round(t_gif, 3),
+                           "mp4_bytes": v.path.stat().st_size, "size": f"{v.width}x{v.height}"})
+            print(f"round {r}: {rounds[-1]}", flush=True)
+    frames = rounds[0]["frames"]
+    mp4 = statistics.median(r["mp4_s"] for r in rounds)
+    gif = statistics.median(r["gif_s"] for r in rounds)
+    per100 = round(100 * mp4 / frames, 3)
+    result = {"benchmark": "video", "script": "bench/video.py", "versions": versions(),
+              "params": {"task": "ABCD", "seed": 0, "policy": "sac-n-gmm (shipped agent)", "skills_completed": completed,
+                         "camera_every_control_steps": args.camera_every, "rounds": args.rounds, "cpus": 1,
+                         "codec": "libx264 crf 23 preset veryfast, yuv420p"},
+              "frames": frames, "mp4_s_median": mp4, "gif_s_median": gif,
+              "mp4_s_per_100_frames": per100, "gif_s_per_100_frames": round(100 * gif / frames, 3),
+              "mp4_over_gif_time": round(mp4 / gif, 3),
+              "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0}, "rounds": rounds}
+    finish(load_watch, result)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: result[k] for k in ("frames", "mp4_s_per_100_frames", "gif_s_per_100_frames",
+                                             "mp4_over_gif_time", "goals_met")}, indent=2))
+    print(f"saved {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
