@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test test-fast install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
+.PHONY: demo demos test test-fast browser install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -33,7 +33,15 @@ demo: $(STAMP)
 demos: $(STAMP)
 	$(BIN)/skillgraph-demos --skill all --count 10 --out recordings/demo_run --overwrite
 
-test: $(STAMP)
+# The report page's test runs in a real browser: Debian's Chromium (tests/test_report.py).
+CHROMIUM ?= /usr/bin/chromium
+browser:
+	@test -x $(CHROMIUM) || { echo "installing Chromium for tests/test_report.py (apt-get install chromium)"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
+	@test -x $(CHROMIUM) || { echo "no Chromium at $(CHROMIUM): install it (apt-get install chromium)"; exit 1; }
+
+test: $(STAMP) browser
 	$(BIN)/python -m pytest
 
 # The quick subset while editing: everything not marked slow (pyproject.toml: markers).

@@ -583,6 +583,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--task", default="ABCD", help="skills in order, e.g. ABCD or AB'C (default ABCD)")
     r.add_argument("--seed", type=int, default=0, help="start pose and scene seed (default 0)")
     r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
+    r.add_argument("--report", action="store_true",
+                   help="with --record: write the run's HTML report (skillgraph-bag report) next to the bag")
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack", "assembly"),
                    help="tabletop: a skill task (default); stack: box stacking with SAC-Q; assembly: the gear "
                         "assembly with SAC-Q")
@@ -652,6 +654,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
+        if args.report and not args.record:
+            raise LaunchError("--report reads the run's bag: give --record too")
         if args.scene in ("stack", "assembly"):
             if args.nodes or args.join_domain is not None:
                 raise LaunchError("--nodes / --join-domain split the tabletop graph; not --scene " + args.scene)
@@ -688,6 +692,13 @@ def main(argv: list[str] | None = None) -> int:
     print(res.faults.table())
     if res.bag is not None:
         print(f"\nbag: {res.bag}   (look at it: skillgraph-bag info {res.bag})")
+        if args.report and (res.bag / "metadata.yaml").is_file():
+            from skillgraph.bags.report import write_report
+
+            try:
+                print(f"report: {write_report(res.bag, res.run_dir / 'report').path}")
+            except SkillgraphError as exc:  # e.g. --no-images: no video to show
+                print(f"no report: {exc}", file=sys.stderr)
     print(f"run folder: {res.run_dir}")
     if res.died:
         print(f"FAILED: {', '.join(res.died)}", file=sys.stderr)

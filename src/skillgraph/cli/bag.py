@@ -6,6 +6,7 @@
     skillgraph-bag tf recordings/runs/RUN/bag --out recordings/runs/RUN/bag_tf   # + /tf for Foxglove/RViz
     skillgraph-bag gif recordings/runs/RUN/bag --out run.gif   # the static camera as a looping GIF
     skillgraph-bag video recordings/runs/RUN/bag               # an MP4 with the active skill written on it
+    skillgraph-bag report recordings/runs/RUN/bag              # an offline HTML report of the run
 """
 
 from __future__ import annotations
@@ -101,9 +102,22 @@ def main(argv: list[str] | None = None) -> int:
                        help="the file to write (default: video.mp4, or video.gif, beside the bag)")
     video.add_argument("--fps", type=float, default=10.0, help="frames per second of the video (default 10)")
     video.add_argument("--gif", action="store_true", help="a small looping GIF (at most 320 px wide) instead")
+    report = sub.add_parser("report", help="write a self-contained HTML run report (video, skill timeline, 3D "
+                                           "trajectory, parameter deltas, faults, metadata) that works offline")
+    report.add_argument("path", type=Path, help="a bag directory")
+    report.add_argument("--out", type=Path, default=None, help="the report folder (default: report/ beside the bag)")
+    report.add_argument("--topic", default="/static_camera/image_raw", help="the video's image topic")
+    report.add_argument("--fps", type=float, default=10.0, help="frames per second of the video (default 10)")
     args = parser.parse_args(argv)
     try:
-        if args.command == "video":
+        if args.command == "report":
+            from skillgraph.bags.report import write_report
+
+            res = write_report(args.path, args.out or args.path.parent / "report", args.topic, args.fps)
+            missing = [k for k, v in res.sections.items() if not v]
+            print(f"wrote {res.path} ({res.video_frames} video frames"
+                  + (f"; not in this bag: {', '.join(missing)}" if missing else "") + ")")
+        elif args.command == "video":
             from skillgraph.bags.video import write_video
 
             res = write_video(args.path, args.out, args.topic, args.fps, gif=args.gif)

@@ -1,0 +1,208 @@
+"""A run report: one self-contained HTML page per bag, readable offline on the robot.
+
+    skillgraph-bag report recordings/runs/RUN/bag --out recordings/runs/RUN/report
+    skillgraph run --task ABCD --record --report        # the same, next to the bag
+
+The page (``index.html``, nothing fetched from the network: the video is embedded as a data
+URI and plotly's JavaScript is inlined once) holds:
+
+* the video of the static camera with the overlay of ``skillgraph-bag video``;
+* the skill timeline (from ``/sequencer/progress``): when each skill ran and how it ended,
+  as a chart and a table;
+* the end-effector trajectory in 3D (``/ee_pose``) against the executor's pose targets
+  (``/skill/pose_target``), interactive;
+* the refiner's parameter deltas over time (``/skill/param_delta``), one line per field
+  (mean over the mixture's components);
+* what every node rejected or dropped (the run's ``faults.json``, when the bag sits in a run
+  folder) and the bag's metadata (topics, counts, duration, custom data).
+
+Sections whose topics the bag lacks say so instead of failing: a SAC-Q bag has no skill
+timeline. A bag without the video topic is refused, as ``skillgraph-bag video`` refuses it.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skillgraph.bags.rosbag import bag_custom_data, read_bag
+from skillgraph.bags.video import _stamp_ns, write_video
+from skillgraph.errors import BagError
+from skillgraph.wire import topics as tn
+
+__all__ = ["ReportResult", "write_report"]
+
+PAGE_TOPICS = (tn.SEQUENCER_PROGRESS, tn.EE_POSE, tn.POSE_TARGET, tn.PARAM_DELTA)
+
+
+@dataclass
+class ReportResult:
+    path: Path
+    sections: dict[str, bool]  # section -> whether the bag had its data
+    video_frames: int
+
+
+def _segments(progress) -> list[dict]:
+    """Skill segments (skill, start s, end s, result) from the sequencer's progress messages."""
+    segs: list[dict] = []
+    for _, m in progress:
+        if len(m.status) != 1:
+            continue
+        v = {kv.key: kv.value for kv in m.status[0].values}
+        t = _stamp_ns(m.header) / 1e9
+        if v.get("ended"):
+            skill, _, result = v["ended"].partition(":")
+            for s in reversed(segs):
+                if s["skill"] == skill and s["result"] is None:
+                    s["end"], s["result"] = t, result
+                    break
+        active = v.get("active", "")
+        if active and (not segs or segs[-1]["skill"] != active or segs[-1]["result"] is not None):
+            segs.append({"skill": active, "start": t, "end": t, "result": None})
+        elif active and segs:
+            segs[-1]["end"] = t
+    return segs
+
+
+def _positions(msgs) -> tuple[np.ndarray, np.ndarray]:
+    t = np.array([_stamp_ns(m.header) / 1e9 for _, m in msgs])
+    xyz = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs])
+    return t, xyz.reshape(-1, 3)
+
+
+def _deltas(msgs) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    from skillgraph.errors import DeltaError
+    from skillgraph.skills.refinement import FIELDS, N_FIELDS
+    from skillgraph.wire.delta import parse_delta_layout
+
+    ts, rows = [], []
+    for _, m in msgs:
+        try:
+            _, stamp, data = parse_delta_layout(m.layout.dim, m.layout.data_offset, m.data)
+        except DeltaError:
+            continue  # a malformed or foreign delta: the nodes counted it; it is not the run's
+        ts.append(stamp / 1e9)
+        rows.append(np.asarray(data).reshape(-1, N_FIELDS).mean(0))
+    return np.array(ts), np.array(rows).reshape(-1, N_FIELDS), list(FIELDS)
+
+
+def _figure_html(fig, first: bool) -> str:
+    return fig.to_html(full_html=False, include_plotlyjs=True if first else False,
+                       config={"displaylogo": False, "responsive": True})
+
+
+def _table(rows: list[list], header: list[str]) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _metadata(bag: Path) -> tuple[list[list], dict]:
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        rows = [[c.topic, c.msgtype, c.msgcount] for c in sorted(reader.connections, key=lambda c: c.topic)]
+        duration = reader.duration / 1e9 if reader.message_count else 0.0
+    return rows, {"duration_s": round(duration, 3), **bag_custom_data(bag)}
+
+
+def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE, fps: float = 10.0) -> ReportResult:
+    """Write ``out/index.html`` (and ``out/video.mp4``, the embedded video as a file too)."""
+    import plotly.graph_objects as go
+
+    bag, out = Path(bag), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    video = write_video(bag, out / "video.mp4", topic, fps)
+    msgs = read_bag(bag, list(PAGE_TOPICS))
+    figs: list[tuple[str, str]] = []
+    sections: dict[str, bool] = {}
+    notes: list[str] = []
+
+    segs = _segments(msgs.get(tn.SEQUENCER_PROGRESS, []))
+    sections["timeline"] = bool(segs)
+    if segs:
+        colour = {"success": "#2e8b57", "failure": "#c0392b", None: "#7f8c8d"}
+        fig = go.Figure([go.Bar(y=[s["skill"]], x=[max(s["end"] - s["start"], 1e-3)], base=[s["start"]],
+                                orientation="h", marker_color=colour.get(s["result"], "#7f8c8d"),
+                                name=f"{s['skill']}: {s['result'] or 'running'}",
+                                hovertext=f"{s['skill']} {s['start']:.2f}-{s['end']:.2f} s: {s['result']}")
+                         for s in segs])
+        fig.update_layout(title="skills over simulated time", xaxis_title="time (s)", height=260, showlegend=True,
+                          barmode="overlay", yaxis={"categoryorder": "array",
+                                                    "categoryarray": [s["skill"] for s in segs][::-1]})
+        figs.append(("timeline", _figure_html(fig, not figs)))
+    else:
+        notes.append(f"no {tn.SEQUENCER_PROGRESS} in this bag: no skill timeline")
+
+    sections["trajectory"] = bool(msgs.get(tn.EE_POSE))
+    if msgs.get(tn.EE_POSE):
+        _, ee = _positions(msgs[tn.EE_POSE])
+        traces = [go.Scatter3d(x=ee[:, 0], y=ee[:, 1], z=ee[:, 2], mode="lines", name="end effector (/ee_pose)",
+                               line={"width": 4, "color": "#1f77b4"})]
+        if msgs.get(tn.POSE_TARGET):
+            _, tg = _positions(msgs[tn.POSE_TARGET])
+            traces.append(go.Scatter3d(x=tg[:, 0], y=tg[:, 1], z=tg[:, 2], mode="markers", name="pose targets",
+                                       marker={"size": 2, "color": "#ff7f0e"}))
+        fig = go.Figure(traces)
+        fig.update_layout(title="end-effector trajectory against the pose targets (base frame, m)", height=520,
+                          scene={"aspectmode": "data", "xaxis_title": "x", "yaxis_title": "y", "zaxis_title": "z"})
+        figs.append(("trajectory", _figure_html(fig, not figs)))
+    else:
+        notes.append(f"no {tn.EE_POSE} in this bag: no trajectory")
+
+    t, d, fields = _deltas(msgs.get(tn.PARAM_DELTA, []))
+    sections["deltas"] = len(t) > 0
+    if len(t):
+        fig = go.Figure([go.Scatter(x=t, y=d[:, i], mode="lines+markers", name=f) for i, f in enumerate(fields)])
+        fig.update_layout(title="refiner's parameter deltas (mean over components)", xaxis_title="time (s)",
+                          yaxis_title="delta", height=360)
+        figs.append(("deltas", _figure_html(fig, not figs)))
+    else:
+        notes.append(f"no {tn.PARAM_DELTA} in this bag (no refiner ran): no deltas")
+
+    faults_file = bag.parent / "faults.json"
+    faults = json.loads(faults_file.read_text()) if faults_file.is_file() else None
+    sections["faults"] = faults is not None
+    meta_rows, meta = _metadata(bag)
+
+    parts = ["<h2>Video</h2>",
+             f'<video id="run-video" controls muted playsinline width="{video.width * 2}" '
+             f'src="data:video/mp4;base64,{base64.b64encode(video.path.read_bytes()).decode()}"></video>',
+             f"<p>{video.frames} frames of {html.escape(topic)} at {video.fps:g} fps (overlay: {video.overlay}); "
+             f"also <a href='video.mp4'>video.mp4</a></p>"]
+    if segs:
+        parts += ["<h2>Skills</h2>", _table([[s["skill"], f"{s['start']:.2f}", f"{s['end']:.2f}", s["result"] or "-"]
+                                             for s in segs], ["skill", "start (s)", "end (s)", "result"])]
+    for _, fig_html in figs:
+        parts.append(f'<div class="figure">{fig_html}</div>')
+    parts.append("<h2>Rejects and drops</h2>")
+    if faults is not None:
+        per_node = dict(sorted(faults.get("per_node", {}).items()))
+        counters = sorted({k for c in per_node.values() for k in c})
+        rows = [[k] + [c.get(k, "") for c in per_node.values()] for k in counters]  # a counter per row
+        parts.append(_table(rows, ["counter", *per_node]))
+        parts.append("<p>untrusted: " + html.escape("; ".join(faults.get("untrusted", [])) or "none") + "</p>")
+    else:
+        parts.append("<p>no faults.json beside the bag (not a run folder of skillgraph run)</p>")
+    parts += ["<h2>Bag</h2>", f"<p>{html.escape(str(bag))}</p>", _table(meta_rows, ["topic", "type", "messages"]),
+              "<pre>" + html.escape(json.dumps(meta, indent=1)) + "</pre>"]
+    if notes:
+        parts.append("<h2>Not in this bag</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>skillgraph run report: {html.escape(bag.parent.name)}</title>
+<style>body{{font-family:sans-serif;margin:1.5em;max-width:1100px}} table{{border-collapse:collapse;margin:.5em 0}}
+td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} .figure{{margin:1em 0}}</style></head>
+<body><h1>Run report: {html.escape(bag.parent.name)}</h1>
+{''.join(parts)}
+</body></html>
+"""
+    path = out / "index.html"
+    path.write_text(page)
+    if not video.frames:
+        raise BagError(f"bag {bag}: no frames on {topic}")
+    return ReportResult(path, sections, video.frames)

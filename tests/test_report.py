@@ -1,0 +1,68 @@
+"""The run report (``skillgraph-bag report``, ``skillgraph run --record --report``) in a real
+headless browser: Debian's Chromium driven by Playwright. The page loads from disk with no
+network, its video plays, its plots render, the console stays clean; the screenshot is kept
+in the test's output folder."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import reserve_domain_id
+from ros_nodes.cli import launcher
+from skillgraph.cli.bag import main as bag_main
+
+pytestmark = pytest.mark.slow  # a graph run and a browser
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("report_runs")
+    with reserve_domain_id() as domain:
+        rc = launcher.main(["run", "--task", "AB", "--seed", "1", "--record", "--report", "--camera-every", "4",
+                            "--domain-id", str(domain), "--out", str(out), "--timeout", "240"])
+    assert rc == 0
+    (folder,) = out.iterdir()
+    return folder
+
+
+def test_the_report_loads_offline_plays_its_video_and_renders_its_plots(run_folder, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    page_file = run_folder / "report" / "index.html"
+    assert page_file.is_file(), "skillgraph run --record --report writes the report next to the bag"
+    assert Path(CHROMIUM).is_file(), f"no Chromium at {CHROMIUM}: apt-get install chromium (make browser does)"
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        try:
+            page = browser.new_page(viewport={"width": 1200, "height": 900})
+            errors: list[str] = []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.route("**/*", lambda route: route.continue_() if route.request.url.startswith(("file:", "data:"))
+                       else (errors.append(f"network request: {route.request.url}"), route.abort()))
+            page.goto(page_file.as_uri(), wait_until="load")
+            page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 3",
+                                   timeout=20_000)
+            assert page.evaluate("document.querySelectorAll('.js-plotly-plot').length") == 3  # timeline, 3D, deltas
+            assert "A" in page.inner_text("table") and "success" in page.inner_text("table")
+            page.evaluate("document.getElementById('run-video').play()")
+            page.wait_for_function("document.getElementById('run-video').currentTime > 0.3", timeout=20_000)
+            shot = tmp_path / "report.png"
+            page.screenshot(path=str(shot), full_page=True)
+            print(f"screenshot: {shot}")
+            assert shot.stat().st_size > 20_000
+            assert errors == []
+        finally:
+            browser.close()
+
+
+def test_a_report_of_a_bag_without_the_camera_is_refused_with_one_line(run_folder, capsys):
+    assert bag_main(["report", str(run_folder / "bag"), "--topic", "/no/camera"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no messages on /no/camera" in err and len(err.splitlines()) == 1
+    assert launcher.main(["run", "--task", "A", "--report"]) == 2  # --report without --record
