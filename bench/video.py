@@ -9,7 +9,12 @@ every frame) and, as the peer in the same run, the plain GIF of the same frames 
 ``skillgraph-bag gif`` (Pillow, no overlay), ``--rounds`` times each, interleaved. Reported:
 seconds per 100 frames (reading the bag included), medians, and their ratio.
 
-Goal (issue 17): the MP4 in <= 2 s per 100 frames on one core.
+Then the run's report page (``skillgraph-bag report``) is loaded ``--rounds`` times in headless
+Chromium (Playwright, every core): seconds to the load event and to all its plots drawn, against a blank
+page in the same browser, and the console errors.
+
+Goals (issue 17): the MP4 in <= 2 s per 100 frames on one core; the report page loaded in
+<= 2 s with no console errors.
 """
 
 from __future__ import annotations
@@ -34,6 +39,44 @@ from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.wire import topics as tn  # noqa: E402
 
 
+def _report_load(bag: Path, d: Path, rounds: int) -> dict:
+    """Seconds from navigation to the load event and to all plots drawn, of the bag's report
+    page in headless Chromium (Playwright), against a blank page in the same browser."""
+    import shutil
+
+    from playwright.sync_api import sync_playwright
+
+    from skillgraph.bags.report import write_report
+
+    rep = write_report(bag, d / "report")
+    blank = d / "blank.html"
+    blank.write_text("<!DOCTYPE html><html><body><p>blank</p></body></html>")
+    loads, drawn, blanks, errors = [], [], [], []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=shutil.which("chromium") or "/usr/bin/chromium",
+                                    args=["--no-sandbox"])
+        try:
+            for _ in range(rounds):
+                page = browser.new_page()
+                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+                t0 = time.perf_counter()
+                page.goto(blank.as_uri(), wait_until="load")
+                blanks.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                page.goto(rep.path.as_uri(), wait_until="load")
+                loads.append(time.perf_counter() - t0)
+                page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 3")
+                drawn.append(time.perf_counter() - t0)
+                page.close()
+        finally:
+            browser.close()
+    return {"page_bytes": rep.path.stat().st_size, "load_s": [round(x, 3) for x in loads],
+            "plots_drawn_s": [round(x, 3) for x in drawn], "blank_load_s": [round(x, 3) for x in blanks],
+            "load_s_median": round(statistics.median(loads), 3),
+            "plots_drawn_s_median": round(statistics.median(drawn), 3),
+            "over_blank": round(statistics.median(loads) / statistics.median(blanks), 1), "console_errors": errors}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rounds", type=int, default=3)
@@ -46,7 +89,8 @@ def main() -> int:
         if not res.ok or res.bag is None:
             raise SystemExit(f"the recording run failed: {res.died} {res.result}")
         completed = sum(bool(s["success"]) for s in res.result["skills"])
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core from here on
+        cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {sorted(cores)[0]})  # one core for the video
         load_watch = start()
         rounds = []
         for r in range(args.rounds):
@@ -60,6 +104,8 @@ def main() -> int:
             rounds.append({"frames": v.frames, "mp4_s": round(t_mp4, 3), "gif_s": round(t_gif, 3),
                            "mp4_bytes": v.path.stat().st_size, "size": f"{v.width}x{v.height}"})
             print(f"round {r}: {rounds[-1]}", flush=True)
+        os.sched_setaffinity(0, cores)  # the browser gets the machine, as a user's would
+        page = _report_load(res.bag, Path(d), args.rounds)
     frames = rounds[0]["frames"]
     mp4 = statistics.median(r["mp4_s"] for r in rounds)
     gif = statistics.median(r["gif_s"] for r in rounds)
@@ -71,11 +117,15 @@ def main() -> int:
               "frames": frames, "mp4_s_median": mp4, "gif_s_median": gif,
               "mp4_s_per_100_frames": per100, "gif_s_per_100_frames": round(100 * gif / frames, 3),
               "mp4_over_gif_time": round(mp4 / gif, 3),
-              "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0}, "rounds": rounds}
+              "report_page": page,
+              "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0,
+                            "report page loads in <= 2 s with no console errors":
+                                page["load_s_median"] <= 2.0 and not page["console_errors"]},
+              "rounds": rounds}
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("frames", "mp4_s_per_100_frames", "gif_s_per_100_frames",
-                                             "mp4_over_gif_time", "goals_met")}, indent=2))
+                                             "mp4_over_gif_time", "report_page", "goals_met")}, indent=2))
     print(f"saved {args.out}")
     return 0
 
