@@ -72,9 +72,10 @@ NODE_MODULES = {
     "assembly_bridge": "ros_nodes.assembly_bridge_node",
     "sacq_scheduler": "ros_nodes.sacq_scheduler_node",
     "sacq_actor": "ros_nodes.sacq_actor_node",
+    "foxglove": "ros_nodes.foxglove_node",
 }
 STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "assembly_bridge",
-              "sacq_scheduler", "sacq_actor", "recorder")  # recorder last
+              "sacq_scheduler", "sacq_actor", "foxglove", "recorder")  # recorder last
 DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint (stacking)
 DEFAULT_SACQ_AGENTS = {"stack": SAC_Q_AGENT, "assembly": SAC_Q_ASSEMBLY_AGENT}  # per scene
 GRACE_S = 10.0
@@ -263,10 +264,11 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
              log=print, only: list[str] | None = None, join_domain: int | None = None,
-             static_every: int | None = None) -> RunResult:
+             static_every: int | None = None, foxglove_port: int | None = None) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
-    ``static_every``: the static camera every that many control steps (default 30; 1 for a
+    ``foxglove_port``: also run the Foxglove live view (``ros_nodes.foxglove_node``) on
+    ``ws://localhost:PORT``. ``static_every``: the static camera every that many control steps (default 30; 1 for a
     smooth video). ``only`` with ``join_domain``: start only these nodes of the graph, in that ROS domain,
     shared with the launchers (on this host or others) that start the rest; wait until the
     whole graph is up, run until the task's result is published, stop the nodes started here.
@@ -326,6 +328,10 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     }
     if refiner != "none":
         nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}
+    if foxglove_port is not None:
+        if not 0 <= foxglove_port <= 65535:
+            raise LaunchError(f"--foxglove {foxglove_port}: a TCP port is 0-65535")
+        nodes["foxglove"] = {"port": foxglove_port}
     bag = run_dir / "bag" if record else None
     if record:
         nodes["recorder"] = {"output": str(bag), "compress": True, **_recorder_params(recorder or {})}
@@ -583,6 +589,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--task", default="ABCD", help="skills in order, e.g. ABCD or AB'C (default ABCD)")
     r.add_argument("--seed", type=int, default=0, help="start pose and scene seed (default 0)")
     r.add_argument("--record", action="store_true", help="record every topic to a rosbag2 MCAP bag")
+    r.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="tabletop: run a Foxglove WebSocket server beside the graph (cameras, EE pose, targets, "
+                        "/tf, the robot description): open ws://localhost:PORT in Foxglove (default port 8765)")
     r.add_argument("--report", action="store_true",
                    help="with --record: write the run's HTML report (skillgraph-bag report) next to the bag")
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "stack", "assembly"),
@@ -657,8 +666,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.report and not args.record:
             raise LaunchError("--report reads the run's bag: give --record too")
         if args.scene in ("stack", "assembly"):
-            if args.nodes or args.join_domain is not None:
-                raise LaunchError("--nodes / --join-domain split the tabletop graph; not --scene " + args.scene)
+            if args.nodes or args.join_domain is not None or args.foxglove is not None:
+                raise LaunchError("--nodes / --join-domain / --foxglove are for the tabletop graph; not --scene "
+                                  + args.scene)
             if args.policy not in (None, "sac-q", "expert"):
                 raise LaunchError(f"--scene {args.scene} runs --policy sac-q or expert, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record,
@@ -679,7 +689,8 @@ def main(argv: list[str] | None = None) -> int:
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images, sim_time=args.use_sim_time,
                            recorder=_recorder_options(args), external_recorder=args.wait_for_recorder,
-                           only=args.nodes, join_domain=args.join_domain, static_every=args.camera_every or None)
+                           only=args.nodes, join_domain=args.join_domain, static_every=args.camera_every or None,
+                           foxglove_port=args.foxglove)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

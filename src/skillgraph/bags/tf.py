@@ -23,7 +23,7 @@ from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, SkillgraphError
 from skillgraph.wire import topics as tn
 
-__all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "add_tf"]
+__all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "add_tf", "tf_message_cdr"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 
@@ -137,6 +137,13 @@ def _tf_message(store, transforms, stamp) -> object:
         TransformStamped(header=Header(stamp=stamp, frame_id=t.parent), child_frame_id=t.child,
                          transform=Transform(translation=Vector3(*t.translation), rotation=Quaternion(*t.rotation_xyzw)))
         for t in transforms])
+
+
+def tf_message_cdr(store, transforms: list[LinkTransform], sec: int, nanosec: int) -> bytes:
+    """One ``tf2_msgs/msg/TFMessage`` of ``transforms`` stamped (sec, nanosec), CDR-encoded
+    (what a live viewer gets: ``ros_nodes.foxglove_node``)."""
+    stamp = store.types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nanosec))
+    return bytes(store.serialize_cdr(_tf_message(store, transforms, stamp), TF_TYPE))
 
 
 def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:

@@ -1,0 +1,139 @@
+"""What the Foxglove live view costs a lockstep run: the same run with and without it.
+
+    python bench/foxglove.py          # ~3 minutes, writes bench/foxglove.json
+
+Task ABCD on the node graph (lockstep, the shipped skills, ``--policy n-gmm``, the static
+camera every 2 control steps), ``--rounds`` rounds, each running, in turn: without the live
+view; with ``--foxglove`` and nobody connected; with ``--foxglove`` and a WebSocket client
+(in this process, on a thread) subscribed to every channel it advertises. Measured: the
+run's wall time from the launcher's start to its exit (``skillgraph run`` as a subprocess),
+medians; the ratios to the run without the view; the messages the client received.
+
+Goal (issue 17): the live server adds <= 10 % to a lockstep run's wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+
+from skillgraph.seeding import versions  # noqa: E402
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _client(port: int, stop: threading.Event, counts: dict) -> None:
+    """Subscribe to everything the server advertises; count the messages until ``stop``."""
+    import websockets
+
+    async def run() -> None:
+        while not stop.is_set():
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1",
+                                                                                      "foxglove.websocket.v1"],
+                                              max_size=None)
+                break
+            except OSError:
+                await asyncio.sleep(0.2)
+        else:
+            return
+        async with ws:
+            next_id = 1
+            while not stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), timeout=0.5)
+                except asyncio.TimeoutError:
+                    continue
+                except websockets.ConnectionClosed:
+                    return
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    if msg.get("op") == "advertise":
+                        subs = [{"id": next_id + i, "channelId": ch["id"]} for i, ch in enumerate(msg["channels"])]
+                        next_id += len(subs)
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                else:
+                    counts["messages"] += 1
+                    counts["bytes"] += len(frame)
+
+    asyncio.run(run())
+
+
+def _run(out: Path, foxglove: bool, client: bool) -> tuple[float, dict]:
+    port = _free_port()
+    cmd = [sys.executable, "-m", "ros_nodes.cli.launcher", "run", "--task", "ABCD", "--policy", "n-gmm",
+           "--camera-every", "2", "--out", str(out)] + (["--foxglove", str(port)] if foxglove else [])
+    counts = {"messages": 0, "bytes": 0}
+    stop = threading.Event()
+    thread = threading.Thread(target=_client, args=(port, stop, counts), daemon=True) if client else None
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    if thread:
+        thread.start()
+    text = proc.communicate(timeout=300)[0]
+    wall = time.perf_counter() - t0
+    stop.set()
+    if thread:
+        thread.join(timeout=5)
+    if proc.returncode != 0 or "4/4 skills completed" not in text:
+        raise SystemExit(f"run failed (exit {proc.returncode}):\n{text[-2000:]}")
+    return wall, counts
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    args = ap.parse_args()
+    load_watch = start()
+    rounds = []
+    with tempfile.TemporaryDirectory() as d:
+        for r in range(args.rounds):
+            row = {}
+            for name, fox, cli in (("plain", False, False), ("foxglove_idle", True, False),
+                                   ("foxglove_client", True, True)):
+                wall, counts = _run(Path(d) / f"{name}{r}", fox, cli)
+                row[name] = round(wall, 3)
+                if cli:
+                    row["client_messages"] = counts["messages"]
+                    row["client_bytes"] = counts["bytes"]
+            rounds.append(row)
+            print(f"round {r}: {row}", flush=True)
+    med = {k: statistics.median(r[k] for r in rounds) for k in ("plain", "foxglove_idle", "foxglove_client")}
+    ratios = {"foxglove_idle_over_plain": round(med["foxglove_idle"] / med["plain"], 3),
+              "foxglove_client_over_plain": round(med["foxglove_client"] / med["plain"], 3)}
+    result = {"benchmark": "foxglove", "script": "bench/foxglove.py", "versions": versions(),
+              "params": {"task": "ABCD", "policy": "n-gmm", "mode": "lockstep", "camera_every": 2,
+                         "rounds": args.rounds, "wall": "launcher start to exit (subprocess)"},
+              "wall_s_median": med, "ratios": ratios,
+              "goals_met": {"live server adds <= 10 % (client subscribed to everything)":
+                            ratios["foxglove_client_over_plain"] <= 1.10},
+              "rounds": rounds}
+    finish(load_watch, result)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: result[k] for k in ("wall_s_median", "ratios", "goals_met")}, indent=2))
+    print(f"saved {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""foxglove: a live view of the graph in Foxglove, through a Foxglove WebSocket server.
+
+Subscribes to the graph's cameras, end-effector pose, pose targets, the robot description,
+joint states and the sequencer's progress, and relays every message as it arrives, still
+CDR-encoded, on a channel of the same topic whose schema is the message's ``ros2msg``
+definition (the ones the recorder writes into bags). The graph has no ``/tf`` (the Jazzy
+wheels lack tf2_msgs), so this node computes it from each ``/joint_states`` and the URDF on
+``/robot_description``, as ``skillgraph-bag tf`` does for bags, and serves it on ``/tf``. Open Foxglove, "Open
+connection", ``ws://localhost:PORT``: the 3D panel shows the robot from ``/tf`` and
+``/robot_description``, the image panels the cameras.
+
+The server is ``foxglove-sdk``'s (``foxglove.start_server``); it only sends what a connected
+client subscribed to, so with nobody watching it costs the graph one extra subscriber.
+
+    skillgraph-foxglove --ros-args -p port:=8765
+    skillgraph run --task ABCD --foxglove 8765        # beside a run
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from msgs_py import qos
+from msgs_py import topics as T
+from ros_nodes.runtime.node_main import (
+    Param,
+    ParameterError,
+    declare_params,
+    parse_cli,
+    run_node,
+)
+from skillgraph.bags.tf import TF_TYPE, UrdfKinematics, tf_message_cdr
+from skillgraph.bags.typestore import typestore
+from skillgraph.errors import BagError
+
+LIVE_TOPICS = [T.STATIC_IMAGE, T.GRIPPER_IMAGE, T.EE_POSE, T.POSE_TARGET, T.ROBOT_DESCRIPTION, T.JOINT_STATES,
+               T.SKILL_ACTIVE, T.SEQUENCER_PROGRESS]
+
+PARAMS = (
+    Param("port", 8765, "TCP port of the WebSocket server (0: any free one, logged)"),
+    Param("host", "127.0.0.1", "address to listen on (0.0.0.0: every interface, for a viewer on another host)"),
+    Param("topics", LIVE_TOPICS, "graph topics to relay (each must be one of the contract's)"),
+)
+
+
+class FoxgloveRelay(Node):
+    def __init__(self) -> None:
+        super().__init__("foxglove")
+        import foxglove
+
+        p = declare_params(self, PARAMS)
+        unknown = [t for t in p["topics"] if t not in T.TOPIC_TYPES]
+        if unknown:
+            raise ParameterError(f"parameter 'topics': {', '.join(unknown)} not topics of the graph")
+        if not 0 <= p["port"] <= 65535:
+            raise ParameterError(f"parameter 'port' must be 0-65535, got {p['port']}")
+        self.counters = {"relayed": 0}
+        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"])
+        store = typestore()
+        self.channels = {}
+        for topic in p["topics"]:
+            msgtype = T.TOPIC_TYPES[topic]
+            text, _ = store.generate_msgdef(msgtype, ros_version=2)
+            schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
+            self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr")
+            cls = _message_class(msgtype)
+            self.create_subscription(cls, topic, lambda data, t=topic: self._relay(t, data), qos.qos_for(topic),
+                                     raw=True)
+        text, _ = store.generate_msgdef(TF_TYPE, ros_version=2)
+        self.tf_channel = foxglove.Channel(T.TF, message_encoding="cdr",
+                                           schema=foxglove.Schema(name=TF_TYPE, encoding="ros2msg", data=text.encode()))
+        self.store, self.kinematics = store, None
+        if T.ROBOT_DESCRIPTION not in self.channels or T.JOINT_STATES not in self.channels:
+            self.get_logger().warning("no /tf: it needs /robot_description and /joint_states among the topics")
+        self.get_logger().info(f"Foxglove server on ws://{p['host']}:{self.server.port} relaying "
+                               f"{len(self.channels)} topics and /tf")
+
+    def _relay(self, topic: str, data: bytes) -> None:
+        now = self.get_clock().now().nanoseconds
+        self.channels[topic].log(bytes(data), log_time=now)
+        self.counters["relayed"] += 1
+        try:
+            if topic == T.ROBOT_DESCRIPTION:
+                self.kinematics = UrdfKinematics(_deserialize(data, String).data)
+            elif topic == T.JOINT_STATES and self.kinematics is not None:
+                js = _deserialize(data, JointState)
+                self.tf_channel.log(tf_message_cdr(self.store, self.kinematics.transforms(js.name, js.position),
+                                                   js.header.stamp.sec, js.header.stamp.nanosec), log_time=now)
+        except (BagError, ValueError) as exc:  # a malformed description or joint state: relayed, not drawn
+            self.counters["malformed_inputs"] = self.counters.get("malformed_inputs", 0) + 1
+            self.get_logger().warning(f"{topic}: cannot compute /tf: {exc}")
+
+    def destroy_node(self) -> None:
+        self.server.stop()
+        super().destroy_node()
+
+
+def _deserialize(data: bytes, cls):
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(bytes(data), cls)
+
+
+def _message_class(msgtype: str):
+    import importlib
+
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    parse_cli(argv, __doc__, PARAMS, prog="skillgraph-foxglove")
+    return run_node(FoxgloveRelay, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
