@@ -9,8 +9,9 @@ wheels lack tf2_msgs), so this node computes it from each ``/joint_states`` and 
 connection", ``ws://localhost:PORT``: the 3D panel shows the robot from ``/tf`` and
 ``/robot_description``, the image panels the cameras.
 
-The server is ``foxglove-sdk``'s (``foxglove.start_server``); it only sends what a connected
-client subscribed to, so with nobody watching it costs the graph one extra subscriber.
+The server is ``foxglove-sdk``'s (``foxglove.start_server``). The node subscribes to a graph
+topic only while a connected client watches its channel (``/tf``: the joint states and the
+URDF), so with nobody watching the graph carries no extra reader.
 
     skillgraph-foxglove --ros-args -p port:=8765
     skillgraph run --task ABCD --foxglove 8765        # beside a run
@@ -59,36 +60,52 @@ class FoxgloveRelay(Node):
         if not 0 <= p["port"] <= 65535:
             raise ParameterError(f"parameter 'port' must be 0-65535, got {p['port']}")
         self.counters = {"relayed": 0}
-        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"])
+        self.watched = _Watched()
+        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
+                                            server_listener=self.watched)
         store = typestore()
         self.channels = {}
-        for topic in p["topics"]:
-            msgtype = T.TOPIC_TYPES[topic]
+        for topic in [*p["topics"], T.TF]:
+            msgtype = TF_TYPE if topic == T.TF else T.TOPIC_TYPES[topic]
             text, _ = store.generate_msgdef(msgtype, ros_version=2)
             schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
             self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr")
-            cls = _message_class(msgtype)
-            self.create_subscription(cls, topic, lambda data, t=topic: self._relay(t, data), qos.qos_for(topic),
-                                     raw=True)
-        text, _ = store.generate_msgdef(TF_TYPE, ros_version=2)
-        self.tf_channel = foxglove.Channel(T.TF, message_encoding="cdr",
-                                           schema=foxglove.Schema(name=TF_TYPE, encoding="ros2msg", data=text.encode()))
         self.store, self.kinematics = store, None
-        if T.ROBOT_DESCRIPTION not in self.channels or T.JOINT_STATES not in self.channels:
+        self.subscriptions_by_topic: dict[str, object] = {}
+        if T.ROBOT_DESCRIPTION not in p["topics"] or T.JOINT_STATES not in p["topics"]:
             self.get_logger().warning("no /tf: it needs /robot_description and /joint_states among the topics")
-        self.get_logger().info(f"Foxglove server on ws://{p['host']}:{self.server.port} relaying "
-                               f"{len(self.channels)} topics and /tf")
+        # Subscribe to a graph topic only while a client watches it (or /tf, which needs the
+        # joint states and the URDF): with nobody watching, the graph carries no extra reader.
+        # The server's callbacks come on its own thread; this timer applies them on the node's.
+        self._topics = list(p["topics"])
+        self.create_timer(0.1, self._follow_clients)
+        self.get_logger().info(f"Foxglove server on ws://{p['host']}:{self.server.port} offering "
+                               f"{len(self.channels)} channels ({len(self._topics)} topics and /tf)")
+
+    def _follow_clients(self) -> None:
+        watched = self.watched.topics()
+        needed = {t for t in self._topics if t in watched}
+        if T.TF in watched and T.JOINT_STATES in self._topics and T.ROBOT_DESCRIPTION in self._topics:
+            needed |= {T.JOINT_STATES, T.ROBOT_DESCRIPTION}
+        for topic in needed - set(self.subscriptions_by_topic):
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                _message_class(T.TOPIC_TYPES[topic]), topic, lambda data, t=topic: self._relay(t, data),
+                qos.qos_for(topic), raw=True)
+        for topic in set(self.subscriptions_by_topic) - needed:
+            self.destroy_subscription(self.subscriptions_by_topic.pop(topic))
 
     def _relay(self, topic: str, data: bytes) -> None:
         now = self.get_clock().now().nanoseconds
         self.channels[topic].log(bytes(data), log_time=now)
         self.counters["relayed"] += 1
+        if not self.channels[T.TF].has_sinks():
+            return
         try:
             if topic == T.ROBOT_DESCRIPTION:
                 self.kinematics = UrdfKinematics(_deserialize(data, String).data)
             elif topic == T.JOINT_STATES and self.kinematics is not None:
                 js = _deserialize(data, JointState)
-                self.tf_channel.log(tf_message_cdr(self.store, self.kinematics.transforms(js.name, js.position),
+                self.channels[T.TF].log(tf_message_cdr(self.store, self.kinematics.transforms(js.name, js.position),
                                                    js.header.stamp.sec, js.header.stamp.nanosec), log_time=now)
         except (BagError, ValueError) as exc:  # a malformed description or joint state: relayed, not drawn
             self.counters["malformed_inputs"] = self.counters.get("malformed_inputs", 0) + 1
@@ -97,6 +114,29 @@ class FoxgloveRelay(Node):
     def destroy_node(self) -> None:
         self.server.stop()
         super().destroy_node()
+
+
+class _Watched:
+    """The topics connected clients subscribe to (``foxglove.ServerListener``; called on the
+    server's thread, read on the node's)."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self._lock = threading.Lock()
+        self._count: dict[str, int] = {}
+
+    def on_subscribe(self, client, channel) -> None:
+        with self._lock:
+            self._count[channel.topic] = self._count.get(channel.topic, 0) + 1
+
+    def on_unsubscribe(self, client, channel) -> None:
+        with self._lock:
+            self._count[channel.topic] = max(0, self._count.get(channel.topic, 0) - 1)
+
+    def topics(self) -> set[str]:
+        with self._lock:
+            return {t for t, n in self._count.items() if n > 0}
 
 
 def _deserialize(data: bytes, cls):
