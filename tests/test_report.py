@@ -66,3 +66,22 @@ def test_a_report_of_a_bag_without_the_camera_is_refused_with_one_line(run_folde
     err = capsys.readouterr().err.strip()
     assert "no messages on /no/camera" in err and len(err.splitlines()) == 1
     assert launcher.main(["run", "--task", "A", "--report"]) == 2  # --report without --record
+
+
+def test_eval_records_example_trials_on_the_graph_with_a_video_per_outcome(tmp_path, capsys):
+    import json
+
+    from ros_nodes.cli import evaluate
+
+    assert evaluate.main(["--policy", "n-gmm", "--tasks", "A", "--skill-trials", "1", "--task-trials", "1",
+                          "--seeds", "0", "--workers", "1", "--record-examples", "1", "--out", str(tmp_path)]) == 0
+    ex = json.loads((tmp_path / "examples" / "examples.json").read_text())
+    (trial,) = ex["tasks"]["A"]["trials"]
+    assert trial["seed"] == evaluate.EXAMPLE_SEED_BASE and Path(trial["bag"], "metadata.yaml").is_file()
+    kind = "success" if trial["success"] else "failure"
+    video = Path(ex["tasks"]["A"]["videos"][kind])
+    assert video == tmp_path / "examples" / f"A_{kind}.mp4" and video.stat().st_size > 1000
+    assert f"examples of A: {int(trial['success'])}/1 completed on the graph" in capsys.readouterr().out
+    assert evaluate.main(["--policy", "n-sac-gmm", "--agents", str(tmp_path), "--tasks", "A", "--record-examples",
+                          "1", "--out", str(tmp_path / "x")]) == 2
+    assert "n-sac-gmm's per-skill agents" in capsys.readouterr().err  # refused before any trial ran

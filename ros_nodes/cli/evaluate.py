@@ -69,6 +69,7 @@ log = logging.getLogger("skillgraph.eval")
 POLICIES = ("n-gmm", "sac-n-gmm", "n-sac-gmm")
 SKILL_SEED_BASE = 10_000  # held out: demos use 0-7, tests 1000-1019
 TASK_SEED_BASE = 20_000
+EXAMPLE_SEED_BASE = 70_000  # --record-examples: graph runs, apart from every evaluation seed
 TASK_SEED_STRIDE = 1_000
 TRANSITION_SEED_BASE = 30_000  # + seed set * TASK_SEED_STRIDE: disjoint from skill, task and demo seeds
 POLICY_RATE_FLOOR = 0.80  # the printed table lists the pairs below these rates
@@ -357,6 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents", nargs="+", default=None,
                    help="sac-n-gmm: skillgraph-train agent folders, one per training seed (seed set i uses "
                         "agent i); n-sac-gmm: folders holding one agent per skill")
+    p.add_argument("--record-examples", type=int, default=0, metavar="N",
+                   help="also run N trials per task on the node graph, recorded as bags (seeds from "
+                        f"{EXAMPLE_SEED_BASE}), and write a video of one success and one failure per task into "
+                        "<out>/examples/ (default 0: none)")
     p.add_argument("--no-quaternion", action="store_true",
                    help="ablation: the refiner's orientation deltas are zeroed (positions and priors only)")
     p.add_argument("--compare", type=Path, nargs="+", default=None, metavar="RESULTS",
@@ -420,6 +425,7 @@ def main(argv: list[str] | None = None) -> int:
             return _transitions_main(args, argv, label, args.out or Path("recordings/eval") / f"transitions-{label}")
         for t in args.tasks:
             parse_task(t)
+        _check_examples(args)
         if min(args.skill_trials, args.task_trials, args.workers, args.max_steps) < 1:
             raise SkillgraphError("--skill-trials, --task-trials, --workers and --max-steps must be >= 1")
         t0 = time.perf_counter()
@@ -446,7 +452,55 @@ def main(argv: list[str] | None = None) -> int:
     print_tables(result)
     print(f"\nresults: {out / 'results.json'}, plots: {out / 'tasks.png'}, {out / 'skills.png'} "
           f"({result['elapsed_s']} s)")
+    if args.record_examples:
+        try:
+            _record_examples(args, out / "examples")
+        except SkillgraphError as exc:
+            print(f"skillgraph-eval: error: --record-examples: {exc}", file=sys.stderr)
+            return 2
     return 0
+
+
+def _check_examples(args: argparse.Namespace) -> None:
+    """--record-examples is refused before the evaluation runs when the graph cannot run its policy."""
+    if args.record_examples < 0:
+        raise SkillgraphError(f"--record-examples must be >= 0, got {args.record_examples}")
+    if args.record_examples and (args.policy == "n-sac-gmm" or args.no_quaternion):
+        raise SkillgraphError("--record-examples: the graph runs one SAC-N-GMM agent with full deltas, not "
+                              "n-sac-gmm's per-skill agents or --no-quaternion")
+
+
+def _record_examples(args: argparse.Namespace, out: Path) -> dict:
+    """``--record-examples N``: N recorded graph runs per task, labelled by their own results,
+    and a video of the first success and the first failure of each task."""
+    from ros_nodes.cli.launcher import run_task
+    from skillgraph.bags.video import write_video
+
+    refiner = args.agents[0] if args.policy == "sac-n-gmm" and args.agents else "none"
+    summary: dict = {"policy": args.policy, "refiner": refiner, "seed_base": EXAMPLE_SEED_BASE, "tasks": {}}
+    for task in args.tasks:
+        trials = []
+        for i in range(args.record_examples):
+            res = run_task(task, seed=EXAMPLE_SEED_BASE + i, record=True, policy=args.policy, refiner=refiner,
+                           skills_dir=args.skills_dir, out=out / "runs", static_every=2, log=lambda *a: None)
+            if res.result is None or res.bag is None:
+                raise SkillgraphError(f"task {task}, seed {EXAMPLE_SEED_BASE + i}: the graph run gave no result "
+                                      f"(died: {res.died}); logs in {res.run_dir}")
+            trials.append({"seed": EXAMPLE_SEED_BASE + i, "completed": res.result["completed"],
+                           "success": res.result["completed"] == len(parse_task(task)), "bag": str(res.bag),
+                           "trusted": res.faults.trusted})
+        videos = {}
+        for kind, want in (("success", True), ("failure", False)):
+            pick = next((t for t in trials if t["success"] is want), None)
+            if pick is not None:
+                slug = task.replace("'", "p")
+                videos[kind] = str(write_video(pick["bag"], out / f"{slug}_{kind}.mp4", fps=15).path)
+        summary["tasks"][task] = {"trials": trials, "videos": videos}
+        print(f"examples of {task}: {sum(t['success'] for t in trials)}/{len(trials)} completed on the graph; "
+              f"videos: {', '.join(f'{k} {v}' for k, v in videos.items()) or 'none'}")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "examples.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
 
 
 if __name__ == "__main__":
