@@ -178,7 +178,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=16, help="episodes per measurement (even)")
     ap.add_argument("--train-steps", type=int, default=6000, help="actions of the idle-fraction training run")
-    ap.add_argument("--ssp-decisions", type=int, default=60, help="SSP decisions per measurement")
+    ap.add_argument("--ssp-decisions", type=int, default=200, help="SSP decisions per measurement")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args()
