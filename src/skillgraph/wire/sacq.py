@@ -90,23 +90,11 @@ def parse_label(label: str, kind: str, intentions: Sequence[str] | None = INTENT
         extra = f"{SEED_KEY}, {STAMP_KEY}" if kind == "observation" else STAMP_KEY
         raise RecordError(f"{kind} label {label!r} has keys {tuple(kv)}, expected {keys} (+ {extra})")
     out: dict[str, object] = dict(kv)
-    out[STAMP_KEY] = None
-    out[SEED_KEY] = None
-    if SEED_KEY in kv:
-        try:
-            out[SEED_KEY] = int(kv[SEED_KEY])
-        except ValueError:
-            raise RecordError(f"{kind} label {label!r}: {SEED_KEY}={kv[SEED_KEY]!r} is not an integer") from None
-        if out[SEED_KEY] < 0:
-            raise RecordError(f"{kind} label {label!r}: {SEED_KEY} must be >= 0")
-    if STAMP_KEY in kv:
-        try:
-            out[STAMP_KEY] = int(kv[STAMP_KEY])
-        except ValueError:
-            raise RecordError(f"{kind} label {label!r}: {STAMP_KEY}={kv[STAMP_KEY]!r} is not an integer") from None
-        if out[STAMP_KEY] < 0:
-            raise RecordError(f"{kind} label {label!r}: {STAMP_KEY} must be >= 0")
-    for k in INT_KEYS:
+    # Optional keys are None when absent; every integer key is a count or a time: >= 0.
+    for k in (*INT_KEYS, SEED_KEY, STAMP_KEY):
+        if k not in kv:
+            out[k] = None
+            continue
         try:
             out[k] = int(kv[k])
         except ValueError:
