@@ -42,39 +42,14 @@ def _free_port() -> int:
 
 def _client(port: int, stop: threading.Event, counts: dict) -> None:
     """Subscribe to everything the server advertises; count the messages until ``stop``."""
-    import websockets
+    from ros_nodes.foxglove_client import watch
 
-    async def run() -> None:
-        while not stop.is_set():
-            try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1",
-                                                                                      "foxglove.websocket.v1"],
-                                              max_size=None)
-                break
-            except OSError:
-                await asyncio.sleep(0.2)
-        else:
-            return
-        async with ws:
-            next_id = 1
-            while not stop.is_set():
-                try:
-                    frame = await asyncio.wait_for(ws.recv(), timeout=0.5)
-                except asyncio.TimeoutError:
-                    continue
-                except websockets.ConnectionClosed:
-                    return
-                if isinstance(frame, str):
-                    msg = json.loads(frame)
-                    if msg.get("op") == "advertise":
-                        subs = [{"id": next_id + i, "channelId": ch["id"]} for i, ch in enumerate(msg["channels"])]
-                        next_id += len(subs)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                else:
-                    counts["messages"] += 1
-                    counts["bytes"] += len(frame)
-
-    asyncio.run(run())
+    try:
+        _, got = asyncio.run(watch(port, time.monotonic() + 300, alive=lambda: not stop.is_set()))
+    except ConnectionError:
+        return
+    counts["messages"] = sum(len(v) for v in got.values())
+    counts["bytes"] = sum(len(m) for v in got.values() for m in v)
 
 
 def _run(out: Path, foxglove: bool, client: bool) -> tuple[float, dict]:

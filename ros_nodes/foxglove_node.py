@@ -37,6 +37,7 @@ from ros_nodes.runtime.node_main import (
 from skillgraph.bags.tf import TF_TYPE, UrdfKinematics, tf_message_cdr
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError
+from skillgraph.wire.faults import RejectLog
 
 LIVE_TOPICS = [T.STATIC_IMAGE, T.GRIPPER_IMAGE, T.EE_POSE, T.POSE_TARGET, T.ROBOT_DESCRIPTION, T.JOINT_STATES,
                T.SKILL_ACTIVE, T.SEQUENCER_PROGRESS]
@@ -59,7 +60,8 @@ class FoxgloveRelay(Node):
             raise ParameterError(f"parameter 'topics': {', '.join(unknown)} not topics of the graph")
         if not 0 <= p["port"] <= 65535:
             raise ParameterError(f"parameter 'port' must be 0-65535, got {p['port']}")
-        self.counters = {"relayed": 0}
+        self.counters = {"relayed": 0, "malformed_inputs": 0}
+        self.rejects = RejectLog(self.get_logger().warning)
         self.watched = _Watched()
         self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
                                             server_listener=self.watched)
@@ -107,11 +109,14 @@ class FoxgloveRelay(Node):
                 js = _deserialize(data, JointState)
                 self.channels[T.TF].log(tf_message_cdr(self.store, self.kinematics.transforms(js.name, js.position),
                                                    js.header.stamp.sec, js.header.stamp.nanosec), log_time=now)
-        except (BagError, ValueError) as exc:  # a malformed description or joint state: relayed, not drawn
+        except (BagError, ValueError, TypeError, RuntimeError) as exc:
+            # Anyone may publish anything here: a malformed description or joint state is
+            # relayed as it came, counted, and /tf goes on from the last good URDF.
             self.counters["malformed_inputs"] = self.counters.get("malformed_inputs", 0) + 1
-            self.get_logger().warning(f"{topic}: cannot compute /tf: {exc}")
+            self.rejects.warn("malformed", f"{topic}: cannot compute /tf: {exc}")
 
     def destroy_node(self) -> None:
+        self.get_logger().info(f"foxglove stopping: {self.counters}")
         self.server.stop()
         super().destroy_node()
 
