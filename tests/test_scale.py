@@ -269,3 +269,27 @@ def test_ssp_on_ray_actors_equals_ssp_on_async_vector_env_and_on_a_two_node_clus
         if ray.is_initialized():
             ray.shutdown()
         cluster.shutdown()
+
+
+def test_a_dead_ssp_actor_is_replaced_its_episode_dropped_and_training_goes_on(tmp_path):
+    from policies import SKILLS_DIR
+    from ros_nodes.cli import train
+    from skillgraph.sacngmm.agent import SACNGMMConfig
+
+    cfg = SACNGMMConfig(latent_dim=8, ae_channels=(8, 8, 8, 8), hidden=(32, 32), learning_starts=10, batch_size=8,
+                        buffer_size=1000, seed=3)
+    trainer = train.ssp_trainer(cfg, SKILLS_DIR, tmp_path / "run", workers=2, capacity=64, engine="ray")
+    made = []
+    make = trainer.env_fn
+    trainer.env_fn = lambda: made.append(make()) or made[-1]
+    killed = []
+
+    def kill_once(p) -> None:
+        if p.decisions >= 8 and not killed:
+            made[0].kill_actor(1)
+            killed.append(p.decisions)
+
+    summary = trainer.run(30, save_every=1000, progress=kill_once)
+    assert killed and summary["stopped"] is None and summary["decisions"] == 30
+    assert summary["worker_restarts"] == 1 and summary["episodes_dropped"] == 1
+    assert len(trainer.replay) == 29  # the lost step is no transition

@@ -125,6 +125,8 @@ class _Run:
     episodes_started: int = 0
     successes: list[bool] = field(default_factory=list)  # one per finished episode, in log order
     chained: int = 0  # episodes started after another skill ran (chained starts)
+    dropped_episodes: int = 0  # episodes of workers that died (RayVectorEnv replaced them)
+    restarts: int = 0  # the vector env's replaced workers
     prefix_steps: int = 0  # the control steps of those first skills
     last_losses: dict[str, float] = field(default_factory=dict)
 
@@ -147,6 +149,12 @@ class _Step:
     def next_of(self, i: int) -> dict[str, np.ndarray]:
         """Worker i's next observation: the episode's last one where it ended (not the reset one)."""
         return self.info["final_obs"][i] if self.done(i) else _row(self.next_obs, i)
+
+    def restarted(self, i: int) -> bool:
+        """Worker i died and was replaced (``RayVectorEnv``): this step is not a transition."""
+        final = self.info.get("final_info", {}) if self.done(i) else {}
+        flag = final.get("worker_restarted")
+        return flag is not None and bool(flag[i]) and bool(final.get("_worker_restarted", flag)[i])
 
     def outcome(self, i: int) -> tuple[int, bool]:
         """(control steps so far, success) of the episode worker i acted in."""
@@ -224,6 +232,7 @@ class SSPTrainer:
             run = _Run(stack.enter_context(closing(EpisodeLog(self.out / "log.csv"))), writer)
             try:
                 self._collect(envs, steps, save_every, run, progress)
+                run.restarts = int(getattr(envs, "restarts", 0))
             except NonFiniteError as exc:
                 stopped = (f"stopped on non-finite values at decision {run.decisions}: {exc}; "
                            f"the last saved checkpoint is kept")
@@ -267,6 +276,11 @@ class SSPTrainer:
 
     def _store(self, step: _Step, i: int, ep: _Episode, run: _Run) -> _Episode:
         """Worker i's transition into the replay (and the bag); returns the episode it is in next."""
+        if step.restarted(i):  # the worker died: its step never happened and its episode is dropped
+            run.decisions += 1
+            run.dropped_episodes += 1
+            logger.warning("worker %d died; episode %d dropped, its env started again", i, ep.index)
+            return self._start_episode(i, step.next_obs, step.info, run)
         agent, nxt = self.agent, step.next_of(i)
         terminated, truncated = bool(step.terminated[i]), bool(step.truncated[i])
         self.replay.add(agent.low(_row(step.obs, i)), step.obs["gripper_image"][i], step.actions[i],
@@ -313,6 +327,7 @@ class SSPTrainer:
             "chained_episodes": run.chained, "prefix_control_steps": run.prefix_steps,
             "decisions": run.decisions, "control_steps_approx": MACRO_STEP * run.decisions,
             "episodes_finished": len(s), "workers": workers,
+            "episodes_dropped": run.dropped_episodes, "worker_restarts": run.restarts,
             "success_rate_last_50": float(np.mean(s[-SUCCESS_WINDOW:])) if s else None,
             "elapsed_s": round(elapsed, 1), "decisions_per_s": run.decisions / elapsed if elapsed else None,
             "sac_updates": self.agent.sac.updates,

@@ -10,7 +10,10 @@ array (tested). A step that ends an episode is reset in the same remote call (au
 ``SAME_STEP``: the reset uses the env's own generator, no seed, as gymnasium does).
 
 Ray is started here for the vector env (``workers`` CPUs) or joined at ``address`` and shut
-down by ``close()`` when it was started here.
+down by ``close()`` when it was started here. An actor that dies is replaced by a new one
+with a fresh env; the step it lost comes back truncated with ``info["worker_restarted"]``, so
+the trainer drops that episode (counted in ``restarts``). The fresh env is not seeded: the
+run goes on, but no longer equals one without the crash.
 """
 
 from __future__ import annotations
@@ -65,9 +68,10 @@ class _RemoteEnv:
 
     def step(self, action):
         ref, self._pending = self._pending, None
-        if ref is None:  # stepped without step_async: run it now
-            ref = self._actor.step.remote(action, self._autoreset)
-        got, self._arrived = (self._arrived, None) if self._arrived is not None else (self._ray.get(ref), None)
+        if self._arrived is not None:  # fetched by step_wait with the other workers' results
+            got, self._arrived = self._arrived, None
+        else:  # stepped without step_async: run it now
+            got = self._ray.get(ref if ref is not None else self._actor.step.remote(action, self._autoreset))
         out, self._reset_ready = got
         return out
 
@@ -92,6 +96,8 @@ class RayVectorEnv(SyncVectorEnv):
         ray = self._runtime.enter_context(ray_runtime(len(env_fns), address, connect_timeout_s))
         try:
             host = ray.remote(num_cpus=1)(_EnvHost)
+            self._host, self._env_fns = host, list(env_fns)
+            self.restarts = 0  # actors replaced after they died
             actors = [host.remote(fn) for fn in env_fns]
             same_step = AutoresetMode(autoreset_mode) == AutoresetMode.SAME_STEP
             proxies = [_RemoteEnv(ray, a, same_step) for a in actors]
@@ -112,9 +118,31 @@ class RayVectorEnv(SyncVectorEnv):
             raise RuntimeError("step_wait without step_async")
         actions, self._actions = self._actions, None
         # One wait for all the workers' results, not one round trip per worker.
-        for env, got in zip(self.envs, self._ray.get([env._pending for env in self.envs])):
+        try:
+            results = self._ray.get([env._pending for env in self.envs])
+        except self._ray.exceptions.RayActorError:
+            results = [self._result_or_restart(i) for i in range(self.num_envs)]
+        for env, got in zip(self.envs, results):
             env._arrived = got
         return self.step(actions)
+
+    def _result_or_restart(self, i: int):
+        """Env i's step, or -- its actor died -- a new actor with a fresh env whose reset ends
+        the lost episode as truncated, marked ``worker_restarted`` in its info: the learner
+        drops that step instead of storing a transition that never happened."""
+        env = self.envs[i]
+        try:
+            return self._ray.get(env._pending)
+        except self._ray.exceptions.RayActorError:
+            fresh = _RemoteEnv(self._ray, self._host.remote(self._env_fns[i]), env._autoreset)
+            self.envs[i] = fresh
+            self.restarts += 1
+            obs, info = fresh.reset()
+            return (obs, 0.0, False, True, {"worker_restarted": True}), (obs, info)
+
+    def kill_actor(self, i: int = 0) -> None:
+        """Kill env i's actor (for tests of the restart path)."""
+        self._ray.kill(self.envs[i]._actor, no_restart=True)
 
     def close_extras(self, **kwargs: Any) -> None:
         try:
