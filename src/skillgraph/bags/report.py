@@ -31,8 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
-from skillgraph.bags.video import _stamp_ns, write_video
-from skillgraph.errors import BagError
+from skillgraph.bags.video import _stamp_ns, progress_records, write_video
 from skillgraph.wire import topics as tn
 
 __all__ = ["ReportResult", "write_report"]
@@ -50,11 +49,8 @@ class ReportResult:
 def _segments(progress) -> list[dict]:
     """Skill segments (skill, start s, end s, result) from the sequencer's progress messages."""
     segs: list[dict] = []
-    for _, m in progress:
-        if len(m.status) != 1:
-            continue
-        v = {kv.key: kv.value for kv in m.status[0].values}
-        t = _stamp_ns(m.header) / 1e9
+    for stamp, v in progress_records(progress):
+        t = stamp / 1e9
         if v.get("ended"):
             skill, _, result = v["ended"].partition(":")
             for s in reversed(segs):
@@ -203,6 +199,4 @@ td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} .figure{{margin:1
 """
     path = out / "index.html"
     path.write_text(page)
-    if not video.frames:
-        raise BagError(f"bag {bag}: no frames on {topic}")
     return ReportResult(path, sections, video.frames)

@@ -31,7 +31,7 @@ from skillgraph.bags.rosbag import read_bag
 from skillgraph.errors import BagError
 from skillgraph.wire import topics as tn
 
-__all__ = ["Overlay", "VideoResult", "read_overlay", "write_video"]
+__all__ = ["Overlay", "VideoResult", "progress_records", "read_overlay", "write_video"]
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 
@@ -52,12 +52,17 @@ class Overlay:
         return self.lines[i] if i >= 0 else ""
 
 
+def progress_records(msgs):
+    """(stamp_ns, values) of each ``/sequencer/progress`` message of a bag (``read_bag`` rows);
+    one not of the sequencer's shape (a foreign publisher's) is skipped: nothing to show."""
+    for _, m in msgs:
+        if len(m.status) == 1:
+            yield _stamp_ns(m.header), {kv.key: kv.value for kv in m.status[0].values}
+
+
 def _progress_overlay(msgs) -> Overlay:
     out, last_end = Overlay(), ""
-    for _, m in msgs:
-        if len(m.status) != 1:
-            continue  # not the sequencer's (a foreign publisher): nothing to show
-        v = {kv.key: kv.value for kv in m.status[0].values}
+    for stamp, v in progress_records(msgs):
         task, active, state = v.get("task", ""), v.get("active", ""), v.get("state", "")
         if v.get("ended"):
             skill, _, result = v["ended"].partition(":")
@@ -67,7 +72,7 @@ def _progress_overlay(msgs) -> Overlay:
         except ValueError:
             continue
         text = f"task {task}   " + (where if active else state) + last_end
-        out.stamps.append(_stamp_ns(m.header))
+        out.stamps.append(stamp)
         out.lines.append(text)
     return out
 
@@ -105,7 +110,7 @@ def _image_topics(bag: Path) -> list[str]:
 class _Banner:
     """Writes one line of text on a dark strip at the top of a frame (Pillow)."""
 
-    def __init__(self, width: int, height: int) -> None:
+    def __init__(self, height: int) -> None:
         from PIL import ImageFont
 
         self.size = max(10, round(height / 24))
@@ -156,7 +161,7 @@ def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.
     t0 = time.perf_counter()
     first = image_array(images[0][1], f"bag {bag}, {topic} message 0")
     h, w = first.shape[:2]
-    banner = _Banner(w, h)
+    banner = _Banner(h)
 
     def frames():
         for i, (_, m) in enumerate(images):

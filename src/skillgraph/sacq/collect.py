@@ -59,7 +59,6 @@ class EpisodeJob:
 class PolicySnapshot:
     """What a worker needs to act like the learner's current policy."""
 
-    version: int  # the learner's update count when taken
     actor: dict[str, np.ndarray]
     obs_mean: np.ndarray
     obs_std: np.ndarray
@@ -79,8 +78,7 @@ class Episode:
 
 
 def take_snapshot(agent: SACQAgent, scheduler: Scheduler) -> PolicySnapshot:
-    return PolicySnapshot(version=agent.updates,
-                          actor={k: v.detach().numpy().copy() for k, v in agent.actor.state_dict().items()},
+    return PolicySnapshot(actor={k: v.detach().numpy().copy() for k, v in agent.actor.state_dict().items()},
                           obs_mean=agent.obs_mean.numpy().copy(), obs_std=agent.obs_std.numpy().copy(),
                           scheduler=scheduler.state_dict())
 
@@ -133,18 +131,17 @@ def init_worker(env_fn: Callable[[], Any], cfg: SACQConfig) -> None:
     """Run once in each worker process (pool initializer / Ray actor constructor)."""
     torch.set_num_threads(1)
     _WORKER.clear()
-    _WORKER.update(env=env_fn(), agent=SACQAgent(cfg), version=None,
+    _WORKER.update(env=env_fn(), agent=SACQAgent(cfg),
                    scheduler=make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
                                             intentions=cfg.intentions, main=cfg.main_intention))
 
 
 def run_job(job: EpisodeJob, snap: PolicySnapshot | None) -> Episode:
-    """The worker's job: load ``snap`` when it is newer than what it holds, collect one episode."""
+    """The worker's job: load ``snap`` (the round's policy; a warm-up job has none), collect one episode."""
     if not _WORKER:
         raise RuntimeError("run_job: this process has no env (init_worker was not run)")
     if snap is not None:
         load_snapshot(_WORKER["agent"], _WORKER["scheduler"], snap)
-        _WORKER["version"] = snap.version
     elif not job.random:
         raise ValueError(f"episode {job.index}: a policy job needs a snapshot")
     return collect_episode(_WORKER["env"], _WORKER["agent"], _WORKER["scheduler"], job)
