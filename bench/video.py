@@ -11,10 +11,11 @@ seconds per 100 frames (reading the bag included), medians, and their ratio.
 
 Then the run's report page (``skillgraph-bag report``) is loaded ``--rounds`` times in headless
 Chromium (Playwright, every core): seconds to the load event and to all its plots drawn, against a blank
-page in the same browser, and the console errors.
+page and against the same page with plotly's full bundle (what the ``plotly`` package inlines) in place
+of the vendored gl3d one, interleaved in the same browser; and the console errors.
 
-Goals (issue 17): the MP4 in <= 2 s per 100 frames on one core; the report page loaded in
-<= 2 s with no console errors.
+Goals (issue 17): the MP4 in <= 2 s per 100 frames on one core; the report page loaded, its plots
+drawn, in <= 2 s with no console errors.
 """
 
 from __future__ import annotations
@@ -48,33 +49,50 @@ def _report_load(bag: Path, d: Path, rounds: int) -> dict:
 
     from skillgraph.bags.report import write_report
 
+    from plotly.offline import get_plotlyjs
+
+    from skillgraph.bags.report import plotly_bundle, write_report
+
     rep = write_report(bag, d / "report")
     blank = d / "blank.html"
     blank.write_text("<!DOCTYPE html><html><body><p>blank</p></body></html>")
-    loads, drawn, blanks, errors = [], [], [], []
+    full = rep.path.with_name("full_bundle.html")  # the peer: the same page, plotly's full bundle
+    html = rep.path.read_text()
+    assert html.count(plotly_bundle()) == 1
+    full.write_text(html.replace(plotly_bundle(), get_plotlyjs()))
+    times: dict[str, list[float]] = {"blank": [], "load": [], "drawn": [], "full_load": [], "full_drawn": []}
+    errors: list[str] = []
+
+    def load(page, path: Path, key: str) -> None:
+        t0 = time.perf_counter()
+        page.goto(path.as_uri(), wait_until="load")
+        times[key].append(time.perf_counter() - t0)
+        if key != "blank":
+            page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 3")
+            times[key.replace("load", "drawn")].append(time.perf_counter() - t0)
+
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=shutil.which("chromium") or "/usr/bin/chromium",
                                     args=["--no-sandbox"])
         try:
             for _ in range(rounds):
-                page = browser.new_page()
-                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-                t0 = time.perf_counter()
-                page.goto(blank.as_uri(), wait_until="load")
-                blanks.append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                page.goto(rep.path.as_uri(), wait_until="load")
-                loads.append(time.perf_counter() - t0)
-                page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 3")
-                drawn.append(time.perf_counter() - t0)
-                page.close()
+                for path, key in ((blank, "blank"), (rep.path, "load"), (full, "full_load")):
+                    page = browser.new_page()
+                    if key == "load":
+                        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+                        page.on("pageerror", lambda e: errors.append(str(e)))
+                    load(page, path, key)
+                    page.close()
         finally:
             browser.close()
-    return {"page_bytes": rep.path.stat().st_size, "load_s": [round(x, 3) for x in loads],
-            "plots_drawn_s": [round(x, 3) for x in drawn], "blank_load_s": [round(x, 3) for x in blanks],
-            "load_s_median": round(statistics.median(loads), 3),
-            "plots_drawn_s_median": round(statistics.median(drawn), 3),
-            "over_blank": round(statistics.median(loads) / statistics.median(blanks), 1), "console_errors": errors}
+    med = {k: round(statistics.median(v), 3) for k, v in times.items()}
+    return {"page_bytes": rep.path.stat().st_size, "full_bundle_page_bytes": full.stat().st_size,
+            "plotly_bundle": "plotly.js gl3d partial bundle (vendored, skillgraph/bags/assets)",
+            **{f"{k}_s": [round(x, 3) for x in v] for k, v in times.items()},
+            **{f"{k}_s_median": v for k, v in med.items()},
+            "over_blank": round(med["load"] / med["blank"], 1),
+            "drawn_over_full_bundle_drawn": round(med["drawn"] / med["full_drawn"], 3),
+            "console_errors": errors}
 
 
 def main() -> int:
@@ -119,8 +137,8 @@ def main() -> int:
               "mp4_over_gif_time": round(mp4 / gif, 3),
               "report_page": page,
               "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0,
-                            "report page loads in <= 2 s with no console errors":
-                                page["load_s_median"] <= 2.0 and not page["console_errors"]},
+                            "report page loads (plots drawn) in <= 2 s with no console errors":
+                                page["drawn_s_median"] <= 2.0 and not page["console_errors"]},
               "rounds": rounds}
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -137,17 +137,20 @@ def test_sourced_workspace_imports_its_own_copy(workspace):
     probe = textwrap.dedent("""
         import json, os, pathlib
         import msgs_py, policies, ros_nodes, sim_bridge, skillgraph
+        from skillgraph.bags.report import PLOTLY_BUNDLE, plotly_bundle
         skills = pathlib.Path(policies.__file__).with_name("skills")
+        plotly_bundle()  # the vendored plotly.js is installed, and whole
         print(json.dumps({
             "files": [m.__file__ for m in (msgs_py, policies, ros_nodes, sim_bridge, skillgraph)],
             "skills": len(list(skills.glob("*.json"))),
             "ament": os.environ.get("AMENT_PREFIX_PATH", ""),
+            "plotly_bundle": str(PLOTLY_BUNDLE),
         }))
     """)
     done = _in_workspace(install, env, sys.executable, "-c", probe)
     assert done.returncode == 0, done.stderr[-4000:]
     out = json.loads(done.stdout.strip().splitlines()[-1])
-    for f in out["files"]:
+    for f in [*out["files"], out["plotly_bundle"]]:
         assert Path(f).resolve().is_relative_to(ws.resolve()), f
     assert out["skills"] > 0, "policies/skills/*.json not installed"
     assert str(install / PKG) in out["ament"].split(os.pathsep)

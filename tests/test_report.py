@@ -49,6 +49,15 @@ def test_the_report_loads_offline_plays_its_video_and_renders_its_plots(run_fold
             page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 3",
                                    timeout=20_000)
             assert page.evaluate("document.querySelectorAll('.js-plotly-plot').length") == 3  # timeline, 3D, deltas
+            # plotly.js draws nothing, silently, for a trace type its bundle lacks: every trace must
+            # come out of plotting with the type it was given and visible.
+            drawn = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot')).map(g => "
+                                  "g.data.map((t, i) => [t.type || 'scatter', g._fullData[i].type, "
+                                  "g._fullData[i].visible]))")
+            assert [len(traces) > 0 for traces in drawn] == [True] * 3
+            assert all(given == used and visible is True for traces in drawn for given, used, visible in traces), drawn
+            assert {used for traces in drawn for _, used, _ in traces} == {"scatter", "scatter3d"}
+            assert len(drawn[0]) == 2  # one segment per skill of task AB
             assert "A" in page.inner_text("table") and "success" in page.inner_text("table")
             page.evaluate("document.getElementById('run-video').play()")
             page.wait_for_function("document.getElementById('run-video').currentTime > 0.3", timeout=20_000)
@@ -85,3 +94,34 @@ def test_eval_records_example_trials_on_the_graph_with_a_video_per_outcome(tmp_p
     assert evaluate.main(["--policy", "n-sac-gmm", "--agents", str(tmp_path), "--tasks", "A", "--record-examples",
                           "1", "--out", str(tmp_path / "x")]) == 2
     assert "n-sac-gmm's per-skill agents" in capsys.readouterr().err  # refused before any trial ran
+
+
+def test_the_report_inlines_the_vendored_plotly_bundle_and_refuses_a_damaged_one(tmp_path):
+    from plotly.offline import get_plotlyjs_version
+
+    from skillgraph.bags import report
+    from skillgraph.errors import AssetError
+
+    # The pinned plotly package writes figures for the bundle's plotly.js (update both together).
+    assert get_plotlyjs_version() == report.PLOTLY_BUNDLE_VERSION
+    js = report.plotly_bundle()
+    assert f"plotly.js (gl3d - minified) v{report.PLOTLY_BUNDLE_VERSION}" in js[:200]
+    damaged = tmp_path / "plotly-gl3d.min.js"
+    damaged.write_bytes(report.PLOTLY_BUNDLE.read_bytes()[:-10] + b"/*edited*/")
+    with pytest.raises(AssetError, match=f"{damaged}: SHA-256 .* damaged or was replaced"):
+        report.plotly_bundle(damaged)
+    with pytest.raises(AssetError, match="cannot be read"):
+        report.plotly_bundle(tmp_path / "missing.js")
+
+
+def test_a_report_with_a_damaged_bundle_writes_nothing_and_says_which_file(run_folder, tmp_path, monkeypatch, capsys):
+    from skillgraph.bags import report
+
+    damaged = tmp_path / "plotly-gl3d.min.js"
+    damaged.write_text("not plotly")
+    monkeypatch.setattr(report, "PLOTLY_BUNDLE", damaged)
+    out = tmp_path / "report"
+    assert bag_main(["report", str(run_folder / "bag"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(damaged) in err and len(err.splitlines()) == 1
+    assert not out.exists()

@@ -40,3 +40,7 @@ class DeltaError(SkillgraphError, ValueError):
 
 class CheckpointError(SkillgraphError, ValueError):
     """A checkpoint that does not fit this agent (dimensions, format) or is damaged; names what differs."""
+
+
+class AssetError(SkillgraphError):
+    """A file shipped inside the package (a vendored script) that is missing or not the one recorded; names it."""

@@ -4,7 +4,7 @@
     skillgraph run --task ABCD --record --report        # the same, next to the bag
 
 The page (``index.html``, nothing fetched from the network: the video is embedded as a data
-URI and plotly's JavaScript is inlined once) holds:
+URI and plotly.js is inlined once) holds:
 
 * the video of the static camera with the overlay of ``skillgraph-bag video``;
 * the skill timeline (from ``/sequencer/progress``): when each skill ran and how it ended,
@@ -16,6 +16,11 @@ URI and plotly's JavaScript is inlined once) holds:
 * what every node rejected or dropped (the run's ``faults.json``, when the bag sits in a run
   folder) and the bag's metadata (topics, counts, duration, custom data).
 
+The plots are plotly figures drawn by plotly.js's own *gl3d* partial bundle (scatter and
+scatter3d; ``assets/plotly-gl3d.min.js``, 1.8 MB) instead of the full 4.8 MB one that the
+``plotly`` package inlines: in headless Chromium the full bundle's parse alone took ~1.1 s of
+a 2.1 s load. The bundle's SHA-256 is checked before it is inlined.
+
 Sections whose topics the bag lacks say so instead of failing: a SAC-Q bag has no skill
 timeline. A bag without the video topic is refused, as ``skillgraph-bag video`` refuses it.
 """
@@ -23,6 +28,7 @@ timeline. A bag without the video topic is refused, as ``skillgraph-bag video`` 
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
 from dataclasses import dataclass
@@ -32,11 +38,17 @@ import numpy as np
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
 from skillgraph.bags.video import _stamp_ns, progress_records, write_video
+from skillgraph.errors import AssetError
 from skillgraph.wire import topics as tn
 
-__all__ = ["ReportResult", "write_report"]
+__all__ = ["PLOTLY_BUNDLE", "ReportResult", "plotly_bundle", "write_report"]
 
 PAGE_TOPICS = (tn.SEQUENCER_PROGRESS, tn.EE_POSE, tn.POSE_TARGET, tn.PARAM_DELTA)
+
+# npm package plotly.js-gl3d-dist-min 4.1.1, file plotly-gl3d.min.js (MIT; assets/README.md says how to update).
+PLOTLY_BUNDLE = Path(__file__).with_name("assets") / "plotly-gl3d.min.js"
+PLOTLY_BUNDLE_VERSION = "4.1.1"
+PLOTLY_BUNDLE_SHA256 = "aab04dcd9c103a92b18723f8c837712fe820f325d0bcd2421e415e8124a75b9f"
 
 
 @dataclass
@@ -87,9 +99,29 @@ def _deltas(msgs) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return np.array(ts), np.array(rows).reshape(-1, N_FIELDS), list(FIELDS)
 
 
-def _figure_html(fig, first: bool) -> str:
-    return fig.to_html(full_html=False, include_plotlyjs=True if first else False,
-                       config={"displaylogo": False, "responsive": True})
+def plotly_bundle(path: Path | None = None) -> str:
+    """The vendored plotly.js bundle's text (``path``, default :data:`PLOTLY_BUNDLE`), after checking
+    that it is the recorded file and that the ``plotly`` package writes figures for its version."""
+    from plotly.offline import get_plotlyjs_version
+
+    path = PLOTLY_BUNDLE if path is None else path
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise AssetError(f"{path}: the report's plotly.js bundle cannot be read ({exc}); reinstall skillgraph") from exc
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != PLOTLY_BUNDLE_SHA256:
+        raise AssetError(f"{path}: SHA-256 {digest} is not the recorded plotly.js {PLOTLY_BUNDLE_VERSION} gl3d bundle's "
+                         f"({PLOTLY_BUNDLE_SHA256}); the file is damaged or was replaced: reinstall skillgraph")
+    if get_plotlyjs_version() != PLOTLY_BUNDLE_VERSION:
+        raise AssetError(f"{path}: the plotly package installed writes figures for plotly.js {get_plotlyjs_version()}, "
+                         f"the bundle is {PLOTLY_BUNDLE_VERSION}: install the pinned plotly (pyproject.toml)")
+    return data.decode()
+
+
+def _figure_html(fig) -> str:
+    # The bundle is inlined once in the page's head; each figure is a div and its newPlot call.
+    return fig.to_html(full_html=False, include_plotlyjs=False, config={"displaylogo": False, "responsive": True})
 
 
 def _table(rows: list[list], header: list[str]) -> str:
@@ -112,6 +144,7 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
     import plotly.graph_objects as go
 
     bag, out = Path(bag), Path(out)
+    plotly_js = plotly_bundle()  # before any output: a damaged install writes nothing
     out.mkdir(parents=True, exist_ok=True)
     video = write_video(bag, out / "video.mp4", topic, fps)
     msgs = read_bag(bag, list(PAGE_TOPICS))
@@ -123,15 +156,19 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
     sections["timeline"] = bool(segs)
     if segs:
         colour = {"success": "#2e8b57", "failure": "#c0392b", None: "#7f8c8d"}
-        fig = go.Figure([go.Bar(y=[s["skill"]], x=[max(s["end"] - s["start"], 1e-3)], base=[s["start"]],
-                                orientation="h", marker_color=colour.get(s["result"], "#7f8c8d"),
-                                name=f"{s['skill']}: {s['result'] or 'running'}",
-                                hovertext=f"{s['skill']} {s['start']:.2f}-{s['end']:.2f} s: {s['result']}")
+        # A thick line per skill segment (the gl3d bundle has no bar trace): start, middle, end
+        # points so hovering anywhere along it shows the segment.
+        fig = go.Figure([go.Scatter(x=[s["start"], (s["start"] + s["end"]) / 2, max(s["end"], s["start"] + 1e-3)],
+                                    y=[s["skill"]] * 3, mode="lines",
+                                    line={"width": 18, "color": colour.get(s["result"], "#7f8c8d")},
+                                    name=f"{s['skill']}: {s['result'] or 'running'}", hoverinfo="text",
+                                    text=f"{s['skill']} {s['start']:.2f}-{s['end']:.2f} s: {s['result']}")
                          for s in segs])
-        fig.update_layout(title="skills over simulated time", xaxis_title="time (s)", height=260, showlegend=True,
-                          barmode="overlay", yaxis={"categoryorder": "array",
-                                                    "categoryarray": [s["skill"] for s in segs][::-1]})
-        figs.append(("timeline", _figure_html(fig, not figs)))
+        rows = list(dict.fromkeys(s["skill"] for s in segs))
+        fig.update_layout(title="skills over simulated time (green: success, red: failure, grey: running)",
+                          xaxis_title="time (s)", height=150 + 30 * len(rows), showlegend=False,
+                          yaxis={"type": "category", "categoryorder": "array", "categoryarray": rows[::-1]})
+        figs.append(("timeline", _figure_html(fig)))
     else:
         notes.append(f"no {tn.SEQUENCER_PROGRESS} in this bag: no skill timeline")
 
@@ -145,9 +182,12 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
             traces.append(go.Scatter3d(x=tg[:, 0], y=tg[:, 1], z=tg[:, 2], mode="markers", name="pose targets",
                                        marker={"size": 2, "color": "#ff7f0e"}))
         fig = go.Figure(traces)
-        fig.update_layout(title="end-effector trajectory against the pose targets (base frame, m)", height=520,
-                          scene={"aspectmode": "data", "xaxis_title": "x", "yaxis_title": "y", "zaxis_title": "z"})
-        figs.append(("trajectory", _figure_html(fig, not figs)))
+        # The default camera sits so close that the data-scaled box is cut off at the bottom.
+        fig.update_layout(title="end-effector trajectory against the pose targets (base frame, m)", height=560,
+                          margin={"l": 0, "r": 0, "b": 0}, legend={"x": 0, "y": 1},
+                          scene={"aspectmode": "data", "xaxis_title": "x", "yaxis_title": "y", "zaxis_title": "z",
+                                 "camera": {"eye": {"x": 1.9, "y": 1.9, "z": 1.3}}})
+        figs.append(("trajectory", _figure_html(fig)))
     else:
         notes.append(f"no {tn.EE_POSE} in this bag: no trajectory")
 
@@ -156,8 +196,8 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
     if len(t):
         fig = go.Figure([go.Scatter(x=t, y=d[:, i], mode="lines+markers", name=f) for i, f in enumerate(fields)])
         fig.update_layout(title="refiner's parameter deltas (mean over components)", xaxis_title="time (s)",
-                          yaxis_title="delta", height=360)
-        figs.append(("deltas", _figure_html(fig, not figs)))
+                          yaxis_title="delta", height=420)  # tall enough for all ten fields' legend
+        figs.append(("deltas", _figure_html(fig)))
     else:
         notes.append(f"no {tn.PARAM_DELTA} in this bag (no refiner ran): no deltas")
 
@@ -192,7 +232,8 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>skillgraph run report: {html.escape(bag.parent.name)}</title>
 <style>body{{font-family:sans-serif;margin:1.5em;max-width:1100px}} table{{border-collapse:collapse;margin:.5em 0}}
-td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} .figure{{margin:1em 0}}</style></head>
+td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} .figure{{margin:1em 0}}</style>
+<script>{plotly_js}</script></head>
 <body><h1>Run report: {html.escape(bag.parent.name)}</h1>
 {''.join(parts)}
 </body></html>
