@@ -70,10 +70,11 @@ def test_the_report_loads_offline_plays_its_video_and_renders_its_plots(run_fold
             browser.close()
 
 
-def test_a_report_of_a_bag_without_the_camera_is_refused_with_one_line(run_folder, capsys):
-    assert bag_main(["report", str(run_folder / "bag"), "--topic", "/no/camera"]) == 2
+def test_a_report_of_a_bag_without_the_camera_is_refused_with_one_line(run_folder, tmp_path, capsys):
+    assert bag_main(["report", str(run_folder / "bag"), "--topic", "/no/camera", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert "no messages on /no/camera" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "r").exists()  # nothing written
     assert launcher.main(["run", "--task", "A", "--report"]) == 2  # --report without --record
 
 

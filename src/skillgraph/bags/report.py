@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
-from skillgraph.bags.video import _stamp_ns, progress_records, write_video
+from skillgraph.bags.video import VIDEO_TOPICS, _stamp_ns, progress_records, write_video
 from skillgraph.errors import AssetError
 from skillgraph.wire import topics as tn
 
@@ -145,9 +145,8 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
 
     bag, out = Path(bag), Path(out)
     plotly_js = plotly_bundle()  # before any output: a damaged install writes nothing
-    out.mkdir(parents=True, exist_ok=True)
-    video = write_video(bag, out / "video.mp4", topic, fps)
-    msgs = read_bag(bag, list(PAGE_TOPICS))
+    msgs = read_bag(bag, list(dict.fromkeys([topic, *VIDEO_TOPICS, *PAGE_TOPICS])))  # one read for video and page
+    video = write_video(bag, out / "video.mp4", topic, fps, messages=msgs)  # refuses before it makes out/
     figs: list[tuple[str, str]] = []
     sections: dict[str, bool] = {}
     notes: list[str] = []

@@ -140,15 +140,21 @@ class VideoResult:
     overlay: str  # where the overlay came from
 
 
+VIDEO_TOPICS = (tn.SEQUENCER_PROGRESS, tn.SACQ_INTENTION)  # what the overlay reads, beside the images
+
+
 def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.STATIC_IMAGE, fps: float = 10.0,
-                gif: bool = False, gif_width: int = 320) -> VideoResult:
+                gif: bool = False, gif_width: int = 320, messages: dict | None = None) -> VideoResult:
     """Write ``topic`` of ``bag`` as an MP4 (H.264, yuv420p) or, ``gif``, a looping GIF at most
-    ``gif_width`` pixels wide; default ``out``: ``video.mp4`` / ``video.gif`` beside the bag."""
+    ``gif_width`` pixels wide; default ``out``: ``video.mp4`` / ``video.gif`` beside the bag.
+    ``messages``: the bag's ``topic`` and :data:`VIDEO_TOPICS` already read (``read_bag``), so a
+    caller that needs more of the bag reads it once."""
     bag = Path(bag)
     if not fps > 0:
         raise ValueError(f"fps must be > 0, got {fps}")
     out = Path(out) if out is not None else bag.parent / ("video.gif" if gif else "video.mp4")
-    msgs = read_bag(bag, [topic, tn.SEQUENCER_PROGRESS, tn.SACQ_INTENTION])  # names a killed recorder's bag
+    # read_bag names a killed recorder's bag and points at skillgraph-reindex
+    msgs = read_bag(bag, [topic, *VIDEO_TOPICS]) if messages is None else messages
     images = msgs.get(topic)
     if not images:
         have = _image_topics(bag)
