@@ -377,6 +377,36 @@ def test_critic_targets_are_clamped_to_the_range_of_0_1_returns():
     assert SACQConfig(obs_dim=6).clip_targets is True
 
 
+def test_the_conservative_term_pushes_down_the_actions_the_data_never_took():
+    """With cql > 0 the critic learns Q(s, a) of the actions in the data above the others (all
+    recorded actions are 0 or 1 here); with cql = 0 nothing separates them. Zero weight is the
+    published loss exactly, and configs saved before the option read as off."""
+    def trained(cql: float) -> tuple[float, float]:
+        cfg = chain_cfg(obs_dim=6, cql=cql)
+        agent = SACQAgent(cfg)
+        rng = np.random.default_rng(0)
+        rp = TrajectoryReplay(1000, cfg.obs_dim, K, N_ACTIONS)
+        for _ in range(4):
+            t = 30
+            states = rng.normal(size=(t + 1, cfg.obs_dim))
+            rp.add_trajectory(states[:-1], rng.integers(0, 2, t), np.full(t, 0.5), np.zeros((t, K), np.float32),
+                              rng.integers(0, K, t), np.zeros(t, bool), np.r_[np.zeros(t - 1, bool), True],
+                              states[1:])
+        for _ in range(300):
+            agent.update(rp.sample(8, 4, rng))
+        with torch.no_grad():
+            q = agent.critic.min_q(agent.normalize(torch.as_tensor(rp.obs[: len(rp)]))).view(len(rp), K, N_ACTIONS)
+        return float(q[..., :2].mean()), float(q[..., 2:].mean())
+
+    seen, unseen = trained(1.0)
+    assert seen - unseen > 0.5, (seen, unseen)
+    seen0, unseen0 = trained(0.0)
+    assert abs(seen0 - unseen0) < 0.2 * (seen - unseen), (seen0, unseen0)
+    assert SACQConfig.from_json({"obs_dim": 6}).cql == 0.0
+    with pytest.raises(ValueError, match="cql must be a finite number >= 0"):
+        chain_cfg(cql=-1.0)
+
+
 def test_rewards_outside_0_1_are_refused_with_the_step():
     from skillgraph.sacq.collect import EnvContractError, step_rewards
 

@@ -104,6 +104,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--no-twin", action="store_true", help="one critic instead of twin critics")
     g.add_argument("--no-clip-targets", action="store_true",
                    help="do not clamp the critic's targets to [0, 1/(1-gamma)], the range of 0/1-reward returns")
+    g.add_argument("--cql", type=float, default=d.cql,
+                   help="weight of a conservative Q-learning term in the critic's loss (logsumexp of Q minus "
+                        f"Q of the taken action, per intention), against the values of actions the data never "
+                        f"took (default {d.cql:g}: off, SAC-Q as published)")
     g.add_argument("--tau", type=float, default=d.tau, help=f"Polyak step of the target critic (default {d.tau})")
     g.add_argument("--target-period", type=int, default=d.target_period,
                    help="hard target copy every N updates instead of Polyak (default 0: Polyak)")
@@ -277,7 +281,7 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
         return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
                           hidden=tuple(args.hidden),
                           head_hidden=args.head_hidden, twin=not args.no_twin,
-                          clip_targets=not args.no_clip_targets, lr_actor=args.lr,
+                          clip_targets=not args.no_clip_targets, cql=args.cql, lr_actor=args.lr,
                           lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
                           batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
                           seed=seed, method=args.method, xi=args.xi, eta=args.eta,

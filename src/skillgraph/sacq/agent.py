@@ -90,6 +90,12 @@ class SACQConfig:
     # down: on the gear assembly (19 heads, 300-step episodes) online Q grew to 3.7x that
     # bound by 100K actions without it.
     clip_targets: bool = True
+    # Conservative Q-learning (Kumar et al. 2020, discrete form): the critic's loss adds
+    # cql x (logsumexp_a Q(s, a) - Q(s, a_taken)) per intention, pushing down the actions the
+    # data never took. 0: off (SAC-Q as published). On the gear assembly's demonstrations the
+    # plain critic valued the expert's early states at 58-75 for lifting spacer a, where the
+    # expert's own discounted lift return is 6.8 and the greedy head never lifts.
+    cql: float = 0.0
     # Standardise observations with the mean/std of the random warm-up data (fixed after
     # that, saved with the weights): the stacking state mixes radians with centimetre
     # offsets, and the offsets that matter would otherwise be tiny inputs.
@@ -128,6 +134,8 @@ class SACQConfig:
             raise ValueError("n_steps, batch, xi, horizon, update_every and updates_per_round must be >= 1")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if not (self.cql >= 0 and np.isfinite(self.cql)):
+            raise ValueError(f"cql must be a finite number >= 0 (the conservative term's weight), got {self.cql}")
 
     @property
     def main_index(self) -> int:
@@ -148,6 +156,7 @@ class SACQConfig:
     def from_json(cls, d: dict[str, Any]) -> "SACQConfig":
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
         known.setdefault("clip_targets", False)  # saved before the clamp existed: those runs had none
+        known.setdefault("cql", 0.0)
         return cls(**known)
 
 
@@ -336,8 +345,11 @@ class SACQAgent:
         critic_loss = torch.zeros(())
         for q in qs:
             q_taken = q.gather(-1, actions).squeeze(-1)
-            per_intention = (((q_taken - target) ** 2) * maskf).sum((0, 1)) / n_valid  # (K,)
-            critic_loss = critic_loss + 0.5 * (per_intention * weight).sum()
+            per_intention = 0.5 * (((q_taken - target) ** 2) * maskf).sum((0, 1)) / n_valid  # (K,)
+            if cfg.cql > 0:
+                gap = torch.logsumexp(q, -1) - q_taken  # (B, N, K), >= 0
+                per_intention = per_intention + cfg.cql * (gap * maskf).sum((0, 1)) / n_valid
+            critic_loss = critic_loss + (per_intention * weight).sum()
         self._check(critic_loss=critic_loss)
         self._step(self.opt_critic, critic_loss, self._critic_params)
 
