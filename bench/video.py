@@ -57,9 +57,9 @@ def _report_load(bag: Path, d: Path, rounds: int) -> dict:
     blank = d / "blank.html"
     blank.write_text("<!DOCTYPE html><html><body><p>blank</p></body></html>")
     full = rep.path.with_name("full_bundle.html")  # the peer: the same page, plotly's full bundle
-    html = rep.path.read_text()
-    assert html.count(plotly_bundle()) == 1
-    full.write_text(html.replace(plotly_bundle(), get_plotlyjs()))
+    html, ours = rep.path.read_text(), plotly_bundle()
+    assert html.count(ours) == 1
+    full.write_text(html.replace(ours, get_plotlyjs()))
     times: dict[str, list[float]] = {"blank": [], "load": [], "drawn": [], "full_load": [], "full_drawn": []}
     errors: list[str] = []
 
