@@ -42,13 +42,11 @@ from skillgraph.wire import topics as tn  # noqa: E402
 
 def _report_load(bag: Path, d: Path, rounds: int) -> dict:
     """Seconds from navigation to the load event and to all plots drawn, of the bag's report
-    page in headless Chromium (Playwright), against a blank page in the same browser."""
+    page in headless Chromium (Playwright), against a blank page and the same page with the full
+    plotly bundle in the same browser."""
     import shutil
 
     from playwright.sync_api import sync_playwright
-
-    from skillgraph.bags.report import write_report
-
     from plotly.offline import get_plotlyjs
 
     from skillgraph.bags.report import plotly_bundle, write_report

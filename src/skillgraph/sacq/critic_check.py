@@ -48,8 +48,10 @@ def critic_check(agent: SACQAgent, trajectories: Sequence[Trajectory], episodes:
     used = [t for t in trajectories[:episodes] if len(t) > 0]
     if not used:
         raise ValueError("critic_check needs at least one recorded episode with steps")
-    if any(t.rewards.shape[1] != k for t in used):
-        raise ValueError(f"the episodes' rewards have {used[0].rewards.shape[1]} intentions, the agent {k}")
+    for t in used:
+        if t.rewards.shape[1] != k:
+            raise ValueError(f"episode {t.episode} of {t.bag or 'the episodes given'}: its rewards have "
+                             f"{t.rewards.shape[1]} intentions, the agent {k}")
     q_taken, ret, q_hit, pi_hit = [], [], [], []
     for t in used:
         n = min(first_steps, len(t))
