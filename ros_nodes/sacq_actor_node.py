@@ -29,6 +29,7 @@ from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from policies import SAC_Q_AGENT
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from skillgraph.errors import SkillgraphError
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.sacq.intentions import intention_index
@@ -102,12 +103,13 @@ class SACQActor(Node):
         self.intentions: dict[tuple[int, int], int] = {}
         self.pending: dict[tuple[int, int], object] = {}
         self.answered: set[tuple[int, int]] = set()
-        self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0}
+        self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0, "duplicate_intentions": 0}
         self._last_action = 0
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
                                  qos.reader_qos(T.SACQ_INTENTION))
+        self.sources = SourceWatch(self, (T.SACQ_OBSERVATION, T.SACQ_INTENTION), self.counters)
         if p["policy"] == "expert":
             self.get_logger().info(f"scripted expert, epsilon-soft with epsilon {p['epsilon']:g}")
         else:
@@ -134,7 +136,12 @@ class SACQActor(Node):
             self.counters["malformed"] += 1
             self.get_logger().warning(f"malformed intention ignored: {exc}")
             return
-        self.intentions[(values["episode"], values["step"])] = idx
+        # The scheduler sends one intention a segment: the first counts, a differing second is counted.
+        slot = (values["episode"], values["step"])
+        if self.intentions.setdefault(slot, idx) != idx:
+            self.counters["duplicate_intentions"] += 1
+            self.get_logger().warning(f"a second, different intention for episode {slot[0]} step {slot[1]} "
+                                      "ignored (a second publisher?)", throttle_duration_sec=5.0)
         self._act()
 
     def _act(self) -> None:

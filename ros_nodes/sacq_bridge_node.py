@@ -11,7 +11,10 @@ from seed ``seed + E``. After ``episodes`` episodes it prints a per-episode tabl
 A malformed action (bad layout, NaN, unknown index) or one for another step is logged,
 counted and ignored: the bridge keeps waiting on its last good state. Without an action
 for ``action_timeout_s`` it publishes the observation again (a lost message never
-stalls the loop).
+stalls the loop); the actor's second answer to it, and its answer to an episode's final
+observation, are ``stale`` and harmless; any other
+action for a step already taken is ``unexpected_actions``, a fault, and so is a second
+publisher on ``/sacq/action`` (``ros_nodes.runtime.sources``).
 
     skillgraph-stack-bridge --ros-args -p episodes:=5 -p seed:=0
     skillgraph-assembly-bridge --ros-args -p episodes:=5 -p seed:=0
@@ -30,9 +33,10 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.graph_wait import publishers_matched, recorder_listens
+from ros_nodes.runtime.graph_wait import StartupWait, recorder_listens
 from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
                                          steady_timer)
+from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import action_index
@@ -78,7 +82,12 @@ class SacqBridge(Node):
                            if p["static_every"] else None)
         self.sim_time_ns = 0
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action, qos.reader_qos(T.SACQ_ACTION))
-        self.counters = {"steps": 0, "malformed": 0, "stale": 0, "republished": 0}
+        self.counters = {"steps": 0, "malformed": 0, "stale": 0, "unexpected_actions": 0, "republished": 0}
+        self.sources = SourceWatch(self, (T.SACQ_ACTION,), self.counters)
+        self._startup = StartupWait(self)
+        # Steps whose observation may be answered beyond the one action taken: republished ones,
+        # and each episode's final observation (the actor answers it; nobody takes that action).
+        self._extra_answers: set[tuple[int, int]] = set()
         self.episode, self.step = 0, 0
         self.results: list[dict] = []
         self._fired = np.zeros(len(self.intentions), bool)
@@ -94,12 +103,18 @@ class SacqBridge(Node):
         if self._done:
             return
         if not self._started:
-            if self.pub_obs.get_subscription_count() < self.p["wait_for_subscribers"] or not publishers_matched(self):
+            have = self.pub_obs.get_subscription_count()
+            if have < self.p["wait_for_subscribers"]:
+                self._startup.waiting_for(f"{self.p['wait_for_subscribers']} subscribers of {T.SACQ_OBSERVATION} "
+                                          f"({have} so far)")
+                return
+            if not self._startup.matched_or_wait():
                 return
             # Every /sacq topic, the actor's and scheduler's too: a bag without the first actions
             # would lose whole episodes for a learner (their behaviour probabilities).
             wanted = T.SACQ_TOPICS + ((T.STATIC_IMAGE,) if self.pub_static is not None else ())
             if self.p["wait_for_recorder"] and not recorder_listens(self, wanted):
+                self._startup.waiting_for("the recorder to subscribe to every /sacq topic")
                 return
             self._started = True
             self.get_logger().info(f"starting {self.p['episodes']} {self.scene_name} episodes of "
@@ -109,6 +124,7 @@ class SacqBridge(Node):
         waited = time.monotonic() - self._last_publish
         if waited > self.p["action_timeout_s"]:
             self.counters["republished"] += 1
+            self._extra_answers.add((self.episode, self.step))
             self.get_logger().warning(f"no action for episode {self.episode} step {self.step} in {waited:.1f} s: "
                                       "observation published again")
             self._publish_obs()
@@ -140,8 +156,16 @@ class SacqBridge(Node):
             self.counters["malformed"] += 1
             self.get_logger().warning(f"malformed action ignored ({self.counters['malformed']} so far): {exc}")
             return
-        if (values["episode"], values["step"]) != (self.episode, self.step):
-            self.counters["stale"] += 1  # a repeat after a republished observation, or a stray
+        key = (values["episode"], values["step"])
+        if key != (self.episode, self.step):
+            # The actor answers a republished observation again: that repeat is harmless. Any
+            # other action for a step taken or not yet observed is a second source's.
+            counter = "stale" if key in self._extra_answers else "unexpected_actions"
+            self.counters[counter] += 1
+            if counter == "unexpected_actions":
+                self.get_logger().warning(f"action for episode {key[0]} step {key[1]} while at episode "
+                                          f"{self.episode} step {self.step}, and never asked again: ignored "
+                                          "(a second publisher?)", throttle_duration_sec=5.0)
             return
         obs, _, terminated, truncated, info = self.env.step(action)
         self.sim_time_ns += ACTION_DT_NS
@@ -154,6 +178,7 @@ class SacqBridge(Node):
         self._obs = obs
         self._publish_obs()  # the final observation too: a learner's next_obs of the last step
         if terminated or truncated:
+            self._extra_answers.add((self.episode, self.step))
             self._end_episode(bool(info["success"]), list(info.get("placed", [])))
 
     def _end_episode(self, success: bool, placed: list[str]) -> None:

@@ -22,6 +22,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import SourceWatch
 from skillgraph.errors import SkillgraphError
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.seeding import make_rng
@@ -49,13 +50,12 @@ class SACQScheduler(Node):
             raise ParameterError(f"parameter 'scene': {exc}") from exc
         self.main_index = len(self.intentions) - 1  # every scene lists its main task last
         if p["mode"] == "checkpoint":
-            import json
-
+            from skillgraph.jsonfile import read_json
             from skillgraph.sacq.scheduler import scheduler_from_state
 
             f = Path(p["checkpoint"]) / "scheduler.json"
             try:
-                self.scheduler = scheduler_from_state(json.loads(f.read_text()))
+                self.scheduler = scheduler_from_state(read_json(f, "SAC-Q scheduler", ParameterError))
             except (OSError, ValueError, KeyError) as exc:
                 raise ParameterError(f"parameter 'checkpoint': cannot read the scheduler {f}: {exc}") from exc
             if self.scheduler.intentions != self.intentions:
@@ -69,6 +69,7 @@ class SACQScheduler(Node):
         self.counters = {"decisions": 0, "malformed": 0}
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
+        self.sources = SourceWatch(self, (T.SACQ_OBSERVATION,), self.counters)
 
     def _probabilities(self, history: list[int]) -> np.ndarray:
         k = len(self.intentions)

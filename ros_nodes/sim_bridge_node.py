@@ -43,7 +43,7 @@ from std_msgs.msg import Float64, String
 
 from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
-from ros_nodes.runtime.graph_wait import nodes_listen, publishers_matched, recorder_listens
+from ros_nodes.runtime.graph_wait import StartupWait, nodes_listen, recorder_listens
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.description import panda_urdf
@@ -136,6 +136,7 @@ class SimBridge(Node):
         if self._started:
             self.publish_state()
         else:
+            self._startup = StartupWait(self)
             steady_timer(self, 0.05, self._wait_for_subscribers)
         self.get_logger().info(
             f"tabletop ready: {p['mode']} mode, task {p['task'] or '(random scene)'}, seed {seed}, "
@@ -232,14 +233,20 @@ class SimBridge(Node):
         self._step(*(pending if pending is not None else self._target))
 
     def _wait_for_subscribers(self) -> None:
-        if self._started or self.pub_ee.get_subscription_count() < self.p["wait_for_subscribers"]:
+        if self._started:
+            return
+        if self.pub_ee.get_subscription_count() < self.p["wait_for_subscribers"]:
+            self._startup.waiting_for(f"{self.p['wait_for_subscribers']} subscribers of {T.EE_POSE} "
+                                      f"({self.pub_ee.get_subscription_count()} so far)")
             return
         if not nodes_listen(self, T.EE_POSE, self.p["wait_for_nodes"]):
+            self._startup.waiting_for(f"the nodes {self.p['wait_for_nodes']} to subscribe to {T.EE_POSE}")
             return
         if self.p["wait_for_recorder"] and not recorder_listens(self, self._contract_topics,
                                                                 include=self.p["recorder_include"]):
+            self._startup.waiting_for("the recorder to subscribe to every topic")
             return
-        if not publishers_matched(self):
+        if not self._startup.matched_or_wait():
             return
         self._started = True
         self.publish_state()

@@ -78,7 +78,7 @@ class SkillExecutor(Node):
         self.step_in_skill = 0
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
-                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0}
+                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0, "duplicate_progress": 0}
         self.last_reject = ""
         self.rejects = RejectLog(self.get_logger().warning)
         self._status_on_reject_at = -float("inf")
@@ -166,7 +166,11 @@ class SkillExecutor(Node):
             return
         if prog.stamp_ns <= self._last_answered:
             return  # for a step answered already (a late or repeated one): nothing to do
-        self._progress.setdefault(prog.stamp_ns, prog)  # the first for a step counts
+        # The first for a step counts; a different second one is another publisher's.
+        if self._progress.setdefault(prog.stamp_ns, prog) != prog:
+            self.counters["duplicate_progress"] += 1
+            self._reject(f"a second, different progress for step stamp {prog.stamp_ns} ignored (two publishers?)",
+                         "duplicate progress")
         self._seen_progress = True
         self._task_done = self._task_done or prog.state == "done"
         self._drain()

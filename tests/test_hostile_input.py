@@ -233,7 +233,9 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
         pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(0, "C", 0, 0, "running"), "C"))
         ros.spin_until(lambda: deltas2, 15, "a decision despite the never-matching subscription")
     assert ref2.stop() == 0
-    assert "deciding anyway" in ref2.output()
+    # Its QoS can never match (transient local against volatile): left out of the wait at once,
+    # not waited on for the 5 s fallback.
+    assert "deciding anyway" not in ref2.output()
 
 
 @pytest.mark.slow
@@ -501,10 +503,15 @@ def test_no_node_outlives_the_launcher_whatever_signal_it_gets(tmp_path, sig):
 def test_bad_domain_ids_and_unusable_run_folders_are_one_clear_line(tmp_path, capsys):
     from ros_nodes.cli import launcher
 
-    for bad in ("-3", "500"):
-        assert launcher.main(["run", "--domain-id", bad, "--out", str(tmp_path)]) == 2
-        err = capsys.readouterr().err.strip()
-        assert err == f"skillgraph run: error: --domain-id {bad}: a ROS domain id is 0-232", err
+    assert launcher.main(["run", "--domain-id", "500", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "skillgraph run: error: --domain-id 500: a ROS domain id is 0-232", err
+    for bad in ("-3", " 5", "+5", "5_0", "٥"):  # int() takes all but the first; ROS_DOMAIN_ID takes digits
+        with pytest.raises(SystemExit) as exit_:
+            launcher.main(["run", "--domain-id", bad, "--out", str(tmp_path)])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert err.endswith(f"argument --domain-id: {bad!r} is not a ROS domain id: digits only, 0-232"), err
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     assert launcher.main(["run", "--out", str(blocker / "runs")]) == 2

@@ -52,6 +52,7 @@ from pathlib import Path
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
 from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
+from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
@@ -223,6 +224,7 @@ class _Monitor:
 
         from msgs_py import qos
         from msgs_py import topics as T
+        from ros_nodes.runtime.sources import MatchCounter
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = domain_env(domain_id, joined=joined)["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         self._rclpy = rclpy
@@ -232,14 +234,55 @@ class _Monitor:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.result: dict | None = None
+        self.results_received = 0
+        self.started = False
+        self._start_sub = None
         self._seen: set[str] = set()
-        self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result, qos.qos_for(T.SEQUENCER_RESULT))
+        sub = self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result,
+                                            qos.qos_for(T.SEQUENCER_RESULT))
+        # Every publisher ever matched on the result topic, even one gone again: only the sequencer may.
+        self.result_publishers = MatchCounter()
+        self.result_publishers.watch(self.node, sub, T.SEQUENCER_RESULT)
 
     def _on_result(self, msg) -> None:
+        # The first result counts; anything after it is a stranger's (the sequencer publishes once).
+        self.results_received += 1
+        if self.result is not None:
+            return
         try:
             self.result = json.loads(msg.data)
-        except ValueError:
+        except (ValueError, RecursionError):
             self.result = {"error": f"unreadable result: {msg.data[:200]!r}"}
+
+    def watch_start(self, topic: str) -> None:
+        """Note the first message on ``topic``: the graph's start-up waits are over and it runs.
+        Best effort, depth 1, no subscriber count anyone waits on is changed by it (see the callers)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from msgs_py.topics import TOPIC_TYPES, msg_class
+
+        def on_first(_data: bytes) -> None:
+            self.started = True
+
+        self._start_sub = self.node.create_subscription(
+            msg_class(TOPIC_TYPES[topic]), topic, on_first,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+
+    def stop_watching_start(self) -> None:
+        if self._start_sub is not None:
+            self.node.destroy_subscription(self._start_sub)
+            self._start_sub = None
+
+    def result_doubts(self) -> list[str]:
+        """Why the published result cannot be taken as the sequencer's: foreign publishers, more than one result."""
+        doubts = []
+        if extra := self.result_publishers.extra(tn.SEQUENCER_RESULT):
+            doubts.append(f"launcher: {extra} publisher(s) besides the sequencer matched on {tn.SEQUENCER_RESULT} "
+                          "(a forged result?)")
+        if self.results_received > 1:
+            doubts.append(f"launcher: {self.results_received} results received on {tn.SEQUENCER_RESULT}, "
+                          "where the sequencer publishes one")
+        return doubts
 
     def node_names(self) -> set[str]:
         """Every node seen on the graph so far: one that was seen and then stalled (SIGSTOP) has connected;
@@ -452,8 +495,10 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     with _run_domain(domain_id, run_dir) as domain_id:
         if external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
+        # The rewards of the first step: nobody counts their subscribers (the bridge counts the observation's).
         return _run_graph(nodes, run_dir, domain_id, RunResult(scene, seed, run_dir, bag=bag), bridge,
-                          f"{episodes} {noun} episodes", connect_timeout_s, timeout_s, log)
+                          f"{episodes} {noun} episodes", connect_timeout_s, timeout_s, log,
+                          started_by=tn.SACQ_REWARDS)
 
 
 def _new_run_dir(out: Path | str, name: str) -> Path:
@@ -500,13 +545,16 @@ def _run_domain(domain_id: int | None, run_dir: Path) -> Iterator[int]:
 
 
 def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
-               connect_timeout_s: float, timeout_s: float, log, expected: set[str] | None = None) -> RunResult:
+               connect_timeout_s: float, timeout_s: float, log, expected: set[str] | None = None,
+               started_by: str = tn.SEQUENCER_PROGRESS) -> RunResult:
     """Start ``nodes``, wait until all of ``expected`` (default: ``nodes``) are on the graph, run
-    until ``ender`` exits -- or, when it runs elsewhere, until the result is published -- stop."""
+    until ``ender`` exits -- or, when it runs elsewhere, until the result is published -- stop.
+    ``started_by``: the topic whose first message says the graph is past its start-up waits."""
     expected = set(nodes) if expected is None else expected
     elsewhere = sorted(expected - set(nodes))
     graph = Graph(nodes, run_dir, domain_id, joined=bool(elsewhere))
     monitor = _Monitor(domain_id, joined=bool(elsewhere))
+    monitor.watch_start(started_by)
     log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})"
         + (f"; joining {', '.join(elsewhere)} started elsewhere" if elsewhere else ""))
     graph.start()
@@ -519,14 +567,19 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
             monitor.spin(0.1)
             _check_deaths(graph, res, ender)
             if res.died:
-                return _finish(graph, monitor, res, log)
+                return _finish(graph, monitor, res, log, ender)
             if time.monotonic() > deadline:
                 missing = sorted(expected - monitor.node_names())
                 raise LaunchError(f"graph not connected after {connect_timeout_s:.0f} s: missing {missing}")
-        log(f"graph connected: {len(expected)} nodes; running {what}")
         deadline = time.monotonic() + timeout_s
+        announced = False
         while True:
             monitor.spin(0.1)
+            if not announced and (monitor.started or graph.exited() or monitor.result is not None):
+                # Only now: every node is past its start-up waits (the recorder subscribed to all).
+                log(f"graph connected: {len(expected)} nodes; running {what}")
+                monitor.stop_watching_start()
+                announced = True
             exited = graph.exited()
             _check_deaths(graph, res, ender)  # first: a killed ender is a death, not the end
             if ender in exited:
@@ -542,9 +595,9 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
         res.interrupted = True
         log("interrupted: stopping the graph")
     except LaunchError:
-        _finish(graph, monitor, res, log)
+        _finish(graph, monitor, res, log, ender)
         raise
-    return _finish(graph, monitor, res, log)
+    return _finish(graph, monitor, res, log, ender)
 
 
 def _check_deaths(graph: Graph, res: RunResult, ender: str) -> None:
@@ -556,28 +609,56 @@ def _check_deaths(graph: Graph, res: RunResult, ender: str) -> None:
             res.died.append(entry)
 
 
-def _finish(graph: Graph, monitor: _Monitor, res: RunResult, log) -> RunResult:
+def _finish(graph: Graph, monitor: _Monitor, res: RunResult, log, ender: str) -> RunResult:
     res.exit_codes = graph.stop()
-    monitor_result = monitor.result
+    monitor.spin(0.2)  # graph events of the last seconds (a publisher matched on the result topic)
+    published, doubts = monitor.result, monitor.result_doubts()
     monitor.close()
-    result_file = res.run_dir / "result.json"
-    if monitor_result is not None and "error" not in monitor_result:
-        res.result = monitor_result
-    elif result_file.is_file():
-        res.result = json.loads(result_file.read_text())
+    res.result = _take_result(res.run_dir / "result.json", published, ender_here=ender in graph.procs)
     for entry in res.died:
         name = entry.split(" ")[0]
         log(f"node {entry} died; the rest were stopped. End of its log:\n{graph.procs[name].tail()}")
     res.faults = faults.summarize(faults.read_reports(graph.reports_dir), res.exit_codes)
+    res.faults.untrusted += doubts
+    if ender == "sequencer" and ender in graph.procs and published is not None and res.result is not None \
+            and published != res.result:
+        res.faults.untrusted.append(f"launcher: the result published on {tn.SEQUENCER_RESULT} differs from the one "
+                                    "the sequencer wrote (a forged result?); result.json holds the sequencer's")
     if res.bag is not None and not (res.bag / "metadata.yaml").is_file():
         res.faults.untrusted.append(f"recorder: the bag {res.bag} is not complete (no metadata.yaml); "
                                     f"recover it with skillgraph-reindex {res.bag}")
-    (res.run_dir / "faults.json").write_text(json.dumps(
-        {"per_node": res.faults.per_node, "totals": res.faults.totals, "untrusted": res.faults.untrusted},
-        indent=1) + "\n")
-    if res.result is not None:
-        (res.run_dir / "result.json").write_text(json.dumps({**res.result, "seed": res.seed}, indent=1) + "\n")
+    _save_run_files(res, log)
     return res
+
+
+def _take_result(result_file: Path, published: dict | None, ender_here: bool) -> dict | None:
+    """The run's result: the file the ending node (started here) wrote -- a stranger on the
+    domain can publish but not write into the run folder -- or, when it runs elsewhere, the
+    first result published."""
+    if not ender_here:
+        return published if published is not None and "error" not in published else None
+    try:
+        result = json.loads(result_file.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, RecursionError) as exc:
+        print(f"skillgraph run: the result file {result_file} cannot be read: {exc}", file=sys.stderr)
+        return None
+    return result if isinstance(result, dict) else None
+
+
+def _save_run_files(res: RunResult, log) -> None:
+    """faults.json and result.json, each whole or not at all; a full disk is one line and an untrusted run."""
+    files = [("faults.json", {"per_node": res.faults.per_node, "totals": res.faults.totals,
+                              "untrusted": res.faults.untrusted})]
+    if res.result is not None:
+        files.append(("result.json", {**res.result, "seed": res.seed}))
+    for name, doc in files:
+        try:
+            write_text_atomic(res.run_dir / name, json.dumps(doc, indent=1) + "\n")
+        except OSError as exc:
+            log(f"error: {exc}")
+            res.faults.untrusted.append(f"launcher: {exc}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -623,12 +704,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
     r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
     r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
-    r.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID, used as is (default: a free one in 1-100, "
-                                                                 "reserved for the run)")
+    r.add_argument("--domain-id", type=_domain_id_arg, default=None,
+                   help=f"ROS_DOMAIN_ID 0-{MAX_DOMAIN_ID}, digits only (' 5' or '+5' is refused, as ROS itself would "
+                        "read them differently), used as is (default: a free one in 1-100, reserved for the run)")
     r.add_argument("--nodes", nargs="+", default=None, metavar="NAME",
                    help="tabletop: start only these nodes (e.g. sim_bridge) and join the rest, started by another "
                         "launcher here or on another host, in the domain of --join-domain")
-    r.add_argument("--join-domain", type=int, default=None, metavar="ID",
+    r.add_argument("--join-domain", type=_domain_id_arg, default=None, metavar="ID",
                    help="with --nodes: the ROS_DOMAIN_ID the graph's parts share (joined on purpose; whole-graph "
                         "runs reserve their own and refuse a joined one)")
     r.add_argument("--no-images", action="store_true", help="do not render or publish camera images")
@@ -646,6 +728,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
     return p
+
+
+def _domain_id_arg(text: str) -> int:
+    """A domain id as ROS_DOMAIN_ID spells it: digits only. int() would take ' 5', '+5' and '5_0'."""
+    if not text.isascii() or not text.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a ROS domain id: digits only, 0-{MAX_DOMAIN_ID}")
+    return int(text)
 
 
 def _recorder_options(args: argparse.Namespace) -> dict:

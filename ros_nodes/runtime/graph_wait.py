@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Iterable
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from msgs_py import topics as T
 
@@ -42,10 +44,66 @@ def publishers_matched(node: Node) -> bool:
     """Is every subscriber the graph lists for each of ``node``'s publishers matched to it?
 
     The graph listing can show a subscription before the DDS match with this publisher is
-    made, and a message published in between is lost to it: compare both counts.
+    made, and a message published in between is lost to it: compare both counts. A
+    subscriber whose QoS cannot match the offer (a viewer asking RELIABLE of a best-effort
+    ``/clock``) never will: it is left out, or the wait would never end.
     """
+    return not unmatched_subscribers(node)
+
+
+def unmatched_subscribers(node: Node) -> list[str]:
+    """``topic (n of m matched)`` for each of ``node``'s publishers still short of a compatible subscriber."""
+    short = []
     for pub in node.publishers:
-        listed = len(node.get_subscriptions_info_by_topic(pub.topic_name))
-        if pub.get_subscription_count() < listed:
-            return False
-    return True
+        listed = [info for info in node.get_subscriptions_info_by_topic(pub.topic_name)
+                  if _can_match(pub.qos_profile, info.qos_profile)]
+        matched = pub.get_subscription_count()
+        if matched < len(listed):
+            short.append(f"{pub.topic_name} ({matched} of {len(listed)} matched)")
+    return short
+
+
+def _can_match(offered: QoSProfile, requested: QoSProfile) -> bool:
+    """Reliability and durability, the two policies a subscriber here can ask more of than is offered.
+    (rclpy's ``qos_check_compatible`` reads a publisher's "system default" deadline as none and
+    the graph's "infinite" one as a deadline, and calls every pair incompatible.)"""
+    if requested.reliability == ReliabilityPolicy.RELIABLE and offered.reliability == ReliabilityPolicy.BEST_EFFORT:
+        return False
+    return not (requested.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                and offered.durability == DurabilityPolicy.VOLATILE)
+
+
+def incompatible_subscribers(node: Node) -> list[str]:
+    """``topic: node`` for each subscriber to ``node``'s publishers whose QoS can never match the offer."""
+    return [f"{pub.topic_name}: {info.node_namespace.rstrip('/')}/{info.node_name}"
+            for pub in node.publishers for info in node.get_subscriptions_info_by_topic(pub.topic_name)
+            if not _can_match(pub.qos_profile, info.qos_profile)]
+
+
+class StartupWait:
+    """Says in the node's log what its start-up waits for: every ``every_s`` while it waits, and
+    once for each subscriber whose QoS can never match (left out of the wait)."""
+
+    def __init__(self, node: Node, every_s: float = 10.0) -> None:
+        self._node = node
+        self._every_s = every_s
+        self._since = time.monotonic()
+        self._said_at = self._since
+        self._incompatible: set[str] = set()
+
+    def waiting_for(self, what: str) -> None:
+        for sub in set(incompatible_subscribers(self._node)) - self._incompatible:
+            self._incompatible.add(sub)
+            self._node.get_logger().warning(f"start-up: a subscriber whose QoS cannot match the offer is left out "
+                                            f"of the wait ({sub})")
+        now = time.monotonic()
+        if now - self._said_at >= self._every_s:
+            self._said_at = now
+            self._node.get_logger().warning(f"start-up: still waiting after {now - self._since:.0f} s for {what}")
+
+    def matched_or_wait(self) -> bool:
+        """:func:`publishers_matched`, saying what it waits for when not."""
+        short = unmatched_subscribers(self._node)
+        if short:
+            self.waiting_for("subscribers to match: " + ", ".join(short))
+        return not short

@@ -27,7 +27,8 @@ wherever the interpreter happens to be -- in the recorder that could be inside a
 write), and SIGTERM (what a launcher or systemd sends) is as clean as Ctrl-C. Then the
 node is destroyed (``destroy_node`` is where a node releases what it holds, e.g. the
 recorder closes its bag) and ``rclpy.try_shutdown()`` runs. After the first signal the
-default handlers are back: a second Ctrl-C or SIGTERM forces the exit.
+default Ctrl-C handler is back: a second Ctrl-C forces the exit (a second SIGTERM does not: see
+``_StopFlag``).
 
 Spinning. With ``run_node(..., direct=True)`` the node is spun by
 :class:`~ros_nodes.runtime.spinner.DirectSpinner` (``spinner.py``: why, and the private rclpy
@@ -73,6 +74,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ros_nodes.runtime.spinner import DirectSpinner, RclpyInternalsError
+from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
 from skillgraph.wire import faults
 
@@ -223,10 +225,14 @@ def parse_cli(
 
 
 class _StopFlag:
-    """Set by SIGINT/SIGTERM; restores the default handlers so a second signal forces exit."""
+    """Set by SIGINT/SIGTERM. A second Ctrl-C forces the exit; a second SIGTERM is ignored:
+    a launcher that dies makes the kernel send one (``PR_SET_PDEATHSIG``) beside its own,
+    and a node killed by it mid-shutdown would leave a bag without ``metadata.yaml``. A
+    supervisor that must force it sends SIGKILL, as the launcher does after its grace period."""
 
     def __init__(self) -> None:
         self.signal_name: str | None = None
+        self.received = 0  # stop signals received, the repeated ones too
         self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
@@ -234,9 +240,10 @@ class _StopFlag:
             self._previous[sig] = signal.signal(sig, self._handle)
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.signal_name = signal.Signals(signum).name
+        if self.signal_name is None:
+            self.signal_name = signal.Signals(signum).name
+        self.received += 1
         signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     def restore(self) -> None:
         for sig, handler in self._previous.items():
@@ -351,8 +358,10 @@ def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s:
     import json
 
     if result_path:
-        with open(result_path, "w") as f:
-            f.write(json.dumps(result, indent=1) + "\n")
+        try:
+            write_text_atomic(result_path, json.dumps(result, indent=1) + "\n")
+        except OSError as exc:  # the launcher finds no result and says so; the table below still shows it
+            node.get_logger().error(f"the result is not saved: {exc}")
     print(table, flush=True)
 
     def _exit() -> None:

@@ -23,6 +23,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from skillgraph.atomic_write import write_text_atomic
+
 __all__ = [
     "FAULTS",
     "FUTURE_MARGIN_NS",
@@ -56,6 +58,9 @@ FAULTS: dict[str, str] = {
     "foreign_publishers": "publishers on a loop topic besides the node the graph expects",
     "malformed": "malformed messages (SAC-Q nodes)",
     "policy_errors": "SAC-Q actor decisions where the policy failed",
+    "unexpected_actions": "SAC-Q actions for a step already taken or not yet observed (a second publisher?)",
+    "duplicate_intentions": "a second, different SAC-Q intention for a segment (a second publisher?)",
+    "duplicate_progress": "a second, different sequencer progress for a step (a second publisher?)",
 }
 
 
@@ -84,16 +89,14 @@ def write_report(node_name: str, counters: Mapping[str, int], exit_code: int,
     """Write ``<dir>/<node_name>.json`` (dir: ``directory`` or ``$SKILLGRAPH_REPORT_DIR``).
 
     Returns the path, or None when no folder is set (a node started by hand). The file is
-    written to a temporary name and renamed, so a reader never sees half a report.
+    written whole or not at all (``skillgraph.atomic_write``); OSError names it when it cannot be.
     """
     folder = directory or os.environ.get(REPORT_DIR_ENV)
     if not folder:
         return None
     path = Path(folder) / f"{node_name}.json"
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps({"node": node_name, "exit_code": int(exit_code),
-                               "counters": {k: int(v) for k, v in counters.items()}}, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps({"node": node_name, "exit_code": int(exit_code),
+                                        "counters": {k: int(v) for k, v in counters.items()}}, sort_keys=True) + "\n")
     return path
 
 
