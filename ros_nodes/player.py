@@ -65,6 +65,7 @@ from msgs_py import topics as T
 from msgs_py.convert import clock_to_msg
 from msgs_py.qos import TOPIC_QOS, qos_for
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from skillgraph.bags.rosbag import check_bag_chunks
 from skillgraph.errors import BagError
 
 __all__ = ["PARAMS", "Player", "main", "replay_qos"]
@@ -256,6 +257,7 @@ class Player(Node):
     def _open(path: Path) -> AnyReader:
         if not (path / "metadata.yaml").is_file():
             raise BagError(f"bag {path} has no metadata.yaml (not a bag, or a killed recording: run skillgraph-reindex)")
+        check_bag_chunks(path)  # before rosbags decompresses a chunk whole
         reader = AnyReader([path])
         try:
             reader.open()

@@ -67,13 +67,16 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from std_msgs.msg import String
 
 from msgs_py.qos import COMMAND_QOS, to_rosbags_qos
-from msgs_py.topics import RECORDER_STATS, msg_class
+from msgs_py.topics import ALL_TOPICS, RECORDER_STATS, msg_class
+from ros_nodes.runtime.sources import MatchCounter
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
-from skillgraph.bags.split import SplitBagWriter
+from skillgraph.bags.split import MAX_CHUNK_TARGET_BYTES, SplitBagWriter
+from skillgraph.bags.trust import PUBLISHERS_KEY
 from skillgraph.errors import BagError
 
 __all__ = [
     "DEFAULT_EXCLUDE",
+    "LOG_TIME_KEY",
     "PARAMS",
     "STATS_TOPIC",
     "SplitBagWriter",
@@ -85,6 +88,7 @@ STATS_TOPIC = RECORDER_STATS  # the name lives in the wire contract (skillgraph.
 DEFAULT_EXCLUDE = ("/rosout", "/parameter_events", STATS_TOPIC)
 
 _LIBRARY = "skillgraph-recorder"
+LOG_TIME_KEY = "skillgraph.log_time"  # custom_data: "sim" or "wall", the clock of the log times
 _NS_PER_S = 1_000_000_000
 _DRAIN_IDLE_S = 0.1  # at a stop: done once no message arrived for this long ...
 _DRAIN_MAX_S = 1.0  # ... or after this long in any case
@@ -99,7 +103,8 @@ PARAMS = (
     Param("exclude", list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include"),
     Param("max_bag_size_mb", 0.0, "start a new .mcap file when the current one reaches this many MB (1e6 B); 0 = never"),
     Param("max_duration_s", 0.0, "start a new .mcap file when the current one spans this many seconds; 0 = never"),
-    Param("chunk_size_kb", 768, "MCAP chunk size in KiB; a SIGKILL loses at most the chunk in progress"),
+    Param("chunk_size_kb", 768, f"MCAP chunk size in KiB (at most {MAX_CHUNK_TARGET_BYTES // 1024}); a SIGKILL "
+                                "loses at most the chunk in progress"),
     Param("flush_period_s", 1.0, "finish the chunk in progress at least this often (s); bounds the loss on SIGKILL"),
     Param("compress", False, "zstd-compress the MCAP chunks"),
     Param("discovery_period_s", 0.5, "how often to look for new topics and publishers (s)"),
@@ -157,6 +162,9 @@ class Recorder(Node):
         for name in ("max_bag_size_mb", "max_duration_s", "chunk_size_kb", "discovery_period_s", "queue_depth"):
             if p[name] < 0 or (name in ("chunk_size_kb", "discovery_period_s", "queue_depth") and p[name] == 0):
                 raise ParameterError(f"parameter {name!r} must be positive, got {p[name]!r}")
+        if p["chunk_size_kb"] * 1024 > MAX_CHUNK_TARGET_BYTES:  # bigger chunks than the readers take
+            raise ParameterError(f"parameter 'chunk_size_kb' must be at most {MAX_CHUNK_TARGET_BYTES // 1024}, "
+                                 f"got {p['chunk_size_kb']!r}")
         if p["flush_period_s"] < 0 or p["stats_period_s"] < 0:
             raise ParameterError("parameters 'flush_period_s' and 'stats_period_s' must be >= 0")
         self._include = _compile("include", p["include"])
@@ -181,11 +189,14 @@ class Recorder(Node):
         self._bag.set_metadata("recorded_by", _LIBRARY)
         self._bag.set_metadata("recording_started_wall", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         self._recordings: dict[str, _Recording] = {}
+        self._matches = MatchCounter()  # publishers ever matched per topic, the short-lived ones too
         self._ignored: set[str] = set()
         self._ros_clock = self.get_clock()  # ROS time: /clock under use_sim_time, else wall time
         # Without sim time ROS time is the system clock: time.time_ns() gives the same stamp
         # for ~1/20 of Clock.now()'s cost (which builds a Time object per call).
         self._sim_time = self._ros_clock.ros_time_is_active
+        self._log_time_clock = ""  # what the bag says so far
+        self._note_log_time_clock()
         self._started = time.monotonic()
         self._closed = False
         self._stats_pub = self.create_publisher(String, STATS_TOPIC, COMMAND_QOS)
@@ -200,6 +211,15 @@ class Recorder(Node):
         self.get_logger().info(f"recording into {self._bag.path}")
         self._discover()
 
+    def _note_log_time_clock(self) -> None:
+        """Say in the bag which clock the log times are on (skillgraph-bag info labels them by it),
+        at the start and whenever it changes: into the file at once, so a killed recorder's bag
+        keeps it and skillgraph-reindex carries it over."""
+        clock = "sim" if self._sim_time else "wall"
+        if clock != self._log_time_clock:
+            self._log_time_clock = clock
+            self._bag.set_metadata(LOG_TIME_KEY, clock)
+
     # ---- discovery
 
     def _wanted(self, topic: str) -> bool:
@@ -211,6 +231,7 @@ class Recorder(Node):
 
     def _discover(self) -> None:
         self._sim_time = self._ros_clock.ros_time_is_active  # use_sim_time may be set at run time
+        self._note_log_time_clock()
         for topic, types in self.get_topic_names_and_types():
             rec = self._recordings.get(topic)
             if rec is not None:
@@ -283,7 +304,9 @@ class Recorder(Node):
                     rec.seq_gaps += seq - last - 1
                 rec.last_seq = seq
 
-        return self.create_subscription(cls, topic, on_message, qos, raw=True)
+        sub = self.create_subscription(cls, topic, on_message, qos, raw=True)
+        self._matches.watch(self, sub, topic)
+        return sub
 
     def _check_qos(self, rec: _Recording) -> None:
         """Re-subscribe with a weaker QoS when a new publisher offers less than we request."""
@@ -353,12 +376,14 @@ class Recorder(Node):
         if self._closed:
             return
         self._closed = True
-        # What the log times are, for readers of the bag (skillgraph-bag info labels them by it).
-        self._bag.set_metadata("skillgraph.log_time", "sim" if self._sim_time else "wall")
+        self._note_log_time_clock()  # written at the start already; again only if the clock changed
+        # Who published: a trainer refuses a bag whose contract topic had a second publisher.
+        self._bag.set_metadata(PUBLISHERS_KEY, json.dumps(self._matches.total, sort_keys=True))
         self._bag.close()
         stats = self.stats()
         self.counters = {"recorded": sum(r.received for r in self._recordings.values()),
-                         "recorder_lost_messages": sum(r.seq_gaps for r in self._recordings.values())}
+                         "recorder_lost_messages": sum(r.seq_gaps for r in self._recordings.values()),
+                         "foreign_publishers": self._foreign_publishers()}
         stats["closed"] = True
         (self._bag.path / "stats.json").write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
         total = sum(r.received for r in self._recordings.values())
@@ -368,6 +393,15 @@ class Recorder(Node):
             gaps = f", {r.seq_gaps} lost (sequence gaps)" if r.seq_gaps else ""
             lines.append(f"  {t}: {r.received}{gaps}")
         self.get_logger().info("\n".join(lines))
+
+    def _foreign_publishers(self) -> int:
+        """Publishers beyond the graph's one on each contract topic (every contract topic has one)."""
+        extra = {t: self._matches.extra(t) for t in self._recordings if t in ALL_TOPICS}
+        for topic, n in extra.items():
+            if n:
+                self.get_logger().error(f"{topic}: {n + 1} publishers matched where the graph has one; the bag "
+                                        "holds a stranger's messages (trainers refuse it)")
+        return sum(extra.values())
 
     def destroy_node(self) -> None:
         try:

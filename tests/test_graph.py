@@ -372,6 +372,14 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
             assert not (a.terminated or a.truncated) and a.reward == 0.0
             np.testing.assert_array_equal(a.next_ee_pose, b.ee_pose)
             np.testing.assert_array_equal(a.next_image, b.image)
+    # A stranger's transitions in a bag are refused by name: a second record of a decision, or
+    # the recorder's count of two publishers on the topic.
+    _copy_bag(res.bag, tmp_path / "doubled", double=T.REFINER_TRANSITION)
+    with pytest.raises(BagError, match="are both env 0 episode 0 decision 0"):
+        read_transitions(tmp_path / "doubled", spaces)
+    _copy_bag(res.bag, tmp_path / "counted", publishers={T.REFINER_TRANSITION: 2})
+    with pytest.raises(BagError, match="2 publishers on /refiner/transition"):
+        read_transitions(tmp_path / "counted", spaces)
     logs = res.run_dir / "logs"
     refiner_log = (logs / "skill_refiner.log").read_text()
     m = re.search(r"'deltas': (\d+), 'repaired': (\d+)", refiner_log)
@@ -379,6 +387,25 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
     executor_log = (logs / "skill_executor.log").read_text()
     m2 = re.search(r"'deltas_applied': (\d+), 'deltas_rejected': (\d+)", executor_log)
     assert m2 and int(m2.group(1)) == int(m.group(1)) and int(m2.group(2)) == 0, executor_log[-1500:]
+
+
+def _copy_bag(src: Path, dst: Path, double: str = "", publishers: dict | None = None) -> None:
+    """``src`` rewritten to ``dst``, raw: the first message of ``double`` twice, ``publishers`` as the recorder's count."""
+    from rosbags.rosbag2 import Reader
+
+    from skillgraph.bags.rosbag import BagWriter
+    from skillgraph.bags.trust import PUBLISHERS_KEY
+
+    with Reader(src) as reader, BagWriter(dst) as writer:
+        for conn in reader.connections:
+            writer.add_topic(conn.topic, conn.msgtype)
+        doubled = False
+        for conn, stamp, raw in reader.messages():
+            writer.write(conn.topic, stamp, raw)
+            if conn.topic == double and not doubled:
+                writer.write(conn.topic, stamp, raw)
+                doubled = True
+        writer.set_metadata(PUBLISHERS_KEY, json.dumps(publishers or {}))
 
 
 def test_direct_cdr_codecs_read_and_write_what_rclpy_does():

@@ -27,7 +27,7 @@ from msgs_py import convert as cv
 from msgs_py import topics as T
 from msgs_py.qos import offered_qos, qos_for
 from ros_helpers import RosDomain, ros_domain, script  # noqa: F401 - ros_domain is a fixture
-from ros_nodes.recorder import STATS_TOPIC
+from ros_nodes.recorder import LOG_TIME_KEY, STATS_TOPIC
 from skillgraph.bags import mcap_records as rec
 from skillgraph.bags.reindex import reindex_bag
 from skillgraph.bags.rosbag import BagWriter
@@ -178,6 +178,20 @@ def _qos_of(meta: dict[str, Any], topic: str) -> list[dict[str, Any]]:
     raise KeyError(topic)
 
 
+def _info(bag: Path) -> str:
+    """``skillgraph-bag info BAG``'s output (exit 0 asserted)."""
+    res = subprocess.run([script("skillgraph-bag"), "info", str(bag)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+def _killed_copy(live: Path, bag: Path) -> None:
+    """``bag``: the files of the bag being written at ``live`` as they are now (what a kill leaves)."""
+    bag.mkdir()
+    for f in live.glob("*.mcap"):
+        (bag / f.name).write_bytes(f.read_bytes())
+
+
 def _write_bag_file(path: Path, n: int, *, chunk_bytes: int = 768 * 1024, **kw: Any) -> SplitBagWriter:
     w = SplitBagWriter(path, chunk_bytes=chunk_bytes, **kw).open()
     w.add_topic(T.EE_POSE, T.TOPIC_TYPES[T.EE_POSE], offered_qos(T.EE_POSE))
@@ -302,6 +316,22 @@ def test_reindex_keeps_the_compression_and_the_recorders_custom_data(tmp_path: P
     assert _metadata(live)["custom_data"] == {"recorded_by": "skillgraph test", "task": "ABCD"}
 
 
+def test_reindex_keeps_which_clock_the_log_times_are_on(tmp_path: Path) -> None:
+    # The recorder says so at the start (it used to at close only: a killed recorder's bag lacked it).
+    live = tmp_path / "live"
+    w = SplitBagWriter(live, chunk_bytes=2000).open()
+    w.set_metadata(LOG_TIME_KEY, "sim")
+    w.add_topic(T.EE_POSE, T.TOPIC_TYPES[T.EE_POSE], offered_qos(T.EE_POSE))
+    for i in range(100):
+        w.write(T.EE_POSE, 1_000_000 * (i + 1), cv.to_cdr(_pose_msg(i)))
+    bag = tmp_path / "killed"
+    _killed_copy(live, bag)
+    w.close()
+    reindex_bag(bag)
+    assert _metadata(bag)["custom_data"] == {LOG_TIME_KEY: "sim"}
+    assert "(simulated time)" in _info(bag)
+
+
 def test_reindex_names_a_corrupt_or_foreign_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "bag"
     _write_bag_file(bag, 20).close()
@@ -390,7 +420,12 @@ def test_log_times_are_sim_time_under_use_sim_time(ros_domain: RosDomain, tmp_pa
         for i in range(10):
             pubs[T.EE_POSE].publish(_pose_msg(i))
         ros.spin_until(lambda: stats.received(T.EE_POSE) == 10, 10, "stats")
+        _killed_copy(out, tmp_path / "killed")  # what a kill would leave now
     assert rec.stop() == 0, rec.output()
+    assert subprocess.run([script("skillgraph-reindex"), str(tmp_path / "killed")], capture_output=True,
+                          timeout=30).returncode == 0
+    assert _metadata(tmp_path / "killed")["custom_data"][LOG_TIME_KEY] == "sim"
+    assert "(simulated time)" in _info(tmp_path / "killed") and "(simulated time)" in _info(out)
     with AnyReader([out]) as reader:
         stamps = [t for c, t, _ in reader.messages() if c.topic == T.EE_POSE]
     assert stamps == [sim_ns] * 10  # the sim is paused at 42 s: every receive time is 42 s
@@ -534,6 +569,9 @@ def test_sigkilled_recorder_is_recovered_by_reindex(ros_domain: RosDomain, tmp_p
     lost_bytes = sum((sent[t] - recovered[t]) * sizes[t] for t in STREAMS)
     assert lost_bytes <= 64 * 1024 + 2 * sizes[T.GRIPPER_IMAGE], (sent, recovered)
     assert (out / "bag_0.mcap.broken").exists()
+    # The recorder wrote which clock its log times are on at the start: the recovered bag says it too.
+    assert _metadata(out)["custom_data"][LOG_TIME_KEY] == "wall"
+    assert "(wall time, as received)" in _info(out)
 
 
 def test_recorder_splits_files_by_size(ros_domain: RosDomain, tmp_path: Path) -> None:
@@ -563,6 +601,10 @@ def test_bad_parameters_and_existing_output_fail_clearly(ros_domain: RosDomain, 
     rec = ros_domain.start_node(["skillgraph-record", "--ros-args", "-p", f"output:={tmp_path}",
                                  "-p", "chunk_size_kb:=big"], name="bad-type")
     assert rec.wait(30) == 2 and "parameter 'chunk_size_kb' must be a int" in rec.output()
+    rec = ros_domain.start_node(["skillgraph-record", "--ros-args", "-p", f"output:={tmp_path / 'b'}",
+                                 "-p", "chunk_size_kb:=1000000"], name="huge-chunks")  # more than the readers take
+    assert rec.wait(30) == 2 and "parameter 'chunk_size_kb' must be at most 16384" in rec.output()
+    assert not (tmp_path / "b").exists()
     rec = ros_domain.start_node(["skillgraph-record", "--ros-args", "-p", f"output:={tmp_path}"], name="exists")
     assert rec.wait(30) == 1 and "exists" in rec.output()
 

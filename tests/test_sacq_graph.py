@@ -17,6 +17,7 @@ from msgs_py import topics as T
 from ros_helpers import reserve_domain_id, ros_domain, script  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli.launcher import run_stack
 from skillgraph.bags.rosbag import BagWriter, read_bag
+from skillgraph.bags.trust import PUBLISHERS_KEY
 from skillgraph.errors import BagError
 from skillgraph.sacq.bag import fill_trajectory_replay, read_trajectories
 from skillgraph.sacq.intentions import INTENTIONS
@@ -184,8 +185,11 @@ def test_run_stack_refuses_a_bad_epsilon_or_a_scheduler_for_the_expert(tmp_path)
         run_stack(policy="greedy", out=tmp_path)
 
 
-def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
+def _write_bag(path, with_actions: bool, bad_label: bool = False, second_actor: bool = False,
+               publishers: dict | None = None) -> None:
     with BagWriter(path) as bag:
+        if publishers is not None:
+            bag.set_metadata(PUBLISHERS_KEY, json.dumps(publishers))
         topics = [T.SACQ_OBSERVATION, T.SACQ_REWARDS] + ([T.SACQ_ACTION] if with_actions else [])
         for t in topics:
             bag.add_topic(t, T.TOPIC_TYPES[t], qos.offered_qos(t))
@@ -197,6 +201,8 @@ def _write_bag(path, with_actions: bool, bad_label: bool = False) -> None:
                 if bad_label:
                     msg.layout.dim[0].label = "action;intention=fly;episode=0;step=" + str(step)
                 bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(msg))
+                if second_actor:  # another answer to an observation published once
+                    bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(sacq_msgs.action_to_msg(6, 1.0, 0, 0, step)))
             bag.write(T.SACQ_REWARDS, stamp + 2, convert.to_cdr(
                 sacq_msgs.rewards_to_msg(np.zeros(len(INTENTIONS)), 0, step, False, step == 2)))
             stamp += 3
@@ -212,6 +218,17 @@ def test_bag_without_behaviour_probabilities_is_refused_for_retrace(tmp_path):
     _write_bag(tmp_path / "bad", with_actions=True, bad_label=True)
     with pytest.raises(BagError, match="unknown intention 'fly'"):
         read_trajectories(tmp_path / "bad")
+
+
+def test_a_bag_with_a_second_publishers_actions_is_refused(tmp_path):
+    _write_bag(tmp_path / "two_actors", with_actions=True, second_actor=True)
+    with pytest.raises(BagError, match="2 /sacq/action records for episode 0 step 0, observed 1 time"):
+        read_trajectories(tmp_path / "two_actors")
+    _write_bag(tmp_path / "counted", with_actions=True, publishers={T.SACQ_ACTION: 2, T.SACQ_OBSERVATION: 1})
+    with pytest.raises(BagError, match="2 publishers on /sacq/action"):
+        read_trajectories(tmp_path / "counted")
+    _write_bag(tmp_path / "one_each", with_actions=True, publishers={t: 1 for t in T.SACQ_TOPICS})
+    assert len(read_trajectories(tmp_path / "one_each").trajectories) == 1
 
 
 @pytest.mark.parametrize("scene", ["stack", "assembly"])

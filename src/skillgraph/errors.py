@@ -30,6 +30,11 @@ class BagError(SkillgraphError):
     """A bag that cannot be read or lacks what the reader needs; names the bag."""
 
 
+class ChunkSizeError(BagError):
+    """An MCAP chunk that declares, or decompresses to, more than the readers may hold (a decompression
+    bomb, or a size that lies); names the file and the chunk."""
+
+
 class SceneStateError(SkillgraphError, ValueError):
     """A scene state outside the articulations' ranges."""
 

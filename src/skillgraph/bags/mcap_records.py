@@ -16,27 +16,52 @@ Layouts are little-endian ``struct`` formats named for their record. Every recor
 starts with :data:`RECORD_PREFIX` (opcode, record length), and the record length
 counts the bytes after that prefix: :func:`record_length` derives it from a layout's
 ``size`` and the payload, so no length is counted by hand.
+
+Reading: every reader (rosbags, the ``mcap`` readers) decompresses a chunk whole, as much
+as it holds, before it compares that with the size the chunk declares, so a few KB of zstd
+can take gigabytes. :func:`decompress_chunk` decompresses within the declared size and
+:data:`MAX_CHUNK_BYTES`; :func:`check_file_chunks` checks every chunk of a file that way
+(in pieces, nothing kept) before a file goes to such a reader.
 """
 
 from __future__ import annotations
 
 import enum
+import io
 import os
 import struct
 import sys
 import zlib
 from array import array
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from mcap.data_stream import RecordBuilder
-from mcap.records import Channel, ChunkIndex, DataEnd, Header, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset
+from mcap.exceptions import McapError, RecordLengthLimitExceeded
+from mcap.reader import make_reader
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+from mcap.stream_reader import StreamReader
+
+from skillgraph.errors import BagError, ChunkSizeError
 
 __all__ = [
     "CHUNK_HEAD",
     "FOOTER_HEAD",
     "LIBRARY",
+    "MAX_CHUNK_BYTES",
     "MCAP_MAGIC",
     "MCAP_PROFILE",
     "MESSAGE_HEAD",
@@ -47,6 +72,9 @@ __all__ = [
     "AppendFile",
     "McapFile",
     "Opcode",
+    "check_chunk_size",
+    "check_file_chunks",
+    "decompress_chunk",
     "record_length",
 ]
 
@@ -329,3 +357,183 @@ class McapFile:
         crc = zlib.crc32(footer_head, zlib.crc32(summary))
         self._out.write_all([summary, footer_head, UINT32.pack(crc), MCAP_MAGIC])
         return last
+
+
+# --------------------------------------------------------------------------- reading chunks, bounded
+
+# The most a chunk may hold decompressed. A reader holds a chunk whole (rosbags two or three
+# copies of it) and 64 KB of zstd can hold 2 GiB, so a bigger chunk is refused, not read. The
+# recorder's chunks are chunk_size_kb (768 KiB by default, at most a quarter of this) plus the
+# message that filled them; the largest chunk under recordings/ holds 371 KiB.
+MAX_CHUNK_BYTES = 64 * 2**20
+# A chunk's compressed data is at most its records plus frame overhead: a longer record is
+# garbled or hostile, and is not read into memory.
+_MAX_RECORD_BYTES = 2 * MAX_CHUNK_BYTES
+_PIECE_BYTES = 2**20  # decompressed per step
+_MIB = 2**20
+# What parsing a damaged (not oversized) file raises: the reader reports that damage itself.
+_DAMAGE_ERRORS = (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError)
+
+
+def check_chunk_size(declared_b: int, where: str) -> None:
+    """Raise ChunkSizeError (``where`` names the file and chunk) when ``declared_b`` is over MAX_CHUNK_BYTES."""
+    if declared_b > MAX_CHUNK_BYTES:
+        raise ChunkSizeError(f"{where} declares {declared_b} bytes decompressed, over the cap of "
+                             f"{MAX_CHUNK_BYTES} bytes ({MAX_CHUNK_BYTES // _MIB} MiB) a reader may hold")
+
+
+def _zstd_pieces(data: bytes) -> Iterator[bytes]:
+    import zstandard  # only when reading zstd
+
+    # Every frame, as the readers decompress them; each read returns at most a piece.
+    reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+    while piece := reader.read(_PIECE_BYTES):
+        yield piece
+
+
+def _lz4_pieces(data: bytes) -> Iterator[bytes]:
+    import lz4.frame  # only when reading lz4
+
+    rest = data
+    while rest:  # every frame: the readers take the first, but more frames are no excuse to grow
+        frame = lz4.frame.LZ4FrameDecompressor()
+        piece = frame.decompress(rest, max_length=_PIECE_BYTES)
+        while piece:
+            yield piece
+            if frame.eof:
+                break
+            piece = frame.decompress(b"", max_length=_PIECE_BYTES)
+        if not frame.eof:
+            raise ValueError("the lz4 frame ends early")
+        rest = frame.unused_data
+
+
+def _pieces(compression: str, data: bytes) -> Iterator[bytes]:
+    if compression == "":
+        yield data
+    elif compression == "zstd":
+        yield from _zstd_pieces(data)
+    elif compression == "lz4":
+        yield from _lz4_pieces(data)
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+def _bounded(chunk: Chunk, where: str) -> Iterator[bytes]:
+    """The chunk's records decompressed, in pieces; ChunkSizeError as soon as they pass its declared size."""
+    check_chunk_size(chunk.uncompressed_size, where)
+    total = 0
+    try:
+        for piece in _pieces(chunk.compression, chunk.data):
+            total += len(piece)
+            if total > chunk.uncompressed_size:
+                raise ChunkSizeError(
+                    f"{where} decompresses to more than the {chunk.uncompressed_size} bytes it declares "
+                    f"(stopped there; a chunk may hold neither more than it declares nor over "
+                    f"{MAX_CHUNK_BYTES // _MIB} MiB)")
+            yield piece
+    except ChunkSizeError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zstd and lz4 errors, a truncated frame, an unknown compression
+        raise BagError(f"{where} does not decompress ({type(exc).__name__}: {exc})") from exc
+
+
+def decompress_chunk(chunk: Chunk, where: str) -> bytes:
+    """The records of ``chunk``, decompressed to no more than it declares, which may be at most MAX_CHUNK_BYTES.
+
+    ``where`` names the file and chunk in the errors: ChunkSizeError for a size over the cap or
+    data that decompresses to more than declared (stopped there), BagError for data that does
+    not decompress or to fewer bytes than declared.
+    """
+    raw = b"".join(_bounded(chunk, where))
+    if len(raw) != chunk.uncompressed_size:
+        raise BagError(f"{where} decompresses to {len(raw)} bytes, not the {chunk.uncompressed_size} bytes it declares")
+    return raw
+
+
+def _checked_chunk(chunk: Chunk, where: str) -> tuple[str, int, int]:
+    """Decompress ``chunk`` within its sizes, dropping every piece; its (compression, compressed
+    size, declared size). Raises ChunkSizeError only: other damage is the reader's to report."""
+    try:
+        for _ in _bounded(chunk, where):
+            pass
+    except ChunkSizeError:
+        raise
+    except BagError:
+        pass  # the reader fails on it too, after no more output than was counted here
+    return chunk.compression, len(chunk.data), chunk.uncompressed_size
+
+
+def _refuse_long_record(f: IO[bytes], path: Path, offset: int, size: int) -> None:
+    """After RecordLengthLimitExceeded at ``offset``: ChunkSizeError if the file holds that long a record."""
+    f.seek(offset)
+    _, length = RECORD_PREFIX.unpack(f.read(RECORD_PREFIX.size))
+    if length <= size - offset - RECORD_PREFIX.size:  # longer than the file is damage, not size
+        raise ChunkSizeError(f"{path}: the record at offset {offset} is {length} bytes long, over the "
+                             f"{_MAX_RECORD_BYTES} bytes ({_MAX_RECORD_BYTES // _MIB} MiB) a reader may hold")
+
+
+def _records(f: IO[bytes], path: Path, size: int, start: int = 0) -> Iterator[tuple[int, Any]]:
+    """(offset, record) of every record from file offset ``start`` (0: the magic first), chunks not
+    opened; stops quietly at damage."""
+    f.seek(start)
+    reader = StreamReader(f, skip_magic=start > 0, emit_chunks=True, record_size_limit=_MAX_RECORD_BYTES)
+    records = iter(reader.records)
+    start = start or len(MCAP_MAGIC)
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except RecordLengthLimitExceeded:
+            _refuse_long_record(f, path, start, size)
+            return
+        except _DAMAGE_ERRORS:
+            return
+        yield start, record
+        start = f.tell()  # the stream reader reads no further than the record it returned
+
+
+def _chunk_at(f: IO[bytes], path: Path, size: int, offset: int) -> tuple[str, int, int] | None:
+    """The checked chunk record at ``offset``, or None when there is none."""
+    for _, record in _records(f, path, size, offset):
+        return _checked_chunk(record, f"{path}: chunk at offset {offset}") if isinstance(record, Chunk) else None
+    return None
+
+
+def _chunk_indexes(f: IO[bytes]) -> list[ChunkIndex]:
+    try:
+        summary = make_reader(f).get_summary()
+    except _DAMAGE_ERRORS:
+        return []  # no readable summary: the readers scan the chunk records, checked already
+    return summary.chunk_indexes if summary is not None else []
+
+
+def check_file_chunks(path: Path) -> None:
+    """Refuse the MCAP file ``path`` (ChunkSizeError naming it and the chunk's offset) when a chunk
+    in it, or its summary's index entry, declares more than MAX_CHUNK_BYTES decompressed, or a
+    chunk decompresses to more than it declares.
+
+    Run before a reader that trusts those sizes (rosbags, the ``mcap`` readers). Every chunk is
+    decompressed in pieces that are dropped at once; an index entry must agree with the chunk it
+    points at, which is checked too. Damage that is no size problem (a garbled record, a bad
+    CRC, a truncated file) is left to the reader to report.
+    """
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        checked: dict[int, tuple[str, int, int]] = {}  # chunk offset -> (compression, compressed, declared size)
+        for offset, record in _records(f, path, size):
+            if isinstance(record, Chunk):
+                checked[offset] = _checked_chunk(record, f"{path}: chunk at offset {offset}")
+            elif isinstance(record, Footer):
+                break
+        for index in _chunk_indexes(f):
+            where = f"{path}: chunk at offset {index.chunk_start_offset} (by the summary's chunk index)"
+            check_chunk_size(index.uncompressed_size, where)
+            found = checked.get(index.chunk_start_offset) or _chunk_at(f, path, size, index.chunk_start_offset)
+            listed = (index.compression, index.compressed_size, index.uncompressed_size)
+            if found != listed:  # a reader going by the index would decompress what was not checked
+                raise ChunkSizeError(f"{where}: the index says {listed[0]!r}, {listed[1]} bytes compressed, "
+                                     f"{listed[2]} decompressed; the file holds "
+                                     + ("no chunk record there" if found is None else
+                                        f"{found[0]!r}, {found[1]} bytes compressed, {found[2]} decompressed"))

@@ -7,10 +7,16 @@ into a new valid ``.mcap`` under the original name, the original is kept as
 what never reached a finished chunk (at most the chunk in progress at the kill; see
 :mod:`skillgraph.bags.split`). The command is ``skillgraph-reindex``
 (:mod:`skillgraph.cli.reindex`).
+
+A chunk that declares, or decompresses to, more than
+:data:`~skillgraph.bags.mcap_records.MAX_CHUNK_BYTES` (a decompression bomb) is never
+decompressed past that: it is skipped and counted, and a file with a footer that holds one
+is recovered like a killed recorder's, so that what remains is a bag every reader takes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import struct
@@ -30,15 +36,18 @@ from ruamel.yaml.error import YAMLError
 from skillgraph.bags.mcap_records import (
     CUSTOM_DATA_METADATA_NAME,
     LIBRARY,
+    MAX_CHUNK_BYTES,
     MCAP_MAGIC,
     MCAP_PROFILE,
     ROS_DISTRO,
     ROSBAG2_METADATA_NAME,
     AppendFile,
+    check_file_chunks,
+    decompress_chunk,
 )
 from skillgraph.bags.metadata import FileMeta, TopicMeta, safe_yaml, write_metadata
 from skillgraph.bags.typestore import typestore
-from skillgraph.errors import BagError
+from skillgraph.errors import BagError, ChunkSizeError
 
 __all__ = ["FileReport", "ReindexReport", "reindex_bag"]
 
@@ -53,6 +62,7 @@ class FileReport:
     status: str  # "complete" (footer and summary present, kept as is) or "recovered"
     messages: int
     bad_chunks: int = 0  # chunks that failed their CRC or did not decompress (skipped)
+    oversized_chunks: int = 0  # chunks over MAX_CHUNK_BYTES or bigger than they declare (skipped undecompressed)
     lost_bytes: int = 0  # bytes after the last complete record (the truncated tail)
     stopped_by: str = ""  # why reading stopped early, if it did
     orphan_messages: int = 0  # messages whose channel record was lost (dropped)
@@ -75,6 +85,9 @@ class ReindexReport:
                 line += f"; {f.lost_bytes} bytes after the last complete record lost"
                 if f.bad_chunks:
                     line += f"; {f.bad_chunks} corrupt chunks skipped"
+                if f.oversized_chunks:
+                    line += (f"; {f.oversized_chunks} chunks over the {MAX_CHUNK_BYTES >> 20} MiB size cap skipped "
+                             "(declared or decompressed size)")
                 if f.orphan_messages:
                     line += f"; {f.orphan_messages} messages without a channel dropped"
                 if f.stopped_by:
@@ -141,8 +154,12 @@ def _topic_from_channel(channel: Channel, schema: Schema | None, where: Path) ->
 
 
 def _complete_file_topics(path: Path, custom: dict[str, str]) -> tuple[FileMeta, list[tuple[TopicMeta, int]]] | None:
-    """Topics and counts of a file with a valid footer, summary and statistics; None otherwise.
-    The recorder's custom data found in the file goes into ``custom``."""
+    """Topics and counts of a file with a valid footer, summary and statistics, and no chunk over
+    the size cap; None otherwise. The recorder's custom data found in the file goes into ``custom``."""
+    try:
+        check_file_chunks(path)
+    except ChunkSizeError:
+        return None  # recovered instead, without the chunks over the cap: as is, every reader refuses it
     try:
         with path.open("rb") as f:
             reader = make_reader(f)
@@ -180,6 +197,13 @@ class _LazyWriter:
             self.writer = McapWriter(self._out, compression=_COMPRESSION.get(compression, CompressionType.NONE))
             self.writer.start(profile=MCAP_PROFILE, library=f"{LIBRARY} reindex")
         return self.writer
+
+
+def _chunk_records(chunk: Chunk, where: str) -> list[Any]:
+    """The records in ``chunk``, decompressed within its declared size and the cap (else
+    ChunkSizeError), CRC checked."""
+    raw = decompress_chunk(chunk, where)
+    return breakup_chunk(dataclasses.replace(chunk, compression="", data=raw), validate_crc=True)
 
 
 def _recover_file(src: Path, dst: Path,
@@ -244,7 +268,11 @@ def _recover_file(src: Path, dst: Path,
                     handle(early)
             if isinstance(rec, Chunk):
                 try:
-                    inner = breakup_chunk(rec, validate_crc=True)
+                    inner = _chunk_records(rec, f"{src}: chunk at offset {good_end}")  # good_end: where it starts
+                except ChunkSizeError:
+                    report.oversized_chunks += 1
+                    good_end = f.tell()
+                    continue
                 except Exception:  # noqa: BLE001 - CRC mismatch, bad compression, garbled records
                     report.bad_chunks += 1
                     good_end = f.tell()
@@ -255,6 +283,7 @@ def _recover_file(src: Path, dst: Path,
                 handle(rec)
             good_end = f.tell()
             if isinstance(rec, Footer):
+                good_end = min(size, good_end + len(MCAP_MAGIC))  # the closing magic follows it
                 break
         if lazy.writer is None:  # no chunk survived: an uncompressed file with what there is
             lazy.get("")

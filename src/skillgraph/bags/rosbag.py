@@ -10,6 +10,8 @@ payloads and embedded ``ros2msg`` schemas, so ``ros2 bag info``, Foxglove, the
 * :func:`read_bag` deserialises with the types embedded in the bag and returns
   ``rosbags`` message dataclasses (numeric arrays come back as numpy arrays).
 * :func:`rgb8_image` turns an image message read back into a numpy array.
+* :func:`check_bag_chunks` refuses a bag with a chunk over the size cap (a decompression
+  bomb) before rosbags decompresses it whole; :func:`read_bag` calls it first.
 
 Demonstrations as numpy arrays (``read_demo``) are :mod:`skillgraph.bags.demo`; the
 recorder's multi-file writer is :mod:`skillgraph.bags.split`.
@@ -24,7 +26,7 @@ import logging
 import shutil
 import struct
 from collections.abc import Iterable, Sequence
-from pathlib import Path
+from pathlib import Path, PurePath
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +39,7 @@ from rosbags.typesys import TypesysError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from skillgraph.bags.mcap_records import check_file_chunks
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, OutputExistsError
 from skillgraph.wire import topics as tn
@@ -47,6 +50,7 @@ if TYPE_CHECKING:
 __all__ = [
     "BagWriter",
     "bag_custom_data",
+    "check_bag_chunks",
     "read_bag",
     "read_bag_and_custom_data",
     "rgb8_image",
@@ -295,6 +299,29 @@ def _custom_from_metadata(p: Path) -> dict[str, str]:
     return {str(k): str(v) for k, v in custom.items()}
 
 
+def _listed_files(p: Path) -> list[Path]:
+    # The files rosbags opens: metadata.yaml's relative_file_paths, by name, inside the bag.
+    try:
+        doc = YAML(typ="safe").load((p / "metadata.yaml").read_text(encoding="utf-8"))
+        return [p / PurePath(str(name)).name for name in doc["rosbag2_bagfile_information"]["relative_file_paths"]]
+    except (YAMLError, *_READ_ERRORS):
+        return []  # the reader reports a damaged metadata.yaml itself
+
+
+def check_bag_chunks(path: str | Path) -> None:
+    """Refuse the bag at ``path`` (ChunkSizeError, a BagError naming the file and chunk) when a
+    chunk of one of its files declares, or decompresses to, more than
+    :data:`~skillgraph.bags.mcap_records.MAX_CHUNK_BYTES`, or more than it declares.
+
+    rosbags decompresses a chunk whole before it compares the size (64 KB of zstd can hold
+    2 GiB): call this before handing a bag to it. Every chunk is decompressed once, in pieces.
+    """
+    p = Path(path)
+    for f in _listed_files(p):
+        if f.is_file():
+            check_file_chunks(f)
+
+
 def read_bag_and_custom_data(
     path: str | Path, topics: Iterable[str] | None = None
 ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
@@ -308,6 +335,7 @@ def read_bag_and_custom_data(
     wanted = None if topics is None else set(topics)
     out: dict[str, list[tuple[int, Any]]] = {}
     try:
+        check_bag_chunks(p)
         with AnyReader([p]) as reader:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             for c in conns:
@@ -328,7 +356,8 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
 
     ``topics`` restricts the result to those topics; a requested topic that the bag
     lacks is simply absent from the result. Raises BagError naming the bag when it is
-    missing, has no or corrupt metadata.yaml, or its MCAP is truncated/corrupt.
+    missing, has no or corrupt metadata.yaml, or its MCAP is truncated/corrupt, and
+    naming the file when a chunk is over the size cap (:func:`check_bag_chunks`).
     """
     return read_bag_and_custom_data(path, topics)[0]
 

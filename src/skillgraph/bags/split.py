@@ -30,12 +30,16 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import TypesysError
 
-from skillgraph.bags.mcap_records import CUSTOM_DATA_METADATA_NAME, LIBRARY, AppendFile, McapFile
+from skillgraph.bags.mcap_records import CUSTOM_DATA_METADATA_NAME, LIBRARY, MAX_CHUNK_BYTES, AppendFile, McapFile
 from skillgraph.bags.metadata import FileMeta, TopicMeta, write_metadata
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, OutputExistsError
 
-__all__ = ["SplitBagWriter"]
+__all__ = ["MAX_CHUNK_TARGET_BYTES", "SplitBagWriter"]
+
+# The largest chunk_bytes: a chunk is written once it reaches chunk_bytes, so it also holds the
+# message that filled it, and the readers refuse a chunk over MAX_CHUNK_BYTES.
+MAX_CHUNK_TARGET_BYTES = MAX_CHUNK_BYTES // 4
 
 
 def _prepare_output(path: Path, overwrite: bool) -> None:
@@ -77,6 +81,9 @@ class SplitBagWriter:
     ) -> None:
         if max_file_bytes < 0 or max_file_duration_ns < 0 or chunk_bytes <= 0:
             raise ValueError("max_file_bytes and max_file_duration_ns must be >= 0 and chunk_bytes > 0")
+        if chunk_bytes > MAX_CHUNK_TARGET_BYTES:
+            raise ValueError(f"chunk_bytes must be at most {MAX_CHUNK_TARGET_BYTES} (readers refuse chunks over "
+                             f"{MAX_CHUNK_BYTES} bytes), got {chunk_bytes}")
         self._path = Path(path)
         self._max_bytes = int(max_file_bytes)
         self._max_ns = int(max_file_duration_ns)

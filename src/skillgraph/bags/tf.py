@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from skillgraph.bags.rosbag import BagWriter, bag_custom_data
+from skillgraph.bags.rosbag import BagWriter, bag_custom_data, check_bag_chunks
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, SkillgraphError
 from skillgraph.wire import topics as tn
@@ -157,6 +157,7 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
         raise BagError(f"{dst}: the output must be a new bag, not the input")
     store = typestore()
     n_tf = 0
+    check_bag_chunks(src)  # before rosbags decompresses a chunk whole
     try:
         with AnyReader([src]) as reader:
             topics = {c.topic: c for c in reader.connections}

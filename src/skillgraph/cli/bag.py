@@ -17,7 +17,7 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from skillgraph.bags.rosbag import bag_custom_data, read_bag
+from skillgraph.bags.rosbag import bag_custom_data, check_bag_chunks, read_bag
 from skillgraph.errors import BagError, SkillgraphError
 
 
@@ -40,11 +40,13 @@ def describe(bag: Path) -> str:
     """Topics, types, counts, duration and custom data of one bag, as text.
 
     The counts are read from the files and checked against metadata.yaml's: a mismatch
-    (a damaged bag, or metadata that lies) is printed as a warning per topic.
+    (a damaged bag, or metadata that lies) is printed as a warning per topic. A file with
+    a chunk over the size cap is refused by name before rosbags decompresses it.
     """
     custom = bag_custom_data(bag)
     time_label = _TIME_LABELS.get(custom.get("skillgraph.log_time", ""), "log time")
     try:
+        check_bag_chunks(bag)
         with AnyReader([bag]) as reader:
             counted = dict.fromkeys((c.id for c in reader.connections), 0)
             for c, _, _ in reader.messages():
@@ -60,6 +62,8 @@ def describe(bag: Path) -> str:
                 if counted[c.id] != c.msgcount:
                     warnings.append(f"WARNING: {c.topic}: metadata.yaml lists {c.msgcount} messages, the files hold "
                                     f"{counted[c.id]} (skillgraph-reindex {bag} rebuilds the metadata)")
+    except BagError:
+        raise  # names the file already
     except Exception as exc:  # noqa: BLE001 - any reader failure is reported with the bag's name
         raise BagError(f"cannot read bag {bag}: {type(exc).__name__}: {exc}") from exc
     if custom:

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from skillgraph.bags.rosbag import read_bag_and_custom_data, rgb8_image
+from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError, DeltaError
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.wire import topics as tn
@@ -99,7 +100,8 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
     value is malformed.
     """
     bag = Path(path)
-    msgs, _ = read_bag_and_custom_data(bag, ROLLOUT_TOPICS)
+    msgs, custom = read_bag_and_custom_data(bag, ROLLOUT_TOPICS)
+    check_single_publishers(bag, custom, ROLLOUT_TOPICS)
     if not msgs.get(tn.REFINER_TRANSITION):
         raise BagError(f"bag {bag} has no {tn.REFINER_TRANSITION} messages: it holds no rewards or episode "
                        f"boundaries, so it cannot fill a replay buffer (record rollouts with skillgraph-train "
@@ -127,6 +129,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
         return _pose(poses[stamp]), rgb8_image(bag, j, img)
 
     out = []
+    decisions: dict[tuple[int, int, int], int] = {}  # (env, episode, decision) -> the message that holds it
     for i, (_, m) in enumerate(msgs[tn.REFINER_TRANSITION]):
         kv = {v.key: v.value for v in m.values}
         missing = [k for k in TRANSITION_KEYS if k not in kv]
@@ -138,6 +141,10 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
             reward = float(kv["reward"])
         except ValueError as exc:
             raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i}: {exc}") from exc
+        key = (ints["env"], ints["episode"], ints["decision"])
+        if (first := decisions.setdefault(key, i)) != i:
+            raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} messages {first} and {i} are both env {key[0]} "
+                           f"episode {key[1]} decision {key[2]}: a second publisher's? Not used for training")
         skill = kv["skill"]
         if skill not in spaces:
             raise BagError(f"bag {bag}: transition {i} is for skill {skill!r}, which the loaded skills lack")

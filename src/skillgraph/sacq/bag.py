@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from skillgraph.bags.rosbag import read_bag_and_custom_data
+from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError
 from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError
@@ -57,15 +58,29 @@ class BagTrajectories:
 
 
 def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None,
-             intentions: tuple[str, ...] = INTENTIONS) -> dict[tuple[int, int], tuple]:
+             intentions: tuple[str, ...] = INTENTIONS, counts: dict | None = None) -> dict[tuple[int, int], tuple]:
+    """(episode, step) -> (values, data) of ``topic``'s records, the last of each; ``counts``
+    (when given) gets how many records each (episode, step) had."""
     out = {}
     for i, (_, m) in enumerate(msgs.get(topic, [])):
         try:
             values, data = parse_record(m, kind, size, intentions)
         except RecordError as exc:
             raise BagError(f"bag {bag}: {topic} message {i}: {exc}") from exc
-        out[(values["episode"], values["step"])] = (values, data)
+        key = (values["episode"], values["step"])
+        out[key] = (values, data)
+        if counts is not None:
+            counts[key] = counts.get(key, 0) + 1
     return out
+
+
+def _check_one_action_per_step(bag: Path, obs_counts: dict, action_counts: dict) -> None:
+    """The actor answers each observation once; a step observed once with two actions had a second source."""
+    for key, n in sorted(action_counts.items()):
+        if n > obs_counts.get(key, 0):
+            raise BagError(f"bag {bag}: {n} {tn.SACQ_ACTION} records for episode {key[0]} step {key[1]}, observed "
+                           f"{obs_counts.get(key, 0)} time(s): a second publisher's actions are mixed in; "
+                           "not used for training")
 
 
 def _recorded_intentions(bag: Path, msgs) -> tuple[str, ...]:
@@ -83,7 +98,8 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
     number (see module docstring). The scene's intentions come from the bag's rewards records;
     with ``intentions`` given, a bag of another intention set is refused with both named."""
     bag = Path(path)
-    msgs, _ = read_bag_and_custom_data(bag, tn.SACQ_TOPICS)
+    msgs, custom = read_bag_and_custom_data(bag, tn.SACQ_TOPICS)
+    check_single_publishers(bag, custom, tn.SACQ_TOPICS)
     if not msgs.get(tn.SACQ_OBSERVATION) or not msgs.get(tn.SACQ_REWARDS):
         raise BagError(f"bag {bag} lacks {tn.SACQ_OBSERVATION} or {tn.SACQ_REWARDS}: not a recording of the "
                        f"stacking graph")
@@ -95,8 +111,11 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
     if intentions is not None and tuple(intentions) != recorded:
         raise BagError(f"bag {bag} records the intentions {','.join(recorded)}; expected {','.join(intentions)} "
                        f"(a bag of another scene)")
-    obs = _records(bag, msgs, tn.SACQ_OBSERVATION, "observation")
-    actions = _records(bag, msgs, tn.SACQ_ACTION, "action", 2)
+    obs_counts: dict[tuple[int, int], int] = {}
+    action_counts: dict[tuple[int, int], int] = {}
+    obs = _records(bag, msgs, tn.SACQ_OBSERVATION, "observation", counts=obs_counts)
+    actions = _records(bag, msgs, tn.SACQ_ACTION, "action", 2, counts=action_counts)
+    _check_one_action_per_step(bag, obs_counts, action_counts)
     rewards = _records(bag, msgs, tn.SACQ_REWARDS, "rewards", len(recorded), recorded)
     result = BagTrajectories(intentions=recorded)
     for ep in sorted({e for e, _ in rewards}):
