@@ -579,3 +579,43 @@ def test_cli_trains_briefly_on_the_stacking_env(tmp_path):
     assert summary["env_steps"] == 360 and summary["episodes"] == 3
     both = parser.parse_args(command(480, "--resume", "--overwrite"))
     assert both.func(both) == 2
+
+
+def _walk_right(steps: int):
+    """One recorded chain episode of ``steps`` steps right from 0 (a uniform behaviour policy)."""
+    from skillgraph.sacq.bag import Trajectory
+
+    obs = np.zeros((steps + 1, 8), np.float32)
+    obs[np.arange(steps + 1), np.minimum(np.arange(steps + 1), 7)] = 1.0
+    truncated = np.zeros(steps, bool)
+    truncated[-1] = True
+    return Trajectory(0, obs, np.zeros(steps, np.int64), np.full(steps, 1 / N_ACTIONS), np.zeros(steps, np.int64),
+                      np.zeros((steps, K), np.float32), np.zeros(steps, bool), truncated)
+
+
+def test_fewer_recorded_steps_than_one_batch_is_an_error_offline_and_a_warning_online(tmp_path, capsys,
+                                                                                       monkeypatch):
+    import skillgraph.sacq.bag as sacq_bag
+    from ros_nodes.cli.train import main as train_main
+    from skillgraph.sacq.train import train_sacq_from_bags
+
+    cfg, episode = chain_cfg(batch=8), _walk_right(5)
+    with monkeypatch.context() as m:
+        m.setattr(sacq_bag, "read_many", lambda bags, intentions, pool=None: ([episode], 0))
+        with pytest.raises(SkillgraphError, match=r"the bags hold 5 recorded steps, fewer than one batch \(8 "
+                                                  r"windows\): few-steps; record more episodes or give a smaller"):
+            train_sacq_from_bags(cfg, [Path("few-steps")], 10, tmp_path / "offline", progress=False)
+    assert not (tmp_path / "offline" / "agent").exists()
+    # online, the recorded steps stay as few as they are: said once, and the run goes on
+    s = train_sacq(cfg, lambda: ChainEnv(), 40, tmp_path / "online", eval_every=10_000, eval_episodes=0,
+                   progress=False, demos=[episode], mix=1.0)
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and ("warning: the recorded episodes hold 5 steps, fewer than the 8 windows "
+                                           "every update draws from them (--mix 1 of --batch 8)") in err, err
+    assert s["env_steps"] == 40
+    # the command, on a shipped bag of 12000 steps with a batch larger than that: one line, exit 2
+    bag = Path(__file__).resolve().parents[1] / "recordings" / "demos_stack" / "expert_eps0.2_seed100000" / "bag"
+    assert train_main(["sac-q", "--from-bags", str(bag), "--batch", "20000", "--steps", "1", "--no-progress",
+                       "--out", str(tmp_path / "cli")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the bags hold 12000 recorded steps, fewer than one batch (20000" in err, err

@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from skillgraph.errors import CheckpointError
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import Batch, NonFiniteError
 from skillgraph.rl.weights import require_finite
 
@@ -222,12 +223,13 @@ class SAC:
     def load(cls, path: str | Path, expect: SACConfig | None = None) -> "SAC":
         """Load a checkpoint; with ``expect``, refuse one whose dimensions differ (CheckpointError)."""
         p = Path(path)
+        # NaN allowed: the config's ``extra`` is free-form provenance, written by json.dumps
+        meta = read_json(p.with_suffix(".json"), "SAC config", CheckpointError, allow_constants=True)
         try:
-            meta = json.loads(p.with_suffix(".json").read_text())
             cfg_dict = meta["config"]
             cfg_dict["hidden"] = tuple(cfg_dict["hidden"])
             cfg = SACConfig(**cfg_dict)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError) as exc:
             raise CheckpointError(f"checkpoint {p}: cannot read its config {p.with_suffix('.json')}: {exc}") from exc
         if expect is not None:
             for name in ("obs_dim", "act_dim", "hidden"):

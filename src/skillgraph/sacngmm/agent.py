@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import Batch, NonFiniteError, ReplayBuffer
 from skillgraph.rl.sac import SAC, CheckpointError, SACConfig
 from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
@@ -217,18 +218,20 @@ class SACNGMMAgent:
     @classmethod
     def load(cls, folder: str | Path, cond_dim: int | None = None, act_dim: int | None = None) -> "SACNGMMAgent":
         d = Path(folder)
+        # NaN allowed: ``meta`` is free-form provenance, written by json.dumps
+        doc = read_json(d / "agent.json", "SAC-N-GMM agent config", CheckpointError, allow_constants=True)
         try:
-            doc = json.loads((d / "agent.json").read_text())
             cfg_dict = doc["config"]
             cfg_dict["hidden"] = tuple(cfg_dict["hidden"])
             cfg_dict["ae_channels"] = tuple(cfg_dict["ae_channels"])
             cfg = SACNGMMConfig(**cfg_dict)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+            dims = {"cond_dim": int(doc["cond_dim"]), "act_dim": int(doc["act_dim"])}
+        except (ValueError, KeyError, TypeError) as exc:
             raise CheckpointError(f"SAC-N-GMM checkpoint {d}: cannot read agent.json: {exc}") from exc
         for name, want in (("cond_dim", cond_dim), ("act_dim", act_dim)):
-            if want is not None and doc[name] != want:
-                raise CheckpointError(f"SAC-N-GMM checkpoint {d}: {name} is {doc[name]}, the environment needs {want}")
-        agent = cls(cfg, doc["cond_dim"], doc["act_dim"])
+            if want is not None and dims[name] != want:
+                raise CheckpointError(f"SAC-N-GMM checkpoint {d}: {name} is {dims[name]}, the environment needs {want}")
+        agent = cls(cfg, dims["cond_dim"], dims["act_dim"])
         agent.sac = SAC.load(d / "sac.pt", expect=agent.sac.cfg)
         agent.ae = ImageAutoencoder.load(d / "ae.pt", expect_latent_dim=cfg.latent_dim)
         return agent

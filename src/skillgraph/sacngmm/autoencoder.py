@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError
@@ -106,11 +107,12 @@ class ImageAutoencoder(nn.Module):
     @classmethod
     def load(cls, path: str | Path, expect_latent_dim: int | None = None) -> "ImageAutoencoder":
         p = Path(path)
+        doc = read_json(p.with_suffix(".json"), "image autoencoder config", CheckpointError)
         try:
-            cfg_dict = json.loads(p.with_suffix(".json").read_text())["config"]
+            cfg_dict = doc["config"]
             cfg_dict["channels"] = tuple(cfg_dict["channels"])
             cfg = AEConfig(**cfg_dict)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError) as exc:
             raise CheckpointError(f"autoencoder {p}: cannot read its config: {exc}") from exc
         if expect_latent_dim is not None and cfg.latent_dim != expect_latent_dim:
             raise CheckpointError(f"autoencoder {p}: latent_dim is {cfg.latent_dim}, this agent needs {expect_latent_dim}")

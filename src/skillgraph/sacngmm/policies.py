@@ -15,7 +15,6 @@ delta the executor would have to reject.
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Mapping, Protocol
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.jsonfile import read_json
 from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.skills.skill import Skill
@@ -68,10 +68,7 @@ class ConstantPolicy:
     needs_image = False
 
     def __init__(self, path: Path, skills: Mapping[str, Skill]) -> None:
-        try:
-            doc = json.loads(Path(path).read_text())
-        except (OSError, ValueError) as exc:
-            raise PolicyFileError(f"refiner policy {path}: cannot read JSON: {exc}") from exc
+        doc = read_json(path, "refiner policy", PolicyFileError)
         if not isinstance(doc, dict) or doc.get("format") != "skillgraph-refiner-constant":
             raise PolicyFileError(f"refiner policy {path}: field 'format' must be 'skillgraph-refiner-constant'")
         deltas = doc.get("deltas")

@@ -45,6 +45,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
@@ -416,12 +417,15 @@ class SACQAgent:
     def read_config(path: str | Path) -> tuple[SACQConfig, dict[str, Any]]:
         """The config of a checkpoint folder and its whole ``config.json``."""
         d = Path(path)
+        # NaN allowed: ``extra`` is free-form provenance, written by json.dumps
+        meta = read_json(d / "config.json", "SAC-Q agent config", CheckpointError, allow_constants=True)
         try:
-            meta = json.loads((d / "config.json").read_text())
+            if not isinstance(meta, dict):
+                raise ValueError("the top level is not a JSON object")
             if meta.get("format") != CHECKPOINT_FORMAT:
                 raise ValueError(f"format is {meta.get('format')!r}, expected {CHECKPOINT_FORMAT!r}")
             return SACQConfig.from_json(meta["config"]), meta
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError) as exc:
             raise CheckpointError(f"checkpoint {d}: cannot read {d / 'config.json'}: {exc}") from exc
 
     @classmethod

@@ -17,10 +17,13 @@ All take histories and intentions by name or index (IntentionError otherwise), a
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from skillgraph.errors import CheckpointError
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.intentions import (
     INTENTIONS,
@@ -238,3 +241,12 @@ def scheduler_from_state(state: dict[str, Any]) -> Scheduler:
         raise ValueError(f"unknown scheduler kind {kind!r}")
     s.load_state_dict(state)
     return s
+
+
+def read_scheduler(path: str | Path) -> Scheduler:
+    """The scheduler saved in ``path`` (a ``scheduler.json``); CheckpointError names the file."""
+    state = read_json(path, "SAC-Q scheduler", CheckpointError)
+    try:
+        return scheduler_from_state(state)
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:  # AttributeError: not an object
+        raise CheckpointError(f"SAC-Q scheduler {path}: {exc}") from exc

@@ -43,9 +43,10 @@ import numpy as np
 import torch
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
-from skillgraph.sacq.scheduler import Scheduler, make_scheduler, scheduler_from_state
+from skillgraph.sacq.scheduler import Scheduler, make_scheduler, read_scheduler
 from skillgraph.sacq.bag import Trajectory
 from skillgraph.sacq.collect import (
     STEP_FIELDS, EnvContractError, EpisodeJob, collect, step_rewards, take_snapshot,
@@ -138,7 +139,7 @@ def load_checkpoint(path: str | Path, expect: SACQConfig | None = None) -> tuple
     p = Path(path)
     agent = SACQAgent.load(p, expect)
     s = p / "scheduler.json"
-    return agent, (scheduler_from_state(json.loads(s.read_text())) if s.exists() else None)
+    return agent, (read_scheduler(s) if s.exists() else None)
 
 
 def demo_replay(demos: list[Trajectory], cfg: SACQConfig) -> TrajectoryReplay:
@@ -210,12 +211,12 @@ def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> tuple[di
     """The state of ``out``'s last checkpoint and its folder; SkillgraphError when there is none
     or it was made otherwise."""
     d = _resume_dir(out)
-    f = d / "state.json"
     try:
-        state = json.loads(f.read_text())
-    except (OSError, ValueError) as exc:
-        raise SkillgraphError(f"cannot resume {out}: no readable {f} ({exc}); start without --resume") from exc
-    saved = SACQConfig.from_json(state["config"])
+        # NaN allowed: the loop's counters hold eval results, written by json.dumps
+        state = read_json(d / "state.json", "resume state", allow_constants=True)
+        saved = SACQConfig.from_json(state["config"])
+    except (SkillgraphError, KeyError, TypeError, ValueError) as exc:
+        raise SkillgraphError(f"cannot resume {out}: no readable checkpoint ({exc}); start without --resume") from exc
     if saved.to_json() != cfg.to_json():
         diff = sorted(k for k, v in cfg.to_json().items() if saved.to_json().get(k) != v)
         raise SkillgraphError(f"cannot resume {out}: its run had other settings ({', '.join(diff)}); resume with "
@@ -274,6 +275,10 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     mix = check_mix(mix, demos)
     demo = demo_replay(demos, cfg) if demos else None
     n_demo = int(round(mix * cfg.batch)) if demo is not None else 0
+    if demo is not None and len(demo) < n_demo:  # online steps go to the other replay: these stay as few
+        print(f"skillgraph-train: warning: the recorded episodes hold {len(demo)} steps, fewer than the {n_demo} "
+              f"windows every update draws from them (--mix {mix:g} of --batch {cfg.batch}): the same steps come "
+              "back in every update; record more episodes or give a smaller --mix", file=sys.stderr)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rng = make_rng(cfg.seed, "SACQConfig.seed")
@@ -583,6 +588,9 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
         raise SkillgraphError(f"no complete episodes in {', '.join(map(str, bags))} ({dropped} partial ones dropped)")
     replay = demo_replay(trajectories, cfg)  # refuses observations of another size
     steps = len(replay)
+    if steps < cfg.batch:  # nothing else adds any: every update would draw the same few steps again
+        raise SkillgraphError(f"the bags hold {steps} recorded steps, fewer than one batch ({cfg.batch} windows): "
+                              f"{', '.join(map(str, bags))}; record more episodes or give a smaller --batch")
     agent = SACQAgent(cfg)
     scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
                                intentions=cfg.intentions, main=cfg.main_intention)

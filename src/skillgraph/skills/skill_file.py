@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from skillgraph.errors import OutputExistsError, SkillgraphError, UnknownSkillError
+from skillgraph.jsonfile import read_json
 from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.gmm import ManifoldGMM
 from skillgraph.skills.skill import MANIFOLD, Skill
@@ -145,14 +146,7 @@ def load_skill(path: str | Path, expected_id: str | None = None) -> Skill:
     p = Path(path)
     if not p.is_file():
         raise SkillFileError(f"skill file {p} does not exist")
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=_reject_constant)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SkillFileError(f"skill file {p} is not valid JSON: {exc}") from exc
-    except RecursionError:
-        raise SkillFileError(f"skill file {p}: JSON nested too deeply to be a skill file") from None
-    except ValueError as exc:
-        raise SkillFileError(f"skill file {p}: {exc}") from exc
+    doc = read_json(p, "skill file", SkillFileError)
     skill = skill_from_dict(doc, where=f"skill file {p}")
     if expected_id is not None and skill.skill_id != expected_id:
         raise SkillFileError(f"skill file {p}: field 'skill_id' is {skill.skill_id!r}, but the file is loaded as "
@@ -165,11 +159,6 @@ def load_skills(folder: str | Path) -> dict[str, Skill]:
     from skillgraph.skill_ids import SKILLS
 
     return {s.skill_id: load_skill(Path(folder) / f"{s.slug}.json", s.skill_id) for s in SKILLS}
-
-
-def _reject_constant(name: str) -> float:
-    # JSON has no NaN/Infinity; Python's json accepts them unless told not to.
-    raise ValueError(f"non-standard JSON constant {name}")
 
 
 def is_close(a: Skill, b: Skill, tol: float = 1e-12) -> bool:
