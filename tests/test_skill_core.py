@@ -195,3 +195,58 @@ def test_fit_refuses_a_demo_folder_holding_an_interrupted_recording(tmp_path):
     (victim / "metadata.yaml").unlink()  # what a killed recorder leaves
     with pytest.raises(BagError, match=f"{victim.name} hold MCAP files but no metadata.yaml"):
         find_demo_bags(folder)
+
+
+def _graph_bag(path: Path, parts: list) -> Path:
+    """A graph run's bag: the samples of each (skill, demo) of ``parts`` in turn, with
+    ``/skill/active`` switching to that skill just before its first sample ("" at the end)."""
+    from msgs_py import convert, qos
+    from msgs_py import topics as T
+    from skillgraph.bags.rosbag import BagWriter
+
+    topics = (T.EE_POSE, T.JOINT_STATES, T.SCENE_JOINTS, T.SCENE_LIGHTS, T.GRIPPER_COMMAND, T.POSE_TARGET,
+              T.SKILL_ACTIVE)
+    t = 0
+    with BagWriter(path) as bag:
+        for topic in topics:
+            bag.add_topic(topic, T.TOPIC_TYPES[topic], offered_qos=qos.offered_qos(topic))
+        for skill, d in parts:
+            bag.write(T.SKILL_ACTIVE, t + 1, convert.to_cdr(convert.string_to_msg(skill)))
+            for i in range(len(d)):
+                t += 33_333_333
+                msgs = {T.EE_POSE: convert.pose_to_msg(d.ee_position[i], d.ee_quat_xyzw[i], t),
+                        T.JOINT_STATES: convert.joint_state_to_msg(d.joint_names, d.joint_position[i], stamp_ns=t),
+                        T.SCENE_JOINTS: convert.joint_state_to_msg(d.scene_names, d.scene_position[i], stamp_ns=t),
+                        T.SCENE_LIGHTS: convert.lights_to_msg(*d.lights[i], t),
+                        T.GRIPPER_COMMAND: convert.float64_to_msg(d.gripper_command[i]),
+                        T.POSE_TARGET: convert.pose_to_msg(d.target_position[i], d.target_quat_xyzw[i], t)}
+                for topic, msg in msgs.items():
+                    bag.write(topic, t, convert.to_cdr(msg))
+        bag.write(T.SKILL_ACTIVE, t + 1, convert.to_cdr(convert.string_to_msg("")))  # the task is done
+    return path
+
+
+def test_a_graph_runs_bag_is_fitted_by_the_stretches_of_the_skill_asked_for(tmp_path, capsys):
+    from ros_nodes.cli.fit import main as fit_main
+
+    a_bags, b_bags = find_demo_bags(DEMOS / "A")[:2], find_demo_bags(DEMOS / "B")[:2]
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    graph = [_graph_bag(runs / f"run{i}", [("A", read_demo(a)), ("B", read_demo(b))])
+             for i, (a, b) in enumerate(zip(a_bags, b_bags))]
+    assert read_demo(graph[0]).skills_run() == ["A", "B"]
+    fit = dict(n_components=2, init="kmeans", max_iter=30)
+    from_graph, _ = fit_skill(graph, "A", **fit)
+    from_demos, _ = fit_skill(a_bags, "A", **fit)
+    assert is_close(from_graph, from_demos, tol=1e-9)  # the same samples: A's stretches, nothing of B
+    assert [d["segments"] for d in from_graph.metadata["demos"]] == [[[0, len(read_demo(a))]] for a in a_bags]
+    # without a skill, or with one the runs did not run: refused, naming the bag and its skills
+    with pytest.raises(DegenerateDataError, match=r"run0 is a run of several skills \(A, B on /skill/active\)"):
+        fit_skill(graph, **fit)
+    with pytest.raises(DegenerateDataError, match=r"another skill than C: .*run0 \(A, B\)"):
+        fit_skill(graph, "C", **fit)
+    assert fit_main(["--demos", str(runs), "--out", str(tmp_path / "A.json"), "--k", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "run0 is a run of several skills (A, B" in err and "--skill" in err, err
+    assert fit_main(["--demos", str(runs), "--skill", "A", "--out", str(tmp_path / "A.json"), "--k", "2"]) == 0
+    assert capsys.readouterr().out.startswith("A     2 demos")

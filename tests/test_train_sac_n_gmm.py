@@ -274,3 +274,46 @@ def test_training_never_overwrites_a_previous_run_silently(tmp_path, capsys):
         err = capsys.readouterr().err
         assert f"{out} holds a previous run" in err and "--overwrite" in err, err
     assert (out / "agent" / "agent.json").read_text() == "{}"  # untouched
+
+
+def test_the_curve_of_a_run_shorter_than_the_window_draws_every_episode(tmp_path, monkeypatch):
+    from skillgraph import plots
+
+    np.testing.assert_allclose(plots.trailing_mean([1, 0, 1], window=50), [1.0, 0.5, 2 / 3])
+    np.testing.assert_allclose(plots.trailing_mean([1, 0, 0, 1], window=2), [1.0, 0.5, 0.0, 0.5])
+    figures = []
+    monkeypatch.setattr(plots.plt, "close", figures.append)  # keep the figure to look at its line
+    plots.plot_success_curve([True, False, True], tmp_path / "curve.png")
+    (line,) = figures[0].axes[0].get_lines()
+    assert list(line.get_xdata()) == [1, 2, 3] and len(line.get_ydata()) == 3  # not one point: a blank plot
+    assert line.get_marker() == "o"  # few points: drawn as dots too
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def _rollout_bag(path: Path, transitions: int) -> Path:
+    """A rollout bag of ``transitions`` decisions of skill A (zero deltas, a still scene)."""
+    from skillgraph.sacngmm.rollout_writer import RolloutBagWriter
+    from skillgraph.skills.refinement import RefinementSpace
+
+    size = RefinementSpace(load_skills(SKILLS_DIR)["A"]).size
+    pose, image = np.array([0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0]), np.zeros((64, 64, 3), np.uint8)
+    with RolloutBagWriter(path, {"seed": "0"}) as w:
+        obs = w.observation(pose, image)
+        for d in range(transitions):
+            nxt = w.observation(pose, image)
+            w.transition(delta=np.zeros(size), env=0, episode=0, decision=d, skill="A", episode_seed=0, reward=0.0,
+                         terminated=False, truncated=d == transitions - 1, success=False, control_steps=16 * (d + 1),
+                         obs_stamp_ns=obs, next_obs_stamp_ns=nxt)
+            obs = nxt
+    return path
+
+
+def test_bags_holding_fewer_transitions_than_one_batch_are_refused_with_one_line(tmp_path, capsys):
+    bag = _rollout_bag(tmp_path / "rollouts", 3)
+    out = tmp_path / "run"
+    assert train.main(["sac-n-gmm", "--from-bags", str(bag), "--steps", "5", "--batch-size", "8", "--latent", "8",
+                       "--ae-channels", "8", "8", "8", "8", "--hidden", "32", "32", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err  # no progress bar above it
+    assert f"error: the bags hold 3 transitions, fewer than one batch (8): {bag}" in err, err
+    assert not (out / "agent").exists()

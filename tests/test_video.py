@@ -84,3 +84,18 @@ def test_bad_bags_are_refused_with_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert f"skillgraph-reindex {bag}" in err and len(err.splitlines()) == 1
     assert bag_main(["video", str(_bag(tmp_path / "fps")), "--fps", "0"]) == 2
+
+
+def test_the_overlay_counts_skills_not_characters_of_a_task_with_reverse_skills(tmp_path):
+    from skillgraph.bags.rosbag import read_bag
+    from skillgraph.bags.video import read_overlay
+
+    bag, task = tmp_path / "bag", "ABCDA'B'C'"  # 7 skills in 10 characters
+    with BagWriter(bag) as w:
+        w.add_topic(T.SEQUENCER_PROGRESS, T.TOPIC_TYPES[T.SEQUENCER_PROGRESS], qos.offered_qos(T.SEQUENCER_PROGRESS))
+        for i, skill in enumerate(("A", "B'")):
+            stamp = 1_000_000 * (i + 1)
+            w.write(T.SEQUENCER_PROGRESS, stamp, progress_to_cdr(Progress(stamp, skill, 5 * i, 0, "running", ""), task))
+    overlay = read_overlay(read_bag(bag, [T.SEQUENCER_PROGRESS]))
+    assert "skill A (1/7)" in overlay.at(1_000_000), overlay.lines
+    assert "skill B' (6/7)" in overlay.at(2_000_000), overlay.lines

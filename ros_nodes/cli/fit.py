@@ -6,7 +6,9 @@
     skillgraph-fit --all --demos-root recordings/demos recordings/demos_transitions --k 6   # several roots
 
 Several folders (``--demos A B``, ``--demos-root R1 R2``) are fitted as one set of
-demonstrations: the union of their bags.
+demonstrations: the union of their bags. A graph run's bag (``skillgraph run --record``)
+demonstrates several skills: with ``--skill X`` each stretch in which ``/skill/active`` was X
+is one demonstration; without it the bag is refused, naming the skills it holds.
 
 The defaults are the shipped skills': K = 8 components initialised by k-means, fitted from
 the SSP demonstrations (``recordings/demos``) together with the ones that start where the
@@ -67,7 +69,9 @@ def _fit_one(args, demos: list[Path], out: Path, skill_id: str | None) -> str:
                            reg=args.reg, max_iter=args.max_iter)
     save_skill(skill, out, overwrite=args.overwrite)
     fit = skill.metadata["fit"]
-    return (f"{skill.skill_id:<3} {len(bags):>3} demos {fit['n_samples']:>5} samples  K={args.k}  "
+    # a graph run's bag gives one demonstration per stretch of the skill
+    n_demos = sum(len(d.get("segments", [None])) for d in skill.metadata["demos"])
+    return (f"{skill.skill_id:<3} {n_demos:>3} demos {fit['n_samples']:>5} samples  K={args.k}  "
             f"{fit['iterations']:>3} EM iterations ({'converged' if fit['converged'] else 'NOT converged'})  "
             f"log-lik {fit['log_likelihood']:8.3f}  {fit['fit_seconds']:.2f} s  -> {out}")
 

@@ -146,9 +146,11 @@ def _ssp_bar(steps: int, enabled: bool) -> Iterator[Callable[[SSPProgress], None
 def run_online(trainer: SSPTrainer, steps: int, save_every: int = 1000, progress: bool = True,
                snapshots: tuple[int, ...] = ()) -> dict:
     """``trainer.run`` with a progress bar, then ``curve.png`` from the run's ``log.csv``."""
+    from skillgraph.plots import plot_success_curve  # matplotlib: only once a run has a curve to draw
+
     with _ssp_bar(steps, progress) as show:
         summary = trainer.run(steps, save_every, show, snapshots)
-    _plot(_successes(trainer.out / "log.csv"), trainer.out / "curve.png")
+    plot_success_curve(_successes(trainer.out / "log.csv"), trainer.out / "curve.png")
     return summary
 
 
@@ -166,26 +168,6 @@ def _successes(log_csv: Path) -> list[bool]:
 
     with open(log_csv, newline="") as f:
         return [r["success"] == "1" for r in csv.DictReader(f)]
-
-
-def _plot(successes: list[bool], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3))
-    if successes:
-        s = np.asarray(successes, float)
-        w = min(50, len(s))
-        ax.plot(np.arange(w, len(s) + 1), np.convolve(s, np.ones(w) / w, mode="valid"))
-    ax.set_xlabel("episode")
-    ax.set_ylabel("success (moving mean)")
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _add_ssp_parsers(sub) -> None:
@@ -267,7 +249,8 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         return _run_n_sac_gmm(args, cfg, out)
     if args.from_bags:
         trainer = SSPTrainer(cfg, load_skills(args.skills_dir), out, resume=args.resume)
-        with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr) as bar:
+        # delay: bags refused once read leave their one-line error, no empty bar above it
+        with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr, delay=0.1) as bar:
             summary = trainer.run_from_bags(find_bags(args.from_bags), args.steps, lambda k: bar.update(k - bar.n))
         keys = ("transitions", "updates", "elapsed_s", "stopped")
     else:

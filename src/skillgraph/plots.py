@@ -113,3 +113,36 @@ def plot_transitions(result: dict, out: Path, skills: list[str] | None = None) -
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+CURVE_WINDOW = 50  # episodes in a training curve's moving mean (as the summary's success_rate_last_50)
+
+
+def trailing_mean(values, window: int = CURVE_WINDOW) -> np.ndarray:
+    """The mean of each value and the up to ``window - 1`` before it: one point per value.
+
+    A mean over full windows only leaves one point for a run of ``window`` episodes or fewer
+    (a blank curve); here the first points average what there is so far.
+    """
+    v = np.asarray(values, float)
+    sums = np.cumsum(np.concatenate([[0.0], v]))
+    ends = np.arange(1, v.size + 1)
+    starts = np.maximum(ends - window, 0)
+    return (sums[ends] - sums[starts]) / (ends - starts)
+
+
+def plot_success_curve(successes: list[bool], out: Path, window: int = CURVE_WINDOW) -> Path:
+    """``out``: the success of each finished episode (in finishing order) as its trailing mean."""
+    fig, ax = plt.subplots(figsize=(6, 3))
+    if successes:
+        # markers while there are few points: a single episode is a dot, not an invisible line
+        ax.plot(np.arange(1, len(successes) + 1), trailing_mean(successes, window),
+                marker="o" if len(successes) < window else None, markersize=3)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(f"success (moving mean of {window})")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -3,14 +3,15 @@
 A demonstration bag (written by ``skillgraph-demos``, read with
 :func:`skillgraph.bags.rosbag.read_bag_and_custom_data`) holds the end-effector pose,
 joint states, scene articulations and lights, the gripper command, and optionally the
-gripper camera and the commanded pose target. Poses are in the robot base frame,
-positions in metres, quaternions ``(x, y, z, w)``, stamps integer nanoseconds of
-simulated time.
+gripper camera, the commanded pose target and the active skill (``/skill/active``: a
+graph run's bag switches skills; :meth:`Demo.skill_segments` finds each one's samples).
+Poses are in the robot base frame, positions in metres, quaternions ``(x, y, z, w)``,
+stamps integer nanoseconds of simulated time.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,7 @@ DEMO_REQUIRED_TOPICS: tuple[str, ...] = (
     tn.SCENE_LIGHTS,
     tn.GRIPPER_COMMAND,
 )
-DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE, tn.POSE_TARGET)
+DEMO_OPTIONAL_TOPICS: tuple[str, ...] = (tn.GRIPPER_IMAGE, tn.POSE_TARGET, tn.SKILL_ACTIVE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,9 +57,33 @@ class Demo:
     # The pose target commanded at each sample (/skill/pose_target, sample-and-hold), or None.
     target_position: np.ndarray | None = None  # (N, 3) m
     target_quat_xyzw: np.ndarray | None = None  # (N, 4)
+    # The skill active at each sample (/skill/active, sample-and-hold; "" before its first
+    # message and once a task is done), or None when the bag has no /skill/active.
+    active_skill: np.ndarray | None = None  # (N,) str
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])
+
+    def skills_run(self) -> list[str]:
+        """The skills ``/skill/active`` names over the samples, in the order they first ran."""
+        if self.active_skill is None:
+            return []
+        return [s for s in dict.fromkeys(self.active_skill.tolist()) if s]
+
+    def skill_segments(self, skill_id: str) -> list[tuple[int, int]]:
+        """(start, stop) sample ranges of each stretch in which ``skill_id`` was the active skill."""
+        if self.active_skill is None:
+            return []
+        on = np.concatenate([[False], self.active_skill == skill_id, [False]])
+        edges = np.flatnonzero(on[1:] != on[:-1])  # alternately a stretch's start and its stop
+        return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+    def samples(self, start: int, stop: int) -> Demo:
+        """The demonstration of samples ``start:stop`` only (every per-sample array sliced)."""
+        n = len(self)
+        per_sample = {f.name: getattr(self, f.name)[start:stop] for f in fields(self)
+                      if isinstance(getattr(self, f.name), np.ndarray) and getattr(self, f.name).shape[:1] == (n,)}
+        return replace(self, **per_sample)
 
 
 def _hold_index(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -143,6 +168,13 @@ def read_demo(path: str | Path) -> Demo:
         idx = _hold_index(np.array([s for s, _ in tgt], dtype=np.int64), t_ns)
         target_position, target_quat = tp[idx], tq[idx]
 
+    active_skill = None
+    act = msgs.get(tn.SKILL_ACTIVE)
+    if act:
+        held = np.array([""] + [str(m.data) for _, m in act], dtype=object)
+        # index 0: "" for the samples before the first message (nothing was active yet)
+        active_skill = held[np.searchsorted(np.array([s for s, _ in act], dtype=np.int64), t_ns, side="right")]
+
     images = None
     img_msgs = msgs.get(tn.GRIPPER_IMAGE)
     if img_msgs:
@@ -166,4 +198,5 @@ def read_demo(path: str | Path) -> Demo:
         custom=custom,
         target_position=target_position,
         target_quat_xyzw=target_quat,
+        active_skill=active_skill,
     )

@@ -22,13 +22,15 @@ from __future__ import annotations
 import bisect
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from skillgraph.bags.gif import image_array
 from skillgraph.bags.rosbag import read_bag
-from skillgraph.errors import BagError
+from skillgraph.errors import BagError, UnknownSkillError
+from skillgraph.skill_ids import parse_task
 from skillgraph.wire import topics as tn
 
 __all__ = ["Overlay", "VideoResult", "progress_records", "read_overlay", "write_video"]
@@ -60,6 +62,15 @@ def progress_records(msgs):
             yield _stamp_ns(m.header), {kv.key: kv.value for kv in m.status[0].values}
 
 
+@lru_cache(maxsize=16)
+def _task_length(task: str) -> str:
+    """How many skills ``task`` runs: ``ABCDA'B'C'`` is 7 (len() would count the primes too)."""
+    try:
+        return str(len(parse_task(task)))
+    except UnknownSkillError:  # a foreign publisher's task string: nothing to count
+        return "?"
+
+
 def _progress_overlay(msgs) -> Overlay:
     out, last_end = Overlay(), ""
     for stamp, v in progress_records(msgs):
@@ -68,7 +79,7 @@ def _progress_overlay(msgs) -> Overlay:
             skill, _, result = v["ended"].partition(":")
             last_end = f"   {skill}: {result}"
         try:
-            where = f"skill {active} ({int(v.get('index', -1)) + 1}/{len(task)})  step {int(v.get('step', 0))}"
+            where = f"skill {active} ({int(v.get('index', -1)) + 1}/{_task_length(task)})  step {int(v.get('step', 0))}"
         except ValueError:
             continue
         text = f"task {task}   " + (where if active else state) + last_end

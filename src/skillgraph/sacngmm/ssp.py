@@ -347,6 +347,9 @@ class SSPTrainer:
         t_fill = time.perf_counter() - t0
         if n == 0:
             raise SkillgraphError(f"the bags hold no transitions: {', '.join(map(str, bags))}")
+        if n < self.cfg.batch_size:  # nothing else adds any: every update would draw the same few again
+            raise SkillgraphError(f"the bags hold {n} transitions, fewer than one batch ({self.cfg.batch_size}): "
+                                  f"{', '.join(map(str, bags))}; record more rollouts or give a smaller --batch-size")
         stopped, last, done = None, {}, 0
         try:
             for done in range(updates):

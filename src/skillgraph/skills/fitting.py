@@ -16,11 +16,13 @@ from skillgraph.seeding import check_seed, versions
 from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.skills.gmm import DegenerateDataError, FitResult, fit_gmm
 from skillgraph.skills.skill import MANIFOLD, Skill
+from skillgraph.wire import topics as tn
 
 log = logging.getLogger(__name__)
 
 DEFAULT_COMPONENTS = 4  # the official sac_n_gmm code's K
 DEFAULT_REG = 1e-5
+MIN_SEGMENT_SAMPLES = 3  # as training_data: a stretch shorter than this demonstrates nothing
 MIN_MOTION_M = 1e-3  # a demonstration whose EE moves less than this is not a demonstration  # ~3 mm / ~0.2 deg of tangent std: keeps near-constant dimensions well-posed
 
 
@@ -102,19 +104,19 @@ def _sha256_of_bag(bag: Path) -> str:
 def fit_skill(bags: list[Path], skill_id: str | None = None, n_components: int = DEFAULT_COMPONENTS,
               seed: int = 0, init: str = "time", reg: float = DEFAULT_REG,
               max_iter: int = 200) -> tuple[Skill, FitResult]:
-    """Read the bags, fit the mixture, return the skill (with its provenance) and the fit."""
+    """Read the bags, fit the mixture, return the skill (with its provenance) and the fit.
+
+    A bag of a graph run (``skillgraph run --record``: ``/skill/active`` switches between
+    skills) gives one demonstration per stretch in which ``skill_id`` ran; without
+    ``skill_id`` such a bag is refused, naming the skills it holds.
+    """
     seed = check_seed(seed)
     demos = [read_demo(b) for b in bags]
-    ids = {d.custom.get("skill") for d in demos}
-    if skill_id is None:
-        if len(ids) != 1 or None in ids:
-            raise DegenerateDataError(f"the bags hold skills {sorted(map(str, ids))}; name one with skill_id")
-        skill_id = ids.pop()
-    skill_id = canonical_skill_id(skill_id)
-    other = [str(b) for b, d in zip(bags, demos) if d.custom.get("skill") not in (None, skill_id)]
-    if other:
-        raise DegenerateDataError(f"demonstrations of another skill than {skill_id}: {other[:3]}")
-    data = training_data(demos, [str(b) for b in bags])
+    skill_id = _skill_to_fit(bags, demos, skill_id)
+    segments = [_segments(b, d, skill_id) for b, d in zip(bags, demos)]
+    names = [str(b) if (a, z) == (0, len(d)) else f"{b} (samples {a}-{z} of {skill_id})"
+             for b, d, segs in zip(bags, demos, segments) for a, z in segs]
+    data = training_data([d.samples(a, z) for d, segs in zip(demos, segments) for a, z in segs], names)
     t0 = time.perf_counter()
     result = fit_gmm(data.e, data.q, n_components, times=data.times, init=init, seed=seed, reg=reg,
                      max_iter=max_iter)
@@ -127,12 +129,53 @@ def fit_skill(bags: list[Path], skill_id: str | None = None, n_components: int =
             "fit_seconds": round(fit_s, 4), "manifold": MANIFOLD,
             "input": "goal-centred EE position", "output": "goal-centred next pose target + orientation",
         },
-        "demos": [{"path": _display_path(b), "sha256": _sha256_of_bag(b), "samples": len(d)}
-                  for b, d in zip(bags, demos)],
+        "demos": [{"path": _display_path(b), "sha256": _sha256_of_bag(b), "samples": sum(z - a for a, z in segs),
+                   **({} if segs == [(0, len(d))] else {"segments": [list(s) for s in segs]})}
+                  for b, d, segs in zip(bags, demos, segments)],
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": versions(),
     }
     return Skill(skill_id, result.gmm, data.goal, meta), result
+
+
+def _skills_held(demo: Demo) -> list[str]:
+    """The skills a bag demonstrates: those ``/skill/active`` names, else its ``skill`` metadata."""
+    return demo.skills_run() or ([demo.custom["skill"]] if demo.custom.get("skill") else [])
+
+
+def _skill_to_fit(bags: list[Path], demos: list[Demo], skill_id: str | None) -> str:
+    """``skill_id`` (canonical), or the one skill the bags hold; refused with the bags that hold
+    several skills, or another one."""
+    held = [_skills_held(d) for d in demos]
+    if skill_id is None:
+        several = [(b, h) for b, h in zip(bags, held) if len(h) > 1]
+        if several:
+            bag, skills = several[0]
+            raise DegenerateDataError(f"bag {bag} is a run of several skills ({', '.join(skills)} on "
+                                      f"{tn.SKILL_ACTIVE}): name the one to fit (--skill)")
+        ids = {h[0] if h else None for h in held}
+        if len(ids) != 1 or None in ids:
+            raise DegenerateDataError(f"the bags hold skills {sorted(map(str, ids))}; name one with skill_id")
+        skill_id = ids.pop()
+    skill_id = canonical_skill_id(skill_id)
+    other = [f"{b} ({', '.join(h)})" for b, h in zip(bags, held) if h and skill_id not in h]
+    if other:
+        raise DegenerateDataError(f"demonstrations of another skill than {skill_id}: {'; '.join(other[:3])}")
+    return skill_id
+
+
+def _segments(bag: Path, demo: Demo, skill_id: str) -> list[tuple[int, int]]:
+    """The sample ranges of ``demo`` that demonstrate ``skill_id``: the whole bag where
+    ``/skill/active`` names no skill, else each stretch in which it names ``skill_id`` (one
+    too short to be a demonstration left out, with a warning)."""
+    if not demo.skills_run():
+        return [(0, len(demo))]
+    segs = demo.skill_segments(skill_id)
+    short = [s for s in segs if s[1] - s[0] < MIN_SEGMENT_SAMPLES]
+    if short:
+        log.warning("bag %s: %s ran for fewer than %d samples at %s: left out", bag, skill_id, MIN_SEGMENT_SAMPLES,
+                    ", ".join(f"{a}-{z}" for a, z in short))
+    return [s for s in segs if s[1] - s[0] >= MIN_SEGMENT_SAMPLES]
 
 
 def _display_path(p: Path) -> str:
