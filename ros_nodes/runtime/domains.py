@@ -181,7 +181,12 @@ def domain_env(domain_id: int, base: Mapping[str, str] | None = None, joined: bo
     only, unbuffered, uncoloured logs. ``ROS_STATIC_PEERS`` and the deprecated
     ``ROS_LOCALHOST_ONLY`` are dropped: either would widen or conflict with the range.
     ``joined`` (part of a graph split over hosts): the discovery range and static peers are
-    the user's (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, ``ROS_STATIC_PEERS``), LOCALHOST if unset."""
+    the user's (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, ``ROS_STATIC_PEERS``), LOCALHOST if unset.
+
+    LOCALHOST (rmw_fastrtps 8.4): no multicast; announcements go to 127.0.0.1 only, to the
+    discovery ports of participant ids 0..31 of the domain (its UDP transport's
+    ``maxInitialPeersRange`` is 32, not Fast DDS's default 4), so up to 32 participants (rclpy
+    contexts with a node) per domain find each other; tests/test_discovery.py checks ten."""
     env = dict(os.environ if base is None else base)
     peers = env.get("ROS_STATIC_PEERS")
     reach = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
