@@ -19,6 +19,7 @@ from msgs_py import topics as T
 from ros_helpers import pids_in_domain, reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli import launcher
 from ros_nodes.cli.evaluate import load_skills
+from skillgraph.errors import BagError
 from sim_bridge.tabletop.skill_rollout import run_task as run_task_in_process
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.skills.refinement import N_FIELDS
