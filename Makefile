@@ -7,19 +7,20 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test test-fast browser install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
+.PHONY: demo demos test test-fast lint browser install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
 	@echo "make test   - install if needed, run the test suite"
 	@echo "make test-fast - the quick subset (no node processes, training or colcon; under a minute)"
+	@echo "make lint   - ruff and mypy (pyproject.toml: [tool.ruff], [tool.mypy]); CI runs it before the tests"
 	@echo "make bench  - run the benchmarks in bench/ (JSON results next to each script)"
 
 $(STAMP): pyproject.toml setup.py setup.cfg
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=python3 ...)"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade "pip>=24"
-	$(BIN)/python -m pip install -e ".[test]"
+	$(BIN)/python -m pip install -e ".[test,lint]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -43,6 +44,11 @@ browser:
 
 test: $(STAMP) browser
 	$(BIN)/python -m pytest
+
+# The linters, as CI runs them (.ci/run): ruff over the tree, mypy (strict on the core).
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 # The quick subset while editing: everything not marked slow (pyproject.toml: markers).
 test-fast: $(STAMP)

@@ -275,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
             "ours_iterations": fits[slug].iterations, "ours_converged": fits[slug].converged,
             "gmr_iterations": _gmr_iterations(x10(slug), k, args.seed),
             "ours_train_next_pos_error_mm": float(np.mean(np.linalg.norm(out_e - d.e[:, N_IN:], axis=1)) * 1e3),
-            "gmr_train_next_pos_error_mm": float(np.mean(np.linalg.norm(peer_out[:, :3] - d.e[:, N_IN:], axis=1)) * 1e3),
+            "gmr_train_next_pos_error_mm": float(
+                np.mean(np.linalg.norm(peer_out[:, :3] - d.e[:, N_IN:], axis=1)) * 1e3),
         }
         fit_info[slug]["gmr_hit_iteration_cap"] = fit_info[slug]["gmr_iterations"] >= 100  # its n_iter default
 
@@ -370,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     qps_med["gmr_single_best"] = med(gmr_single)
     ratios = {
         "single_ours_over_gmr_single": med(lambda r: r["queries_per_s"]["ours_single"] / gmr_single(r)),
-        "single_ours_over_loop_single": med(lambda r: r["queries_per_s"]["ours_single"] / r["queries_per_s"]["loop_single"]),
+        "single_ours_over_loop_single": med(
+            lambda r: r["queries_per_s"]["ours_single"] / r["queries_per_s"]["loop_single"]),
         "batch1000_ours_over_gmr_batch1000": med(
             lambda r: r["queries_per_s"]["ours_batch_1000"] / r["queries_per_s"]["gmr_batch_1000"]),
         "batch1000_ours_over_loop_single": med(

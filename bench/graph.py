@@ -69,6 +69,7 @@ design rate; recorder >= 0.8x direct write. Results go to ``bench/graph.json``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -293,10 +294,8 @@ def running_graph(nodes: dict[str, dict], run_dir: Path):
             info["stop_s"] = round(time.monotonic() - t0, 2)
             for p in graph.procs.values():  # nothing of a node may outlive the graph
                 if p.proc is not None:
-                    try:
+                    with contextlib.suppress(ProcessLookupError, PermissionError):
                         os.killpg(p.proc.pid, signal.SIGKILL)
-                    except (ProcessLookupError, PermissionError):
-                        pass
                     if p.proc.poll() is None:
                         p.proc.wait(timeout=5)
 
@@ -346,10 +345,8 @@ def _paused(graph, measure):
 
 
 def _signal_group(proc, sig: int) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 def measure_control_graph(run_dir: Path, task: str, seed: int, image_every: int, seconds: float,
@@ -815,10 +812,8 @@ def _ros_versions() -> dict[str, str]:
 
     out = {}
     for pkg in ("ros-jazzy-rclpy", "ros-jazzy-rmw-fastrtps-cpp", "mcap-ros2-support"):
-        try:
+        with contextlib.suppress(metadata.PackageNotFoundError):
             out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
     out["rmw_implementation"] = os.environ.get("RMW_IMPLEMENTATION", "(default)")
     return out
 
@@ -849,7 +844,8 @@ def print_table(result: dict) -> None:
     w = 50
     print(f"\n{'measurement':<{w}} {'graph/ROS':>11} {'peer':>11} {'ratio':>7}  goal")
     for name, a, b, ratio, goal, ok in rows:
-        oks = "" if ok is None else ("  met" if ok is True else "  NOT met" if ok is False else "  not judged: busy machine")
+        oks = "" if ok is None else (
+            "  met" if ok is True else "  NOT met" if ok is False else "  not judged: busy machine")
         nd = 1 if "MB/s" in name else 0
         print(f"{name:<{w}} {_fmt(a, nd):>11} {_fmt(b, nd):>11} {_fmt(ratio, 3):>7}  {goal}{oks}")
     print(f"\nlatency pose target(t) -> state(t+1) published, no images: p50 "

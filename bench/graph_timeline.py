@@ -46,7 +46,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graph as bench_graph  # noqa: E402 - bench/graph.py: the graph, its helpers and the in-process peer
 from machine_load import finish, start  # noqa: E402
@@ -101,7 +100,8 @@ def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int, peer) -> d
     counted = 0
     for t in range(first + 1, first + steps + 1):
         try:
-            scene, lights, ee, prog = s[T.SCENE_JOINTS][t], s[T.SCENE_LIGHTS][t], s[T.EE_POSE][t], s[T.SEQUENCER_PROGRESS][t]
+            scene, lights = s[T.SCENE_JOINTS][t], s[T.SCENE_LIGHTS][t]
+            ee, prog = s[T.EE_POSE][t], s[T.SEQUENCER_PROGRESS][t]
             target, joints, scene_next = s[T.POSE_TARGET][t], s[T.JOINT_STATES][t], s[T.SCENE_JOINTS][t + 1]
         except KeyError:
             continue
@@ -151,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{seg['sim_step']['p50']:.0f} + publish {seg['sim_publish']['p50']:.0f} + executor "
               f"{seg['executor_after_last_input']['p50']:.0f} (+ waits); sequencer {seg['sequencer']['p50']:.0f}; "
               f"in-process world.step {run['control_step_us_p50']:.0f} us; CPU ms/step {run['cpu_ms_per_step']}; "
-              f"{run['steps_per_s_with_probe']:.0f} vs {run['inprocess_steps_per_s']:.0f} steps/s ({run['ratio']:.2f}x)",
+              f"{run['steps_per_s_with_probe']:.0f} vs {run['inprocess_steps_per_s']:.0f} steps/s "
+              f"({run['ratio']:.2f}x)",
               flush=True)
     keys = runs[0]["segments_us"].keys()
     median = {k: bench_graph._median([r["segments_us"][k]["p50"] for r in runs]) for k in keys}

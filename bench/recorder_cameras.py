@@ -89,7 +89,8 @@ while True:
         late += 1
     stamp = int((due - t0) * 1e9) + 1
     for t, frame, pub in zip(topics, frames, pubs):
-        frame[4:12] = int(stamp // 1_000_000_000).to_bytes(4, "little") + int(stamp % 1_000_000_000).to_bytes(4, "little")
+        frame[4:12] = (int(stamp // 1_000_000_000).to_bytes(4, "little")
+                       + int(stamp % 1_000_000_000).to_bytes(4, "little"))
         pub.publish(bytes(frame))
         sent[t] += 1
     k += 1

@@ -1,6 +1,7 @@
 """SAC-N-GMM training speed: our SAC against stable-baselines3's, and SSP collection, in one run.
 
-    make bench-sac                       # puts stable-baselines3 2.9.2 (+ torch 2.13.0) into .venv-bench, then runs this
+    make bench-sac                       # puts stable-baselines3 2.9.2 (+ torch 2.13.0) into .venv-bench,
+                                         # then runs this
     python bench/sac.py --peer-python .venv-bench/bin/python --rounds 5 --seconds 2
 
 What is measured (each for ``--seconds`` per round, ``--rounds`` rounds interleaved so
@@ -61,9 +62,10 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -130,7 +132,8 @@ def sb3_worker(p: argparse.Namespace) -> int:
     n_params = {"actor": sum(x.numel() for x in model.actor.parameters()),
                 "critic": sum(x.numel() for x in model.critic.parameters())}
     print(json.dumps({"ready": True, "params": n_params,
-                      "versions": {"python": platform.python_version(), "stable_baselines3": md.version("stable-baselines3"),
+                      "versions": {"python": platform.python_version(),
+                                   "stable_baselines3": md.version("stable-baselines3"),
                                    "torch": md.version("torch"), "gymnasium": md.version("gymnasium"),
                                    "numpy": md.version("numpy")}}), flush=True)
     chunk = 10

@@ -73,7 +73,7 @@ ASSEMBLY_GOAL_ACTIONS_PER_S = 100.0
 def fill_ik_cache(env) -> tuple[int, float]:
     """Solve the IK of every workspace cell; returns (cells, seconds)."""
     t0 = time.perf_counter()
-    ranges = [range(lo, hi + 1) for lo, hi in zip(env.cell_low, env.cell_high)]
+    ranges = [range(lo, hi + 1) for lo, hi in zip(env.cell_low, env.cell_high, strict=True)]
     cells = list(itertools.product(*ranges))
     for cell in cells:
         env.world.arm_solution(env.world.grid_position(cell))

@@ -29,7 +29,7 @@ import platform
 import statistics
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +75,7 @@ def one_step_update(agent: SACQAgent, batch: WindowBatch) -> float:
     torch.nn.utils.clip_grad_norm_(agent.actor.parameters(), cfg.grad_clip)
     agent.opt_actor.step()
     with torch.no_grad():
-        for p, pt in zip(agent.critic.parameters(), agent.critic_target.parameters()):
+        for p, pt in zip(agent.critic.parameters(), agent.critic_target.parameters(), strict=True):
             pt.lerp_(p, cfg.tau)
     return float(critic_loss.detach())
 
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     med_q, med_p = statistics.median(sacq_rates), statistics.median(plain_rates)
     result = {
         "benchmark": "bench/sacq_updates.py",
-        "timestamp_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "timestamp_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
                     "torch_threads": torch.get_num_threads(),
                     "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None},

@@ -118,8 +118,8 @@ def _ssp_rate(engine: str, workers: int, decisions: int, address=None) -> float:
     of the vector env the SAC-N-GMM trainer builds, random actions, after a warm-up step."""
     from gymnasium.vector import AutoresetMode
 
-    from ros_nodes.cli.train import _vector_env
     from policies import SKILLS_DIR
+    from ros_nodes.cli.train import _vector_env
 
     envs = _vector_env(SKILLS_DIR, workers, None, False, engine=engine, ray_address=address)
     try:
@@ -244,7 +244,8 @@ def main() -> int:
                          "rounds": args.rounds, "policy": f"SAC-Q agent, seeded init (seed {args.seed}), frozen",
                          "cluster": "ray.cluster_utils.Cluster, head + 1 node, 1 CPU each, loopback"},
               "decisions_per_s_median": {k: round(v, 1) for k, v in median.items()},
-              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates, "ssp_rounds": ssp_rounds,
+              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
+              "ssp_rounds": ssp_rounds,
               "broadcast": broadcast, "learner": idle}
     finish(load_watch, result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -127,7 +127,8 @@ def main() -> int:
     gif = statistics.median(r["gif_s"] for r in rounds)
     per100 = round(100 * mp4 / frames, 3)
     result = {"benchmark": "video", "script": "bench/video.py", "versions": versions(),
-              "params": {"task": "ABCD", "seed": 0, "policy": "sac-n-gmm (shipped agent)", "skills_completed": completed,
+              "params": {"task": "ABCD", "seed": 0, "policy": "sac-n-gmm (shipped agent)",
+                         "skills_completed": completed,
                          "camera_every_control_steps": args.camera_every, "rounds": args.rounds, "cpus": 1,
                          "codec": "libx264 crf 23 preset veryfast, yuv420p"},
               "frames": frames, "mp4_s_median": mp4, "gif_s_median": gif,

@@ -15,9 +15,10 @@ trailing bytes; the published messages have none.)
 Covered: geometry_msgs/PoseStamped, sensor_msgs/JointState, rosgraph_msgs/Clock,
 std_msgs/Float64, diagnostic_msgs/DiagnosticArray (the sequencer's progress), and the
 reading of std_msgs/Float64MultiArray (parameter deltas).
-Encoders validate like their ``msgs_py.convert`` counterparts (finite values, unit quaternion, stamp range); decoders check the structure and raise
-:class:`msgs_py.convert.ConversionError` for bytes that are not such a message, and
-leave value checks (NaN, quaternion norm) to the caller, as the message path does.
+Encoders validate like their ``msgs_py.convert`` counterparts (finite values, unit quaternion,
+stamp range); decoders check the structure and raise :class:`msgs_py.convert.ConversionError`
+for bytes that are not such a message, and leave value checks (NaN, quaternion norm) to the
+caller, as the message path does.
 """
 
 from __future__ import annotations

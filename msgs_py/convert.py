@@ -365,7 +365,8 @@ def to_cdr(msg: Any) -> bytes:
     if not hasattr(type(msg), "_TYPE_SUPPORT"):
         raise ConversionError(f"to_cdr needs an rclpy message, got {type(msg).__name__}")
     raw = bytes(serialize_message(msg))
-    sizer = _cdr_size_fn(type(msg))
+    cls: type = type(msg)  # msg is Any: type[Any] is not Hashable to mypy, a plain type is
+    sizer = _cdr_size_fn(cls)
     if sizer is not None:
         getsize, store = sizer
         try:

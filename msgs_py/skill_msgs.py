@@ -24,7 +24,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from msgs_py.convert import ConversionError, ns_from_stamp, stamp_from_ns
 from skillgraph.errors import DeltaError
-from skillgraph.wire.delta import N_FIELDS, delta_layout_labels, parse_delta_layout
+from skillgraph.skills.refinement import N_FIELDS
+from skillgraph.wire.delta import delta_layout_labels, parse_delta_layout
 
 
 def _level_int(level: Any) -> int:

@@ -21,9 +21,8 @@ from skillgraph.wire.topics import (
     PARAM_DELTA,
     POSE_TARGET,
     RECORDER_STATS,
-    ROBOT_DESCRIPTION,
-    TF,
     REFINER_TRANSITION,
+    ROBOT_DESCRIPTION,
     SACQ_ACTION,
     SACQ_INTENTION,
     SACQ_OBSERVATION,
@@ -36,6 +35,7 @@ from skillgraph.wire.topics import (
     SKILL_ACTIVE,
     SKILL_STATUS,
     STATIC_IMAGE,
+    TF,
     TOPIC_TYPES,
 )
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import sys
 
-from ros_nodes.sacq_bridge_node import AssemblyBridge, format_result, main_assembly as main
+from ros_nodes.sacq_bridge_node import AssemblyBridge, format_result
+from ros_nodes.sacq_bridge_node import main_assembly as main
 
 __all__ = ["AssemblyBridge", "format_result", "main"]
 

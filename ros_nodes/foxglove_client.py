@@ -28,12 +28,14 @@ async def watch(port: int, deadline: float, topics: set[str] | None = None,
     turns false, or ``time.monotonic()`` passes ``deadline``. Returns (advertised channels
     by topic, payloads by topic). ConnectionError when no server answered in time."""
     import websockets
+    from websockets.typing import Subprotocol
 
     while True:
         if alive is not None and not alive():
             raise ConnectionError(f"the server's process ended before ws://{host}:{port} answered")
         try:
-            ws = await websockets.connect(f"ws://{host}:{port}", subprotocols=SUBPROTOCOLS, max_size=None)
+            ws = await websockets.connect(f"ws://{host}:{port}", subprotocols=[Subprotocol(s) for s in SUBPROTOCOLS],
+                                          max_size=None)
             break
         except OSError:
             if time.monotonic() > deadline:
@@ -46,7 +48,7 @@ async def watch(port: int, deadline: float, topics: set[str] | None = None,
         while time.monotonic() < deadline and (alive is None or alive()) and not (enough and enough(got)):
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=0.5)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             except websockets.ConnectionClosed:
                 break

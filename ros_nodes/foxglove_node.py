@@ -22,6 +22,7 @@ from __future__ import annotations
 import sys
 
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -63,8 +64,9 @@ class FoxgloveRelay(Node):
         self.counters = {"relayed": 0, "malformed_inputs": 0}
         self.rejects = RejectLog(self.get_logger().warning)
         self.watched = _Watched()
+        # foxglove's ServerListener protocol lists every callback; a listener has only those it uses
         self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
-                                            server_listener=self.watched)
+                                            server_listener=self.watched)  # type: ignore[arg-type]
         store = typestore()
         self.channels = {}
         for topic in [*p["topics"], T.TF]:
@@ -72,8 +74,9 @@ class FoxgloveRelay(Node):
             text, _ = store.generate_msgdef(msgtype, ros_version=2)
             schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
             self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr")
-        self.store, self.kinematics = store, None
-        self.subscriptions_by_topic: dict[str, object] = {}
+        self.store = store
+        self.kinematics: UrdfKinematics | None = None
+        self.subscriptions_by_topic: dict[str, Subscription] = {}
         if T.ROBOT_DESCRIPTION not in p["topics"] or T.JOINT_STATES not in p["topics"]:
             self.get_logger().warning("no /tf: it needs /robot_description and /joint_states among the topics")
         # Subscribe to a graph topic only while a client watches it (or /tf, which needs the
@@ -90,9 +93,11 @@ class FoxgloveRelay(Node):
         if T.TF in watched and T.JOINT_STATES in self._topics and T.ROBOT_DESCRIPTION in self._topics:
             needed |= {T.JOINT_STATES, T.ROBOT_DESCRIPTION}
         for topic in needed - set(self.subscriptions_by_topic):
+            def relay(data: bytes, t: str = topic) -> None:
+                self._relay(t, data)
+
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                _message_class(T.TOPIC_TYPES[topic]), topic, lambda data, t=topic: self._relay(t, data),
-                qos.qos_for(topic), raw=True)
+                _message_class(T.TOPIC_TYPES[topic]), topic, relay, qos.qos_for(topic), raw=True)
         for topic in set(self.subscriptions_by_topic) - needed:
             self.destroy_subscription(self.subscriptions_by_topic.pop(topic))
 

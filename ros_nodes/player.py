@@ -35,13 +35,13 @@ Start-up waits (bounded by ``start_timeout_s``): for a subscriber on every repla
 (and /clock) when ``wait_for_subscribers`` is true, and in lockstep for a publisher on
 ``lockstep_topic``. The player sees a match from its own side; a best-effort reader can
 need a few milliseconds more before it accepts the player's samples, and best effort never
-resends, so give ``start_delay_s`` when the first best-effort samples matter. At the end of the bag the player waits (at most ``ack_timeout_s``)
-until reliable subscribers acknowledged every message -- Fast DDS acknowledges on its
-heartbeat, every 3 s, so this wait is often ~3 s; in lockstep an answered last step already
-proves delivery and there is no wait -- then logs what it played and exits 0; it exits 1
-when it played fewer or more messages than the bag's metadata lists for the selected
-topics (a damaged bag, or a metadata.yaml that lies), and 2 when the selection matches
-none of the bag's topics.
+resends, so give ``start_delay_s`` when the first best-effort samples matter. At the end of
+the bag the player waits (at most ``ack_timeout_s``) until reliable subscribers acknowledged
+every message -- Fast DDS acknowledges on its heartbeat, every 3 s, so this wait is often
+~3 s; in lockstep an answered last step already proves delivery and there is no wait -- then
+logs what it played and exits 0; it exits 1 when it played fewer or more messages than the
+bag's metadata lists for the selected topics (a damaged bag, or a metadata.yaml that lies),
+and 2 when the selection matches none of the bag's topics.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ import struct
 import sys
 import time
 from collections.abc import Iterator, Sequence
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -88,9 +89,11 @@ PARAMS = (
           "header_stamp (consecutive messages with one header stamp; unstamped ones join the step before) -- "
           "for bags recorded on wall time from a sim-time graph"),
     Param("publish_clock", True, "publish /clock from the bag's log times when the bag has no /clock"),
-    Param("clock_rate_hz", 100.0, "free-running: synthesised /clock messages per second of bag time; 0 = every new time"),
+    Param("clock_rate_hz", 100.0,
+          "free-running: synthesised /clock messages per second of bag time; 0 = every new time"),
     Param("queue_depth", 1000, "keep-last depth of the replay publishers (latched topics keep their own)"),
-    Param("wait_for_subscribers", False, "before playing, wait until every replayed topic (and /clock) has a subscriber"),
+    Param("wait_for_subscribers", False,
+          "before playing, wait until every replayed topic (and /clock) has a subscriber"),
     Param("start_timeout_s", 10.0, "longest wait for subscribers and for the lockstep publisher (s)"),
     Param("ack_timeout_s", 5.0, "at the end, longest wait for reliable subscribers to acknowledge everything (s)"),
     Param("start_delay_s", 0.0, "extra delay before the first message, after the waits (s)"),
@@ -212,7 +215,8 @@ class Player(Node):
 
         self._ack_sub = None
         if self._lockstep:
-            ack_type = bag_types.get(self._lockstep_topic) or T.TOPIC_TYPES.get(self._lockstep_topic) or p["lockstep_type"]
+            ack_type = (bag_types.get(self._lockstep_topic) or T.TOPIC_TYPES.get(self._lockstep_topic)
+                        or p["lockstep_type"])
             if not ack_type:
                 raise ParameterError(
                     f"lockstep topic {self._lockstep_topic} is not in the bag or the contract; set lockstep_type"
@@ -256,7 +260,8 @@ class Player(Node):
     @staticmethod
     def _open(path: Path) -> AnyReader:
         if not (path / "metadata.yaml").is_file():
-            raise BagError(f"bag {path} has no metadata.yaml (not a bag, or a killed recording: run skillgraph-reindex)")
+            raise BagError(f"bag {path} has no metadata.yaml "
+                           f"(not a bag, or a killed recording: run skillgraph-reindex)")
         check_bag_chunks(path)  # before rosbags decompresses a chunk whole
         reader = AnyReader([path])
         try:
@@ -355,6 +360,7 @@ class Player(Node):
                 self._finish()
                 return
             if self._rate > 0:
+                assert self._bag_start_ns is not None  # the assert above: there is a message
                 due = self._play_start_ns + int((item[1] - self._bag_start_ns) / self._rate)
             else:
                 due = self._play_start_ns
@@ -389,7 +395,7 @@ class Player(Node):
         place after the stamped one before it). A recorder logs receive times, and under load
         a step's messages can be logged after the next step's: the stamps say which step is
         which. Reads the whole bag into memory (replays of runs are tens of MB)."""
-        keyed = []
+        keyed: list[tuple[int, int, tuple[Any, int, bytes]]] = []
         key = -1
         for item in items:
             k = self._step_key(item, key)
@@ -435,7 +441,8 @@ class Player(Node):
         lines = [f"played {total} messages from {self._bag_path} in {(self._end_ns - self._play_start_ns) / 1e9:.3f} s"
                  f" (then {(now - self._end_ns) / 1e9:.2f} s for the last deliveries)"]
         if self._lockstep:
-            lines.append(f"  lockstep: {self._steps} steps, {self._timeouts} timed out waiting for {self._lockstep_topic}")
+            lines.append(f"  lockstep: {self._steps} steps, "
+                         f"{self._timeouts} timed out waiting for {self._lockstep_topic}")
         lines += [f"  {t}: {n}" for t, n in sorted(self._published.items())]
         self.get_logger().info("\n".join(lines))
         self._state = "done"
@@ -456,10 +463,8 @@ class Player(Node):
         return dict(self._published)
 
     def destroy_node(self) -> None:
-        try:
+        with suppress(Exception):  # closing a reader must not hide the shutdown
             self._reader.close()
-        except Exception:  # noqa: BLE001 - closing a reader must not hide the shutdown
-            pass
         super().destroy_node()
 
 

@@ -58,9 +58,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
@@ -68,8 +68,8 @@ from std_msgs.msg import String
 
 from msgs_py.qos import COMMAND_QOS, to_rosbags_qos
 from msgs_py.topics import ALL_TOPICS, RECORDER_STATS, msg_class
-from ros_nodes.runtime.sources import MatchCounter
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.sources import MatchCounter
 from skillgraph.bags.split import MAX_CHUNK_TARGET_BYTES, SplitBagWriter
 from skillgraph.bags.trust import PUBLISHERS_KEY
 from skillgraph.errors import BagError
@@ -101,7 +101,8 @@ PARAMS = (
     Param("overwrite", False, "replace an existing bag at output (never deletes a non-bag directory)"),
     Param("include", [], "regexes (matched against the whole topic name) of topics to record; empty = all"),
     Param("exclude", list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include"),
-    Param("max_bag_size_mb", 0.0, "start a new .mcap file when the current one reaches this many MB (1e6 B); 0 = never"),
+    Param("max_bag_size_mb", 0.0,
+          "start a new .mcap file when the current one reaches this many MB (1e6 B); 0 = never"),
     Param("max_duration_s", 0.0, "start a new .mcap file when the current one spans this many seconds; 0 = never"),
     Param("chunk_size_kb", 768, f"MCAP chunk size in KiB (at most {MAX_CHUNK_TARGET_BYTES // 1024}); a SIGKILL "
                                 "loses at most the chunk in progress"),
@@ -191,7 +192,9 @@ class Recorder(Node):
         self._recordings: dict[str, _Recording] = {}
         self._matches = MatchCounter()  # publishers ever matched per topic, the short-lived ones too
         self._ignored: set[str] = set()
-        self._ros_clock = self.get_clock()  # ROS time: /clock under use_sim_time, else wall time
+        # ROS time: /clock under use_sim_time, else wall time. A Node's clock is a ROSClock
+        # (rclpy annotates get_clock() as the base Clock, which lacks ros_time_is_active).
+        self._ros_clock = cast(ROSClock, self.get_clock())
         # Without sim time ROS time is the system clock: time.time_ns() gives the same stamp
         # for ~1/20 of Clock.now()'s cost (which builds a Time object per call).
         self._sim_time = self._ros_clock.ros_time_is_active
@@ -304,7 +307,8 @@ class Recorder(Node):
                     rec.seq_gaps += seq - last - 1
                 rec.last_seq = seq
 
-        sub = self.create_subscription(cls, topic, on_message, qos, raw=True)
+        # rclpy annotates the callback as one-argument; it also takes (msg, message info)
+        sub = self.create_subscription(cls, topic, on_message, qos, raw=True)  # type: ignore[arg-type]
         self._matches.watch(self, sub, topic)
         return sub
 

@@ -21,7 +21,9 @@ epsilon / 8 published with it, so its bags are demonstrations SAC-Q can learn fr
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING
 
+import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -30,17 +32,21 @@ from msgs_py import topics as T
 from policies import SAC_Q_AGENT
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from ros_nodes.runtime.sources import SourceWatch
-from skillgraph.errors import SkillgraphError
 from sim_bridge.sacq_scenes import scene as sacq_scene
+from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng
+
+if TYPE_CHECKING:
+    from skillgraph.sacq.agent import SACQAgent
 
 PARAMS = (
     Param("policy", "sac-q", "sac-q (the agent in checkpoint) or expert (the scripted expert, epsilon-soft)"),
     Param("epsilon", 0.2, "policy:=expert: probability of a uniform action instead of the expert's (0..1)"),
     Param("scene", "stack", "the scene (stack or assembly): its expert, observation size and intentions"),
     Param("order", "", "policy:=expert, scene:=assembly: forward, reverse or spacers-first (default forward)"),
-    Param("checkpoint", "", "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
+    Param("checkpoint", "",
+          "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
     Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
     Param("greedy", False, "take the most probable action instead of sampling"),
     Param("seed", 0, "seed of the action sampling"),
@@ -76,6 +82,7 @@ class SACQActor(Node):
             scene = sacq_scene(p["scene"])
         except SkillgraphError as exc:
             raise ParameterError(f"parameter 'scene': {exc}") from exc
+        self.agent: _ExpertPolicy | SACQAgent
         if p["policy"] == "expert":
             if not 0.0 <= p["epsilon"] <= 1.0:
                 raise ParameterError(f"parameter 'epsilon' must be in [0, 1], got {p['epsilon']}")
@@ -101,12 +108,13 @@ class SACQActor(Node):
         self.intention_names = tuple(self.agent.cfg.intentions)
         self.rng = make_rng(p["seed"], "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
-        self.pending: dict[tuple[int, int], object] = {}
+        self.pending: dict[tuple[int, int], tuple[np.ndarray, int | None]] = {}  # (observation, stamp)
         self.answered: set[tuple[int, int]] = set()
         self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0, "duplicate_intentions": 0}
         self._last_action = 0
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs,
+                                 qos.reader_qos(T.SACQ_OBSERVATION))
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
                                  qos.reader_qos(T.SACQ_INTENTION))
         self.sources = SourceWatch(self, (T.SACQ_OBSERVATION, T.SACQ_INTENTION), self.counters)

@@ -34,8 +34,15 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import StartupWait, recorder_listens
-from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
-                                         steady_timer)
+from ros_nodes.runtime.node_main import (
+    Param,
+    ParameterError,
+    declare_params,
+    finish_run,
+    parse_cli,
+    run_node,
+    steady_timer,
+)
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
@@ -74,14 +81,16 @@ class SacqBridge(Node):
         self.scene = sacq_scene(self.scene_name)
         self.env = self.scene.make_env(max_steps=p["max_steps"] or None)
         self.intentions = tuple(self.env.intentions)
-        self.pub_obs = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), qos.qos_for(T.SACQ_OBSERVATION))
+        self.pub_obs = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_OBSERVATION),
+                                             qos.qos_for(T.SACQ_OBSERVATION))
         self.pub_rew = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_REWARDS), qos.qos_for(T.SACQ_REWARDS))
         # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
         self.pub_static = (self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
                            if p["static_every"] else None)
         self.sim_time_ns = 0
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action, qos.reader_qos(T.SACQ_ACTION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action,
+                                 qos.reader_qos(T.SACQ_ACTION))
         self.counters = {"steps": 0, "malformed": 0, "stale": 0, "unexpected_actions": 0, "republished": 0}
         self.sources = SourceWatch(self, (T.SACQ_ACTION,), self.counters)
         self._startup = StartupWait(self)
@@ -141,6 +150,7 @@ class SacqBridge(Node):
         if self.pub_static is not None and self.step % self.p["static_every"] == 0:
             self.pub_static.publish(convert.image_to_msg(self.env.world.static_image(), self.sim_time_ns,
                                                          "static_camera"))
+        assert self._obs is not None  # published from the first reset on
         self.pub_obs.publish(sacq_msgs.observation_to_msg(self._obs, self.episode, self.step, self.sim_time_ns,
                                                           seed=self.p["seed"] + self.episode))
         self._last_publish = time.monotonic()
@@ -184,11 +194,12 @@ class SacqBridge(Node):
     def _end_episode(self, success: bool, placed: list[str]) -> None:
         noun = self.scene.noun
         row = {"episode": self.episode, "seed": self.p["seed"] + self.episode, "steps": self.step,
-               f"{noun}_at_end": success, **{f"{k}_fired": bool(f) for k, f in zip(self.intentions, self._fired)}}
+               f"{noun}_at_end": success,
+               **{f"{k}_fired": bool(f) for k, f in zip(self.intentions, self._fired, strict=True)}}
         if self.scene_name == "assembly":
             row["placed_at_end"] = placed
         self.results.append(row)
-        fired = [k for k, f in zip(self.intentions, self._fired) if f]
+        fired = [k for k, f in zip(self.intentions, self._fired, strict=True) if f]
         self.get_logger().info(f"episode {self.episode}: {noun.upper() if success else 'not ' + noun} "
                                + (f"(placed: {placed})" if self.scene_name == "assembly" else f"(fired: {fired})"))
         self.episode += 1

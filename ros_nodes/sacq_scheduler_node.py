@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from rclpy.node import Node
@@ -23,9 +24,12 @@ from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
 from ros_nodes.runtime.sources import SourceWatch
-from skillgraph.errors import SkillgraphError
 from sim_bridge.sacq_scenes import scene as sacq_scene
+from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import make_rng
+
+if TYPE_CHECKING:
+    from skillgraph.sacq.scheduler import Scheduler
 
 PARAMS = (
     Param("mode", "main", "main (always the main task), checkpoint (the trained Boltzmann scheduler) or uniform"),
@@ -43,7 +47,7 @@ class SACQScheduler(Node):
         if p["xi"] < 1:
             raise ParameterError("parameter 'xi' must be >= 1")
         self.p = p
-        self.scheduler = None
+        self.scheduler: Scheduler | None = None  # mode:=checkpoint's
         try:
             self.intentions = sacq_scene(p["scene"]).intentions()
         except SkillgraphError as exc:
@@ -68,7 +72,8 @@ class SACQScheduler(Node):
         self.decided: set[tuple[int, int]] = set()
         self.counters = {"decisions": 0, "malformed": 0}
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs, qos.reader_qos(T.SACQ_OBSERVATION))
+        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs,
+                                 qos.reader_qos(T.SACQ_OBSERVATION))
         self.sources = SourceWatch(self, (T.SACQ_OBSERVATION,), self.counters)
 
     def _probabilities(self, history: list[int]) -> np.ndarray:
@@ -79,6 +84,7 @@ class SACQScheduler(Node):
             return probs
         if self.p["mode"] == "uniform":
             return np.full(k, 1.0 / k)
+        assert self.scheduler is not None  # mode checkpoint: loaded by __init__
         return self.scheduler.probabilities(history)
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
@@ -93,7 +99,7 @@ class SACQScheduler(Node):
             return  # not a scheduling point, or a republished observation already decided
         history = self.history.setdefault(ep, [])
         probs = self._probabilities(history)
-        choice = int(min(np.searchsorted(np.cumsum(probs), self.rng.random(), side="right"), len(probs) - 1))
+        choice = min(int(np.searchsorted(np.cumsum(probs), self.rng.random(), side="right")), len(probs) - 1)
         history.append(choice)
         self.decided.add((ep, step))
         self.pub.publish(sacq_msgs.intention_to_msg(choice, probs, ep, step, values["stamp_ns"], self.intentions))

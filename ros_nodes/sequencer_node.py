@@ -34,8 +34,15 @@ from std_msgs.msg import String
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
-from ros_nodes.runtime.node_main import (Param, ParameterError, declare_params, finish_run, parse_cli, run_node,
-                                         steady_timer)
+from ros_nodes.runtime.node_main import (
+    Param,
+    ParameterError,
+    declare_params,
+    finish_run,
+    parse_cli,
+    run_node,
+    steady_timer,
+)
 from ros_nodes.runtime.scene_judge import SceneJudge
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT

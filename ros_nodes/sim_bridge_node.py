@@ -122,9 +122,10 @@ class SimBridge(Node):
         # subscription comes first: when both commands of a step are waiting, the direct
         # spinner drains subscriptions in creation order, so the gripper value of step t
         # is set before the target of step t steps the sim.
-        self.create_subscription(Float64, T.relative(T.GRIPPER_COMMAND), self._on_gripper, qos.reader_qos(T.GRIPPER_COMMAND),
-                                 raw=True)
-        self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target, qos.reader_qos(T.POSE_TARGET), raw=True)
+        self.create_subscription(Float64, T.relative(T.GRIPPER_COMMAND), self._on_gripper,
+                                 qos.reader_qos(T.GRIPPER_COMMAND), raw=True)
+        self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target,
+                                 qos.reader_qos(T.POSE_TARGET), raw=True)
         self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
         self._contract_topics = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.SCENE_JOINTS, T.SCENE_LIGHTS, T.GRIPPER_IMAGE,
                                  T.STATIC_IMAGE, T.ROBOT_DESCRIPTION)  # what it publishes, for the recorder wait

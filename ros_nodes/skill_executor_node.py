@@ -1,10 +1,11 @@
 """skill_executor: runs the active GMM skill through GMR and publishes pose targets.
 
 For every ``/ee_pose`` (stamp t) it publishes a ``/skill/pose_target`` stamped t (and
-``/gripper/command``, a constant, with the first target and then once a second): the active skill's GMR output, or the current pose
-(hold) when no skill is active. Which skill is active comes from ``/skill/active``, and
-in lockstep from ``/sequencer/progress`` stamped t (so the skill switch happens at
-exactly the step the sequencer judged, whatever the DDS timing).
+``/gripper/command``, a constant, with the first target and then once a second): the active
+skill's GMR output, or the current pose (hold) when no skill is active. Which skill is
+active comes from ``/skill/active``, and in lockstep from ``/sequencer/progress`` stamped t
+(so the skill switch happens at exactly the step the sequencer judged, whatever the DDS
+timing).
 
 ``/skill/param_delta`` deltas go through the core's macro-step routine
 (``skillgraph.sacngmm.macro_step``, the refiner's decision schedule too): the refinement
@@ -52,7 +53,8 @@ STATUS_ON_REJECT_EVERY_S = 1.0
 GRIPPER_RESEND_STEPS = 30  # the constant gripper command, once a second of simulated time
 
 PARAMS = (
-    Param("skills_dir", "", "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
+    Param("skills_dir", "",
+          "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
     Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
     Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
     Param("macro_step", MACRO_STEP, "control steps per refinement macro-step"),
@@ -98,13 +100,14 @@ class SkillExecutor(Node):
         self.gripper_published = 0
         self.pub_target = self.create_publisher(PoseStamped, T.relative(T.POSE_TARGET), qos.qos_for(T.POSE_TARGET))
         self.pub_gripper = self.create_publisher(Float64, T.relative(T.GRIPPER_COMMAND), qos.qos_for(T.GRIPPER_COMMAND))
-        self.pub_status = self.create_publisher(DiagnosticStatus, T.relative(T.SKILL_STATUS), qos.qos_for(T.SKILL_STATUS))
+        self.pub_status = self.create_publisher(DiagnosticStatus, T.relative(T.SKILL_STATUS),
+                                                qos.qos_for(T.SKILL_STATUS))
         # Raw (CDR bytes, msgs_py.cdr): the pose is on the lockstep loop's critical path.
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE), raw=True)
         self.create_subscription(String, T.relative(T.SKILL_ACTIVE), self._on_active, qos.reader_qos(T.SKILL_ACTIVE))
         # Raw: a flood of malformed deltas is rejected from its bytes, without building messages.
-        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta, qos.reader_qos(T.PARAM_DELTA),
-                                 raw=True)
+        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta,
+                                 qos.reader_qos(T.PARAM_DELTA), raw=True)
         if p["lockstep"]:
             self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
@@ -288,6 +291,7 @@ class SkillExecutor(Node):
         spec_stamp, spec_skill, spec_target = self._speculated
         if self.current is not None:
             if spec_stamp == stamp and spec_skill is self.current:
+                assert spec_target is not None  # set with its stamp (the initial -1 is no stamp)
                 target_pos, target_quat = spec_target
                 self.counters["speculated_targets"] += 1
             else:

@@ -59,7 +59,8 @@ MATCH_WAIT_S = 5.0  # longest hold of the first decision for the delta publisher
 
 PARAMS = (
     Param("policy", "zero", "zero, or a refiner policy file"),
-    Param("skills_dir", "", "folder of the skill files, for each skill's delta size (default: the shipped policies/skills)"),
+    Param("skills_dir", "",
+          "folder of the skill files, for each skill's delta size (default: the shipped policies/skills)"),
     Param("macro_step", MACRO_STEP, "control steps per macro-step"),
     Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
     Param("seed", 0, "the run's seed, recorded in every transition"),

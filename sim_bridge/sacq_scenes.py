@@ -8,8 +8,9 @@ observation layout of their env module; each has a scripted expert.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from skillgraph.errors import SkillgraphError
 
@@ -32,7 +33,8 @@ class SacqScene:
 def _stack_env(max_steps: int | None = None, **kw):
     from sim_bridge.stacking.env import StackEnv
 
-    return StackEnv(**({} if max_steps is None else {"max_steps": max_steps}), **kw)
+    horizon: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
+    return StackEnv(**horizon, **kw)
 
 
 def _stack_expert(order: str = ""):
@@ -58,7 +60,8 @@ def _stack_intentions() -> tuple[str, ...]:
 def _assembly_env(max_steps: int | None = None, **kw):
     from sim_bridge.assembly.env import AssemblyEnv
 
-    return AssemblyEnv(**({} if max_steps is None else {"max_steps": max_steps}), **kw)
+    horizon: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
+    return AssemblyEnv(**horizon, **kw)
 
 
 def _assembly_expert(order: str = ""):

@@ -26,7 +26,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TypeVar
 
@@ -121,17 +121,16 @@ class NodeProcess:
     def send_signal(self, sig: int) -> None:
         """Send ``sig`` to the node's process group (if it still runs)."""
         if self.proc.poll() is None:
-            try:
+            with suppress(ProcessLookupError):
                 os.killpg(self.proc.pid, sig)
-            except ProcessLookupError:
-                pass
 
     def wait(self, timeout: float) -> int:
         """Exit code, waiting at most ``timeout`` s (TimeoutError with the node's output)."""
         try:
             return self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            raise TimeoutError(f"{self.name} did not exit within {timeout:g} s; output:\n{self.output()[-3000:]}") from None
+            raise TimeoutError(
+                f"{self.name} did not exit within {timeout:g} s; output:\n{self.output()[-3000:]}") from None
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT_S) -> int:
         """Send ``sig``, wait up to ``timeout`` s, SIGKILL the group if needed; the exit code.
@@ -151,19 +150,15 @@ class NodeProcess:
     def kill(self) -> None:
         """SIGKILL the whole process group and reap the node."""
         self.send_signal(signal.SIGKILL)
-        try:
+        with suppress(ProcessLookupError, PermissionError):
             os.killpg(self.proc.pid, signal.SIGKILL)  # children left after the leader exited
-        except (ProcessLookupError, PermissionError):
-            pass
         self.proc.wait(timeout=STOP_TIMEOUT_S)
         self._log.close()
 
     def _reap_group(self) -> None:
         # Children of the node (none today) must not outlive it.
-        try:
+        with suppress(ProcessLookupError, PermissionError):
             os.killpg(self.proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
         if not self._log.closed:
             self._log.close()
 
@@ -182,10 +177,8 @@ class RosDomain:
         """Start ``cmd`` (``cmd[0]`` may be a console script name) in this domain."""
         cmd = list(cmd)
         if os.sep not in cmd[0]:
-            try:
+            with suppress(FileNotFoundError):
                 cmd[0] = script(cmd[0])
-            except FileNotFoundError:
-                pass
         name = name or f"{Path(cmd[0]).name}-{len(self.processes)}"
         proc = NodeProcess(cmd, {**self.env, **(env or {})}, self.log_dir, name)
         self.processes.append(proc)
@@ -209,10 +202,8 @@ class RosDomain:
             p.send_signal(signal.SIGINT)
         deadline = time.monotonic() + STOP_TIMEOUT_S
         for p in self.processes:
-            try:
+            with suppress(subprocess.TimeoutExpired):
                 p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
             if p.poll() is None:
                 p.kill()
             else:

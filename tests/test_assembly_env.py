@@ -76,7 +76,7 @@ def test_geometry_and_intentions():
     assert PARTS["spacer_a"].seat_z_m == pytest.approx(PLATE_TOP_Z_M)
     assert PARTS["gear_a"].seat_z_m == pytest.approx(PLATE_TOP_Z_M + PARTS["spacer_a"].height_m)
     top = PARTS["gear_a"].seat_z_m + PARTS["gear_a"].height_m
-    assert SHAFT_TOP_Z_M > top, "the shaft sticks out of a seated gear, so a bore engages before release"
+    assert top < SHAFT_TOP_Z_M, "the shaft sticks out of a seated gear, so a bore engages before release"
     for spec in PARTS.values():  # the Panda's 8 cm gripper closes on every part
         assert 0.02 < 2 * spec.outer_apothem_m < 0.075
     assert len(INTENTIONS) == 3 * len(PART_NAMES) + 1 and INTENTIONS[MAIN_INDEX] == "assemble"
@@ -305,7 +305,7 @@ def test_expert_assembles_in_two_valid_orders(env, order):
     obs, info = env.reset(seed=7)
     assert info["rewards"].sum() == 0.0
     placed_order, fired = [], np.zeros(len(INTENTIONS))
-    for t in range(env.max_steps):
+    for t in range(env.max_steps):  # noqa: B007 - t is read after the loop, in the failure message
         obs, reward, _, _, info = env.step(expert.act(obs))
         fired = np.maximum(fired, info["rewards"])
         placed_order += [n for n in info["placed"] if n not in placed_order]

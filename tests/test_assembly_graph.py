@@ -97,7 +97,8 @@ def test_trainer_learns_from_the_assembly_bag(assembly_run, tmp_path):
     assert summary["eval_protocol"]["intentions"] == ["assemble"], "only the main head is evaluated"
     rows = (mixed / "eval_parts.csv").read_text().splitlines()
     assert rows[0] == "env_steps,intention,part,placed_at_end_rate"
-    assert {r.split(",")[2] for r in rows[1:]} == set(PART_NAMES) and {r.split(",")[0] for r in rows[1:]} == {"0", "240"}
+    assert ({r.split(",")[2] for r in rows[1:]} == set(PART_NAMES)
+            and {r.split(",")[0] for r in rows[1:]} == {"0", "240"})
 
 
 def test_a_bag_of_one_scene_is_refused_for_the_other(assembly_run, tmp_path, capsys):

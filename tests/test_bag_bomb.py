@@ -68,7 +68,7 @@ def _run_measured(name: str, *args: str) -> tuple[int, str, str, int]:
     return rc, res.stdout, res.stderr, peak_kb
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compressed_zeros(compression: str, size_b: int) -> bytes:
     """``size_b`` zero bytes as one zstd or lz4 frame, compressed piece by piece (never all in memory)."""
     pieces = [_PIECE] * (size_b // len(_PIECE)) + [bytes(size_b % len(_PIECE))]

@@ -1,4 +1,5 @@
-"""skillgraph.bags.rosbag and .demo: bags written with BagWriter read back with read_bag, read_demo, mcap and rosbags."""
+"""skillgraph.bags.rosbag and .demo: bags written with BagWriter read back with read_bag, read_demo, mcap and
+rosbags."""
 
 from __future__ import annotations
 
@@ -236,9 +237,8 @@ def test_read_demo_count_mismatch(tmp_path: Path) -> None:
 
 def test_existing_output_refused(small_bag: Path) -> None:
     before = (small_bag / "small.mcap").read_bytes()
-    with pytest.raises(OutputExistsError, match="overwrite=True"):
-        with BagWriter(small_bag):
-            pass
+    with pytest.raises(OutputExistsError, match="overwrite=True"), BagWriter(small_bag):
+        pass
     assert (small_bag / "small.mcap").read_bytes() == before
 
 
@@ -247,7 +247,8 @@ def test_overwrite_replaces_bag(small_bag: Path) -> None:
         _register(bag, T.CLOCK)
         bag.write(T.CLOCK, 1, cv.to_cdr(cv.clock_to_msg(1)))
     assert {t: len(v) for t, v in read_bag(small_bag).items()} == {T.CLOCK: 1}
-    assert bag_custom_data(small_bag) == {"skillgraph.writer": "skillgraph BagWriter"}  # never empty: rosbags writes {} as null
+    # never empty: rosbags writes {} as null
+    assert bag_custom_data(small_bag) == {"skillgraph.writer": "skillgraph BagWriter"}
 
 
 def test_overwrite_replaces_interrupted_bag(tmp_path: Path) -> None:
@@ -275,13 +276,12 @@ def test_overwrite_refuses_non_bag(tmp_path: Path) -> None:
 
 def test_exception_inside_with_block_still_leaves_complete_bag(tmp_path: Path) -> None:
     path = tmp_path / "crash"
-    with pytest.raises(RuntimeError, match="boom"):
-        with BagWriter(path) as bag:
-            _register(bag, T.CLOCK)
-            for i in range(3):
-                bag.write(T.CLOCK, i, cv.to_cdr(cv.clock_to_msg(i)))
-            bag.set_metadata("status", "crashed")
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), BagWriter(path) as bag:
+        _register(bag, T.CLOCK)
+        for i in range(3):
+            bag.write(T.CLOCK, i, cv.to_cdr(cv.clock_to_msg(i)))
+        bag.set_metadata("status", "crashed")
+        raise RuntimeError("boom")
     assert [s for s, _ in read_bag(path)[T.CLOCK]] == [0, 1, 2]
     assert bag_custom_data(path) == {"status": "crashed"}
 

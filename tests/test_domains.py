@@ -77,9 +77,8 @@ def test_every_id_can_be_held_once_and_then_there_is_none(tmp_path: Path) -> Non
     try:
         assert all(isinstance(r, DomainReservation) for r in reservations)
         assert [try_reserve(i, tmp_path) for i in IDS] == [None] * len(IDS)
-        with pytest.raises(DomainError, match="every ROS domain id"):
-            with reserve_domain_id(IDS, tmp_path):
-                pass
+        with pytest.raises(DomainError, match="every ROS domain id"), reserve_domain_id(IDS, tmp_path):
+            pass
     finally:
         for r in reservations:
             if r is not None:
@@ -90,9 +89,8 @@ def test_the_lock_is_released_when_the_block_ends(tmp_path: Path) -> None:
     with reserve_domain_id(IDS, tmp_path) as domain_id:
         assert not _free(domain_id, tmp_path)
     assert _free(domain_id, tmp_path)
-    with pytest.raises(RuntimeError, match="boom"):
-        with reserve_domain_id(IDS, tmp_path) as domain_id:
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), reserve_domain_id(IDS, tmp_path) as domain_id:
+        raise RuntimeError("boom")
     assert _free(domain_id, tmp_path)
 
 

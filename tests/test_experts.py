@@ -48,7 +48,7 @@ def test_expert_success_rate(world, skill):
 
 def _same_frames(a, b) -> None:
     assert len(a) == len(b)
-    for fa, fb in zip(a, b):
+    for fa, fb in zip(a, b, strict=True):
         assert fa.t_ns == fb.t_ns and fa.scene == fb.scene and fa.gripper_command_m == fb.gripper_command_m
         for name in ("ee_position", "ee_quat_xyzw", "joint_position", "joint_velocity", "pose_target"):
             np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name))
@@ -136,7 +136,7 @@ def test_wide_starts_are_clear_of_the_desk_and_cover_more_than_the_ssp_box(world
     # In PyBullet: reset there in a random scene and no moving link of the robot touches the
     # desk (its base link stands on the table).
     p = world._p  # the physics client, to ask it for contacts
-    for (position, quat), seed in zip(starts[:20], range(20)):
+    for (position, quat), seed in zip(starts[:20], range(20), strict=True):
         world.reset(position, quat, scene=random_scene(make_rng(seed)))
         touching = [c for c in p.getClosestPoints(world.robot.body, world.desk, 0.0) if c[3] != -1]
         assert not touching, (position, touching[:1])

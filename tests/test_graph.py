@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -19,9 +20,9 @@ from msgs_py import topics as T
 from ros_helpers import pids_in_domain, reserve_domain_id, ros_domain  # noqa: F401 - ros_domain is a fixture
 from ros_nodes.cli import launcher
 from ros_nodes.cli.evaluate import load_skills
-from skillgraph.errors import BagError
 from sim_bridge.tabletop.skill_rollout import run_task as run_task_in_process
 from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.errors import BagError
 from skillgraph.skills.refinement import N_FIELDS
 
 pytestmark = pytest.mark.slow  # separate node processes on DDS
@@ -369,7 +370,7 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
         assert (last.terminated, last.truncated, last.reward) == (
             (True, False, 10.0) if skill["success"] else (False, True, 0.0))
         assert last.control_steps == skill["steps"]
-        for a, b in zip(mine, mine[1:]):  # each next observation is the next decision's observation
+        for a, b in itertools.pairwise(mine):  # each next observation is the next decision's observation
             assert not (a.terminated or a.truncated) and a.reward == 0.0
             np.testing.assert_array_equal(a.next_ee_pose, b.ee_pose)
             np.testing.assert_array_equal(a.next_image, b.image)
@@ -391,7 +392,8 @@ def test_a_trained_agent_refines_on_the_graph(tmp_path):
 
 
 def _copy_bag(src: Path, dst: Path, double: str = "", publishers: dict | None = None) -> None:
-    """``src`` rewritten to ``dst``, raw: the first message of ``double`` twice, ``publishers`` as the recorder's count."""
+    """``src`` rewritten to ``dst``, raw: the first message of ``double`` twice, ``publishers`` as the recorder's
+    count."""
     from rosbags.rosbag2 import Reader
 
     from skillgraph.bags.rosbag import BagWriter
@@ -462,8 +464,10 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
         parsed = skill_msgs.cdr_to_delta(serialize_message(skill_msgs.delta_to_msg("B'", delta, 99)))
         assert (parsed.skill_id, parsed.stamp_ns) == ("B'", 99) and np.array_equal(parsed.delta, delta)
     deserialize_message(serialize_message(skill_msgs.delta_to_msg("A", np.zeros(10), 0)), Float64MultiArray)
-    for bad in (b"", b"\x00\x01\x00\x00", cdr.pose_cdr([0, 0, 0], [0, 0, 0, 1], 1, "x")[:30], b"\x00\x01\x00\x00" + b"\xff" * 40):
-        for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr, skill_msgs.cdr_to_progress, skill_msgs.cdr_to_delta):
+    for bad in (b"", b"\x00\x01\x00\x00", cdr.pose_cdr([0, 0, 0], [0, 0, 0, 1], 1, "x")[:30],
+                b"\x00\x01\x00\x00" + b"\xff" * 40):
+        for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr, skill_msgs.cdr_to_progress,
+                      skill_msgs.cdr_to_delta):
             with pytest.raises(convert.ConversionError):
                 parse(bad)
     with pytest.raises(convert.ConversionError):
@@ -486,7 +490,7 @@ def test_two_namespaced_graphs_share_a_domain_without_mixing(ros_domain, tmp_pat
         seqs[ns] = ros_domain.start_node(
             ["skillgraph-sequencer", "--ros-args", *remap, "-p", "task:=D", "-p", "expected_subscribers:=1",
              "-p", "expected_nodes:=['skill_executor']", "-p", f"result_path:={tmp_path / ns}.json"], name=f"seq-{ns}")
-    for ns, proc in seqs.items():
+    for proc in seqs.values():
         assert proc.wait(120) == 0, proc.output()[-2000:]
     world = TabletopWorld()
     try:

@@ -287,8 +287,9 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
     from msgs_py import cdr
     from sim_bridge.tabletop.layout import SCENE_JOINTS
 
-    seq = ros_domain.start_node(["skillgraph-sequencer", "--ros-args", "-p", "task:=A", "-p", "expected_subscribers:=1"],
-                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    seq = ros_domain.start_node(
+        ["skillgraph-sequencer", "--ros-args", "-p", "task:=A", "-p", "expected_subscribers:=1"],
+        env={faults.REPORT_DIR_ENV: str(tmp_path)})
     good = np.zeros(len(SCENE_JOINTS))
     with ros_domain.context() as ros:
         node = ros.node("probe")
@@ -311,7 +312,7 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
             pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t + 1000 * 10**9))  # far ahead
             pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t))
             lights(t)
-            ros.spin_until(lambda: len(progress) > step, 10, f"the progress of step {step}")
+            ros.spin_until(lambda step=step: len(progress) > step, 10, f"the progress of step {step}")
     assert seq.stop() == 0
     stamps = [skill_msgs.msg_to_progress(m).stamp_ns for m in progress]
     assert stamps == [0, STEP_NS, 2 * STEP_NS], stamps

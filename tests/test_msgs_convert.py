@@ -54,7 +54,8 @@ def test_qos_classes() -> None:
     s = qos_for(T.STATIC_IMAGE)
     assert (s.reliability, s.durability, s.depth) == (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 5)
     state = qos_for(T.EE_POSE)  # a lockstep step: must not be dropped
-    assert (state.reliability, state.durability, state.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 100)
+    assert (state.reliability, state.durability, state.depth) == (
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 100)
     latched = qos_for(T.SKILL_ACTIVE)
     assert (latched.reliability, latched.durability, latched.depth) == (
         ReliabilityPolicy.RELIABLE,

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -135,10 +136,8 @@ def _wait_subscribed(ros: Any, pubs: dict[str, Any], rec: Any, stats: StatsProbe
                 if time.monotonic() > deadline:
                     raise TimeoutError(f"no best-effort warm-up message on {topic} reached the recorder")
                 pubs[topic].publish(msg)
-                try:  # one at a time, so the count is exact
-                    ros.spin_until(lambda t=topic: stats.received(t) > before, 0.5, "warm-up")
-                except TimeoutError:
-                    pass
+                with suppress(TimeoutError):  # one at a time, so the count is exact
+                    ros.spin_until(lambda t=topic, b=before: stats.received(t) > b, 0.5, "warm-up")
             stats.base[topic] = stats.received(topic) - before
     except TimeoutError as exc:
         raise AssertionError(f"{exc}\nrecorder output:\n{rec.output()}") from None
@@ -223,8 +222,8 @@ def test_record_layouts_match_the_mcap_library() -> None:
     packed = rec.MESSAGE_HEAD.pack(rec.Opcode.MESSAGE, rec.record_length(rec.MESSAGE_HEAD, len(data)), 3, 0, 7, 7)
     assert packed + data == mcap_bytes(Message(channel_id=3, sequence=0, log_time=7, publish_time=7, data=data))
     pairs = rec.UINT64.pack(7) + rec.UINT64.pack(0)
-    packed = rec.MESSAGE_INDEX_HEAD.pack(rec.Opcode.MESSAGE_INDEX, rec.record_length(rec.MESSAGE_INDEX_HEAD, len(pairs)),
-                                         3, len(pairs))
+    packed = rec.MESSAGE_INDEX_HEAD.pack(rec.Opcode.MESSAGE_INDEX,
+                                         rec.record_length(rec.MESSAGE_INDEX_HEAD, len(pairs)), 3, len(pairs))
     assert packed + pairs == mcap_bytes(MessageIndex(channel_id=3, records=[(7, 0)]))
     head = rec.FOOTER_HEAD.pack(rec.Opcode.FOOTER, rec.record_length(rec.FOOTER_HEAD, rec.UINT32.size), 100, 200)
     assert head + rec.UINT32.pack(99) == mcap_bytes(Footer(summary_start=100, summary_offset_start=200, summary_crc=99))

@@ -58,7 +58,7 @@ def test_target_networks_trail_the_critic_by_tau():
         buf.add([rng.uniform()], [rng.uniform(-1, 1)], 1.0, [rng.uniform()], False, False)
     before_t = [p.clone() for p in agent.critic_target.parameters()]
     agent.update(buf.sample(32, rng))
-    for p, pt, b in zip(agent.critic.parameters(), agent.critic_target.parameters(), before_t):
+    for p, pt, b in zip(agent.critic.parameters(), agent.critic_target.parameters(), before_t, strict=True):
         torch.testing.assert_close(pt, 0.9 * b + 0.1 * p)
 
 
@@ -147,5 +147,5 @@ def test_non_finite_input_is_refused():
     before = [p.clone() for p in agent.critic.parameters()]
     with pytest.raises(NonFiniteError, match="critic_loss"):
         agent.update(batch)
-    for p, b in zip(agent.critic.parameters(), before):
+    for p, b in zip(agent.critic.parameters(), before, strict=True):
         torch.testing.assert_close(p, b)

@@ -298,7 +298,7 @@ def test_window_states_put_each_next_state_after_its_step():
 # -- Agent ---------------------------------------------------------------------------------
 def _filled_replay(cfg: SACQConfig, rng) -> TrajectoryReplay:
     rp = TrajectoryReplay(1000, cfg.obs_dim, K, N_ACTIONS)
-    for e in range(4):
+    for _ in range(4):
         t = 30
         states = rng.normal(size=(t + 1, cfg.obs_dim))
         rp.add_trajectory(states[:-1], rng.integers(0, N_ACTIONS, t), rng.uniform(0.1, 1, t),
@@ -351,7 +351,7 @@ def test_act_probabilities_and_non_finite_losses():
     before = [x.clone() for x in agent.critic.parameters()]
     with pytest.raises(NonFiniteError, match="critic_loss"):
         agent.update(batch)
-    assert all(torch.equal(x, y) for x, y in zip(before, agent.critic.parameters()))  # not applied
+    assert all(torch.equal(x, y) for x, y in zip(before, agent.critic.parameters(), strict=True))  # not applied
 
 
 def test_critic_targets_are_clamped_to_the_range_of_0_1_returns():
@@ -432,7 +432,7 @@ def test_auxiliary_intentions_carry_sac_q_to_the_main_reward_where_main_only_fai
 @pytest.mark.slow  # a training run
 def test_train_sacq_writes_logs_curve_and_a_loadable_checkpoint(tmp_path):
     cfg = chain_cfg(method="sac-u", learning_starts=60)
-    s = train_sacq(cfg, lambda: ChainEnv(), 200, tmp_path, eval_every=100, eval_episodes=2, progress=False)
+    train_sacq(cfg, lambda: ChainEnv(), 200, tmp_path, eval_every=100, eval_episodes=2, progress=False)
     for name in ("log.csv", "eval.csv", "summary.json", "curve.png", "agent/weights.pt", "agent/config.json",
                  "agent/scheduler.json"):
         assert (tmp_path / name).stat().st_size > 0, name

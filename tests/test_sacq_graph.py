@@ -77,7 +77,8 @@ def test_bag_trajectories_equal_the_environment_and_carry_behaviour_probabilitie
     assert got.dropped_partial == 0 and [t.episode for t in got.trajectories] == [0, 1]
     agent = SACQAgent.load(tiny_checkpoint)
     intentions = {(v["episode"], v["step"]): INTENTIONS.index(v["name"]) for v, _ in
-                  (parse_record(m, "intention") for _, m in read_bag(stack_run.bag, [T.SACQ_INTENTION])[T.SACQ_INTENTION])}
+                  (parse_record(m, "intention")
+                   for _, m in read_bag(stack_run.bag, [T.SACQ_INTENTION])[T.SACQ_INTENTION])}
     env = StackEnv(max_steps=STEPS)
     try:
         for tr in got.trajectories:
@@ -259,7 +260,7 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain, scene):
         assert not rewards  # nothing was executed
         for step in range(2):  # the loop goes on with good actions
             pub.publish(sacq_msgs.action_to_msg(4, 1.0, 0, 0, step))
-            ros.spin_until(lambda: len(rewards) > step, 10, f"rewards of step {step}")
+            ros.spin_until(lambda step=step: len(rewards) > step, 10, f"rewards of step {step}")
         values, _ = parse_record(rewards[-1], "rewards", len(intentions), intentions)
         assert values["truncated"] and values["step"] == 1
     assert bridge.wait(30) == 0

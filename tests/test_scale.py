@@ -97,13 +97,14 @@ def test_a_dead_worker_is_replaced_and_its_job_run_again():
 
 def test_an_unreachable_cluster_fails_fast_and_names_the_address():
     t0 = time.monotonic()
-    with pytest.raises(EngineError, match=r"10\.255\.255\.1:6379"):
-        with job_pool("ray", 1, address="10.255.255.1:6379", connect_timeout_s=2.0):
-            pass
+    with (
+        pytest.raises(EngineError, match=r"10\.255\.255\.1:6379"),
+        job_pool("ray", 1, address="10.255.255.1:6379", connect_timeout_s=2.0),
+    ):
+        pass
     assert time.monotonic() - t0 < 30
-    with pytest.raises(EngineError, match="127.0.0.1:1 does not answer"):
-        with job_pool("ray", 1, address="127.0.0.1:1"):
-            pass
+    with pytest.raises(EngineError, match="127.0.0.1:1 does not answer"), job_pool("ray", 1, address="127.0.0.1:1"):
+        pass
 
 
 def test_the_eval_cli_refuses_bad_engine_options(capsys):
@@ -142,7 +143,7 @@ def _same_episodes(a, b) -> None:
     import numpy as np
 
     assert [e.job for e in a] == [e.job for e in b]
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         assert x.schedule == y.schedule and x.success == y.success
         for name in x.steps:
             np.testing.assert_array_equal(x.steps[name], y.steps[name], err_msg=f"episode {x.job.index}: {name}")
@@ -174,7 +175,8 @@ def _train(tmp_path: Path, name: str, *extra: str) -> tuple[int, list[dict]]:
                                       "--learning-starts", "120", "--eval-every", "240", "--eval-episodes", "1",
                                       "--no-progress", "--out", str(tmp_path / name), *extra])
     rc = args.func(args)
-    rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(open(tmp_path / name / "log.csv"))]
+    with open(tmp_path / name / "log.csv") as f:
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
     return rc, rows
 
 
@@ -217,7 +219,7 @@ def test_bags_read_on_ray_workers_equal_those_read_here(tmp_path):
     with job_pool("ray", 2) as pool:
         there, dropped_there = read_many(bags, pool=pool)
     assert dropped_here == dropped_there and len(here) == len(there) == 200
-    for a, b in zip(here, there):
+    for a, b in zip(here, there, strict=True):
         assert (a.bag, a.episode, a.seed) == (b.bag, b.episode, b.seed)
         for name in ("obs", "actions", "behaviour_probs", "intentions", "rewards", "terminated", "truncated"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
@@ -248,7 +250,8 @@ def test_ssp_on_ray_actors_equals_ssp_on_async_vector_env_and_on_a_two_node_clus
         trainer = train.ssp_trainer(cfg, SKILLS_DIR, tmp_path / name, workers=2, capacity=64, **engine)
         summary = trainer.run(30, save_every=1000)
         assert summary["decisions"] == 30 and summary["stopped"] is None
-        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(open(tmp_path / name / "log.csv"))]
+        with open(tmp_path / name / "log.csv") as f:
+            rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
         return rows, trainer.replay.flat.contents()
 
     local_rows, local_replay = run("local")

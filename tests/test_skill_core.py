@@ -233,7 +233,7 @@ def test_a_graph_runs_bag_is_fitted_by_the_stretches_of_the_skill_asked_for(tmp_
     runs = tmp_path / "runs"
     runs.mkdir()
     graph = [_graph_bag(runs / f"run{i}", [("A", read_demo(a)), ("B", read_demo(b))])
-             for i, (a, b) in enumerate(zip(a_bags, b_bags))]
+             for i, (a, b) in enumerate(zip(a_bags, b_bags, strict=True))]
     assert read_demo(graph[0]).skills_run() == ["A", "B"]
     fit = dict(n_components=2, init="kmeans", max_iter=30)
     from_graph, _ = fit_skill(graph, "A", **fit)

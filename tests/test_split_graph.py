@@ -57,7 +57,7 @@ def test_two_launchers_run_one_graph_in_a_shared_domain(tmp_path):
         if parts[0].returncode == 0:
             break
         assert "graph not connected after" in outs[0], "\n----\n".join(outs)  # only the monitor's miss
-    for p, out in zip(parts, outs):
+    for p, out in zip(parts, outs, strict=True):
         assert p.returncode == 0, "\n----\n".join(outs)
         assert "task A: 1/1 skills completed" in out and "graph connected: 3 nodes" in out, out
     assert "joining sequencer, skill_executor started elsewhere" in outs[0]
@@ -69,9 +69,11 @@ def test_two_launchers_run_one_graph_in_a_shared_domain(tmp_path):
 
 
 def test_a_part_cannot_join_a_domain_a_whole_run_holds(tmp_path):
-    with reserve_domain_id() as domain:
-        with pytest.raises(DomainError, match=f"ROS domain {domain} is reserved by a whole-graph"):
-            run_task("A", only=["sim_bridge"], join_domain=domain, out=tmp_path, images=False, log=lambda *a: None)
+    with (
+        reserve_domain_id() as domain,
+        pytest.raises(DomainError, match=f"ROS domain {domain} is reserved by a whole-graph"),
+    ):
+        run_task("A", only=["sim_bridge"], join_domain=domain, out=tmp_path, images=False, log=lambda *a: None)
 
 
 @pytest.mark.parametrize("argv, msg", [

@@ -263,7 +263,7 @@ def test_expert_stacks_and_auxiliary_rewards_fire(env):
         obs, info = env.reset(seed=seed)
         assert info["rewards"].tolist() == [0.0] * len(INTENTIONS)
         history = []
-        for t in range(60):
+        for t in range(60):  # noqa: B007 - t is read after the loop, in the assertions
             obs, reward, terminated, truncated, info = env.step(expert.act(obs))
             history.append(info["rewards"])
             if info["success"]:

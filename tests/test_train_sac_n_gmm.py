@@ -33,7 +33,8 @@ def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
     summary = train.train(tiny(), 40, tmp_path, SKILLS_DIR, save_every=25, progress=False)
     assert summary["decisions"] == 40 and summary["stopped"] is None
     assert summary["versions"]["torch"]
-    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    with open(tmp_path / "log.csv") as f:
+        rows = list(csv.DictReader(f))
     assert len(rows) == summary["episodes_finished"] and all(int(r["control_steps"]) <= 128 for r in rows)
     assert (tmp_path / "curve.png").stat().st_size > 1000
     agent = SACNGMMAgent.load(tmp_path / "agent")
@@ -87,7 +88,8 @@ def test_chained_ssp_run_logs_which_skill_ran_first(tmp_path):
     "" where the prefix failed and the SSP start was used); the summary counts them."""
     trainer = train.ssp_trainer(tiny(), SKILLS_DIR, tmp_path, workers=1, capacity=100, chain_prob=1.0)
     summary = trainer.run(30, save_every=100)
-    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    with open(tmp_path / "log.csv") as f:
+        rows = list(csv.DictReader(f))
     assert rows and summary["chain_starts"] == 1.0
     assert all(r["prev_skill"] != r["skill"] for r in rows)
     env = RefineEnv(load_skills(SKILLS_DIR), chain_prob=1.0)  # each row's start comes back from its seed
@@ -207,7 +209,8 @@ def test_the_core_loop_runs_any_vector_env_and_its_bag_gives_back_its_buffer(tmp
     assert summary["episodes_finished"] == 4 and summary["sac_updates"] == 2 * 4  # steps 3..6, two workers each
     assert list(summary)[:3] == ["algorithm", "mode", "chain_starts"]
     assert [p.decisions for p in seen] == [2, 4, 6, 8, 10, 12] and seen[-1].success_rate == 0.5
-    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    with open(tmp_path / "run" / "log.csv") as f:
+        rows = list(csv.DictReader(f))
     assert [(r["episode"], r["env"], r["decision"]) for r in rows] == [
         ("0", "0", "5"), ("1", "1", "6"), ("2", "0", "11"), ("3", "1", "12")]
     offline = SSPTrainer(tiny(learning_starts=4), skills, tmp_path / "offline", capacity=32)

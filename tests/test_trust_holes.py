@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+from contextlib import suppress
 from pathlib import Path
 
 import pytest
@@ -318,10 +319,8 @@ def test_a_sigkilled_launcher_leaves_a_complete_bag(tmp_path):
 
 
 def _kill_quietly(pid: int, sig: int) -> None:
-    try:
+    with suppress(ProcessLookupError):
         os.kill(pid, sig)
-    except ProcessLookupError:
-        pass
 
 
 def _children(pid: int) -> list[int]:

@@ -29,11 +29,13 @@ def _bag(tmp_path, encoding: str = "rgb8", progress: bool = True):
     with BagWriter(bag) as w:
         w.add_topic(T.STATIC_IMAGE, T.TOPIC_TYPES[T.STATIC_IMAGE], qos.offered_qos(T.STATIC_IMAGE))
         if progress:
-            w.add_topic(T.SEQUENCER_PROGRESS, T.TOPIC_TYPES[T.SEQUENCER_PROGRESS], qos.offered_qos(T.SEQUENCER_PROGRESS))
+            w.add_topic(T.SEQUENCER_PROGRESS, T.TOPIC_TYPES[T.SEQUENCER_PROGRESS],
+                        qos.offered_qos(T.SEQUENCER_PROGRESS))
         for i in range(N):
             stamp = 1_000_000 * (i + 1)
             if progress and i in (0, 6):  # skill A from step 0, skill B from frame 6 on (A succeeded)
-                p = Progress(stamp, "A" if i == 0 else "B", 0 if i == 0 else 1, 0, "running", "" if i == 0 else "A:success")
+                p = Progress(stamp, "A" if i == 0 else "B", 0 if i == 0 else 1, 0, "running",
+                             "" if i == 0 else "A:success")
                 w.write(T.SEQUENCER_PROGRESS, stamp, progress_to_cdr(p, "AB"))
             msg = convert.image_to_msg(_frame(i), stamp, "static_camera")
             msg.encoding = encoding

@@ -90,7 +90,7 @@ def test_rollout_messages_serialise_as_the_rclpy_ones(topic: str) -> None:
     assert len(ours) == len(rclpy_cdr)
     # Byte for byte, but for alignment padding: Fast CDR leaves whatever was in its buffer
     # there (it differs run to run), rosbags writes zeros. Readers skip padding.
-    assert all(o == 0 for o, r in zip(ours, rclpy_cdr) if o != r)
+    assert all(o == 0 for o, r in zip(ours, rclpy_cdr, strict=True) if o != r)
     assert bytes(typestore().serialize_cdr(typestore().deserialize_cdr(rclpy_cdr, typ), typ)) == ours
     # ... and rclpy reads our bytes back as the very message it built.
     assert convert.from_cdr(ours, typ) == theirs

@@ -106,6 +106,7 @@ def write_demo_bag(path: Path, result: EpisodeResult, overwrite: bool = False,
             bag.write(T.POSE_TARGET, t, convert.to_cdr(convert.pose_to_msg(
                 f.pose_target[:3], f.pose_target[3:], t, BASE_FRAME)))
             if with_images:
+                assert f.image is not None  # an episode's frames all have an image or none has
                 bag.write(T.GRIPPER_IMAGE, t, convert.to_cdr(convert.image_to_msg(f.image, t, CAMERA_FRAME)))
         meta = {
             "skill": result.skill,

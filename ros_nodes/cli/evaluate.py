@@ -51,8 +51,13 @@ from ros_nodes.cli.engine_args import add_engine_arguments
 from sim_bridge.tabletop.expert_rollout import MAX_EXPERT_STEPS
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
 from sim_bridge.tabletop.skills import SSP_REGION
-from sim_bridge.tabletop.transition_trials import (SAME_START_TOL, pair_key, parse_pair, run_transition_trial,
-                                                   summarize_pairs)
+from sim_bridge.tabletop.transition_trials import (
+    SAME_START_TOL,
+    pair_key,
+    parse_pair,
+    run_transition_trial,
+    summarize_pairs,
+)
 from sim_bridge.tabletop.transitions import TRANSITION_PAIRS
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.errors import SkillgraphError
@@ -106,7 +111,8 @@ def _hook_for(index: int) -> RefinerHook | None:
 def _skill_job(skill_id: str, seeds: list[int], agent: int) -> tuple[str, list[dict]]:
     runs = skill_success_rate(_worker["world"], _worker["skills"][skill_id], seeds, _worker["max_steps"],
                               hook=_hook_for(agent))
-    return skill_id, [{"seed": s, "agent": agent, "success": r.success, "steps": r.steps} for s, r in zip(seeds, runs)]
+    return skill_id, [{"seed": s, "agent": agent, "success": r.success, "steps": r.steps}
+                      for s, r in zip(seeds, runs, strict=True)]
 
 
 def _task_job(task: str, seed_set: int, seeds: list[int]) -> tuple[str, int, list[dict]]:
@@ -115,7 +121,8 @@ def _task_job(task: str, seed_set: int, seeds: list[int]) -> tuple[str, int, lis
         # Seed set i runs with the agent of training seed i (the paper's "x 2 seeds").
         run = run_task(_worker["world"], task, _worker["skills"], seed, _worker["max_steps"],
                        hook=_hook_for(seed_set))
-        out.append({"seed": seed, "completed": run.completed, "skills": [[r.skill, r.success, r.steps] for r in run.runs]})
+        out.append({"seed": seed, "completed": run.completed,
+                    "skills": [[r.skill, r.success, r.steps] for r in run.runs]})
     return task, seed_set, out
 
 
@@ -143,7 +150,8 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
         raise SkillgraphError("--agents is required for sac-n-gmm / n-sac-gmm and meaningless for n-gmm")
     for a in agents:  # fail fast here too: a bad checkpoint names itself before any worker starts
         load_policy(a, skills)
-    jobs = []
+    # ("skill", skill id, seeds, agent) and ("task", task, seed set, seeds)
+    jobs: list[tuple[str, str, list[int], int] | tuple[str, str, int, list[int]]] = []
     for s in SKILLS:
         seeds = list(range(SKILL_SEED_BASE, SKILL_SEED_BASE + skill_trials))
         for agent in range(max(1, len(agents))):
@@ -352,7 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task-trials", type=int, default=50, help="trials per task and seed (default 50)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="evaluation seed sets (default 0 1)")
     p.add_argument("--tasks", nargs="+", default=list(EVAL_TASKS), help="task strings (default: the paper's 8)")
-    p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT, help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
+    p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT,
+                   help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
     add_engine_arguments(p, os.cpu_count() or 1, "processes, or Ray actors with --engine ray (default: all cores "
                                                   "here)")
     p.add_argument("--agents", nargs="+", default=None,
@@ -393,7 +402,7 @@ def compare(paths: list[Path], out: Path) -> int:
     # Two results of one policy (the paper's recipe and a variant, both "sac-n-gmm") would be
     # one series: name those by their folder instead.
     names = [r.get("label") or r["policy"] for r in results]
-    for p, r, name in zip(paths, results, names):
+    for p, r, name in zip(paths, results, names, strict=True):
         if names.count(name) > 1:
             r["label"] = (p if p.is_dir() else p.parent).name
     names = [r.get("label") or r["policy"] for r in results]
@@ -407,8 +416,8 @@ def compare(paths: list[Path], out: Path) -> int:
     w = max(14, *(len(n) + 2 for n in names))
     print(f"{'task':<12}" + "".join(f"{n:>{w}}" for n in names))
     for t in tasks:
-        print(f"{t:<12}" + "".join(f"{r['per_task'][t]['mean_completed']:>{w}.2f}" if t in r["per_task"] else f"{'-':>{w}}"
-                                   for r in results))
+        print(f"{t:<12}" + "".join(f"{r['per_task'][t]['mean_completed']:>{w}.2f}" if t in r["per_task"]
+                                   else f"{'-':>{w}}" for r in results))
     print(f"\nplots: {out / 'tasks.png'}, {out / 'skills.png'}")
     return 0
 

@@ -49,6 +49,7 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
 from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
@@ -56,8 +57,11 @@ from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
-from skillgraph.wire import topics as tn
 from skillgraph.wire import faults
+from skillgraph.wire import topics as tn
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
 
 # Valid ROS_DOMAIN_IDs for Fast DDS on Linux (its port formula overflows above 232).
 MAX_DOMAIN_ID = 232
@@ -174,11 +178,11 @@ class Graph:
         # The recorder first, so it sees every topic from the first message on.
         for name in sorted(self.procs, key=lambda n: n != "recorder"):
             np_ = self.procs[name]
-            log = open(np_.log_path, "w")
-            np_.proc = subprocess.Popen(np_.argv, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL, start_new_session=True, cwd=os.getcwd(),
-                                        preexec_fn=_die_with_parent)
-            log.close()
+            # The child holds its own copy of the log's descriptor: ours closes once it is started.
+            with open(np_.log_path, "w") as log:
+                np_.proc = subprocess.Popen(np_.argv, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True, cwd=os.getcwd(),
+                                            preexec_fn=_die_with_parent)
 
     def exited(self) -> dict[str, int]:
         return {n: p.proc.returncode for n, p in self.procs.items() if p.proc is not None and p.proc.poll() is not None}
@@ -201,17 +205,13 @@ class Graph:
 def _die_with_parent() -> None:
     """In the child before exec: SIGTERM when the launcher dies, even by SIGKILL (Linux prctl)."""
     PR_SET_PDEATHSIG = 1
-    try:
+    with suppress(OSError, AttributeError):  # not Linux: the process groups and the stop path remain
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):  # not Linux: the process groups and the stop path remain
-        pass
 
 
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:
-    try:
+    with suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 class _Monitor:
@@ -226,7 +226,8 @@ class _Monitor:
         from msgs_py import topics as T
         from ros_nodes.runtime.sources import MatchCounter
 
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = domain_env(domain_id, joined=joined)["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        env = domain_env(domain_id, joined=joined)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         self._rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
@@ -236,7 +237,7 @@ class _Monitor:
         self.result: dict | None = None
         self.results_received = 0
         self.started = False
-        self._start_sub = None
+        self._start_sub: Subscription | None = None
         self._seen: set[str] = set()
         sub = self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result,
                                             qos.qos_for(T.SEQUENCER_RESULT))
@@ -356,7 +357,8 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     def recorder_reads(topic: str) -> bool:  # a recorder told to record other topics never subscribes to it
         return recorded and (not include or any(p.fullmatch(topic) for p in include))
 
-    pose_readers = ["skill_executor"] + ["skill_refiner"] * (refiner != "none") + ["recorder"] * recorder_reads(tn.EE_POSE)
+    pose_readers = (["skill_executor"] + ["skill_refiner"] * (refiner != "none")
+                    + ["recorder"] * recorder_reads(tn.EE_POSE))
     progress_readers = (["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none")
                         + ["recorder"] * recorder_reads(tn.SEQUENCER_PROGRESS))
     nodes: dict[str, dict] = {
@@ -364,7 +366,8 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
                        "static_every": (static_every or 30) if images else 0,
                        "wait_for_nodes": _str_list(pose_readers),
                        "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
-        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep, "sync_refiner": lockstep and refiner != "none"},
+        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep,
+                           "sync_refiner": lockstep and refiner != "none"},
         "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
                       "expected_nodes": _str_list(progress_readers),
                       "expected_subscribers": len(progress_readers), "wait_for_recorder": recorded},
@@ -380,7 +383,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         nodes["recorder"] = {"output": str(bag), "compress": True, **_recorder_params(recorder or {})}
     elif recorder:
         raise LaunchError("recorder options need --record")
-    if record and (recorder or {}).get("include"):
+    if record and recorder and recorder.get("include"):
         # The start-up waits for the recorder cover only the topics it is told to record.
         for name in ("sim_bridge", "sequencer"):
             nodes[name]["recorder_include"] = _str_list(recorder["include"])
@@ -391,6 +394,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
         unknown = sorted(set(only) - set(nodes))
         if unknown:
             raise LaunchError(f"--nodes: {', '.join(unknown)} not in this run's graph ({', '.join(nodes)})")
+        assert join_domain is not None  # _check_part: --nodes comes with --join-domain
         with join_domain_id(join_domain) as domain_id:
             return _run_graph({n: nodes[n] for n in nodes if n in only}, run_dir, domain_id,
                               RunResult(task, seed, run_dir, bag=bag), "sequencer", what, connect_timeout_s,
@@ -702,7 +706,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "of the run: skillgraph-bag video BAG")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
-    r.add_argument("--skills-dir", default=str(SKILLS_DIR), help="skill files (default: the shipped ones, policies/skills)")
+    r.add_argument("--skills-dir", default=str(SKILLS_DIR),
+                   help="skill files (default: the shipped ones, policies/skills)")
     r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
     r.add_argument("--domain-id", type=_domain_id_arg, default=None,
                    help=f"ROS_DOMAIN_ID 0-{MAX_DOMAIN_ID}, digits only (' 5' or '+5' is refused, as ROS itself would "
@@ -772,8 +777,8 @@ def main(argv: list[str] | None = None) -> int:
             # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
             policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
             if args.policy is None:
-                print(f"policy {policy}" + (" (the shipped agent policies/sac_n_gmm/agent)" if policy == "sac-n-gmm" else
-                                            " (no trained agent ships: raw skills)"))
+                print(f"policy {policy}" + (" (the shipped agent policies/sac_n_gmm/agent)" if policy == "sac-n-gmm"
+                                            else " (no trained agent ships: raw skills)"))
             res = run_task(args.task, args.seed, args.record, policy, args.refiner, args.mode,
                            args.skills_dir, args.out, args.domain_id, timeout_s=args.timeout,
                            images=not args.no_images, sim_time=args.use_sim_time,

@@ -25,7 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ros_nodes.cli.sacq_critic", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("agent", type=Path, help="a SAC-Q agent folder (a training run's agent/)")
-    ap.add_argument("--bags", type=Path, nargs="+", required=True, help="bags (or folders of bags) of the agent's scene")
+    ap.add_argument("--bags", type=Path, nargs="+", required=True,
+                    help="bags (or folders of bags) of the agent's scene")
     ap.add_argument("--episodes", type=int, default=20, help="episodes to read (default 20)")
     ap.add_argument("--first-steps", type=int, default=40, help="steps from each episode's start (default 40)")
     ap.add_argument("--out", type=Path, default=None, help="write the result as JSON here")

@@ -24,11 +24,16 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng, versions
+
+if TYPE_CHECKING:
+    from sim_bridge.assembly.env import AssemblyEnv
+    from sim_bridge.stacking.env import StackEnv
 
 
 def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
@@ -46,7 +51,8 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
     intentions = tuple(cfg.intentions)
     names = intentions if all_intentions else (cfg.main_intention,)
     env_id = cfg.extra.get("env_id", "skillgraph/Stack-v0")
-    env = gymnasium.make(env_id, max_steps=max_steps or cfg.horizon).unwrapped
+    # The skillgraph/* ids: a StackEnv or an AssemblyEnv under the wrappers.
+    env = cast("StackEnv | AssemblyEnv", gymnasium.make(env_id, max_steps=max_steps or cfg.horizon).unwrapped)
     if tuple(env.intentions) != intentions:
         env.close()
         raise SkillgraphError(f"{agent_dir}: the agent's intentions differ from {env_id}'s")
@@ -56,15 +62,17 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
     try:
         for mode in ("greedy", "sampled"):
             rng = make_rng(seed, "--seed")
-            res = {}
+            res: dict[str, dict[str, Any]] = {}
             for name in names:
                 k = intentions.index(name)
                 fired, stacked_end, placed = [], [], []
                 for ep in range(episodes):
                     obs, _ = env.reset(seed=first_seed + ep)
-                    hit, info, done = False, {}, False
+                    info: dict[str, Any] = {}
+                    hit, done = False, False
                     while not done:
-                        a, _ = agent.act(obs, k, rng, greedy=mode == "greedy")
+                        # made in obs_mode "state" (the default): obs is the flat vector
+                        a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=mode == "greedy")
                         obs, _, terminated, truncated, info = env.step(a)
                         hit = hit or info["rewards"][k] > 0
                         done = terminated or truncated
@@ -118,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        doc = {"protocol": {"episodes": args.episodes, "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
+        doc = {"protocol": {"episodes": args.episodes,
+                            "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
                             "max_steps": args.max_steps, "action_seed": args.seed,
                             "success": "the intention's reward fired at least once in the episode"},
                "results": results, "versions": versions()}

@@ -25,6 +25,7 @@ import re
 import sys
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,7 +104,7 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
     seen = {k for seeds in runs.values() for r in seeds.values() for k in r["curve"]}
     intentions = [k for k in INTENTIONS if k in seen] + sorted(seen - set(INTENTIONS))
     fig, axes = plt.subplots(1, len(intentions), figsize=(3.2 * len(intentions), 3.0), sharey=True)
-    for ax, name in zip(np.atleast_1d(axes), intentions):
+    for ax, name in zip(np.atleast_1d(axes), intentions, strict=True):
         for method, seeds in runs.items():
             curves = [r["curve"][name] for r in seeds.values() if name in r["curve"]]
             if not curves:
@@ -120,7 +121,7 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
     np.atleast_1d(axes)[0].set_ylabel("success rate (own head)")
     labels: dict[str, object] = {}  # one legend for all panels: main-only appears on the main panel only
     for ax in np.atleast_1d(axes):
-        for handle, label in zip(*ax.get_legend_handles_labels()):
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             labels.setdefault(label, handle)
     np.atleast_1d(axes)[0].legend(list(labels.values()), list(labels), fontsize=7, loc="upper left")
     fig.suptitle("Success of each intention's own head vs actions (band: min-max over seeds)", fontsize=9)
@@ -146,8 +147,8 @@ def compare(settings: dict[str, dict[str, dict[int, dict]]], method: str, out: P
     intentions = [k for k in INTENTIONS if k in seen]
     fig, axes = plt.subplots(1, len(intentions), figsize=(3.2 * len(intentions), 3.0), sharey=True)
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(chosen)))
-    for ax, name in zip(np.atleast_1d(axes), intentions):
-        for colour, (label, seeds) in zip(colours, chosen.items()):
+    for ax, name in zip(np.atleast_1d(axes), intentions, strict=True):
+        for colour, (label, seeds) in zip(colours, chosen.items(), strict=True):
             curves = [r["curve"][name] for r in seeds.values() if name in r["curve"]]
             n = min(len(c) for c in curves)
             x = np.array([s for s, _ in curves[0][:n]])
@@ -198,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     except (SkillgraphError, OSError, ValueError, KeyError) as exc:
         print(f"sacq_report: error: {exc}", file=sys.stderr)
         return 2
-    result = {"runs": summarise(runs), "source": str(args.folder), "versions": versions()}
+    result: dict[str, Any] = {"runs": summarise(runs), "source": str(args.folder), "versions": versions()}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(result, indent=1) + "\n")
     plot(runs, args.out / "curves.png")

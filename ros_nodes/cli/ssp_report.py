@@ -49,7 +49,7 @@ def pair_success(rows: list[dict[str, str]], parts: int = 2) -> dict[str, list[t
         cell = out[key][min(i * parts // max(n, 1), parts - 1)]
         cell[0] += int(r["success"])
         cell[1] += 1
-    return {k: [tuple(c) for c in v] for k, v in sorted(out.items())}
+    return {k: [(c[0], c[1]) for c in v] for k, v in sorted(out.items())}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     for key, cells in table.items():
         print(f"{key:<{width}}  " + "  ".join(f"{s:>4}/{n:<6}" for s, n in cells))
     if args.json:
-        args.json.write_text(json.dumps({"log": str(args.log), "parts": args.parts,
-                                         "pairs": {k: [list(c) for c in v] for k, v in table.items()}}, indent=1) + "\n")
+        doc = {"log": str(args.log), "parts": args.parts, "pairs": {k: [list(c) for c in v] for k, v in table.items()}}
+        args.json.write_text(json.dumps(doc, indent=1) + "\n")
     return 0
 
 

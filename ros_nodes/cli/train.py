@@ -47,6 +47,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import torch
@@ -55,8 +56,7 @@ from tqdm import tqdm
 from policies import SKILLS_DIR
 from ros_nodes.cli.engine_args import add_engine_arguments
 from ros_nodes.cli.outputs import refuse_previous_run
-from skillgraph.errors import SkillgraphError
-from skillgraph.rl.sac import CheckpointError
+from skillgraph.errors import CheckpointError, SkillgraphError
 from skillgraph.sacngmm.agent import SACNGMMConfig
 from skillgraph.sacngmm.macro_step import MACRO_STEP
 from skillgraph.sacngmm.rollout_bag import find_bags
@@ -175,7 +175,8 @@ def _add_ssp_parsers(sub) -> None:
                                          "Pretraining)"),
                            ("n-sac-gmm", "the N-SAC-GMM baseline: one SAC per skill, --steps split evenly "
                                          "over the 7 skills (same total budget)")):
-        p = sub.add_parser(name, help=helptext, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        p = sub.add_parser(name, help=helptext, description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         _add_ssp_args(p)
 
 
@@ -252,7 +253,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         # delay: bags refused once read leave their one-line error, no empty bar above it
         with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr, delay=0.1) as bar:
             summary = trainer.run_from_bags(find_bags(args.from_bags), args.steps, lambda k: bar.update(k - bar.n))
-        keys = ("transitions", "updates", "elapsed_s", "stopped")
+        keys: tuple[str, ...] = ("transitions", "updates", "elapsed_s", "stopped")
     else:
         cap = min(cfg.buffer_size, max(args.steps, 1))
         trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
@@ -355,6 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_ssp_parsers(sub)
     _add_finetune_parser(sub)
     runners = {"sac-n-gmm": _run_sac_n_gmm, "n-sac-gmm": _run_sac_n_gmm, "finetune": _run_finetune}
+    train_sacq: ModuleType | None
     try:
         from ros_nodes.cli import train_sacq
     except ImportError:  # SAC-Q lives in its own module; without it only sac-n-gmm is offered

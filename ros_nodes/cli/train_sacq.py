@@ -47,6 +47,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from ros_nodes.cli.engine_args import add_engine_arguments
 from ros_nodes.cli.outputs import refuse_previous_run
@@ -145,7 +146,8 @@ def _make_env(env_id: str, max_steps: int | None):
     import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
 
     try:
-        env = gymnasium.make(env_id, **({} if max_steps is None else {"max_steps": max_steps}))
+        horizon: dict[str, Any] = {} if max_steps is None else {"max_steps": max_steps}
+        env = gymnasium.make(env_id, **horizon)
     except gymnasium.error.Error as exc:
         raise SkillgraphError(f"cannot make env {env_id!r}: {exc}") from exc
     if not hasattr(env.unwrapped, "intentions") or not hasattr(env.unwrapped, "max_steps"):

@@ -17,8 +17,9 @@ RECORDER_NODE = "recorder"
 def recorder_listens(node: Node, topics: Iterable[str] | None = None, recorder: str = RECORDER_NODE,
                      include: Iterable[str] = ()) -> bool:
     """Does the recorder subscribe to each of ``topics``? (default: every contract topic that
-    has a publisher right now), of those matching ``include`` when given. The recorder discovers topics periodically, so a node that
-    publishes before this holds would lose its first messages from the bag."""
+    has a publisher right now), of those matching ``include`` when given. The recorder
+    discovers topics periodically, so a node that publishes before this holds would lose its
+    first messages from the bag."""
     # Contract names resolved in the node's namespace (the graph's topics are relative).
     resolved = [node.resolve_topic_name(T.relative(t)) for t in (T.ALL_TOPICS if topics is None else topics)]
     if topics is None:

@@ -63,7 +63,7 @@ import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import FrameType
-from typing import Any
+from typing import Any, Protocol, cast
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -189,7 +189,7 @@ def parse_cli(
     parameters: Sequence[Param],
     *,
     prog: str | None = None,
-    configure: Callable[[argparse.ArgumentParser], None] | None = None,
+    configure: Callable[[argparse.ArgumentParser], object] | None = None,
 ) -> argparse.Namespace:
     """Parse the non-ROS part of ``argv`` (``argv[0]`` is the program); ``--help`` exits 0.
 
@@ -222,6 +222,12 @@ def parse_cli(
     if configure is not None:
         configure(parser)
     return parser.parse_args(plain)
+
+
+class _Exiting(Protocol):
+    """A node that ends its own run: it sets ``exit_code`` (which rclpy's Node lacks)."""
+
+    exit_code: int | None
 
 
 class _StopFlag:
@@ -365,6 +371,6 @@ def finish_run(node: Node, result: dict, result_path: str, table: str, linger_s:
     print(table, flush=True)
 
     def _exit() -> None:
-        node.exit_code = 0
+        cast(_Exiting, node).exit_code = 0  # the finishing nodes (sequencer, sacq_bridge) declare it
 
     steady_timer(node, linger_s, _exit)

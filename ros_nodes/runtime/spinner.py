@@ -188,9 +188,11 @@ class DirectSpinner:
             for srv in services:
                 try:
                     if srv.handle.pointer in ready:
-                        request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                        # rclpy types srv_type as a bare TypeVar, without the Request/Response classes
+                        srv_type: Any = srv.srv_type
+                        request, header = srv.handle.service_take_request(srv_type.Request)
                         if header is not None:
-                            srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                            srv.send_response(srv.callback(request, srv_type.Response()), header)
                             done += 1
                 except InvalidHandle:
                     pass

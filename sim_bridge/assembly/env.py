@@ -21,7 +21,7 @@ Episodes have a fixed horizon (``terminated`` always False, ``truncated`` at ``m
 
 from __future__ import annotations
 
-from typing import Any, Union
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -59,7 +59,7 @@ STATE_LAYOUT: tuple[tuple[str, int], ...] = (
 ) + tuple((f"{part}_{field}", n) for part in PART_NAMES for field, n in _PART_FIELDS)
 STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18
-Observation = Union[np.ndarray, dict[str, np.ndarray]]
+Observation = np.ndarray | dict[str, np.ndarray]
 
 SUBSTEPS_PER_ACTION = 16
 START_CELL = np.array([1, 0, 3])  # over the middle of the part region, at travel height
@@ -129,7 +129,8 @@ class AssemblyEnv(gym.Env):
 
     def _observation(self, joints, velocities, grasp, s: AssemblyState) -> Observation:
         if self.obs_mode == "image":
-            return {"state": joint_state(joints, velocities), "images": self.world.observation_image(IMAGE_CAMERA)[None]}
+            return {"state": joint_state(joints, velocities),
+                    "images": self.world.observation_image(IMAGE_CAMERA)[None]}
         chunks = [joints, grasp, [float(joints[7] + joints[8])]]
         for name in PART_NAMES:
             p = s.parts[name]
@@ -142,6 +143,7 @@ class AssemblyEnv(gym.Env):
                if p.position[2] < TABLE_TOP_Z_M - 0.01 or np.any(np.abs(p.position[:2] - TABLE_CENTER[:2]) > half)]
         n = len(PART_NAMES)
         placed = [name for i, name in enumerate(PART_NAMES) if rewards[2 * n + i] > 0]
+        assert self._cell is not None  # after a reset
         return {"rewards": rewards, "success": bool(rewards[MAIN_INDEX] > 0), "placed": placed,
                 "steps": self._steps, "stable_steps": self._stable, "parts_off_table": off,
                 "hand_cell": tuple(int(c) for c in self._cell)}

@@ -18,6 +18,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -135,12 +136,15 @@ def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300,
         for ep in range(episodes):
             obs, info = env.reset(seed=first_seed + ep)
             if pictures is not None and ep == 0:
-                _save_png(env.render(), pictures / f"assembly_start_seed{first_seed}.png")
-            seen = set()
+                start = env.render()
+                assert start is not None  # render_mode "rgb_array"
+                _save_png(start, pictures / f"assembly_start_seed{first_seed}.png")
+            seen: set[str] = set()
             for t in range(1, max_steps + 1):
-                obs, _, _, truncated, info = env.step(expert.act(obs))
+                # obs_mode "state" (the default): obs is the flat vector the expert reads
+                obs, _, _, truncated, info = env.step(expert.act(cast(np.ndarray, obs)))
                 steps += 1
-                seen.update(n for n, r in zip(INTENTIONS, info["rewards"]) if r > 0)
+                seen.update(n for n, r in zip(INTENTIONS, info["rewards"], strict=True) if r > 0)
                 if info["success"]:
                     successes += 1
                     lengths.append(t)
@@ -149,7 +153,9 @@ def run_episodes(episodes: int = 100, first_seed: int = 0, max_steps: int = 300,
                     failures.append({"seed": first_seed + ep, "placed": info["placed"]})
                     break
             if pictures is not None and ep == 0:
-                _save_png(env.render(), pictures / f"assembly_end_seed{first_seed}_{order}.png")
+                end = env.render()
+                assert end is not None  # render_mode "rgb_array"
+                _save_png(end, pictures / f"assembly_end_seed{first_seed}_{order}.png")
             for n in info["placed"]:
                 placed_at_end[n] += 1
             for n in seen:

@@ -69,7 +69,8 @@ _COLOURS = {"a": (0.85, 0.15, 0.12), "b": (0.15, 0.65, 0.20), "c": (0.15, 0.35, 
 def _parts() -> dict[str, PartSpec]:
     out = {}
     for shaft, rgb in _COLOURS.items():
-        pale = tuple(0.55 + 0.45 * c for c in rgb)
+        r, g, b = (0.55 + 0.45 * c for c in rgb)
+        pale = (r, g, b)
         out[f"spacer_{shaft}"] = PartSpec(f"spacer_{shaft}", "spacer", shaft, 0.019, SPACER_HEIGHT_M, 0.03,
                                           (*pale, 1.0), ())
         out[f"gear_{shaft}"] = PartSpec(f"gear_{shaft}", "gear", shaft, 0.029, GEAR_HEIGHT_M, 0.06,

@@ -133,7 +133,7 @@ class AssemblyWorld(GridPandaWorld):
                 if all(np.any(np.abs(c - o) >= MIN_CELL_GAP) for o in chosen):
                     chosen.append(c)
                     if len(chosen) == len(PART_NAMES):
-                        return dict(zip(PART_NAMES, chosen))
+                        return dict(zip(PART_NAMES, chosen, strict=True))
 
     def reset(self, rng: np.random.Generator, hand_cell, gripper_width_m: float = MAX_GRIPPER_WIDTH_M) -> None:
         """Rebuild the client, put the hand at ``hand_cell``, make the parts at random cells, settle."""

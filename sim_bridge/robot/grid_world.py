@@ -13,6 +13,7 @@ angles of a cell are solved once per process (``arm_solution``), so an action co
 
 from __future__ import annotations
 
+import contextlib
 import functools
 
 import numpy as np
@@ -138,7 +139,7 @@ class GridPandaWorld:
         command it to stay there (the scene then settles)."""
         p = self._p
         q = self.arm_solution(self.grid_position(hand_cell))
-        for joint, angle in zip(ARM_JOINTS, q):
+        for joint, angle in zip(ARM_JOINTS, q, strict=True):
             p.resetJointState(self.robot.body, joint, float(angle), 0.0)
         half = float(np.clip(gripper_width_m, 0.0, MAX_GRIPPER_WIDTH_M)) / 2.0
         for joint in FINGER_JOINTS:
@@ -205,7 +206,5 @@ class GridPandaWorld:
 
     def close(self) -> None:
         for client in (self._p, self._ik_client):
-            try:
+            with contextlib.suppress(pybullet.error):  # already disconnected
                 client.disconnect()
-            except pybullet.error:  # already disconnected
-                pass

@@ -183,7 +183,7 @@ class PandaArm:
         q = REST_POSTURE.copy()
         err = np.inf
         for _ in range(iterations):
-            for j, qj in zip(ARM_JOINTS, q):
+            for j, qj in zip(ARM_JOINTS, q, strict=True):
                 self._p.resetJointState(self.body, j, float(qj), 0.0)
             pos, _ = self.ee_pose()
             err = float(np.linalg.norm(pos - position))

@@ -26,7 +26,7 @@ need it just stay 0 (it cannot come back) and ``info["box_off_table"]`` says so.
 
 from __future__ import annotations
 
-from typing import Any, Union
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -52,7 +52,7 @@ STATE_LAYOUT: tuple[tuple[str, int], ...] = (
 )
 STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18  # joint positions + velocities in obs_mode "image"
-Observation = Union[np.ndarray, dict[str, np.ndarray]]
+Observation = np.ndarray | dict[str, np.ndarray]
 
 SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz
 # The hand starts over the middle of the box region, its grasp point 9 cm above grasp height
@@ -149,6 +149,7 @@ class StackEnv(gym.Env):
         off = bool(min(s.green_position[2], s.red_position[2]) < TABLE_TOP_Z_M - 0.01
                    or np.any(np.abs(np.array([s.green_position[:2], s.red_position[:2]]) - TABLE_CENTER[:2])
                              > np.array(TABLE_SIZE[:2]) / 2.0))
+        assert self._cell is not None  # after a reset
         return {"rewards": rewards, "success": bool(rewards[INTENTIONS.index("stack")] > 0),
                 "steps": self._steps, "stable_steps": self._stable, "box_off_table": off,
                 "hand_cell": tuple(int(c) for c in self._cell)}

@@ -14,6 +14,7 @@ import argparse
 import json
 import sys
 import time
+from typing import cast
 
 import numpy as np
 
@@ -154,18 +155,20 @@ def run_episodes(episodes: int = 50, first_seed: int = 0, max_steps: int = 120) 
 
     env = StackEnv(max_steps=max_steps)
     expert = StackExpert(step_m=env.step_m, box_size_m=env.reward_config.box_size_m)
-    lengths, first_fire = [], {name: [] for name in INTENTIONS}
+    lengths: list[int] = []
+    first_fire: dict[str, list[int]] = {name: [] for name in INTENTIONS}
     successes = 0
     t0 = time.perf_counter()
     steps = 0
     try:
         for ep in range(episodes):
             obs, _ = env.reset(seed=first_seed + ep)
-            fired = {}
+            fired: dict[str, int] = {}
             for t in range(1, max_steps + 1):
-                obs, reward, _, truncated, info = env.step(expert.act(obs))
+                # obs_mode "state" (the default): obs is the flat vector the expert reads
+                obs, reward, _, truncated, info = env.step(expert.act(cast(np.ndarray, obs)))
                 steps += 1
-                for name, r in zip(INTENTIONS, info["rewards"]):
+                for name, r in zip(INTENTIONS, info["rewards"], strict=True):
                     if r > 0 and name not in fired:
                         fired[name] = t
                 if info["success"]:

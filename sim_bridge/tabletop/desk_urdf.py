@@ -34,7 +34,7 @@ class _Link:
     mass: float = 0.0
     shapes: list[str] = field(default_factory=list)
 
-    def box(self, center, size, colour: str, collide: bool = True) -> "_Link":
+    def box(self, center, size, colour: str, collide: bool = True) -> _Link:
         geom = f'<geometry><box size="{_v(size)}"/></geometry>'
         origin = f'<origin xyz="{_v(center)}" rpy="0 0 0"/>'
         rgba = _v(_COLOURS[colour])
@@ -45,7 +45,7 @@ class _Link:
             self.shapes.append(f"<collision>{origin}{geom}</collision>")
         return self
 
-    def sphere(self, center, radius: float, colour: str) -> "_Link":
+    def sphere(self, center, radius: float, colour: str) -> _Link:
         rgba = _v(_COLOURS[colour])
         self.shapes.append(
             f'<visual><origin xyz="{_v(center)}"/><geometry><sphere radius="{radius:.4f}"/></geometry>'

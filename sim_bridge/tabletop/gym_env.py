@@ -23,6 +23,7 @@ from gymnasium import spaces
 
 from sim_bridge.robot.cameras import GRIPPER_CAMERA
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
+from sim_bridge.tabletop.scene_state import SceneState
 from sim_bridge.tabletop.skill_rollout import reset_for
 from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success, perturb_quat
 from sim_bridge.tabletop.world import TabletopWorld
@@ -70,7 +71,7 @@ class TabletopSkillEnv(gym.Env):
         self.max_rot_rad = float(max_rot_rad)
         self.success_reward = float(success_reward)
         self.world = TabletopWorld(gui=gui)
-        obs = {
+        obs: dict[str, spaces.Space[Any]] = {
             "ee_position": spaces.Box(-2.0, 2.0, (3,), np.float32),
             "ee_quat_xyzw": spaces.Box(-1.0, 1.0, (4,), np.float32),
             "gripper_width": spaces.Box(0.0, MAX_GRIPPER_WIDTH_M, (1,), np.float32),
@@ -81,7 +82,7 @@ class TabletopSkillEnv(gym.Env):
         self.observation_space = spaces.Dict(obs)
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.skill: str | None = None
-        self._start_scene = None
+        self._start_scene: SceneState | None = None
         self._steps = 0
 
     def _obs(self) -> dict[str, np.ndarray]:

@@ -38,7 +38,8 @@ done in order; ``info["success"]`` is the whole task.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -46,6 +47,7 @@ from gymnasium import spaces
 
 from sim_bridge.robot.cameras import GRIPPER_CAMERA
 from sim_bridge.tabletop.gym_env import choose_episode
+from sim_bridge.tabletop.scene_state import SceneState
 from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
 from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success
 from sim_bridge.tabletop.transitions import raw_prefix, transition_start
@@ -100,7 +102,7 @@ class RefineEnv(gym.Env):
         n_act = sizes.pop()
         self._cond = conditioning_vectors(self.skills)
         n_par = next(iter(self._cond.values())).size
-        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+        self.action_space: spaces.Box = spaces.Box(-1.0, 1.0, (n_act,), np.float32)
         self.observation_space = spaces.Dict({
             "ee_pose": spaces.Box(-2.0, 2.0, (7,), np.float32),
             "gripper_image": spaces.Box(0, 255, (GRIPPER_CAMERA.height, GRIPPER_CAMERA.width, 3), np.uint8),
@@ -108,7 +110,7 @@ class RefineEnv(gym.Env):
             "skill_params": spaces.Box(-PARAMS_BOUND, PARAMS_BOUND, (n_par,), np.float32),
         })
         self.skill: str | None = None
-        self._start_scene = None
+        self._start_scene: SceneState | None = None
         self._task: TaskMachine | None = None  # the episode: a one-skill task
         self._steps = 0
 
@@ -126,6 +128,7 @@ class RefineEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         pos, quat = self.world.ee_pose()
+        assert self.skill is not None  # after a reset
         return observation(self.skill, pos, quat, self.world.gripper_image(), self._cond)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -152,6 +155,7 @@ class RefineEnv(gym.Env):
         if rng.random() >= self.chain_prob:
             return None, 0
         prev = str(rng.choice([s for s in SKILL_IDS if s != self.skill]))
+        assert self.skill is not None  # reset() chose it
         start = transition_start(self.world, prev, self.skill, episode_seed, self._prefix,
                                  self.region, self.max_skill_steps)
         if not start.feasible:

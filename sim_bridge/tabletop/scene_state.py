@@ -47,7 +47,7 @@ def with_lights(state: SceneState, layout: TabletopLayout = LAYOUT) -> SceneStat
 
 def scene_from_arrays(joint_names, joint_positions, lights: dict[str, bool]) -> SceneState:
     """A SceneState from /scene/joint_states values and /scene/lights flags (as on the wire)."""
-    values = dict(zip(joint_names, (float(v) for v in joint_positions)))
+    values = dict(zip(joint_names, (float(v) for v in joint_positions), strict=True))
     missing = [n for n in SCENE_JOINTS if n not in values]
     if missing:
         raise ValueError(f"scene joint state lacks {missing} (got {list(joint_names)})")

@@ -8,8 +8,8 @@ refiner hook runs the core's macro-step routine (``skillgraph.sacngmm.macro_step
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
 
 import numpy as np
 

@@ -7,8 +7,9 @@ the scene state at the skill's start and the current one, so relative goals
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -102,7 +103,8 @@ def sample_precondition(skills: str | Sequence[str], rng: np.random.Generator) -
             continue
         joint, lo, hi = _PRECONDITION_RANGES[sid]
         if joint not in decided:
-            state = replace(state, **{joint: float(rng.uniform(lo, hi))})
+            value: dict[str, Any] = {joint: float(rng.uniform(lo, hi))}
+            state = replace(state, **value)
             decided.add(joint)
     state = with_lights(state)
     for sid in ids[:1]:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -87,8 +88,8 @@ def run_transition_trial(world: TabletopWorld, skills: Mapping[str, Skill], prev
     ``prefix`` replaces the raw-GMM prefix runner (tests force infeasible starts with it)."""
     prefix = prefix or raw_prefix(skills)
     start = transition_start(world, prev, skill, seed, prefix, region, max_steps)
-    base = dict(prev=start.prev, skill=start.skill, seed=start.seed, feasible=start.feasible,
-                why_infeasible=start.why_infeasible, prefix_steps=start.prefix.steps)
+    base: dict[str, Any] = dict(prev=start.prev, skill=start.skill, seed=start.seed, feasible=start.feasible,
+                                why_infeasible=start.why_infeasible, prefix_steps=start.prefix.steps)
     if not start.feasible:
         return TransitionTrial(**base)
     policy_start = _start_vector(world)

@@ -6,6 +6,7 @@ knows nothing of ROS: the sim-bridge node and the Gymnasium env both drive it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import tempfile
@@ -102,7 +103,7 @@ class TabletopWorld:
 
     def scene_state(self) -> SceneState:
         states = self._p.getJointStates(self.desk, [self._joint_index[n] for n in SCENE_JOINTS])
-        values = {n: float(s[0]) for n, s in zip(SCENE_JOINTS, states)}
+        values = {n: float(s[0]) for n, s in zip(SCENE_JOINTS, states, strict=True)}
         return SceneState(**values, lightbulb=values["switch"] > self.layout.switch.on_threshold_rad,
                           led=self._led_on)
 
@@ -197,12 +198,10 @@ class TabletopWorld:
         return cameras.render(self._p, cameras.TABLETOP_STATIC_CAMERA, cameras.static_view(self._p))
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(pybullet.error):  # already disconnected
             self._p.disconnect()
-        except pybullet.error:  # already disconnected
-            pass
 
-    def __enter__(self) -> "TabletopWorld":
+    def __enter__(self) -> TabletopWorld:
         return self
 
     def __exit__(self, *exc) -> None:

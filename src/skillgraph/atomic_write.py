@@ -7,6 +7,7 @@ step fails (no space left, a read-only folder) the temporary file is removed and
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -19,7 +20,7 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view):]
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename; returns the path."""
     target = Path(path)
     tmp = target.with_name(f"{target.name}.tmp{os.getpid()}")
@@ -31,9 +32,7 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
             os.close(fd)
         os.replace(tmp, target)
     except OSError as exc:
-        try:
+        with contextlib.suppress(OSError):
             tmp.unlink()
-        except OSError:
-            pass
         raise OSError(exc.errno, f"cannot write {target}: {exc.strerror or exc}") from None
     return target

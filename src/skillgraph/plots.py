@@ -3,18 +3,22 @@ evaluation writes, one per policy, so several policies share one figure."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # headless: no display on robots and CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.image import AxesImage  # noqa: E402
 
 from skillgraph.skill_ids import SKILL_IDS  # noqa: E402
 
 
-def _grouped_bars(ax, groups: list[str], series: dict[str, tuple[list[float], list[float]]], ylabel: str,
+def _grouped_bars(ax: Axes, groups: list[str], series: dict[str, tuple[list[float], list[float]]], ylabel: str,
                   ylim: float | None) -> None:
     n = max(len(series), 1)
     width = 0.8 / n
@@ -29,12 +33,14 @@ def _grouped_bars(ax, groups: list[str], series: dict[str, tuple[list[float], li
     ax.legend(loc="upper right", fontsize=8)
 
 
-def _label(result: dict) -> str:
+def _label(result: dict[str, Any]) -> str:
     """A result's name in a legend: its label (e.g. "sac-n-gmm-no-quat") or its policy."""
-    return result.get("label") or result["policy"]
+    label: str = result.get("label") or result["policy"]
+    return label
 
 
-def plot_tasks(results: list[dict], out: Path, title: str = "Average number of skills completed per task") -> Path:
+def plot_tasks(results: list[dict[str, Any]], out: Path,
+               title: str = "Average number of skills completed per task") -> Path:
     """Figure 4 style: per task, the mean number of skills completed (error bar: std over seeds)."""
     # The tasks every result has (evaluations may cover different sets), in the first's order.
     tasks = [t for t in results[0]["per_task"] if all(t in r["per_task"] for r in results)]
@@ -53,7 +59,8 @@ def plot_tasks(results: list[dict], out: Path, title: str = "Average number of s
     return out
 
 
-def plot_skills(results: list[dict], out: Path, title: str = "Per-skill success from random SSP starts") -> Path:
+def plot_skills(results: list[dict[str, Any]], out: Path,
+                title: str = "Per-skill success from random SSP starts") -> Path:
     skills = list(results[0]["per_skill"].keys())
     series = {_label(r): ([100.0 * r["per_skill"][s]["success_rate"] for s in skills], [0.0] * len(skills))
               for r in results}
@@ -66,8 +73,8 @@ def plot_skills(results: list[dict], out: Path, title: str = "Per-skill success 
     return out
 
 
-def _heat_panel(ax, skills: list[str], pairs: dict[str, dict], rate_key: str, successes_key: str,
-                title: str):
+def _heat_panel(ax: Axes, skills: list[str], pairs: dict[str, dict[str, Any]], rate_key: str, successes_key: str,
+                title: str) -> AxesImage:
     """One 7x7 panel: rows = first skill X, columns = next skill Y, cells = Y's success (%)."""
     grid = np.full((len(skills), len(skills)), np.nan)
     for i, x in enumerate(skills):
@@ -90,7 +97,7 @@ def _heat_panel(ax, skills: list[str], pairs: dict[str, dict], rate_key: str, su
     return image
 
 
-def plot_transitions(result: dict, out: Path, skills: list[str] | None = None) -> Path:
+def plot_transitions(result: dict[str, Any], out: Path, skills: list[str] | None = None) -> Path:
     """The transition matrix as a heatmap: Y's success rate (%) when Y starts where X left the
     world, with successes/feasible starts in each cell; left the policy, right the scripted
     expert on the same starts (the ceiling). ``result``: the dict ``transitions.json`` holds
@@ -118,7 +125,7 @@ def plot_transitions(result: dict, out: Path, skills: list[str] | None = None) -
 CURVE_WINDOW = 50  # episodes in a training curve's moving mean (as the summary's success_rate_last_50)
 
 
-def trailing_mean(values, window: int = CURVE_WINDOW) -> np.ndarray:
+def trailing_mean(values: Sequence[float], window: int = CURVE_WINDOW) -> np.ndarray:
     """The mean of each value and the up to ``window - 1`` before it: one point per value.
 
     A mean over full windows only leaves one point for a run of ``window`` episodes or fewer
@@ -128,7 +135,8 @@ def trailing_mean(values, window: int = CURVE_WINDOW) -> np.ndarray:
     sums = np.cumsum(np.concatenate([[0.0], v]))
     ends = np.arange(1, v.size + 1)
     starts = np.maximum(ends - window, 0)
-    return (sums[ends] - sums[starts]) / (ends - starts)
+    means: np.ndarray = (sums[ends] - sums[starts]) / (ends - starts)
+    return means
 
 
 def plot_success_curve(successes: list[bool], out: Path, window: int = CURVE_WINDOW) -> Path:

@@ -17,10 +17,10 @@ def check_seed(seed: Any, where: str = "seed") -> int:
     """Return ``seed`` as an int, or raise SeedError saying what is wrong with it."""
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
         raise SeedError(f"{where} must be a non-negative integer, got {type(seed).__name__} {seed!r}")
-    seed = int(seed)
-    if seed < 0 or seed > MAX_SEED:
-        raise SeedError(f"{where} must be in [0, 2**63 - 1], got {seed}")
-    return seed
+    value = int(seed)
+    if value < 0 or value > MAX_SEED:
+        raise SeedError(f"{where} must be in [0, 2**63 - 1], got {value}")
+    return value
 
 
 def make_rng(seed: Any, where: str = "seed") -> np.random.Generator:

@@ -8,6 +8,7 @@ accepted wherever a skill is named.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from skillgraph.errors import UnknownSkillError
@@ -40,8 +41,11 @@ for _s in SKILLS:
         _LOOKUP[_key.lower()] = _s
 
 
-def skill_info(name: str) -> SkillInfo:
-    """Look a skill up by id (``A'``), slug (``A_prime``, ``Ap``) or name (``close_drawer``)."""
+def skill_info(name: object) -> SkillInfo:
+    """Look a skill up by id (``A'``), slug (``A_prime``, ``Ap``) or name (``close_drawer``).
+
+    ``name`` may be any value (e.g. a field of a decoded file): UnknownSkillError when it is
+    not a string naming a skill."""
     if not isinstance(name, str):
         raise UnknownSkillError(f"skill must be a string, got {type(name).__name__} {name!r}")
     info = _LOOKUP.get(name.strip().lower())
@@ -51,12 +55,12 @@ def skill_info(name: str) -> SkillInfo:
     return info
 
 
-def canonical_skill_id(name: str) -> str:
+def canonical_skill_id(name: object) -> str:
     """The canonical id (``A'``) of any accepted spelling."""
     return skill_info(name).skill_id
 
 
-def completed_in_order(successes) -> int:
+def completed_in_order(successes: Iterable[bool]) -> int:
     """Skills completed before the first failure (the paper's task metric)."""
     n = 0
     for ok in successes:

@@ -20,8 +20,9 @@ ROS. Steps are control steps (``CONTROL_DT_S`` apart on the graph).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import completed_in_order

@@ -76,7 +76,7 @@ class Demo:
             return []
         on = np.concatenate([[False], self.active_skill == skill_id, [False]])
         edges = np.flatnonzero(on[1:] != on[:-1])  # alternately a stretch's start and its stop
-        return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+        return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
     def samples(self, start: int, stop: int) -> Demo:
         """The demonstration of samples ``start:stop`` only (every per-sample array sliced)."""

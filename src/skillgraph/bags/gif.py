@@ -8,6 +8,7 @@ whole episode stays small. Pillow writes it (it comes with matplotlib).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,7 +20,7 @@ __all__ = ["image_array", "write_gif"]
 _CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 
 
-def image_array(msg, where: str) -> np.ndarray:
+def image_array(msg: Any, where: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB of a rosbags ``sensor_msgs/msg/Image``; BagError naming ``where`` otherwise."""
     channels = _CHANNELS.get(msg.encoding)
     if channels is None:

@@ -219,7 +219,8 @@ class McapFile:
         builder = RecordBuilder()
         for record in records:
             record.write(builder)
-        self._out.write(prefix + builder.end())
+        body: bytes = builder.end()  # type: ignore[no-untyped-call]  # mcap leaves RecordBuilder.end unannotated
+        self._out.write(prefix + body)
 
     def add_schema(self, schema: Schema) -> None:
         """Write a Schema record into the data section (outside any chunk) and list it in the summary."""
@@ -352,7 +353,7 @@ class McapFile:
         summary_offset_start = summary_start + builder.count
         for offset in offsets:
             offset.write(builder)
-        summary = builder.end()
+        summary: bytes = builder.end()  # type: ignore[no-untyped-call]  # mcap leaves RecordBuilder.end unannotated
         footer_head = FOOTER_HEAD.pack(Opcode.FOOTER, _FOOTER_LENGTH, summary_start, summary_offset_start)
         crc = zlib.crc32(footer_head, zlib.crc32(summary))
         self._out.write_all([summary, footer_head, UINT32.pack(crc), MCAP_MAGIC])

@@ -8,7 +8,7 @@ integer nanoseconds (the messages' log times).
 from __future__ import annotations
 
 import io
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,7 +40,7 @@ class TopicMeta:
 
     name: str
     msgtype: str
-    qos: list[dict[str, Any]]  # offered QoS profiles, rosbag2 v9 form (rosbags dump_qos_v9)
+    qos: Sequence[Mapping[str, Any]]  # offered QoS profiles, rosbag2 v9 form (rosbags dump_qos_v9)
     type_hash: str  # RIHS01, "" when unknown
     schema_encoding: str = "ros2msg"
     schema_text: str = ""

@@ -194,7 +194,10 @@ class _LazyWriter:
 
     def get(self, compression: str = "") -> McapWriter:
         if self.writer is None:
-            self.writer = McapWriter(self._out, compression=_COMPRESSION.get(compression, CompressionType.NONE))
+            # mcap annotates the output as str | IO | BufferedWriter but only writes to it and asks
+            # its position; AppendFile is deliberately not an IO (see its docstring)
+            self.writer = McapWriter(self._out,  # type: ignore[arg-type]
+                                     compression=_COMPRESSION.get(compression, CompressionType.NONE))
             self.writer.start(profile=MCAP_PROFILE, library=f"{LIBRARY} reindex")
         return self.writer
 
@@ -289,8 +292,9 @@ def _recover_file(src: Path, dst: Path,
             lazy.get("")
             for early in pending:
                 handle(early)
-        lazy.writer.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
-        lazy.writer.finish()
+        writer = lazy.get()  # started by now: at the first chunk, or just above
+        writer.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves Writer.finish unannotated
     custom.update(found_custom)
     report.messages = meta.count
     report.lost_bytes = max(0, size - good_end)

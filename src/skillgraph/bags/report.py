@@ -31,8 +31,10 @@ import base64
 import hashlib
 import html
 import json
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +42,9 @@ from skillgraph.bags.rosbag import bag_custom_data, read_bag
 from skillgraph.bags.video import VIDEO_TOPICS, _stamp_ns, progress_records, write_video
 from skillgraph.errors import AssetError
 from skillgraph.wire import topics as tn
+
+if TYPE_CHECKING:
+    import plotly.graph_objects as go
 
 __all__ = ["PLOTLY_BUNDLE", "ReportResult", "plotly_bundle", "write_report"]
 
@@ -58,9 +63,9 @@ class ReportResult:
     video_frames: int
 
 
-def _segments(progress) -> list[dict]:
+def _segments(progress: Iterable[tuple[int, Any]]) -> list[dict[str, Any]]:
     """Skill segments (skill, start s, end s, result) from the sequencer's progress messages."""
-    segs: list[dict] = []
+    segs: list[dict[str, Any]] = []
     for stamp, v in progress_records(progress):
         t = stamp / 1e9
         if v.get("ended"):
@@ -77,13 +82,13 @@ def _segments(progress) -> list[dict]:
     return segs
 
 
-def _positions(msgs) -> tuple[np.ndarray, np.ndarray]:
+def _positions(msgs: Sequence[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray]:
     t = np.array([_stamp_ns(m.header) / 1e9 for _, m in msgs])
     xyz = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs])
     return t, xyz.reshape(-1, 3)
 
 
-def _deltas(msgs) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def _deltas(msgs: Iterable[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray, list[str]]:
     from skillgraph.errors import DeltaError
     from skillgraph.skills.refinement import FIELDS, N_FIELDS
     from skillgraph.wire.delta import parse_delta_layout
@@ -111,26 +116,28 @@ def plotly_bundle(path: Path | None = None) -> str:
         raise AssetError(f"{path}: the report's plotly.js bundle cannot be read ({exc}); reinstall skillgraph") from exc
     digest = hashlib.sha256(data).hexdigest()
     if digest != PLOTLY_BUNDLE_SHA256:
-        raise AssetError(f"{path}: SHA-256 {digest} is not the recorded plotly.js {PLOTLY_BUNDLE_VERSION} gl3d bundle's "
-                         f"({PLOTLY_BUNDLE_SHA256}); the file is damaged or was replaced: reinstall skillgraph")
+        raise AssetError(f"{path}: SHA-256 {digest} is not the recorded plotly.js {PLOTLY_BUNDLE_VERSION} "
+                         f"gl3d bundle's ({PLOTLY_BUNDLE_SHA256}); the file is damaged or was replaced: "
+                         "reinstall skillgraph")
     if get_plotlyjs_version() != PLOTLY_BUNDLE_VERSION:
         raise AssetError(f"{path}: the plotly package installed writes figures for plotly.js {get_plotlyjs_version()}, "
                          f"the bundle is {PLOTLY_BUNDLE_VERSION}: install the pinned plotly (pyproject.toml)")
     return data.decode()
 
 
-def _figure_html(fig) -> str:
+def _figure_html(fig: go.Figure) -> str:
     # The bundle is inlined once in the page's head; each figure is a div and its newPlot call.
-    return fig.to_html(full_html=False, include_plotlyjs=False, config={"displaylogo": False, "responsive": True})
+    text: str = fig.to_html(full_html=False, include_plotlyjs=False, config={"displaylogo": False, "responsive": True})
+    return text
 
 
-def _table(rows: list[list], header: list[str]) -> str:
+def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def _metadata(bag: Path) -> tuple[list[list], dict]:
+def _metadata(bag: Path) -> tuple[list[list[object]], dict[str, object]]:
     from rosbags.rosbag2 import Reader
 
     with Reader(bag) as reader:

@@ -28,7 +28,7 @@ import struct
 from collections.abc import Iterable, Sequence
 from pathlib import Path, PurePath
 from types import TracebackType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -75,6 +75,8 @@ _READ_ERRORS: tuple[type[BaseException], ...] = (
     AttributeError,
     UnicodeDecodeError,
 )
+# ... and a metadata.yaml that is not YAML.
+_YAML_READ_ERRORS: tuple[type[BaseException], ...] = (YAMLError, *_READ_ERRORS)
 
 
 def _looks_like_bag(path: Path) -> bool:
@@ -132,7 +134,8 @@ class BagWriter:
         if not self._overwrite:
             raise OutputExistsError(f"bag output {p} exists; pass overwrite=True to replace it")
         if p.is_symlink() or not p.is_dir():
-            raise OutputExistsError(f"bag output {p} exists and is not a directory (or is a symlink); refusing to replace it")
+            raise OutputExistsError(f"bag output {p} exists and is not a directory (or is a symlink); "
+                                    "refusing to replace it")
         if _looks_like_bag(p):
             logger.info("overwriting existing bag %s", p)
             shutil.rmtree(p)
@@ -197,7 +200,8 @@ class BagWriter:
             raise ValueError(f"stamp_ns must be a non-negative integer (ns), got {stamp_ns!r}")
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise TypeError(f"data must be serialised bytes, got {type(data).__name__}")
-        writer.write(conn, int(stamp_ns), data)
+        # rosbags annotates bytes | memoryview, but compresses and writes any buffer (bytearray too)
+        writer.write(conn, int(stamp_ns), data)  # type: ignore[arg-type]
         self._counts[topic] += 1
 
     def set_metadata(self, key: str, value: str) -> None:
@@ -236,7 +240,7 @@ class BagWriter:
         exc_type: type[BaseException] | None,
         exc: BaseException | None,
         tb: TracebackType | None,
-    ) -> bool:
+    ) -> Literal[False]:
         if exc_type is None:
             self.close()
             return False
@@ -294,7 +298,7 @@ def _custom_from_metadata(p: Path) -> dict[str, str]:
         custom = info.get("custom_data") or {}
         if not isinstance(custom, dict):
             raise TypeError(f"custom_data is a {type(custom).__name__}, not a mapping")
-    except (YAMLError, *_READ_ERRORS) as exc:
+    except _YAML_READ_ERRORS as exc:
         raise BagError(f"bag {p}: cannot read custom_data from {meta}: {type(exc).__name__}: {exc}") from exc
     return {str(k): str(v) for k, v in custom.items()}
 
@@ -304,7 +308,7 @@ def _listed_files(p: Path) -> list[Path]:
     try:
         doc = YAML(typ="safe").load((p / "metadata.yaml").read_text(encoding="utf-8"))
         return [p / PurePath(str(name)).name for name in doc["rosbag2_bagfile_information"]["relative_file_paths"]]
-    except (YAMLError, *_READ_ERRORS):
+    except _YAML_READ_ERRORS:
         return []  # the reader reports a damaged metadata.yaml itself
 
 

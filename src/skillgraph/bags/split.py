@@ -235,7 +235,8 @@ class SplitBagWriter:
             text, _ = store.generate_msgdef(msgtype, ros_version=2)
             type_hash = store.hash_rihs01(msgtype)
         except (TypesysError, KeyError) as exc:
-            raise BagError(f"bag {self._path}: type {msgtype!r} of {topic} is not in the Jazzy typestore: {exc}") from exc
+            raise BagError(f"bag {self._path}: type {msgtype!r} of {topic} is not in the Jazzy typestore: "
+                           f"{exc}") from exc
         meta = TopicMeta(topic, msgtype, dump_qos_v9(list(offered_qos)), type_hash, "ros2msg", text)
         cid = len(self._topics) + 1
         self._topics[topic] = meta

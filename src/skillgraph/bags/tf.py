@@ -12,16 +12,24 @@ logged at its log time. A viewer then draws the robot as it moved.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import ConnectionExtRosbag2
 
 from skillgraph.bags.rosbag import BagWriter, bag_custom_data, check_bag_chunks
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, SkillgraphError
 from skillgraph.wire import topics as tn
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg, Typestore
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
 
 __all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "add_tf", "tf_message_cdr"]
 
@@ -109,9 +117,10 @@ class UrdfKinematics:
                                       _rpy_quat(*rpy), ax / (norm or 1.0)))
         self._q = {j.name: 0.0 for j in self.joints}
 
-    def transforms(self, names, positions) -> list[LinkTransform]:
+    def transforms(self, names: Iterable[str], positions: Iterable[float]) -> list[LinkTransform]:
         """Every joint's transform; joints not named keep their last value (0 at first)."""
-        for name, q in zip(names, positions):
+        # strict=False: a JointState may leave ``position`` empty (only velocities or efforts)
+        for name, q in zip(names, positions, strict=False):
             if name in self._q and np.isfinite(q):
                 self._q[name] = float(q)
         out = []
@@ -122,11 +131,12 @@ class UrdfKinematics:
                 r = _quat_mul(r, np.concatenate([j.axis * np.sin(q / 2), [np.cos(q / 2)]]))
             elif j.kind == "prismatic":
                 t = t + _rotate(r, j.axis * q)
-            out.append(LinkTransform(j.parent, j.child, tuple(float(v) for v in t), tuple(float(v) for v in r)))
+            out.append(LinkTransform(j.parent, j.child, (float(t[0]), float(t[1]), float(t[2])),
+                                     (float(r[0]), float(r[1]), float(r[2]), float(r[3]))))
         return out
 
 
-def _tf_message(store, transforms, stamp) -> object:
+def _tf_message(store: Typestore, transforms: Iterable[LinkTransform], stamp: Msg) -> object:
     Header = store.types["std_msgs/msg/Header"]
     Transform = store.types["geometry_msgs/msg/Transform"]
     TransformStamped = store.types["geometry_msgs/msg/TransformStamped"]
@@ -135,11 +145,12 @@ def _tf_message(store, transforms, stamp) -> object:
     TFMessage = store.types[TF_TYPE]
     return TFMessage(transforms=[
         TransformStamped(header=Header(stamp=stamp, frame_id=t.parent), child_frame_id=t.child,
-                         transform=Transform(translation=Vector3(*t.translation), rotation=Quaternion(*t.rotation_xyzw)))
+                         transform=Transform(translation=Vector3(*t.translation),
+                                             rotation=Quaternion(*t.rotation_xyzw)))
         for t in transforms])
 
 
-def tf_message_cdr(store, transforms: list[LinkTransform], sec: int, nanosec: int) -> bytes:
+def tf_message_cdr(store: Typestore, transforms: list[LinkTransform], sec: int, nanosec: int) -> bytes:
     """One ``tf2_msgs/msg/TFMessage`` of ``transforms`` stamped (sec, nanosec), CDR-encoded
     (what a live viewer gets: ``ros_nodes.foxglove_node``)."""
     stamp = store.types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nanosec))
@@ -167,19 +178,20 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
                 raise BagError(f"bag {src} already has {tn.TF}")
             if tn.ROBOT_DESCRIPTION not in topics:
                 raise BagError(f"bag {src} has no {tn.ROBOT_DESCRIPTION}: no URDF to compute /tf with")
-            desc = [reader.deserialize(raw, c.msgtype).data
+            desc = [cast("String", reader.deserialize(raw, c.msgtype)).data
                     for c, _, raw in reader.messages(connections=[topics[tn.ROBOT_DESCRIPTION]])]
             kin = UrdfKinematics(desc[-1])
             with BagWriter(dst, overwrite=overwrite, compress=True) as out:
                 for c in reader.connections:
                     if c.topic not in out.topics:
-                        out.add_topic(c.topic, c.msgtype, c.ext.offered_qos_profiles)
+                        # rosbag2's ext; a ROS 1 bag's has no QoS: its AttributeError is a BagError below
+                        out.add_topic(c.topic, c.msgtype, cast(ConnectionExtRosbag2, c.ext).offered_qos_profiles)
                 out.add_topic(tn.TF, TF_TYPE)
                 for conn, log_ns, raw in reader.messages():
                     out.write(conn.topic, log_ns, raw)
                     if conn.topic != tn.JOINT_STATES:
                         continue
-                    js = reader.deserialize(raw, conn.msgtype)
+                    js = cast("JointState", reader.deserialize(raw, conn.msgtype))
                     tf = _tf_message(store, kin.transforms(list(js.name), list(js.position)), js.header.stamp)
                     out.write(tn.TF, log_ns, store.serialize_cdr(tf, TF_TYPE))
                     n_tf += 1

@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import bisect
 import time
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +40,7 @@ __all__ = ["Overlay", "VideoResult", "progress_records", "read_overlay", "write_
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 
 
-def _stamp_ns(header) -> int:
+def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
@@ -54,7 +56,7 @@ class Overlay:
         return self.lines[i] if i >= 0 else ""
 
 
-def progress_records(msgs):
+def progress_records(msgs: Iterable[tuple[int, Any]]) -> Iterator[tuple[int, dict[str, str]]]:
     """(stamp_ns, values) of each ``/sequencer/progress`` message of a bag (``read_bag`` rows);
     one not of the sequencer's shape (a foreign publisher's) is skipped: nothing to show."""
     for _, m in msgs:
@@ -71,7 +73,7 @@ def _task_length(task: str) -> str:
         return "?"
 
 
-def _progress_overlay(msgs) -> Overlay:
+def _progress_overlay(msgs: Iterable[tuple[int, Any]]) -> Overlay:
     out, last_end = Overlay(), ""
     for stamp, v in progress_records(msgs):
         task, active, state = v.get("task", ""), v.get("active", ""), v.get("state", "")
@@ -88,7 +90,7 @@ def _progress_overlay(msgs) -> Overlay:
     return out
 
 
-def _sacq_overlay(msgs) -> Overlay:
+def _sacq_overlay(msgs: Iterable[tuple[int, Any]]) -> Overlay:
     from skillgraph.wire.sacq import RecordError, parse_record
 
     out = Overlay()
@@ -102,7 +104,7 @@ def _sacq_overlay(msgs) -> Overlay:
     return out
 
 
-def read_overlay(msgs: dict) -> Overlay:
+def read_overlay(msgs: Mapping[str, list[tuple[int, Any]]]) -> Overlay:
     """The overlay of a bag's messages (``read_bag`` output): sequencer progress, else SAC-Q intentions."""
     if msgs.get(tn.SEQUENCER_PROGRESS):
         return _progress_overlay(msgs[tn.SEQUENCER_PROGRESS])
@@ -155,7 +157,8 @@ VIDEO_TOPICS = (tn.SEQUENCER_PROGRESS, tn.SACQ_INTENTION)  # what the overlay re
 
 
 def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.STATIC_IMAGE, fps: float = 10.0,
-                gif: bool = False, gif_width: int = 320, messages: dict | None = None) -> VideoResult:
+                gif: bool = False, gif_width: int = 320,
+                messages: Mapping[str, list[tuple[int, Any]]] | None = None) -> VideoResult:
     """Write ``topic`` of ``bag`` as an MP4 (H.264, yuv420p) or, ``gif``, a looping GIF at most
     ``gif_width`` pixels wide; default ``out``: ``video.mp4`` / ``video.gif`` beside the bag.
     ``messages``: the bag's ``topic`` and :data:`VIDEO_TOPICS` already read (``read_bag``), so a
@@ -180,7 +183,7 @@ def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.
     h, w = first.shape[:2]
     banner = _Banner(h)
 
-    def frames():
+    def frames() -> Iterator[np.ndarray]:
         for i, (_, m) in enumerate(images):
             img = image_array(m, f"bag {bag}, {topic} message {i}")
             if img.shape[:2] != (h, w):
@@ -193,9 +196,10 @@ def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.
     return VideoResult(out, n, w, h, fps, round(time.perf_counter() - t0, 3), source)
 
 
-def _write_mp4(frames, out: Path, fps: float, w: int, h: int) -> int:
-    import av
+def _write_mp4(frames: Iterable[np.ndarray], out: Path, fps: float, w: int, h: int) -> int:
     from fractions import Fraction
+
+    import av
 
     ew, eh = w + w % 2, h + h % 2
     n = 0
@@ -214,7 +218,7 @@ def _write_mp4(frames, out: Path, fps: float, w: int, h: int) -> int:
     return n
 
 
-def _write_gif(frames, out: Path, fps: float, width: int) -> int:
+def _write_gif(frames: Iterable[np.ndarray], out: Path, fps: float, width: int) -> int:
     from PIL import Image
 
     pics = []

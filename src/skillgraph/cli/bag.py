@@ -124,9 +124,9 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "video":
             from skillgraph.bags.video import write_video
 
-            res = write_video(args.path, args.out, args.topic, args.fps, gif=args.gif)
-            print(f"wrote {res.path}: {res.frames} frames of {args.topic} ({res.width}x{res.height}, {res.fps:g} fps, "
-                  f"overlay: {res.overlay}) in {res.encode_s:.2f} s")
+            vid = write_video(args.path, args.out, args.topic, args.fps, gif=args.gif)
+            print(f"wrote {vid.path}: {vid.frames} frames of {args.topic} ({vid.width}x{vid.height}, {vid.fps:g} fps, "
+                  f"overlay: {vid.overlay}) in {vid.encode_s:.2f} s")
         elif args.command == "info":
             print("\n\n".join(describe(b) for b in find_bags(args.path)))
         elif args.command == "gif":

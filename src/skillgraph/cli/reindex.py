@@ -20,7 +20,8 @@ __all__ = ["main"]
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Reindex the bag named in ``args`` (``sys.argv`` when None); exit 0 with a report, 1 with an error naming the file."""
+    """Reindex the bag named in ``args`` (``sys.argv`` when None); exit 0 with a report, 1 with an
+    error naming the file."""
     parser = argparse.ArgumentParser(
         prog="skillgraph-reindex",
         description=(

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.errors import SkillgraphError
 
@@ -42,7 +43,8 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, action, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
+    def add(self, obs: npt.ArrayLike, action: npt.ArrayLike, reward: float, next_obs: npt.ArrayLike,
+            terminated: bool, truncated: bool) -> None:
         """Append one transition; NonFiniteError (nothing stored) on NaN/inf."""
         obs = np.asarray(obs, np.float32)
         next_obs = np.asarray(next_obs, np.float32)
@@ -69,6 +71,7 @@ class ReplayBuffer:
 
     def contents(self) -> Batch:
         """Every stored transition, oldest first (for comparing buffers)."""
-        order = np.arange(self.size) if self.size < self.capacity else (np.arange(self.capacity) + self.pos) % self.capacity
+        order = (np.arange(self.size) if self.size < self.capacity
+                 else (np.arange(self.capacity) + self.pos) % self.capacity)
         return Batch(self.obs[order], self.actions[order], self.rewards[order], self.next_obs[order],
                      self.terminated[order], self.truncated[order])

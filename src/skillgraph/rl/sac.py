@@ -17,17 +17,21 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
 from torch import nn
 
-from skillgraph.errors import CheckpointError
+# re-exported: callers (and tests) import CheckpointError from here
+from skillgraph.errors import CheckpointError as CheckpointError
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import Batch, NonFiniteError
 from skillgraph.rl.weights import require_finite
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+_ModuleT = TypeVar("_ModuleT", bound=nn.Module)
 
 
 @dataclass
@@ -51,10 +55,10 @@ class SACConfig:
     # Weight of a penalty on the squared action norm |a|^2 in the actor loss (0: plain SAC). For a
     # residual refiner it keeps deltas small unless the critic finds them worth it.
     action_l2: float = 0.0
-    extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
+    extra: dict[str, Any] = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
 
-def freeze_as_target(target: nn.Module, source: nn.Module) -> nn.Module:
+def freeze_as_target(target: _ModuleT, source: nn.Module) -> _ModuleT:
     """Make ``target`` a frozen copy of ``source``'s weights (a critic target: moved only by
     Polyak steps, never by gradients). Returns ``target``."""
     target.load_state_dict(source.state_dict())
@@ -117,8 +121,8 @@ class SAC:
         self.actor = Actor(cfg)
         self.critic = TwinQ(cfg)
         self.critic_target = freeze_as_target(TwinQ(cfg), self.critic)
-        self.critic_params = list(self.critic.parameters())
-        self.target_params = list(self.critic_target.parameters())  # same order: the Polyak pairs
+        self.critic_params: list[torch.Tensor] = list(self.critic.parameters())
+        self.target_params: list[torch.Tensor] = list(self.critic_target.parameters())  # same order: the Polyak pairs
         # fused: one kernel per optimizer step instead of a Python loop of ops per tensor (CPU
         # default is the loop); the same Adam arithmetic.
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
@@ -136,8 +140,9 @@ class SAC:
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         o = torch.as_tensor(np.asarray(obs, np.float32))
         single = o.ndim == 1
-        a, _ = self.actor(o[None] if single else o, deterministic)
-        a = a.numpy()
+        a_t: torch.Tensor
+        a_t, _ = self.actor(o[None] if single else o, deterministic)
+        a: np.ndarray = a_t.numpy()
         return a[0] if single else a
 
     def update(self, batch: Batch) -> dict[str, float]:
@@ -220,7 +225,7 @@ class SAC:
         return p
 
     @classmethod
-    def load(cls, path: str | Path, expect: SACConfig | None = None) -> "SAC":
+    def load(cls, path: str | Path, expect: SACConfig | None = None) -> SAC:
         """Load a checkpoint; with ``expect``, refuse one whose dimensions differ (CheckpointError)."""
         p = Path(path)
         # NaN allowed: the config's ``extra`` is free-form provenance, written by json.dumps

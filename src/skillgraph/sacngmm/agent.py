@@ -14,15 +14,21 @@ Hyperparameters live in ``SACNGMMConfig`` and are saved with every checkpoint.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import Batch, NonFiniteError, ReplayBuffer
 from skillgraph.rl.sac import SAC, CheckpointError, SACConfig
 from skillgraph.sacngmm.autoencoder import AEConfig, ImageAutoencoder
+
+if TYPE_CHECKING:
+    from skillgraph.skills.skill import Skill
 
 IMAGE_SHAPE = (64, 64, 3)
 
@@ -52,17 +58,17 @@ class SACNGMMConfig:
     # 70 %, 0.135 (e^-2) 15 %; uniform random deltas ~12 %.
     residual_init: bool = False
     seed: int = 0
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
 
 PARAMS_BOUND = 5.0  # the conditioning vector's box (priors, means in m, quaternions)
 
 
-def conditioning_vectors(skills) -> dict[str, np.ndarray]:
+def conditioning_vectors(skills: Mapping[str, Skill]) -> dict[str, np.ndarray]:
     """Each skill's initial GMM parameters, zero-padded to one length and clipped to the box."""
     raw = {sid: s.conditioning_vector().astype(np.float32) for sid, s in skills.items()}
     n = max(v.size for v in raw.values())
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for sid, v in raw.items():
         padded = np.zeros(n, np.float32)
         padded[: v.size] = np.clip(v, -PARAMS_BOUND, PARAMS_BOUND)
@@ -70,7 +76,7 @@ def conditioning_vectors(skills) -> dict[str, np.ndarray]:
     return out
 
 
-def observation(skill_id: str, ee_position, ee_quat_xyzw, image: np.ndarray,
+def observation(skill_id: str, ee_position: npt.ArrayLike, ee_quat_xyzw: npt.ArrayLike, image: np.ndarray,
                 cond: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The refinement observation, built the same way in the env and on the graph."""
     from skillgraph.skill_ids import SKILL_IDS
@@ -81,7 +87,7 @@ def observation(skill_id: str, ee_position, ee_quat_xyzw, image: np.ndarray,
     return {"ee_pose": pose, "gripper_image": image, "skill": one_hot, "skill_params": cond[skill_id].copy()}
 
 
-def demo_images(paths) -> np.ndarray:
+def demo_images(paths: Sequence[str | Path]) -> np.ndarray:
     """Every gripper-camera frame of the demonstration bags under ``paths`` (N, 64, 64, 3) uint8."""
     from skillgraph.bags.demo import read_demo
     from skillgraph.sacngmm.rollout_bag import find_bags
@@ -111,7 +117,8 @@ class ImageReplay:
     def __len__(self) -> int:
         return len(self.flat)
 
-    def add(self, low, image, action, reward, next_low, next_image, terminated, truncated) -> None:
+    def add(self, low: npt.ArrayLike, image: npt.ArrayLike, action: npt.ArrayLike, reward: float,
+            next_low: npt.ArrayLike, next_image: npt.ArrayLike, terminated: bool, truncated: bool) -> None:
         i = self.flat.pos
         self.flat.add(low, action, reward, next_low, terminated, truncated)  # validates (NaN/inf)
         self.images[i] = image
@@ -135,7 +142,7 @@ class ImageReplay:
             valid[missing] = True
         return z[idx], z_next[idx]
 
-    def sample(self, n: int, rng: np.random.Generator):
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
         idx = rng.integers(0, len(self.flat), size=n)
         f = self.flat
         return idx, (f.obs[idx], f.actions[idx], f.rewards[idx], f.next_obs[idx], f.terminated[idx],
@@ -152,12 +159,13 @@ class SACNGMMAgent:
         self.low_dim = 7 + cond_dim
         self.ae = ImageAutoencoder(AEConfig(latent_dim=cfg.latent_dim, channels=tuple(cfg.ae_channels), seed=cfg.seed))
         self.sac = SAC(SACConfig(obs_dim=self.low_dim + cfg.latent_dim, act_dim=act_dim, hidden=cfg.hidden,
-                                 gamma=cfg.gamma, lr_actor=cfg.lr_actor or cfg.lr, lr_critic=cfg.lr, tau=cfg.tau, alpha=cfg.alpha,
+                                 gamma=cfg.gamma, lr_actor=cfg.lr_actor or cfg.lr, lr_critic=cfg.lr, tau=cfg.tau,
+                                 alpha=cfg.alpha,
                                  autotune=cfg.autotune, batch_size=cfg.batch_size, seed=cfg.seed,
                                  init_log_std=-4.0 if cfg.residual_init else None, action_l2=cfg.action_l2))
         self.rng = np.random.default_rng(cfg.seed)
 
-    def low(self, obs: dict) -> np.ndarray:
+    def low(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """EE pose + conditioning vector (the part of the observation without the image)."""
         cond = obs["skill_params"] if self.cfg.conditioning == "params" else obs["skill"]
         return np.concatenate([obs["ee_pose"], cond], axis=-1).astype(np.float32)
@@ -165,14 +173,14 @@ class SACNGMMAgent:
     def features(self, low: np.ndarray, images: np.ndarray) -> np.ndarray:
         return _with_latents(low, self.ae.encode(images))
 
-    def act(self, obs: dict, deterministic: bool = False) -> np.ndarray:
+    def act(self, obs: Mapping[str, np.ndarray], deterministic: bool = False) -> np.ndarray:
         feats = self.features(self.low(obs), obs["gripper_image"][None])
         a = self.sac.act(feats[0], deterministic)
         if not np.all(np.isfinite(a)):
             raise NonFiniteError("policy produced NaN/inf")
         return a
 
-    def act_batch(self, obs: dict, deterministic: bool = False) -> np.ndarray:
+    def act_batch(self, obs: Mapping[str, np.ndarray], deterministic: bool = False) -> np.ndarray:
         """Actions for a batch of observations (a vector env's stacked dict)."""
         a = self.sac.act(self.features(self.low(obs), obs["gripper_image"]), deterministic)
         if not np.all(np.isfinite(a)):
@@ -205,7 +213,7 @@ class SACNGMMAgent:
             losses.append(self.ae.train_step(images[idx])["reconstruction"])
         return losses
 
-    def save(self, folder: str | Path, meta: dict | None = None) -> Path:
+    def save(self, folder: str | Path, meta: dict[str, Any] | None = None) -> Path:
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
         self.sac.save(d / "sac.pt")
@@ -216,7 +224,7 @@ class SACNGMMAgent:
         return d
 
     @classmethod
-    def load(cls, folder: str | Path, cond_dim: int | None = None, act_dim: int | None = None) -> "SACNGMMAgent":
+    def load(cls, folder: str | Path, cond_dim: int | None = None, act_dim: int | None = None) -> SACNGMMAgent:
         d = Path(folder)
         # NaN allowed: ``meta`` is free-form provenance, written by json.dumps
         doc = read_json(d / "agent.json", "SAC-N-GMM agent config", CheckpointError, allow_constants=True)

@@ -22,8 +22,8 @@ from torch import nn
 
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError
+from skillgraph.rl.weights import require_finite
 
 _INSTANCES = itertools.count()
 
@@ -75,7 +75,8 @@ class ImageAutoencoder(nn.Module):
 
     @torch.no_grad()
     def encode(self, images: np.ndarray) -> np.ndarray:
-        return self.encoder(to_tensor(images)).numpy()
+        z: np.ndarray = self.encoder(to_tensor(images)).numpy()
+        return z
 
     def loss(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
         recon, z = self(x)
@@ -89,7 +90,7 @@ class ImageAutoencoder(nn.Module):
         if not torch.isfinite(total):
             raise NonFiniteError(f"autoencoder loss is {float(total.detach())}; not applied")
         self.opt.zero_grad()
-        total.backward()
+        total.backward()  # type: ignore[no-untyped-call]  # torch leaves Tensor.backward unannotated
         self.opt.step()
         self.steps += 1
         return parts
@@ -105,7 +106,7 @@ class ImageAutoencoder(nn.Module):
         return p
 
     @classmethod
-    def load(cls, path: str | Path, expect_latent_dim: int | None = None) -> "ImageAutoencoder":
+    def load(cls, path: str | Path, expect_latent_dim: int | None = None) -> ImageAutoencoder:
         p = Path(path)
         doc = read_json(p.with_suffix(".json"), "image autoencoder config", CheckpointError)
         try:
@@ -115,7 +116,8 @@ class ImageAutoencoder(nn.Module):
         except (ValueError, KeyError, TypeError) as exc:
             raise CheckpointError(f"autoencoder {p}: cannot read its config: {exc}") from exc
         if expect_latent_dim is not None and cfg.latent_dim != expect_latent_dim:
-            raise CheckpointError(f"autoencoder {p}: latent_dim is {cfg.latent_dim}, this agent needs {expect_latent_dim}")
+            raise CheckpointError(f"autoencoder {p}: latent_dim is {cfg.latent_dim}, "
+                                  f"this agent needs {expect_latent_dim}")
         model = cls(cfg)
         try:
             blob = torch.load(p, weights_only=True)

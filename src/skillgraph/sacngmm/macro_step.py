@@ -23,8 +23,8 @@ both the policy and the action path.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
@@ -87,6 +87,7 @@ class MacroStepRefiner:
         if self.policy is None:
             raise MacroStepError("macro-step refiner: decide() needs a policy")
         space = self.space(obs.skill_id, skill)  # before the policy: an unknown skill is not its fault
+        warning: str | None
         try:
             raw = self.policy.act(obs)
         except Exception as exc:  # noqa: BLE001 - a failing policy must not end the run
@@ -96,12 +97,12 @@ class MacroStepRefiner:
         self.warnings += warning is not None
         return MacroDecision(obs.skill_id, self._masked(space, delta), warning)
 
-    def delta_from_action(self, skill_id: str, action) -> np.ndarray:
+    def delta_from_action(self, skill_id: str, action: np.ndarray) -> np.ndarray:
         """A policy action in [-1, 1]^(K * 10) as the bounded, masked delta (the env's decision)."""
         space = self.space(skill_id)
         return self._masked(space, space.from_action(action))
 
-    def apply(self, skill_id: str, delta) -> Skill:
+    def apply(self, skill_id: str, delta: np.ndarray) -> Skill:
         """The skill's original parameters with ``delta`` applied; DeltaError when it is
         malformed or out of bounds."""
         return self.space(skill_id).apply(delta).skill
@@ -112,4 +113,5 @@ class MacroStepRefiner:
         if self.mask.shape != (space.size,):
             raise DeltaError(f"{space.original.skill_id}: field mask has shape {self.mask.shape}, "
                              f"the delta ({space.size},)")
-        return delta * self.mask
+        masked: np.ndarray = delta * self.mask
+        return masked

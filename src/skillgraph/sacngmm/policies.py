@@ -16,11 +16,13 @@ delta the executor would have to reject.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Protocol
+from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.jsonfile import read_json
@@ -83,7 +85,8 @@ class ConstantPolicy:
             arr = np.asarray(values, dtype=float)
             size = RefinementSpace(skills[sid]).size
             if arr.shape != (size,):
-                raise PolicyFileError(f"refiner policy {path}: deltas[{key!r}] has {arr.size} values, skill needs {size}")
+                raise PolicyFileError(f"refiner policy {path}: deltas[{key!r}] has {arr.size} values, "
+                                      f"skill needs {size}")
             self._deltas[sid] = arr
         self._zero = ZeroPolicy(skills)
 
@@ -158,7 +161,7 @@ def load_policy(spec: str, skills: Mapping[str, Skill]) -> RefinerPolicy:
     raise PolicyFileError(f"refiner policy {path}: unknown format (expected 'zero', a .json file or an agent folder)")
 
 
-def safe_delta(space: RefinementSpace, delta) -> tuple[np.ndarray, str | None]:
+def safe_delta(space: RefinementSpace, delta: npt.ArrayLike) -> tuple[np.ndarray, str | None]:
     """A delta the executor will accept, and a warning when it had to be repaired."""
     d = np.asarray(delta, dtype=float).ravel()
     if d.shape != (space.size,):

@@ -15,10 +15,11 @@ typestore (``skillgraph.bags.typestore``); the CDR bytes are those the rclpy sid
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from contextlib import ExitStack
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

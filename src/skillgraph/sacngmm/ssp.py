@@ -102,7 +102,7 @@ class EpisodeLog:
     """``log.csv``: one row per finished episode (``LOG_COLUMNS``), flushed so a stopped run keeps it."""
 
     def __init__(self, path: Path) -> None:
-        self._file = open(path, "w", newline="")
+        self._file = open(path, "w", newline="")  # noqa: SIM115 - held open across rows, closed by close()
         self._csv = csv.writer(self._file)
         self._csv.writerow(LOG_COLUMNS)
 

@@ -14,6 +14,7 @@ ROS-free: the node feeds events and publishes what comes back.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass
@@ -35,14 +36,15 @@ class RefinerTransitions:
         self.decisions = 0
         self.dropped = 0  # decisions left open by a skill that ended without notice
 
-    def _close(self, end_stamp: int, steps: int, reward: float, terminated: bool, truncated: bool) -> dict:
+    def _close(self, end_stamp: int, steps: int, reward: float, terminated: bool, truncated: bool) -> dict[str, Any]:
         d = self._pending
+        assert d is not None, "_close needs an open decision"  # callers check _pending first
         self._pending = None
         return dict(env=0, episode=d.index, decision=self.decisions - 1, skill=d.skill, episode_seed=self.seed,
                     reward=reward, terminated=terminated, truncated=truncated, success=terminated,
                     control_steps=steps, obs_stamp_ns=d.stamp_ns, next_obs_stamp_ns=end_stamp)
 
-    def decision(self, skill: str, index: int, step: int, stamp_ns: int) -> list[dict]:
+    def decision(self, skill: str, index: int, step: int, stamp_ns: int) -> list[dict[str, Any]]:
         """The refiner decided for ``skill`` (task position ``index``) at its ``step``."""
         out = []
         if self._pending is not None:
@@ -55,7 +57,7 @@ class RefinerTransitions:
         self.decisions += 1
         return out
 
-    def ended(self, skill: str, success: bool, stamp_ns: int) -> list[dict]:
+    def ended(self, skill: str, success: bool, stamp_ns: int) -> list[dict[str, Any]]:
         """The sequencer judged ``skill`` finished at ``stamp_ns`` (success or step limit)."""
         d = self._pending
         if d is None or d.skill != skill:

@@ -47,8 +47,8 @@ from torch.nn import functional as F
 
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.rl.weights import require_finite
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
+from skillgraph.rl.weights import require_finite
 from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 from skillgraph.sacq.retrace import retrace_targets
 from skillgraph.sacq.trajectory_replay import WindowBatch
@@ -113,7 +113,7 @@ class SACQConfig:
     learning_starts: int = 2000  # stored steps before updates begin (random actions before)
     buffer_size: int = 300_000  # steps
     eval_greedy: bool = False  # evaluation acts by sampling each head (True: argmax)
-    extra: dict = field(default_factory=dict)  # free-form provenance saved with checkpoints
+    extra: dict[str, Any] = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
@@ -154,7 +154,7 @@ class SACQConfig:
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "SACQConfig":
+    def from_json(cls, d: dict[str, Any]) -> SACQConfig:
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
         known.setdefault("clip_targets", False)  # saved before the clamp existed: those runs had none
         known.setdefault("cql", 0.0)
@@ -177,6 +177,9 @@ class MultiHead(nn.Module):
     zero by a fixed mask (they get no gradient). On one CPU core this is several times
     faster than einsum/bmm over a head axis."""
 
+    second: nn.Parameter | None
+    block_mask: torch.Tensor  # a buffer (register_buffer), when there is a second layer
+
     def __init__(self, k: int, features: int, hidden: int, out: int) -> None:
         super().__init__()
         self.k, self.out = k, out
@@ -186,13 +189,13 @@ class MultiHead(nn.Module):
             return
         self.first = nn.Linear(features, k * hidden)
         bound = 1.0 / np.sqrt(hidden)  # nn.Linear's default init, per head
-        mask = torch.block_diag(*[torch.ones(hidden, out)] * k)
+        mask = torch.block_diag(*[torch.ones(hidden, out)] * k)  # type: ignore[no-untyped-call]  # unannotated in torch
         self.register_buffer("block_mask", mask, persistent=False)
         self.second = nn.Parameter(torch.empty(k * hidden, k * out).uniform_(-bound, bound) * mask)
         self.second_bias = nn.Parameter(torch.empty(k * out).uniform_(-bound, bound))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = self.first(x)
+        h: torch.Tensor = self.first(x)
         if self.second is not None:
             h = torch.addmm(self.second_bias, F.relu(h), self.second * self.block_mask)
         return h.view(-1, self.k, self.out)
@@ -207,7 +210,8 @@ class IntentionNet(nn.Module):
         self.heads = MultiHead(len(cfg.intentions), cfg.hidden[-1], cfg.head_hidden, cfg.n_actions)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.heads(self.torso(obs))
+        out: torch.Tensor = self.heads(self.torso(obs))
+        return out
 
 
 def min_over_critics(qs: list[torch.Tensor]) -> torch.Tensor:
@@ -244,9 +248,9 @@ class SACQAgent:
         # The parameter lists, gathered once: walking the modules for them on every update
         # (gradient clipping, the Polyak step) cost ~4 % of an update. Loading a checkpoint
         # copies into these same tensors, so the lists stay valid.
-        self._actor_params = list(self.actor.parameters())
-        self._critic_params = list(self.critic.parameters())
-        self._target_params = list(self.critic_target.parameters())
+        self._actor_params: list[torch.Tensor] = list(self.actor.parameters())
+        self._critic_params: list[torch.Tensor] = list(self.critic.parameters())
+        self._target_params: list[torch.Tensor] = list(self.critic_target.parameters())
         # Per-intention loss weights: main-only trains the main heads alone.
         w = torch.zeros(len(cfg.intentions))
         w[list(cfg.trained_intentions)] = 1.0
@@ -286,8 +290,9 @@ class SACQAgent:
         """pi_T(. | obs) of one intention, float64 summing to 1."""
         o = self.normalize(torch.as_tensor(np.asarray(obs, np.float32)).reshape(1, -1))
         logits = self.actor(o)[0, self.intention(intention)]
-        p = torch.softmax(logits.double(), -1).numpy()
-        return p / p.sum()
+        p: np.ndarray = torch.softmax(logits.double(), -1).numpy()
+        normed: np.ndarray = p / p.sum()
+        return normed
 
     def act(self, obs: np.ndarray, intention: str | int, rng: np.random.Generator,
             greedy: bool = False) -> tuple[int, float]:
@@ -298,7 +303,7 @@ class SACQAgent:
             raise NonFiniteError(f"policy of intention {intention!r} is NaN/inf for this observation")
         if greedy:
             return int(np.argmax(p)), 1.0
-        a = int(min(np.searchsorted(np.cumsum(p), rng.random(), side="right"), len(p) - 1))
+        a = int(min(int(np.searchsorted(np.cumsum(p), rng.random(), side="right")), len(p) - 1))
         return a, float(p[a])
 
     @staticmethod
@@ -384,7 +389,7 @@ class SACQAgent:
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[torch.Tensor]) -> None:
         """One gradient step of ``opt`` on ``loss``, the gradient norm of ``params`` clipped when ``grad_clip`` > 0."""
         opt.zero_grad()
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]  # torch leaves Tensor.backward unannotated
         if self.cfg.grad_clip > 0:
             nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
         opt.step()
@@ -429,7 +434,7 @@ class SACQAgent:
             raise CheckpointError(f"checkpoint {d}: cannot read {d / 'config.json'}: {exc}") from exc
 
     @classmethod
-    def load(cls, path: str | Path, expect: SACQConfig | None = None) -> "SACQAgent":
+    def load(cls, path: str | Path, expect: SACQConfig | None = None) -> SACQAgent:
         """Load a checkpoint folder; with ``expect``, refuse one of another architecture."""
         d = Path(path)
         cfg, _ = cls.read_config(d)

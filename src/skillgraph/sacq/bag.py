@@ -13,18 +13,19 @@ says so.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.bags.rosbag import read_bag_and_custom_data
 from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError
 from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
-from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError
+from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
 from skillgraph.wire import topics as tn
 from skillgraph.wire.sacq import RecordError, parse_record
 
@@ -57,11 +58,18 @@ class BagTrajectories:
     intentions: tuple[str, ...] = INTENTIONS  # the scene's intentions, in reward order, as recorded
 
 
-def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None,
-             intentions: tuple[str, ...] = INTENTIONS, counts: dict | None = None) -> dict[tuple[int, int], tuple]:
+# A bag's messages per topic, as read_bag gives them: (log time ns, message) in time order.
+_Messages = Mapping[str, Sequence[tuple[int, Any]]]
+# One parsed record: its label values and its data.
+_Record = tuple[dict[str, Any], npt.NDArray[np.float64]]
+
+
+def _records(bag: Path, msgs: _Messages, topic: str, kind: str, size: int | None = None,
+             intentions: tuple[str, ...] = INTENTIONS,
+             counts: dict[tuple[int, int], int] | None = None) -> dict[tuple[int, int], _Record]:
     """(episode, step) -> (values, data) of ``topic``'s records, the last of each; ``counts``
     (when given) gets how many records each (episode, step) had."""
-    out = {}
+    out: dict[tuple[int, int], _Record] = {}
     for i, (_, m) in enumerate(msgs.get(topic, [])):
         try:
             values, data = parse_record(m, kind, size, intentions)
@@ -74,7 +82,8 @@ def _records(bag: Path, msgs, topic: str, kind: str, size: int | None = None,
     return out
 
 
-def _check_one_action_per_step(bag: Path, obs_counts: dict, action_counts: dict) -> None:
+def _check_one_action_per_step(bag: Path, obs_counts: dict[tuple[int, int], int],
+                               action_counts: dict[tuple[int, int], int]) -> None:
     """The actor answers each observation once; a step observed once with two actions had a second source."""
     for key, n in sorted(action_counts.items()):
         if n > obs_counts.get(key, 0):
@@ -83,7 +92,7 @@ def _check_one_action_per_step(bag: Path, obs_counts: dict, action_counts: dict)
                            "not used for training")
 
 
-def _recorded_intentions(bag: Path, msgs) -> tuple[str, ...]:
+def _recorded_intentions(bag: Path, msgs: _Messages) -> tuple[str, ...]:
     """The intention set named by the bag's first rewards record (its scene's)."""
     _, first = msgs[tn.SACQ_REWARDS][0]
     try:
@@ -183,7 +192,7 @@ def read_many(bags: Sequence[str | Path], intentions: tuple[str, ...] | None = N
     return merge_order(trajectories), sum(r.dropped_partial for r in results)
 
 
-def fill_trajectory_replay(bags: Iterable[str | Path], replay,
+def fill_trajectory_replay(bags: Iterable[str | Path], replay: TrajectoryReplay,
                            intentions: tuple[str, ...] | None = None) -> tuple[int, int]:
     """Add every complete episode of ``bags`` to a ``TrajectoryReplay``; (episodes, steps)."""
     episodes = steps = 0

@@ -13,8 +13,9 @@ order the results arrived never changes it. The learner merges results by job in
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -25,11 +26,15 @@ from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.scheduler import Scheduler, make_scheduler
 from skillgraph.seeding import make_rng
 
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+
 class EnvContractError(SkillgraphError, ValueError):
     """The environment does not offer what SAC-Q needs (discrete actions, info["rewards"])."""
 
 
-def step_rewards(info: dict, k: int, step: int) -> np.ndarray:
+def step_rewards(info: Mapping[str, Any], k: int, step: int) -> np.ndarray:
     """The K rewards of one env step from ``info["rewards"]``, checked: K finite values in [0, 1]."""
     r = info.get("rewards")
     if r is None:
@@ -90,14 +95,15 @@ def load_snapshot(agent: SACQAgent, scheduler: Scheduler, snap: PolicySnapshot) 
     scheduler.load_state_dict(snap.scheduler)
 
 
-def collect_episode(env, agent: SACQAgent, scheduler: Scheduler, job: EpisodeJob) -> Episode:
+def collect_episode(env: gym.Env[np.ndarray, int], agent: SACQAgent, scheduler: Scheduler, job: EpisodeJob) -> Episode:
     """One whole episode of ``env`` from ``job``'s seeds with ``agent``'s policy (or uniform
     actions for a warm-up job) and ``scheduler``'s intentions every xi steps."""
     cfg = agent.cfg
     rng = make_rng(job.action_seed, "EpisodeJob.action_seed")
     obs, _ = env.reset(seed=job.reset_seed)
-    ep: dict[str, list] = {n: [] for n in STEP_FIELDS}
+    ep: dict[str, list[Any]] = {n: [] for n in STEP_FIELDS}
     schedule: list[int] = []
+    info: dict[str, Any]
     done, t, info = False, 0, {}
     while not done:
         if t % cfg.xi == 0:
@@ -109,7 +115,8 @@ def collect_episode(env, agent: SACQAgent, scheduler: Scheduler, job: EpisodeJob
             action, b = agent.act(obs, intention, rng)
         next_obs, _, terminated, truncated, info = env.step(action)
         r = step_rewards(info, len(cfg.intentions), t)
-        for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs)):
+        for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs),
+                           strict=True):
             ep[name].append(v)
         obs = next_obs
         t += 1

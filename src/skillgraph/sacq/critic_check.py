@@ -19,6 +19,7 @@ Used on the gear assembly, where no head learned even to lift (README, "Learning
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -41,7 +42,7 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
 
 @torch.no_grad()
 def critic_check(agent: SACQAgent, trajectories: Sequence[Trajectory], episodes: int = 20,
-                 first_steps: int = 40) -> dict:
+                 first_steps: int = 40) -> dict[str, Any]:
     """Per intention: mean ``q_taken``, mean ``behaviour_return``, ``q_agrees``, ``pi_agrees`` (see the module)."""
     cfg = agent.cfg
     k, a_ = len(cfg.intentions), cfg.n_actions
@@ -52,19 +53,23 @@ def critic_check(agent: SACQAgent, trajectories: Sequence[Trajectory], episodes:
         if t.rewards.shape[1] != k:
             raise ValueError(f"episode {t.episode} of {t.bag or 'the episodes given'}: its rewards have "
                              f"{t.rewards.shape[1]} intentions, the agent {k}")
-    q_taken, ret, q_hit, pi_hit = [], [], [], []
+    # per episode, concatenated below
+    q_taken_parts: list[np.ndarray] = []
+    ret_parts: list[np.ndarray] = []
+    q_hit_parts: list[np.ndarray] = []
+    pi_hit_parts: list[np.ndarray] = []
     for t in used:
         n = min(first_steps, len(t))
         obs = agent.normalize(torch.as_tensor(np.asarray(t.obs[:n], np.float32)))
         q = agent.critic.min_q(obs).view(n, k, a_)
         logits = agent.actor(obs).view(n, k, a_)
         act = torch.as_tensor(t.actions[:n]).view(n, 1, 1).expand(n, k, 1)
-        q_taken.append(q.gather(-1, act).squeeze(-1).numpy())
-        q_hit.append((q.argmax(-1) == act[..., 0]).numpy())
-        pi_hit.append((logits.argmax(-1) == act[..., 0]).numpy())
-        ret.append(discounted_returns(t.rewards, cfg.gamma)[:n])
-    q_taken, ret = np.concatenate(q_taken), np.concatenate(ret)
-    q_hit, pi_hit = np.concatenate(q_hit), np.concatenate(pi_hit)
+        q_taken_parts.append(q.gather(-1, act).squeeze(-1).numpy())
+        q_hit_parts.append((q.argmax(-1) == act[..., 0]).numpy())
+        pi_hit_parts.append((logits.argmax(-1) == act[..., 0]).numpy())
+        ret_parts.append(discounted_returns(t.rewards, cfg.gamma)[:n])
+    q_taken, ret = np.concatenate(q_taken_parts), np.concatenate(ret_parts)
+    q_hit, pi_hit = np.concatenate(q_hit_parts), np.concatenate(pi_hit_parts)
     per = {name: {"q_taken": round(float(q_taken[:, i].mean()), 3),
                   "behaviour_return": round(float(ret[:, i].mean()), 3),
                   "q_agrees": round(float(q_hit[:, i].mean()), 3),

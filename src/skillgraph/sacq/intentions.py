@@ -6,6 +6,9 @@ thing in the env, the agent, a checkpoint and a bag.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import SupportsIndex, SupportsInt
+
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
@@ -50,12 +53,12 @@ def intention_index(name: str | int, intentions: tuple[str, ...] = INTENTIONS) -
     raise IntentionError(f"unknown intention {name!r}: expected one of {shown}")
 
 
-def main_of(intentions) -> str:
+def main_of(intentions: Iterable[str]) -> str:
     """A scene's main task: the last of its intentions (auxiliaries first, by convention)."""
     return check_intentions(intentions)[-1]
 
 
-def check_intentions(intentions, main: str | None = None) -> tuple[str, ...]:
+def check_intentions(intentions: Iterable[str], main: str | None = None) -> tuple[str, ...]:
     """A scene's intention names as a tuple: non-empty, unique strings, ``main`` among them."""
     names = tuple(intentions)
     if not names or not all(isinstance(n, str) and n for n in names):
@@ -67,7 +70,7 @@ def check_intentions(intentions, main: str | None = None) -> tuple[str, ...]:
     return names
 
 
-def action_index(action) -> int:
+def action_index(action: SupportsInt | SupportsIndex) -> int:
     """Validate a discrete action index (int-like in 0..7); IntentionError otherwise."""
     try:
         idx = int(action)

@@ -17,8 +17,9 @@ All take histories and intentions by name or index (IntentionError otherwise), a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -175,7 +176,8 @@ class BoltzmannScheduler(Scheduler):
     def probabilities(self, history: Sequence[str | int]) -> np.ndarray:
         z = self.values(history) / self.eta
         z = np.exp(z - z.max())  # shift for overflow; the softmax is unchanged
-        return z / z.sum()
+        p: np.ndarray = z / z.sum()
+        return p
 
     def update(self, intentions: Sequence[str | int], main_rewards: Sequence[float] | np.ndarray) -> None:
         seq = self._indices(intentions, "update: intentions")
@@ -199,7 +201,8 @@ class BoltzmannScheduler(Scheduler):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
-        table, visits = {}, {}
+        table: dict[tuple[int, ...], np.ndarray] = {}
+        visits: dict[tuple[int, ...], np.ndarray] = {}
         for name, store, dtype in (("table", table, np.float64), ("visits", visits, np.int64)):
             for key, row in state.get(name, {}).items():
                 h = self._indices(key.split(",") if key else [], f"scheduler state {name} key {key!r}")
@@ -229,8 +232,8 @@ def make_scheduler(method: str, xi: int, horizon: int, eta: float = 1.0, lr: flo
 def scheduler_from_state(state: dict[str, Any]) -> Scheduler:
     """Rebuild a scheduler saved with ``state_dict`` (JSON), over the intentions it names."""
     kind = state.get("kind")
-    common = dict(intentions=check_intentions(state.get("intentions", ())), xi=int(state["xi"]),
-                  horizon=int(state["horizon"]))
+    common: dict[str, Any] = dict(intentions=check_intentions(state.get("intentions", ())), xi=int(state["xi"]),
+                                  horizon=int(state["horizon"]))
     if kind == "boltzmann":
         s: Scheduler = BoltzmannScheduler(**common, eta=state["eta"], lr=state["lr"], gamma=state["gamma"])
     elif kind == "uniform":

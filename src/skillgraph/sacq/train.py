@@ -36,8 +36,9 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -46,20 +47,29 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
-from skillgraph.sacq.scheduler import Scheduler, make_scheduler, read_scheduler
 from skillgraph.sacq.bag import Trajectory
 from skillgraph.sacq.collect import (
-    STEP_FIELDS, EnvContractError, EpisodeJob, collect, step_rewards, take_snapshot,
+    STEP_FIELDS,
+    EnvContractError,
+    EpisodeJob,
+    collect,
+    step_rewards,
+    take_snapshot,
 )
+from skillgraph.sacq.scheduler import Scheduler, make_scheduler, read_scheduler
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay, concat_batches
 from skillgraph.seeding import make_rng, versions
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+    from tqdm import tqdm
 
 EVAL_SEED_OFFSET = 1_000_003  # eval resets are seeded apart from the training resets
 
 
 
 
-def placed_rates(placed: list[set[str]], env) -> dict[str, float]:
+def placed_rates(placed: list[set[str]], env: gym.Env[np.ndarray, int]) -> dict[str, float]:
     """Each part's rate of being placed at the end of the episodes whose placed sets are
     ``placed``, in the scene's part order (``env.part_names``; parts it does not name after)."""
     names = list(getattr(env.unwrapped, "part_names", ()))
@@ -67,13 +77,14 @@ def placed_rates(placed: list[set[str]], env) -> dict[str, float]:
     return {p: float(np.mean([p in s for s in placed])) for p in names}
 
 
-def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, greedy: bool,
-             intentions: tuple[int, ...]) -> dict[str, dict[str, float]]:
+def evaluate(agent: SACQAgent, env: gym.Env[np.ndarray, int], seeds: list[int], rng: np.random.Generator,
+             greedy: bool, intentions: tuple[int, ...]) -> dict[str, dict[str, Any]]:
     """Per intention: success rate (its reward fired at least once), mean return, mean main
     success; for a scene that reports the parts placed at the end of an episode
     (``info["placed"]``, the assembly), also each part's rate of being placed then."""
     cfg = agent.cfg
-    out = {}
+    # success_rate, mean_return, main_success_rate: float; placed_at_end: dict[str, float]
+    out: dict[str, dict[str, Any]] = {}
     for t in intentions:
         fired, returns, main_success, placed = [], [], [], []
         for seed in seeds:
@@ -101,7 +112,7 @@ def evaluate(agent: SACQAgent, env, seeds: list[int], rng: np.random.Generator, 
     return out
 
 
-def _plot(evals: list[dict], intentions: tuple[str, ...], path: Path, title: str) -> None:
+def _plot(evals: list[dict[str, Any]], intentions: tuple[str, ...], path: Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")  # headless
@@ -112,7 +123,7 @@ def _plot(evals: list[dict], intentions: tuple[str, ...], path: Path, title: str
     for i, name in enumerate(intentions):
         pts = [(e["env_steps"], e["results"][name]["success_rate"]) for e in evals if name in e["results"]]
         if pts:
-            x, y = zip(*pts)
+            x, y = zip(*pts, strict=True)
             ls, marker = styles[i % len(styles)]
             ax.plot(x, y, ls=ls, marker=marker, ms=4, lw=1.6, label=name, alpha=0.85)
     ax.set_xlabel("env steps (actions)")
@@ -160,7 +171,7 @@ def demo_replay(demos: list[Trajectory], cfg: SACQConfig) -> TrajectoryReplay:
     return replay
 
 
-def check_mix(mix: float, demos: list | None) -> float:
+def check_mix(mix: float, demos: list[Trajectory] | None) -> float:
     """``mix`` as a fraction of each update's windows drawn from ``demos``; refused outside [0, 1]."""
     mix = float(mix)
     if not 0.0 <= mix <= 1.0 or not np.isfinite(mix):
@@ -174,7 +185,7 @@ RESUME_DIR = "resume"
 
 
 def _save_resume(out: Path, agent: SACQAgent, scheduler: Scheduler, replay: TrajectoryReplay, cfg: SACQConfig,
-                 demo_info: dict | None, state: dict, extra: dict[str, Any]) -> None:
+                 demo_info: dict[str, Any] | None, state: dict[str, Any], extra: dict[str, Any]) -> None:
     """One checkpoint to resume from (at an episode boundary), written as ONE unit: the agent
     with its scheduler, the replay and the loop's counters go to ``resume.new/`` (the counters
     last), which then replaces ``resume/``. A run killed while saving leaves the previous
@@ -207,7 +218,7 @@ def _resume_dir(out: Path) -> Path:
     return cur
 
 
-def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> tuple[dict, Path]:
+def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict[str, Any] | None) -> tuple[dict[str, Any], Path]:
     """The state of ``out``'s last checkpoint and its folder; SkillgraphError when there is none
     or it was made otherwise."""
     d = _resume_dir(out)
@@ -227,11 +238,12 @@ def _load_resume(out: Path, cfg: SACQConfig, demo_info: dict | None) -> tuple[di
     return state, d
 
 
-def _truncate_csv(path: Path, keep) -> None:
+def _truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
     """Rewrite ``path`` (a CSV with a header) with only the rows ``keep(row)`` accepts."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         fields, rows = reader.fieldnames, [r for r in reader if keep(r)]
+    assert fields is not None, f"{path} has no header row"  # our CSVs are always written with one
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
@@ -242,7 +254,8 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                eval_episodes: int = 10, progress: bool = True, save_every: int | None = None,
                env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
                demo_sources: list[str] | None = None, resume: bool = False,
-               eval_intentions: tuple[int, ...] | None = None, pool: Any = None, workers: int = 0) -> dict:
+               eval_intentions: tuple[int, ...] | None = None, pool: Any = None,
+               workers: int = 0) -> dict[str, Any]:
     """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
 
     Evaluation runs ``eval_episodes`` episodes with each head of ``eval_intentions`` (default:
@@ -293,7 +306,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                                f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
     k = len(cfg.intentions)
     capacity = min(cfg.buffer_size, steps + cfg.horizon)
-    demo_info = None if demo is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
+    demo_info = None if demo is None or demos is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
     if pool is not None and workers < 1:
         raise ValueError(f"a collection pool needs workers >= 1, got {workers}")
     workers = workers if pool is not None else 0
@@ -308,8 +321,12 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
     else:
         # The checkpoint's own agent (runs saved before checkpoints were one unit: out/agent).
+        assert resume_from is not None  # _load_resume gives both or neither
         agent_dir = resume_from / "agent" if (resume_from / "agent").is_dir() else out / "agent"
-        agent, scheduler = load_checkpoint(agent_dir, expect=cfg)
+        agent, loaded = load_checkpoint(agent_dir, expect=cfg)
+        if loaded is None:
+            raise SkillgraphError(f"cannot resume {out}: {agent_dir} has no scheduler.json; start again")
+        scheduler = loaded
         if "updates" in state and agent.updates != state["updates"]:
             raise SkillgraphError(f"cannot resume {out}: {agent_dir} has {agent.updates} updates but the resume "
                                   f"state {state['updates']} (the run was stopped while saving); start again")
@@ -327,19 +344,19 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     if state is not None:  # keep what the checkpoint covers; what came after it is done again
         _truncate_csv(out / "log.csv", lambda row: int(row["episode"]) < state["episode"])
         _truncate_csv(out / "eval.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
-    log_f = open(out / "log.csv", "a" if state else "w", newline="")
+    log_f = open(out / "log.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed in the loop's finally
     log = csv.writer(log_f)
     heads = tuple(eval_intentions) if eval_intentions is not None else cfg.trained_intentions
     if state and (out / "eval_parts.csv").exists():
         _truncate_csv(out / "eval_parts.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
     elif not state and (out / "eval_parts.csv").exists():
         (out / "eval_parts.csv").unlink()  # a previous run's (with --overwrite)
-    eval_f = open(out / "eval.csv", "a" if state else "w", newline="")
+    eval_f = open(out / "eval.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed in the loop's finally
     eval_log = csv.writer(eval_f)
     if state is None:
         log.writerow(log_header)
         eval_log.writerow(eval_header)
-    evals: list[dict] = state["evals"] if state else []
+    evals: list[dict[str, Any]] = state["evals"] if state else []
     t0 = time.perf_counter()
     eval_time = 0.0
 
@@ -384,6 +401,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         if cfg.obs_norm:  # once, from the random warm-up data, before any update
             seen = replay.obs[: len(replay)]
             if n_demo:
+                assert demo is not None  # n_demo > 0 only with demonstrations
                 seen = np.concatenate([seen, demo.obs[: len(demo)]])
             agent.fit_obs_normalizer(seen)
         normalized = True
@@ -394,8 +412,10 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
             if n_demo == 0:
                 windows = replay.sample(cfg.batch, cfg.n_steps, rng)
             elif n_demo == cfg.batch:
+                assert demo is not None  # n_demo > 0 only with demonstrations
                 windows = demo.sample(cfg.batch, cfg.n_steps, rng)
             else:
+                assert demo is not None
                 windows = concat_batches(replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
                                          demo.sample(n_demo, cfg.n_steps, rng))
             last = agent.update(windows)
@@ -405,7 +425,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         step budget ends within it."""
         nonlocal env_steps
         obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
-        ep: dict[str, list] = {n: [] for n in STEP_FIELDS}
+        ep: dict[str, list[Any]] = {n: [] for n in STEP_FIELDS}
         schedule: list[int] = []
         done, t, info = False, 0, {}
         while not done and env_steps < steps:
@@ -420,7 +440,8 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                 action, b = agent.act(obs, intention, rng)
             next_obs, _, terminated, truncated, info = env.step(action)
             r = step_rewards(info, k, t)
-            for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs)):
+            for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs),
+                               strict=True):
                 ep[name].append(v)
             obs = next_obs
             t += 1
@@ -551,7 +572,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         "checkpoint": "agent" if saved_at is not None else None, "checkpoint_env_steps": saved_at,
         "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": stopped,
         "last_losses": last,
-        "demonstrations": None if demo is None else {
+        "demonstrations": None if demo is None or demos is None else {
             "episodes": len(demos), "steps": len(demo), "mix": mix, "windows_per_update": n_demo,
             "successful_episodes": int(sum(tr.rewards[:, cfg.main_index].max() > 0 for tr in demos)),
             "sources": demo_sources or []},
@@ -564,7 +585,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
 
 
 def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: str | Path,
-                         progress: bool = True, pool: Any = None) -> dict:
+                         progress: bool = True, pool: Any = None) -> dict[str, Any]:
     """Off-policy SAC-Q from recorded bags only (``skillgraph.sacq.bag``): no simulator.
 
     The replay is filled with every complete episode of ``bags`` (behaviour probabilities
@@ -605,7 +626,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     done = 0
     bar = tqdm_bar(updates, progress)
     try:
-        for done in range(1, updates + 1):
+        for done in range(1, updates + 1):  # noqa: B007 - read after the loop: the updates done
             last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng))
             bar.update(1)
     except NonFiniteError as exc:
@@ -622,7 +643,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     return summary
 
 
-def tqdm_bar(total: int, progress: bool):
+def tqdm_bar(total: int, progress: bool) -> tqdm:
     from tqdm import tqdm
 
     return tqdm(total=total, desc="updates", unit="upd", file=sys.stderr, disable=not progress, dynamic_ncols=True)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
@@ -78,8 +79,9 @@ class TrajectoryReplay:
     def __len__(self) -> int:
         return self.size
 
-    def add_trajectory(self, obs, actions, behaviour_probs, rewards, intentions, terminated, truncated,
-                       next_obs) -> None:
+    def add_trajectory(self, obs: npt.ArrayLike, actions: npt.ArrayLike, behaviour_probs: npt.ArrayLike | None,
+                       rewards: npt.ArrayLike, intentions: npt.ArrayLike, terminated: npt.ArrayLike,
+                       truncated: npt.ArrayLike, next_obs: npt.ArrayLike) -> None:
         """Store one trajectory of T steps (arrays with T rows). Validates everything first:
         on any error (BehaviourProbabilityError, NonFiniteError, ValueError) nothing is stored."""
         if behaviour_probs is None:
@@ -166,7 +168,7 @@ class TrajectoryReplay:
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path: str | Path) -> "TrajectoryReplay":
+    def load(cls, path: str | Path) -> TrajectoryReplay:
         """A replay written by :meth:`save` (no pickle); SkillgraphError naming the file otherwise."""
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -182,7 +184,7 @@ class TrajectoryReplay:
             raise SkillgraphError(f"replay file {path}: cannot be read ({exc})") from exc
         return replay
 
-    def grown(self, capacity: int) -> "TrajectoryReplay":
+    def grown(self, capacity: int) -> TrajectoryReplay:
         """This replay with room for ``capacity`` steps (a resumed run with a larger budget); itself
         when it is large enough already or has wrapped (its order is then the ring's)."""
         if capacity <= self.capacity or self.size == self.capacity:

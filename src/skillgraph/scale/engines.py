@@ -70,16 +70,16 @@ def _probe(address: str, timeout_s: float) -> None:
 class RayPool:
     """``workers`` Ray actors behind a ``submit`` that returns concurrent futures."""
 
-    def __init__(self, workers: int, initializer: Callable | None, initargs: Sequence[Any]) -> None:
+    def __init__(self, workers: int, initializer: Callable[..., object] | None, initargs: Sequence[Any]) -> None:
         import ray
 
         @ray.remote(num_cpus=1)
         class _Worker:
-            def __init__(self, init, args) -> None:
+            def __init__(self, init: Callable[..., object] | None, args: tuple[Any, ...]) -> None:
                 if init is not None:
                     init(*args)
 
-            def run(self, fn, args):
+            def run(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
                 # Arguments put once with share() arrive as references: fetch them here.
                 return fn(*[ray.get(a) if isinstance(a, ray.ObjectRef) else a for a in args])
 
@@ -89,7 +89,8 @@ class RayPool:
         self._ray = ray
         self._cls = _Worker
         self._init = (initializer, tuple(initargs))
-        self._actors = [_Worker.remote(*self._init) for _ in range(workers)]
+        # mypy keeps a decorated class's own type (it ignores class decorators): ray.remote made it an ActorClass
+        self._actors = [_Worker.remote(*self._init) for _ in range(workers)]  # type: ignore[attr-defined]
         self._next = itertools.cycle(range(workers))
         self._lock = threading.Lock()
         self.restarts = 0
@@ -103,18 +104,18 @@ class RayPool:
         """node id:pid of every actor (which nodes of a cluster the work went to)."""
         return self._ray.get([a.node.remote() for a in self._actors])
 
-    def submit(self, fn: Callable, *args) -> Future:
-        out: Future = Future()
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        out: Future[Any] = Future()
         self._send(out, fn, args, tries=3)
         return out
 
-    def _send(self, out: Future, fn: Callable, args: tuple, tries: int) -> None:
+    def _send(self, out: Future[Any], fn: Callable[..., Any], args: tuple[Any, ...], tries: int) -> None:
         with self._lock:
             slot = next(self._next)
             actor = self._actors[slot]
         ref = actor.run.remote(fn, args)
 
-        def done(fut: Future) -> None:
+        def done(fut: Future[Any]) -> None:
             try:
                 out.set_result(fut.result())
             except self._ray.exceptions.RayActorError as exc:
@@ -123,7 +124,7 @@ class RayPool:
                     return
                 with self._lock:  # replace the dead actor, then send the job again
                     if self._actors[slot] is actor:
-                        self._actors[slot] = self._cls.remote(*self._init)
+                        self._actors[slot] = self._cls.remote(*self._init)  # type: ignore[attr-defined]  # as above
                         self.restarts += 1
                 self._send(out, fn, args, tries - 1)
             except BaseException as exc:  # noqa: BLE001 - the job's own error, delivered to the caller
@@ -171,8 +172,9 @@ def ray_runtime(workers: int, address: str | None = None, connect_timeout_s: flo
 
 
 @contextlib.contextmanager
-def job_pool(engine: str, workers: int, initializer: Callable | None = None, initargs: Sequence[Any] = (),
-             address: str | None = None, connect_timeout_s: float = 30.0) -> Iterator[Any]:
+def job_pool(engine: str, workers: int, initializer: Callable[..., object] | None = None,
+             initargs: Sequence[Any] = (), address: str | None = None,
+             connect_timeout_s: float = 30.0) -> Iterator[Any]:
     """The pool of ``engine`` (module docstring); shut down, with its processes, on exit."""
     check_engine(engine, workers, address)
     if engine == "local":

@@ -21,9 +21,9 @@ from skillgraph.wire import topics as tn
 log = logging.getLogger(__name__)
 
 DEFAULT_COMPONENTS = 4  # the official sac_n_gmm code's K
-DEFAULT_REG = 1e-5
+DEFAULT_REG = 1e-5  # ~3 mm / ~0.2 deg of tangent std: keeps near-constant dimensions well-posed
 MIN_SEGMENT_SAMPLES = 3  # as training_data: a stretch shorter than this demonstrates nothing
-MIN_MOTION_M = 1e-3  # a demonstration whose EE moves less than this is not a demonstration  # ~3 mm / ~0.2 deg of tangent std: keeps near-constant dimensions well-posed
+MIN_MOTION_M = 1e-3  # a demonstration whose EE moves less than this is not a demonstration
 
 
 @dataclass(frozen=True)
@@ -47,12 +47,13 @@ def training_data(demos: list[Demo], names: list[str] | None = None) -> Training
         raise DegenerateDataError(f"need at least 2 demonstrations to fit a skill, got {len(demos)}")
     goal = np.mean([d.ee_position[-1] for d in demos], axis=0)
     es, qs, ts = [], [], []
-    for demo, name in zip(demos, names):
+    for demo, name in zip(demos, names, strict=True):
         n = len(demo)
         if n < 3:
             raise DegenerateDataError(f"{name}: only {n} samples; a demonstration needs at least 3")
         pos = demo.ee_position
         if demo.target_position is not None:
+            assert demo.target_quat_xyzw is not None  # read_demo sets both targets or neither
             nxt, q = demo.target_position, demo.target_quat_xyzw
             x_in = pos
         else:
@@ -113,10 +114,10 @@ def fit_skill(bags: list[Path], skill_id: str | None = None, n_components: int =
     seed = check_seed(seed)
     demos = [read_demo(b) for b in bags]
     skill_id = _skill_to_fit(bags, demos, skill_id)
-    segments = [_segments(b, d, skill_id) for b, d in zip(bags, demos)]
+    segments = [_segments(b, d, skill_id) for b, d in zip(bags, demos, strict=True)]
     names = [str(b) if (a, z) == (0, len(d)) else f"{b} (samples {a}-{z} of {skill_id})"
-             for b, d, segs in zip(bags, demos, segments) for a, z in segs]
-    data = training_data([d.samples(a, z) for d, segs in zip(demos, segments) for a, z in segs], names)
+             for b, d, segs in zip(bags, demos, segments, strict=True) for a, z in segs]
+    data = training_data([d.samples(a, z) for d, segs in zip(demos, segments, strict=True) for a, z in segs], names)
     t0 = time.perf_counter()
     result = fit_gmm(data.e, data.q, n_components, times=data.times, init=init, seed=seed, reg=reg,
                      max_iter=max_iter)
@@ -131,7 +132,7 @@ def fit_skill(bags: list[Path], skill_id: str | None = None, n_components: int =
         },
         "demos": [{"path": _display_path(b), "sha256": _sha256_of_bag(b), "samples": sum(z - a for a, z in segs),
                    **({} if segs == [(0, len(d))] else {"segments": [list(s) for s in segs]})}
-                  for b, d, segs in zip(bags, demos, segments)],
+                  for b, d, segs in zip(bags, demos, segments, strict=True)],
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": versions(),
     }
@@ -148,7 +149,7 @@ def _skill_to_fit(bags: list[Path], demos: list[Demo], skill_id: str | None) -> 
     several skills, or another one."""
     held = [_skills_held(d) for d in demos]
     if skill_id is None:
-        several = [(b, h) for b, h in zip(bags, held) if len(h) > 1]
+        several = [(b, h) for b, h in zip(bags, held, strict=True) if len(h) > 1]
         if several:
             bag, skills = several[0]
             raise DegenerateDataError(f"bag {bag} is a run of several skills ({', '.join(skills)} on "
@@ -158,7 +159,7 @@ def _skill_to_fit(bags: list[Path], demos: list[Demo], skill_id: str | None) -> 
             raise DegenerateDataError(f"the bags hold skills {sorted(map(str, ids))}; name one with skill_id")
         skill_id = ids.pop()
     skill_id = canonical_skill_id(skill_id)
-    other = [f"{b} ({', '.join(h)})" for b, h in zip(bags, held) if h and skill_id not in h]
+    other = [f"{b} ({', '.join(h)})" for b, h in zip(bags, held, strict=True) if h and skill_id not in h]
     if other:
         raise DegenerateDataError(f"demonstrations of another skill than {skill_id}: {'; '.join(other[:3])}")
     return skill_id

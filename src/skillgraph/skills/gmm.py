@@ -53,7 +53,7 @@ class ManifoldGMM:
     def dim_tangent(self) -> int:
         return self.dim_e + 3
 
-    def copy(self) -> "ManifoldGMM":
+    def copy(self) -> ManifoldGMM:
         return ManifoldGMM(self.priors.copy(), self.means_e.copy(), self.means_q.copy(), self.covs.copy())
 
     def tangent(self, e: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -70,7 +70,8 @@ class ManifoldGMM:
         z = np.einsum("kij,nkj->nki", np.linalg.inv(chol), diff)
         maha = np.sum(z * z, axis=-1)
         log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=-1)
-        return np.log(self.priors)[None, :] - 0.5 * (maha + log_det[None, :] + self.dim_tangent * LOG_2PI)
+        out: np.ndarray = np.log(self.priors)[None, :] - 0.5 * (maha + log_det[None, :] + self.dim_tangent * LOG_2PI)
+        return out
 
     def log_likelihood(self, e: np.ndarray, q: np.ndarray) -> float:
         """Mean log-density per sample."""
@@ -101,7 +102,8 @@ class FitResult:
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     m = np.max(a, axis=axis, keepdims=True)
-    return (m + np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True))).squeeze(axis)
+    out: np.ndarray = (m + np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True))).squeeze(axis)
+    return out
 
 
 def check_data(e: np.ndarray, q: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +131,8 @@ def check_data(e: np.ndarray, q: np.ndarray, n_components: int) -> tuple[np.ndar
     return e, q
 
 
-def _m_step(e, q, resp, prev_means_q, reg) -> ManifoldGMM:
+def _m_step(e: np.ndarray, q: np.ndarray, resp: np.ndarray, prev_means_q: np.ndarray | None,
+            reg: float) -> ManifoldGMM:
     n, k = resp.shape
     nk = resp.sum(axis=0)
     d = e.shape[1] + 3

@@ -16,6 +16,7 @@ each conditional covariance by parallel transport from mu_q,k to q_k and on to t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 
@@ -47,7 +48,8 @@ def weighted_frechet_mean_batch(q_k: np.ndarray, h: np.ndarray) -> np.ndarray:
         mu = mf.exp_map(mu, step)
         if np.max(np.abs(step)) < FRECHET_TOL:
             break
-    return mu / np.linalg.norm(mu, axis=-1, keepdims=True)
+    mean: np.ndarray = mu / np.linalg.norm(mu, axis=-1, keepdims=True)
+    return mean
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class GMRModel:
     cond_cov: np.ndarray  # (K, d_out + 3, d_out + 3)
 
     @classmethod
-    def from_gmm(cls, gmm: ManifoldGMM, n_in: int = 3) -> "GMRModel":
+    def from_gmm(cls, gmm: ManifoldGMM, n_in: int = 3) -> GMRModel:
         if not 0 < n_in < gmm.dim_e:
             raise ValueError(f"n_in must be in (0, {gmm.dim_e}), got {n_in}")
         s = gmm.covs
@@ -101,7 +103,20 @@ class GMRModel:
         h /= h.sum(axis=0, keepdims=True)
         return h.T, diff
 
-    def predict(self, x: np.ndarray, return_cov: bool = False):
+    @overload
+    def predict(self, x: np.ndarray, return_cov: Literal[False] = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ...
+
+    @overload
+    def predict(self, x: np.ndarray,
+                return_cov: Literal[True]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        ...
+
+    @overload
+    def predict(self, x: np.ndarray, return_cov: bool) -> tuple[np.ndarray, ...]:
+        ...
+
+    def predict(self, x: np.ndarray, return_cov: bool = False) -> tuple[np.ndarray, ...]:
         """Condition on inputs ``x`` (N, n_in) or (n_in,).
 
         Returns ``(out_e, q, h)`` — Euclidean outputs (N, d_out), quaternions (N, 4) and
@@ -123,7 +138,8 @@ class GMRModel:
         cov = self._output_cov(h, out_e, np.swapaxes(out_e_k, 0, 1), mu, np.swapaxes(q_k, 0, 1))
         return (out_e[0], mu[0], h[0], cov[0]) if single else (out_e, mu, h, cov)
 
-    def _output_cov(self, h, out_e, out_e_k, mu, q_k) -> np.ndarray:
+    def _output_cov(self, h: np.ndarray, out_e: np.ndarray, out_e_k: np.ndarray, mu: np.ndarray,
+                    q_k: np.ndarray) -> np.ndarray:
         n, k = h.shape
         d = self.d_out
         dim = d + 3

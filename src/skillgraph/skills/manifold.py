@@ -28,7 +28,8 @@ def normalize(q: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if not np.all(np.isfinite(q)) or np.any(n < 1e-9):
         raise ValueError("cannot normalise a zero or non-finite quaternion")
-    return q / n
+    out: np.ndarray = q / n
+    return out
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
@@ -45,7 +46,9 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return _hamilton(a[..., 0], a[..., 1], a[..., 2], a[..., 3], b[..., 0], b[..., 1], b[..., 2], b[..., 3])
 
 
-def _hamilton(ax, ay, az, aw, bx, by, bz, bw) -> np.ndarray:
+def _hamilton(ax: np.ndarray | float, ay: np.ndarray | float, az: np.ndarray | float, aw: np.ndarray | float,
+              bx: np.ndarray | float, by: np.ndarray | float, bz: np.ndarray | float,
+              bw: np.ndarray | float) -> np.ndarray:
     # Component-wise into one preallocated array: GMR calls this in its inner loop, and
     # np.stack/moveaxis cost more than the arithmetic for small batches.
     shape = np.broadcast_shapes(np.shape(ax), np.shape(bx))
@@ -61,7 +64,8 @@ def relative(base: np.ndarray, q: np.ndarray) -> np.ndarray:
     """base^-1 * q without materialising the conjugate."""
     base = np.asarray(base, dtype=float)
     q = np.asarray(q, dtype=float)
-    return _hamilton(-base[..., 0], -base[..., 1], -base[..., 2], base[..., 3], q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+    return _hamilton(-base[..., 0], -base[..., 1], -base[..., 2], base[..., 3],
+                     q[..., 0], q[..., 1], q[..., 2], q[..., 3])
 
 
 def same_hemisphere(q: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -137,7 +141,8 @@ def exp_map(base: np.ndarray, v: np.ndarray) -> np.ndarray:
 def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Geodesic distance on S^3 modulo the antipode (= half the rotation angle), in [0, pi/2]."""
     # |log| via atan2 rather than arccos(|<a, b>|): arccos loses half the digits near 0.
-    return np.linalg.norm(log_map(a, b), axis=-1)
+    d: np.ndarray = np.linalg.norm(log_map(a, b), axis=-1)
+    return d
 
 
 def _embed(base: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -189,7 +194,7 @@ def frechet_mean(q: np.ndarray, weights: np.ndarray | None = None, init: np.ndar
     if w.shape != (len(q),) or np.any(w < 0) or not np.isfinite(w).all() or w.sum() <= 0:
         raise ValueError("frechet_mean weights must be finite, non-negative and not all zero")
     w = w / w.sum()
-    mu = q[int(np.argmax(w))] if init is None else np.asarray(init, dtype=float)
+    mu: np.ndarray = q[int(np.argmax(w))] if init is None else np.asarray(init, dtype=float)
     mu = mu / np.linalg.norm(mu)
     for _ in range(max_iter):
         step = np.sum(w[:, None] * log_map(mu, q), axis=0)

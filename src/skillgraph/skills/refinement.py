@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.errors import DeltaError
 from skillgraph.skills import manifold as mf
@@ -77,7 +78,7 @@ class RefinementSpace:
     def zero(self) -> np.ndarray:
         return np.zeros(self.size)
 
-    def check(self, delta, clip: bool = False) -> tuple[np.ndarray, bool]:
+    def check(self, delta: npt.ArrayLike, clip: bool = False) -> tuple[np.ndarray, bool]:
         """Validate a flat delta; return it as (K, 10) and whether it was clipped.
 
         Wrong length or NaN/inf: DeltaError. Out of bounds: DeltaError naming the first
@@ -115,7 +116,7 @@ class RefinementSpace:
             d[:, _PRIOR] = np.clip(d[:, _PRIOR], -MAX_PRIOR_DELTA, MAX_PRIOR_DELTA)
         return d, clipped
 
-    def apply(self, delta, clip: bool = False) -> AppliedDelta:
+    def apply(self, delta: npt.ArrayLike, clip: bool = False) -> AppliedDelta:
         """The original skill with ``delta`` applied (see module docstring). Never mutates the original."""
         d, clipped = self.check(delta, clip=clip)
         if not d.any():  # exactly the original: exp/softmax round trips would move it by an ulp
@@ -136,15 +137,16 @@ class RefinementSpace:
         refined = self.original.with_gmm(ManifoldGMM(priors, means_e, means_q, covs))
         return AppliedDelta(refined, d, clipped)
 
-    def from_action(self, action) -> np.ndarray:
+    def from_action(self, action: npt.ArrayLike) -> np.ndarray:
         """Map a policy action in [-1, 1]^size onto a delta within the bounds (rotations: per-entry
         scaling by MAX_ROT_DELTA / sqrt(3), so any action is in bounds)."""
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         if a.shape != (self.size,):
             raise DeltaError(f"action has shape {a.shape}, expected ({self.size},)")
-        return a * self._action_scale()
+        delta: np.ndarray = a * self._action_scale()
+        return delta
 
-    def to_action(self, delta) -> np.ndarray:
+    def to_action(self, delta: npt.ArrayLike) -> np.ndarray:
         """The policy action (float32, in [-1, 1]) that ``from_action`` maps onto ``delta``.
 
         Exact for deltas made from float32 actions (what a policy emits): the scale is a
@@ -153,7 +155,8 @@ class RefinementSpace:
         d = np.asarray(delta, dtype=float)
         if d.shape != (self.size,):
             raise DeltaError(f"delta has shape {d.shape}, expected ({self.size},)")
-        return (d / self._action_scale()).astype(np.float32)
+        action: np.ndarray = (d / self._action_scale()).astype(np.float32)
+        return action
 
     def _action_scale(self) -> np.ndarray:
         row = np.array([MAX_POS_DELTA_M] * 6 + [MAX_ROT_DELTA / np.sqrt(3.0)] * 3 + [MAX_PRIOR_DELTA])

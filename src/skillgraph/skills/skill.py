@@ -53,7 +53,7 @@ class Skill:
             self._gmr = GMRModel.from_gmm(self.gmm, n_in=N_IN)
         return self._gmr
 
-    def with_gmm(self, gmm: ManifoldGMM) -> "Skill":
+    def with_gmm(self, gmm: ManifoldGMM) -> Skill:
         """A copy with other mixture parameters (the refinement rule builds these)."""
         return Skill(self.skill_id, gmm, self.goal.copy(), dict(self.metadata))
 

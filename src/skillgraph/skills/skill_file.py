@@ -70,7 +70,7 @@ def save_skill(skill: Skill, path: str | Path, overwrite: bool = False) -> Path:
     return p
 
 
-def _array(doc: dict, key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
+def _array(doc: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
     if key not in doc:
         raise SkillFileError(f"{where}: missing field '{key}'")
     try:
@@ -112,7 +112,8 @@ def skill_from_dict(doc: Any, where: str = "skill") -> Skill:
     qn = np.linalg.norm(means[:, 6:], axis=1)
     bad = np.flatnonzero(np.abs(qn - 1.0) > QUAT_UNIT_TOLERANCE)
     if bad.size:
-        raise SkillFileError(f"{where}: field 'means' component {int(bad[0])}: quaternion norm {qn[bad[0]]:.9f} is not 1")
+        raise SkillFileError(f"{where}: field 'means' component {int(bad[0])}: "
+                             f"quaternion norm {qn[bad[0]]:.9f} is not 1")
     for key, values in (("goal", goal), ("means", means[:, :6])):
         if np.abs(values).max() > MAX_POSITION_M:
             raise SkillFileError(f"{where}: field '{key}' holds a position of {np.abs(values).max():.3g} m; "

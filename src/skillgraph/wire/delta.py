@@ -15,10 +15,17 @@ rclpy messages from these labels, the bag readers parse rosbags' messages with t
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 
 from skillgraph.errors import DeltaError
 from skillgraph.skills.refinement import FIELDS, N_FIELDS
+
+# N_FIELDS is re-exported: msgs_py.skill_msgs sizes the layout it builds with it.
+__all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "delta_layout_labels", "parse_delta_layout"]
 
 DIM_LABELS: tuple[str, str] = ("component", "field")  # the two dimensions of the layout
 FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
@@ -29,7 +36,7 @@ def delta_layout_labels(skill_id: str, stamp_ns: int) -> tuple[str, str]:
     return f"{DIM_LABELS[0]};skill={skill_id};stamp_ns={int(stamp_ns)}", FIELD_LABEL
 
 
-def parse_delta_layout(dims, data_offset: int, data) -> tuple[str, int, np.ndarray]:
+def parse_delta_layout(dims: Iterable[Any], data_offset: int, data: npt.ArrayLike) -> tuple[str, int, np.ndarray]:
     """Check a labelled delta layout (any message with ``label``/``size``/``stride`` dims:
     rclpy's or rosbags') and return (skill id, stamp_ns, flat delta); DeltaError says
     what is malformed. Checks the layout, not the values (bounds are ``check``'s job)."""

@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from skillgraph.atomic_write import write_text_atomic
 
@@ -85,7 +86,7 @@ class FaultSummary:
 
 
 def write_report(node_name: str, counters: Mapping[str, int], exit_code: int,
-                 directory: str | os.PathLike | None = None) -> Path | None:
+                 directory: str | os.PathLike[str] | None = None) -> Path | None:
     """Write ``<dir>/<node_name>.json`` (dir: ``directory`` or ``$SKILLGRAPH_REPORT_DIR``).
 
     Returns the path, or None when no folder is set (a node started by hand). The file is
@@ -100,13 +101,13 @@ def write_report(node_name: str, counters: Mapping[str, int], exit_code: int,
     return path
 
 
-def read_reports(directory: str | os.PathLike) -> dict[str, dict]:
+def read_reports(directory: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
     """Every ``<node>.json`` report in ``directory``: node -> {"exit_code", "counters"}.
 
     A report that cannot be read is returned as ``{"error": ...}`` (named by file), never
     skipped: a missing or unreadable report is itself a reason not to trust the run.
     """
-    out: dict[str, dict] = {}
+    out: dict[str, dict[str, Any]] = {}
     folder = Path(directory)
     if not folder.is_dir():
         return out
@@ -122,7 +123,7 @@ def read_reports(directory: str | os.PathLike) -> dict[str, dict]:
     return out
 
 
-def summarize(reports: Mapping[str, dict], expected: Mapping[str, int | None]) -> FaultSummary:
+def summarize(reports: Mapping[str, Mapping[str, Any]], expected: Mapping[str, int | None]) -> FaultSummary:
     """Sum ``reports`` (from :func:`read_reports`) over the nodes; ``expected``: node -> exit code
     the launcher saw (None: still running or never started). Untrusted when any fault counter
     is above zero, a node left no (readable) report, or a node's exit code is not 0."""

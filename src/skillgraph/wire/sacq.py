@@ -17,17 +17,22 @@ simulated time of the record (an observation's and its intention's and action's:
 of that state; rewards: the time after the step), so the records line up in time with
 ``/clock`` and each other in a bag viewer. An observation label may also carry
 ``;seed=S`` before the stamp: the reset seed of its episode, so bags recorded on many
-robots are merged by seed (``skillgraph.sacq.bag.read_many``), not by arrival. The bridge and nodes write it; bags recorded
-before it was added read as before (``stamp_ns`` is then None). These label functions are ROS-free so the
-core's bag reader and ``msgs_py`` (which builds the messages) share one definition.
+robots are merged by seed (``skillgraph.sacq.bag.read_many``), not by arrival. The bridge and nodes write it;
+bags recorded before it was added read as before (``stamp_ns`` is then None). These label functions are ROS-free
+so the core's bag reader and ``msgs_py`` (which builds the messages) share one definition.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.intentions import INTENTIONS
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
 
 
 class RecordError(SkillgraphError, ValueError):
@@ -96,10 +101,11 @@ def parse_label(label: str, kind: str, intentions: Sequence[str] | None = INTENT
             out[k] = None
             continue
         try:
-            out[k] = int(kv[k])
+            value = int(kv[k])
         except ValueError:
             raise RecordError(f"{kind} label {label!r}: {k}={kv[k]!r} is not an integer") from None
-        if out[k] < 0:
+        out[k] = value
+        if value < 0:
             raise RecordError(f"{kind} label {label!r}: {k} must be >= 0")
     for k in FLAG_KEYS:
         if k in kv:
@@ -117,7 +123,8 @@ def rewards_label(episode: int, step: int, terminated: bool, truncated: bool,
                       terminated=bool(terminated), truncated=bool(truncated))
 
 
-def parse_record(msg, kind: str, size: int | None = None, intentions: Sequence[str] | None = INTENTIONS):
+def parse_record(msg: Any, kind: str, size: int | None = None, intentions: Sequence[str] | None = INTENTIONS
+                 ) -> tuple[dict[str, Any], npt.NDArray[np.float64]]:
     """(label values, data as float64 array) of a ``/sacq/*`` Float64MultiArray (rclpy's or
     rosbags'); RecordError when the layout or the data length is wrong (``intentions``: see
     ``parse_label``)."""
