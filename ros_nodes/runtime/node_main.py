@@ -59,8 +59,10 @@ import copy
 import signal
 import sys
 import textwrap
+import time
 import traceback
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 from dataclasses import dataclass
 from types import FrameType
 from typing import Any, Protocol, cast
@@ -99,6 +101,8 @@ EXIT_ERROR = 1
 EXIT_USAGE = 2
 # How long one spin_once waits at most: the latency between a signal and the shutdown.
 SPIN_TIMEOUT_S = 0.1
+# At shutdown, how long a node waits in all for its subscribers to acknowledge what it published.
+ACK_WAIT_S = 1.0
 
 
 class ParameterError(SkillgraphError, ValueError):
@@ -327,6 +331,7 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             if node is not None:
+                _deliver_what_was_published(node)
                 node.destroy_node()
         except Exception:  # noqa: BLE001 - still shut rclpy down
             logger.error("destroying the node failed:\n" + traceback.format_exc())
@@ -337,6 +342,21 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     if node is not None:
         _report(node_name, getattr(node, "counters", None) or {}, code, logger)
     return code
+
+
+def _deliver_what_was_published(node: Node) -> None:
+    """Wait (bounded) until every reliable subscriber acknowledged what ``node`` published: a
+    writer destroyed with samples still unacknowledged loses them, and the recorder, stopped
+    last, missed the executor's last pose target that way."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + ACK_WAIT_S
+    for pub in node.publishers:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return
+        with suppress(Exception):  # a publisher of a context already shut down: nothing to deliver
+            pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
 
 
 def _report(node_name: str, counters: dict, code: int, logger: Any) -> None:
