@@ -45,7 +45,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -302,6 +302,149 @@ class _Monitor:
         self._rclpy.try_shutdown(context=self.ctx)
 
 
+@dataclass(frozen=True)
+class RunSpec:
+    """The choices of one tabletop run (``skillgraph run``; :func:`run_task` says what each does),
+    checked all together when the spec is made, before anything is started or created.
+
+    ``seed`` is kept as the int :func:`~skillgraph.seeding.check_seed` makes of it, and ``refiner``
+    as the agent folder a ``sac-n-gmm`` policy runs with."""
+
+    task: str = "ABCD"
+    seed: int = 0
+    policy: str = "n-gmm"
+    refiner: str = "none"
+    mode: str = "lockstep"
+    skills_dir: str | Path = SKILLS_DIR
+    images: bool = True
+    static_every: int | None = None
+    sim_time: bool = False
+    record: bool = False
+    recorder: dict = field(default_factory=dict)  # more recorder parameters (RECORDER_OPTIONS)
+    external_recorder: bool = False
+    out: Path | str = Path("recordings/runs")
+    domain_id: int | None = None
+    only: Sequence[str] | None = None
+    join_domain: int | None = None
+    foxglove_port: int | None = None
+    connect_timeout_s: float = 60.0
+    timeout_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        _check_domain_id(self.domain_id)
+        _check_recorder_choice(self.record, self.external_recorder)
+        _check_part(self.only, self.join_domain, self.domain_id)
+        parse_task(self.task)
+        object.__setattr__(self, "seed", check_seed(self.seed))
+        object.__setattr__(self, "refiner", _policy_refiner(self.policy, self.refiner))
+        if self.mode not in ("lockstep", "free"):
+            raise LaunchError(f"mode must be lockstep or free, got {self.mode!r}")
+        if not self.images and Path(self.refiner).is_dir():
+            raise LaunchError(f"--no-images: the refiner {self.refiner} is a trained agent, which decides from the "
+                              "gripper image; drop --no-images, or use --policy n-gmm")
+        self.recorder_include()  # the regexes compile
+        if self.foxglove_port is not None and not 0 <= self.foxglove_port <= 65535:
+            raise LaunchError(f"--foxglove {self.foxglove_port}: a TCP port is 0-65535")
+        if self.record:
+            _recorder_params(self.recorder)  # no unknown option
+        elif self.recorder:
+            raise LaunchError("recorder options need --record")
+        if self.only is not None:
+            names = self.node_names()
+            unknown = sorted(set(self.only) - set(names))
+            if unknown:
+                raise LaunchError(f"--nodes: {', '.join(unknown)} not in this run's graph ({', '.join(names)})")
+
+    @property
+    def refined(self) -> bool:
+        return self.refiner != "none"
+
+    @property
+    def lockstep(self) -> bool:
+        return self.mode == "lockstep"
+
+    @property
+    def recorded(self) -> bool:
+        """A recorder (the run's own or the user's) takes part: the start-up waits include it."""
+        return self.record or self.external_recorder
+
+    @property
+    def what(self) -> str:
+        return f"task {self.task} ({' -> '.join(parse_task(self.task))})"
+
+    @property
+    def run_name(self) -> str:
+        return f"{self.task.replace(chr(39), 'p')}_seed{self.seed}"
+
+    def recorder_include(self) -> list[re.Pattern[str]]:
+        try:
+            return [re.compile(p) for p in self.recorder.get("include") or []]
+        except re.error as exc:
+            raise LaunchError(f"--record-topics: {exc.pattern!r} is not a regular expression: {exc}") from None
+
+    def recorder_reads(self, topic: str) -> bool:
+        """Whether the recorder subscribes to ``topic``: one told to record other topics never does."""
+        include = self.recorder_include()
+        return self.recorded and (not include or any(p.fullmatch(topic) for p in include))
+
+    def node_names(self) -> list[str]:
+        """The nodes of this run's whole graph, in the order :meth:`nodes` gives them."""
+        return (["sim_bridge", "skill_executor", "sequencer"] + ["skill_refiner"] * self.refined
+                + ["foxglove"] * (self.foxglove_port is not None) + ["recorder"] * self.record)
+
+    def nodes(self, run_dir: Path) -> dict[str, dict]:
+        """Every node of the run's graph and its parameters."""
+        # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
+        pose_readers = (["skill_executor"] + ["skill_refiner"] * self.refined
+                        + ["recorder"] * self.recorder_reads(tn.EE_POSE))
+        progress_readers = (["skill_executor"] * self.lockstep + ["skill_refiner"] * self.refined
+                            + ["recorder"] * self.recorder_reads(tn.SEQUENCER_PROGRESS))
+        # With a refiner the gripper image of every step is there for its decisions.
+        image_every = (1 if self.refined else 16) if self.images else 0
+        nodes: dict[str, dict] = {
+            "sim_bridge": {"task": self.task, "seed": self.seed, "mode": self.mode, "image_every": image_every,
+                           "static_every": (self.static_every or 30) if self.images else 0,
+                           "wait_for_nodes": _str_list(pose_readers),
+                           "wait_for_subscribers": len(pose_readers), "wait_for_recorder": self.recorded},
+            "skill_executor": {"skills_dir": str(self.skills_dir), "lockstep": self.lockstep,
+                               "sync_refiner": self.lockstep and self.refined},
+            "sequencer": {"task": self.task, "result_path": str(run_dir / "result.json"),
+                          "expected_nodes": _str_list(progress_readers),
+                          "expected_subscribers": len(progress_readers), "wait_for_recorder": self.recorded},
+        }
+        if self.refined:
+            nodes["skill_refiner"] = {"policy": self.refiner, "skills_dir": str(self.skills_dir),
+                                      "use_image": self.images, "seed": self.seed}
+        if self.foxglove_port is not None:
+            nodes["foxglove"] = {"port": self.foxglove_port}
+        if self.record:
+            nodes["recorder"] = {"output": str(run_dir / "bag"), "compress": True, **_recorder_params(self.recorder)}
+            if self.recorder.get("include"):
+                # The start-up waits for the recorder cover only the topics it is told to record.
+                for name in ("sim_bridge", "sequencer"):
+                    nodes[name]["recorder_include"] = _str_list(self.recorder["include"])
+        if self.sim_time:
+            nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
+        return nodes
+
+
+def _policy_refiner(policy: str, refiner: str) -> str:
+    """The refiner a policy runs with: a ``sac-n-gmm`` policy's agent folder (``refiner`` when it
+    names one, else the shipped one); LaunchError for an unknown policy or a refiner that is not there."""
+    if policy == "sac-n-gmm":
+        agent_dir = Path(refiner if refiner not in ("none", "zero") else DEFAULT_AGENT)
+        if not (agent_dir / "agent.json").is_file():
+            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder's agent/); "
+                              f"none at {agent_dir}. Train one (skillgraph-train sac-n-gmm --steps N) and pass "
+                              "--refiner <out>/agent, or use --policy n-gmm.")
+        refiner = str(agent_dir)
+    elif policy != "n-gmm":
+        raise LaunchError(f"unknown policy {policy!r}: n-gmm or sac-n-gmm")
+    if refiner not in ("none", "zero") and not (Path(refiner).is_file() or (Path(refiner) / "agent.json").is_file()):
+        raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
+    return refiner
+
+
 def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: str = "n-gmm",
              refiner: str = "none", mode: str = "lockstep", skills_dir: str | Path = SKILLS_DIR,
              out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
@@ -321,92 +464,36 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
     recorder's log times are then simulated time too). ``recorder``: more recorder parameters
     (``max_bag_size_mb``, ``max_duration_s``, ``include``, ``exclude``; see skillgraph-record).
     ``external_recorder``: the graph waits, before its first message, for a recorder the user
-    starts (a node named ``recorder`` subscribed to every topic; the log says how)."""
-    _check_domain_id(domain_id)
-    _check_recorder_choice(record, external_recorder)
-    _check_part(only, join_domain, domain_id)
-    ids = parse_task(task)
-    seed = check_seed(seed)
-    if policy == "sac-n-gmm":
-        agent_dir = Path(refiner if refiner not in ("none", "zero") else DEFAULT_AGENT)
-        if not (agent_dir / "agent.json").is_file():
-            raise LaunchError(f"policy sac-n-gmm needs a trained agent (a skillgraph-train output folder's agent/); "
-                              f"none at {agent_dir}. Train one (skillgraph-train sac-n-gmm --steps N) and pass "
-                              "--refiner <out>/agent, or use --policy n-gmm.")
-        refiner = str(agent_dir)
-    elif policy != "n-gmm":
-        raise LaunchError(f"unknown policy {policy!r}: n-gmm or sac-n-gmm")
-    if refiner not in ("none", "zero") and not (Path(refiner).is_file() or (Path(refiner) / "agent.json").is_file()):
-        raise LaunchError(f"refiner must be 'none', 'zero', a policy file or an agent folder; {refiner!r} is none")
-    if mode not in ("lockstep", "free"):
-        raise LaunchError(f"mode must be lockstep or free, got {mode!r}")
-    if not images and Path(refiner).is_dir():
-        raise LaunchError(f"--no-images: the refiner {refiner} is a trained agent, which decides from the gripper "
-                          "image; drop --no-images, or use --policy n-gmm")
-    run_dir = _new_run_dir(out, f"{task.replace(chr(39), 'p')}_seed{seed}")
-    lockstep = mode == "lockstep"
-    # With a refiner the gripper image of every step is there for its decisions.
-    image_every = (1 if refiner != "none" else 16) if images else 0
-    # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
-    recorded = record or external_recorder
-    try:
-        include = [re.compile(p) for p in (recorder or {}).get("include") or []]
-    except re.error as exc:
-        raise LaunchError(f"--record-topics: {exc.pattern!r} is not a regular expression: {exc}") from None
+    starts (a node named ``recorder`` subscribed to every topic; the log says how).
 
-    def recorder_reads(topic: str) -> bool:  # a recorder told to record other topics never subscribes to it
-        return recorded and (not include or any(p.fullmatch(topic) for p in include))
+    The same as ``run_spec(RunSpec(...), log)``."""
+    spec = RunSpec(task=task, seed=seed, policy=policy, refiner=refiner, mode=mode, skills_dir=skills_dir,
+                   images=images, static_every=static_every, sim_time=sim_time, record=record,
+                   recorder=recorder or {}, external_recorder=external_recorder, out=out, domain_id=domain_id,
+                   only=only, join_domain=join_domain, foxglove_port=foxglove_port,
+                   connect_timeout_s=connect_timeout_s, timeout_s=timeout_s)
+    return run_spec(spec, log)
 
-    pose_readers = (["skill_executor"] + ["skill_refiner"] * (refiner != "none")
-                    + ["recorder"] * recorder_reads(tn.EE_POSE))
-    progress_readers = (["skill_executor"] * lockstep + ["skill_refiner"] * (refiner != "none")
-                        + ["recorder"] * recorder_reads(tn.SEQUENCER_PROGRESS))
-    nodes: dict[str, dict] = {
-        "sim_bridge": {"task": task, "seed": seed, "mode": mode, "image_every": image_every,
-                       "static_every": (static_every or 30) if images else 0,
-                       "wait_for_nodes": _str_list(pose_readers),
-                       "wait_for_subscribers": len(pose_readers), "wait_for_recorder": recorded},
-        "skill_executor": {"skills_dir": str(skills_dir), "lockstep": lockstep,
-                           "sync_refiner": lockstep and refiner != "none"},
-        "sequencer": {"task": task, "result_path": str(run_dir / "result.json"),
-                      "expected_nodes": _str_list(progress_readers),
-                      "expected_subscribers": len(progress_readers), "wait_for_recorder": recorded},
-    }
-    if refiner != "none":
-        nodes["skill_refiner"] = {"policy": refiner, "skills_dir": str(skills_dir), "use_image": images, "seed": seed}
-    if foxglove_port is not None:
-        if not 0 <= foxglove_port <= 65535:
-            raise LaunchError(f"--foxglove {foxglove_port}: a TCP port is 0-65535")
-        nodes["foxglove"] = {"port": foxglove_port}
-    bag = run_dir / "bag" if record else None
-    if record:
-        nodes["recorder"] = {"output": str(bag), "compress": True, **_recorder_params(recorder or {})}
-    elif recorder:
-        raise LaunchError("recorder options need --record")
-    if record and recorder and recorder.get("include"):
-        # The start-up waits for the recorder cover only the topics it is told to record.
-        for name in ("sim_bridge", "sequencer"):
-            nodes[name]["recorder_include"] = _str_list(recorder["include"])
-    if sim_time:
-        nodes = {name: {**params, "use_sim_time": True} for name, params in nodes.items()}
-    what = f"task {task} ({' -> '.join(ids)})"
-    if only is not None:
-        unknown = sorted(set(only) - set(nodes))
-        if unknown:
-            raise LaunchError(f"--nodes: {', '.join(unknown)} not in this run's graph ({', '.join(nodes)})")
-        assert join_domain is not None  # _check_part: --nodes comes with --join-domain
-        with join_domain_id(join_domain) as domain_id:
-            return _run_graph({n: nodes[n] for n in nodes if n in only}, run_dir, domain_id,
-                              RunResult(task, seed, run_dir, bag=bag), "sequencer", what, connect_timeout_s,
-                              timeout_s, log, expected=set(nodes))
-    with _run_domain(domain_id, run_dir) as domain_id:
-        if external_recorder:
+
+def run_spec(spec: RunSpec, log=print) -> RunResult:
+    """Run the tabletop graph ``spec`` describes in a new run folder: the whole graph in a domain
+    of its own, or (``spec.only``) the part of it started here, in the domain it joins."""
+    run_dir = _new_run_dir(spec.out, spec.run_name)
+    nodes = spec.nodes(run_dir)
+    res = RunResult(spec.task, spec.seed, run_dir, bag=run_dir / "bag" if spec.record else None)
+    if spec.only is not None:
+        assert spec.join_domain is not None  # _check_part: --nodes comes with --join-domain
+        with join_domain_id(spec.join_domain) as domain_id:
+            return _run_graph({n: nodes[n] for n in nodes if n in spec.only}, run_dir, domain_id, res, "sequencer",
+                              spec.what, spec.connect_timeout_s, spec.timeout_s, log, expected=set(nodes))
+    with _run_domain(spec.domain_id, run_dir) as domain_id:
+        if spec.external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
-        return _run_graph(nodes, run_dir, domain_id, RunResult(task, seed, run_dir, bag=bag), "sequencer",
-                          what, connect_timeout_s, timeout_s, log)
+        return _run_graph(nodes, run_dir, domain_id, res, "sequencer", spec.what, spec.connect_timeout_s,
+                          spec.timeout_s, log)
 
 
-def _check_part(only: list[str] | None, join_domain: int | None, domain_id: int | None) -> None:
+def _check_part(only: Sequence[str] | None, join_domain: int | None, domain_id: int | None) -> None:
     """A part of a graph joins the domain its other parts run in, and says so: --join-domain."""
     if only is None and join_domain is None:
         return
@@ -437,6 +524,90 @@ def _announce_external_recorder(domain_id: int, run_dir: Path, log) -> None:
         f"--ros-args -p output:={run_dir / 'bag'}")
 
 
+@dataclass(frozen=True)
+class StackRunSpec:
+    """The choices of one SAC-Q scene run (:func:`run_stack` says what each does), checked all
+    together when the spec is made, before anything is started or created."""
+
+    episodes: int = 10
+    seed: int = 0
+    scene: str = "stack"
+    policy: str = "sac-q"
+    checkpoint: str | Path = DEFAULT_SACQ_AGENT
+    scheduler: str = "main"
+    greedy: bool = True
+    xi: int = 40
+    max_steps: int = 0
+    epsilon: float = 0.2
+    order: str = ""
+    static_every: int = 0
+    record: bool = False
+    external_recorder: bool = False
+    out: Path | str = Path("recordings/runs")
+    domain_id: int | None = None
+    connect_timeout_s: float = 60.0
+    timeout_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        from sim_bridge.sacq_scenes import SCENES
+
+        _check_domain_id(self.domain_id)
+        _check_recorder_choice(self.record, self.external_recorder)
+        object.__setattr__(self, "seed", check_seed(self.seed))
+        if self.scene not in SCENES:
+            raise LaunchError(f"unknown SAC-Q scene {self.scene!r}: expected one of {', '.join(SCENES)}")
+        if self.policy not in ("sac-q", "expert"):
+            raise LaunchError(f"--scene {self.scene} runs --policy sac-q or expert, not {self.policy}")
+        if self.order and (self.policy != "expert" or self.scene != "assembly"):
+            raise LaunchError("--order picks the assembly expert's order: it needs --scene assembly --policy expert")
+        if self.policy == "expert":
+            self._check_expert()
+        elif not (Path(self.checkpoint) / "config.json").is_file():
+            raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {Path(self.checkpoint)}. "
+                              "Train one: skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
+        if self.scheduler not in ("main", "checkpoint", "uniform"):
+            raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {self.scheduler!r}")
+        if self.episodes < 1:
+            raise LaunchError("episodes must be >= 1")
+
+    def _check_expert(self) -> None:
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise LaunchError(f"--epsilon must be in [0, 1], got {self.epsilon}")
+        if self.scheduler != "main":
+            raise LaunchError(f"--policy expert always acts on the main ({self.scene}) intention: use --scheduler main")
+        if self.order:
+            from sim_bridge.assembly.expert import ORDERS
+
+            if self.order not in ORDERS:
+                raise LaunchError(f"--order must be one of {', '.join(sorted(ORDERS))}, got {self.order!r}")
+
+    @property
+    def bridge(self) -> str:
+        return f"{self.scene}_bridge"
+
+    @property
+    def what(self) -> str:
+        return f"{self.episodes} {'stacking' if self.scene == 'stack' else 'assembly'} episodes"
+
+    def nodes(self, run_dir: Path) -> dict[str, dict]:
+        """Every node of the run's graph and its parameters."""
+        recorded = self.record or self.external_recorder
+        ckpt, xi, seed, scene = str(Path(self.checkpoint)), self.xi, self.seed, self.scene
+        nodes: dict[str, dict] = {
+            self.bridge: {"seed": seed, "episodes": self.episodes, "max_steps": int(self.max_steps),
+                          "wait_for_subscribers": 2 + recorded, "wait_for_recorder": recorded,
+                          "result_path": str(run_dir / "result.json"), "static_every": int(self.static_every)},
+            "sacq_scheduler": {"mode": self.scheduler, "checkpoint": ckpt, "xi": xi, "seed": seed, "scene": scene},
+            "sacq_actor": ({"policy": "expert", "epsilon": float(self.epsilon), "xi": xi, "seed": seed,
+                            "scene": scene, **({"order": self.order} if self.order else {})}
+                           if self.policy == "expert"
+                           else {"checkpoint": ckpt, "xi": xi, "greedy": self.greedy, "seed": seed, "scene": scene}),
+        }
+        if self.record:
+            nodes["recorder"] = {"output": str(run_dir / "bag"), "compress": True}
+        return nodes
+
+
 def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoint: str | Path = DEFAULT_SACQ_AGENT,
               scheduler: str = "main", greedy: bool = True, xi: int = 40, max_steps: int = 0,
               out: Path | str = Path("recordings/runs"), domain_id: int | None = None,
@@ -450,59 +621,25 @@ def run_stack(episodes: int = 10, seed: int = 0, record: bool = False, checkpoin
     main intention -- with ``record`` its bags are demonstrations for ``skillgraph-train sac-q
     --from-bags``. ``static_every`` > 0 publishes the static camera every that many actions
     (for a video of the run). ``max_steps`` 0: the scene's horizon. ``external_recorder`` as for
-    :func:`run_task`."""
-    from sim_bridge.sacq_scenes import SCENES
+    :func:`run_task`. The same as ``run_stack_spec(StackRunSpec(...), log)``."""
+    spec = StackRunSpec(episodes=episodes, seed=seed, scene=scene, policy=policy, checkpoint=checkpoint,
+                        scheduler=scheduler, greedy=greedy, xi=xi, max_steps=max_steps, epsilon=epsilon, order=order,
+                        static_every=static_every, record=record, external_recorder=external_recorder, out=out,
+                        domain_id=domain_id, connect_timeout_s=connect_timeout_s, timeout_s=timeout_s)
+    return run_stack_spec(spec, log)
 
-    _check_domain_id(domain_id)
-    _check_recorder_choice(record, external_recorder)
-    seed = check_seed(seed)
-    ckpt = Path(checkpoint)
-    if scene not in SCENES:
-        raise LaunchError(f"unknown SAC-Q scene {scene!r}: expected one of {', '.join(SCENES)}")
-    if policy not in ("sac-q", "expert"):
-        raise LaunchError(f"--scene {scene} runs --policy sac-q or expert, not {policy}")
-    if order and (policy != "expert" or scene != "assembly"):
-        raise LaunchError("--order picks the assembly expert's order: it needs --scene assembly --policy expert")
-    if policy == "expert":
-        if not 0.0 <= epsilon <= 1.0:
-            raise LaunchError(f"--epsilon must be in [0, 1], got {epsilon}")
-        if scheduler != "main":
-            raise LaunchError(f"--policy expert always acts on the main ({scene}) intention: use --scheduler main")
-        if order:
-            from sim_bridge.assembly.expert import ORDERS
 
-            if order not in ORDERS:
-                raise LaunchError(f"--order must be one of {', '.join(sorted(ORDERS))}, got {order!r}")
-    elif not (ckpt / "config.json").is_file():
-        raise LaunchError(f"policy sac-q needs a trained SAC-Q agent folder; none at {ckpt}. Train one: "
-                          f"skillgraph-train sac-q --steps N (its agent/ folder), or give --checkpoint")
-    if scheduler not in ("main", "checkpoint", "uniform"):
-        raise LaunchError(f"scheduler must be main, checkpoint or uniform, got {scheduler!r}")
-    if episodes < 1:
-        raise LaunchError("episodes must be >= 1")
-    bridge = f"{scene}_bridge"
-    run_dir = _new_run_dir(out, f"{scene}_seed{seed}")
-    bag = run_dir / "bag" if record else None
-    nodes: dict[str, dict] = {
-        bridge: {"seed": seed, "episodes": episodes, "max_steps": int(max_steps),
-                 "wait_for_subscribers": 2 + (record or external_recorder),
-                 "wait_for_recorder": record or external_recorder,
-                 "result_path": str(run_dir / "result.json"), "static_every": int(static_every)},
-        "sacq_scheduler": {"mode": scheduler, "checkpoint": str(ckpt), "xi": xi, "seed": seed, "scene": scene},
-        "sacq_actor": ({"policy": "expert", "epsilon": float(epsilon), "xi": xi, "seed": seed, "scene": scene,
-                        **({"order": order} if order else {})} if policy == "expert"
-                       else {"checkpoint": str(ckpt), "xi": xi, "greedy": greedy, "seed": seed, "scene": scene}),
-    }
-    if record:
-        nodes["recorder"] = {"output": str(bag), "compress": True}
-    noun = "stacking" if scene == "stack" else "assembly"
-    with _run_domain(domain_id, run_dir) as domain_id:
-        if external_recorder:
+def run_stack_spec(spec: StackRunSpec, log=print) -> RunResult:
+    """Run the SAC-Q scene graph ``spec`` describes in a new run folder and a domain of its own."""
+    run_dir = _new_run_dir(spec.out, f"{spec.scene}_seed{spec.seed}")
+    nodes = spec.nodes(run_dir)
+    res = RunResult(spec.scene, spec.seed, run_dir, bag=run_dir / "bag" if spec.record else None)
+    with _run_domain(spec.domain_id, run_dir) as domain_id:
+        if spec.external_recorder:
             _announce_external_recorder(domain_id, run_dir, log)
         # The rewards of the first step: nobody counts their subscribers (the bridge counts the observation's).
-        return _run_graph(nodes, run_dir, domain_id, RunResult(scene, seed, run_dir, bag=bag), bridge,
-                          f"{episodes} {noun} episodes", connect_timeout_s, timeout_s, log,
-                          started_by=tn.SACQ_REWARDS)
+        return _run_graph(nodes, run_dir, domain_id, res, spec.bridge, spec.what, spec.connect_timeout_s,
+                          spec.timeout_s, log, started_by=tn.SACQ_REWARDS)
 
 
 def _new_run_dir(out: Path | str, name: str) -> Path:

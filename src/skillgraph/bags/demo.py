@@ -105,43 +105,49 @@ def _joint_matrix(bag: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[t
     return names, np.stack(rows)
 
 
-def read_demo(path: str | Path) -> Demo:
-    """Read a demonstration bag into a :class:`Demo`.
+def _stamps(msgs: list[tuple[int, Any]]) -> np.ndarray:
+    return np.array([s for s, _ in msgs], dtype=np.int64)
 
-    Requires ``DEMO_REQUIRED_TOPICS``; the gripper camera is optional. Raises
-    BagError naming the bag and the topic when a required topic is missing or empty,
-    when ``/joint_states`` and ``/ee_pose`` counts differ, or when streams are malformed.
-    """
-    p = Path(path)
-    msgs, custom = read_bag_and_custom_data(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
+
+def _held(values: np.ndarray, msgs: list[tuple[int, Any]], t_ns: np.ndarray) -> np.ndarray:
+    """``values`` (one row per message of ``msgs``) at each stamp of ``t_ns``, by sample-and-hold."""
+    held: np.ndarray = values[_hold_index(_stamps(msgs), t_ns)]
+    return held
+
+
+def _check_required(p: Path, msgs: dict[str, list[tuple[int, Any]]]) -> None:
     for topic in DEMO_REQUIRED_TOPICS:
         if not msgs.get(topic):
             what = "has no messages on" if topic in msgs else "lacks the topic"
             raise BagError(f"demo bag {p} {what} {topic}")
 
-    poses = msgs[tn.EE_POSE]
-    t_ns = np.array([s for s, _ in poses], dtype=np.int64)
-    n = len(t_ns)
-    pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
+
+def _pose_arrays(p: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (M, 3) and quaternions (M, 4, x y z w) of PoseStamped messages; BagError on NaN/inf."""
+    pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs])
     quat = np.array(
-        [[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w] for _, m in poses]
+        [[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w] for _, m in msgs]
     )
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
-        raise BagError(f"demo bag {p}: {tn.EE_POSE} contains NaN/inf")
+        raise BagError(f"demo bag {p}: {topic} contains NaN/inf")
+    return pos, quat
 
-    js = msgs[tn.JOINT_STATES]
+
+def _joint_states(p: Path, js: list[tuple[int, Any]], n: int) -> tuple[tuple[str, ...], np.ndarray]:
     if len(js) != n:
         raise BagError(
             f"demo bag {p}: {tn.JOINT_STATES} has {len(js)} messages but {tn.EE_POSE} has {n}; "
             "they must be recorded one-to-one"
         )
-    joint_names, joint_position = _joint_matrix(p, tn.JOINT_STATES, js)
+    return _joint_matrix(p, tn.JOINT_STATES, js)
 
-    scene = msgs[tn.SCENE_JOINTS]
+
+def _held_scene(p: Path, scene: list[tuple[int, Any]], t_ns: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
     scene_names, scene_all = _joint_matrix(p, tn.SCENE_JOINTS, scene)
-    scene_position = scene_all[_hold_index(np.array([s for s, _ in scene], dtype=np.int64), t_ns)]
+    return scene_names, _held(scene_all, scene, t_ns)
 
-    lights_msgs = msgs[tn.SCENE_LIGHTS]
+
+def _held_lights(p: Path, lights_msgs: list[tuple[int, Any]], t_ns: np.ndarray) -> np.ndarray:
     light_rows = []
     for i, (_, m) in enumerate(lights_msgs):
         names = list(m.name)
@@ -151,39 +157,61 @@ def read_demo(path: str | Path) -> Demo:
         vals = np.asarray(m.position, dtype=np.float64)
         light_rows.append([bool(vals[names.index(x)] > 0.5) for x in tn.LIGHT_NAMES])
     lights_all = np.array(light_rows, dtype=bool).reshape(-1, len(tn.LIGHT_NAMES))
-    lights = lights_all[_hold_index(np.array([s for s, _ in lights_msgs], dtype=np.int64), t_ns)]
+    return _held(lights_all, lights_msgs, t_ns)
 
-    grip = msgs[tn.GRIPPER_COMMAND]
+
+def _held_gripper(grip: list[tuple[int, Any]], t_ns: np.ndarray) -> np.ndarray:
     grip_all = np.array([float(m.data) for _, m in grip], dtype=np.float64)
-    gripper_command = grip_all[_hold_index(np.array([s for s, _ in grip], dtype=np.int64), t_ns)]
+    return _held(grip_all, grip, t_ns)
 
-    target_position = target_quat = None
-    tgt = msgs.get(tn.POSE_TARGET)
-    if tgt:
-        tp = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in tgt])
-        tq = np.array([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w]
-                       for _, m in tgt])
-        if not (np.all(np.isfinite(tp)) and np.all(np.isfinite(tq))):
-            raise BagError(f"demo bag {p}: {tn.POSE_TARGET} contains NaN/inf")
-        idx = _hold_index(np.array([s for s, _ in tgt], dtype=np.int64), t_ns)
-        target_position, target_quat = tp[idx], tq[idx]
 
-    active_skill = None
-    act = msgs.get(tn.SKILL_ACTIVE)
-    if act:
-        held = np.array([""] + [str(m.data) for _, m in act], dtype=object)
-        # index 0: "" for the samples before the first message (nothing was active yet)
-        active_skill = held[np.searchsorted(np.array([s for s, _ in act], dtype=np.int64), t_ns, side="right")]
+def _held_targets(p: Path, tgt: list[tuple[int, Any]] | None,
+                  t_ns: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    if not tgt:
+        return None, None
+    tp, tq = _pose_arrays(p, tn.POSE_TARGET, tgt)
+    return _held(tp, tgt, t_ns), _held(tq, tgt, t_ns)
 
-    images = None
-    img_msgs = msgs.get(tn.GRIPPER_IMAGE)
-    if img_msgs:
-        frames = [rgb8_image(p, i, m, tn.GRIPPER_IMAGE) for i, (_, m) in enumerate(img_msgs)]
-        if len({f.shape for f in frames}) != 1:
-            raise BagError(f"demo bag {p}: {tn.GRIPPER_IMAGE} images change size within the bag")
-        idx = _hold_index(np.array([s for s, _ in img_msgs], dtype=np.int64), t_ns)
-        images = np.stack(frames)[idx]
 
+def _held_active_skill(act: list[tuple[int, Any]] | None, t_ns: np.ndarray) -> np.ndarray | None:
+    if not act:
+        return None
+    held = np.array([""] + [str(m.data) for _, m in act], dtype=object)
+    # index 0: "" for the samples before the first message (nothing was active yet)
+    result: np.ndarray = held[np.searchsorted(_stamps(act), t_ns, side="right")]
+    return result
+
+
+def _held_images(p: Path, img_msgs: list[tuple[int, Any]] | None, t_ns: np.ndarray) -> np.ndarray | None:
+    if not img_msgs:
+        return None
+    frames = [rgb8_image(p, i, m, tn.GRIPPER_IMAGE) for i, (_, m) in enumerate(img_msgs)]
+    if len({f.shape for f in frames}) != 1:
+        raise BagError(f"demo bag {p}: {tn.GRIPPER_IMAGE} images change size within the bag")
+    return _held(np.stack(frames), img_msgs, t_ns)
+
+
+def read_demo(path: str | Path) -> Demo:
+    """Read a demonstration bag into a :class:`Demo`.
+
+    Requires ``DEMO_REQUIRED_TOPICS``; the gripper camera is optional. Raises
+    BagError naming the bag and the topic when a required topic is missing or empty,
+    when ``/joint_states`` and ``/ee_pose`` counts differ, or when streams are malformed.
+    """
+    p = Path(path)
+    msgs, custom = read_bag_and_custom_data(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
+    _check_required(p, msgs)
+    poses = msgs[tn.EE_POSE]
+    t_ns = _stamps(poses)
+    n = len(t_ns)
+    pos, quat = _pose_arrays(p, tn.EE_POSE, poses)
+    joint_names, joint_position = _joint_states(p, msgs[tn.JOINT_STATES], n)
+    scene_names, scene_position = _held_scene(p, msgs[tn.SCENE_JOINTS], t_ns)
+    lights = _held_lights(p, msgs[tn.SCENE_LIGHTS], t_ns)
+    gripper_command = _held_gripper(msgs[tn.GRIPPER_COMMAND], t_ns)
+    target_position, target_quat = _held_targets(p, msgs.get(tn.POSE_TARGET), t_ns)
+    active_skill = _held_active_skill(msgs.get(tn.SKILL_ACTIVE), t_ns)
+    images = _held_images(p, msgs.get(tn.GRIPPER_IMAGE), t_ns)
     return Demo(
         t_ns=t_ns,
         ee_position=pos.reshape(n, 3),

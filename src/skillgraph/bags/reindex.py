@@ -20,9 +20,10 @@ import dataclasses
 import json
 import re
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
 from mcap.reader import make_reader
@@ -209,99 +210,127 @@ def _chunk_records(chunk: Chunk, where: str) -> list[Any]:
     return breakup_chunk(dataclasses.replace(chunk, compression="", data=raw), validate_crc=True)
 
 
+class _Recovery:
+    """One file's recovery under way: the records kept so far and the new file's writer."""
+
+    def __init__(self, src: Path, out: AppendFile) -> None:
+        self.src = src
+        self.report = FileReport(src.name, "recovered", 0)
+        self.meta = FileMeta(src.name)
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, tuple[int, TopicMeta]] = {}  # source channel id -> (new id, topic)
+        self.counts: dict[int, int] = {}
+        self.new_schema_ids: dict[int, int] = {}
+        self.found_custom: dict[str, str] = {}
+        self.lazy = _LazyWriter(out)
+        self.pending: list[Any] = []  # schemas and channels before the first chunk says the compression
+
+    def start(self, compression: str) -> None:
+        """Start the writer with ``compression`` and write the records held back until now."""
+        self.lazy.get(compression)
+        pending, self.pending = self.pending, []
+        for early in pending:
+            self.handle(early)
+
+    def handle(self, rec: Any) -> None:
+        """Copy one record into the new file (held back until the writer is started)."""
+        if self.lazy.writer is None:
+            self.pending.append(rec)
+            return
+        writer = self.lazy.writer
+        if isinstance(rec, Metadata) and rec.name == CUSTOM_DATA_METADATA_NAME:
+            self.found_custom.update(rec.metadata)
+            writer.add_metadata(rec.name, dict(rec.metadata))
+        elif isinstance(rec, Schema) and rec.id not in self.schemas:
+            self.schemas[rec.id] = rec
+            self.new_schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+        elif isinstance(rec, Channel) and rec.id not in self.channels:
+            topic = _topic_from_channel(rec, self.schemas.get(rec.schema_id), self.src)
+            new_id = writer.register_channel(rec.topic, rec.message_encoding,
+                                             self.new_schema_ids.get(rec.schema_id, 0), dict(rec.metadata))
+            self.channels[rec.id] = (new_id, topic)
+            self.counts[rec.id] = 0
+        elif isinstance(rec, Message):
+            entry = self.channels.get(rec.channel_id)
+            if entry is None:
+                self.report.orphan_messages += 1
+                return
+            writer.add_message(entry[0], rec.log_time, rec.data, rec.publish_time, rec.sequence)
+            self.counts[rec.channel_id] += 1
+            self.meta.note(rec.log_time)
+
+    def copy_chunk(self, chunk: Chunk, offset: int) -> None:
+        """Copy the records of a chunk that decompresses within the cap and passes its CRC; count
+        it as oversized or bad otherwise. The first chunk starts the writer with its compression."""
+        if self.lazy.writer is None:
+            self.start(chunk.compression)
+        try:
+            inner = _chunk_records(chunk, f"{self.src}: chunk at offset {offset}")
+        except ChunkSizeError:
+            self.report.oversized_chunks += 1
+            return
+        except Exception:  # noqa: BLE001 - CRC mismatch, bad compression, garbled records
+            self.report.bad_chunks += 1
+            return
+        for r in inner:
+            self.handle(r)
+
+    def finish(self) -> None:
+        if self.lazy.writer is None:  # no chunk survived: an uncompressed file with what there is
+            self.start("")
+        writer = self.lazy.get()  # started by now: at the first chunk, or just above
+        writer.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves Writer.finish unannotated
+
+    def topics(self) -> list[tuple[TopicMeta, int]]:
+        return [(topic, self.counts[cid]) for cid, (_, topic) in self.channels.items()]
+
+
+def _next_record(records: Iterator[Any], report: FileReport) -> Any | None:
+    """The next record, or None at the end of the file or where it stops being readable (noted in ``report``)."""
+    try:
+        return next(records)
+    except StopIteration:
+        return None
+    except (EndOfFile, RecordLengthLimitExceeded, struct.error, EOFError):
+        report.stopped_by = "truncated: the file ends inside a record"
+    except (McapError, ValueError, UnicodeDecodeError, MemoryError) as exc:
+        report.stopped_by = f"corrupt record: {type(exc).__name__}: {exc}"
+    return None
+
+
+def _copy_records(f: BinaryIO, size: int, recovery: _Recovery) -> int:
+    """Read ``f`` record by record into ``recovery``; return the offset after the last complete record."""
+    reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
+    records = iter(reader.records)
+    good_end = f.tell()
+    while (rec := _next_record(records, recovery.report)) is not None:
+        if isinstance(rec, Chunk):
+            recovery.copy_chunk(rec, good_end)  # good_end: where the chunk starts
+        else:
+            recovery.handle(rec)
+        good_end = f.tell()
+        if isinstance(rec, Footer):
+            return min(size, good_end + len(MCAP_MAGIC))  # the closing magic follows it
+    return good_end
+
+
 def _recover_file(src: Path, dst: Path,
                   custom: dict[str, str]) -> tuple[FileReport, FileMeta, list[tuple[TopicMeta, int]]]:
     """Stream every complete record of ``src`` into a new valid MCAP at ``dst``; the recorder's
     custom data found in it goes into ``custom`` (and into the new file)."""
-    report = FileReport(src.name, "recovered", 0)
-    meta = FileMeta(src.name)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, tuple[int, TopicMeta]] = {}  # source channel id -> (new id, topic)
-    counts: dict[int, int] = {}
-    new_schema_ids: dict[int, int] = {}
-    found_custom: dict[str, str] = {}
     size = src.stat().st_size
     with src.open("rb") as f, _open_new(dst) as out:
-        lazy = _LazyWriter(out)
-        pending: list[Any] = []  # schemas and channels before the first chunk says the compression
-        reader = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=size)
-        records = iter(reader.records)
-        good_end = f.tell()
-
-        def handle(rec: Any) -> None:
-            if lazy.writer is None:
-                pending.append(rec)
-                return
-            writer = lazy.writer
-            if isinstance(rec, Metadata) and rec.name == CUSTOM_DATA_METADATA_NAME:
-                found_custom.update(rec.metadata)
-                writer.add_metadata(rec.name, dict(rec.metadata))
-            elif isinstance(rec, Schema) and rec.id not in schemas:
-                schemas[rec.id] = rec
-                new_schema_ids[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
-            elif isinstance(rec, Channel) and rec.id not in channels:
-                topic = _topic_from_channel(rec, schemas.get(rec.schema_id), src)
-                new_id = writer.register_channel(rec.topic, rec.message_encoding,
-                                                 new_schema_ids.get(rec.schema_id, 0), dict(rec.metadata))
-                channels[rec.id] = (new_id, topic)
-                counts[rec.id] = 0
-            elif isinstance(rec, Message):
-                entry = channels.get(rec.channel_id)
-                if entry is None:
-                    report.orphan_messages += 1
-                    return
-                writer.add_message(entry[0], rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                counts[rec.channel_id] += 1
-                meta.note(rec.log_time)
-
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                break
-            except (EndOfFile, RecordLengthLimitExceeded, struct.error, EOFError):
-                report.stopped_by = "truncated: the file ends inside a record"
-                break
-            except (McapError, ValueError, UnicodeDecodeError, MemoryError) as exc:
-                report.stopped_by = f"corrupt record: {type(exc).__name__}: {exc}"
-                break
-            if isinstance(rec, Chunk) and lazy.writer is None:
-                lazy.get(rec.compression)
-                for early in pending:
-                    handle(early)
-            if isinstance(rec, Chunk):
-                try:
-                    inner = _chunk_records(rec, f"{src}: chunk at offset {good_end}")  # good_end: where it starts
-                except ChunkSizeError:
-                    report.oversized_chunks += 1
-                    good_end = f.tell()
-                    continue
-                except Exception:  # noqa: BLE001 - CRC mismatch, bad compression, garbled records
-                    report.bad_chunks += 1
-                    good_end = f.tell()
-                    continue
-                for r in inner:
-                    handle(r)
-            else:
-                handle(rec)
-            good_end = f.tell()
-            if isinstance(rec, Footer):
-                good_end = min(size, good_end + len(MCAP_MAGIC))  # the closing magic follows it
-                break
-        if lazy.writer is None:  # no chunk survived: an uncompressed file with what there is
-            lazy.get("")
-            for early in pending:
-                handle(early)
-        writer = lazy.get()  # started by now: at the first chunk, or just above
-        writer.add_metadata(ROSBAG2_METADATA_NAME, {"ROS_DISTRO": ROS_DISTRO})
-        writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves Writer.finish unannotated
-    custom.update(found_custom)
-    report.messages = meta.count
+        recovery = _Recovery(src, out)
+        good_end = _copy_records(f, size, recovery)
+        recovery.finish()
+    custom.update(recovery.found_custom)
+    report = recovery.report
+    report.messages = recovery.meta.count
     report.lost_bytes = max(0, size - good_end)
     if not report.lost_bytes and report.stopped_by.startswith("truncated"):
         report.stopped_by = "no footer: the writer never finished the file"
-    topics = [(topic, counts[cid]) for cid, (_, topic) in channels.items()]
-    return report, meta, topics
+    return report, recovery.meta, recovery.topics()
 
 
 class _open_new:

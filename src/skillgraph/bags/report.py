@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
-from skillgraph.bags.video import VIDEO_TOPICS, _stamp_ns, progress_records, write_video
+from skillgraph.bags.video import VIDEO_TOPICS, VideoResult, _stamp_ns, progress_records, write_video
 from skillgraph.errors import AssetError
 from skillgraph.wire import topics as tn
 
@@ -146,83 +146,99 @@ def _metadata(bag: Path) -> tuple[list[list[object]], dict[str, object]]:
     return rows, {"duration_s": round(duration, 3), **bag_custom_data(bag)}
 
 
-def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE, fps: float = 10.0) -> ReportResult:
-    """Write ``out/index.html`` (and ``out/video.mp4``, the embedded video as a file too)."""
+def _timeline_figure(segs: Sequence[dict[str, Any]]) -> go.Figure:
     import plotly.graph_objects as go
 
-    bag, out = Path(bag), Path(out)
-    plotly_js = plotly_bundle()  # before any output: a damaged install writes nothing
-    msgs = read_bag(bag, list(dict.fromkeys([topic, *VIDEO_TOPICS, *PAGE_TOPICS])))  # one read for video and page
-    video = write_video(bag, out / "video.mp4", topic, fps, messages=msgs)  # refuses before it makes out/
-    figs: list[tuple[str, str]] = []
-    sections: dict[str, bool] = {}
-    notes: list[str] = []
+    colour = {"success": "#2e8b57", "failure": "#c0392b", None: "#7f8c8d"}
+    # A thick line per skill segment (the gl3d bundle has no bar trace): start, middle, end
+    # points so hovering anywhere along it shows the segment.
+    fig = go.Figure([go.Scatter(x=[s["start"], (s["start"] + s["end"]) / 2, max(s["end"], s["start"] + 1e-3)],
+                                y=[s["skill"]] * 3, mode="lines",
+                                line={"width": 18, "color": colour.get(s["result"], "#7f8c8d")},
+                                name=f"{s['skill']}: {s['result'] or 'running'}", hoverinfo="text",
+                                text=f"{s['skill']} {s['start']:.2f}-{s['end']:.2f} s: {s['result']}")
+                     for s in segs])
+    rows = list(dict.fromkeys(s["skill"] for s in segs))
+    fig.update_layout(title="skills over simulated time (green: success, red: failure, grey: running)",
+                      xaxis_title="time (s)", height=150 + 30 * len(rows), showlegend=False,
+                      yaxis={"type": "category", "categoryorder": "array", "categoryarray": rows[::-1]})
+    return fig
 
+
+def _trajectory_figure(ee_msgs: Sequence[tuple[int, Any]], target_msgs: Sequence[tuple[int, Any]]) -> go.Figure:
+    import plotly.graph_objects as go
+
+    _, ee = _positions(ee_msgs)
+    traces = [go.Scatter3d(x=ee[:, 0], y=ee[:, 1], z=ee[:, 2], mode="lines", name="end effector (/ee_pose)",
+                           line={"width": 4, "color": "#1f77b4"})]
+    if target_msgs:
+        _, tg = _positions(target_msgs)
+        traces.append(go.Scatter3d(x=tg[:, 0], y=tg[:, 1], z=tg[:, 2], mode="markers", name="pose targets",
+                                   marker={"size": 2, "color": "#ff7f0e"}))
+    fig = go.Figure(traces)
+    # The default camera sits so close that the data-scaled box is cut off at the bottom.
+    fig.update_layout(title="end-effector trajectory against the pose targets (base frame, m)", height=560,
+                      margin={"l": 0, "r": 0, "b": 0}, legend={"x": 0, "y": 1},
+                      scene={"aspectmode": "data", "xaxis_title": "x", "yaxis_title": "y", "zaxis_title": "z",
+                             "camera": {"eye": {"x": 1.9, "y": 1.9, "z": 1.3}}})
+    return fig
+
+
+def _deltas_figure(t: np.ndarray, d: np.ndarray, fields: Sequence[str]) -> go.Figure:
+    import plotly.graph_objects as go
+
+    fig = go.Figure([go.Scatter(x=t, y=d[:, i], mode="lines+markers", name=f) for i, f in enumerate(fields)])
+    fig.update_layout(title="refiner's parameter deltas (mean over components)", xaxis_title="time (s)",
+                      yaxis_title="delta", height=420)  # tall enough for all ten fields' legend
+    return fig
+
+
+@dataclass
+class _Figures:
+    """The page's plots as HTML, which sections had their data, and what the bag lacked."""
+
+    segments: list[dict[str, Any]]
+    figures: list[tuple[str, str]]
+    sections: dict[str, bool]
+    notes: list[str]
+
+
+def _figures(msgs: dict[str, list[tuple[int, Any]]]) -> _Figures:
+    """The timeline, trajectory and deltas plots, each when the bag has its topics (else a note)."""
     segs = _segments(msgs.get(tn.SEQUENCER_PROGRESS, []))
-    sections["timeline"] = bool(segs)
+    res = _Figures(segs, [], {}, [])
+    res.sections["timeline"] = bool(segs)
     if segs:
-        colour = {"success": "#2e8b57", "failure": "#c0392b", None: "#7f8c8d"}
-        # A thick line per skill segment (the gl3d bundle has no bar trace): start, middle, end
-        # points so hovering anywhere along it shows the segment.
-        fig = go.Figure([go.Scatter(x=[s["start"], (s["start"] + s["end"]) / 2, max(s["end"], s["start"] + 1e-3)],
-                                    y=[s["skill"]] * 3, mode="lines",
-                                    line={"width": 18, "color": colour.get(s["result"], "#7f8c8d")},
-                                    name=f"{s['skill']}: {s['result'] or 'running'}", hoverinfo="text",
-                                    text=f"{s['skill']} {s['start']:.2f}-{s['end']:.2f} s: {s['result']}")
-                         for s in segs])
-        rows = list(dict.fromkeys(s["skill"] for s in segs))
-        fig.update_layout(title="skills over simulated time (green: success, red: failure, grey: running)",
-                          xaxis_title="time (s)", height=150 + 30 * len(rows), showlegend=False,
-                          yaxis={"type": "category", "categoryorder": "array", "categoryarray": rows[::-1]})
-        figs.append(("timeline", _figure_html(fig)))
+        res.figures.append(("timeline", _figure_html(_timeline_figure(segs))))
     else:
-        notes.append(f"no {tn.SEQUENCER_PROGRESS} in this bag: no skill timeline")
+        res.notes.append(f"no {tn.SEQUENCER_PROGRESS} in this bag: no skill timeline")
 
-    sections["trajectory"] = bool(msgs.get(tn.EE_POSE))
+    res.sections["trajectory"] = bool(msgs.get(tn.EE_POSE))
     if msgs.get(tn.EE_POSE):
-        _, ee = _positions(msgs[tn.EE_POSE])
-        traces = [go.Scatter3d(x=ee[:, 0], y=ee[:, 1], z=ee[:, 2], mode="lines", name="end effector (/ee_pose)",
-                               line={"width": 4, "color": "#1f77b4"})]
-        if msgs.get(tn.POSE_TARGET):
-            _, tg = _positions(msgs[tn.POSE_TARGET])
-            traces.append(go.Scatter3d(x=tg[:, 0], y=tg[:, 1], z=tg[:, 2], mode="markers", name="pose targets",
-                                       marker={"size": 2, "color": "#ff7f0e"}))
-        fig = go.Figure(traces)
-        # The default camera sits so close that the data-scaled box is cut off at the bottom.
-        fig.update_layout(title="end-effector trajectory against the pose targets (base frame, m)", height=560,
-                          margin={"l": 0, "r": 0, "b": 0}, legend={"x": 0, "y": 1},
-                          scene={"aspectmode": "data", "xaxis_title": "x", "yaxis_title": "y", "zaxis_title": "z",
-                                 "camera": {"eye": {"x": 1.9, "y": 1.9, "z": 1.3}}})
-        figs.append(("trajectory", _figure_html(fig)))
+        fig = _trajectory_figure(msgs[tn.EE_POSE], msgs.get(tn.POSE_TARGET) or [])
+        res.figures.append(("trajectory", _figure_html(fig)))
     else:
-        notes.append(f"no {tn.EE_POSE} in this bag: no trajectory")
+        res.notes.append(f"no {tn.EE_POSE} in this bag: no trajectory")
 
     t, d, fields = _deltas(msgs.get(tn.PARAM_DELTA, []))
-    sections["deltas"] = len(t) > 0
+    res.sections["deltas"] = len(t) > 0
     if len(t):
-        fig = go.Figure([go.Scatter(x=t, y=d[:, i], mode="lines+markers", name=f) for i, f in enumerate(fields)])
-        fig.update_layout(title="refiner's parameter deltas (mean over components)", xaxis_title="time (s)",
-                          yaxis_title="delta", height=420)  # tall enough for all ten fields' legend
-        figs.append(("deltas", _figure_html(fig)))
+        res.figures.append(("deltas", _figure_html(_deltas_figure(t, d, fields))))
     else:
-        notes.append(f"no {tn.PARAM_DELTA} in this bag (no refiner ran): no deltas")
+        res.notes.append(f"no {tn.PARAM_DELTA} in this bag (no refiner ran): no deltas")
+    return res
 
-    faults_file = bag.parent / "faults.json"
-    faults = json.loads(faults_file.read_text()) if faults_file.is_file() else None
-    sections["faults"] = faults is not None
-    meta_rows, meta = _metadata(bag)
 
-    parts = ["<h2>Video</h2>",
-             f'<video id="run-video" controls muted playsinline width="{video.width * 2}" '
-             f'src="data:video/mp4;base64,{base64.b64encode(video.path.read_bytes()).decode()}"></video>',
-             f"<p>{video.frames} frames of {html.escape(topic)} at {video.fps:g} fps (overlay: {video.overlay}); "
-             f"also <a href='video.mp4'>video.mp4</a></p>"]
-    if segs:
-        parts += ["<h2>Skills</h2>", _table([[s["skill"], f"{s['start']:.2f}", f"{s['end']:.2f}", s["result"] or "-"]
-                                             for s in segs], ["skill", "start (s)", "end (s)", "result"])]
-    for _, fig_html in figs:
-        parts.append(f'<div class="figure">{fig_html}</div>')
-    parts.append("<h2>Rejects and drops</h2>")
+def _video_html(video: VideoResult, topic: str) -> list[str]:
+    return ["<h2>Video</h2>",
+            f'<video id="run-video" controls muted playsinline width="{video.width * 2}" '
+            f'src="data:video/mp4;base64,{base64.b64encode(video.path.read_bytes()).decode()}"></video>',
+            f"<p>{video.frames} frames of {html.escape(topic)} at {video.fps:g} fps (overlay: {video.overlay}); "
+            f"also <a href='video.mp4'>video.mp4</a></p>"]
+
+
+def _faults_html(faults: dict[str, Any] | None) -> list[str]:
+    parts = ["<h2>Rejects and drops</h2>"]
     if faults is not None:
         per_node = dict(sorted(faults.get("per_node", {}).items()))
         counters = sorted({k for c in per_node.values() for k in c})
@@ -231,19 +247,48 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
         parts.append("<p>untrusted: " + html.escape("; ".join(faults.get("untrusted", [])) or "none") + "</p>")
     else:
         parts.append("<p>no faults.json beside the bag (not a run folder of skillgraph run)</p>")
-    parts += ["<h2>Bag</h2>", f"<p>{html.escape(str(bag))}</p>", _table(meta_rows, ["topic", "type", "messages"]),
-              "<pre>" + html.escape(json.dumps(meta, indent=1)) + "</pre>"]
-    if notes:
-        parts.append("<h2>Not in this bag</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>skillgraph run report: {html.escape(bag.parent.name)}</title>
+    return parts
+
+
+def _bag_html(bag: Path) -> list[str]:
+    meta_rows, meta = _metadata(bag)
+    return ["<h2>Bag</h2>", f"<p>{html.escape(str(bag))}</p>", _table(meta_rows, ["topic", "type", "messages"]),
+            "<pre>" + html.escape(json.dumps(meta, indent=1)) + "</pre>"]
+
+
+def _page(title: str, plotly_js: str, parts: Sequence[str]) -> str:
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>skillgraph run report: {html.escape(title)}</title>
 <style>body{{font-family:sans-serif;margin:1.5em;max-width:1100px}} table{{border-collapse:collapse;margin:.5em 0}}
 td,th{{border:1px solid #ccc;padding:2px 8px;text-align:left}} .figure{{margin:1em 0}}</style>
 <script>{plotly_js}</script></head>
-<body><h1>Run report: {html.escape(bag.parent.name)}</h1>
+<body><h1>Run report: {html.escape(title)}</h1>
 {''.join(parts)}
 </body></html>
 """
+
+
+def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE, fps: float = 10.0) -> ReportResult:
+    """Write ``out/index.html`` (and ``out/video.mp4``, the embedded video as a file too)."""
+    bag, out = Path(bag), Path(out)
+    plotly_js = plotly_bundle()  # before any output: a damaged install writes nothing
+    msgs = read_bag(bag, list(dict.fromkeys([topic, *VIDEO_TOPICS, *PAGE_TOPICS])))  # one read for video and page
+    video = write_video(bag, out / "video.mp4", topic, fps, messages=msgs)  # refuses before it makes out/
+    figs = _figures(msgs)
+    faults_file = bag.parent / "faults.json"
+    faults = json.loads(faults_file.read_text()) if faults_file.is_file() else None
+    figs.sections["faults"] = faults is not None
+
+    parts = _video_html(video, topic)
+    if figs.segments:
+        parts += ["<h2>Skills</h2>", _table([[s["skill"], f"{s['start']:.2f}", f"{s['end']:.2f}", s["result"] or "-"]
+                                             for s in figs.segments], ["skill", "start (s)", "end (s)", "result"])]
+    parts += [f'<div class="figure">{fig_html}</div>' for _, fig_html in figs.figures]
+    parts += _faults_html(faults)
+    parts += _bag_html(bag)
+    if figs.notes:
+        parts.append("<h2>Not in this bag</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in figs.notes)
+                     + "</ul>")
     path = out / "index.html"
-    path.write_text(page)
-    return ReportResult(path, sections, video.frames)
+    path.write_text(_page(bag.parent.name, plotly_js, parts))
+    return ReportResult(path, figs.sections, video.frames)
