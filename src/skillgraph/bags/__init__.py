@@ -6,5 +6,9 @@
 * ``mcap_records``: the MCAP opcodes, record layouts and chunk writer ``split`` uses.
 * ``metadata``: the rosbag2 ``metadata.yaml`` that ``split`` and ``reindex`` write.
 * ``reindex``: recovery of a bag whose recorder was killed.
+* ``recording``: the recorder's rules (QoS adaptation, per-topic counts, stats) without rclpy.
+* ``playback``: the player's schedule (rate, lockstep, the synthesised ``/clock``) without rclpy.
+* ``selection``: which topics a recorder or player takes (include / exclude, hidden topics).
+* ``trust``: who published what a trainer reads (the recorder's per-topic publisher counts).
 * ``typestore``: the one ROS 2 Jazzy typestore they share.
 """
