@@ -47,12 +47,15 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ros_nodes.cli.engine_args import add_engine_arguments
 from ros_nodes.cli.outputs import refuse_previous_run
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
+
+if TYPE_CHECKING:
+    from skillgraph.sacq.agent import SACQConfig
 
 DEFAULT_ENV = "skillgraph/Stack-v0"
 
@@ -65,6 +68,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("sac-q", help="SAC-Q / SAC-U / main-only (Scheduled Auxiliary Control) on the "
                                             "stacking or gear-assembly env", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_run_arguments(p)
+    _add_sacq_arguments(p.add_argument_group("SAC-Q"), d)
+    c = p.add_argument_group("collection workers (scale-out)")
+    add_engine_arguments(c, None, "collect with N worker processes (--engine local) or Ray actors (--engine ray), "
+                         "each owning one env and a copy of the policy, in rounds of N whole episodes with the "
+                         "policy of the round's start (default: collect in the learner itself; with --engine "
+                         "ray: this machine's cores). --from-bags: the bags are read on them too, one job "
+                         "per bag, and merged by their recorded seeds and stamps")
+    _add_eval_arguments(p.add_argument_group("evaluation and output"))
+    p.set_defaults(func=main)
+    return p
+
+
+def _add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The run's own options: budget, seed, method, output, resume, env and recorded episodes."""
     p.add_argument("--steps", type=int, required=True, help="env actions to collect (evaluation not counted)")
     p.add_argument("--seed", type=int, default=0, help="seed of networks, scheduler, actions and resets (default 0)")
     p.add_argument("--method", choices=("sac-q", "sac-u", "main-only"), default="sac-q",
@@ -85,7 +103,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="with --mix: use only the first N recorded episodes (default: all)")
     p.add_argument("--max-steps", type=int, default=None,
                    help="episode horizon in actions (default: the env's: 120 for stacking, 300 for assembly)")
-    g = p.add_argument_group("SAC-Q")
+
+
+def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
+    """The algorithm's settings (group "SAC-Q"), their defaults from ``d`` (a ``SACQConfig``)."""
     g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
     g.add_argument("--eta", type=float, default=d.eta, help=f"scheduler temperature (default {d.eta})")
     g.add_argument("--scheduler-lr", type=float, default=d.scheduler_lr,
@@ -120,13 +141,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"random actions stored before updates start (default {d.learning_starts})")
     g.add_argument("--buffer-size", type=int, default=d.buffer_size,
                    help=f"replay capacity in steps (default {d.buffer_size})")
-    c = p.add_argument_group("collection workers (scale-out)")
-    add_engine_arguments(c, None, "collect with N worker processes (--engine local) or Ray actors (--engine ray), "
-                         "each owning one env and a copy of the policy, in rounds of N whole episodes with the "
-                         "policy of the round's start (default: collect in the learner itself; with --engine "
-                         "ray: this machine's cores). --from-bags: the bags are read on them too, one job "
-                         "per bag, and merged by their recorded seeds and stamps")
-    e = p.add_argument_group("evaluation and output")
+
+
+def _add_eval_arguments(e: argparse._ArgumentGroup) -> None:
+    """Evaluation, checkpoints and progress (group "evaluation and output")."""
     e.add_argument("--eval-every", type=int, default=10_000, help="actions between evaluations (default 10000)")
     e.add_argument("--eval-episodes", type=int, default=10, help="episodes per intention per evaluation (default 10)")
     e.add_argument("--eval-greedy", action="store_true", help="evaluate with argmax actions (default: sampled)")
@@ -136,8 +154,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "its episodes still give each part's placement rate (eval_parts.csv)")
     e.add_argument("--save-every", type=int, default=None, help="actions between checkpoints (default --eval-every)")
     e.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
-    p.set_defaults(func=main)
-    return p
 
 
 def _make_env(env_id: str, max_steps: int | None):

@@ -27,6 +27,9 @@ time, final success rates), ``curve.png`` (success rate of each intention vs env
 and ``agent/`` (``weights.pt``, ``config.json``, ``scheduler.json``), saved every
 ``save_every`` env steps and at the end. On NaN/inf the run stops, the last good
 checkpoint is kept (nothing is saved after the failure) and ``summary["stopped"]`` says why.
+
+The run is a ``SACQTrainer`` (setup/resume, collect, update, evaluate, save, the loop in
+``learn``); ``train_sacq`` builds one and runs it.
 """
 
 from __future__ import annotations
@@ -281,175 +284,291 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     those steps are due (``update_every``), evaluation and checkpoints at round ends. The run
     is the same on every engine (tested); it differs from the in-process collection, where
     the policy changes within an episode.
+
+    A thin front of ``SACQTrainer``, which holds the run's state and its steps.
     """
-    torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
-    if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
-    mix = check_mix(mix, demos)
-    demo = demo_replay(demos, cfg) if demos else None
-    n_demo = int(round(mix * cfg.batch)) if demo is not None else 0
-    if demo is not None and len(demo) < n_demo:  # online steps go to the other replay: these stay as few
-        print(f"skillgraph-train: warning: the recorded episodes hold {len(demo)} steps, fewer than the {n_demo} "
-              f"windows every update draws from them (--mix {mix:g} of --batch {cfg.batch}): the same steps come "
-              "back in every update; record more episodes or give a smaller --mix", file=sys.stderr)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    rng = make_rng(cfg.seed, "SACQConfig.seed")
-    eval_rng = make_rng(cfg.seed + 1, "eval seed")  # own stream: evaluations do not shift training draws
-    env = env_fn()
-    n_actions = int(getattr(env.action_space, "n", 0))
-    if n_actions != cfg.n_actions:
-        raise EnvContractError(f"env action space {env.action_space} is not Discrete({cfg.n_actions})")
-    obs_shape = env.observation_space.shape
-    if obs_shape is None or len(obs_shape) != 1 or obs_shape[0] != cfg.obs_dim:
-        raise EnvContractError(f"env observation space {env.observation_space} is not a flat Box of "
-                               f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
-    k = len(cfg.intentions)
-    capacity = min(cfg.buffer_size, steps + cfg.horizon)
-    demo_info = None if demo is None or demos is None else {"episodes": len(demos), "steps": len(demo), "mix": mix}
-    if pool is not None and workers < 1:
-        raise ValueError(f"a collection pool needs workers >= 1, got {workers}")
-    workers = workers if pool is not None else 0
-    state, resume_from = _load_resume(out, cfg, demo_info) if resume else (None, None)
-    if state is not None and state.get("workers", 0) != workers:
-        raise SkillgraphError(f"cannot resume {out}: its run collected with {state.get('workers', 0)} worker(s) "
-                              f"(0: in the learner), this one with {workers}; give the same --workers")
-    if state is None:
-        agent = SACQAgent(cfg)
-        scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
-                                   intentions=cfg.intentions, main=cfg.main_intention)
-        replay = TrajectoryReplay(capacity, cfg.obs_dim, k, cfg.n_actions)
-    else:
+    trainer = SACQTrainer(cfg, env_fn, out, eval_every=eval_every, eval_episodes=eval_episodes, progress=progress,
+                          save_every=save_every, env_name=env_name, demos=demos, mix=mix, demo_sources=demo_sources,
+                          eval_intentions=eval_intentions, pool=pool, workers=workers)
+    return trainer.learn(steps, resume=resume)
+
+
+class SACQTrainer:
+    """One ``train_sacq`` run as an object, in the shape of ``SSPTrainer`` and of stable-baselines3's
+    ``learn``: the arguments are ``train_sacq``'s (``steps`` and ``resume`` go to ``learn``) and
+    everything the loop carries lives in attributes.
+
+    ``learn`` = ``setup`` (checks, env, agent/scheduler/replay made or restored from the resume
+    checkpoint, CSVs opened), then until ``steps`` env steps: ``collect`` (one episode in this
+    process, running the ``update`` rounds due within it, or one round of ``workers`` episodes
+    on ``pool`` followed by the rounds their steps are due), ``evaluate`` and ``save`` when due
+    at that episode (round) boundary; then the final evaluation, ``close`` and ``finish``
+    (final checkpoint, summary.json, curve.png). The order of every generator draw, update,
+    evaluation and write is the module docstring's.
+    """
+
+    # made by setup() (attributes, not arguments: the state of the run)
+    steps: int
+    demo: TrajectoryReplay | None  # the demonstrations' replay (``demos`` with their b), or None
+    n_demo: int  # windows of every update drawn from ``demo``
+    demo_info: dict[str, Any] | None  # what a resumed run must mix in again
+    rng: np.random.Generator  # actions, resets, scheduler and replay draws
+    eval_rng: np.random.Generator  # evaluation actions: own stream
+    env: gym.Env[np.ndarray, int]
+    agent: SACQAgent
+    scheduler: Scheduler
+    replay: TrajectoryReplay
+    state: dict[str, Any] | None  # the resume checkpoint's counters, or None for a fresh run
+    save_period: int  # env steps between checkpoints
+    heads: tuple[int, ...]  # the intentions evaluated
+    eval_seeds: list[int]
+    evals: list[dict[str, Any]]
+    bar: tqdm
+    # the loop's counters
+    env_steps: int
+    episode: int
+    saved_at: int | None  # env steps of the last checkpoint
+    next_eval: int
+    next_save: int
+    successes: list[bool]  # main-task success of every training episode
+    last: dict[str, float]  # the last update's losses
+    normalized: bool  # the input standardisation is fitted (updates may run)
+    stopped: str | None
+    t0: float
+    eval_time: float
+    collect_wait: float
+
+    def __init__(self, cfg: SACQConfig, env_fn: Callable[[], Any], out: str | Path, *, eval_every: int = 10_000,
+                 eval_episodes: int = 10, progress: bool = True, save_every: int | None = None, env_name: str = "",
+                 demos: list[Trajectory] | None = None, mix: float = 0.0, demo_sources: list[str] | None = None,
+                 eval_intentions: tuple[int, ...] | None = None, pool: Any = None, workers: int = 0) -> None:
+        self.cfg, self.env_fn, self.out = cfg, env_fn, Path(out)
+        self.eval_every, self.eval_episodes, self.progress = eval_every, eval_episodes, progress
+        self.save_every, self.env_name = save_every, env_name
+        self.demos, self.mix, self.demo_sources = demos, mix, demo_sources
+        self.eval_intentions, self.pool, self.workers = eval_intentions, pool, workers
+        self.run_info = {"env": env_name, "method": cfg.method}
+
+    # -- setup / resume ---------------------------------------------------------------------
+    def setup(self, steps: int, resume: bool = False) -> None:
+        """Check the settings and the env, make the agent, scheduler and replay (or restore them,
+        the counters and both generators from ``out``'s last checkpoint when ``resume``) and open
+        the CSVs."""
+        torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
+        if steps < 1:
+            raise ValueError(f"steps must be >= 1, got {steps}")
+        self.steps = steps
+        self._setup_demos()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.rng = make_rng(self.cfg.seed, "SACQConfig.seed")
+        self.eval_rng = make_rng(self.cfg.seed + 1, "eval seed")  # own stream: evaluations do not shift training draws
+        self.env = self.env_fn()
+        self._check_env()
+        if self.pool is not None and self.workers < 1:
+            raise ValueError(f"a collection pool needs workers >= 1, got {self.workers}")
+        self.workers = self.workers if self.pool is not None else 0
+        self._make_or_restore(resume)
+        self.eval_seeds = [EVAL_SEED_OFFSET + self.cfg.seed * 10_000 + i for i in range(self.eval_episodes)]
+        self.save_period = self.save_every or max(self.eval_every, 1)
+        self._open_logs()
+        self.evals = self.state["evals"] if self.state else []
+        self.t0 = time.perf_counter()
+        self.eval_time = 0.0
+        self._start_counters()
+
+    def _setup_demos(self) -> None:
+        cfg = self.cfg
+        self.mix = check_mix(self.mix, self.demos)
+        self.demo = demo = demo_replay(self.demos, cfg) if self.demos else None
+        self.n_demo = int(round(self.mix * cfg.batch)) if demo is not None else 0
+        if demo is not None and len(demo) < self.n_demo:  # online steps go to the other replay: these stay as few
+            print(f"skillgraph-train: warning: the recorded episodes hold {len(demo)} steps, fewer than the "
+                  f"{self.n_demo} windows every update draws from them (--mix {self.mix:g} of --batch {cfg.batch}): "
+                  "the same steps come back in every update; record more episodes or give a smaller --mix",
+                  file=sys.stderr)
+        self.demo_info = (None if demo is None or self.demos is None else
+                          {"episodes": len(self.demos), "steps": len(demo), "mix": self.mix})
+
+    def _check_env(self) -> None:
+        cfg, env = self.cfg, self.env
+        n_actions = int(getattr(env.action_space, "n", 0))
+        if n_actions != cfg.n_actions:
+            raise EnvContractError(f"env action space {env.action_space} is not Discrete({cfg.n_actions})")
+        obs_shape = env.observation_space.shape
+        if obs_shape is None or len(obs_shape) != 1 or obs_shape[0] != cfg.obs_dim:
+            raise EnvContractError(f"env observation space {env.observation_space} is not a flat Box of "
+                                   f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
+
+    def _make_or_restore(self, resume: bool) -> None:
+        """A fresh agent, scheduler and replay, or those of the resume checkpoint with its generator states."""
+        cfg, out = self.cfg, self.out
+        capacity = min(cfg.buffer_size, self.steps + cfg.horizon)
+        state, resume_from = _load_resume(out, cfg, self.demo_info) if resume else (None, None)
+        if state is not None and state.get("workers", 0) != self.workers:
+            raise SkillgraphError(f"cannot resume {out}: its run collected with {state.get('workers', 0)} worker(s) "
+                                  f"(0: in the learner), this one with {self.workers}; give the same --workers")
+        self.state = state
+        if state is None:
+            self.agent = SACQAgent(cfg)
+            self.scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
+                                            intentions=cfg.intentions, main=cfg.main_intention)
+            self.replay = TrajectoryReplay(capacity, cfg.obs_dim, len(cfg.intentions), cfg.n_actions)
+            return
         # The checkpoint's own agent (runs saved before checkpoints were one unit: out/agent).
         assert resume_from is not None  # _load_resume gives both or neither
         agent_dir = resume_from / "agent" if (resume_from / "agent").is_dir() else out / "agent"
-        agent, loaded = load_checkpoint(agent_dir, expect=cfg)
+        self.agent, loaded = load_checkpoint(agent_dir, expect=cfg)
         if loaded is None:
             raise SkillgraphError(f"cannot resume {out}: {agent_dir} has no scheduler.json; start again")
-        scheduler = loaded
-        if "updates" in state and agent.updates != state["updates"]:
-            raise SkillgraphError(f"cannot resume {out}: {agent_dir} has {agent.updates} updates but the resume "
-                                  f"state {state['updates']} (the run was stopped while saving); start again")
-        replay = TrajectoryReplay.load(resume_from / "replay.npz").grown(capacity)
-        rng.bit_generator.state = state["rng"]
-        eval_rng.bit_generator.state = state["eval_rng"]
-    eval_seeds = [EVAL_SEED_OFFSET + cfg.seed * 10_000 + i for i in range(eval_episodes)]
-    save_every = save_every or max(eval_every, 1)
-    run_info = {"env": env_name, "method": cfg.method}
+        self.scheduler = loaded
+        if "updates" in state and self.agent.updates != state["updates"]:
+            raise SkillgraphError(f"cannot resume {out}: {agent_dir} has {self.agent.updates} updates but the "
+                                  f"resume state {state['updates']} (the run was stopped while saving); start again")
+        self.replay = TrajectoryReplay.load(resume_from / "replay.npz").grown(capacity)
+        self.rng.bit_generator.state = state["rng"]
+        self.eval_rng.bit_generator.state = state["eval_rng"]
 
-    log_header = ["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
-                  "success", "critic_loss", "actor_loss", *[f"entropy_{n}" for n in cfg.intentions],
-                  *[f"q_{n}" for n in cfg.intentions], "wall_s"]
-    eval_header = ["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate", "wall_s"]
-    if state is not None:  # keep what the checkpoint covers; what came after it is done again
-        _truncate_csv(out / "log.csv", lambda row: int(row["episode"]) < state["episode"])
-        _truncate_csv(out / "eval.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
-    log_f = open(out / "log.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed in the loop's finally
-    log = csv.writer(log_f)
-    heads = tuple(eval_intentions) if eval_intentions is not None else cfg.trained_intentions
-    if state and (out / "eval_parts.csv").exists():
-        _truncate_csv(out / "eval_parts.csv", lambda row: int(row["env_steps"]) <= state["env_steps"])
-    elif not state and (out / "eval_parts.csv").exists():
-        (out / "eval_parts.csv").unlink()  # a previous run's (with --overwrite)
-    eval_f = open(out / "eval.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed in the loop's finally
-    eval_log = csv.writer(eval_f)
-    if state is None:
-        log.writerow(log_header)
-        eval_log.writerow(eval_header)
-    evals: list[dict[str, Any]] = state["evals"] if state else []
-    t0 = time.perf_counter()
-    eval_time = 0.0
+    def _open_logs(self) -> None:
+        """log.csv and eval.csv (new, or cut back to what the resume checkpoint covers: what came
+        after it is done again), and eval_parts.csv likewise."""
+        cfg, out, state = self.cfg, self.out, self.state
+        log_header = ["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
+                      "success", "critic_loss", "actor_loss", *[f"entropy_{n}" for n in cfg.intentions],
+                      *[f"q_{n}" for n in cfg.intentions], "wall_s"]
+        eval_header = ["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate",
+                       "wall_s"]
+        episodes, env_steps = (state["episode"], state["env_steps"]) if state is not None else (0, 0)
+        if state is not None:
+            _truncate_csv(out / "log.csv", lambda row: int(row["episode"]) < episodes)
+            _truncate_csv(out / "eval.csv", lambda row: int(row["env_steps"]) <= env_steps)
+        self.log_f = open(out / "log.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed by close()
+        self.log = csv.writer(self.log_f)
+        self.heads = tuple(self.eval_intentions) if self.eval_intentions is not None else cfg.trained_intentions
+        if state and (out / "eval_parts.csv").exists():
+            _truncate_csv(out / "eval_parts.csv", lambda row: int(row["env_steps"]) <= env_steps)
+        elif not state and (out / "eval_parts.csv").exists():
+            (out / "eval_parts.csv").unlink()  # a previous run's (with --overwrite)
+        self.eval_f = open(out / "eval.csv", "a" if state else "w", newline="")  # noqa: SIM115 - closed by close()
+        self.eval_log = csv.writer(self.eval_f)
+        if state is None:
+            self.log.writerow(log_header)
+            self.eval_log.writerow(eval_header)
 
-    def run_eval(env_steps: int) -> None:
-        nonlocal eval_time
-        if eval_episodes < 1:
-            return
-        te = time.perf_counter()
-        res = evaluate(agent, env, eval_seeds, eval_rng, cfg.eval_greedy, heads)
-        eval_time += time.perf_counter() - te
-        evals.append({"env_steps": env_steps, "updates": agent.updates, "results": res})
-        for name, r in res.items():
-            eval_log.writerow([env_steps, agent.updates, name, r["success_rate"], r["mean_return"],
-                               r["main_success_rate"], round(time.perf_counter() - t0, 2)])
-            if "placed_at_end" in r:
-                new = not (out / "eval_parts.csv").exists()
-                with open(out / "eval_parts.csv", "a", newline="") as f:
-                    w = csv.writer(f)
-                    if new:
-                        w.writerow(["env_steps", "intention", "part", "placed_at_end_rate"])
-                    w.writerows([env_steps, name, part, rate] for part, rate in r["placed_at_end"].items())
-        eval_f.flush()
+    def _start_counters(self) -> None:
+        from tqdm import tqdm
 
-    from tqdm import tqdm
+        self.bar = tqdm(total=self.steps, desc=f"{self.cfg.method}", unit="act", file=sys.stderr,
+                        disable=not self.progress, dynamic_ncols=True)
+        self.stopped = None
+        self.env_steps, self.episode, self.saved_at = 0, 0, None
+        self.successes, self.last, self.normalized = [], {}, False
+        self.next_eval, self.next_save = self.eval_every, self.save_period  # a fresh run's, after its eval at 0
+        if self.state is not None:
+            state = self.state
+            self.env_steps, self.episode, self.saved_at = state["env_steps"], state["episode"], state["env_steps"]
+            self.successes, self.normalized = state["successes"], state["normalized"]
+            self.next_eval, self.next_save = state["next_eval"], state["next_save"]
+            self.bar.update(self.env_steps)
+        self.collect_wait = 0.0
 
-    bar = tqdm(total=steps, desc=f"{cfg.method}", unit="act", file=sys.stderr, disable=not progress,
-               dynamic_ncols=True)
-    stopped = None
-    env_steps, episode, saved_at = 0, 0, None
-    successes: list[bool] = []
-    last: dict[str, float] = {}
-    normalized = False
-    if state is not None:
-        env_steps, episode, saved_at = state["env_steps"], state["episode"], state["env_steps"]
-        successes, normalized = state["successes"], state["normalized"]
-        next_eval, next_save = state["next_eval"], state["next_save"]
-        bar.update(env_steps)
-    collect_wait = 0.0
+    # -- the run loop -----------------------------------------------------------------------
+    def learn(self, steps: int, resume: bool = False) -> dict[str, Any]:
+        """Set up (or resume), train up to ``steps`` env steps in all, and return the summary
+        written to ``out/summary.json``."""
+        self.setup(steps, resume)
+        try:
+            if self.state is None:
+                self.evaluate()  # at env step 0
+            while self.env_steps < self.steps:
+                if not self.collect():
+                    break  # the step budget ended mid-episode: that partial episode is not stored
+                if self.env_steps >= self.next_eval:
+                    self.evaluate()
+                    self.log_f.flush()
+                    self.next_eval = (self.env_steps // self.eval_every + 1) * self.eval_every
+                if self.env_steps >= self.next_save:
+                    self.save()
+                self._show_progress()
+            if not self.evals or self.evals[-1]["env_steps"] != self.env_steps:
+                self.evaluate()  # the curve always ends at the final policy
+        except NonFiniteError as exc:
+            self.stopped = (f"stopped on non-finite values at env step {self.env_steps}: {exc}; the last good "
+                            f"checkpoint (env step {self.saved_at}) is kept")
+            print(f"skillgraph-train: {self.stopped}", file=sys.stderr)
+        finally:
+            self.close()
+        return self.finish()
 
-    def fit_normalizer() -> None:
-        nonlocal normalized
+    def _show_progress(self) -> None:
+        elapsed = time.perf_counter() - self.t0 - self.eval_time
+        recent = self.successes[-20:]
+        post = {"act_s": f"{self.env_steps / max(elapsed, 1e-9):.0f}", "upd": self.agent.updates,
+                "stack": f"{np.mean(recent):.2f}"}
+        if self.evals:
+            post["eval"] = "/".join(f"{r['success_rate']:.1f}" for r in self.evals[-1]["results"].values())
+        self.bar.set_postfix(post)
+
+    def close(self) -> None:
+        """Close the progress bar, the CSVs and the env (the end of the loop, however it ended)."""
+        self.bar.close()
+        self.log_f.close()
+        self.eval_f.close()
+        self.env.close()
+
+    # -- collect ----------------------------------------------------------------------------
+    def collect(self) -> bool:
+        """One episode in this process (updating as it goes), or one round of episodes on the
+        pool; stored and logged. False when the step budget holds no whole episode more."""
+        if self.pool is not None:
+            return self._collect_round()
+        got = self._collect_episode()
+        if got is None:
+            return False
+        self._store(*got)
+        self._log_episode(*got)
+        return True
+
+    def _fit_normalizer(self) -> None:
+        cfg = self.cfg
         if cfg.obs_norm:  # once, from the random warm-up data, before any update
-            seen = replay.obs[: len(replay)]
-            if n_demo:
-                assert demo is not None  # n_demo > 0 only with demonstrations
-                seen = np.concatenate([seen, demo.obs[: len(demo)]])
-            agent.fit_obs_normalizer(seen)
-        normalized = True
+            seen = self.replay.obs[: len(self.replay)]
+            if self.n_demo:
+                assert self.demo is not None  # n_demo > 0 only with demonstrations
+                seen = np.concatenate([seen, self.demo.obs[: len(self.demo)]])
+            self.agent.fit_obs_normalizer(seen)
+        self.normalized = True
 
-    def update_round() -> None:
-        nonlocal last
-        for _ in range(cfg.updates_per_round):
-            if n_demo == 0:
-                windows = replay.sample(cfg.batch, cfg.n_steps, rng)
-            elif n_demo == cfg.batch:
-                assert demo is not None  # n_demo > 0 only with demonstrations
-                windows = demo.sample(cfg.batch, cfg.n_steps, rng)
-            else:
-                assert demo is not None
-                windows = concat_batches(replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
-                                         demo.sample(n_demo, cfg.n_steps, rng))
-            last = agent.update(windows)
-
-    def collect_inline() -> tuple[dict[str, np.ndarray], list[int], bool] | None:
+    def _collect_episode(self) -> tuple[dict[str, np.ndarray], list[int], bool] | None:
         """One episode in this process, updating every update_every steps; None when the
         step budget ends within it."""
-        nonlocal env_steps
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
+        cfg, rng, k = self.cfg, self.rng, len(self.cfg.intentions)
+        obs, _ = self.env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
         ep: dict[str, list[Any]] = {n: [] for n in STEP_FIELDS}
         schedule: list[int] = []
-        done, t, info = False, 0, {}
-        while not done and env_steps < steps:
+        done, t = False, 0
+        info: dict[str, Any] = {}
+        while not done and self.env_steps < self.steps:
             if t % cfg.xi == 0:
-                schedule.append(scheduler.choose(schedule, rng))
+                schedule.append(self.scheduler.choose(schedule, rng))
             intention = schedule[-1]
-            if len(replay) < max(cfg.learning_starts, 2):
+            if len(self.replay) < max(cfg.learning_starts, 2):
                 action, b = int(rng.integers(cfg.n_actions)), 1.0 / cfg.n_actions
             else:
-                if not normalized:
-                    fit_normalizer()
-                action, b = agent.act(obs, intention, rng)
-            next_obs, _, terminated, truncated, info = env.step(action)
+                if not self.normalized:
+                    self._fit_normalizer()
+                action, b = self.agent.act(obs, intention, rng)
+            next_obs, _, terminated, truncated, info = self.env.step(action)
             r = step_rewards(info, k, t)
             for name, v in zip(STEP_FIELDS, (obs, action, b, r, intention, terminated, truncated, next_obs),
                                strict=True):
                 ep[name].append(v)
             obs = next_obs
             t += 1
-            env_steps += 1
+            self.env_steps += 1
             done = bool(terminated or truncated)
-            if normalized and env_steps % cfg.update_every == 0:
-                update_round()
-            bar.update(1)
+            if self.normalized and self.env_steps % cfg.update_every == 0:
+                self.update()
+            self.bar.update(1)
         if not done:
             return None
         arrays = {n: np.asarray(v, np.float32 if n in ("obs", "rewards", "next_obs") else None)
@@ -457,131 +576,151 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
         success = bool(info.get("success", arrays["rewards"][:, cfg.main_index].max() > 0))
         return arrays, schedule, success
 
-    def collect_round() -> bool:
+    def _collect_round(self) -> bool:
         """Up to ``workers`` whole episodes on the pool, stored in job order, then the updates
         their steps are due; False when the budget holds no whole episode more."""
-        nonlocal env_steps
-        n_jobs = min(workers, (steps - env_steps) // cfg.horizon)
+        cfg, rng = self.cfg, self.rng
+        n_jobs = min(self.workers, (self.steps - self.env_steps) // cfg.horizon)
         if n_jobs < 1:
             return False
-        if not normalized and len(replay) >= max(cfg.learning_starts, 2):
-            fit_normalizer()
-        jobs = [EpisodeJob(index=episode + i, reset_seed=int(rng.integers(2**31)),
-                           action_seed=int(rng.integers(2**31)), random=not normalized) for i in range(n_jobs)]
-        nonlocal collect_wait
+        if not self.normalized and len(self.replay) >= max(cfg.learning_starts, 2):
+            self._fit_normalizer()
+        jobs = [EpisodeJob(index=self.episode + i, reset_seed=int(rng.integers(2**31)),
+                           action_seed=int(rng.integers(2**31)), random=not self.normalized) for i in range(n_jobs)]
         tw = time.perf_counter()
-        episodes = collect(pool, jobs, take_snapshot(agent, scheduler) if normalized else None)
-        collect_wait += time.perf_counter() - tw  # the learner waits on its workers
+        episodes = collect(self.pool, jobs, take_snapshot(self.agent, self.scheduler) if self.normalized else None)
+        self.collect_wait += time.perf_counter() - tw  # the learner waits on its workers
         for ep in episodes:
-            before, env_steps = env_steps, env_steps + len(ep)
-            store(ep.steps, ep.schedule, ep.success)
-            if normalized:
-                for _ in range(env_steps // cfg.update_every - before // cfg.update_every):
-                    update_round()
-            log_episode(ep.steps, ep.schedule, ep.success)
-            bar.update(len(ep))
+            before = self.env_steps
+            self.env_steps += len(ep)
+            self._store(ep.steps, ep.schedule, ep.success)
+            if self.normalized:
+                for _ in range(self.env_steps // cfg.update_every - before // cfg.update_every):
+                    self.update()
+            self._log_episode(ep.steps, ep.schedule, ep.success)
+            self.bar.update(len(ep))
         return True
 
-    def store(ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
-        replay.add_trajectory(ep["obs"], ep["actions"], ep["b"], ep["rewards"], ep["intentions"], ep["terminated"],
-                              ep["truncated"], ep["next_obs"])
-        if len(replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
-            scheduler.update(schedule, ep["rewards"][:, cfg.main_index])
-        successes.append(success)
+    def _store(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+        cfg = self.cfg
+        self.replay.add_trajectory(ep["obs"], ep["actions"], ep["b"], ep["rewards"], ep["intentions"],
+                                   ep["terminated"], ep["truncated"], ep["next_obs"])
+        if len(self.replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
+            self.scheduler.update(schedule, ep["rewards"][:, cfg.main_index])
+        self.successes.append(success)
 
-    def log_episode(ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
-        nonlocal episode
-        log.writerow([episode, env_steps, agent.updates, ">".join(cfg.intentions[i] for i in schedule),
-                      *[round(float(x), 3) for x in ep["rewards"].sum(0)], int(success),
-                      round(last.get("critic_loss", float("nan")), 5),
-                      round(last.get("actor_loss", float("nan")), 5),
-                      *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
-                      *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
-                      round(time.perf_counter() - t0, 2)])
-        episode += 1
+    def _log_episode(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+        cfg, last = self.cfg, self.last
+        self.log.writerow([self.episode, self.env_steps, self.agent.updates,
+                           ">".join(cfg.intentions[i] for i in schedule),
+                           *[round(float(x), 3) for x in ep["rewards"].sum(0)], int(success),
+                           round(last.get("critic_loss", float("nan")), 5),
+                           round(last.get("actor_loss", float("nan")), 5),
+                           *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
+                           *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
+                           round(time.perf_counter() - self.t0, 2)])
+        self.episode += 1
 
-    try:
-        if state is None:
-            run_eval(0)
-            next_eval = eval_every
-            next_save = save_every
-        while env_steps < steps:
-            if pool is not None:
-                if not collect_round():
-                    break
+    # -- update -----------------------------------------------------------------------------
+    def update(self) -> None:
+        """One round: ``updates_per_round`` updates, each on ``batch`` windows of ``n_steps``
+        (``n_demo`` of them from the demonstrations, the rest from the online replay)."""
+        cfg, rng, n_demo, demo = self.cfg, self.rng, self.n_demo, self.demo
+        for _ in range(cfg.updates_per_round):
+            if n_demo == 0:
+                windows = self.replay.sample(cfg.batch, cfg.n_steps, rng)
+            elif n_demo == cfg.batch:
+                assert demo is not None  # n_demo > 0 only with demonstrations
+                windows = demo.sample(cfg.batch, cfg.n_steps, rng)
             else:
-                got = collect_inline()
-                if got is None:
-                    break  # the step budget ended mid-episode: that partial episode is not stored
-                store(*got)
-                log_episode(*got)
-            if env_steps >= next_eval:
-                run_eval(env_steps)
-                log_f.flush()
-                next_eval = (env_steps // eval_every + 1) * eval_every
-            if env_steps >= next_save:
-                save_checkpoint(agent, scheduler, out / "agent", {**run_info, "env_steps": env_steps,
-                                                                  "episodes": episode})
-                saved_at = env_steps
-                next_save = (env_steps // save_every + 1) * save_every
-                _save_resume(out, agent, scheduler, replay, cfg, demo_info, {
-                    "env_steps": env_steps, "episode": episode, "successes": successes, "normalized": normalized,
-                    "workers": workers,
-                    "next_eval": next_eval, "next_save": next_save, "evals": evals,
-                    "rng": rng.bit_generator.state, "eval_rng": eval_rng.bit_generator.state},
-                    {**run_info, "env_steps": env_steps, "episodes": episode})
-            elapsed = time.perf_counter() - t0 - eval_time
-            recent = successes[-20:]
-            post = {"act_s": f"{env_steps / max(elapsed, 1e-9):.0f}", "upd": agent.updates,
-                    "stack": f"{np.mean(recent):.2f}"}
-            if evals:
-                post["eval"] = "/".join(f"{r['success_rate']:.1f}" for r in evals[-1]["results"].values())
-            bar.set_postfix(post)
-        if not evals or evals[-1]["env_steps"] != env_steps:
-            run_eval(env_steps)  # the curve always ends at the final policy
-    except NonFiniteError as exc:
-        stopped = (f"stopped on non-finite values at env step {env_steps}: {exc}; the last good checkpoint "
-                   f"(env step {saved_at}) is kept")
-        print(f"skillgraph-train: {stopped}", file=sys.stderr)
-    finally:
-        bar.close()
-        log_f.close()
-        eval_f.close()
-        env.close()
-    wall = time.perf_counter() - t0
-    if stopped is None:
-        save_checkpoint(agent, scheduler, out / "agent", {**run_info, "env_steps": env_steps, "episodes": episode})
-        saved_at = env_steps
-    train_time = wall - eval_time
-    summary = {
-        "algorithm": cfg.method, "env": env_name, "env_steps": env_steps, "episodes": episode,
-        "updates": agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
-        "wall_s": round(wall, 1), "eval_s": round(eval_time, 1),
-        "actions_per_s": env_steps / train_time if train_time > 0 else None,
-        "workers": workers,
-        "learner_idle_fraction": round(collect_wait / train_time, 4) if workers and train_time > 0 else None,
-        "train_success_rate_last_20": float(np.mean(successes[-20:])) if successes else None,
-        "final_eval": evals[-1] if evals else None,
-        "best_eval_success": {n: max(e["results"][n]["success_rate"] for e in evals)
-                              for n in (evals[0]["results"] if evals else {})},
-        "eval_protocol": {"episodes_per_intention": eval_episodes, "greedy": cfg.eval_greedy,
-                          "intentions": [cfg.intentions[i] for i in heads],
-                          "success": "the intention's reward fired at least once in the episode",
-                          "seeds": "fixed per run" if eval_seeds else None},
-        "scheduler": scheduler.state_dict(),
-        "checkpoint": "agent" if saved_at is not None else None, "checkpoint_env_steps": saved_at,
-        "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": stopped,
-        "last_losses": last,
-        "demonstrations": None if demo is None or demos is None else {
-            "episodes": len(demos), "steps": len(demo), "mix": mix, "windows_per_update": n_demo,
-            "successful_episodes": int(sum(tr.rewards[:, cfg.main_index].max() > 0 for tr in demos)),
-            "sources": demo_sources or []},
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    _plot(evals, tuple(cfg.intentions[i] for i in heads), out / "curve.png",
-          f"{cfg.method} on {env_name or 'env'} (seed {cfg.seed}, "
-          f"{'greedy' if cfg.eval_greedy else 'sampled'} eval, {eval_episodes} ep.)")
-    return summary
+                assert demo is not None
+                windows = concat_batches(self.replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
+                                         demo.sample(n_demo, cfg.n_steps, rng))
+            self.last = self.agent.update(windows)
+
+    # -- evaluate ---------------------------------------------------------------------------
+    def evaluate(self) -> None:
+        """Each head of ``heads`` for ``eval_episodes`` episodes from the fixed eval seeds (the
+        module's ``evaluate``), at ``env_steps``: into ``evals``, eval.csv and eval_parts.csv."""
+        if self.eval_episodes < 1:
+            return
+        te = time.perf_counter()
+        res = evaluate(self.agent, self.env, self.eval_seeds, self.eval_rng, self.cfg.eval_greedy, self.heads)
+        self.eval_time += time.perf_counter() - te
+        env_steps, parts = self.env_steps, self.out / "eval_parts.csv"
+        self.evals.append({"env_steps": env_steps, "updates": self.agent.updates, "results": res})
+        for name, r in res.items():
+            self.eval_log.writerow([env_steps, self.agent.updates, name, r["success_rate"], r["mean_return"],
+                                    r["main_success_rate"], round(time.perf_counter() - self.t0, 2)])
+            if "placed_at_end" in r:
+                new = not parts.exists()
+                with open(parts, "a", newline="") as f:
+                    w = csv.writer(f)
+                    if new:
+                        w.writerow(["env_steps", "intention", "part", "placed_at_end_rate"])
+                    w.writerows([env_steps, name, part, rate] for part, rate in r["placed_at_end"].items())
+        self.eval_f.flush()
+
+    # -- checkpoint -------------------------------------------------------------------------
+    def save(self) -> None:
+        """The checkpoint due now: ``agent/``, then ``resume/`` (agent, replay, counters and both
+        generators' states, as one unit)."""
+        cfg, info = self.cfg, {**self.run_info, "env_steps": self.env_steps, "episodes": self.episode}
+        save_checkpoint(self.agent, self.scheduler, self.out / "agent", info)
+        self.saved_at = self.env_steps
+        self.next_save = (self.env_steps // self.save_period + 1) * self.save_period
+        _save_resume(self.out, self.agent, self.scheduler, self.replay, cfg, self.demo_info, {
+            "env_steps": self.env_steps, "episode": self.episode, "successes": self.successes,
+            "normalized": self.normalized, "workers": self.workers,
+            "next_eval": self.next_eval, "next_save": self.next_save, "evals": self.evals,
+            "rng": self.rng.bit_generator.state, "eval_rng": self.eval_rng.bit_generator.state},
+            {**self.run_info, "env_steps": self.env_steps, "episodes": self.episode})
+
+    # -- the end ----------------------------------------------------------------------------
+    def finish(self) -> dict[str, Any]:
+        """The final checkpoint (none after a failure), summary.json and curve.png; the summary."""
+        cfg = self.cfg
+        wall = time.perf_counter() - self.t0
+        if self.stopped is None:
+            save_checkpoint(self.agent, self.scheduler, self.out / "agent",
+                            {**self.run_info, "env_steps": self.env_steps, "episodes": self.episode})
+            self.saved_at = self.env_steps
+        summary = self.summary(wall)
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        _plot(self.evals, tuple(cfg.intentions[i] for i in self.heads), self.out / "curve.png",
+              f"{cfg.method} on {self.env_name or 'env'} (seed {cfg.seed}, "
+              f"{'greedy' if cfg.eval_greedy else 'sampled'} eval, {self.eval_episodes} ep.)")
+        return summary
+
+    def summary(self, wall: float) -> dict[str, Any]:
+        """The run's summary after ``wall`` seconds (what summary.json holds)."""
+        cfg, evals, demo, demos = self.cfg, self.evals, self.demo, self.demos
+        train_time = wall - self.eval_time
+        return {
+            "algorithm": cfg.method, "env": self.env_name, "env_steps": self.env_steps, "episodes": self.episode,
+            "updates": self.agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
+            "wall_s": round(wall, 1), "eval_s": round(self.eval_time, 1),
+            "actions_per_s": self.env_steps / train_time if train_time > 0 else None,
+            "workers": self.workers,
+            "learner_idle_fraction": (round(self.collect_wait / train_time, 4) if self.workers and train_time > 0
+                                      else None),
+            "train_success_rate_last_20": float(np.mean(self.successes[-20:])) if self.successes else None,
+            "final_eval": evals[-1] if evals else None,
+            "best_eval_success": {n: max(e["results"][n]["success_rate"] for e in evals)
+                                  for n in (evals[0]["results"] if evals else {})},
+            "eval_protocol": {"episodes_per_intention": self.eval_episodes, "greedy": cfg.eval_greedy,
+                              "intentions": [cfg.intentions[i] for i in self.heads],
+                              "success": "the intention's reward fired at least once in the episode",
+                              "seeds": "fixed per run" if self.eval_seeds else None},
+            "scheduler": self.scheduler.state_dict(),
+            "checkpoint": "agent" if self.saved_at is not None else None, "checkpoint_env_steps": self.saved_at,
+            "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": self.stopped,
+            "last_losses": self.last,
+            "demonstrations": None if demo is None or demos is None else {
+                "episodes": len(demos), "steps": len(demo), "mix": self.mix, "windows_per_update": self.n_demo,
+                "successful_episodes": int(sum(tr.rewards[:, cfg.main_index].max() > 0 for tr in demos)),
+                "sources": self.demo_sources or []},
+        }
 
 
 def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: str | Path,
