@@ -10,12 +10,13 @@ schedule and the guarded policy call are the core's macro-step routine
 raises or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
 delta is clipped: this node never publishes a delta outside the bounds.
 
-Hostile input. Observations are kept by stamp, the store bounded; one stamped far ahead
-of the sequencer's progress is not from this run (counted, ``future_stamps``) and never
-decides what is kept. A decision whose observation is gone (a newer pose arrived, its own
-never did) is skipped and counted (``decisions_skipped``), never waited on. Malformed
-messages are counted (``malformed_inputs``) and logged at a limited rate; a second
-publisher on a topic the node reads is a foreign one (``ros_nodes.runtime.sources``).
+Hostile input. Observations and due decisions are joined by stamp in bounded stores
+(``skillgraph.wire.stamp_join``; a due decision pushed out is a skipped one); one stamped far
+ahead of the sequencer's progress is not from this run (counted, ``future_stamps``) and never
+decides what is kept. A decision whose observation is gone (a newer pose arrived, its own never
+did) is skipped and counted (``decisions_skipped``), never waited on. Malformed messages are
+counted (``malformed_inputs``) and logged at a limited rate; a second publisher on a topic
+the node reads is a foreign one (``ros_nodes.runtime.sources``).
 
 Every decision also becomes a learner's transition on ``/refiner/transition`` once its
 outcome is known (the next decision, or the sequencer's word that the skill ended:
@@ -28,10 +29,8 @@ outcome is known (the next decision, or the sequencer's word that the skill ende
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -41,7 +40,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
-from ros_nodes.runtime.graph_wait import publishers_matched
+from ros_nodes.runtime.graph_wait import StartupGate
 from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
@@ -51,10 +50,9 @@ from skillgraph.sacngmm.policies import RefinerObservation, load_policy
 from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
 from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 from skillgraph.skills.skill_file import load_skills
-from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
+from skillgraph.wire.faults import RejectLog
+from skillgraph.wire.stamp_join import StampJoin
 
-# At most this many observations per kind are kept (a flood of odd stamps cannot grow them).
-MAX_STORED = 256
 MATCH_WAIT_S = 5.0  # longest hold of the first decision for the delta publisher to match
 
 PARAMS = (
@@ -74,8 +72,7 @@ class SkillRefiner(Node):
         if p["macro_step"] < 1:
             raise ParameterError("parameter 'macro_step' must be >= 1")
         self.p = p
-        folder = Path(p["skills_dir"] or SKILLS_DIR)
-        skills = load_skills(folder)
+        skills = load_skills(Path(p["skills_dir"] or SKILLS_DIR))
         self.policy = load_policy(p["policy"], skills)
         if self.policy.needs_image and not p["use_image"]:
             # Refused here: otherwise every decision fails and is "repaired" to the zero delta.
@@ -85,55 +82,48 @@ class SkillRefiner(Node):
         self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0,
                          "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
-        self._newest_progress = -1
-        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._images: dict[int, np.ndarray] = {}
-        self._decisions: dict[int, skill_msgs.Progress] = {}
+        # By stamp; the clock is the sequencer's progress (never an observation's, which anyone can set).
+        self.join = StampJoin(("pose", "image", "decision"), on_evict=self._evicted)
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
         self.pub_transition = self.create_publisher(DiagnosticStatus, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
         self.transitions = RefinerTransitions(seed=p["seed"], control_dt_ns=round(CONTROL_DT_S * 1e9))
-        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE))
-        self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), self._on_image, qos.reader_qos(T.GRIPPER_IMAGE))
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), lambda m: self._on_observation(
+            "pose", m, convert.msg_to_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
+        self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), lambda m: self._on_observation(
+            "image", m, convert.msg_to_image, "gripper image"), qos.reader_qos(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                  qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
-        # A delta published before the executor's subscription is matched is lost (volatile),
-        # and a lockstep executor then waits 10 s for it: hold decisions until it is matched.
-        self._delta_matched = False
-        self._waiting_since: float | None = None
-        self._match_timer = steady_timer(self, 0.02, self._decide_when_matched)
+        # A delta published before the executor's subscription matched is lost (volatile), and a lockstep
+        # executor then waits 10 s for it: decisions are held until every subscriber the graph lists is
+        # matched -- for at most MATCH_WAIT_S: a stranger's subscription that never matches must not stall us.
+        self.gate = StartupGate(self, self.pub, T.PARAM_DELTA, 1, give_up_s=MATCH_WAIT_S, give_up=(
+            f"the delta publisher is not matched to every listed subscriber after {MATCH_WAIT_S:g} s; deciding anyway"))
+        self._match_timer = steady_timer(self, 0.02, self._decide_when_held)
         self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
 
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _on_observation(self, stream: str, msg, parse, what: str) -> None:
         try:
-            stamp, pose = convert.ns_from_stamp(msg.header.stamp), convert.msg_to_pose(msg)
+            stamp, value = convert.ns_from_stamp(msg.header.stamp), parse(msg)
         except (ValueError, SkillgraphError) as exc:
-            self._malformed("malformed EE pose", exc)
+            self._malformed(f"malformed {what}", exc)
             return
-        self._store(self._poses, stamp, pose, "EE pose")
-
-    def _on_image(self, msg: Image) -> None:
-        try:
-            stamp, image = convert.ns_from_stamp(msg.header.stamp), convert.msg_to_image(msg)
-        except (ValueError, SkillgraphError) as exc:
-            self._malformed("malformed gripper image", exc)
+        if self.join.is_future(stamp):
+            self.counters["future_stamps"] += 1
+            self.rejects.warn(f"future {what}", f"{what} stamped {stamp} ns, far ahead of the sequencer's "
+                                                f"progress ({self.join.newest} ns): ignored")
             return
-        self._store(self._images, stamp, image, "gripper image")
+        self.join.keep(stream, stamp, value)  # the first for a stamp is the one kept
+        self._decide()
 
     def _malformed(self, kind: str, exc: Exception) -> None:
         self.rejects.count(self.counters, "malformed_inputs", kind, f"{kind} ignored: {exc}")
 
-    def _store(self, store: dict, stamp: int, value, what: str) -> None:
-        if self._newest_progress >= 0 and stamp > self._newest_progress + FUTURE_MARGIN_NS:
-            self.counters["future_stamps"] += 1
-            self.rejects.warn(f"future {what}", f"{what} stamped {stamp} ns, far ahead of the sequencer's "
-                                                f"progress ({self._newest_progress} ns): ignored")
-            return
-        store.setdefault(stamp, value)
-        while len(store) > MAX_STORED:
-            del store[min(store)]
-        self._decide()
+    def _evicted(self, stream: str, stamp: int, prog) -> None:
+        if stream == "decision":  # only under a flood of due decisions: skipped, never silently
+            self.counters["decisions_skipped"] += 1
+            self.rejects.warn("decisions flood", f"{prog.active} step {prog.step}: no decision: too many due")
 
     def _on_progress(self, data: bytes) -> None:
         try:
@@ -142,16 +132,16 @@ class SkillRefiner(Node):
         except (SkillgraphError, ValueError) as exc:
             self._malformed("malformed sequencer progress", exc)
             return
-        if 0 <= self._newest_progress + FUTURE_MARGIN_NS < prog.stamp_ns:
+        if self.join.is_future(prog.stamp_ns, unclocked_ok=False):
             self.counters["future_stamps"] += 1
             self.rejects.warn("future progress", f"sequencer progress stamped {prog.stamp_ns} ns, far ahead of "
-                                                 f"the last ({self._newest_progress} ns): ignored")
+                                                 f"the last ({self.join.newest} ns): ignored")
             return
-        self._newest_progress = max(self._newest_progress, prog.stamp_ns)
+        self.join.advance(prog.stamp_ns)
         if ended is not None:  # closes the last decision of the skill that ended here
             self._publish_transitions(self.transitions.ended(ended[0], ended[1], prog.stamp_ns))
         if prog.active and self.refiner.is_decision(prog.step):
-            self._decisions.setdefault(prog.stamp_ns, prog)
+            self.join.keep("decision", prog.stamp_ns, prog)
         self._decide()
 
     def _publish_transitions(self, transitions: list[dict]) -> None:
@@ -160,43 +150,24 @@ class SkillRefiner(Node):
                 TRANSITION_NAME, skill_msgs.STATUS_OK, "decision", transition_values(**t)))
             self.counters["transitions"] += 1
 
-    def _decide_when_matched(self) -> None:
-        if self._decisions and not self._delta_matched:
+    def _decide_when_held(self) -> None:
+        if self.join.size("decision") and not self.gate.opened:
             self._decide()
 
     def _decide(self) -> None:
-        if not self._delta_matched:
-            # Every subscriber the graph lists matched to our publishers -- for at most
-            # MATCH_WAIT_S: a stranger's subscription that never matches must not stall us.
-            now = time.monotonic()
-            if self._waiting_since is None:
-                self._waiting_since = now
-            self._delta_matched = self.pub.get_subscription_count() > 0 and publishers_matched(self)
-            if not self._delta_matched and now - self._waiting_since > MATCH_WAIT_S:
-                self.get_logger().warning(f"the delta publisher is not matched to every listed subscriber after "
-                                          f"{MATCH_WAIT_S:g} s; deciding anyway")
-                self._delta_matched = True
-            if not self._delta_matched:
+        if not self.gate.opened:
+            if not self.gate.ready():  # held until the delta publisher is matched (see __init__)
                 return
             self._match_timer.cancel()  # matched for good: no more wake-ups for it
-        newest_pose = max(self._poses, default=-1)
-        newest_image = max(self._images, default=-1)
-        for stamp in sorted(self._decisions):
-            missing = stamp not in self._poses or (self.p["use_image"] and stamp not in self._images)
-            if missing:
-                # Gone for good once a newer one of the missing kind came: skip, never wait forever.
-                gone = ((stamp not in self._poses and newest_pose > stamp)
-                        or (self.p["use_image"] and stamp not in self._images and newest_image > stamp))
-                if not gone:
-                    break  # wait for this step's observation
-                prog = self._decisions.pop(stamp)
+        # In order; one whose observation is gone (a newer one of its kind came) is skipped, not waited on.
+        for stamp, got, complete in self.join.due("decision", ("pose", "image") if self.p["use_image"] else ("pose",)):
+            prog = got["decision"]
+            if not complete:
                 self.counters["decisions_skipped"] += 1
                 self.rejects.warn("observation gone", f"{prog.active} step {prog.step}: no decision: the "
                                                       "observation of that step never arrived")
                 continue
-            prog = self._decisions.pop(stamp)
-            pos, quat = self._poses[stamp]
-            obs = RefinerObservation(prog.active, prog.step, pos, quat, self._images.get(stamp))
+            obs = RefinerObservation(prog.active, prog.step, got["pose"][0], got["pose"][1], got["image"])
             try:
                 decision = self.refiner.decide(obs)
             except UnknownSkillError as exc:
@@ -209,12 +180,10 @@ class SkillRefiner(Node):
             self.pub.publish(skill_msgs.delta_to_msg(prog.active, decision.delta, stamp))
             self.counters["deltas"] += 1
             self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
-        # Observations older than the oldest pending decision (or than the newest progress, the
-        # run's own clock -- never an observation's stamp, which anyone can set) are not needed.
-        horizon = min(self._decisions) if self._decisions else self._newest_progress
-        for store in (self._poses, self._images):
-            for old in [s for s in store if s < horizon]:
-                del store[old]
+        # Observations older than the oldest due decision (or than the newest progress, the run's
+        # own clock -- never an observation's stamp, which anyone can set) are not needed.
+        horizon = self.join.oldest("decision")
+        self.join.drop_older(self.join.newest if horizon is None else horizon, ("pose", "image"))
 
     def destroy_node(self) -> bool:
         self.get_logger().info(f"skill_refiner stopping: {self.counters}")

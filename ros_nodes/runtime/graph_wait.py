@@ -1,10 +1,14 @@
-"""Start-up conditions a node checks before it begins, so nobody misses the first message."""
+"""Start-up conditions a node checks before it begins, so nobody misses the first message.
+
+:class:`StartupGate` holds them for a node (the sim bridges, the refiner's first delta); the
+checks themselves are the functions below, :class:`StartupWait` says in the log what is awaited."""
 
 from __future__ import annotations
 
 import re
 import time
 from collections.abc import Iterable
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -108,3 +112,57 @@ class StartupWait:
         if short:
             self.waiting_for("subscribers to match: " + ", ".join(short))
         return not short
+
+
+class StartupGate:
+    """A node's start-up conditions in one place, polled (:meth:`ready`) until they all hold; then open for good.
+
+    In order: ``publisher`` has at least ``subscribers`` matched subscribers (``topic`` names it
+    in the log); each of ``nodes`` subscribes to ``topic`` (:func:`nodes_listen`); the recorder
+    subscribes to each of ``recorder_topics`` when given (:func:`recorder_listens`, with the
+    recorder's ``recorder_include``); with ``match``, every subscriber the graph lists for the
+    node's publishers is matched (:func:`publishers_matched`). What it still waits for goes to
+    the log (:class:`StartupWait`). With ``give_up_s`` it opens anyway that long after its first
+    poll, logging ``give_up`` as a warning. Without any condition it is open from the start.
+    """
+
+    def __init__(self, node: Node, publisher: Any, topic: str, subscribers: int = 0, *, nodes: Iterable[str] = (),
+                 recorder_topics: Iterable[str] | None = None, recorder_include: Iterable[str] = (),
+                 recorder_what: str = "every topic", match: bool = True, give_up_s: float | None = None,
+                 give_up: str = "") -> None:
+        self._node, self._pub, self._topic, self._subscribers = node, publisher, topic, subscribers
+        self._nodes = list(nodes)
+        self._recorder = None if recorder_topics is None else (tuple(recorder_topics), tuple(recorder_include))
+        self._recorder_what = recorder_what
+        self._match = match
+        self._give_up_s, self._give_up = give_up_s, give_up
+        self._first_poll = 0.0
+        self._wait: StartupWait | None = None  # from the first poll: what it says counts from there
+        self.opened = subscribers <= 0 and not self._nodes and self._recorder is None and not match
+
+    def ready(self) -> bool:
+        """Do the conditions hold now (or did they once)? Says what it waits for when not."""
+        if self.opened:
+            return True
+        now = time.monotonic()
+        if self._wait is None:
+            self._wait, self._first_poll = StartupWait(self._node), now
+        self.opened = self._holds(self._wait)
+        if not self.opened and self._give_up_s is not None and now - self._first_poll > self._give_up_s:
+            self._node.get_logger().warning(self._give_up)
+            self.opened = True
+        return self.opened
+
+    def _holds(self, wait: StartupWait) -> bool:
+        have = self._pub.get_subscription_count()
+        if have < self._subscribers:
+            wait.waiting_for(f"{self._subscribers} subscribers of {self._topic} ({have} so far)")
+            return False
+        if self._nodes and not nodes_listen(self._node, self._topic, self._nodes):
+            wait.waiting_for(f"the nodes {self._nodes} to subscribe to {self._topic}")
+            return False
+        if self._recorder is not None and not recorder_listens(self._node, self._recorder[0],
+                                                               include=self._recorder[1]):
+            wait.waiting_for(f"the recorder to subscribe to {self._recorder_what}")
+            return False
+        return not self._match or wait.matched_or_wait()
