@@ -39,6 +39,8 @@ from ros_nodes.runtime.domains import domain_env, reserve_domain_id
 
 __all__ = [
     "NodeProcess",
+    "alive",
+    "child_pids",
     "RclpyContext",
     "RosDomain",
     "reserve_domain_id",
@@ -229,3 +231,25 @@ def ros_domain(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[RosD
             yield domain
         finally:
             domain.stop_all()
+
+
+def child_pids(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:  # field 4: the parent's pid
+                out.append(int(d.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Is ``pid`` running (not gone, not a zombie)?"""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

@@ -15,7 +15,7 @@ import pytest
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
-from ros_helpers import reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
+from ros_helpers import alive, child_pids, reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
 from skillgraph.wire import faults
 
 REPO = Path(__file__).resolve().parents[1]
@@ -454,24 +454,6 @@ def test_a_recorder_started_by_hand_gets_every_message_of_the_run(tmp_path):
         assert counts.get(topic) == n, (topic, counts.get(topic), n)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:  # field 4: the parent's pid
-                out.append(int(d.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 @pytest.mark.slow
@@ -487,16 +469,16 @@ def test_no_node_outlives_the_launcher_whatever_signal_it_gets(tmp_path, sig):
     try:
         wait_for(lambda: any("start" in p.read_text() for p in out.glob("*/logs/sequencer.log")), 60,
                  "the task to start")
-        nodes = _children(launcher_proc.pid)
+        nodes = child_pids(launcher_proc.pid)
         assert len(nodes) >= 3, nodes
         launcher_proc.send_signal(sig)
         code = launcher_proc.wait(timeout=30)
-        wait_for(lambda: not any(_alive(p) for p in nodes), 15, "every node to exit after the launcher")
+        wait_for(lambda: not any(alive(p) for p in nodes), 15, "every node to exit after the launcher")
     finally:
         if launcher_proc.poll() is None:
             launcher_proc.kill()
         for pid in nodes:
-            if _alive(pid):
+            if alive(pid):
                 os.kill(pid, signal.SIGKILL)
     assert code == (-9 if sig == signal.SIGKILL else 130)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_helpers import reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
+from ros_helpers import alive, child_pids, reserve_domain_id, ros_domain, wait_for  # noqa: F401 - ros_domain is a fixture
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -312,13 +312,13 @@ def test_a_sigkilled_launcher_leaves_a_complete_bag(tmp_path):
     nodes: list[int] = []
     try:
         wait_for(lambda: "graph connected" in launcher_proc.stdout.readline(), 90, "the graph to start")
-        nodes = _children(launcher_proc.pid)
+        nodes = child_pids(launcher_proc.pid)
         launcher_proc.kill()
         launcher_proc.wait(timeout=30)
         # The kernel's SIGTERM (PR_SET_PDEATHSIG) and a second one, as a supervisor may send.
         for pid in nodes:
             _kill_quietly(pid, signal.SIGTERM)
-        wait_for(lambda: not any(_alive(p) for p in nodes), 30, "every node to exit after the launcher")
+        wait_for(lambda: not any(alive(p) for p in nodes), 30, "every node to exit after the launcher")
     finally:
         for pid in nodes:
             _kill_quietly(pid, signal.SIGKILL)
@@ -331,24 +331,6 @@ def _kill_quietly(pid: int, sig: int) -> None:
         os.kill(pid, sig)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 @pytest.mark.slow
