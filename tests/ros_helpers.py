@@ -220,6 +220,8 @@ def ros_domain(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[RosD
     """An isolated ROS domain for one test; every node it started is stopped afterwards."""
     # The in-process middleware reads these at context init, like the subprocesses do.
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in domain_env(0):
+        monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", domain_env(0)["FASTRTPS_DEFAULT_PROFILES_FILE"])
     monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
     monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
     with reserve_domain_id() as domain_id:

@@ -140,3 +140,20 @@ def test_a_process_killed_while_holding_an_id_frees_it(tmp_path: Path, child) ->
     proc.send_signal(signal.SIGKILL)  # no atexit, no finally: only the kernel releases it
     assert proc.wait(timeout=CHILD_TIMEOUT_S) == -signal.SIGKILL
     assert _free(domain_id, locks)
+
+
+def test_nodes_announce_themselves_often_and_a_users_own_profile_is_kept():
+    # Fast DDS's default announcement period let a participant match a later one ~3 s late.
+    import xml.etree.ElementTree as ET
+
+    from ros_nodes.runtime.domains import DISCOVERY_PROFILE, domain_env
+
+    env = domain_env(7, base={})
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DISCOVERY_PROFILE) and DISCOVERY_PROFILE.is_file()
+    ns = {"d": "http://www.eprosima.com"}
+    lease = ET.parse(DISCOVERY_PROFILE).find(".//d:leaseAnnouncement", ns)
+    assert lease is not None
+    period_s = float(lease.find("d:sec", ns).text) + float(lease.find("d:nanosec", ns).text) / 1e9
+    assert period_s <= 0.5
+    users = domain_env(7, base={"FASTDDS_DEFAULT_PROFILES_FILE": "mine.xml"})
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in users and users["FASTDDS_DEFAULT_PROFILES_FILE"] == "mine.xml"

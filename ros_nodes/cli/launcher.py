@@ -228,6 +228,9 @@ class _Monitor:
 
         env = domain_env(domain_id, joined=joined)
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        # before this process's first participant: Fast DDS reads its profile once
+        if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:
+            os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", env["FASTRTPS_DEFAULT_PROFILES_FILE"])
         self._rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)

@@ -30,7 +30,12 @@ from pathlib import Path
 
 from skillgraph.errors import SkillgraphError
 
+# Fast DDS participant announcements every 0.5 s (see the file): without it a participant
+# sometimes matched a later one ~3 s late, after a short run had ended.
+DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
+
 __all__ = [
+    "DISCOVERY_PROFILE",
     "DOMAIN_IDS",
     "LOCK_DIR",
     "DomainError",
@@ -188,6 +193,9 @@ def domain_env(domain_id: int, base: Mapping[str, str] | None = None, joined: bo
     ``maxInitialPeersRange`` is 32, not Fast DDS's default 4), so up to 32 participants (rclpy
     contexts with a node) per domain find each other; tests/test_discovery.py checks ten."""
     env = dict(os.environ if base is None else base)
+    # Fast DDS reads its default profile from either name; a user's own profile is kept.
+    if not (env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE")):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DISCOVERY_PROFILE)
     peers = env.get("ROS_STATIC_PEERS")
     reach = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE=reach if joined else "LOCALHOST",

@@ -43,6 +43,10 @@ def watch_matches(node: Node, subscription: Any, on_total: Callable[[int], None]
                            callback=lambda info: on_total(int(info.total_count)),
                            event_type=QoSSubscriptionEventType.RCL_SUBSCRIPTION_MATCHED,
                            parent_impl=subscription.handle)
+    # As rclpy does with the handlers it makes itself: node.destroy_subscription removes it from
+    # the node's waitables and destroys it with the subscription. Left out of that list, its
+    # event handle outlived the subscription and a launcher sometimes hung at its exit.
+    subscription.event_handlers.append(handler)
     node.add_waitable(handler)
     return handler
 
