@@ -47,24 +47,17 @@ def _split_run(tmp_path) -> tuple[list, list[str]]:
 
 
 def test_two_launchers_run_one_graph_in_a_shared_domain(tmp_path):
-    """Known flake, not hidden: on one host the sim_bridge part's own monitor node sometimes
-    discovers none of the other part (3 of ~14 runs here, 2026-12-17) although its sim_bridge
-    serves the other part's nodes. Every attempt must still run the task across the two parts
-    (the sequencer's part completes it); at most three attempts for both launchers to exit 0."""
-    for attempt in range(3):
-        parts, outs = _split_run(tmp_path / f"attempt{attempt}")
-        assert parts[1].returncode == 0 and "task A: 1/1 skills completed" in outs[1], "\n----\n".join(outs)
-        if parts[0].returncode == 0:
-            break
-        assert "graph not connected after" in outs[0], "\n----\n".join(outs)  # only the monitor's miss
+    """Both launchers exit 0 with the task's result. (Its former miss, the sim_bridge part's
+    monitor not seeing the other part before its short run ended, was Fast DDS matching a later
+    participant at its next announcement, ~3 s on: see ros_nodes/runtime/fastdds_discovery.xml.)"""
+    parts, outs = _split_run(tmp_path)
     for p, out in zip(parts, outs, strict=True):
         assert p.returncode == 0, "\n----\n".join(outs)
         assert "task A: 1/1 skills completed" in out and "graph connected: 3 nodes" in out, out
     assert "joining sequencer, skill_executor started elsewhere" in outs[0]
     assert "joining sim_bridge started elsewhere" in outs[1]
-    run = tmp_path / f"attempt{attempt}"
-    logs_a = {f.name for f in (run / "host_a").glob("*/logs/*.log")}
-    logs_b = {f.name for f in (run / "host_b").glob("*/logs/*.log")}
+    logs_a = {f.name for f in (tmp_path / "host_a").glob("*/logs/*.log")}
+    logs_b = {f.name for f in (tmp_path / "host_b").glob("*/logs/*.log")}
     assert logs_a == {"sim_bridge.log"} and logs_b == {"skill_executor.log", "sequencer.log"}
 
 
