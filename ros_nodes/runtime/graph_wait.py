@@ -45,19 +45,14 @@ def nodes_listen(node: Node, topic: str, names: Iterable[str]) -> bool:
     return set(names) <= have
 
 
-def publishers_matched(node: Node) -> bool:
-    """Is every subscriber the graph lists for each of ``node``'s publishers matched to it?
+def unmatched_subscribers(node: Node) -> list[str]:
+    """``topic (n of m matched)`` for each of ``node``'s publishers still short of a compatible subscriber.
 
     The graph listing can show a subscription before the DDS match with this publisher is
     made, and a message published in between is lost to it: compare both counts. A
     subscriber whose QoS cannot match the offer (a viewer asking RELIABLE of a best-effort
     ``/clock``) never will: it is left out, or the wait would never end.
     """
-    return not unmatched_subscribers(node)
-
-
-def unmatched_subscribers(node: Node) -> list[str]:
-    """``topic (n of m matched)`` for each of ``node``'s publishers still short of a compatible subscriber."""
     short = []
     for pub in node.publishers:
         listed = [info for info in node.get_subscriptions_info_by_topic(pub.topic_name)
@@ -107,7 +102,7 @@ class StartupWait:
             self._node.get_logger().warning(f"start-up: still waiting after {now - self._since:.0f} s for {what}")
 
     def matched_or_wait(self) -> bool:
-        """:func:`publishers_matched`, saying what it waits for when not."""
+        """Is every compatible subscriber matched (:func:`unmatched_subscribers`)? Says what it waits for when not."""
         short = unmatched_subscribers(self._node)
         if short:
             self.waiting_for("subscribers to match: " + ", ".join(short))
@@ -121,7 +116,7 @@ class StartupGate:
     in the log); each of ``nodes`` subscribes to ``topic`` (:func:`nodes_listen`); the recorder
     subscribes to each of ``recorder_topics`` when given (:func:`recorder_listens`, with the
     recorder's ``recorder_include``); with ``match``, every subscriber the graph lists for the
-    node's publishers is matched (:func:`publishers_matched`). What it still waits for goes to
+    node's publishers is matched (:func:`unmatched_subscribers`). What it still waits for goes to
     the log (:class:`StartupWait`). With ``give_up_s`` it opens anyway that long after its first
     poll, logging ``give_up`` as a warning. Without any condition it is open from the start.
     """
