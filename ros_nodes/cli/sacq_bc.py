@@ -74,7 +74,9 @@ def run(args: argparse.Namespace) -> dict:
     fit = clone_head(agent, cfg.main_index, expert_steps(train_eps), expert_steps(val_eps) if val_eps else None,
                      args.epochs, args.batch, args.lr, rng)
     agent.save(args.out / "agent", extra=cfg.extra)
-    summary: dict = {"command": " ".join(sys.argv), "scene": args.scene, "seed": seed, "bags": [str(b) for b in bags],
+    # The command as a user types it, with no path of this machine in it.
+    command = " ".join(["python -m ros_nodes.cli.sacq_bc", *sys.argv[1:]])
+    summary: dict = {"command": command, "scene": args.scene, "seed": seed, "bags": [str(b) for b in bags],
                      "episodes": {"train": len(train_eps), "validation": len(val_eps), "dropped_partial": dropped},
                      "expert_steps": {"train": fit.train_steps, "validation": fit.val_steps},
                      "train_loss": fit.train_loss, "train_accuracy": fit.train_accuracy,
