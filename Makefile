@@ -34,10 +34,10 @@ demo: $(STAMP)
 demos: $(STAMP)
 	$(BIN)/skillgraph-demos --skill all --count 10 --out recordings/demo_run --overwrite
 
-# The report page's test runs in a real browser: Debian's Chromium (tests/test_report.py).
+# The report page's test runs in a real browser: Debian's Chromium (tests/graph/test_report.py).
 CHROMIUM ?= /usr/bin/chromium
 browser:
-	@test -x $(CHROMIUM) || { echo "installing Chromium for tests/test_report.py (apt-get install chromium)"; \
+	@test -x $(CHROMIUM) || { echo "installing Chromium for tests/graph/test_report.py (apt-get install chromium)"; \
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
 	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
 	@test -x $(CHROMIUM) || { echo "no Chromium at $(CHROMIUM): install it (apt-get install chromium)"; exit 1; }

@@ -54,7 +54,7 @@ def _client(port: int, stop: threading.Event, counts: dict) -> None:
 
 def _run(out: Path, foxglove: bool, client: bool) -> tuple[float, dict]:
     port = _free_port()
-    cmd = [sys.executable, "-m", "ros_nodes.cli.launcher", "run", "--task", "ABCD", "--policy", "n-gmm",
+    cmd = [sys.executable, "-m", "ros_nodes.launch.launcher", "run", "--task", "ABCD", "--policy", "n-gmm",
            "--camera-every", "2", "--out", str(out)] + (["--foxglove", str(port)] if foxglove else [])
     counts = {"messages": 0, "bytes": 0}
     stop = threading.Event()

@@ -4,7 +4,7 @@
     python bench/gmm.py --rounds 3 --seconds 0.5
 
 Data: the shipped demonstrations of each of the 7 skills (``recordings/demos/<slug>/``),
-turned into training pairs once by ``skillgraph.skills.fitting.training_data`` (goal-centred
+turned into training pairs once by ``skillgraph.sacngmm.fitting.training_data`` (goal-centred
 current position -> next position, next orientation). Reading the bags is not timed.
 
 Peers (all in this interpreter, on the same arrays):
@@ -70,9 +70,9 @@ sys.path.insert(0, str(REPO))
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from skillgraph.bags.demo import read_demo  # noqa: E402
+from skillgraph.sacngmm.fitting import DEFAULT_REG, find_demo_bags, training_data  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.skill_ids import SKILLS, skill_info  # noqa: E402
-from skillgraph.skills.fitting import DEFAULT_REG, find_demo_bags, training_data  # noqa: E402
 from skillgraph.skills.gmm import LOG_2PI, ManifoldGMM, fit_gmm  # noqa: E402
 from skillgraph.skills.gmr import FRECHET_ITERATIONS, GMRModel  # noqa: E402
 

@@ -4,7 +4,7 @@ ROS-free peer measured in the same run.
     python bench/graph.py                          # 5 rounds, ~3.5 min on the 2-core machine
     python bench/graph.py --rounds 1 --seconds 2   # quick look
 
-Every graph is started as separate processes (``ros_nodes.cli.launcher.Graph``: one process
+Every graph is started as separate processes (``ros_nodes.launch.launcher.Graph``: one process
 group per node) in its own ROS domain (``ros_nodes.runtime.domains.reserve_domain_id``,
 discovery limited to this machine) and always stopped -- SIGINT, then SIGKILL of the
 process group -- whatever happens. Rounds interleave every measurement with its peer, so
@@ -92,13 +92,13 @@ sys.path.insert(0, str(REPO))  # run from a checkout without installing
 sys.path.insert(0, str(REPO / "src"))
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
-from ros_nodes.cli.evaluate import load_skills  # noqa: E402
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
 from sim_bridge.tabletop.skills import is_success  # noqa: E402
 from sim_bridge.tabletop.world import TabletopWorld  # noqa: E402
 from skillgraph.sacngmm.macro_step import MACRO_STEP  # noqa: E402 - the decision period (16 control steps)
 from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.skill_ids import parse_task  # noqa: E402
+from skillgraph_cli.evaluate import load_skills  # noqa: E402
 
 CONTROL_HZ = 30
 TASK_UNIT = "ABCDA'B'C'"
@@ -274,7 +274,7 @@ def read_bag_messages(bag: Path) -> list[tuple[str, str, int, bytes]]:
 @contextmanager
 def running_graph(nodes: dict[str, dict], run_dir: Path):
     """Start ``nodes`` as processes in a fresh isolated domain with a probe context; always stop them."""
-    from ros_nodes.cli import launcher
+    from ros_nodes.launch import launcher
     from ros_nodes.runtime.context import RclpyContext
     from ros_nodes.runtime.domains import reserve_domain_id
 

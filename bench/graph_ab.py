@@ -33,8 +33,8 @@ def main(argv: list[str]) -> int:
     label, env = argv[0], dict(a.split("=", 1) for a in argv[1:])
     os.environ.update(env)
     bench_graph.prepare_environment()
-    from ros_nodes.cli.evaluate import load_skills
     from sim_bridge.tabletop.world import TabletopWorld
+    from skillgraph_cli.evaluate import load_skills
 
     world = TabletopWorld()
     skills = load_skills(bench_graph.SKILLS_DIR)

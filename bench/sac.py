@@ -217,8 +217,8 @@ def _env_worker(conn: Connection, skills_dir: str, seed: int) -> None:
     _quiet()
 
     torch.set_num_threads(1)
-    from ros_nodes.cli.evaluate import load_skills
     from sim_bridge.tabletop.refine_env import RefineEnv
+    from skillgraph_cli.evaluate import load_skills
 
     env = RefineEnv(load_skills(skills_dir))
     conn.send("ready")
@@ -278,12 +278,12 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
 
     torch.set_num_threads(1)
     _quiet()
-    from ros_nodes.cli.evaluate import load_skills
     from sim_bridge.tabletop.layout import SUBSTEPS
     from sim_bridge.tabletop.refine_env import RefineEnv
     from skillgraph.rl.replay import ReplayBuffer
     from skillgraph.sacngmm.agent import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
     from skillgraph.seeding import versions
+    from skillgraph_cli.evaluate import load_skills
 
     env = RefineEnv(load_skills(args.skills_dir))
     cfg = SACNGMMConfig()

@@ -40,9 +40,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # run from
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
-from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay, WindowBatch  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
+from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
 
 
 def one_step_update(agent: SACQAgent, batch: WindowBatch) -> float:

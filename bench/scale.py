@@ -46,12 +46,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
-from ros_nodes.cli.train_sacq import _make_env  # noqa: E402
 from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
 from skillgraph.sacq.collect import EpisodeJob, collect, init_worker, load_snapshot, take_snapshot  # noqa: E402
 from skillgraph.sacq.scheduler import make_scheduler  # noqa: E402
 from skillgraph.scale.engines import job_pool  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
+from skillgraph_cli.train_sacq import _make_env  # noqa: E402
 
 ENV_ID, HORIZON = "skillgraph/Stack-v0", 120
 
@@ -119,7 +119,7 @@ def _ssp_rate(engine: str, workers: int, decisions: int, address=None) -> float:
     from gymnasium.vector import AutoresetMode
 
     from policies import SKILLS_DIR
-    from ros_nodes.cli.train import _vector_env
+    from skillgraph_cli.train import _vector_env
 
     envs = _vector_env(SKILLS_DIR, workers, None, False, engine=engine, ray_address=address)
     try:
@@ -160,7 +160,7 @@ def _broadcast_latency(env_fn, cfg, snap, repeats: int = 20) -> dict[str, float]
 
 
 def _learner_idle(steps: int) -> dict:
-    from ros_nodes.cli.train_sacq import build_parser
+    from skillgraph_cli.train_sacq import build_parser
 
     with tempfile.TemporaryDirectory() as d:
         args = build_parser().parse_args(["sac-q", "--steps", str(steps), "--seed", "0", "--workers", "2",

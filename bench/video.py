@@ -33,10 +33,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
-from ros_nodes.cli.launcher import run_task  # noqa: E402
-from skillgraph.bags.gif import write_gif  # noqa: E402
-from skillgraph.bags.video import write_video  # noqa: E402
+from ros_nodes.launch.launcher import run_task  # noqa: E402
 from skillgraph.seeding import versions  # noqa: E402
+from skillgraph.views.gif import write_gif  # noqa: E402
+from skillgraph.views.video import write_video  # noqa: E402
 from skillgraph.wire import topics as tn  # noqa: E402
 
 
@@ -49,7 +49,7 @@ def _report_load(bag: Path, d: Path, rounds: int) -> dict:
     from playwright.sync_api import sync_playwright
     from plotly.offline import get_plotlyjs
 
-    from skillgraph.bags.report import plotly_bundle, write_report
+    from skillgraph.views.report import plotly_bundle, write_report
 
     rep = write_report(bag, d / "report")
     blank = d / "blank.html"
@@ -85,7 +85,7 @@ def _report_load(bag: Path, d: Path, rounds: int) -> dict:
             browser.close()
     med = {k: round(statistics.median(v), 3) for k, v in times.items()}
     return {"page_bytes": rep.path.stat().st_size, "full_bundle_page_bytes": full.stat().st_size,
-            "plotly_bundle": "plotly.js gl3d partial bundle (vendored, skillgraph/bags/assets)",
+            "plotly_bundle": "plotly.js gl3d partial bundle (vendored, skillgraph/views/assets)",
             **{f"{k}_s": [round(x, 3) for x in v] for k, v in times.items()},
             **{f"{k}_s_median": v for k, v in med.items()},
             "over_blank": round(med["load"] / med["blank"], 1),

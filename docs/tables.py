@@ -2,7 +2,7 @@
 drift from its file.
 
     python docs/tables.py            # rewrite every table between its markers
-    python docs/tables.py --check    # exit 1 naming each table that differs (tests/test_docs.py)
+    python docs/tables.py --check    # exit 1 naming each table that differs (tests/unit/test_docs.py)
 
 A table sits in a page between ``<!-- table: NAME -->`` and ``<!-- end table -->``; NAME is a
 function below, which reads the JSON and returns the table's markdown lines.

@@ -7,7 +7,7 @@ rmw_fastrtps writes them) with ``struct``: publish the bytes with
 ``Publisher.publish(data)`` and subscribe with ``raw=True``. The bytes are the ones
 rmw_fastrtps publishes for the same message (alignment padding is zero here, rmw leaves
 it uninitialised), rclpy and rosbags decode them to the same message and these decoders
-read rclpy's bytes (tests/test_graph.py checks both ways), so bags, the player and every
+read rclpy's bytes (tests/graph/test_graph.py checks both ways), so bags, the player and every
 other subscriber see no difference. (``rclpy.serialization.serialize_message`` reports
 4-8 bytes more than it wrote after an empty double sequence -- rosbags refuses those
 trailing bytes; the published messages have none.)

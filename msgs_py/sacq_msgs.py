@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.wire.intentions import INTENTIONS
 from skillgraph.wire.sacq import make_label, parse_record, rewards_label
 
 __all__ = ["action_to_msg", "intention_to_msg", "observation_to_msg", "parse_record", "rewards_to_msg"]

@@ -34,8 +34,8 @@ from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, p
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import intention_index
 from skillgraph.seeding import make_rng
+from skillgraph.wire.intentions import intention_index
 
 if TYPE_CHECKING:
     from skillgraph.sacq.agent import SACQAgent

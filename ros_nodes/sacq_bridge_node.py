@@ -46,7 +46,7 @@ from ros_nodes.runtime.node_main import (
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import action_index
+from skillgraph.wire.intentions import action_index
 from skillgraph.wire.sacq_episodes import SacqEpisodes, format_result
 
 __all__ = ["AssemblyBridge", "SacqBridge", "format_result", "main", "main_assembly"]

@@ -52,7 +52,7 @@ def _stack_size() -> int:
 
 
 def _stack_intentions() -> tuple[str, ...]:
-    from skillgraph.sacq.intentions import INTENTIONS
+    from skillgraph.wire.intentions import INTENTIONS
 
     return INTENTIONS
 

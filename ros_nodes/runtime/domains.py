@@ -191,7 +191,7 @@ def domain_env(domain_id: int, base: Mapping[str, str] | None = None, joined: bo
     LOCALHOST (rmw_fastrtps 8.4): no multicast; announcements go to 127.0.0.1 only, to the
     discovery ports of participant ids 0..31 of the domain (its UDP transport's
     ``maxInitialPeersRange`` is 32, not Fast DDS's default 4), so up to 32 participants (rclpy
-    contexts with a node) per domain find each other; tests/test_discovery.py checks ten."""
+    contexts with a node) per domain find each other; tests/graph/test_discovery.py checks ten."""
     env = dict(os.environ if base is None else base)
     # Fast DDS reads its default profile from either name; a user's own profile is kept.
     if not (env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE")):

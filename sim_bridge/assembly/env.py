@@ -1,6 +1,6 @@
 """Gymnasium environment of the gear-assembly task: put every spacer and gear on its shaft.
 
-Actions: the stacking task's eight (``Discrete(8)``, ``skillgraph.sacq.intentions.ACTIONS``):
+Actions: the stacking task's eight (``Discrete(8)``, ``skillgraph.wire.intentions.ACTIONS``):
 six moves of the hand's target by one ``step_m`` grid cell, clamped to the workspace
 (``WORKSPACE_LOW_M``..``WORKSPACE_HIGH_M``: the part region and the base plate, grasp point
 15 mm to 13.5 cm above the table), open and close. No yaw: the rings are octagons whose bores
@@ -44,7 +44,7 @@ from sim_bridge.robot.grid_actions import act_on_grid, cell_limits
 from sim_bridge.robot.grid_env import check_env_args, joint_state, joint_state_space, state_bounds
 from sim_bridge.robot.grid_world import TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
-from skillgraph.sacq.intentions import N_ACTIONS
+from skillgraph.wire.intentions import N_ACTIONS
 
 _PART_FIELDS: tuple[tuple[str, int], ...] = (
     ("position", 3),

@@ -26,7 +26,7 @@ from sim_bridge.assembly.env import STATE_LAYOUT
 from sim_bridge.assembly.parts import PART_NAMES, PARTS, RADIAL_CLEARANCE_M, valid_order
 from sim_bridge.assembly.rewards import INTENTIONS, AssemblyRewardConfig, PartState, seated
 from sim_bridge.assembly.world import GRID_ORIGIN
-from skillgraph.sacq.intentions import ACTIONS
+from skillgraph.wire.intentions import ACTIONS
 
 FORWARD, BACKWARD, LEFT, RIGHT, UP, DOWN, OPEN, CLOSE = range(len(ACTIONS))
 

@@ -1,12 +1,12 @@
 """The discrete action set of the grid scenes (stacking, assembly): six hand moves of one
-grid cell and open/close, in ``skillgraph.sacq.intentions.ACTIONS`` order."""
+grid cell and open/close, in ``skillgraph.wire.intentions.ACTIONS`` order."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
-from skillgraph.sacq.intentions import ACTIONS, action_index
+from skillgraph.wire.intentions import ACTIONS, action_index
 
 MOVES = {0: (0, 1), 1: (0, -1), 2: (1, 1), 3: (1, -1), 4: (2, 1), 5: (2, -1)}  # action -> (axis, sign)
 OPEN, CLOSE = ACTIONS.index("open"), ACTIONS.index("close")

@@ -1,6 +1,6 @@
 """Gymnasium environment of SAC-Q's box-stacking task: put the green cube on the red one.
 
-Actions (``Discrete(8)``, the order of ``skillgraph.sacq.intentions.ACTIONS``): 0 forward (+x),
+Actions (``Discrete(8)``, the order of ``skillgraph.wire.intentions.ACTIONS``): 0 forward (+x),
 1 backward (-x), 2 left (+y), 3 right (-y), 4 up (+z), 5 down (-z) move the hand's *target*
 one ``step_m`` cell on a grid (the target accumulates, clamped to the workspace box
 ``WORKSPACE_LOW_M``..``WORKSPACE_HIGH_M``: over the box region, the grasp point never lower
@@ -37,7 +37,7 @@ from sim_bridge.robot.grid_env import check_env_args, joint_state, joint_state_s
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
 from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
 from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
-from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS
+from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS
 
 # Flat state observation: (name, size) in order.
 STATE_LAYOUT: tuple[tuple[str, int], ...] = (

@@ -18,7 +18,7 @@ from typing import cast
 
 import numpy as np
 
-from skillgraph.sacq.intentions import ACTIONS, INTENTIONS
+from skillgraph.wire.intentions import ACTIONS, INTENTIONS
 
 FORWARD, BACKWARD, LEFT, RIGHT, UP, DOWN, OPEN, CLOSE = range(len(ACTIONS))
 
@@ -125,7 +125,7 @@ def expert_trajectories(env, policy: EpsilonSoftExpert, episodes: int, first_see
     as :class:`skillgraph.sacq.bag.Trajectory` -- what a recorded expert bag gives, without the graph
     (for tests and in-process studies). Every step is labelled with the main intention."""
     from skillgraph.sacq.bag import Trajectory
-    from skillgraph.sacq.intentions import MAIN_INTENTION
+    from skillgraph.wire.intentions import MAIN_INTENTION
 
     main = INTENTIONS.index(MAIN_INTENTION)
     out = []

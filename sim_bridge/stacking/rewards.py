@@ -1,6 +1,6 @@
 """Sparse 0/1 rewards of the box-stacking scene (SAC-Q's intentions), free of PyBullet.
 
-The five rewards come in ``skillgraph.sacq.intentions.INTENTIONS`` order (the report's four plus hover):
+The five rewards come in ``skillgraph.wire.intentions.INTENTIONS`` order (the report's four plus hover):
 
 * ``reach``: the grasp point (between the fingertips) is within ``reach_m`` of the green
   box's centre;
@@ -28,7 +28,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.wire.intentions import INTENTIONS
 
 BOX_SIZE_M = 0.05  # edge of both cubes; the Panda's fingers open to 0.08 m
 

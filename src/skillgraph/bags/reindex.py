@@ -6,7 +6,7 @@ into a new valid ``.mcap`` under the original name, the original is kept as
 ``<name>.mcap.broken``, and a new ``metadata.yaml`` covers all files. What is lost is
 what never reached a finished chunk (at most the chunk in progress at the kill; see
 :mod:`skillgraph.bags.split`). The command is ``skillgraph-reindex``
-(:mod:`skillgraph.cli.reindex`).
+(:mod:`skillgraph_cli.reindex`).
 
 A chunk that declares, or decompresses to, more than
 :data:`~skillgraph.bags.mcap_records.MAX_CHUNK_BYTES` (a decompression bomb) is never

@@ -49,10 +49,10 @@ from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
 from skillgraph.rl.weights import require_finite
-from skillgraph.sacq.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 from skillgraph.sacq.retrace import retrace_targets
 from skillgraph.sacq.trajectory_replay import WindowBatch
 from skillgraph.seeding import check_seed, versions
+from skillgraph.wire.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 
 CHECKPOINT_FORMAT = "skillgraph-sac-q"
 # Floor of the normaliser's std: a feature that barely moved during warm-up (a resting

@@ -24,9 +24,9 @@ import numpy.typing as npt
 from skillgraph.bags.rosbag import read_bag_and_custom_data
 from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError
-from skillgraph.sacq.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
 from skillgraph.sacq.trajectory_replay import BehaviourProbabilityError, TrajectoryReplay
 from skillgraph.wire import topics as tn
+from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS, IntentionError, intention_index
 from skillgraph.wire.sacq import RecordError, parse_record
 
 

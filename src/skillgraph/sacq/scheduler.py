@@ -26,7 +26,7 @@ import numpy as np
 from skillgraph.errors import CheckpointError
 from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacq.intentions import (
+from skillgraph.wire.intentions import (
     INTENTIONS,
     MAIN_INTENTION,
     IntentionError,

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacq.intentions import IntentionError
+from skillgraph.wire.intentions import IntentionError
 
 
 class BehaviourProbabilityError(SkillgraphError, ValueError):

@@ -28,7 +28,7 @@ FRECHET_ITERATIONS = 8  # at most; the conditionals sit close together and conve
 # iteration's error shrinks far faster than linearly (a 1e-5 step is followed by ~1e-12),
 # so a step below 1e-7 leaves the estimate within ~1e-10 of the mean (1e-12 for the close
 # conditionals of a skill): no extra pass to
-# "confirm" convergence. Checked against a full-precision mean in tests/test_gmm.py.
+# "confirm" convergence. Checked against a full-precision mean in tests/unit/test_gmm.py.
 FRECHET_TOL = 1e-7
 
 

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacq.intentions import INTENTIONS
+from skillgraph.wire.intentions import INTENTIONS
 
 if TYPE_CHECKING:
     import numpy as np

@@ -1,2 +1,0 @@
-"""The commands that need the simulator or the graph: the launcher (``skillgraph run``),
-demonstrations, training, evaluation and the training reports."""

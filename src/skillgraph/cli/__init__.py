@@ -1,1 +1,0 @@
-"""Commands of the ROS-free core: ``skillgraph-bag`` and ``skillgraph-fit``."""

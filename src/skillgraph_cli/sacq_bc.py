@@ -1,0 +1,115 @@
+"""Behaviour cloning of a SAC-Q scene's main head from expert bags: the ceiling the data allow.
+
+    python -m skillgraph_cli.sacq_bc recordings/demos_assembly --out recordings/train/bc-assembly-s0 \\
+        --eval-episodes 20 --eval-first-seed 800000
+
+The first rung of the SAC-Q diagnosis (``skillgraph.sacq.behaviour_cloning``): the main
+intention's policy head (and the shared torso) is fitted by cross-entropy to the actions
+the epsilon-soft expert chose in the recorded episodes; a share of the episodes is held out
+for validation accuracy. The agent is saved in the trainer's format (``<out>/agent``), so
+``python -m skillgraph_cli.sacq_eval`` evaluates it like any SAC-Q agent; with
+``--eval-episodes`` it is evaluated here too, greedy and sampled, on reset seeds from
+``--eval-first-seed`` (give seeds no training run and no demonstration used). Writes
+``<out>/summary.json`` with the accuracy per epoch, the seeds, the bags and the versions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.seeding import check_seed, make_rng, versions
+
+SCENE_ENV = {"assembly": "skillgraph/Assembly-v0", "stack": "skillgraph/Stack-v0"}
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m skillgraph_cli.sacq_bc", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", type=Path, nargs="+", help="expert bags, or folders of them")
+    ap.add_argument("--scene", choices=sorted(SCENE_ENV), default="assembly", help="the scene (default assembly)")
+    ap.add_argument("--out", type=Path, required=True, help="output folder (agent/ and summary.json)")
+    ap.add_argument("--hidden", type=int, nargs="+", default=[128, 128], help="torso widths (default 128 128)")
+    ap.add_argument("--head-hidden", type=int, default=32, help="hidden units per head (default 32)")
+    ap.add_argument("--epochs", type=int, default=30, help="passes over the expert steps (default 30)")
+    ap.add_argument("--batch", type=int, default=256, help="steps per gradient step (default 256)")
+    ap.add_argument("--lr", type=float, default=1e-3, help="Adam step size (default 1e-3)")
+    ap.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation (default 0.1)")
+    ap.add_argument("--seed", type=int, default=0, help="network init, episode split and batches (default 0)")
+    ap.add_argument("--eval-episodes", type=int, default=0, help="episodes to evaluate on (default 0: none)")
+    ap.add_argument("--eval-first-seed", type=int, default=800000, help="first reset seed of the evaluation")
+    return ap
+
+
+def run(args: argparse.Namespace) -> dict:
+    import torch
+
+    from sim_bridge.sacq_scenes import scene as sacq_scene
+    from skillgraph.sacngmm.rollout_bag import find_bags
+    from skillgraph.sacq.agent import SACQAgent, SACQConfig
+    from skillgraph.sacq.bag import read_many
+    from skillgraph.sacq.behaviour_cloning import clone_head, expert_steps, split_episodes
+    from skillgraph_cli.sacq_eval import evaluate_agent
+
+    seed = check_seed(args.seed, "--seed")
+    torch.manual_seed(seed)
+    rng = make_rng(seed, "--seed")
+    sc = sacq_scene(args.scene)
+    env = sc.make_env()
+    main, horizon = env.main_intention, int(env.max_steps)
+    env.close()
+    bags = find_bags(args.bags)
+    episodes, dropped = read_many(bags, sc.intentions())
+    train_eps, val_eps = split_episodes(episodes, args.val_fraction, rng)
+    cfg = SACQConfig(obs_dim=sc.state_size(), intentions=sc.intentions(), main_intention=main,
+                     hidden=tuple(args.hidden), head_hidden=args.head_hidden, seed=seed, method="main-only",
+                     horizon=horizon, extra={"env_id": SCENE_ENV[args.scene], "trainer": "behaviour cloning",
+                                             "bags": [str(b) for b in bags]})
+    agent = SACQAgent(cfg)
+    t0 = time.perf_counter()
+    fit = clone_head(agent, cfg.main_index, expert_steps(train_eps), expert_steps(val_eps) if val_eps else None,
+                     args.epochs, args.batch, args.lr, rng)
+    agent.save(args.out / "agent", extra=cfg.extra)
+    # The command as a user types it, with no path of this machine in it.
+    command = " ".join(["python -m skillgraph_cli.sacq_bc", *sys.argv[1:]])
+    summary: dict = {"command": command, "scene": args.scene, "seed": seed, "bags": [str(b) for b in bags],
+                     "episodes": {"train": len(train_eps), "validation": len(val_eps), "dropped_partial": dropped},
+                     "expert_steps": {"train": fit.train_steps, "validation": fit.val_steps},
+                     "train_loss": fit.train_loss, "train_accuracy": fit.train_accuracy,
+                     "val_accuracy": fit.val_accuracy, "fit_s": round(time.perf_counter() - t0, 1),
+                     "config": cfg.to_json(), "versions": versions()}
+    if args.eval_episodes:
+        summary["evaluation"] = evaluate_agent(args.out / "agent", args.eval_episodes, args.eval_first_seed,
+                                               all_intentions=False, max_steps=None, seed=seed)
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        args.out.mkdir(parents=True, exist_ok=False)
+        summary = run(args)
+    except FileExistsError:
+        print(f"sacq_bc: error: {args.out} exists: give a new --out", file=sys.stderr)
+        return 2
+    except SkillgraphError as exc:
+        print(f"sacq_bc: error: {exc}", file=sys.stderr)
+        return 2
+    val = summary["val_accuracy"][-1] if summary["val_accuracy"] else float("nan")
+    print(f"cloned {summary['expert_steps']['train']} expert steps: train accuracy "
+          f"{summary['train_accuracy'][-1]:.3f}, validation {val:.3f}")
+    for mode, res in summary.get("evaluation", {}).get("modes", {}).items():
+        for name, r in res.items():
+            print(f"{mode:8s} {name}: success {r['success_rate']:.2f}, at the end {r['success_at_end_rate']:.2f}"
+                  + (f", placed {r['placed_at_end']}" if "placed_at_end" in r else ""))
+    print(f"agent: {args.out / 'agent'}   summary: {args.out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Held-out evaluation of SAC-Q agents (stacking or gear assembly): success of each intention's own head.
+
+    python -m skillgraph_cli.sacq_eval recordings/train/sacq_demos/d100/sac-q-s0/agent \\
+        --episodes 100 --first-seed 900000 --out recordings/eval/sac-q-demos
+
+For every agent folder (``skillgraph-train sac-q`` output's ``agent/``), ``--episodes``
+episodes from reset seeds ``--first-seed ...`` -- seeds no training run uses: training
+resets are drawn from the run's own generator, its evaluations use
+``skillgraph.sacq.train.EVAL_SEED_OFFSET`` + 10000 x seed + i, expert demonstrations the
+seeds their ``skillgraph run --seed`` gave -- once acting greedily (argmax) and once
+sampling, each with the head of the main intention (stack) and, with ``--all-intentions``,
+every other head too. The env is the one the agent was trained on (its config's ``env_id``).
+Success = the intention's reward fired at least once in the episode; success at the end
+(stacked / assembled when the episode ends) is reported too, and for the assembly each
+part's rate of being placed at the end. Writes
+``results.json`` (per agent, mode and intention, with the seeds, the agent's provenance
+and the versions) and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+
+from skillgraph.errors import SkillgraphError
+from skillgraph.seeding import check_seed, make_rng, versions
+
+if TYPE_CHECKING:
+    from sim_bridge.assembly.env import AssemblyEnv
+    from sim_bridge.stacking.env import StackEnv
+
+
+def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
+                   seed: int = 0) -> dict:
+    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
+    (``max_steps`` None: the horizon the agent was trained with)."""
+    import gymnasium
+
+    import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
+    from skillgraph.sacq.agent import SACQAgent
+    from skillgraph.sacq.train import placed_rates
+
+    agent = SACQAgent.load(agent_dir)
+    cfg = agent.cfg
+    intentions = tuple(cfg.intentions)
+    names = intentions if all_intentions else (cfg.main_intention,)
+    env_id = cfg.extra.get("env_id", "skillgraph/Stack-v0")
+    # The skillgraph/* ids: a StackEnv or an AssemblyEnv under the wrappers.
+    env = cast("StackEnv | AssemblyEnv", gymnasium.make(env_id, max_steps=max_steps or cfg.horizon).unwrapped)
+    if tuple(env.intentions) != intentions:
+        env.close()
+        raise SkillgraphError(f"{agent_dir}: the agent's intentions differ from {env_id}'s")
+    out: dict = {"agent": str(agent_dir), "method": cfg.method, "updates": agent.updates, "env": env_id,
+                 "max_steps": env.max_steps, "provenance": cfg.extra, "modes": {}}
+    t0 = time.perf_counter()
+    try:
+        for mode in ("greedy", "sampled"):
+            rng = make_rng(seed, "--seed")
+            res: dict[str, dict[str, Any]] = {}
+            for name in names:
+                k = intentions.index(name)
+                fired, stacked_end, placed = [], [], []
+                for ep in range(episodes):
+                    obs, _ = env.reset(seed=first_seed + ep)
+                    info: dict[str, Any] = {}
+                    hit, done = False, False
+                    while not done:
+                        # made in obs_mode "state" (the default): obs is the flat vector
+                        a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=mode == "greedy")
+                        obs, _, terminated, truncated, info = env.step(a)
+                        hit = hit or info["rewards"][k] > 0
+                        done = terminated or truncated
+                    fired.append(hit)
+                    stacked_end.append(bool(info.get("success", False)))
+                    if "placed" in info:
+                        placed.append(set(info["placed"]))
+                res[name] = {"success_rate": float(np.mean(fired)), "successes": int(np.sum(fired)),
+                             "success_at_end_rate": float(np.mean(stacked_end))}
+                if env_id == "skillgraph/Stack-v0":
+                    res[name]["stacked_at_end_rate"] = res[name]["success_at_end_rate"]
+                if placed:
+                    res[name]["placed_at_end"] = placed_rates(placed, env)
+            out["modes"][mode] = res
+    finally:
+        env.close()
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m skillgraph_cli.sacq_eval", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("agents", type=Path, nargs="+", help="agent folders (a training run's agent/)")
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per agent, mode and intention (default 100)")
+    ap.add_argument("--first-seed", type=int, default=900_000,
+                    help="first reset seed; held out from every training run (default 900000)")
+    ap.add_argument("--max-steps", type=int, default=None,
+                    help="episode horizon in actions (default: the agent's training horizon)")
+    ap.add_argument("--all-intentions", action="store_true", help="also evaluate every auxiliary head")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled actions (default 0)")
+    ap.add_argument("--out", type=Path, default=None, help="folder for results.json (default: print only)")
+    args = ap.parse_args(argv)
+    try:
+        check_seed(args.first_seed, "--first-seed")
+        check_seed(args.seed, "--seed")
+        if args.episodes < 1 or (args.max_steps is not None and args.max_steps < 1):
+            raise SkillgraphError("--episodes and --max-steps must be >= 1")
+        for a in args.agents:
+            if not (a / "config.json").is_file():
+                raise SkillgraphError(f"{a} is not a SAC-Q agent folder (no config.json): give a training run's agent/")
+        results = []
+        for a in args.agents:
+            r = evaluate_agent(a, args.episodes, args.first_seed, args.all_intentions, args.max_steps, args.seed)
+            results.append(r)
+            line = "  ".join(f"{mode} {name} {v['success_rate']:.2f}" for mode, per in r["modes"].items()
+                             for name, v in per.items())
+            print(f"{a}: {line}  ({r['wall_s']} s)", flush=True)
+    except SkillgraphError as exc:
+        print(f"sacq_eval: error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        doc = {"protocol": {"episodes": args.episodes,
+                            "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
+                            "max_steps": args.max_steps, "action_seed": args.seed,
+                            "success": "the intention's reward fired at least once in the episode"},
+               "results": results, "versions": versions()}
+        (args.out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
+        print(f"written to {args.out}/results.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""bench/machine_load.py: a benchmark on a busy machine claims no goal (issue 18)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def machine_load():
+    spec = importlib.util.spec_from_file_location("machine_load", REPO / "bench" / "machine_load.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_goals_are_claimed_only_on_a_quiet_machine(machine_load):
+    quiet = {"quiet": True, "busy_because": []}
+    busy = {"quiet": False, "busy_because": ["1-minute load 3.10 before the run > 1.5 (0.75 per CPU)"]}
+    goals = {"graph_at_least_0.5x": True, "recorder_at_least_0.8x": False}
+    assert machine_load.judge(goals, quiet) == goals
+    judged = machine_load.judge(goals, busy)
+    assert judged["graph_at_least_0.5x"] == ("not judged (busy machine: 1-minute load 3.10 before the run > 1.5 "
+                                            "(0.75 per CPU)); would be True")
+    assert judged["recorder_at_least_0.8x"].endswith("would be False")
+
+
+def test_a_detached_busy_process_counts_as_foreign_and_our_own_children_do_not(machine_load):
+    # Our own child's CPU is the benchmark's; a process outside our tree is someone else's.
+    ours = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    # Double fork: the loop's parent exits at once, so it is no descendant of this process.
+    out = subprocess.run(["sh", "-c", f"{sys.executable} -c 'while True: pass' >/dev/null 2>&1 & echo $!"],
+                         capture_output=True, text=True, timeout=10)
+    foreign = int(out.stdout.strip())
+    try:
+        procs = machine_load._processes()
+        tree = machine_load._ours(procs, os.getpid())
+        assert ours.pid in tree and foreign not in tree
+        with machine_load.LoadWatch(period_s=0.2) as watch:
+            time.sleep(2.0)
+        report = watch.report()
+    finally:
+        ours.kill()
+        ours.wait(timeout=10)
+        os.kill(foreign, signal.SIGKILL)
+    # One busy loop of its own: most of a core on 2 cores, whatever else runs.
+    assert report["foreign_cpu_cores"] >= 0.3, report
+    assert not report["quiet"] and any("other processes used" in r for r in report["busy_because"]), report
+    keys = ["loadavg_1m"] + ["cpu_pressure_some_avg10"] * Path("/proc/pressure/cpu").is_file()
+    for key in keys:
+        assert key in report["before"] and key in report["after"], report

@@ -1,0 +1,286 @@
+"""The SAC-Q box-stacking env: sparse rewards, config and action validation, the Gymnasium
+contract, seeded determinism and a scripted expert that stacks."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sim_bridge.envs  # noqa: F401 - registers the env ids
+from sim_bridge.stacking.rewards import (
+    StackConfigError,
+    StackRewardConfig,
+    StackState,
+    all_rewards,
+    green_bottom_z,
+    hover_reward,
+    lift_reward,
+    move_reward,
+    reach_reward,
+    stack_condition,
+    stack_reward,
+)
+from skillgraph.errors import SkillgraphError
+from skillgraph.wire.intentions import INTENTIONS, IntentionError
+
+CFG = StackRewardConfig()
+UPRIGHT = np.array([0.0, 0.0, 0.0, 1.0])
+RED = np.array([0.50, 0.0, 0.025])
+
+
+def scene(**changes) -> StackState:
+    """Green resting on red, gripper open above it, nothing moving: stacked unless changed."""
+    base = dict(
+        grasp_position=np.array([0.50, 0.0, 0.15]), gripper_width_m=0.08, fingers_touch_green=False,
+        green_position=RED + [0.005, -0.004, 0.05], green_quat_xyzw=UPRIGHT,
+        red_position=RED, red_quat_xyzw=UPRIGHT, green_initial_position=np.array([0.44, 0.09, 0.025]),
+        green_speed_m_s=0.0, red_speed_m_s=0.0,
+    )
+    base.update(changes)
+    return StackState(**base)
+
+
+def on_table(**changes) -> StackState:
+    """Green resting where it started, on the table, the hand far away."""
+    start = np.array([0.44, 0.09, 0.025])
+    return scene(**({"green_position": start.copy(), "green_initial_position": start,
+                     "grasp_position": np.array([0.50, 0.0, 0.11])} | changes))
+
+
+# -- pure rewards ----------------------------------------------------------------------------
+
+def test_reach_fires_near_the_green_centre_only():
+    green = np.array([0.44, 0.09, 0.025])
+    assert reach_reward(on_table(grasp_position=green + [0.0, 0.0, -0.005]), CFG) == 1.0
+    assert reach_reward(on_table(grasp_position=green + [0.03, 0.0, 0.02]), CFG) == 1.0  # 3.6 cm
+    assert reach_reward(on_table(grasp_position=green + [0.0, 0.0, 0.05]), CFG) == 0.0
+    assert reach_reward(on_table(), CFG) == 0.0
+
+
+def test_move_fires_on_horizontal_displacement_only():
+    start = np.array([0.44, 0.09, 0.025])
+    assert move_reward(on_table(), CFG) == 0.0
+    assert move_reward(on_table(green_position=start + [0.04, 0.0, 0.0]), CFG) == 0.0
+    assert move_reward(on_table(green_position=start + [0.04, 0.04, 0.0]), CFG) == 1.0
+    assert move_reward(on_table(green_position=start + [0.0, 0.0, 0.2]), CFG) == 0.0, "lifting is not moving"
+
+
+def test_lift_uses_the_lowest_corner():
+    start = np.array([0.44, 0.09, 0.025])
+    assert lift_reward(on_table(), CFG) == 0.0
+    assert lift_reward(on_table(green_position=start + [0, 0, 0.03]), CFG) == 0.0  # bottom at 3 cm
+    assert lift_reward(on_table(green_position=start + [0, 0, 0.05]), CFG) == 1.0  # bottom at 5 cm
+    # Tipped 45 deg about x, the cube's lowest edge hangs 1.04 cm below its upright bottom.
+    tipped = np.array([math.sin(math.pi / 8), 0.0, 0.0, math.cos(math.pi / 8)])
+    s = on_table(green_position=start + [0, 0, 0.05], green_quat_xyzw=tipped)
+    assert green_bottom_z(s, CFG) == pytest.approx(0.075 - 0.025 * math.sqrt(2))
+    assert lift_reward(s, CFG) == 0.0
+
+
+def test_stack_fires_when_resting_released_and_stable():
+    s = scene()
+    assert stack_condition(s, CFG)
+    assert stack_reward(s, CFG, stable_count=CFG.stable_steps) == 1.0
+    # resting on red: lifted (off the table) and moved, not hovering (it touches red)
+    assert all_rewards(s, CFG, CFG.stable_steps).tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
+
+
+def test_hover_fires_only_when_held_over_red():
+    held = dict(grasp_position=RED + [0.0, 0.0, 0.07], fingers_touch_green=True, gripper_width_m=0.049)
+    assert hover_reward(scene(green_position=RED + [0.0, 0.0, 0.065], **held), CFG) == 1.0
+    assert hover_reward(scene(green_position=RED + [0.04, 0.0, 0.065], **held), CFG) == 0.0  # beside
+    assert hover_reward(scene(), CFG) == 0.0  # resting on red: no gap
+    assert hover_reward(on_table(), CFG) == 0.0
+
+
+@pytest.mark.parametrize("why, changes", [
+    ("gripper still closed on the box", dict(gripper_width_m=0.049, fingers_touch_green=True,
+                                             grasp_position=RED + [0.005, -0.004, 0.045])),
+    ("gripper open but a finger still touches", dict(fingers_touch_green=True)),
+    ("misaligned", dict(green_position=RED + [0.025, 0.0, 0.05])),
+    ("hovering above red", dict(green_position=RED + [0.0, 0.0, 0.065])),
+    ("beside red on the table", dict(green_position=RED + [0.06, 0.0, 0.0])),
+    ("still falling", dict(green_speed_m_s=0.2)),
+    ("red knocked moving", dict(red_speed_m_s=0.2)),
+])
+def test_stack_does_not_fire(why, changes):
+    s = scene(**changes)
+    assert not stack_condition(s, CFG), why
+    assert stack_reward(s, CFG, stable_count=10) == 0.0, why
+
+
+def test_stack_waits_for_stable_steps():
+    s = scene()
+    assert stack_condition(s, CFG)
+    assert stack_reward(s, CFG, stable_count=CFG.stable_steps - 1) == 0.0
+    assert stack_reward(s, dataclasses.replace(CFG, stable_steps=5), stable_count=4) == 0.0
+    assert stack_reward(s, dataclasses.replace(CFG, stable_steps=5), stable_count=5) == 1.0
+
+
+def test_rewards_module_is_pybullet_free():
+    code = "import sys, sim_bridge.stacking.rewards; assert 'pybullet' not in sys.modules, 'pybullet imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("reach_m", float("nan")), ("lift_m", float("inf")), ("stack_xy_m", -0.01), ("box_size_m", 0.0),
+    ("stable_steps", 0), ("stable_steps", 1.5), ("table_top_z_m", float("nan")), ("move_m", "5 cm"),
+])
+def test_bad_config_raises(field, value):
+    with pytest.raises(StackConfigError, match=field) as err:
+        StackRewardConfig(**{field: value})
+    assert isinstance(err.value, (SkillgraphError, ValueError))
+
+
+# -- the env -----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def env():
+    from sim_bridge.stacking.env import StackEnv
+
+    e = StackEnv()
+    yield e
+    e.close()
+
+
+@pytest.mark.parametrize("action", [8, -1, 2.5, "up", None, np.float32(0.5)])
+def test_unknown_actions_raise(env, action):
+    env.reset(seed=0)
+    with pytest.raises(IntentionError, match="action"):
+        env.step(action)
+
+
+def test_step_before_reset_and_bad_arguments():
+    from sim_bridge.stacking.env import StackEnv
+
+    with pytest.raises(ValueError, match="obs_mode"):
+        StackEnv(obs_mode="pixels")
+    with pytest.raises(ValueError, match="max_steps"):
+        StackEnv(max_steps=0)
+    with pytest.raises(StackConfigError, match="reward_config"):
+        StackEnv(reward_config={"reach_m": 0.04})
+    e = StackEnv()
+    try:
+        with pytest.raises(RuntimeError, match="reset"):
+            e.step(0)
+    finally:
+        e.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "image"])
+def test_check_env_passes(obs_mode):
+    from sim_bridge.stacking.env import StackEnv
+
+    e = StackEnv(obs_mode=obs_mode)
+    try:
+        check_env(e, skip_render_check=True)
+    finally:
+        e.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "image"])
+def test_observations_match_the_space(obs_mode):
+    from sim_bridge.stacking.env import STATE_LAYOUT, STATE_SIZE, StackEnv
+
+    e = StackEnv(obs_mode=obs_mode, max_steps=3)
+    try:
+        obs, info = e.reset(seed=2)
+        seen = [obs]
+        for a in (5, 7, 4):
+            obs, reward, terminated, truncated, info = e.step(a)
+            seen.append(obs)
+            assert isinstance(reward, float) and terminated is False
+            assert info["rewards"].dtype == np.float32 and info["rewards"].shape == (len(INTENTIONS),)
+            assert reward == info["rewards"][INTENTIONS.index("stack")]
+        assert truncated, "the step limit truncates"
+        for o in seen:
+            assert e.observation_space.contains(o)
+        if obs_mode == "state":
+            assert obs.shape == (STATE_SIZE,) == e.observation_space.shape and obs.dtype == np.float32
+            assert STATE_SIZE == sum(n for _, n in STATE_LAYOUT) == 29
+        else:
+            assert obs["images"].shape == (2, 64, 64, 3) and obs["images"].dtype == np.uint8
+            assert obs["state"].shape == (18,) and obs["state"].dtype == np.float32
+            assert obs["images"].std() > 5, "the head cameras see the scene"
+    finally:
+        e.close()
+
+
+def _rollout(e, seed: int, actions) -> tuple[np.ndarray, np.ndarray]:
+    obs, _ = e.reset(seed=seed)
+    observations, rewards = [obs], []
+    for a in actions:
+        obs, _, _, _, info = e.step(int(a))
+        observations.append(obs)
+        rewards.append(info["rewards"])
+    return np.array(observations), np.array(rewards)
+
+
+def test_same_seed_same_trajectory(env):
+    actions = np.random.default_rng(11).integers(0, 8, 40)
+    a, ra = _rollout(env, 3, actions)
+    _rollout(env, 4, actions[::-1])  # an unrelated episode in between must not matter
+    b, rb = _rollout(env, 3, actions)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ra, rb)
+    c, _ = _rollout(env, 5, actions)
+    assert not np.array_equal(a[0], c[0]), "another seed places the cubes elsewhere"
+
+
+def test_moves_follow_the_action_grid(env):
+    from sim_bridge.stacking.env import STATE_LAYOUT
+
+    grasp = slice(9, 12)
+    assert [n for n, _ in STATE_LAYOUT][1] == "grasp_position"
+    obs, info = env.reset(seed=0)
+    start = obs[grasp].copy()
+    for action, delta in ((0, [0.03, 0, 0]), (2, [0.03, 0.03, 0]), (4, [0.03, 0.03, 0.03]),
+                          (1, [0.0, 0.03, 0.03]), (3, [0, 0, 0.03]), (5, [0, 0, 0])):
+        obs, *_ = env.step(action)
+        np.testing.assert_allclose(obs[grasp] - start, delta, atol=0.004)
+    for _ in range(8):  # clamped at the top of the workspace
+        obs, _, _, _, info = env.step(4)
+    assert info["hand_cell"][2] == env.cell_high[2]
+    assert obs[grasp][2] < 0.15
+    obs, *_ = env.step(7)
+    assert obs[12] < 0.002, "close shuts the empty gripper within one action"
+    obs, *_ = env.step(6)
+    assert obs[12] > 0.075, "open opens it"
+
+
+def test_expert_stacks_and_auxiliary_rewards_fire(env):
+    from sim_bridge.stacking.expert import StackExpert
+
+    expert = StackExpert(step_m=env.step_m)
+    for seed in (0, 1, 2):
+        obs, info = env.reset(seed=seed)
+        assert info["rewards"].tolist() == [0.0] * len(INTENTIONS)
+        history = []
+        for t in range(60):  # noqa: B007 - t is read after the loop, in the assertions
+            obs, reward, terminated, truncated, info = env.step(expert.act(obs))
+            history.append(info["rewards"])
+            if info["success"]:
+                break
+        assert info["success"] and reward == 1.0, f"seed {seed}: no stack in {t + 1} actions"
+        assert t + 1 <= 40, f"seed {seed}: {t + 1} actions"
+        fired = np.array(history).max(axis=0)
+        assert fired.tolist() == [1.0] * len(INTENTIONS), f"seed {seed}: rewards that fired {fired}"
+        first = {name: int(np.argmax(np.array(history)[:, i] > 0)) for i, name in enumerate(INTENTIONS)}
+        assert first["reach"] < first["lift"] < first["hover"] < first["stack"]
+
+
+def test_registered_id_renders():
+    e = gym.make("skillgraph/Stack-v0", render_mode="rgb_array")
+    try:
+        e.reset(seed=0)
+        frame = e.render()
+        assert frame.shape == (200, 200, 3) and frame.dtype == np.uint8
+    finally:
+        e.close()
