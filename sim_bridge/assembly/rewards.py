@@ -28,11 +28,12 @@ Positions in metres in the robot base frame (table top at z = 0), quaternions (x
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from sim_bridge.assembly.parts import PART_NAMES, PARTS, RADIAL_CLEARANCE_M, SHAFT_TOP_Z_M
+from sim_bridge.robot.reward_config import check_reward_config
 from skillgraph.errors import SkillgraphError
 
 MAIN_INTENTION = "assemble"
@@ -61,16 +62,7 @@ class AssemblyRewardConfig:
     stable_steps: int = 2
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise AssemblyConfigError(f"AssemblyRewardConfig.{f.name} must be a number, got "
-                                          f"{type(value).__name__} {value!r}")
-            if not math.isfinite(float(value)) or value < 0:
-                raise AssemblyConfigError(f"AssemblyRewardConfig.{f.name} must be finite and >= 0, got {value!r}")
-        if int(self.stable_steps) != self.stable_steps or self.stable_steps < 1:
-            raise AssemblyConfigError(f"AssemblyRewardConfig.stable_steps must be an integer >= 1, "
-                                      f"got {self.stable_steps!r}")
+        check_reward_config(self, AssemblyConfigError)
 
 
 @dataclass(frozen=True)

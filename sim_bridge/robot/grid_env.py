@@ -1,12 +1,18 @@
 """What the grid scenes' Gymnasium envs (stacking, assembly) share: argument checks, the
-bounds of their flat state observations and the joint state of their image observations."""
+bounds of their flat state observations, the joint state of their image observations, and
+the env loop itself (``GridEnv``)."""
 
 from __future__ import annotations
 
+from typing import Any
+
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sim_bridge.robot.grid_actions import act_on_grid, cell_limits
 from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
+from skillgraph.wire.intentions import N_ACTIONS
 
 # Joint bounds of the observation: the Panda URDF's limits, padded ~0.07 rad where the
 # position motors may overshoot them a little.
@@ -59,3 +65,117 @@ def joint_state(joints: np.ndarray, velocities: np.ndarray) -> np.ndarray:
     """An image observation's ``state``, clipped into ``joint_state_space``."""
     return np.concatenate([np.clip(joints, JOINT_LOW, JOINT_HIGH),
                            np.clip(velocities, -MAX_JOINT_SPEED, MAX_JOINT_SPEED)]).astype(np.float32)
+
+
+SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz: 1/15 s an action
+
+
+class GridEnv(gym.Env):
+    """The loop both grid scenes share: the hand's target on integer cells, the gripper's
+    target width, the stable-step counter of the main task and the fixed horizon.
+
+    A scene sets ``self.world`` and calls ``_init_grid``, and supplies ``_start_cell``,
+    ``_read`` (joints, velocities and its state), ``_state_vector``, ``_images``,
+    ``_condition`` (the main task holds now), ``_rewards`` and ``_info``."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+    intentions: tuple[str, ...]  # the order of info["rewards"] and of SAC-Q's heads
+    main_intention: str
+    world: Any
+
+    def _init_grid(self, obs_mode: str, max_steps: int, step_m: float, render_mode: str | None,
+                   workspace_m: tuple[np.ndarray, np.ndarray], grid_origin: np.ndarray,
+                   state_layout: tuple[tuple[str, int], ...], image_shape: tuple[int, ...]) -> None:
+        self.obs_mode = obs_mode
+        self.max_steps = int(max_steps)
+        self.step_m = float(step_m)
+        self.render_mode = render_mode
+        self.cell_low, self.cell_high = cell_limits(workspace_m[0], workspace_m[1], grid_origin, self.step_m)
+        self._state_low, self._state_high = state_bounds(state_layout)
+        if obs_mode == "state":
+            self.observation_space = spaces.Box(self._state_low, self._state_high, dtype=np.float32)
+        else:
+            self.observation_space = spaces.Dict({"state": joint_state_space(),
+                                                  "images": spaces.Box(0, 255, image_shape, np.uint8)})
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self._main_index = self.intentions.index(self.main_intention)
+        self._cell: np.ndarray | None = None  # hand target, integer grid cell
+        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
+        self._stable = 0
+        self._steps = 0
+
+    # -- what a scene supplies ------------------------------------------------------------
+    def _start_cell(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _after_world_reset(self) -> None:
+        """Anything a scene records at the start of an episode (before the first reading)."""
+
+    def _read(self) -> tuple[np.ndarray, np.ndarray, Any]:
+        raise NotImplementedError
+
+    def _state_vector(self, joints: np.ndarray, state: Any) -> list[Any]:
+        raise NotImplementedError
+
+    def _images(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _condition(self, state: Any) -> bool:
+        raise NotImplementedError
+
+    def _rewards(self, state: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def _info(self, rewards: np.ndarray, state: Any) -> dict[str, Any]:
+        raise NotImplementedError
+
+    # -- the shared loop ------------------------------------------------------------------
+    def _observation(self, joints: np.ndarray, velocities: np.ndarray,
+                     state: Any) -> np.ndarray | dict[str, np.ndarray]:
+        if self.obs_mode == "image":
+            return {"state": joint_state(joints, velocities), "images": self._images()}
+        vec = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
+        return np.clip(vec, self._state_low, self._state_high)
+
+    def _hand_cell(self) -> tuple[int, ...]:
+        assert self._cell is not None  # after a reset
+        return tuple(int(c) for c in self._cell)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict[str, Any]]:
+        """Start an episode: the hand at the scene's start cell with the gripper open, the
+        scene's objects dropped at random. The scene depends only on the env's RNG, so on
+        ``seed`` (``options`` is not used)."""
+        super().reset(seed=seed)
+        self._cell = self._start_cell()
+        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
+        self.world.reset(self.np_random, self._cell, self._gripper_target_m)
+        self._after_world_reset()
+        self._stable = 0
+        self._steps = 0
+        joints, velocities, state = self._read()
+        rewards = self._rewards(state)
+        return self._observation(joints, velocities, state), self._info(rewards, state)
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """One discrete action (IntentionError unless an integer 0..7), then SUBSTEPS_PER_ACTION
+        physics steps; returns the main reward, terminated=False, truncated at max_steps."""
+        if self._cell is None:
+            raise RuntimeError("call reset() before step()")
+        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
+                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
+        self._steps += 1
+        joints, velocities, state = self._read()
+        self._stable = self._stable + 1 if self._condition(state) else 0
+        rewards = self._rewards(state)
+        truncated = self._steps >= self.max_steps
+        obs = self._observation(joints, velocities, state)
+        return obs, float(rewards[self._main_index]), False, truncated, self._info(rewards, state)
+
+    def render(self) -> np.ndarray | None:
+        """The scene's static RGB view when ``render_mode="rgb_array"``, else None."""
+        if self.render_mode == "rgb_array":
+            return self.world.static_image()
+        return None
+
+    def close(self) -> None:
+        self.world.close()

@@ -28,16 +28,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from sim_bridge.robot.grid_actions import act_on_grid, cell_limits
-from sim_bridge.robot.grid_env import check_env_args, joint_state, joint_state_space, state_bounds
-from sim_bridge.robot.panda import MAX_GRIPPER_WIDTH_M
+from sim_bridge.robot.grid_env import SUBSTEPS_PER_ACTION, GridEnv, check_env_args
 from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
 from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
-from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS
+from skillgraph.wire.intentions import INTENTIONS
 
 # Flat state observation: (name, size) in order.
 STATE_LAYOUT: tuple[tuple[str, int], ...] = (
@@ -54,21 +50,18 @@ STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18  # joint positions + velocities in obs_mode "image"
 Observation = np.ndarray | dict[str, np.ndarray]
 
-SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz
 # The hand starts over the middle of the box region, its grasp point 9 cm above grasp height
 # (fingertips 4.7 cm above the cubes' tops): three "down" actions from a grasp.
 START_POSITION_M = np.array([0.50, 0.0, 0.11])
 # Hand-target workspace (m): the box region plus one 3 cm cell each side, grasp point from
 # grasp height (k = 0) to 12 cm above it. For 3 cm steps that is 9 x 11 x 5 cells, x 0.38..0.62,
-# y -0.15..0.15, z 0.02..0.14: small, so random exploration meets the cubes (see _cell_limits).
+# y -0.15..0.15, z 0.02..0.14: small, so random exploration meets the cubes (see grid_actions.cell_limits).
 WORKSPACE_LOW_M = np.array([0.38, -0.15, 0.02])
 WORKSPACE_HIGH_M = np.array([0.62, 0.15, 0.14])
 
-class StackEnv(gym.Env):
+class StackEnv(GridEnv):
     """Stack the green cube on the red one with 8 discrete actions (see the module docstring)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
-    # What SAC-Q reads from the env: the order of info["rewards"] and its main task.
     intentions: tuple[str, ...] = INTENTIONS
     main_intention = "stack"
 
@@ -88,38 +81,19 @@ class StackEnv(gym.Env):
         if not 0.02 <= self.reward_config.box_size_m <= 0.07:
             raise StackConfigError(f"reward_config.box_size_m must be in [0.02, 0.07] m for the Panda's "
                                    f"0.08 m gripper, got {self.reward_config.box_size_m}")
-        self.obs_mode = obs_mode
-        self.max_steps = int(max_steps)
-        self.step_m = float(step_m)
-        self.render_mode = render_mode
-        self.world = StackWorld(gui=gui, step_m=self.step_m, box_size_m=self.reward_config.box_size_m)
-        self.cell_low, self.cell_high = self._cell_limits()
+        self.world = StackWorld(gui=gui, step_m=float(step_m), box_size_m=self.reward_config.box_size_m)
+        self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
+                        STATE_LAYOUT, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3))
         self.start_cell = np.clip(np.round((START_POSITION_M - GRID_ORIGIN) / self.step_m).astype(int),
                                   self.cell_low, self.cell_high)
-
-        low, high = state_bounds(STATE_LAYOUT)
-        state_space = spaces.Box(low, high, dtype=np.float32)
-        if obs_mode == "state":
-            self.observation_space = state_space
-        else:
-            self.observation_space = spaces.Dict({
-                "state": joint_state_space(),
-                "images": spaces.Box(0, 255, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3), np.uint8),
-            })
-        self._state_low, self._state_high = low, high
-        self.action_space = spaces.Discrete(N_ACTIONS)
-
-        self._cell: np.ndarray | None = None  # hand target, integer grid cell
-        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
         self._green_start = np.zeros(3)
-        self._stable = 0
-        self._steps = 0
 
-    def _cell_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Integer cell bounds of the workspace box for this step size."""
-        return cell_limits(WORKSPACE_LOW_M, WORKSPACE_HIGH_M, GRID_ORIGIN, self.step_m)
+    def _start_cell(self) -> np.ndarray:
+        return self.start_cell.copy()
 
-    # -- observation / rewards ----------------------------------------------------------
+    def _after_world_reset(self) -> None:
+        self._green_start = self.world.box_state(self.world.green).position
+
     def _read(self) -> tuple[np.ndarray, np.ndarray, StackState]:
         w = self.world
         joints, velocities, _ = w.robot.joint_state()
@@ -136,60 +110,26 @@ class StackEnv(gym.Env):
         )
         return joints, velocities, state
 
-    def _observation(self, joints: np.ndarray, velocities: np.ndarray, s: StackState) -> Observation:
-        if self.obs_mode == "image":
-            return {"state": joint_state(joints, velocities), "images": self.world.head_images()}
-        vec = np.concatenate([
-            joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
-            s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position,
-        ]).astype(np.float32)
-        return np.clip(vec, self._state_low, self._state_high)
+    def _state_vector(self, joints: np.ndarray, s: StackState) -> list[Any]:
+        return [joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
+                s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position]
+
+    def _images(self) -> np.ndarray:
+        return self.world.head_images()
+
+    def _condition(self, s: StackState) -> bool:
+        return stack_condition(s, self.reward_config)
+
+    def _rewards(self, s: StackState) -> np.ndarray:
+        return all_rewards(s, self.reward_config, self._stable)
 
     def _info(self, rewards: np.ndarray, s: StackState) -> dict[str, Any]:
         off = bool(min(s.green_position[2], s.red_position[2]) < TABLE_TOP_Z_M - 0.01
                    or np.any(np.abs(np.array([s.green_position[:2], s.red_position[:2]]) - TABLE_CENTER[:2])
                              > np.array(TABLE_SIZE[:2]) / 2.0))
-        assert self._cell is not None  # after a reset
-        return {"rewards": rewards, "success": bool(rewards[INTENTIONS.index("stack")] > 0),
+        return {"rewards": rewards, "success": bool(rewards[self._main_index] > 0),
                 "steps": self._steps, "stable_steps": self._stable, "box_off_table": off,
-                "hand_cell": tuple(int(c) for c in self._cell)}
+                "hand_cell": self._hand_cell()}
 
-    # -- gymnasium API ------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Observation, dict[str, Any]]:
-        """Start an episode: hand at the start cell with the gripper open, cubes dropped at random.
 
-        The scene depends only on the env's RNG, so on ``seed`` (``options`` is not used)."""
-        super().reset(seed=seed)
-        self._cell = self.start_cell.copy()
-        self._gripper_target_m = MAX_GRIPPER_WIDTH_M
-        self.world.reset(self.np_random, self._cell, self._gripper_target_m)
-        self._green_start = self.world.box_state(self.world.green).position
-        self._stable = 0
-        self._steps = 0
-        joints, velocities, s = self._read()
-        rewards = all_rewards(s, self.reward_config, self._stable)
-        return self._observation(joints, velocities, s), self._info(rewards, s)
-
-    def step(self, action: int) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
-        """One discrete action (IntentionError unless an integer 0..7), then SUBSTEPS_PER_ACTION
-        physics steps; returns the stack reward, terminated=False, truncated at max_steps."""
-        if self._cell is None:
-            raise RuntimeError("call reset() before step()")
-        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
-                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
-        self._steps += 1
-        joints, velocities, s = self._read()
-        self._stable = self._stable + 1 if stack_condition(s, self.reward_config) else 0
-        rewards = all_rewards(s, self.reward_config, self._stable)
-        truncated = self._steps >= self.max_steps
-        obs = self._observation(joints, velocities, s)
-        return obs, float(rewards[INTENTIONS.index("stack")]), False, truncated, self._info(rewards, s)
-
-    def render(self) -> np.ndarray | None:
-        """The static 200x200 RGB view when ``render_mode="rgb_array"``, else None."""
-        if self.render_mode == "rgb_array":
-            return self.world.static_image()
-        return None
-
-    def close(self) -> None:
-        self.world.close()
+__all__ = ["SUBSTEPS_PER_ACTION", "StackEnv", "STATE_LAYOUT", "STATE_SIZE"]

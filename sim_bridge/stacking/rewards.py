@@ -22,11 +22,11 @@ quaternions (x, y, z, w) as PyBullet returns them, speeds in m/s.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from sim_bridge.robot.reward_config import check_reward_config
 from skillgraph.errors import SkillgraphError
 from skillgraph.wire.intentions import INTENTIONS
 
@@ -55,20 +55,7 @@ class StackRewardConfig:
     table_top_z_m: float = 0.0  # a height, not a threshold: any finite value
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise StackConfigError(f"StackRewardConfig.{f.name} must be a number, got "
-                                       f"{type(value).__name__} {value!r}")
-            if not math.isfinite(float(value)):
-                raise StackConfigError(f"StackRewardConfig.{f.name} must be finite, got {value!r}")
-            if f.name != "table_top_z_m" and value < 0:
-                raise StackConfigError(f"StackRewardConfig.{f.name} must be >= 0, got {value!r}")
-        if self.box_size_m <= 0:
-            raise StackConfigError(f"StackRewardConfig.box_size_m must be > 0, got {self.box_size_m!r}")
-        if int(self.stable_steps) != self.stable_steps or self.stable_steps < 1:
-            raise StackConfigError(f"StackRewardConfig.stable_steps must be an integer >= 1, "
-                                   f"got {self.stable_steps!r}")
+        check_reward_config(self, StackConfigError, signed=("table_top_z_m",), positive=("box_size_m",))
 
 
 @dataclass(frozen=True)
