@@ -130,6 +130,12 @@ def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
                    help="weight of a conservative Q-learning term in the critic's loss (logsumexp of Q minus "
                         f"Q of the taken action, per intention), against the values of actions the data never "
                         f"took (default {d.cql:g}: off, SAC-Q as published)")
+    g.add_argument("--bc-weight", type=float, default=d.bc_weight, metavar="W",
+                   help="add W x the main head's cross-entropy to the expert's actions in the windows drawn "
+                        f"from --from-bags (DQfD-style; default {d.bc_weight:g}: off, SAC-Q as published)")
+    g.add_argument("--bc-q-filter", action="store_true",
+                   help="apply --bc-weight only where the critic rates the expert's action at least as high "
+                        "as the head's policy (the Q-filter)")
     g.add_argument("--tau", type=float, default=d.tau, help=f"Polyak step of the target critic (default {d.tau})")
     g.add_argument("--target-period", type=int, default=d.target_period,
                    help="hard target copy every N updates instead of Polyak (default 0: Polyak)")
@@ -197,6 +203,8 @@ def main(args: argparse.Namespace) -> int:
                                   f"from the bags), got {mix}")
         if mix is not None and not args.from_bags:
             raise SkillgraphError("--mix needs --from-bags (the recorded episodes to mix in)")
+        if args.bc_weight > 0 and not args.from_bags:
+            raise SkillgraphError("--bc-weight needs --from-bags (the expert's actions to clone)")
         if args.from_bags and mix is None:
             return _from_bags(args, seed, out)
         env = _make_env(args.env_id, args.max_steps)
@@ -299,7 +307,8 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
         return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
                           hidden=tuple(args.hidden),
                           head_hidden=args.head_hidden, twin=not args.no_twin,
-                          clip_targets=not args.no_clip_targets, cql=args.cql, lr_actor=args.lr,
+                          clip_targets=not args.no_clip_targets, cql=args.cql, bc_weight=args.bc_weight,
+                          bc_q_filter=args.bc_q_filter, lr_actor=args.lr,
                           lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
                           batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
                           seed=seed, method=args.method, xi=args.xi, eta=args.eta,

@@ -407,6 +407,59 @@ def test_the_conservative_term_pushes_down_the_actions_the_data_never_took():
         chain_cfg(cql=-1.0)
 
 
+def _expert_replay(cfg: SACQConfig, expert_action: int, b: float, rng: np.random.Generator) -> TrajectoryReplay:
+    rp = TrajectoryReplay(1000, cfg.obs_dim, K, N_ACTIONS)
+    for _ in range(4):
+        t = 30
+        states = rng.normal(size=(t + 1, cfg.obs_dim))
+        rp.add_trajectory(states[:-1], np.full(t, expert_action), np.full(t, b), np.zeros((t, K), np.float32),
+                          rng.integers(0, K, t), np.zeros(t, bool), np.r_[np.zeros(t - 1, bool), True], states[1:])
+    return rp
+
+
+def _main_head_prob(agent: SACQAgent, rp: TrajectoryReplay, action: int) -> float:
+    with torch.no_grad():
+        logits = agent.actor(agent.normalize(torch.as_tensor(rp.obs[: len(rp)])))[:, agent.cfg.main_index]
+        return float(torch.softmax(logits, -1)[:, action].mean())
+
+
+def test_the_demonstration_term_clones_the_experts_actions_into_the_main_head():
+    """bc_weight > 0 pulls the main head toward the expert's actions (b > 1/2) in the windows
+    marked as demonstrations; with weight 0, or no demonstration windows, or only uniform
+    draws (b < 1/2) in them, the same updates leave the head near uniform."""
+    def trained(bc_weight: float, demo_windows: int, b: float = 0.9) -> float:
+        cfg = chain_cfg(obs_dim=6, bc_weight=bc_weight)
+        agent = SACQAgent(cfg)
+        rng = np.random.default_rng(0)
+        rp = _expert_replay(cfg, 3, b, rng)
+        for _ in range(150):
+            agent.update(rp.sample(8, 4, rng), demo_windows=demo_windows)
+        return _main_head_prob(agent, rp, 3)
+
+    cloned = trained(1.0, 8)
+    assert cloned > 0.8, cloned
+    for off in (trained(0.0, 8), trained(1.0, 0), trained(1.0, 8, b=0.1)):
+        assert off < 0.35, off
+    assert trained(1.0, 4) > 0.6  # half the windows are demonstrations: still cloned
+    assert SACQConfig.from_json({"obs_dim": 6}).bc_weight == 0.0
+    with pytest.raises(ValueError, match="bc_weight must be a finite number >= 0"):
+        chain_cfg(bc_weight=-1.0)
+
+
+def test_the_q_filter_keeps_the_term_only_where_the_critic_rates_the_expert_higher():
+    cfg = chain_cfg(obs_dim=6, bc_weight=1.0, bc_q_filter=True)
+    agent = SACQAgent(cfg)
+    rng = np.random.default_rng(0)
+    batch = _expert_replay(cfg, 3, 0.9, rng).sample(8, 4, rng)
+    logp = torch.log_softmax(torch.zeros(8, 4, K, N_ACTIONS), -1)  # a uniform policy
+    q_low = torch.zeros(8, 4, K, N_ACTIONS)
+    q_low[..., 0] = 5.0  # the critic prefers action 0: the expert's 3 is below the policy's value
+    assert float(agent._demo_term(logp, q_low, batch, 8)) == 0.0
+    q_high = torch.zeros(8, 4, K, N_ACTIONS)
+    q_high[..., 3] = 5.0
+    assert float(agent._demo_term(logp, q_high, batch, 8)) == pytest.approx(np.log(N_ACTIONS), rel=1e-5)
+
+
 def test_rewards_outside_0_1_are_refused_with_the_step():
     from skillgraph.sacq.collect import EnvContractError, step_rewards
 
@@ -619,3 +672,11 @@ def test_fewer_recorded_steps_than_one_batch_is_an_error_offline_and_a_warning_o
                        "--out", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "the bags hold 12000 recorded steps, fewer than one batch (20000" in err, err
+
+
+def test_the_demonstration_term_needs_demonstrations(tmp_path, capsys):
+    from skillgraph_cli.train import main as train_main
+
+    assert train_main(["sac-q", "--bc-weight", "1", "--steps", "10", "--out", str(tmp_path / "x")]) == 2
+    assert "--bc-weight needs --from-bags" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -50,7 +50,7 @@ from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
 from skillgraph.rl.weights import require_finite
 from skillgraph.sacq.retrace import retrace_targets
-from skillgraph.sacq.trajectory_replay import WindowBatch
+from skillgraph.sacq.trajectory_replay import EXPERT_PROBABILITY_MIN, WindowBatch
 from skillgraph.seeding import check_seed, versions
 from skillgraph.wire.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 
@@ -97,6 +97,13 @@ class SACQConfig:
     # plain critic valued the expert's early states at 58-75 for lifting spacer a, where the
     # expert's own discounted lift return is 6.8 and the greedy head never lifts.
     cql: float = 0.0
+    # A supervised term on the demonstrations (DQfD / Nair et al. 2018): the actor's loss adds
+    # bc_weight x the main head's cross-entropy to the expert's own actions (b > 1/2) in the
+    # windows drawn from the recorded episodes. With bc_q_filter only where the critic rates
+    # the expert's action at least as high as the head's policy (the Q-filter), so the term
+    # fades where the learner already does better. 0: off (SAC-Q as published).
+    bc_weight: float = 0.0
+    bc_q_filter: bool = False
     # Standardise observations with the mean/std of the random warm-up data (fixed after
     # that, saved with the weights): the stacking state mixes radians with centimetre
     # offsets, and the offsets that matter would otherwise be tiny inputs.
@@ -135,6 +142,9 @@ class SACQConfig:
             raise ValueError("n_steps, batch, xi, horizon, update_every and updates_per_round must be >= 1")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if not (self.bc_weight >= 0 and np.isfinite(self.bc_weight)):
+            raise ValueError(f"bc_weight must be a finite number >= 0 (the demonstration term's weight), "
+                             f"got {self.bc_weight}")
         if not (self.cql >= 0 and np.isfinite(self.cql)):
             raise ValueError(f"cql must be a finite number >= 0 (the conservative term's weight), got {self.cql}")
 
@@ -320,7 +330,9 @@ class SACQAgent:
         states[rows, last + 1] = batch.next_obs[rows, last]
         return states
 
-    def update(self, batch: WindowBatch) -> dict[str, float]:
+    def update(self, batch: WindowBatch, demo_windows: int = 0) -> dict[str, float]:
+        """One critic and one actor step on ``batch``; its last ``demo_windows`` windows come
+        from the recorded episodes (what ``bc_weight`` clones)."""
         cfg = self.cfg
         b_, n_ = batch.mask.shape
         k, a_ = len(cfg.intentions), cfg.n_actions
@@ -365,6 +377,8 @@ class SACQAgent:
             q_pi = min_over_critics(qs)
         per_state = (pi * (cfg.alpha * logp - q_pi.detach())).sum(-1)  # (B, N, K)
         actor_loss = (((per_state * maskf).sum((0, 1)) / n_valid) * weight).sum()
+        if cfg.bc_weight > 0 and demo_windows > 0:
+            actor_loss = actor_loss + cfg.bc_weight * self._demo_term(logp, q_pi, batch, demo_windows)
         self._check(actor_loss=actor_loss)
         self._step(self.opt_actor, actor_loss, self._actor_params)
 
@@ -385,6 +399,22 @@ class SACQAgent:
             out[f"entropy_{name}"] = stats[2 + i]
             out[f"q_{name}"] = stats[2 + k + i]
         return out
+
+    def _demo_term(self, logp: torch.Tensor, q_pi: torch.Tensor, batch: WindowBatch, demo_windows: int) -> torch.Tensor:
+        """The main head's mean cross-entropy to the expert's actions in the demonstration windows
+        (the batch's last ``demo_windows``), Q-filtered when ``bc_q_filter``."""
+        m, rows = self.cfg.main_index, slice(logp.shape[0] - demo_windows, None)
+        acts = torch.as_tensor(batch.actions[rows])  # (D, N)
+        chosen = torch.as_tensor(batch.mask[rows] & (batch.behaviour_probs[rows] > EXPERT_PROBABILITY_MIN))
+        logp_m = logp[rows, :, m]  # (D, N, A)
+        nll = -logp_m.gather(-1, acts.unsqueeze(-1)).squeeze(-1)
+        if self.cfg.bc_q_filter:
+            with torch.no_grad():
+                q_m = q_pi[rows, :, m]
+                q_expert = q_m.gather(-1, acts.unsqueeze(-1)).squeeze(-1)
+                chosen = chosen & (q_expert >= (logp_m.exp() * q_m).sum(-1))
+        n = chosen.float().sum()
+        return (nll * chosen.float()).sum() / n.clamp(min=1.0)
 
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[torch.Tensor]) -> None:
         """One gradient step of ``opt`` on ``loss``, the gradient norm of ``params`` clipped when ``grad_clip`` > 0."""

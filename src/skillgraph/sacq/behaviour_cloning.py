@@ -24,12 +24,9 @@ import torch.nn.functional as F
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.agent import SACQAgent
 from skillgraph.sacq.bag import Trajectory
+from skillgraph.sacq.trajectory_replay import EXPERT_PROBABILITY_MIN
 
 __all__ = ["CloneResult", "clone_head", "expert_steps", "split_episodes"]
-
-# b(a|s) above this: the action was the expert's (see the module docstring).
-EXPERT_PROBABILITY_MIN = 0.5
-
 
 @dataclass
 class CloneResult:

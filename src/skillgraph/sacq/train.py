@@ -636,7 +636,7 @@ class SACQTrainer:
                 assert demo is not None
                 windows = concat_batches(self.replay.sample(cfg.batch - n_demo, cfg.n_steps, rng),
                                          demo.sample(n_demo, cfg.n_steps, rng))
-            self.last = self.agent.update(windows)
+            self.last = self.agent.update(windows, demo_windows=n_demo)
 
     # -- evaluate ---------------------------------------------------------------------------
     def evaluate(self) -> None:
@@ -766,7 +766,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     bar = tqdm_bar(updates, progress)
     try:
         for done in range(1, updates + 1):  # noqa: B007 - read after the loop: the updates done
-            last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng))
+            last = agent.update(replay.sample(cfg.batch, cfg.n_steps, rng), demo_windows=cfg.batch)
             bar.update(1)
     except NonFiniteError as exc:
         stopped = f"stopped on non-finite values at update {done}: {exc}; nothing saved"

@@ -29,6 +29,11 @@ class BehaviourProbabilityError(SkillgraphError, ValueError):
     """A trajectory without usable behaviour probabilities b(a|s) (missing, <= 0 or > 1)."""
 
 
+# b(a|s) above this: the recorded action was an epsilon-soft expert's own choice (for any
+# epsilon <= 1/2 its action has b > 1/2, a uniform draw b = epsilon / n).
+EXPERT_PROBABILITY_MIN = 0.5
+
+
 @dataclass
 class WindowBatch:
     """``batch`` windows of ``n_steps``: arrays shaped (B, N, ...); ``mask`` marks real steps."""
