@@ -11,6 +11,16 @@ for validation accuracy. The agent is saved in the trainer's format (``<out>/age
 ``--eval-episodes`` it is evaluated here too, greedy and sampled, on reset seeds from
 ``--eval-first-seed`` (give seeds no training run and no demonstration used). Writes
 ``<out>/summary.json`` with the accuracy per epoch, the seeds, the bags and the versions.
+
+``--dagger-rounds R`` (default 0: plain cloning) then runs DAgger: each round the clone runs
+greedily for ``--dagger-episodes`` episodes on reset seeds from ``--dagger-first-seed`` (new
+seeds every round), the scripted expert (``--order``) labels every state it visited, and a
+fresh head is cloned on the recorded and all relabelled steps. The summary records each
+round's agreement with the expert and its success on its own roll-outs.
+
+    python -m skillgraph_cli.sacq_bc recordings/demos_assembly/expert_eps0.1_forward_seed400000 \
+        --out recordings/eval/assembly/ladder/dagger-forward-s0 --order forward --dagger-rounds 4 \
+        --eval-episodes 20 --eval-first-seed 800000
 """
 
 from __future__ import annotations
@@ -42,6 +52,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0, help="network init, episode split and batches (default 0)")
     ap.add_argument("--eval-episodes", type=int, default=0, help="episodes to evaluate on (default 0: none)")
     ap.add_argument("--eval-first-seed", type=int, default=800000, help="first reset seed of the evaluation")
+    ap.add_argument("--dagger-rounds", type=int, default=0, help="DAgger rounds after cloning (default 0: none)")
+    ap.add_argument("--dagger-episodes", type=int, default=20, help="learner episodes per DAgger round (default 20)")
+    ap.add_argument("--dagger-first-seed", type=int, default=810000,
+                    help="first reset seed of the DAgger roll-outs (default 810000; keep apart from the evaluation)")
+    ap.add_argument("--order", default="", help="assembly: the relabelling expert's order (default forward)")
     return ap
 
 
@@ -50,9 +65,9 @@ def run(args: argparse.Namespace) -> dict:
 
     from sim_bridge.sacq_scenes import scene as sacq_scene
     from skillgraph.sacngmm.rollout_bag import find_bags
-    from skillgraph.sacq.agent import SACQAgent, SACQConfig
+    from skillgraph.sacq.agent import SACQConfig
     from skillgraph.sacq.bag import read_many
-    from skillgraph.sacq.behaviour_cloning import clone_head, expert_steps, split_episodes
+    from skillgraph.sacq.behaviour_cloning import expert_steps, split_episodes
     from skillgraph_cli.sacq_eval import evaluate_agent
 
     seed = check_seed(args.seed, "--seed")
@@ -69,10 +84,12 @@ def run(args: argparse.Namespace) -> dict:
                      hidden=tuple(args.hidden), head_hidden=args.head_hidden, seed=seed, method="main-only",
                      horizon=horizon, extra={"env_id": SCENE_ENV[args.scene], "trainer": "behaviour cloning",
                                              "bags": [str(b) for b in bags]})
-    agent = SACQAgent(cfg)
     t0 = time.perf_counter()
-    fit = clone_head(agent, cfg.main_index, expert_steps(train_eps), expert_steps(val_eps) if val_eps else None,
-                     args.epochs, args.batch, args.lr, rng)
+    train, val = expert_steps(train_eps), (expert_steps(val_eps) if val_eps else None)
+    agent, fit = _clone(cfg, train, val, args, rng)
+    rounds: list[dict] = []
+    if args.dagger_rounds:
+        agent, fit, rounds = _dagger(sc, cfg, agent, train, val, args, rng)
     agent.save(args.out / "agent", extra=cfg.extra)
     # The command as a user types it, with no path of this machine in it.
     command = " ".join(["python -m skillgraph_cli.sacq_bc", *sys.argv[1:]])
@@ -82,11 +99,59 @@ def run(args: argparse.Namespace) -> dict:
                      "train_loss": fit.train_loss, "train_accuracy": fit.train_accuracy,
                      "val_accuracy": fit.val_accuracy, "fit_s": round(time.perf_counter() - t0, 1),
                      "config": cfg.to_json(), "versions": versions()}
+    if rounds:
+        summary["dagger"] = {"order": args.order or "forward", "episodes_per_round": args.dagger_episodes,
+                             "first_seed": args.dagger_first_seed, "rounds": rounds}
     if args.eval_episodes:
         summary["evaluation"] = evaluate_agent(args.out / "agent", args.eval_episodes, args.eval_first_seed,
                                                all_intentions=False, max_steps=None, seed=seed)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _clone(cfg, train, val, args: argparse.Namespace, rng) -> tuple:
+    """A fresh agent whose main head is cloned on ``train``; (agent, CloneResult)."""
+    from skillgraph.sacq.agent import SACQAgent
+    from skillgraph.sacq.behaviour_cloning import clone_head
+
+    agent = SACQAgent(cfg)
+    return agent, clone_head(agent, cfg.main_index, train, val, args.epochs, args.batch, args.lr, rng)
+
+
+def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng) -> tuple:
+    """DAgger rounds: the clone's greedy roll-outs relabelled by the expert, then a fresh clone
+    on everything so far. (last agent, its CloneResult, one summary dict per round)."""
+    import numpy as np
+
+    from sim_bridge.expert_relabel import relabel_visits
+
+    if args.dagger_rounds < 0 or args.dagger_episodes < 1:
+        raise SkillgraphError("--dagger-rounds must be >= 0 and --dagger-episodes >= 1")
+    expert = sc.make_expert(args.order)
+    env = sc.make_env()
+    obs, acts = train
+    rounds, fit = [], None
+    try:
+        for r in range(args.dagger_rounds):
+            first = args.dagger_first_seed + r * args.dagger_episodes
+            def learner(o, clone=agent):
+                return clone.act(o, cfg.main_index, rng, greedy=True)[0]
+
+            visits = relabel_visits(env, learner, expert.act, range(first, first + args.dagger_episodes))
+            new_obs, new_acts = visits.arrays()
+            obs, acts = np.concatenate([obs, new_obs]), np.concatenate([acts, new_acts])
+            agent, fit = _clone(cfg, (obs, acts), val, args, rng)
+            rounds.append({"round": r + 1, "seeds": [first, first + args.dagger_episodes - 1],
+                           "visited": len(new_acts), "agreement": round(visits.agreed / max(1, len(new_acts)), 4),
+                           "learner_successes": visits.successes, "train_steps": len(acts),
+                           "train_accuracy": fit.train_accuracy[-1],
+                           "val_accuracy": fit.val_accuracy[-1] if fit.val_accuracy else None})
+            print(f"DAgger round {r + 1}: the clone agreed with the expert on {visits.agreed}/{len(new_acts)} "
+                  f"visited states, {visits.successes}/{visits.episodes} successes; {len(acts)} steps now",
+                  flush=True)
+    finally:
+        env.close()
+    return agent, fit, rounds
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -49,3 +49,46 @@ def test_a_recording_without_expert_actions_is_refused():
         expert_steps([t])
     with pytest.raises(SkillgraphError, match="validation fraction"):
         split_episodes([t], 1.0, rng)
+
+
+class _LineEnv:
+    """A 1-D walk on 0..4 for 6 steps: the expert always steps right (action 1)."""
+
+    def reset(self, seed: int):
+        self.x, self.t = 0.0, 0
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action: int):
+        self.x = min(4.0, max(0.0, self.x + (1.0 if action == 1 else -1.0)))
+        self.t += 1
+        return np.array([self.x], np.float32), 0.0, False, self.t >= 6, {"success": self.x == 4.0}
+
+
+def test_dagger_labels_every_state_the_learner_visits_with_the_experts_action():
+    from sim_bridge.expert_relabel import relabel_visits
+
+    visits = relabel_visits(_LineEnv(), lambda o: 0, lambda o: 1, seeds=[5, 6])  # a learner that always errs
+    obs, acts = visits.arrays()
+    assert obs.shape == (12, 1) and np.all(obs == 0.0)  # it never left the start: those are the states labelled
+    assert np.all(acts == 1) and visits.agreed == 0 and visits.successes == 0 and visits.episodes == 2
+    right = relabel_visits(_LineEnv(), lambda o: 1, lambda o: 1, seeds=[0])
+    assert right.agreed == 6 and right.successes == 1 and list(right.arrays()[0][:, 0]) == [0, 1, 2, 3, 4, 4]
+
+
+@pytest.mark.slow
+def test_the_bc_command_runs_dagger_rounds_on_the_stacking_scene(tmp_path):
+    import json
+    from pathlib import Path
+
+    from skillgraph_cli import sacq_bc
+
+    out = tmp_path / "bc"
+    bags = Path(__file__).resolve().parents[2] / "recordings" / "demos_stack" / "expert_eps0.2_seed100000"
+    assert sacq_bc.main([str(bags), "--scene", "stack", "--out", str(out),
+                         "--epochs", "1", "--dagger-rounds", "1", "--dagger-episodes", "1",
+                         "--dagger-first-seed", "810000"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    (r,) = summary["dagger"]["rounds"]
+    assert r["visited"] == 120 and r["seeds"] == [810000, 810000]  # one 120-action stacking episode
+    assert summary["expert_steps"]["train"] == r["train_steps"]  # the last clone saw the relabelled steps too
+    assert (out / "agent" / "config.json").is_file()
