@@ -17,6 +17,11 @@ Rewards: ``info["rewards"]`` holds every sparse 0/1 reward in ``rewards.INTENTIO
 (lift, near and placed for each part, then assemble); the returned reward is the main one.
 ``info["success"]`` is the assembly reward as bool, ``info["placed"]`` the parts placed now.
 Episodes have a fixed horizon (``terminated`` always False, ``truncated`` at ``max_steps``).
+
+One part as the task (``task="spacer_a"``, ..., registered as ``skillgraph/AssemblySpacerA-v0``
+and so on): the same scene, but the intentions are that part's own (lift, near, placed) and
+the main one is placing it; ``info["rewards"]`` holds those three, ``info["placed"]`` still
+lists every part placed.
 """
 
 from __future__ import annotations
@@ -65,6 +70,19 @@ SEAT_CENTRES = {n: np.array([*PARTS[n].shaft_xy, PARTS[n].seat_z_m + PARTS[n].he
 IMAGE_CAMERA = cameras.CameraSpec(96, 96, fov_deg=50.0)
 
 
+MAIN_TASK = "assemble"  # the whole assembly; a part's name makes that part alone the task
+
+
+def task_intentions(task: str) -> tuple[tuple[str, ...], np.ndarray | None]:
+    """(the task's intentions, the indices of their rewards among ``INTENTIONS``, None for all)."""
+    if task == MAIN_TASK:
+        return INTENTIONS, None
+    if task not in PART_NAMES:
+        raise ValueError(f"task must be {MAIN_TASK!r} or a part ({', '.join(PART_NAMES)}), got {task!r}")
+    names = (f"lift_{task}", f"near_{task}", f"placed_{task}")
+    return names, np.array([INTENTIONS.index(n) for n in names])
+
+
 class _Reading(NamedTuple):
     grasp: np.ndarray  # the point between the fingertips
     state: AssemblyState
@@ -79,9 +97,13 @@ class AssemblyEnv(GridEnv):
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False) -> None:
+                 gui: bool = False, task: str = MAIN_TASK) -> None:
         super().__init__()
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
+        self.task = task
+        self.intentions, self._task_index = task_intentions(task)
+        self.main_intention = self.intentions[-1]
+        self._full_rewards = np.zeros(len(INTENTIONS), np.float32)
         if step_m != 0.03:
             # The scene is laid out on 3 cm cells: shafts and part cells sit on them.
             raise ValueError(f"the assembly scene is laid out for step_m=0.03 m, got {step_m!r}")
@@ -123,17 +145,19 @@ class AssemblyEnv(GridEnv):
         return assembly_condition(r.state, self.reward_config)
 
     def _rewards(self, r: _Reading) -> np.ndarray:
-        return all_rewards(r.state, self.reward_config, self._stable)
+        self._full_rewards = all_rewards(r.state, self.reward_config, self._stable)
+        return self._full_rewards if self._task_index is None else self._full_rewards[self._task_index]
 
     def _info(self, rewards: np.ndarray, r: _Reading) -> dict[str, Any]:
         half = np.array(TABLE_SIZE[:2]) / 2.0
         off = [n for n, p in r.state.parts.items()
                if p.position[2] < TABLE_TOP_Z_M - 0.01 or np.any(np.abs(p.position[:2] - TABLE_CENTER[:2]) > half)]
         n = len(PART_NAMES)
-        placed = [name for i, name in enumerate(PART_NAMES) if rewards[2 * n + i] > 0]
-        return {"rewards": rewards, "success": bool(rewards[MAIN_INDEX] > 0), "placed": placed,
+        placed = [name for i, name in enumerate(PART_NAMES) if self._full_rewards[2 * n + i] > 0]
+        return {"rewards": rewards, "success": bool(rewards[self._main_index] > 0), "placed": placed,
                 "steps": self._steps, "stable_steps": self._stable, "parts_off_table": off,
                 "hand_cell": self._hand_cell()}
 
 
-__all__ = ["AssemblyEnv", "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION"]
+__all__ = ["MAIN_TASK", "AssemblyEnv", "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION",
+           "task_intentions"]
