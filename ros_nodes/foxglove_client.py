@@ -26,7 +26,9 @@ async def watch(port: int, deadline: float, topics: set[str] | None = None,
     """Connect (retrying until the server is up), subscribe to ``topics`` (every advertised
     channel when None) and collect the payloads per topic until ``enough(got)``, ``alive()``
     turns false, or ``time.monotonic()`` passes ``deadline``. Returns (advertised channels
-    by topic, payloads by topic). ConnectionError when no server answered in time."""
+    by topic, payloads by topic). ConnectionError when no server answered in time;
+    RuntimeError when the server reports an error (a ``status`` of level 2, e.g. a refused
+    subscription: "Unknown channel ID"), which would otherwise look like a silent topic."""
     import websockets
     from websockets.typing import Subprotocol
 
@@ -54,6 +56,8 @@ async def watch(port: int, deadline: float, topics: set[str] | None = None,
                 break
             if isinstance(frame, str):
                 msg = json.loads(frame)
+                if msg.get("op") == "status" and msg.get("level") == 2:
+                    raise RuntimeError(f"the Foxglove server on port {port} reported: {msg.get('message')}")
                 if msg.get("op") != "advertise":
                     continue
                 subs = []

@@ -64,9 +64,6 @@ class FoxgloveRelay(Node):
         self.counters = {"relayed": 0, "malformed_inputs": 0}
         self.rejects = RejectLog(self.get_logger().warning)
         self.watched = _Watched()
-        # foxglove's ServerListener protocol lists every callback; a listener has only those it uses
-        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
-                                            server_listener=self.watched)  # type: ignore[arg-type]
         store = typestore()
         self.channels = {}
         for topic in [*p["topics"], T.TF]:
@@ -74,6 +71,13 @@ class FoxgloveRelay(Node):
             text, _ = store.generate_msgdef(msgtype, ros_version=2)
             schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
             self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr")
+        # Every channel before the server: foxglove-sdk advertises a channel made while a client
+        # is connected before it records it for that client, so a client that subscribes at once
+        # was refused ("Unknown channel ID") and saw nothing on it all run. A client connecting
+        # now gets all channels in its first advertise, recorded before its messages are read.
+        # foxglove's ServerListener protocol lists every callback; a listener has only those it uses
+        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
+                                            server_listener=self.watched)  # type: ignore[arg-type]
         self.store = store
         self.kinematics: UrdfKinematics | None = None
         self.subscriptions_by_topic: dict[str, Subscription] = {}

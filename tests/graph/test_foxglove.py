@@ -53,16 +53,14 @@ def _watched_run(out_dir) -> tuple[int, str, dict, dict]:
 
 
 def test_a_foxglove_client_gets_the_graph_live_in_the_advertised_schemas(tmp_path):
-    """Known flake, not hidden: once in a full clean-clone suite (2026-12-17) the client got no
-    static camera image in the whole ~10 s run (best-effort 230 KB frames), every other topic
-    fine; 4 runs alone passed. One more run is allowed for that miss only, every assertion
-    strict in each."""
-    for attempt in range(2):
-        rc, out, advertised, got = _watched_run(tmp_path / f"attempt{attempt}")
-        assert rc == 0, out
-        if all(len(got.get(t, [])) >= 2 for t in WANTED) or attempt == 1:
-            break
-        assert [t for t in WANTED if len(got.get(t, [])) < 2] == ["/static_camera/image_raw"], (got.keys(), out)
+    """One run, no retry. The client used to get no static camera image in a whole run, now
+    and then, every other topic fine: it connects as soon as the server listens, and the node
+    made its channels after starting the server, so each came as an advertise of its own, and
+    foxglove-sdk refused a subscribe that answered one before it had recorded the channel
+    ("Unknown channel ID: 1", the first channel, the camera's). The node now makes every
+    channel first, and the client raises on a server error status instead of going on."""
+    rc, out, advertised, got = _watched_run(tmp_path)
+    assert rc == 0, out
     store = typestore()
     for topic, msgtype in WANTED.items():
         ch = advertised[topic]
@@ -117,3 +115,38 @@ def test_a_foreign_robot_description_is_counted_and_tf_goes_on(ros_domain):
     assert node.stop() == 0
     log = node.output()
     assert "cannot compute /tf" in log and "'malformed_inputs': 2" in log, log
+
+
+def test_a_client_that_connects_at_startup_is_advertised_every_channel_at_once(ros_domain):
+    """The cause of the camera misses above: a channel made while a client was connected was
+    advertised before foxglove-sdk recorded it for that client, so a client subscribing at once
+    was refused. The node makes its channels before it listens: the first advertise has them all."""
+    import json
+
+    import websockets
+    from websockets.typing import Subprotocol
+
+    from ros_nodes.foxglove_client import SUBPROTOCOLS
+    from ros_nodes.foxglove_node import LIVE_TOPICS
+
+    port = _free_port()
+    node = ros_domain.start_node([script("skillgraph-foxglove"), "--ros-args", "-p", f"port:={port}"])
+
+    async def first_advertise() -> list[str]:
+        deadline = time.monotonic() + 60
+        while True:  # connect the moment the server listens
+            assert node.poll() is None and time.monotonic() < deadline, node.output()
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
+                                              subprotocols=[Subprotocol(s) for s in SUBPROTOCOLS])
+                break
+            except OSError:
+                await asyncio.sleep(0.01)
+        async with ws:
+            while True:
+                msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=30))
+                if msg["op"] == "advertise":
+                    return [ch["topic"] for ch in msg["channels"]]
+
+    assert sorted(asyncio.run(first_advertise())) == sorted([*LIVE_TOPICS, "/tf"]), node.output()
+    assert node.stop() == 0
