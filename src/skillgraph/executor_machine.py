@@ -17,15 +17,17 @@ state, with the constant gripper command first when ``gripper`` is set) or a :cl
   up on a progress or delta after ``wait_timeout_s`` (``wait_timeouts``, a fault), or at
   once after the sequencer said "done".
 
-Deltas go through the core's macro-step routine (``skillgraph.sacngmm.macro_step``): each is
-checked on arrival (a bad one never takes the place of the step's good one), applied to the
-skill's original parameters. Counted: ``deltas_rejected`` (malformed, out of bounds, for
-another skill), ``duplicate_deltas`` (a second delta for a step), ``stale_deltas`` (for a
-step already executed), ``future_stamps`` (far ahead of the newest state),
-``duplicate_progress`` (a second, different progress for a step), ``unknown_skills``,
-``malformed_inputs`` (:meth:`ExecutorMachine.reject`, from the node's parsers) and the
-bookkeeping ``repeated_states`` (a state answered already) and ``speculated_targets``.
-Rejects are logged at a limited rate, and refresh the status at most once a second.
+Deltas go through the refinement rule (``skillgraph.skills.refinement``, the one the
+refiner's macro-step routine applies too): each is validated once, on arrival in
+:meth:`on_delta` (a bad one never takes the place of the step's good one), into a
+``CheckedDelta`` that is stored and later applied, as it is, to the skill's original
+parameters. Counted: ``deltas_rejected`` (malformed, out of bounds, for another skill),
+``duplicate_deltas`` (a second delta for a step), ``stale_deltas`` (for a step already
+executed), ``future_stamps`` (far ahead of the newest state), ``duplicate_progress`` (a
+second, different progress for a step), ``unknown_skills``, ``malformed_inputs``
+(:meth:`ExecutorMachine.reject`, from the node's parsers) and the bookkeeping
+``repeated_states`` (a state answered already) and ``speculated_targets``. Rejects are
+logged at a limited rate, and refresh the status at most once a second.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
-from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
+from skillgraph.skills.refinement import MACRO_STEP, CheckedDelta, RefinementSpace, check_macro_step, is_decision
 from skillgraph.skills.skill import Skill
 from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.stamp_join import StampJoin, Verdict
@@ -65,7 +67,8 @@ class ProgressLike(Protocol):
 
 
 class DeltaLike(Protocol):
-    """A parameter delta (``msgs_py.skill_msgs.ParamDelta``)."""
+    """A parameter delta as parsed from the wire (``msgs_py.skill_msgs.ParamDelta``): its layout
+    is checked, its values not yet (:meth:`ExecutorMachine.on_delta` does, once)."""
 
     @property
     def skill_id(self) -> str: ...
@@ -112,7 +115,9 @@ class ExecutorMachine:
                  sync_refiner: bool = False, wait_timeout_s: float = 10.0, status_every: int = 30,
                  log: Callable[[str], object] = print, clock: Callable[[], float] = time.monotonic) -> None:
         self.skills = dict(skills)
-        self.refinement = MacroStepRefiner(macro_step=macro_step, skills=self.skills)  # applies, never decides
+        self.macro_step = check_macro_step(macro_step, "executor machine")
+        # One refinement space per skill, built once: the validation and the apply rule.
+        self.spaces = {sid: RefinementSpace(skill) for sid, skill in self.skills.items()}
         self.lockstep, self.sync_refiner = lockstep, sync_refiner
         self.wait_timeout_s, self.status_every = wait_timeout_s, status_every
         self.active = ""
@@ -178,15 +183,20 @@ class ExecutorMachine:
         return self._flush()
 
     def on_delta(self, d: DeltaLike) -> list[Output]:
-        # Fully checked on arrival: a bad delta is never stored where a good one belongs.
+        # Validated here, once, on arrival: a bad delta is never stored where a good one belongs,
+        # and what is stored and applied later is the CheckedDelta, not checked again.
+        space = self.spaces.get(d.skill_id)
+        if space is None:
+            return self.reject("deltas_rejected", f"malformed delta rejected: no skill {d.skill_id!r} loaded "
+                               f"(loaded: {sorted(self.spaces)})", "malformed delta")
         try:
-            self.refinement.space(d.skill_id).check(d.delta)
+            checked = space.validate(d.delta)
         except SkillgraphError as exc:
             return self.reject("deltas_rejected", f"malformed delta rejected: {exc}", "malformed delta")
         if not (self.lockstep and self.sync_refiner):
-            self._apply(d)
+            self._apply(checked)
             return self._flush()
-        verdict = self.join.offer("delta", d.stamp_ns, d)
+        verdict = self.join.offer("delta", d.stamp_ns, checked)
         if verdict is Verdict.STALE:
             self.counters["stale_deltas"] += 1
             self._reject(f"delta for step stamp {d.stamp_ns}, already executed: ignored", "stale delta")
@@ -228,7 +238,7 @@ class ExecutorMachine:
         prog = self.join.get("progress", stamp)
         if prog is None:
             return False
-        if self.sync_refiner and prog.active and self.refinement.is_decision(prog.step):
+        if self.sync_refiner and prog.active and is_decision(prog.step, self.macro_step):
             return self.join.has("delta", stamp)
         return True
 
@@ -281,14 +291,14 @@ class ExecutorMachine:
         self.step_in_skill = 0
         self._status("running" if skill_id else "idle")
 
-    def _apply(self, d: DeltaLike) -> None:
+    def _apply(self, d: CheckedDelta) -> None:
         if d.skill_id != self.active:
             self.counters["deltas_rejected"] += 1
             self._reject(f"delta for skill {d.skill_id!r} while {self.active or 'no skill'} is active: ignored",
                          "delta for another skill")
             return
         try:
-            self.current = self.refinement.apply(self.active, d.delta)
+            self.current = self.spaces[self.active].apply(d).skill
             self.counters["deltas_applied"] += 1
         except SkillgraphError as exc:
             self.counters["deltas_rejected"] += 1

@@ -11,8 +11,9 @@ place that refines:
   ``is_decision`` -> ``decide`` -> ``apply``;
 * the refinement env (``sim_bridge.tabletop.refine_env.RefineEnv``): its action is the
   decision, ``delta_from_action`` -> ``apply``;
-* the graph: the ``skill_refiner`` node ``decide``s and publishes, the ``skill_executor``
-  node ``apply``s what arrives.
+* the graph: the ``skill_refiner`` node ``decide``s and publishes; the ``skill_executor``
+  applies what arrives with the same rule (``skillgraph.skills.refinement``, which holds the
+  schedule and the apply; this module adds the policy, the repair and the mask).
 
 A policy that raises, or answers NaN/inf or the wrong length, gets the zero delta with a
 warning (counted in ``warnings``); an out-of-bounds answer is clipped onto the bounds
@@ -28,16 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skillgraph.errors import DeltaError, SkillgraphError, UnknownSkillError
+from skillgraph.errors import DeltaError, UnknownSkillError
 from skillgraph.sacngmm.policies import RefinerObservation, RefinerPolicy, safe_delta
-from skillgraph.skills.refinement import RefinementSpace
+from skillgraph.skills.refinement import MACRO_STEP, MacroStepError, RefinementSpace, check_macro_step, is_decision
 from skillgraph.skills.skill import Skill
 
-MACRO_STEP = 16  # control steps per decision (the paper's macro-step)
-
-
-class MacroStepError(SkillgraphError, ValueError):
-    """A macro-step refiner built or used wrongly (macro_step < 1, a non-0/1 mask, no policy)."""
+# MACRO_STEP and MacroStepError live with the apply rule (skillgraph.skills.refinement, which the
+# executor uses without this learning module); re-exported here, where the refiners import them.
+__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner"]
 
 
 @dataclass(frozen=True)
@@ -53,10 +52,8 @@ class MacroStepRefiner:
 
     def __init__(self, policy: RefinerPolicy | None = None, macro_step: int = MACRO_STEP,
                  mask: np.ndarray | None = None, skills: Mapping[str, Skill] | None = None) -> None:
-        if int(macro_step) < 1:
-            raise MacroStepError(f"macro-step refiner: macro_step must be >= 1, got {macro_step!r}")
+        self.macro_step = check_macro_step(macro_step)
         self.policy = policy
-        self.macro_step = int(macro_step)
         self.mask = None if mask is None else np.asarray(mask, dtype=float)
         if self.mask is not None and not np.isin(self.mask, (0.0, 1.0)).all():
             raise MacroStepError("macro-step refiner: the field mask must hold only 0 and 1")
@@ -70,7 +67,7 @@ class MacroStepRefiner:
 
     def is_decision(self, skill_step: int) -> bool:
         """A decision falls at this control step of a skill (0, macro_step, 2 * macro_step, ...)."""
-        return skill_step % self.macro_step == 0
+        return is_decision(skill_step, self.macro_step)
 
     def space(self, skill_id: str, skill: Skill | None = None) -> RefinementSpace:
         """The skill's refinement space; built from ``skill`` the first time one is given."""

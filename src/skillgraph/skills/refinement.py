@@ -11,6 +11,13 @@ Every delta applies to the skill's *original* parameters (non-cumulative), so a
 refiner's mistakes never accumulate. Covariances are not refined (as in the paper); the
 orientation block of a component's covariance is parallel-transported to the moved
 mean so it stays expressed where it is used.
+
+A skill is refined at its macro-steps: at control steps 0, ``macro_step``, 2 * ``macro_step``,
+... (:func:`is_decision`; the paper's 16, ``MACRO_STEP``). Who decides the delta there is the
+learning's (``skillgraph.sacngmm.macro_step``); applying one is this module's, so an executor
+applies deltas without the learning. A delta from outside is validated once, by
+:meth:`RefinementSpace.validate`, into a :class:`CheckedDelta`, which :meth:`RefinementSpace.apply`
+then takes as it is.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from skillgraph.errors import DeltaError
+from skillgraph.errors import DeltaError, SkillgraphError
 from skillgraph.skills import manifold as mf
 from skillgraph.skills.gmm import ManifoldGMM
 from skillgraph.skills.skill import Skill
@@ -28,6 +35,7 @@ from skillgraph.skills.skill import Skill
 FIELDS: tuple[str, ...] = ("in_x", "in_y", "in_z", "out_x", "out_y", "out_z", "rot_x", "rot_y", "rot_z", "prior")
 N_FIELDS = len(FIELDS)
 
+MACRO_STEP = 16  # control steps per refinement decision (the paper's macro-step)
 MAX_POS_DELTA_M = 0.05  # per position coordinate
 MAX_ROT_DELTA = 0.10  # norm of the orientation tangent delta (S^3 arc length = half the rotation angle)
 MAX_PRIOR_DELTA = 1.0  # on log-priors
@@ -37,6 +45,22 @@ _ROT = slice(6, 9)
 _PRIOR = 9
 
 
+class MacroStepError(SkillgraphError, ValueError):
+    """A macro-step routine built or used wrongly (macro_step < 1, a non-0/1 mask, no policy)."""
+
+
+def check_macro_step(macro_step: int, who: str = "macro-step refiner") -> int:
+    """``macro_step`` as an int when it is >= 1, else MacroStepError naming ``who``."""
+    if int(macro_step) < 1:
+        raise MacroStepError(f"{who}: macro_step must be >= 1, got {macro_step!r}")
+    return int(macro_step)
+
+
+def is_decision(skill_step: int, macro_step: int) -> bool:
+    """A refinement decision falls at this control step of a skill (0, macro_step, 2 * macro_step, ...)."""
+    return skill_step % macro_step == 0
+
+
 def labels(n_components: int) -> list[str]:
     """Flat labels ``k<i>/<field>`` in the order of the delta vector."""
     return [f"k{k}/{f}" for k in range(n_components) for f in FIELDS]
@@ -44,6 +68,17 @@ def labels(n_components: int) -> list[str]:
 
 def size(n_components: int) -> int:
     return n_components * N_FIELDS
+
+
+@dataclass(frozen=True)
+class CheckedDelta:
+    """A delta :meth:`RefinementSpace.validate` accepted for ``skill_id``: the right length, finite,
+    within the bounds (or clipped onto them). ``values`` is (K, 10) and read-only; apply takes it
+    as it is, without checking it again."""
+
+    skill_id: str
+    values: np.ndarray
+    clipped: bool
 
 
 @dataclass(frozen=True)
@@ -116,9 +151,21 @@ class RefinementSpace:
             d[:, _PRIOR] = np.clip(d[:, _PRIOR], -MAX_PRIOR_DELTA, MAX_PRIOR_DELTA)
         return d, clipped
 
-    def apply(self, delta: npt.ArrayLike, clip: bool = False) -> AppliedDelta:
-        """The original skill with ``delta`` applied (see module docstring). Never mutates the original."""
+    def validate(self, delta: npt.ArrayLike, clip: bool = False) -> CheckedDelta:
+        """:meth:`check` ``delta`` once, for :meth:`apply` (DeltaError as there)."""
         d, clipped = self.check(delta, clip=clip)
+        d.flags.writeable = False  # validated: nobody may change it afterwards
+        return CheckedDelta(self.original.skill_id, d, clipped)
+
+    def apply(self, delta: npt.ArrayLike | CheckedDelta, clip: bool = False) -> AppliedDelta:
+        """The original skill with ``delta`` applied (see module docstring). Never mutates the original.
+
+        A :class:`CheckedDelta` (of this skill: DeltaError otherwise) is applied as it is; anything
+        else is validated first (:meth:`validate`, with ``clip``)."""
+        checked = delta if isinstance(delta, CheckedDelta) else self.validate(delta, clip=clip)
+        if checked.skill_id != self.original.skill_id:
+            raise DeltaError(f"{self.original.skill_id}: a delta checked for skill {checked.skill_id!r}")
+        d, clipped = checked.values, checked.clipped
         if not d.any():  # exactly the original: exp/softmax round trips would move it by an ulp
             return AppliedDelta(self.original.with_gmm(self._base.copy()), d, clipped)
         base = self._base
