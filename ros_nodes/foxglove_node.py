@@ -20,6 +20,7 @@ URDF), so with nobody watching the graph carries no extra reader.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -28,13 +29,7 @@ from std_msgs.msg import String
 
 from msgs_py import qos
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import (
-    Param,
-    ParameterError,
-    declare_params,
-    parse_cli,
-    run_node,
-)
+from ros_nodes.runtime.node_main import between, param, params_of, parse_cli, read_params, run_node
 from skillgraph.bags.tf import TF_TYPE, UrdfKinematics, tf_message_cdr
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError
@@ -43,11 +38,20 @@ from skillgraph.wire.faults import RejectLog
 LIVE_TOPICS = [T.STATIC_IMAGE, T.GRIPPER_IMAGE, T.EE_POSE, T.POSE_TARGET, T.ROBOT_DESCRIPTION, T.JOINT_STATES,
                T.SKILL_ACTIVE, T.SEQUENCER_PROGRESS]
 
-PARAMS = (
-    Param("port", 8765, "TCP port of the WebSocket server (0: any free one, logged)"),
-    Param("host", "127.0.0.1", "address to listen on (0.0.0.0: every interface, for a viewer on another host)"),
-    Param("topics", LIVE_TOPICS, "graph topics to relay (each must be one of the contract's)"),
-)
+def _graph_topics(topics: list[str]) -> str | None:
+    unknown = [t for t in topics if t not in T.TOPIC_TYPES]
+    return f"lists {', '.join(unknown)}, not topics of the graph" if unknown else None
+
+
+@dataclass(frozen=True)
+class Params:
+    port: int = param(8765, "TCP port of the WebSocket server (0: any free one, logged)", check=between(0, 65535))
+    host: str = param("127.0.0.1", "address to listen on (0.0.0.0: every interface, for a viewer on another host)")
+    topics: list[str] = param(LIVE_TOPICS, "graph topics to relay (each must be one of the contract's)",
+                              check=_graph_topics)
+
+
+PARAMS = params_of(Params)
 
 
 class FoxgloveRelay(Node):
@@ -55,18 +59,13 @@ class FoxgloveRelay(Node):
         super().__init__("foxglove")
         import foxglove
 
-        p = declare_params(self, PARAMS)
-        unknown = [t for t in p["topics"] if t not in T.TOPIC_TYPES]
-        if unknown:
-            raise ParameterError(f"parameter 'topics': {', '.join(unknown)} not topics of the graph")
-        if not 0 <= p["port"] <= 65535:
-            raise ParameterError(f"parameter 'port' must be 0-65535, got {p['port']}")
+        self.p = p = read_params(self, Params)
         self.counters = {"relayed": 0, "malformed_inputs": 0}
         self.rejects = RejectLog(self.get_logger().warning)
         self.watched = _Watched()
         store = typestore()
         self.channels = {}
-        for topic in [*p["topics"], T.TF]:
+        for topic in [*p.topics, T.TF]:
             msgtype = TF_TYPE if topic == T.TF else T.TOPIC_TYPES[topic]
             text, _ = store.generate_msgdef(msgtype, ros_version=2)
             schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=text.encode())
@@ -76,19 +75,19 @@ class FoxgloveRelay(Node):
         # was refused ("Unknown channel ID") and saw nothing on it all run. A client connecting
         # now gets all channels in its first advertise, recorded before its messages are read.
         # foxglove's ServerListener protocol lists every callback; a listener has only those it uses
-        self.server = foxglove.start_server(name="skillgraph", host=p["host"], port=p["port"],
+        self.server = foxglove.start_server(name="skillgraph", host=p.host, port=p.port,
                                             server_listener=self.watched)  # type: ignore[arg-type]
         self.store = store
         self.kinematics: UrdfKinematics | None = None
         self.subscriptions_by_topic: dict[str, Subscription] = {}
-        if T.ROBOT_DESCRIPTION not in p["topics"] or T.JOINT_STATES not in p["topics"]:
+        if T.ROBOT_DESCRIPTION not in p.topics or T.JOINT_STATES not in p.topics:
             self.get_logger().warning("no /tf: it needs /robot_description and /joint_states among the topics")
         # Subscribe to a graph topic only while a client watches it (or /tf, which needs the
         # joint states and the URDF): with nobody watching, the graph carries no extra reader.
         # The server's callbacks come on its own thread; this timer applies them on the node's.
-        self._topics = list(p["topics"])
+        self._topics = list(p.topics)
         self.create_timer(0.1, self._follow_clients)
-        self.get_logger().info(f"Foxglove server on ws://{p['host']}:{self.server.port} offering "
+        self.get_logger().info(f"Foxglove server on ws://{p.host}:{self.server.port} offering "
                                f"{len(self.channels)} channels ({len(self._topics)} topics and /tf)")
 
     def _follow_clients(self) -> None:

@@ -50,39 +50,43 @@ import sys
 import time
 from collections.abc import Sequence
 from contextlib import suppress
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.replay import ReplayPublishers, ack_subscription, replay_qos
 from skillgraph.bags.playback import Playback, PlaybackConfig, open_bag, select_connections
 
 __all__ = ["PARAMS", "Player", "main", "replay_qos"]
 
-PARAMS = (
-    Param("bag", "", "bag directory to play (the BAG argument sets it too)"),
-    Param("rate", 1.0, "free-running rate factor: 1.0 = recorded timing, 2.0 = twice as fast, 0 = as fast as possible"),
-    Param("topics", [], "regexes (matched against the whole topic name) of topics to play; empty = all"),
-    Param("lockstep", False, "publish one recorded time step, then wait for a message on lockstep_topic"),
-    Param("lockstep_topic", T.POSE_TARGET, "lockstep: a message here releases the next step; never replayed"),
-    Param("lockstep_type", "", "lockstep: type of lockstep_topic when neither the bag nor the contract knows it"),
-    Param("lockstep_timeout_s", 1.0, "lockstep: publish the next step anyway after this long (s)"),
-    Param("step_by", "log_time", "lockstep: what makes a step: log_time (messages logged at one time) or "
-          "header_stamp (consecutive messages with one header stamp; unstamped ones join the step before) -- "
-          "for bags recorded on wall time from a sim-time graph"),
-    Param("publish_clock", True, "publish /clock from the bag's log times when the bag has no /clock"),
-    Param("clock_rate_hz", 100.0,
-          "free-running: synthesised /clock messages per second of bag time; 0 = every new time"),
-    Param("queue_depth", 1000, "keep-last depth of the replay publishers (latched topics keep their own)"),
-    Param("wait_for_subscribers", False,
-          "before playing, wait until every replayed topic (and /clock) has a subscriber"),
-    Param("start_timeout_s", 10.0, "longest wait for subscribers and for the lockstep publisher (s)"),
-    Param("ack_timeout_s", 5.0, "at the end, longest wait for reliable subscribers to acknowledge everything (s)"),
-    Param("start_delay_s", 0.0, "extra delay before the first message, after the waits (s)"),
-)
+@dataclass(frozen=True)
+class Params:  # their ranges are checked by PlaybackConfig.from_params (ROS-free)
+    bag: str = param("", "bag directory to play (the BAG argument sets it too)")
+    rate: float = param(1.0, "free-running rate: 1.0 = recorded timing, 2.0 = twice as fast, 0 = as fast as possible")
+    topics: list[str] = param([], "regexes (matched against the whole topic name) of topics to play; empty = all")
+    lockstep: bool = param(False, "publish one recorded time step, then wait for a message on lockstep_topic")
+    lockstep_topic: str = param(T.POSE_TARGET, "lockstep: a message here releases the next step; never replayed")
+    lockstep_type: str = param("", "lockstep: type of lockstep_topic when neither the bag nor the contract knows it")
+    lockstep_timeout_s: float = param(1.0, "lockstep: publish the next step anyway after this long (s)")
+    step_by: str = param("log_time", "lockstep: what makes a step: log_time (messages logged at one time) or "
+                         "header_stamp (consecutive messages with one header stamp; unstamped ones join the step "
+                         "before) -- for bags recorded on wall time from a sim-time graph")
+    publish_clock: bool = param(True, "publish /clock from the bag's log times when the bag has no /clock")
+    clock_rate_hz: float = param(100.0, "free-running: synthesised /clock messages per second of bag time; 0 = "
+                                 "every new time")
+    queue_depth: int = param(1000, "keep-last depth of the replay publishers (latched topics keep their own)")
+    wait_for_subscribers: bool = param(False, "before playing, wait until every replayed topic (and /clock) has a "
+                                       "subscriber")
+    start_timeout_s: float = param(10.0, "longest wait for subscribers and for the lockstep publisher (s)")
+    ack_timeout_s: float = param(5.0, "at the end, longest wait for reliable subscribers to acknowledge everything (s)")
+    start_delay_s: float = param(0.0, "extra delay before the first message, after the waits (s)")
+
+
+PARAMS = params_of(Params)
 
 DESCRIPTION = """\
 Node "player": replay a rosbag2 bag (raw CDR, no decode) onto its topics, free-running at a
@@ -108,9 +112,9 @@ class Player(Node):
 
     def __init__(self, bag: str | Path | None = None) -> None:
         super().__init__("player")
-        p = declare_params(self, PARAMS)
+        p = read_params(self, Params)
         try:
-            config = PlaybackConfig.from_params(p, bag)
+            config = PlaybackConfig.from_params(asdict(p), bag)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self.exit_code: int | None = None
@@ -122,12 +126,12 @@ class Player(Node):
                                         warn=self.get_logger().warning)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
-        clock = p["publish_clock"] and T.CLOCK not in bag_types  # a bag with /clock replays its own
-        self._out = ReplayPublishers(self, chosen, p["queue_depth"], clock=clock)
-        self._wait_for_subscribers = bool(p["wait_for_subscribers"])
+        clock = p.publish_clock and T.CLOCK not in bag_types  # a bag with /clock replays its own
+        self._out = ReplayPublishers(self, chosen, p.queue_depth, clock=clock)
+        self._wait_for_subscribers = bool(p.wait_for_subscribers)
         self._ack_sub = None
         if config.lockstep:
-            self._ack_sub = ack_subscription(self, config.lockstep_topic, bag_types, p["lockstep_type"], self._on_ack)
+            self._ack_sub = ack_subscription(self, config.lockstep_topic, bag_types, p.lockstep_type, self._on_ack)
         self._play = Playback(
             self._reader, list(chosen.values()), config, publish=self._out.publish,
             publish_clock=self._out.publish_clock if self._out.clock is not None else None,

@@ -24,6 +24,7 @@ import json
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from typing import Any, cast
 
 from rclpy.clock import Clock, ClockType, ROSClock
@@ -32,7 +33,7 @@ from std_msgs.msg import String
 
 from msgs_py.qos import COMMAND_QOS
 from msgs_py.topics import ALL_TOPICS
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.recording import LogTimeClock, TopicRecorder, drain_queues
 from skillgraph.bags.recording import (
     DEFAULT_EXCLUDE,
@@ -47,22 +48,27 @@ from skillgraph.bags.trust import PUBLISHERS_KEY
 
 __all__ = ["DEFAULT_EXCLUDE", "LOG_TIME_KEY", "PARAMS", "STATS_TOPIC", "SplitBagWriter", "main"]
 
-PARAMS = (
-    Param("output", "", "bag directory to create; empty = recordings/rosbag2_<date-time> under the working directory"),
-    Param("overwrite", False, "replace an existing bag at output (never deletes a non-bag directory)"),
-    Param("include", [], "regexes (matched against the whole topic name) of topics to record; empty = all"),
-    Param("exclude", list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include"),
-    Param("max_bag_size_mb", 0.0,
-          "start a new .mcap file when the current one reaches this many MB (1e6 B); 0 = never"),
-    Param("max_duration_s", 0.0, "start a new .mcap file when the current one spans this many seconds; 0 = never"),
-    Param("chunk_size_kb", 768, f"MCAP chunk size in KiB (at most {MAX_CHUNK_TARGET_BYTES // 1024}); a SIGKILL "
-                                "loses at most the chunk in progress"),
-    Param("flush_period_s", 1.0, "finish the chunk in progress at least this often (s); bounds the loss on SIGKILL"),
-    Param("compress", False, "zstd-compress the MCAP chunks"),
-    Param("discovery_period_s", 0.5, "how often to look for new topics and publishers (s)"),
-    Param("queue_depth", 1000, "keep-last depth of each recording subscription"),
-    Param("stats_period_s", 1.0, f"period of the JSON statistics on {STATS_TOPIC} (s); 0 = never"),
-)
+@dataclass(frozen=True)
+class Params:  # their ranges are checked by RecorderConfig.from_params (ROS-free)
+    output: str = param("", "bag directory to create; empty = recordings/rosbag2_<date-time> under the working "
+                            "directory")
+    overwrite: bool = param(False, "replace an existing bag at output (never deletes a non-bag directory)")
+    include: list[str] = param([], "regexes (matched against the whole topic name) of topics to record; empty = all")
+    exclude: list[str] = param(list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include")
+    max_bag_size_mb: float = param(0.0, "start a new .mcap file when the current one reaches this many MB (1e6 B); "
+                                   "0 = never")
+    max_duration_s: float = param(0.0, "start a new .mcap file when the current one spans this many seconds; 0 = never")
+    chunk_size_kb: int = param(768, f"MCAP chunk size in KiB (at most {MAX_CHUNK_TARGET_BYTES // 1024}); a SIGKILL "
+                               "loses at most the chunk in progress")
+    flush_period_s: float = param(1.0, "finish the chunk in progress at least this often (s); bounds the loss on "
+                                  "SIGKILL")
+    compress: bool = param(False, "zstd-compress the MCAP chunks")
+    discovery_period_s: float = param(0.5, "how often to look for new topics and publishers (s)")
+    queue_depth: int = param(1000, "keep-last depth of each recording subscription")
+    stats_period_s: float = param(1.0, f"period of the JSON statistics on {STATS_TOPIC} (s); 0 = never")
+
+
+PARAMS = params_of(Params)
 
 DESCRIPTION = """\
 Node "recorder": record every topic of the graph (discovered, filtered by include and
@@ -81,22 +87,22 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        p = declare_params(self, PARAMS)
+        p = read_params(self, Params)
         try:
-            config = RecorderConfig.from_params(p)
+            config = RecorderConfig.from_params(asdict(p))
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self._table = RecordingTable(config.include, config.exclude)
-        self._bag = SplitBagWriter(config.output, max_file_bytes=config.max_file_bytes, compress=p["compress"],
+        self._bag = SplitBagWriter(config.output, max_file_bytes=config.max_file_bytes, compress=p.compress,
                                    max_file_duration_ns=config.max_file_duration_ns, chunk_bytes=config.chunk_bytes,
-                                   overwrite=p["overwrite"]).open()
+                                   overwrite=p.overwrite).open()
         try:
             self._setup(p, config.queue_depth)
         except BaseException:
             self._bag.close()  # a node that failed to start still leaves a valid (empty) bag
             raise
 
-    def _setup(self, p: dict[str, Any], depth: int) -> None:
+    def _setup(self, p: Params, depth: int) -> None:
         self._bag.set_metadata("recorded_by", LIBRARY)
         self._bag.set_metadata("recording_started_wall", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         # A Node's clock is a ROSClock (rclpy annotates get_clock() as the base Clock).
@@ -109,11 +115,11 @@ class Recorder(Node):
         # Periodic work runs on the steady clock: under sim time a paused sim must not
         # stop discovery, flushing or statistics.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(p["discovery_period_s"], self._topics.discover, clock=steady)
-        if p["flush_period_s"] > 0:
-            self.create_timer(p["flush_period_s"], self._bag.flush, clock=steady)
-        if p["stats_period_s"] > 0:
-            self.create_timer(p["stats_period_s"], self._publish_stats, clock=steady)
+        self.create_timer(p.discovery_period_s, self._topics.discover, clock=steady)
+        if p.flush_period_s > 0:
+            self.create_timer(p.flush_period_s, self._bag.flush, clock=steady)
+        if p.stats_period_s > 0:
+            self.create_timer(p.stats_period_s, self._publish_stats, clock=steady)
         self.get_logger().info(f"recording into {self._bag.path}")
         self._topics.discover()
 

@@ -21,6 +21,7 @@ epsilon / 8 published with it, so its bags are demonstrations SAC-Q can learn fr
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,7 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from policies import SAC_Q_AGENT
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
@@ -40,17 +41,21 @@ from skillgraph.wire.intentions import intention_index
 if TYPE_CHECKING:
     from skillgraph.sacq.agent import SACQAgent
 
-PARAMS = (
-    Param("policy", "sac-q", "sac-q (the agent in checkpoint) or expert (the scripted expert, epsilon-soft)"),
-    Param("epsilon", 0.2, "policy:=expert: probability of a uniform action instead of the expert's (0..1)"),
-    Param("scene", "stack", "the scene (stack or assembly): its expert, observation size and intentions"),
-    Param("order", "", "policy:=expert, scene:=assembly: forward, reverse or spacers-first (default forward)"),
-    Param("checkpoint", "",
-          "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped policies/sac_q/agent)"),
-    Param("xi", 40, "steps between scheduling decisions (the scheduler's xi)"),
-    Param("greedy", False, "take the most probable action instead of sampling"),
-    Param("seed", 0, "seed of the action sampling"),
-)
+@dataclass(frozen=True)
+class Params:
+    policy: str = param("sac-q", "sac-q (the agent in checkpoint) or expert (the scripted expert, epsilon-soft)",
+                        one_of=("sac-q", "expert"))
+    epsilon: float = param(0.2, "policy:=expert: probability of a uniform action instead of the expert's (0..1)")
+    scene: str = param("stack", "the scene (stack or assembly): its expert, observation size and intentions")
+    order: str = param("", "policy:=expert, scene:=assembly: forward, reverse or spacers-first (default forward)")
+    checkpoint: str = param("", "SAC-Q agent folder, skillgraph-train sac-q output's agent/ (default: the shipped "
+                                "policies/sac_q/agent)")
+    xi: int = param(40, "steps between scheduling decisions (the scheduler's xi)", at_least=1)
+    greedy: bool = param(False, "take the most probable action instead of sampling")
+    seed: int = param(0, "seed of the action sampling")
+
+
+PARAMS = params_of(Params)
 
 
 class _ExpertPolicy:
@@ -74,39 +79,34 @@ class _ExpertPolicy:
 class SACQActor(Node):
     def __init__(self) -> None:
         super().__init__("sacq_actor")
-        p = declare_params(self, PARAMS)
-        if p["xi"] < 1:
-            raise ParameterError("parameter 'xi' must be >= 1")
-        self.p = p
+        self.p = p = read_params(self, Params)
         try:
-            scene = sacq_scene(p["scene"])
+            scene = sacq_scene(p.scene)
         except SkillgraphError as exc:
             raise ParameterError(f"parameter 'scene': {exc}") from exc
         self.agent: _ExpertPolicy | SACQAgent
-        if p["policy"] == "expert":
-            if not 0.0 <= p["epsilon"] <= 1.0:
-                raise ParameterError(f"parameter 'epsilon' must be in [0, 1], got {p['epsilon']}")
+        if p.policy == "expert":
+            if not 0.0 <= p.epsilon <= 1.0:
+                raise ParameterError(f"parameter 'epsilon' must be in [0, 1], got {p.epsilon}")
             try:
-                self.agent = _ExpertPolicy(p["scene"], p["epsilon"], p["order"])
+                self.agent = _ExpertPolicy(p.scene, p.epsilon, p.order)
             except (SkillgraphError, ValueError) as exc:
                 raise ParameterError(f"parameter 'order': {exc}") from exc
-        elif p["policy"] == "sac-q":
+        else:  # sac-q (Params.policy is one of the two)
             import torch
 
             from skillgraph.sacq.agent import SACQAgent
 
             torch.set_num_threads(1)
             try:
-                self.agent = SACQAgent.load(p["checkpoint"] or SAC_Q_AGENT)
+                self.agent = SACQAgent.load(p.checkpoint or SAC_Q_AGENT)
             except (SkillgraphError, OSError) as exc:
                 raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
             if tuple(self.agent.cfg.intentions) != scene.intentions():
                 raise ParameterError(f"parameter 'checkpoint': the agent was trained with the intentions "
-                                     f"{','.join(self.agent.cfg.intentions)}, not the {p['scene']} scene's")
-        else:
-            raise ParameterError(f"parameter 'policy' must be sac-q or expert, got {p['policy']!r}")
+                                     f"{','.join(self.agent.cfg.intentions)}, not the {p.scene} scene's")
         self.intention_names = tuple(self.agent.cfg.intentions)
-        self.rng = make_rng(p["seed"], "parameter 'seed'")
+        self.rng = make_rng(p.seed, "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
         self.pending: dict[tuple[int, int], tuple[np.ndarray, int | None]] = {}  # (observation, stamp)
         self.answered: set[tuple[int, int]] = set()
@@ -118,11 +118,11 @@ class SACQActor(Node):
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
                                  qos.reader_qos(T.SACQ_INTENTION))
         self.sources = SourceWatch(self, (T.SACQ_OBSERVATION, T.SACQ_INTENTION), self.counters)
-        if p["policy"] == "expert":
-            self.get_logger().info(f"scripted expert, epsilon-soft with epsilon {p['epsilon']:g}")
+        if p.policy == "expert":
+            self.get_logger().info(f"scripted expert, epsilon-soft with epsilon {p.epsilon:g}")
         else:
-            self.get_logger().info(f"SAC-Q policy {p['checkpoint']} ({self.agent.cfg.method}), "
-                                   f"{'greedy' if p['greedy'] else 'sampled'} actions")
+            self.get_logger().info(f"SAC-Q policy {p.checkpoint} ({self.agent.cfg.method}), "
+                                   f"{'greedy' if p.greedy else 'sampled'} actions")
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
         try:
@@ -155,13 +155,13 @@ class SACQActor(Node):
     def _act(self) -> None:
         for key in sorted(self.pending):
             ep, step = key
-            slot = (ep, step - step % self.p["xi"])
+            slot = (ep, step - step % self.p.xi)
             if slot not in self.intentions:
                 break  # wait for the scheduler's choice of this segment
             obs, stamp = self.pending.pop(key)
             intention = self.intentions[slot]
             try:
-                action, prob = self.agent.act(obs, intention, self.rng, greedy=self.p["greedy"])
+                action, prob = self.agent.act(obs, intention, self.rng, greedy=self.p.greedy)
                 self._last_action = action
             except SkillgraphError as exc:
                 self.counters["policy_errors"] += 1

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.node import Node
@@ -34,15 +35,7 @@ from std_msgs.msg import Float64MultiArray
 from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import StartupGate
-from ros_nodes.runtime.node_main import (
-    Param,
-    ParameterError,
-    declare_params,
-    finish_run,
-    parse_cli,
-    run_node,
-    steady_timer,
-)
+from ros_nodes.runtime.node_main import finish_run, param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
@@ -53,19 +46,23 @@ __all__ = ["AssemblyBridge", "SacqBridge", "format_result", "main", "main_assemb
 
 ACTION_DT_NS = round(1e9 / 15)  # SUBSTEPS_PER_ACTION (16) physics steps at 240 Hz
 
-PARAMS = (
-    Param("seed", 0, "episode E starts from seed + E"),
-    Param("episodes", 10, "episodes to run before exiting"),
-    Param("max_steps", 0, "actions per episode (truncated there); 0 = the scene's (stack 120, assembly 300)"),
-    Param("wait_for_subscribers", 2, "publish nothing until /sacq/observation has this many subscribers "
-          "(scheduler, actor, + recorder)"),
-    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every /sacq topic"),
-    Param("action_timeout_s", 5.0, "republish the observation when no action came for this long"),
-    Param("result_path", "", "also write the result JSON to this file"),
-    Param("linger_s", 0.5, "seconds to stay up after the last episode"),
-    Param("static_every", 0, "publish the static camera (/static_camera/image_raw) every N actions, for videos "
-          "of a run; 0 = never (rendering costs more than a step)"),
-)
+@dataclass(frozen=True)
+class Params:
+    seed: int = param(0, "episode E starts from seed + E")
+    episodes: int = param(10, "episodes to run before exiting", at_least=1)
+    max_steps: int = param(0, "actions per episode (truncated there); 0 = the scene's (stack 120, assembly 300)",
+                           at_least=0)
+    wait_for_subscribers: int = param(2, "publish nothing until /sacq/observation has this many subscribers "
+                                      "(scheduler, actor, + recorder)")
+    wait_for_recorder: bool = param(False, "also wait until the recorder subscribes to every /sacq topic")
+    action_timeout_s: float = param(5.0, "republish the observation when no action came for this long")
+    result_path: str = param("", "also write the result JSON to this file")
+    linger_s: float = param(0.5, "seconds to stay up after the last episode")
+    static_every: int = param(0, "publish the static camera (/static_camera/image_raw) every N actions, for "
+                              "videos of a run; 0 = never (rendering costs more than a step)", at_least=0)
+
+
+PARAMS = params_of(Params)
 
 
 class SacqBridge(Node):
@@ -75,14 +72,9 @@ class SacqBridge(Node):
 
     def __init__(self) -> None:
         super().__init__(f"{self.scene_name}_bridge")
-        p = declare_params(self, PARAMS)
-        if p["episodes"] < 1 or p["max_steps"] < 0:
-            raise ParameterError("parameter 'episodes' must be >= 1 and 'max_steps' >= 0")
-        if p["static_every"] < 0:
-            raise ParameterError("parameter 'static_every' must be >= 0")
-        self.p = p
+        self.p = p = read_params(self, Params)
         self.scene = sacq_scene(self.scene_name)
-        self.env = self.scene.make_env(max_steps=p["max_steps"] or None)
+        self.env = self.scene.make_env(max_steps=p.max_steps or None)
         self.intentions = tuple(self.env.intentions)
         self.pub_obs = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_OBSERVATION),
                                              qos.qos_for(T.SACQ_OBSERVATION))
@@ -90,18 +82,18 @@ class SacqBridge(Node):
         # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
         self.pub_static = (self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
-                           if p["static_every"] else None)
+                           if p.static_every else None)
         self.sim_time_ns = 0
         self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action,
                                  qos.reader_qos(T.SACQ_ACTION))
-        self.episodes = SacqEpisodes(self.scene_name, self.scene.noun, self.intentions, p["seed"], p["episodes"])
+        self.episodes = SacqEpisodes(self.scene_name, self.scene.noun, self.intentions, p.seed, p.episodes)
         self.counters = self.episodes.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self.sources = SourceWatch(self, (T.SACQ_ACTION,), self.counters)
         # Every /sacq topic, the actor's and scheduler's too: a bag without the first actions
         # would lose whole episodes for a learner (their behaviour probabilities).
         wanted = T.SACQ_TOPICS + ((T.STATIC_IMAGE,) if self.pub_static is not None else ())
-        self._gate = StartupGate(self, self.pub_obs, T.SACQ_OBSERVATION, p["wait_for_subscribers"],
-                                 recorder_topics=wanted if p["wait_for_recorder"] else None,
+        self._gate = StartupGate(self, self.pub_obs, T.SACQ_OBSERVATION, p.wait_for_subscribers,
+                                 recorder_topics=wanted if p.wait_for_recorder else None,
                                  recorder_what="every /sacq topic")
         self._obs: np.ndarray | None = None
         self._done = False
@@ -115,12 +107,12 @@ class SacqBridge(Node):
             return
         if not self._gate.opened:
             if self._gate.ready():
-                self.get_logger().info(f"starting {self.p['episodes']} {self.scene_name} episodes of "
+                self.get_logger().info(f"starting {self.p.episodes} {self.scene_name} episodes of "
                                        f"{self.env.max_steps} steps")
                 self._reset()
             return
         waited = time.monotonic() - self._last_publish
-        if waited > self.p["action_timeout_s"]:
+        if waited > self.p.action_timeout_s:
             self.episodes.republished()
             self.get_logger().warning(f"no action for episode {self.episodes.episode} step {self.episodes.step} in "
                                       f"{waited:.1f} s: observation published again")
@@ -133,7 +125,7 @@ class SacqBridge(Node):
 
     def _publish_obs(self) -> None:
         self.pub_clock.publish(cdr.clock_cdr(self.sim_time_ns))
-        if self.pub_static is not None and self.episodes.step % self.p["static_every"] == 0:
+        if self.pub_static is not None and self.episodes.step % self.p.static_every == 0:
             self.pub_static.publish(convert.image_to_msg(self.env.world.static_image(), self.sim_time_ns,
                                                          "static_camera"))
         assert self._obs is not None  # published from the first reset on
@@ -174,7 +166,7 @@ class SacqBridge(Node):
             return
         self._done = True
         result = ep.result()
-        finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
+        finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
 
     def destroy_node(self) -> bool:
         self.get_logger().info(f"{self.scene_name}_bridge stopping: {self.counters}")

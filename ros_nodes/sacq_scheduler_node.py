@@ -13,6 +13,7 @@ generator seeded with ``seed``, so a lockstep run repeats exactly.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node
+from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
@@ -31,43 +32,42 @@ from skillgraph.seeding import make_rng
 if TYPE_CHECKING:
     from skillgraph.sacq.scheduler import Scheduler
 
-PARAMS = (
-    Param("mode", "main", "main (always the main task), checkpoint (the trained Boltzmann scheduler) or uniform"),
-    Param("scene", "stack", "the scene (stack or assembly): its intentions and main task"),
-    Param("checkpoint", "", "SAC-Q agent folder whose scheduler.json mode:=checkpoint uses"),
-    Param("xi", 40, "steps between scheduling decisions"),
-    Param("seed", 0, "seed of the scheduler's choices"),
-)
+@dataclass(frozen=True)
+class Params:
+    mode: str = param("main", "main (always the main task), checkpoint (the trained Boltzmann scheduler) or uniform",
+                      one_of=("main", "checkpoint", "uniform"))
+    scene: str = param("stack", "the scene (stack or assembly): its intentions and main task")
+    checkpoint: str = param("", "SAC-Q agent folder whose scheduler.json mode:=checkpoint uses")
+    xi: int = param(40, "steps between scheduling decisions", at_least=1)
+    seed: int = param(0, "seed of the scheduler's choices")
+
+
+PARAMS = params_of(Params)
 
 
 class SACQScheduler(Node):
     def __init__(self) -> None:
         super().__init__("sacq_scheduler")
-        p = declare_params(self, PARAMS)
-        if p["xi"] < 1:
-            raise ParameterError("parameter 'xi' must be >= 1")
-        self.p = p
+        self.p = p = read_params(self, Params)
         self.scheduler: Scheduler | None = None  # mode:=checkpoint's
         try:
-            self.intentions = sacq_scene(p["scene"]).intentions()
+            self.intentions = sacq_scene(p.scene).intentions()
         except SkillgraphError as exc:
             raise ParameterError(f"parameter 'scene': {exc}") from exc
         self.main_index = len(self.intentions) - 1  # every scene lists its main task last
-        if p["mode"] == "checkpoint":
+        if p.mode == "checkpoint":
             from skillgraph.jsonfile import read_json
             from skillgraph.sacq.scheduler import scheduler_from_state
 
-            f = Path(p["checkpoint"]) / "scheduler.json"
+            f = Path(p.checkpoint) / "scheduler.json"
             try:
                 self.scheduler = scheduler_from_state(read_json(f, "SAC-Q scheduler", ParameterError))
             except (OSError, ValueError, KeyError) as exc:
                 raise ParameterError(f"parameter 'checkpoint': cannot read the scheduler {f}: {exc}") from exc
             if self.scheduler.intentions != self.intentions:
                 raise ParameterError(f"parameter 'checkpoint': {f} schedules other intentions than the "
-                                     f"{p['scene']} scene's")
-        elif p["mode"] not in ("main", "uniform"):
-            raise ParameterError(f"parameter 'mode' must be main, checkpoint or uniform, got {p['mode']!r}")
-        self.rng = make_rng(p["seed"], "parameter 'seed'")
+                                     f"{p.scene} scene's")
+        self.rng = make_rng(p.seed, "parameter 'seed'")
         self.history: dict[int, list[int]] = {}
         self.decided: set[tuple[int, int]] = set()
         self.counters = {"decisions": 0, "malformed": 0}
@@ -78,11 +78,11 @@ class SACQScheduler(Node):
 
     def _probabilities(self, history: list[int]) -> np.ndarray:
         k = len(self.intentions)
-        if self.p["mode"] == "main":
+        if self.p.mode == "main":
             probs = np.zeros(k)
             probs[self.main_index] = 1.0
             return probs
-        if self.p["mode"] == "uniform":
+        if self.p.mode == "uniform":
             return np.full(k, 1.0 / k)
         assert self.scheduler is not None  # mode checkpoint: loaded by __init__
         return self.scheduler.probabilities(history)
@@ -95,7 +95,7 @@ class SACQScheduler(Node):
             self.get_logger().warning(f"malformed observation ignored: {exc}")
             return
         ep, step = values["episode"], values["step"]
-        if step % self.p["xi"] or (ep, step) in self.decided:
+        if step % self.p.xi or (ep, step) in self.decided:
             return  # not a scheduling point, or a republished observation already decided
         history = self.history.setdefault(ep, [])
         probs = self._probabilities(history)

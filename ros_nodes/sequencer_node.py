@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -35,11 +35,12 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
 from ros_nodes.runtime.node_main import (
-    Param,
     ParameterError,
-    declare_params,
     finish_run,
+    param,
+    params_of,
     parse_cli,
+    read_params,
     run_node,
     steady_timer,
 )
@@ -51,40 +52,42 @@ from skillgraph.skill_ids import parse_task
 from skillgraph.task_machine import TaskStep
 from skillgraph.wire.faults import RejectLog
 
-PARAMS = (
-    Param("task", "ABCD", "the skills to run in order, e.g. ABCD or AB'C"),
-    Param("max_steps", SKILL_STEP_LIMIT, "control steps a skill may take before it counts as failed"),
-    Param("stop_on_failure", True, "end the task at the first failed skill (the paper's metric)"),
-    Param("result_path", "", "also write the result JSON to this file"),
-    Param("linger_s", 0.5, "seconds to keep publishing after the end so the result reaches everyone"),
-    Param("expected_subscribers", 1, "wait until /sequencer/progress has this many subscribers before the "
-          "first step (executor, + refiner, + recorder), so nobody misses the start"),
-    Param("recorder_include", [], "the recorder's include regexes: wait only for those topics (empty: all)"),
-    Param("expected_nodes", [], "also wait until each of these nodes subscribes to /sequencer/progress (the "
-          "launcher names them: a count alone is filled by any viewer)"),
-    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every contract topic "
-          "that has a publisher"),
-    Param("start_timeout_s", 30.0, "start anyway after this long without them (logged)"),
-)
+
+@dataclass(frozen=True)
+class Params:
+    task: str = param("ABCD", "the skills to run in order, e.g. ABCD or AB'C")
+    max_steps: int = param(SKILL_STEP_LIMIT, "control steps a skill may take before it counts as failed",
+                           at_least=1)
+    stop_on_failure: bool = param(True, "end the task at the first failed skill (the paper's metric)")
+    result_path: str = param("", "also write the result JSON to this file")
+    linger_s: float = param(0.5, "seconds to keep publishing after the end so the result reaches everyone")
+    expected_subscribers: int = param(1, "wait until /sequencer/progress has this many subscribers before the "
+                                      "first step (executor, + refiner, + recorder), so nobody misses the start")
+    recorder_include: list[str] = param([], "the recorder's include regexes: wait only for those topics (empty: all)")
+    expected_nodes: list[str] = param([], "also wait until each of these nodes subscribes to /sequencer/progress "
+                                      "(the launcher names them: a count alone is filled by any viewer)")
+    wait_for_recorder: bool = param(False, "also wait until the recorder subscribes to every contract topic "
+                                    "that has a publisher")
+    start_timeout_s: float = param(30.0, "start anyway after this long without them (logged)")
+
+
+PARAMS = params_of(Params)
 
 
 class Sequencer(Node):
     def __init__(self) -> None:
         super().__init__("sequencer")
-        p = declare_params(self, PARAMS)
+        self.p = p = read_params(self, Params)
         try:
-            self.task = parse_task(p["task"])
+            self.task = parse_task(p.task)
         except SkillgraphError as exc:
             raise ParameterError(f"parameter 'task': {exc}") from exc
-        if p["max_steps"] < 1:
-            raise ParameterError("parameter 'max_steps' must be >= 1")
-        self.p = p
-        self.task_str = p["task"]
+        self.task_str = p.task
         self.exit_code: int | None = None
         self._active_published: str | None = None
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
-        self.judge = SceneJudge(self.task, p["max_steps"], p["stop_on_failure"], self.counters, self.rejects,
+        self.judge = SceneJudge(self.task, p.max_steps, p.stop_on_failure, self.counters, self.rejects,
                                 self._judge)
         self.judge.started = False  # states are kept until every expected node listens
         self.machine = self.judge.machine
@@ -101,24 +104,24 @@ class Sequencer(Node):
         self._started = False
         self._waiting_since = time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
-        self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p['max_steps']} steps per skill; "
-                               f"waiting for {p['expected_subscribers']} subscriber(s) of the progress")
+        self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p.max_steps} steps per skill; "
+                               f"waiting for {p.expected_subscribers} subscriber(s) of the progress")
 
     def _check_start(self) -> None:
         """Hold the first step until every expected node listens (then a short settle)."""
         have = self.pub_progress.get_subscription_count()
         waited = time.monotonic() - self._waiting_since
-        recorder_ok = not self.p["wait_for_recorder"] or recorder_listens(self, include=self.p["recorder_include"])
-        named_ok = nodes_listen(self, T.SEQUENCER_PROGRESS, self.p["expected_nodes"])
-        if have >= self.p["expected_subscribers"] and recorder_ok and named_ok:
+        recorder_ok = not self.p.wait_for_recorder or recorder_listens(self, include=self.p.recorder_include)
+        named_ok = nodes_listen(self, T.SEQUENCER_PROGRESS, self.p.expected_nodes)
+        if have >= self.p.expected_subscribers and recorder_ok and named_ok:
             if not hasattr(self, "_ready_at"):
                 self._ready_at = waited
             if waited - self._ready_at < 0.5:  # let a recorder finish subscribing to the rest
                 return
-        elif waited < self.p["start_timeout_s"]:
+        elif waited < self.p.start_timeout_s:
             return
         else:
-            self.get_logger().warning(f"only {have} of {self.p['expected_subscribers']} progress subscribers after "
+            self.get_logger().warning(f"only {have} of {self.p.expected_subscribers} progress subscribers after "
                                       f"{waited:.1f} s; starting anyway")
         self._started = True
         self._start_timer.cancel()
@@ -141,10 +144,10 @@ class Sequencer(Node):
     def _end(self) -> None:
         result = {"task": self.task_str, "skills": [asdict(r) for r in self.machine.results],
                   "completed": self.machine.completed,
-                  "max_steps": self.p["max_steps"], "stop_on_failure": self.p["stop_on_failure"]}
+                  "max_steps": self.p.max_steps, "stop_on_failure": self.p.stop_on_failure}
         text = json.dumps(result)
         self.pub_result.publish(convert.string_to_msg(text))
-        finish_run(self, result, self.p["result_path"], format_result(result), self.p["linger_s"])
+        finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
 
     def _publish(self, stamp: int, now: TaskStep) -> None:
         prog = skill_msgs.progress_of(stamp, now)

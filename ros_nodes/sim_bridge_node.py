@@ -29,6 +29,7 @@ Every fault ends up in the node's fault report, which the launcher sums (``skill
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -40,7 +41,7 @@ from std_msgs.msg import Float64, String
 from msgs_py import cdr, convert, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import StartupGate
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
+from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.description import panda_urdf
@@ -56,23 +57,29 @@ from skillgraph.skill_ids import parse_task
 from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.topics import BASE_FRAME
 
-PARAMS = (
-    Param("task", "", "task whose skills' preconditions the scene starts in (e.g. ABCD); empty: random scene"),
-    Param("seed", 0, "seed of the start pose and scene (same seed + task = same start as skillgraph-eval)"),
-    Param("mode", "lockstep", "lockstep (step when the command for the step arrived) or free (timer)"),
-    Param("real_time_factor", 1.0, "free mode: control steps at this multiple of 30 Hz"),
-    Param("lockstep_timeout_s", 10.0, "lockstep: wall seconds to wait for a step's command before holding the "
-          "last target (a safety net for a dead executor: any timeout makes the run depend on timing)"),
-    Param("image_every", 16, "publish the gripper camera every N control steps (0 = never)"),
-    Param("static_every", 30, "publish the static camera every N control steps (0 = never)"),
-    Param("gui", False, "open the PyBullet GUI (needs a display)"),
-    Param("wait_for_subscribers", 0, "publish nothing until /ee_pose has this many subscribers (executor, "
-          "refiner, recorder), so a recorder sees the very first state; 0 = start at once"),
-    Param("wait_for_recorder", False, "also wait until the recorder subscribes to every topic this node publishes"),
-    Param("recorder_include", [], "the recorder's include regexes: wait only for those topics (empty: all)"),
-    Param("wait_for_nodes", [], "publish nothing until each of these nodes subscribes to /ee_pose (the launcher "
-          "names the graph's nodes: a count would be filled by any viewer)"),
-)
+
+@dataclass(frozen=True)
+class Params:
+    task: str = param("", "task whose skills' preconditions the scene starts in (e.g. ABCD); empty: random scene")
+    seed: int = param(0, "seed of the start pose and scene (same seed + task = same start as skillgraph-eval)")
+    mode: str = param("lockstep", "lockstep (step when the command for the step arrived) or free (timer)",
+                      one_of=("lockstep", "free"))
+    real_time_factor: float = param(1.0, "free mode: control steps at this multiple of 30 Hz", above=0)
+    lockstep_timeout_s: float = param(10.0, "lockstep: wall seconds to wait for a step's command before holding "
+                                      "the last target (a safety net for a dead executor: any timeout makes the "
+                                      "run depend on timing)", above=0)
+    image_every: int = param(16, "publish the gripper camera every N control steps (0 = never)", at_least=0)
+    static_every: int = param(30, "publish the static camera every N control steps (0 = never)", at_least=0)
+    gui: bool = param(False, "open the PyBullet GUI (needs a display)")
+    wait_for_subscribers: int = param(0, "publish nothing until /ee_pose has this many subscribers (executor, "
+                                      "refiner, recorder), so a recorder sees the very first state; 0 = start at once")
+    wait_for_recorder: bool = param(False, "also wait until the recorder subscribes to every topic this node publishes")
+    recorder_include: list[str] = param([], "the recorder's include regexes: wait only for those topics (empty: all)")
+    wait_for_nodes: list[str] = param([], "publish nothing until each of these nodes subscribes to /ee_pose (the "
+                                      "launcher names the graph's nodes: a count would be filled by any viewer)")
+
+
+PARAMS = params_of(Params)
 # What it publishes, in this order (the recorder wait's topics too); the description is latched, once.
 PUBLISHED = {T.CLOCK: Clock, T.JOINT_STATES: JointState, T.EE_POSE: PoseStamped, T.SCENE_JOINTS: JointState,
              T.SCENE_LIGHTS: JointState, T.GRIPPER_IMAGE: Image, T.STATIC_IMAGE: Image, T.ROBOT_DESCRIPTION: String}
@@ -81,24 +88,17 @@ PUBLISHED = {T.CLOCK: Clock, T.JOINT_STATES: JointState, T.EE_POSE: PoseStamped,
 class SimBridge(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        p = declare_params(self, PARAMS)
-        if p["mode"] not in ("lockstep", "free"):
-            raise ParameterError(f"parameter 'mode' must be 'lockstep' or 'free', got {p['mode']!r}")
-        if p["real_time_factor"] <= 0 or p["lockstep_timeout_s"] <= 0:
-            raise ParameterError("parameters 'real_time_factor' and 'lockstep_timeout_s' must be > 0")
-        if p["image_every"] < 0 or p["static_every"] < 0:
-            raise ParameterError("parameters 'image_every' and 'static_every' must be >= 0")
-        self.p = p
-        seed = check_seed(p["seed"], "parameter 'seed'")
-        self.world = TabletopWorld(gui=p["gui"])
-        if p["task"]:
-            reset_for(self.world, parse_task(p["task"]), seed)
+        self.p = p = read_params(self, Params)
+        seed = check_seed(p.seed, "parameter 'seed'")
+        self.world = TabletopWorld(gui=p.gui)
+        if p.task:
+            reset_for(self.world, parse_task(p.task), seed)
         else:
             rng = make_rng(seed)
             self.world.reset(*SSP_REGION.sample(rng), scene=random_scene(rng))
         self.rejects = RejectLog(self.get_logger().warning)
-        self.stepper = SimStepper(self.world, self.world.ee_pose(), self.rejects, free=p["mode"] == "free",
-                                  timeout_s=p["lockstep_timeout_s"], log=self.get_logger().warning)
+        self.stepper = SimStepper(self.world, self.world.ee_pose(), self.rejects, free=p.mode == "free",
+                                  timeout_s=p.lockstep_timeout_s, log=self.get_logger().warning)
         self.counters = self.stepper.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self.pubs = CountingPublishers(self, PUBLISHED)  # per topic, logged at shutdown (drop accounting)
         # Latched, once: with /joint_states what RViz/Foxglove (via robot_state_publisher) draw.
@@ -111,15 +111,15 @@ class SimBridge(Node):
         self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target,
                                  qos.reader_qos(T.POSE_TARGET), raw=True)
         self.sources = SourceWatch(self, (T.POSE_TARGET, T.GRIPPER_COMMAND), self.counters)
-        waits = p["wait_for_subscribers"] > 0 or p["wait_for_recorder"] or bool(p["wait_for_nodes"])  # else at once
-        self.gate = StartupGate(self, self.pubs[T.EE_POSE], T.EE_POSE, p["wait_for_subscribers"], match=waits,
-                                nodes=p["wait_for_nodes"], recorder_include=p["recorder_include"],
-                                recorder_topics=tuple(PUBLISHED) if p["wait_for_recorder"] else None)
+        waits = p.wait_for_subscribers > 0 or p.wait_for_recorder or bool(p.wait_for_nodes)  # else at once
+        self.gate = StartupGate(self, self.pubs[T.EE_POSE], T.EE_POSE, p.wait_for_subscribers, match=waits,
+                                nodes=p.wait_for_nodes, recorder_include=p.recorder_include,
+                                recorder_topics=tuple(PUBLISHED) if p.wait_for_recorder else None)
         if self.gate.ready():
             self.publish_state()
         # Free: a control step per tick; lockstep: the watchdog (and the start-up wait) a few times a second.
-        steady_timer(self, CONTROL_DT_S / p["real_time_factor"] if p["mode"] == "free" else 0.05, self._tick)
-        self.get_logger().info(f"tabletop ready: {p['mode']} mode, task {p['task'] or '(random scene)'}, seed {seed}, "
+        steady_timer(self, CONTROL_DT_S / p.real_time_factor if p.mode == "free" else 0.05, self._tick)
+        self.get_logger().info(f"tabletop ready: {p.mode} mode, task {p.task or '(random scene)'}, seed {seed}, "
                                f"scene {self.world.scene_state().as_dict()}")
 
     # -- publishing ------------------------------------------------------------------------
@@ -136,12 +136,12 @@ class SimBridge(Node):
         publish(T.SCENE_LIGHTS, cdr.joint_state_cdr(T.LIGHT_NAMES, [1.0 if scene.lightbulb else 0.0,
                                                                     1.0 if scene.led else 0.0], stamp_ns=t))
         publish(T.EE_POSE, cdr.pose_cdr(*w.ee_pose(), t, BASE_FRAME))
-        if self.p["image_every"] and step % self.p["image_every"] == 0:
+        if self.p.image_every and step % self.p.image_every == 0:
             publish(T.GRIPPER_IMAGE, convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
         publish(T.CLOCK, cdr.clock_cdr(t))
         q, dq, tau = w.joint_state()
         publish(T.JOINT_STATES, cdr.joint_state_cdr(JOINT_NAMES, q, dq, tau, stamp_ns=t))
-        if self.p["static_every"] and step % self.p["static_every"] == 0:
+        if self.p.static_every and step % self.p.static_every == 0:
             publish(T.STATIC_IMAGE, convert.image_to_msg(w.static_image(), t, "static_camera"))
         self.stepper.published()
 
@@ -176,7 +176,7 @@ class SimBridge(Node):
         if not self.gate.opened:
             if self.gate.ready():
                 self.publish_state()
-        elif self.p["mode"] == "free":
+        elif self.p.mode == "free":
             self.stepper.free_tick()
             self.publish_state()
         elif self.stepper.watchdog():

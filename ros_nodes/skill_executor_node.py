@@ -7,9 +7,9 @@ active comes from ``/skill/active``, and in lockstep from ``/sequencer/progress`
 (so the skill switch happens at exactly the step the sequencer judged, whatever the DDS
 timing).
 
-``/skill/param_delta`` deltas go through the core's macro-step routine
-(``skillgraph.sacngmm.macro_step``, the refiner's decision schedule too): the refinement
-rule, bounded and non-cumulative, each delta applied to the skill's original parameters.
+``/skill/param_delta`` deltas go through the core's refinement rule
+(``skillgraph.skills.refinement``, the refiner's macro-step schedule too): bounded and
+non-cumulative, each delta applied to the skill's original parameters.
 A malformed delta (wrong layout or labels, wrong length, NaN/inf, out of bounds, for
 another skill) or an unknown skill id is logged with the reason (at a limited rate: a
 flood costs a counter each, not a log line each), counted in ``/skill/status`` and ignored:
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -41,41 +42,42 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
+from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
 from skillgraph.errors import SkillgraphError
 from skillgraph.executor_machine import ExecutorMachine, Output, Target
-from skillgraph.sacngmm.macro_step import MACRO_STEP
+from skillgraph.skills.refinement import MACRO_STEP
 from skillgraph.skills.skill_file import load_skills
 from skillgraph.wire.topics import BASE_FRAME
 
-PARAMS = (
-    Param("skills_dir", "",
-          "folder of skill files <slug>.json, all seven loaded (default: the shipped policies/skills)"),
-    Param("lockstep", True, "compute step t only once /sequencer/progress for step t has arrived"),
-    Param("sync_refiner", False, "at macro-steps, wait for the refiner's delta for that step (lockstep)"),
-    Param("macro_step", MACRO_STEP, "control steps per refinement macro-step"),
-    Param("wait_timeout_s", 10.0, "lockstep: wall seconds to wait for progress/delta before going on "
-          "(a safety net: any timeout makes the run depend on timing)"),
-    Param("gripper_m", 0.0, "gripper opening commanded while a skill runs (skills keep it closed)"),
-    Param("status_every", 30, "publish /skill/status every N steps (and on every change)"),
-)
+
+@dataclass(frozen=True)
+class Params:
+    skills_dir: str = param("", "folder of skill files <slug>.json, all seven loaded (default: the shipped "
+                                "policies/skills)")
+    lockstep: bool = param(True, "compute step t only once /sequencer/progress for step t has arrived")
+    sync_refiner: bool = param(False, "at macro-steps, wait for the refiner's delta for that step (lockstep)")
+    macro_step: int = param(MACRO_STEP, "control steps per refinement macro-step", at_least=1)
+    wait_timeout_s: float = param(10.0, "lockstep: wall seconds to wait for progress/delta before going on "
+                                  "(a safety net: any timeout makes the run depend on timing)", above=0)
+    gripper_m: float = param(0.0, "gripper opening commanded while a skill runs (skills keep it closed)")
+    status_every: int = param(30, "publish /skill/status every N steps (and on every change)", at_least=1)
+
+
+PARAMS = params_of(Params)
 
 
 class SkillExecutor(Node):
     def __init__(self) -> None:
         super().__init__("skill_executor")
-        p = declare_params(self, PARAMS)
-        if p["macro_step"] < 1 or p["status_every"] < 1 or p["wait_timeout_s"] <= 0:
-            raise ParameterError("parameters 'macro_step' and 'status_every' must be >= 1, 'wait_timeout_s' > 0")
-        self.p = p
-        folder = Path(p["skills_dir"] or SKILLS_DIR)
-        self.machine = ExecutorMachine(load_skills(folder), p["macro_step"], lockstep=p["lockstep"],
-                                       sync_refiner=p["sync_refiner"], wait_timeout_s=p["wait_timeout_s"],
-                                       status_every=p["status_every"], log=self.get_logger().warning)
+        self.p = p = read_params(self, Params)
+        folder = Path(p.skills_dir or SKILLS_DIR)
+        self.machine = ExecutorMachine(load_skills(folder), p.macro_step, lockstep=p.lockstep,
+                                       sync_refiner=p.sync_refiner, wait_timeout_s=p.wait_timeout_s,
+                                       status_every=p.status_every, log=self.get_logger().warning)
         self.counters = self.machine.counters  # the fault report's (SourceWatch adds foreign_publishers)
-        self._gripper_cdr = cdr.float64_cdr(p["gripper_m"])  # a parameter: the same bytes every time
+        self._gripper_cdr = cdr.float64_cdr(p.gripper_m)  # a parameter: the same bytes every time
         # Per topic, logged at shutdown (drop accounting).
         self.pubs = CountingPublishers(self, {T.POSE_TARGET: PoseStamped, T.GRIPPER_COMMAND: Float64,
                                               T.SKILL_STATUS: DiagnosticStatus}, zeros=True)
@@ -85,13 +87,13 @@ class SkillExecutor(Node):
         # Raw: a flood of malformed deltas is rejected from its bytes, without building messages.
         self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta,
                                  qos.reader_qos(T.PARAM_DELTA), raw=True)
-        if p["lockstep"]:
+        if p.lockstep:
             self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
             steady_timer(self, 0.05, lambda: self._send(self.machine.watchdog()))
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
-                                   + ((T.SEQUENCER_PROGRESS,) if p["lockstep"] else ()), self.counters)
-        self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p['lockstep']}")
+                                   + ((T.SEQUENCER_PROGRESS,) if p.lockstep else ()), self.counters)
+        self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p.lockstep}")
         # The first status goes out with the first step: one published at start-up would
         # reach nobody (volatile QoS) and only confuse publish/record accounting.
 
@@ -123,7 +125,7 @@ class SkillExecutor(Node):
         except SkillgraphError as exc:
             self._send(self.machine.reject("deltas_rejected", f"malformed delta rejected: {exc}", "malformed delta"))
             return
-        self._send(self.machine.on_delta(d))  # its values are checked there, on arrival too
+        self._send(self.machine.on_delta(d))  # its values are validated there, once
 
     def _send(self, out: Iterable[Output]) -> None:
         for o in out:

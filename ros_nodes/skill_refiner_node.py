@@ -6,9 +6,9 @@ macro-step (steps 0, 16, 32, ... of the active skill) it asks its policy for a d
 publishes it on ``/skill/param_delta`` (labelled layout, stamped with the observation's
 time). Policies: ``zero`` or a policy file (see ``skillgraph.sacngmm.policies``). The
 schedule and the guarded policy call are the core's macro-step routine
-(``skillgraph.sacngmm.macro_step``, as in the in-process evaluation): a policy that
-raises or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds
-delta is clipped: this node never publishes a delta outside the bounds.
+(``skillgraph.sacngmm.macro_step``, as in the in-process evaluation): a policy that raises
+or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds delta is
+clipped: this node never publishes a delta outside the bounds.
 
 Hostile input. Observations and due decisions are joined by stamp in bounded stores
 (``skillgraph.wire.stamp_join``; a due decision pushed out is a skipped one); one stamped far
@@ -29,6 +29,7 @@ outcome is known (the next decision, or the sequencer's word that the skill ende
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -41,7 +42,7 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.graph_wait import StartupGate
-from ros_nodes.runtime.node_main import Param, ParameterError, declare_params, parse_cli, run_node, steady_timer
+from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph.errors import SkillgraphError, UnknownSkillError
@@ -55,30 +56,29 @@ from skillgraph.wire.stamp_join import StampJoin
 
 MATCH_WAIT_S = 5.0  # longest hold of the first decision for the delta publisher to match
 
-PARAMS = (
-    Param("policy", "zero", "zero, or a refiner policy file"),
-    Param("skills_dir", "",
-          "folder of the skill files, for each skill's delta size (default: the shipped policies/skills)"),
-    Param("macro_step", MACRO_STEP, "control steps per macro-step"),
-    Param("use_image", True, "wait for the gripper image of the decision step (the sim must publish it)"),
-    Param("seed", 0, "the run's seed, recorded in every transition"),
-)
+
+@dataclass(frozen=True)
+class Params:
+    policy: str = param("zero", "zero, or a refiner policy file")
+    skills_dir: str = param("", "folder of skill files: each skill's delta size (default: the shipped policies/skills)")
+    macro_step: int = param(MACRO_STEP, "control steps per macro-step", at_least=1)
+    use_image: bool = param(True, "wait for the gripper image of the decision step (the sim must publish it)")
+    seed: int = param(0, "the run's seed, recorded in every transition")
+
+
+PARAMS = params_of(Params)
 
 
 class SkillRefiner(Node):
     def __init__(self) -> None:
         super().__init__("skill_refiner")
-        p = declare_params(self, PARAMS)
-        if p["macro_step"] < 1:
-            raise ParameterError("parameter 'macro_step' must be >= 1")
-        self.p = p
-        skills = load_skills(Path(p["skills_dir"] or SKILLS_DIR))
-        self.policy = load_policy(p["policy"], skills)
-        if self.policy.needs_image and not p["use_image"]:
-            # Refused here: otherwise every decision fails and is "repaired" to the zero delta.
-            raise ParameterError(f"policy {self.policy.name} ({p['policy']}) needs the gripper image: "
+        self.p = p = read_params(self, Params)
+        skills = load_skills(Path(p.skills_dir or SKILLS_DIR))
+        self.policy = load_policy(p.policy, skills)
+        if self.policy.needs_image and not p.use_image:  # else every decision fails, "repaired" to zero
+            raise ParameterError(f"policy {self.policy.name} ({p.policy}) needs the gripper image: "
                                  "set use_image:=true (and make the sim publish it), or use another policy")
-        self.refiner = MacroStepRefiner(self.policy, p["macro_step"], skills=skills)
+        self.refiner = MacroStepRefiner(self.policy, p.macro_step, skills=skills)
         self.counters = {"deltas": 0, "repaired": 0, "decisions_skipped": 0, "transitions": 0,
                          "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
@@ -87,7 +87,7 @@ class SkillRefiner(Node):
         self.pub = self.create_publisher(Float64MultiArray, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
         self.pub_transition = self.create_publisher(DiagnosticStatus, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
-        self.transitions = RefinerTransitions(seed=p["seed"], control_dt_ns=round(CONTROL_DT_S * 1e9))
+        self.transitions = RefinerTransitions(seed=p.seed, control_dt_ns=round(CONTROL_DT_S * 1e9))
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), lambda m: self._on_observation(
             "pose", m, convert.msg_to_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
         self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), lambda m: self._on_observation(
@@ -101,7 +101,7 @@ class SkillRefiner(Node):
         self.gate = StartupGate(self, self.pub, T.PARAM_DELTA, 1, give_up_s=MATCH_WAIT_S, give_up=(
             f"the delta publisher is not matched to every listed subscriber after {MATCH_WAIT_S:g} s; deciding anyway"))
         self._match_timer = steady_timer(self, 0.02, self._decide_when_held)
-        self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p['macro_step']}")
+        self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p.macro_step}")
 
     def _on_observation(self, stream: str, msg, parse, what: str) -> None:
         try:
@@ -160,7 +160,7 @@ class SkillRefiner(Node):
                 return
             self._match_timer.cancel()  # matched for good: no more wake-ups for it
         # In order; one whose observation is gone (a newer one of its kind came) is skipped, not waited on.
-        for stamp, got, complete in self.join.due("decision", ("pose", "image") if self.p["use_image"] else ("pose",)):
+        for stamp, got, complete in self.join.due("decision", ("pose", "image") if self.p.use_image else ("pose",)):
             prog = got["decision"]
             if not complete:
                 self.counters["decisions_skipped"] += 1

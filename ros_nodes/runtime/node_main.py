@@ -1,23 +1,32 @@
 """The ``main`` every skillgraph node shares: command line, parameters, spin, clean shutdown.
 
-A node file looks like the ros2/examples minimal nodes, plus a parameter table that
-both the node and ``--help`` read, so the two never disagree::
+A node file looks like the ros2/examples minimal nodes, plus a parameter table -- a frozen
+dataclass of :func:`param` fields -- that the node, ``--help`` and mypy all read, so they never
+disagree::
 
-    PARAMS = (
-        Param("rate", 1.0, "playback rate factor; 0 = as fast as possible"),
-        Param("topics", [], "topics to replay (empty = all)"),
-    )
+    @dataclass(frozen=True)
+    class Params:
+        rate: float = param(1.0, "playback rate factor; 0 = as fast as possible", at_least=0)
+        topics: list[str] = param([], "topics to replay (empty = all)")
+
+    PARAMS = params_of(Params)  # the Param table: what --help lists, in field order
 
     class Player(Node):
         def __init__(self) -> None:
             super().__init__("player")
-            p = declare_params(self, PARAMS)  # {"rate": 1.0, "topics": []} after overrides
-            ...
+            self.p = read_params(self, Params)  # Params(rate=1.0, topics=[]) after overrides
+            ...  # self.p.rate; a misspelt self.p.rat is a mypy error and an AttributeError
 
     def main(args: list[str] | None = None) -> int:
         argv = sys.argv if args is None else args
         parse_cli(argv, __doc__, PARAMS, prog="skillgraph-play")  # --help exits here
         return run_node(Player, argv)
+
+Each value is typed (the default's type) and checked by its parameter's validator
+(``at_least=``, ``above=``, ``one_of=``, or ``check=`` any callable answering the broken rule,
+e.g. ``between(0, 65535)``) where it is declared: a refusal is a ParameterError (exit 2) naming the node,
+the parameter, the value and the rule. Parameters are read once and read-only unless
+``dynamic=True`` (none is yet: see :class:`Param`).
 
 Shutdown. :func:`run_node` initialises rclpy *without* rclpy's own signal handlers and
 installs Python handlers for SIGINT and SIGTERM that only set a flag; the spin loop
@@ -63,12 +72,12 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from contextlib import suppress
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from types import FrameType
-from typing import Any, Protocol, cast
+from typing import Any, Protocol, TypeVar, cast
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -85,13 +94,24 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USAGE",
     "SPIN_TIMEOUT_S",
+    "Check",
     "DirectSpinner",
     "Param",
     "ParameterError",
     "RclpyInternalsError",
+    "Rule",
+    "above",
+    "at_least",
+    "between",
     "declare_params",
     "finish_run",
+    "one_of",
+    "param",
+    "params_of",
     "parse_cli",
+    "parse_value",
+    "positive",
+    "read_params",
     "run_node",
     "steady_timer",
 ]
@@ -109,26 +129,143 @@ class ParameterError(SkillgraphError, ValueError):
     """A ROS parameter whose value has the wrong type or is out of range; names the parameter."""
 
 
+Check = Callable[[Any], str | None]  # a validator: the rule a value breaks, or None when it is fine
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A validator with a name: ``rule`` says what a value must be (``"must be >= 1"``), ``ok``
+    tells whether it is; --help shows the rule. Any ``Check`` works as a ``Param.check``."""
+
+    rule: str
+    ok: Callable[[Any], bool]
+
+    def __call__(self, value: Any) -> str | None:
+        return None if self.ok(value) else self.rule
+
+
+def at_least(low: float) -> Rule:
+    return Rule(f"must be >= {low:g}", lambda v: v >= low)
+
+
+def above(low: float) -> Rule:
+    return Rule(f"must be > {low:g}", lambda v: v > low)
+
+
+def positive() -> Rule:
+    return above(0)
+
+
+def between(low: float, high: float) -> Rule:
+    return Rule(f"must be in [{low:g}, {high:g}]", lambda v: low <= v <= high)
+
+
+def one_of(*choices: str) -> Rule:
+    return Rule(f"must be one of {', '.join(choices)}", lambda v: v in choices)
+
+
+# param()'s keywords hide these names inside it
+_AT_LEAST, _ABOVE, _ONE_OF = at_least, above, one_of
+
+
 @dataclass(frozen=True)
 class Param:
-    """One ROS parameter of a node: name, default (its type is the parameter's type), help.
+    """One ROS parameter of a node: name, default (its type is the parameter's type), help,
+    an optional validator ``check`` and whether it is ``dynamic``.
 
     Supported defaults: bool, int, float, str and list of str. A float parameter also
     accepts an integer on the command line (``-p rate:=2``); a list parameter accepts a
     single string (``-p include:=/ee_pose``) as a one-element list and ``[]`` as empty.
+    ``check`` (a :class:`Rule` such as ``at_least(1)``, or any callable answering the broken
+    rule or None) runs on the value once it is typed: a refusal is a ParameterError naming the
+    node, the parameter, the value and the rule. A ``dynamic`` parameter may change while the
+    node runs (declared writable, a new value checked before rclpy takes it; the node must read
+    it live, not from its start-up snapshot); the others are read once and read-only.
     """
 
     name: str
     default: bool | int | float | str | list[str]
     description: str
+    check: Check | None = None
+    dynamic: bool = False
 
     @property
     def kind(self) -> str:
         """The type as --help shows it: bool, int, float, str or string[]."""
         return "string[]" if isinstance(self.default, list) else type(self.default).__name__
 
+    @property
+    def annotation(self) -> str:
+        """The Python type of its values, as a dataclass field is annotated: bool, ..., list[str]."""
+        return "list[str]" if isinstance(self.default, list) else type(self.default).__name__
+
     def help_line(self) -> str:
-        return f"{self.name} ({self.kind}, default {self.default!r}): {self.description}"
+        rule = f" [{self.check.rule}]" if isinstance(self.check, Rule) else ""
+        dynamic = " (dynamic)" if self.dynamic else ""
+        return f"{self.name} ({self.kind}, default {self.default!r}): {self.description}{rule}{dynamic}"
+
+    def validate(self, value: Any, node_name: str = "") -> Any:
+        """``value`` (typed already) when ``check`` accepts it, else ParameterError."""
+        broken = self.check(value) if self.check is not None else None
+        if broken:
+            where = f"node {node_name!r}: " if node_name else ""
+            raise ParameterError(f"{where}parameter {self.name!r} {broken}, got {value!r}")
+        return value
+
+
+_PARAM_KEY = "skillgraph.param"  # where param() keeps a field's Param in the field's metadata
+P = TypeVar("P")
+
+
+def param(default: bool | int | float | str | list[str], description: str, *, check: Check | None = None,
+          at_least: float | None = None, above: float | None = None, one_of: Sequence[str] = (),
+          dynamic: bool = False) -> Any:
+    """A field of a node's parameter dataclass, whose field name is the parameter's name::
+
+        @dataclass(frozen=True)
+        class Params:
+            macro_step: int = param(16, "control steps per macro-step", at_least=1)
+
+        PARAMS = params_of(Params)  # what --help lists and declare_params declares
+        self.p = read_params(self, Params)  # in the node: self.p.macro_step, typed
+
+    The validator: ``check`` (any :data:`Check`), or one of the common rules as a keyword:
+    ``at_least=x`` (:func:`at_least`), ``above=x`` (:func:`above`), ``one_of=(...)`` (:func:`one_of`).
+    """
+    rules = [] if check is None else [check]
+    if at_least is not None:
+        rules.append(_AT_LEAST(at_least))
+    if above is not None:
+        rules.append(_ABOVE(above))
+    if one_of:
+        rules.append(_ONE_OF(*one_of))
+    if len(rules) > 1:
+        raise TypeError("param(): give one validator (check, at_least, above or one_of)")
+    spec = Param("", default, description, rules[0] if rules else None, dynamic)
+    if isinstance(default, list):
+        frozen = tuple(default)
+        return field(default_factory=lambda: list(frozen), metadata={_PARAM_KEY: spec})
+    return field(default=default, metadata={_PARAM_KEY: spec})
+
+
+def params_of(cls: type) -> tuple[Param, ...]:
+    """The Param table of a frozen dataclass made of :func:`param` fields, in field order.
+    TypeError when a field is not a param(), or its annotation is not its default's type."""
+    if not is_dataclass(cls) or not cls.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+        raise TypeError(f"{cls.__name__}: a parameter table is a frozen dataclass")
+    table = []
+    for f in fields(cls):
+        spec = f.metadata.get(_PARAM_KEY)
+        if spec is None:
+            raise TypeError(f"{cls.__name__}.{f.name}: not a param() field")
+        annotation = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        if not isinstance(f.type, (str, type)):  # list[str] written without `from __future__ import annotations`
+            annotation = repr(f.type)
+        if annotation != spec.annotation:
+            raise TypeError(f"{cls.__name__}.{f.name}: annotated {annotation}, but the default "
+                            f"{spec.default!r} is a {spec.annotation}")
+        table.append(replace(spec, name=f.name))
+    return tuple(table)
 
 
 def _coerce(param: Param, value: Any) -> Any:
@@ -162,29 +299,59 @@ def _coerce(param: Param, value: Any) -> Any:
     raise TypeError(f"parameter {param.name!r}: unsupported default type {type(default).__name__}")
 
 
+def parse_value(param: Param, value: Any, node_name: str = "") -> Any:
+    """A raw parameter value (None: not set) typed as the default and checked by the validator."""
+    return param.validate(_coerce(param, value), node_name)
+
+
 def declare_params(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     """Declare ``params`` on ``node`` (with their descriptions) and return their values.
 
-    Values are read once, here: ``--ros-args -p name:=value`` overrides apply; the
-    parameters are declared read-only, so a later ``ros2 param set`` is refused (with
-    rclpy's "read-only" reason) rather than accepted and ignored. Raises ParameterError
-    naming the parameter when an override has the wrong type.
+    Values are read once, here: ``--ros-args -p name:=value`` overrides apply, typed and checked
+    (:func:`parse_value`); a parameter that is not ``dynamic`` is declared read-only, so a later
+    ``ros2 param set`` is refused (with rclpy's "read-only" reason) rather than accepted and
+    ignored; a dynamic one's new value is checked the same way before rclpy takes it. Raises
+    ParameterError naming the parameter when an override has the wrong type or breaks the rule.
     """
     values: dict[str, Any] = {}
+    name = node.get_name()
     for p in params:
         # dynamic_typing: rclpy would otherwise type `[]` as a byte array and refuse
         # `-p rate:=2` for a float; _coerce checks the type instead, with a clear message.
         # read_only: values are read once, here; a `ros2 param set` that changed nothing but
         # answered "successful" would lie, so the set is refused instead.
-        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True, read_only=True)
+        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True, read_only=not p.dynamic)
         initial = None if isinstance(p.default, list) and not p.default else p.default
         node.declare_parameter(p.name, initial, descriptor)
         try:
             value = node.get_parameter(p.name).value
         except ParameterUninitializedException:
             value = None
-        values[p.name] = _coerce(p, value)
+        values[p.name] = parse_value(p, value, name)
+    dynamic = {p.name: p for p in params if p.dynamic}
+    if dynamic:
+        node.add_on_set_parameters_callback(lambda changes: _check_live(dynamic, changes, name))
     return values
+
+
+def _check_live(dynamic: dict[str, Param], changes: Sequence[Any], node_name: str) -> SetParametersResult:
+    """A ``ros2 param set`` of dynamic parameters: refused, with the reason, when a value breaks its rule."""
+    for change in changes:
+        p = dynamic.get(change.name)
+        if p is None:
+            continue
+        try:
+            parse_value(p, change.value, node_name)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)
+
+
+def read_params(node: Node, cls: type[P]) -> P:
+    """Declare the parameters of the frozen dataclass ``cls`` (:func:`params_of`) on ``node``
+    and return their values as an instance: ``self.p.macro_step``, typed for mypy, and a
+    misspelt name an AttributeError. ParameterError as :func:`declare_params`."""
+    return cls(**declare_params(node, params_of(cls)))
 
 
 def parse_cli(
