@@ -49,7 +49,7 @@ from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
-from skillgraph.task_machine import TaskStep
+from skillgraph.task_machine import TaskStep, format_result
 from skillgraph.wire.faults import RejectLog
 
 
@@ -156,15 +156,6 @@ class Sequencer(Node):
         if now.active != self._active_published:
             self.pub_active.publish(convert.string_to_msg(now.active))
             self._active_published = now.active
-
-
-def format_result(result: dict) -> str:
-    """The per-skill table a person reads at the end of a run."""
-    lines = [f"task {result['task']}: {result['completed']}/{len(parse_task(result['task']))} skills completed",
-             f"{'#':<3} {'skill':<6} {'result':<10} steps"]
-    for i, r in enumerate(result["skills"], 1):
-        lines.append(f"{i:<3} {r['skill']:<6} {'success' if r['success'] else 'FAILED':<10} {r['steps']}")
-    return "\n".join(lines)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -57,8 +57,10 @@ from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
+from skillgraph.task_machine import format_result as format_task
 from skillgraph.wire import faults
 from skillgraph.wire import topics as tn
+from skillgraph.wire.sacq_episodes import format_result as format_episodes
 
 if TYPE_CHECKING:
     from rclpy.subscription import Subscription
@@ -125,12 +127,8 @@ class RunResult:
         if self.result is None:
             return f"task {self.task}: no result"
         if self.result.get("scene") in ("stack", "assembly"):
-            from ros_nodes.sacq_bridge_node import format_result as format_stack
-
-            return format_stack(self.result)
-        from ros_nodes.sequencer_node import format_result
-
-        return format_result(self.result)
+            return format_episodes(self.result)
+        return format_task(self.result)
 
 
 RECORDER_OPTIONS = ("max_bag_size_mb", "max_duration_s", "include")

@@ -115,3 +115,13 @@ def test_bad_construction_and_steps_out_of_order_are_refused():
     m.feed(3, 3)
     with pytest.raises(TaskMachineError, match="step 3 fed after step 3"):
         m.feed(3, 3)
+
+
+def test_the_result_table_lists_each_skill_and_the_count():
+    from skillgraph.task_machine import format_result
+
+    table = format_result({"task": "AB", "completed": 1, "skills": [{"skill": "A", "success": True, "steps": 40},
+                                                                   {"skill": "B", "success": False, "steps": 128}]})
+    lines = table.splitlines()
+    assert lines[0] == "task AB: 1/2 skills completed"
+    assert lines[2].split() == ["1", "A", "success", "40"] and lines[3].split() == ["2", "B", "FAILED", "128"]
