@@ -14,12 +14,10 @@ Goal (issue 17): the live server adds <= 10 % to a lockstep run's wall time.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import os
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,11 +25,7 @@ import threading
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
-
-from skillgraph.seeding import versions  # noqa: E402
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 
 
 def _free_port() -> int:
@@ -75,11 +69,10 @@ def _run(out: Path, foxglove: bool, client: bool) -> tuple[float, dict]:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args()
-    load_watch = start()
+    load_watch = benchlib.start()
     rounds = []
     with tempfile.TemporaryDirectory() as d:
         for r in range(args.rounds):
@@ -93,20 +86,18 @@ def main() -> int:
                     row["client_bytes"] = counts["bytes"]
             rounds.append(row)
             print(f"round {r}: {row}", flush=True)
-    med = {k: statistics.median(r[k] for r in rounds) for k in ("plain", "foxglove_idle", "foxglove_client")}
+    med = benchlib.medians(rounds, ("plain", "foxglove_idle", "foxglove_client"))
     ratios = {"foxglove_idle_over_plain": round(med["foxglove_idle"] / med["plain"], 3),
               "foxglove_client_over_plain": round(med["foxglove_client"] / med["plain"], 3)}
-    result = {"benchmark": "foxglove", "script": "bench/foxglove.py", "versions": versions(),
-              "params": {"task": "ABCD", "policy": "n-gmm", "mode": "lockstep", "camera_every": 2,
-                         "rounds": args.rounds, "wall": "launcher start to exit (subprocess)"},
-              "wall_s_median": med, "ratios": ratios,
-              "goals_met": {"live server adds <= 10 % (client subscribed to everything)":
-                            ratios["foxglove_client_over_plain"] <= 1.10},
-              "rounds": rounds}
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    result = benchlib.header(__file__) | {
+        "params": {"task": "ABCD", "policy": "n-gmm", "mode": "lockstep", "camera_every": 2,
+                   "rounds": args.rounds, "wall": "launcher start to exit (subprocess)"},
+        "wall_s_median": med, "ratios": ratios,
+        "goals_met": {"live server adds <= 10 % (client subscribed to everything)":
+                      ratios["foxglove_client_over_plain"] <= 1.10},
+        "rounds": rounds}
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({k: result[k] for k in ("wall_s_median", "ratios", "goals_met")}, indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -43,11 +43,9 @@ rate > gmr's batched; EM under 1 s per skill (median, every skill). Results go t
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
-import platform
 import statistics
 import sys
 import time
@@ -62,16 +60,11 @@ BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 for _var in BLAS_ENV:
     os.environ.setdefault(_var, "1")
 
+import benchlib  # noqa: E402 - bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))  # run from a checkout without installing
-sys.path.insert(0, str(REPO))
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
 
 from skillgraph.bags.demo import read_demo  # noqa: E402
 from skillgraph.sacngmm.fitting import DEFAULT_REG, find_demo_bags, training_data  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
 from skillgraph.skill_ids import SKILLS, skill_info  # noqa: E402
 from skillgraph.skills.gmm import LOG_2PI, ManifoldGMM, fit_gmm  # noqa: E402
 from skillgraph.skills.gmr import FRECHET_ITERATIONS, GMRModel  # noqa: E402
@@ -165,13 +158,7 @@ class LoopGMR:
 
 def _rate(fn, seconds: float, min_calls: int = 3) -> float:
     """Calls of ``fn`` per second over at least ``seconds`` and ``min_calls`` calls."""
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds and n >= min_calls:
-            return n / dt
+    return benchlib.rate(fn, seconds, min_calls=min_calls)
 
 
 def _single_loop_rate(predict_one, queries: np.ndarray, seconds: float) -> float:
@@ -223,17 +210,16 @@ def _max_abs(a, b) -> float:
 # --------------------------------------------------------------------------- main
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=0.5, help="seconds per GMR rate measurement per round")
     ap.add_argument("--components", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0, help="gmr's random_state and the query generator's seed")
-    ap.add_argument("--demos", type=Path, default=REPO / "recordings" / "demos")
+    ap.add_argument("--demos", type=Path, default=benchlib.REPO / "recordings" / "demos")
     ap.add_argument("--skills", default=",".join(s.slug for s in SKILLS), help="comma-separated skill slugs")
     ap.add_argument("--gmr-skill", default="A", help="skill whose model the GMR rates use")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
+    load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
     try:
         import gmr  # noqa: F401
     except ImportError:
@@ -327,13 +313,11 @@ def main(argv: list[str] | None = None) -> int:
             [(f"ours_batch_{n}", f"gmr_batch_{n}") for n in BATCH_SIZES]
 
     rounds = []
-    for r in range(args.rounds):
-        peer_first = r % 2 == 1
+    for r in range(args.rounds):  # peer first on odd rounds
         fit_s = {}
         for slug in slugs:
-            order = ("gmr", "ours") if peer_first else ("ours", "gmr")
             t = {}
-            for who in order:
+            for who in benchlib.in_turn(r, ("ours", "gmr")):
                 t0 = time.perf_counter()
                 if who == "ours":
                     ours_fit(slug)
@@ -343,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
             fit_s[slug] = t
         qps = {}
         for a, b in pairs:
-            for name in ((b, a) if peer_first else (a, b)):
+            for name in benchlib.in_turn(r, (a, b)):
                 qps[name] = gmr_sets[name](args.seconds)
         rounds.append({"fit_seconds": fit_s, "queries_per_s": qps})
         worst_fit = max(t["ours"] for t in fit_s.values())
@@ -354,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
               f"gmr {qps['gmr_batch_1000']:.0f}/s", flush=True)
 
     def med(f):
-        return statistics.median(f(r) for r in rounds)
+        return benchlib.median_over(rounds, f)
 
     fit_med = {slug: {"ours_s": med(lambda r, s=slug: r["fit_seconds"][s]["ours"]),
                       "gmr_s": med(lambda r, s=slug: r["fit_seconds"][s]["gmr"]),
@@ -392,11 +376,7 @@ def main(argv: list[str] | None = None) -> int:
         "batch_per_query_faster_than_gmr_batch": ratios["batch1000_ours_over_gmr_batch1000"] > 1.0,
         "em_under_1s_every_skill": all(m["ours_s"] < 1.0 for m in fit_med.values()),
     }
-    result = {
-        "benchmark": "bench/gmm.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-        "versions": versions() | {p: metadata.version(p) for p in ("gmr", "scipy")},
+    result = benchlib.header(__file__, {p: metadata.version(p) for p in ("gmr", "scipy")}) | {
         "params": {"rounds": args.rounds, "seconds": args.seconds, "components": k, "seed": args.seed,
                    "ours_fit": {"init": "time", "reg": DEFAULT_REG, "max_iter": 200, "tol": 1e-7},
                    "gmr_fit": {"init_params": "random", "R_diff": 1e-4, "n_iter": 100, "data": "10-D [e, q]"},
@@ -411,8 +391,7 @@ def main(argv: list[str] | None = None) -> int:
         "rounds": rounds,
         "total_seconds": time.perf_counter() - t_start,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    benchlib.save(result, args.out, load_watch)
 
     print(f"\nEM fit (K={k}), median of {args.rounds} rounds")
     print(f"{'skill':<8} {'N':>5} {'ours s':>8} {'iters':>5} {'ms/it':>6} {'gmr s':>8} {'iters':>5} {'ms/it':>6} "
@@ -432,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{ratios['batch_ours_over_gmr_by_n'][str(n)]:>9.2f}")
     print("\nratios: " + json.dumps({k_: v for k_, v in ratios.items() if not isinstance(v, dict)}, indent=2))
     print("goals_met: " + json.dumps(result["goals_met"], indent=2))
-    print(f"saved {args.out} ({result['total_seconds']:.0f} s)")
+    print(f"({result['total_seconds']:.0f} s)")
     return 0
 
 

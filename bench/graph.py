@@ -68,37 +68,32 @@ design rate; recorder >= 0.8x direct write. Results go to ``bench/graph.json``.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import logging
 import os
-import platform
 import re
 import shutil
 import signal
-import statistics
 import struct
 import sys
 import tempfile
 import time
+from argparse import BooleanOptionalAction
 from contextlib import contextmanager
 from pathlib import Path
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-sys.path.insert(0, str(REPO / "src"))
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for
+from sim_bridge.tabletop.skills import is_success
+from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.sacngmm.macro_step import MACRO_STEP  # the decision period (16 control steps)
+from skillgraph.skill_ids import parse_task
+from skillgraph_cli.evaluate import load_skills
 
-from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, reset_for  # noqa: E402
-from sim_bridge.tabletop.skills import is_success  # noqa: E402
-from sim_bridge.tabletop.world import TabletopWorld  # noqa: E402
-from skillgraph.sacngmm.macro_step import MACRO_STEP  # noqa: E402 - the decision period (16 control steps)
-from skillgraph.seeding import versions  # noqa: E402
-from skillgraph.skill_ids import parse_task  # noqa: E402
-from skillgraph_cli.evaluate import load_skills  # noqa: E402
+REPO = benchlib.REPO
 
 CONTROL_HZ = 30
 TASK_UNIT = "ABCDA'B'C'"
@@ -130,11 +125,6 @@ def _proc_cpu_s(pid: int) -> float | None:
     except OSError:
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _median(values):
-    values = [v for v in values if v is not None]
-    return statistics.median(values) if values else None
 
 
 def _published(log: Path) -> dict[str, int]:
@@ -619,6 +609,8 @@ def _fmt(v, nd=0):
         return "-"
     if isinstance(v, bool):
         return "yes" if v else "NO"
+    if isinstance(v, str):  # a goal on a busy machine: "not judged (...); would be True"
+        return f"not judged (busy machine), would be {v.rsplit('would be ', 1)[-1]}"
     return f"{v:,.{nd}f}"
 
 
@@ -639,7 +631,7 @@ def prepare_environment() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=2.5, help="steady-state window per measurement (s)")
     ap.add_argument("--latency-seconds", type=float, default=1.0, help="latency probe window (s)")
@@ -654,9 +646,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task-repeat", type=int, default=60, help=f"the graph's task is {TASK_UNIT!r} x this")
     ap.add_argument("--record-static-every", type=int, default=30,
                     help="static camera period on the recorded graph (30 = the design rate)")
-    ap.add_argument("--two-node", action=argparse.BooleanOptionalAction, default=True,
+    ap.add_argument("--two-node", action=BooleanOptionalAction, default=True,
                     help="also measure sim_bridge <-> executor (lockstep:=false, fixed skill A) without the sequencer")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
     prepare_environment()
 
@@ -666,7 +657,7 @@ def main(argv: list[str] | None = None) -> int:
     skills = load_skills(SKILLS_DIR)
     rounds: list[dict] = []
     t_all = time.monotonic()
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
+    load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
     try:
         for r in range(args.rounds):
             rd = work / f"round{r}"
@@ -719,7 +710,7 @@ def main(argv: list[str] | None = None) -> int:
                 if v is None:
                     return None
             return v
-        return _median([get(x) for x in rounds])
+        return benchlib.median(get(x) for x in rounds)
 
     median = {
         "inprocess_steps_per_s": med("inproc_none"),
@@ -782,11 +773,7 @@ def main(argv: list[str] | None = None) -> int:
     # The recorder's goals as issue 18 restated them (two VGA cameras, the highest lossless
     # paced rate against the offered one) are judged by bench/recorder_cameras.py; the
     # synthetic ratio against a direct write of what it received is kept as information.
-    result = {
-        "benchmark": "bench/graph.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-        "versions": versions() | _ros_versions(),
+    result = benchlib.header(__file__, _ros_versions()) | {
         "params": {"rounds": args.rounds, "seconds": args.seconds, "latency_seconds": args.latency_seconds,
                    "synthetic_seconds": args.synthetic_seconds, "synthetic_rate": args.synthetic_rate or "max",
                    "synthetic_paced_rate": args.synthetic_paced_rate, "warmup_steps": args.warmup_steps,
@@ -800,10 +787,8 @@ def main(argv: list[str] | None = None) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2, default=str) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print_table(result)
-    print(f"saved {args.out}")
     return 0
 
 

@@ -21,9 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import graph as bench_graph  # noqa: E402
+import graph as bench_graph  # bench/graph.py of this checkout (it imports bench/benchlib.py)
 
 
 def main(argv: list[str]) -> int:

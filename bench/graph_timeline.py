@@ -38,7 +38,6 @@ Results go to ``bench/graph_timeline.json`` (with the machine's load, bench/mach
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -46,11 +45,10 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import graph as bench_graph  # noqa: E402 - bench/graph.py: the graph, its helpers and the in-process peer
-from machine_load import finish, start  # noqa: E402
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
+import graph as bench_graph  # bench/graph.py: the graph, its helpers and the in-process peer
 
-REPO = bench_graph.REPO
+REPO = benchlib.REPO
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -126,14 +124,13 @@ def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int, peer) -> d
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--steps", type=int, default=600, help="steps timed per graph")
     ap.add_argument("--graphs", type=int, default=3, help="graphs started (medians over them)")
     ap.add_argument("--warmup-steps", type=int, default=90)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
-    load_watch = start()
+    load_watch = benchlib.start()
     bench_graph.prepare_environment()
     world = bench_graph.TabletopWorld()
     skills = bench_graph.load_skills(bench_graph.SKILLS_DIR)
@@ -155,30 +152,25 @@ def main(argv: list[str] | None = None) -> int:
               f"({run['ratio']:.2f}x)",
               flush=True)
     keys = runs[0]["segments_us"].keys()
-    median = {k: bench_graph._median([r["segments_us"][k]["p50"] for r in runs]) for k in keys}
-    median_p90 = {k: bench_graph._median([r["segments_us"][k]["p90"] for r in runs]) for k in keys}
-    result = {
-        "benchmark": "bench/graph_timeline.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "versions": bench_graph.versions() | bench_graph._ros_versions(),
-        "params": vars(args) | {"out": str(args.out.name)},
+    median = {k: benchlib.median([r["segments_us"][k]["p50"] for r in runs]) for k in keys}
+    median_p90 = {k: benchlib.median([r["segments_us"][k]["p90"] for r in runs]) for k in keys}
+    result = benchlib.header(__file__, bench_graph._ros_versions()) | {
+        "params": benchlib.params(args),
         "median_of_p50_us": median,
         "median_of_p90_us": median_p90,
-        "progress_last_fraction": bench_graph._median([r["progress_last_fraction"] for r in runs]),
-        "cpu_ms_per_step": {n: bench_graph._median([r["cpu_ms_per_step"].get(n) for r in runs])
+        "progress_last_fraction": benchlib.median([r["progress_last_fraction"] for r in runs]),
+        "cpu_ms_per_step": {n: benchlib.median([r["cpu_ms_per_step"].get(n) for r in runs])
                             for n in runs[0]["cpu_ms_per_step"]},
-        "control_step_us_p50": bench_graph._median([r["control_step_us_p50"] for r in runs]),
-        "inprocess_steps_per_s": bench_graph._median([r["inprocess_steps_per_s"] for r in runs]),
-        "graph_steps_per_s_with_probe": bench_graph._median([r["steps_per_s_with_probe"] for r in runs]),
-        "ratio_with_probe": bench_graph._median([r["ratio"] for r in runs]),
+        "control_step_us_p50": benchlib.median([r["control_step_us_p50"] for r in runs]),
+        "inprocess_steps_per_s": benchlib.median([r["inprocess_steps_per_s"] for r in runs]),
+        "graph_steps_per_s_with_probe": benchlib.median([r["steps_per_s_with_probe"] for r in runs]),
+        "ratio_with_probe": benchlib.median([r["ratio"] for r in runs]),
         "runs": runs,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2, default=str) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({k: result[k] for k in ("median_of_p50_us", "progress_last_fraction", "cpu_ms_per_step",
                                              "control_step_us_p50", "inprocess_steps_per_s",
                                              "graph_steps_per_s_with_probe", "ratio_with_probe")}, indent=1))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -29,10 +29,8 @@ after (``bench/machine_load.py``: goals are not judged on a busy machine).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -40,13 +38,10 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
+import graph as bench_graph  # the graph harness of bench/graph.py
 
-import graph as bench_graph  # noqa: E402 - the graph harness of bench/graph.py
-from machine_load import finish, start  # noqa: E402
-
-from sim_bridge.tabletop.world import TabletopWorld  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
+from sim_bridge.tabletop.world import TabletopWorld
 
 GOAL_LOSSLESS_FRACTION = 0.8
 CAMERA_TOPICS = ("/camera_left/image_raw", "/camera_right/image_raw")
@@ -201,19 +196,18 @@ def measure_paced(run_dir: Path, world: TabletopWorld, seconds: float, fractions
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--seconds", type=float, default=60.0, help="camera window (s)")
     ap.add_argument("--hz", type=float, default=30.0, help="each camera's frame rate")
     ap.add_argument("--paced-seconds", type=float, default=1.5, help="publishing time of each paced run (s)")
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
                     help="paced rates to try, as fractions of the unpaced offered rate")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
     bench_graph.prepare_environment()
     work = Path(tempfile.mkdtemp(prefix="skillgraph-bench-recorder-"))
     world = TabletopWorld()
-    watch = start()
+    watch = benchlib.start()
     t_all = time.monotonic()
     try:
         print(f"two {args.hz:g} Hz VGA cameras beside the lockstep graph for {args.seconds:g} s ...", flush=True)
@@ -230,22 +224,16 @@ def main(argv: list[str] | None = None) -> int:
         "two_vga_cameras_plus_graph_zero_loss": cams["lost_total"] == 0 and cams["seq_gaps_total"] == 0,
         "lossless_paced_rate_at_least_0.8x_offered": (paced["lossless_fraction"] or 0) >= GOAL_LOSSLESS_FRACTION,
     }
-    result = {
-        "benchmark": "bench/recorder_cameras.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-        "versions": versions() | bench_graph._ros_versions(),
-        "params": vars(args) | {"out": args.out.name},
+    result = benchlib.header(__file__, bench_graph._ros_versions()) | {
+        "params": benchlib.params(args),
         "total_runtime_s": round(time.monotonic() - t_all, 1),
         "cameras": cams,
         "paced": paced,
         "goals_met": goals,
     }
-    finish(watch, result)
-    args.out.write_text(json.dumps(result, indent=2, default=str) + "\n")
+    benchlib.save(result, args.out, watch)
     print(json.dumps({"goals_met": result["goals_met"], "lossless_fraction": paced["lossless_fraction"],
                       "recorder_cpu_cores": cams["recorder_cpu_cores"]}, indent=1))
-    print(f"saved {args.out}")
     return 0
 
 

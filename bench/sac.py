@@ -58,34 +58,20 @@ import json
 import logging
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+REPO = benchlib.REPO
 
 SB3_INSTALL_HINT = ("install it with `make bench-sac` (or: python3.11 -m venv .venv-bench && "
                     ".venv-bench/bin/pip install \"torch==2.13.0\" \"stable-baselines3==2.9.2\")")
-
-
-def _rate(fn: Callable[[], Any], seconds: float) -> float:
-    """Calls of ``fn`` per second over at least ``seconds``."""
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
 
 
 # -- stable-baselines3 side (runs in the peer interpreter; imports nothing of ours) --------------
@@ -233,7 +219,7 @@ def _env_worker(conn: Connection, skills_dir: str, seed: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--peer-python", default=str(REPO / ".venv-bench" / "bin" / "python"),
                     help="interpreter with stable-baselines3 (make bench-sac installs it into .venv-bench)")
     ap.add_argument("--rounds", type=int, default=5)
@@ -243,7 +229,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--interactions", type=int, default=500_000,
                     help="interactions (control steps) for the projection; decisions = interactions / 16")
     ap.add_argument("--skills-dir", type=Path, default=REPO / "policies" / "skills")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     # --sb3-worker mode (internal: the driver starts it in the peer interpreter)
     ap.add_argument("--sb3-worker", action="store_true", help=argparse.SUPPRESS)
     for name, typ in (("--obs-dim", int), ("--act-dim", int), ("--batch-size", int), ("--lr", float),
@@ -256,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.peer_python).exists():
         print(f"bench/sac.py: peer interpreter {args.peer_python} not found; {SB3_INSTALL_HINT}", file=sys.stderr)
         return 2
-    return drive(args, start())  # the machine's load before, during and after (bench/machine_load.py)
+    return drive(args, benchlib.start())  # the machine's load before, during and after (bench/machine_load.py)
 
 
 def _random_image_replay(ir: Any, rng: np.random.Generator) -> Any:
@@ -282,7 +267,6 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
     from sim_bridge.tabletop.refine_env import RefineEnv
     from skillgraph.rl.replay import ReplayBuffer
     from skillgraph.sacngmm.agent import IMAGE_SHAPE, ImageReplay, SACNGMMAgent, SACNGMMConfig
-    from skillgraph.seeding import versions
     from skillgraph_cli.evaluate import load_skills
 
     env = RefineEnv(load_skills(args.skills_dir))
@@ -362,19 +346,17 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
     load_start = os.getloadavg()  # other jobs on a shared machine show up here
     rounds = []
     for r in range(args.rounds):
-        if r % 2 == 0:  # alternate who goes first, so a drift in machine load hits both alike
-            ours = _rate(sac_update, S)
-            sb3 = peer.run(S)["updates_per_s"]
-        else:
-            sb3 = peer.run(S)["updates_per_s"]
-            ours = _rate(sac_update, S)
-        agent_rate = _rate(lambda: agent.update(ir), S)
-        ae_rate = _rate(lambda: agent.ae.train_step(imgs), S / 2)
-        feat_rate = _rate(features, S / 2)
-        act_rate = _rate(lambda: agent.act(obs0), S / 3)
-        recipe_rate = _rate(recipe_update, S / 2)
-        recipe_act_rate = _rate(lambda: recipe.act(obs0), S / 3)
-        physics_rate = _rate(env.world._p.stepSimulation, S / 2)
+        sides = {}
+        for side in benchlib.in_turn(r, ("ours", "sb3")):  # who goes first alternates: drift hits both alike
+            sides[side] = benchlib.rate(sac_update, S) if side == "ours" else peer.run(S)["updates_per_s"]
+        ours, sb3 = sides["ours"], sides["sb3"]
+        agent_rate = benchlib.rate(lambda: agent.update(ir), S)
+        ae_rate = benchlib.rate(lambda: agent.ae.train_step(imgs), S / 2)
+        feat_rate = benchlib.rate(features, S / 2)
+        act_rate = benchlib.rate(lambda: agent.act(obs0), S / 3)
+        recipe_rate = benchlib.rate(recipe_update, S / 2)
+        recipe_act_rate = benchlib.rate(lambda: recipe.act(obs0), S / 3)
+        physics_rate = benchlib.rate(env.world._p.stepSimulation, S / 2)
         one = _collect(env, S, seed=r)
         for _, conn in workers:
             conn.send(S)
@@ -404,7 +386,7 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
     env.close()
 
     keys = [k for k in rounds[0] if k != "workers_2proc"]
-    med = {k: statistics.median(r[k] for r in rounds) for k in keys}
+    med = benchlib.medians(rounds, keys)
     N = args.interactions // env.macro_step  # decisions: one holds for macro_step interactions
     t_collect2 = 1.0 / med["decisions_per_s_2proc"]
     t_collect1 = 1.0 / med["decisions_per_s_1proc"]
@@ -446,13 +428,8 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
              "500k_interactions_within_1h_serial": serial_h <= 1.0,
              "500k_interactions_within_1h_overlap": overlap_h <= 1.0,
              "500k_interactions_within_1h_recipe_bound": recipe_bound_h <= 1.0}
-    result = {
-        "benchmark": "bench/sac.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-                    "torch_threads": torch.get_num_threads(),
-                    "loadavg_1_5_15_start": list(load_start), "loadavg_1_5_15_end": list(os.getloadavg())},
-        "versions": versions(),
+    result = benchlib.header(__file__, torch_threads=torch.get_num_threads(),
+                             loadavg_1_5_15_start=list(load_start), loadavg_1_5_15_end=list(os.getloadavg())) | {
         "peer": peer.hello["versions"] | {"params": peer.hello["params"]},
         "ours_params": {"actor": sum(x.numel() for x in sac.actor.parameters()),
                         "critic": sum(x.numel() for x in sac.critic.parameters()),
@@ -465,10 +442,8 @@ def drive(args: argparse.Namespace, load_watch: Any) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({"median": med, "projection": projection, "goals_met": result["goals_met"]}, indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

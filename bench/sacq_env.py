@@ -25,27 +25,19 @@ a busy machine slowed the wall clock.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import os
-import platform
-import statistics
 import sys
 import time
-from pathlib import Path
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import gymnasium as gym
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
-
-import sim_bridge.envs  # noqa: E402,F401 - registers the env ids
-from sim_bridge.assembly.env import AssemblyEnv  # noqa: E402
-from sim_bridge.assembly.expert import AssemblyExpert  # noqa: E402
-from sim_bridge.stacking.env import SUBSTEPS_PER_ACTION, StackEnv  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
+import sim_bridge.envs  # noqa: F401 - registers the env ids
+from sim_bridge.assembly.env import AssemblyEnv
+from sim_bridge.assembly.expert import AssemblyExpert
+from sim_bridge.stacking.env import SUBSTEPS_PER_ACTION, StackEnv
 
 REPORT_ACTIONS_PER_S = 0.17  # the report's SAC-Q on a Toyota HSR in Gazebo (its number)
 
@@ -81,12 +73,11 @@ def fill_ik_cache(env) -> tuple[int, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=4.0, help="seconds per measurement per round")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
+    load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
 
     load_at_start = os.getloadavg() if hasattr(os, "getloadavg") else None
     envs = {
@@ -115,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             env.close()
 
     def med(f) -> float:
-        return statistics.median(f(row) for row in rounds)
+        return benchlib.median_over(rounds, f)
 
     median = {f"{name}_actions_per_s": med(lambda row, n=name: row[n]["wall"]) for name in envs}
     median |= {f"{name}_actions_per_s_cpu_time": med(lambda row, n=name: row[n]["cpu"]) for name in envs}
@@ -130,12 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     goals = {"assembly_actions_per_s_min": ASSEMBLY_GOAL_ACTIONS_PER_S,
              "assembly_state_met": median["assembly_state_actions_per_s"] >= ASSEMBLY_GOAL_ACTIONS_PER_S,
              "assembly_expert_met": median["assembly_expert_actions_per_s"] >= ASSEMBLY_GOAL_ACTIONS_PER_S}
-    result = {
-        "benchmark": "bench/sacq_env.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-                    "load_average_at_start": load_at_start},
-        "versions": versions(),
+    result = benchlib.header(__file__, load_average_at_start=load_at_start) | {
         "report_actions_per_s": REPORT_ACTIONS_PER_S,
         "report_note": "SAC-Q on a Toyota HSR in Gazebo, as stated in the report (not measured here)",
         "params": {"rounds": args.rounds, "seconds": args.seconds, "actions": "uniform random",
@@ -149,10 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         "goals": goals,
         "rounds": rounds,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({"median": median, "ratios": ratios, "goals": goals, "ik_cache": result["ik_cache"]}, indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -22,27 +22,19 @@ SAC-Q / one-step. One torch thread (``torch.set_num_threads(1)``): small nets on
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import statistics
 import sys
-import time
-from datetime import UTC, datetime
-from pathlib import Path
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np
 import torch
 from torch.nn import functional as F
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
-
-from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
-from skillgraph.sacq.trajectory_replay import TrajectoryReplay, WindowBatch  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
-from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS  # noqa: E402
+from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.trajectory_replay import TrajectoryReplay, WindowBatch
+from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS
 
 
 def one_step_update(agent: SACQAgent, batch: WindowBatch) -> float:
@@ -91,17 +83,12 @@ def fill(replay: TrajectoryReplay, episodes: int, rng: np.random.Generator) -> N
 
 
 def rate(fn, seconds: float) -> float:
-    for _ in range(3):  # warm-up: allocator, first-call paths
-        fn()
-    n, t0 = 0, time.perf_counter()
-    while (elapsed := time.perf_counter() - t0) < seconds:
-        fn()
-        n += 1
-    return n / elapsed
+    """Calls/s of ``fn`` over ``seconds``, after 3 warm-up calls (allocator, first-call paths)."""
+    return benchlib.rate(fn, seconds, warmup=3)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = benchlib.parser(__doc__, __file__)
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--seconds", type=float, default=2.0, help="timed seconds per side per round")
     p.add_argument("--obs-dim", type=int, default=29, help="observation size (the stacking env's state: 29)")
@@ -110,9 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hidden", type=int, nargs="+", default=None, help="torso sizes (default: SACQConfig's)")
     p.add_argument("--head-hidden", type=int, default=None, help="head hidden units (default: SACQConfig's)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path(__file__).with_name("sacq_updates.json"))
     args = p.parse_args(argv)
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
+    load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
     torch.set_num_threads(1)
     kw = {"obs_dim": args.obs_dim, "batch": args.batch, "n_steps": args.n_steps, "seed": args.seed}
     if args.hidden:
@@ -133,8 +119,7 @@ def main(argv: list[str] | None = None) -> int:
 
     sacq_rates, plain_rates = [], []
     for r in range(args.rounds):
-        order = [(sacq_step, sacq_rates), (plain_step, plain_rates)]
-        for fn, store in order if r % 2 == 0 else order[::-1]:
+        for fn, store in benchlib.in_turn(r, [(sacq_step, sacq_rates), (plain_step, plain_rates)]):
             store.append(rate(fn, args.seconds))
         print(f"round {r + 1}: SAC-Q {sacq_rates[-1]:.1f} upd/s, one-step SAC {plain_rates[-1]:.1f} upd/s",
               file=sys.stderr)
@@ -142,13 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     act_rate = rate(lambda: sacq.act(obs, 3, rng), args.seconds)
     sample_rate = rate(lambda: replay.sample(cfg.batch, cfg.n_steps, rng), args.seconds)
     med_q, med_p = statistics.median(sacq_rates), statistics.median(plain_rates)
-    result = {
-        "benchmark": "bench/sacq_updates.py",
-        "timestamp_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-                    "torch_threads": torch.get_num_threads(),
-                    "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None},
-        "versions": versions(),
+    result = benchlib.header(__file__, torch_threads=torch.get_num_threads(),
+                             load_average_1min=os.getloadavg()[0] if hasattr(os, "getloadavg") else None) | {
         "params": {"rounds": args.rounds, "seconds": args.seconds, "seed": args.seed, "obs_dim": cfg.obs_dim,
                    "n_actions": cfg.n_actions, "intentions": len(cfg.intentions), "batch_windows": cfg.batch,
                    "n_steps": cfg.n_steps, "transitions_per_update": cfg.batch * cfg.n_steps,
@@ -162,8 +142,7 @@ def main(argv: list[str] | None = None) -> int:
                 "(B*(N+1) rows for the actor and the target critic) and add the Retrace recursion over n_steps; "
                 "one-step SAC passes s and s' separately (2*B*N rows)",
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({k: result[k] for k in ("ratio_sacq_over_one_step", "act_per_s")} |
                      {"sacq_median": med_q, "one_step_median": med_p}, indent=1))
     return 0

@@ -29,7 +29,6 @@ the same two for SSP.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import os
@@ -39,19 +38,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
-
-from skillgraph.sacq.agent import SACQAgent, SACQConfig  # noqa: E402
-from skillgraph.sacq.collect import EpisodeJob, collect, init_worker, load_snapshot, take_snapshot  # noqa: E402
-from skillgraph.sacq.scheduler import make_scheduler  # noqa: E402
-from skillgraph.scale.engines import job_pool  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
-from skillgraph_cli.train_sacq import _make_env  # noqa: E402
+from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.collect import EpisodeJob, collect, init_worker, load_snapshot, take_snapshot
+from skillgraph.sacq.scheduler import make_scheduler
+from skillgraph.scale.engines import job_pool
+from skillgraph_cli.train_sacq import _make_env
 
 ENV_ID, HORIZON = "skillgraph/Stack-v0", 120
 
@@ -174,19 +169,18 @@ def _learner_idle(steps: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=16, help="episodes per measurement (even)")
     ap.add_argument("--train-steps", type=int, default=6000, help="actions of the idle-fraction training run")
     ap.add_argument("--ssp-decisions", type=int, default=200, help="SSP decisions per measurement")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args()
     if args.episodes < 2 or args.episodes % 2:
         ap.error("--episodes must be even and >= 2")
     os.environ.setdefault("RAY_worker_niceness", "0")
     torch.set_num_threads(1)  # as the trainers and the workers: tiny nets on 2 shared cores
-    load_watch = start()
+    load_watch = benchlib.start()
     env_fn, cfg, _, _, snap = _setup(args.seed)
     rounds = []
     for r in range(args.rounds):
@@ -225,9 +219,9 @@ def main() -> int:
     broadcast = _broadcast_latency(env_fn, cfg, snap)
     idle = _learner_idle(args.train_steps)
 
-    median = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+    median = benchlib.medians(rounds)
     median["cluster_2"] = statistics.median(cluster_rates)
-    median.update({k: statistics.median(r[k] for r in ssp_rounds) for k in ssp_rounds[0]})
+    median.update(benchlib.medians(ssp_rounds))
     ratios = {"ray_2_over_async_vector_2": round(median["ray_2"] / median["async_vector_2"], 3),
               "ray_2_over_ray_1": round(median["ray_2"] / median["ray_1"], 3),
               "cluster_2_over_ray_2": round(median["cluster_2"] / median["ray_2"], 3),
@@ -239,19 +233,17 @@ def main() -> int:
              "cluster_2_over_ray_2 >= 0.85": ratios["cluster_2_over_ray_2"] >= 0.85,
              "ssp_ray_2_over_async_vector_2 >= 0.9": ratios["ssp_ray_2_over_async_vector_2"] >= 0.9,
              "ssp_ray_2_over_ray_1 >= 1.7": ratios["ssp_ray_2_over_ray_1"] >= 1.7}
-    result = {"benchmark": "scale", "script": "bench/scale.py", "versions": versions(),
-              "params": {"env": ENV_ID, "horizon": HORIZON, "episodes_per_measurement": args.episodes,
-                         "rounds": args.rounds, "policy": f"SAC-Q agent, seeded init (seed {args.seed}), frozen",
-                         "cluster": "ray.cluster_utils.Cluster, head + 1 node, 1 CPU each, loopback"},
-              "decisions_per_s_median": {k: round(v, 1) for k, v in median.items()},
-              "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
-              "ssp_rounds": ssp_rounds,
-              "broadcast": broadcast, "learner": idle}
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    result = benchlib.header(__file__) | {
+        "params": {"env": ENV_ID, "horizon": HORIZON, "episodes_per_measurement": args.episodes,
+                   "rounds": args.rounds, "policy": f"SAC-Q agent, seeded init (seed {args.seed}), frozen",
+                   "cluster": "ray.cluster_utils.Cluster, head + 1 node, 1 CPU each, loopback"},
+        "decisions_per_s_median": {k: round(v, 1) for k, v in median.items()},
+        "ratios": ratios, "goals_met": goals, "rounds": rounds, "cluster_rounds": cluster_rates,
+        "ssp_rounds": ssp_rounds,
+        "broadcast": broadcast, "learner": idle}
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({k: result[k] for k in ("decisions_per_s_median", "ratios", "goals_met", "broadcast", "learner")},
                      indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -23,28 +23,22 @@ real-time factor with images >= 20. Results go to ``bench/sim.json``.
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import platform
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+from sim_bridge.robot.panda import DOWN_QUAT_XYZW
+from sim_bridge.tabletop.gym_env import TabletopSkillEnv
+from sim_bridge.tabletop.layout import CONTROL_HZ
+from sim_bridge.tabletop.world import SceneState, TabletopWorld
+from skillgraph.sacngmm.macro_step import MACRO_STEP  # the decision period (16 control steps)
 
-from sim_bridge.robot.panda import DOWN_QUAT_XYZW  # noqa: E402
-from sim_bridge.tabletop.gym_env import TabletopSkillEnv  # noqa: E402
-from sim_bridge.tabletop.layout import CONTROL_HZ  # noqa: E402
-from sim_bridge.tabletop.world import SceneState, TabletopWorld  # noqa: E402
-from skillgraph.sacngmm.macro_step import MACRO_STEP  # noqa: E402 - the decision period (16 control steps)
-from skillgraph.seeding import versions  # noqa: E402
+REPO = benchlib.REPO
 
 CENTRE = np.array([0.40, 0.0, 0.22])
 
@@ -71,15 +65,7 @@ print(json.dumps({"steps_per_s": rate, "panda_gym": md.version("panda-gym"), "py
 """
 
 
-def _rate(fn, seconds: float) -> float:
-    """Calls of ``fn`` per second over at least ``seconds``."""
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
+_rate = benchlib.rate
 
 
 def measure_ours(world: TabletopWorld, env: TabletopSkillEnv, seconds: float) -> dict[str, float]:
@@ -135,14 +121,13 @@ def measure_peer(python: str, env_name: str, seconds: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--peer-python", default=str(REPO / ".venv-bench" / "bin" / "python"),
                     help="interpreter with panda-gym installed (make bench-sim creates .venv-bench)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=3.0, help="seconds per measurement per round")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args(argv)
-    load_watch = start()  # the machine's load before, during and after (bench/machine_load.py)
+    load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
     if not Path(args.peer_python).exists():
         print(f"bench/sim.py: peer interpreter {args.peer_python} not found; run `make bench-sim`", file=sys.stderr)
         return 2
@@ -161,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     world.close()
     env.close()
 
-    med = {k: statistics.median(r["ours"][k] for r in rounds) for k in rounds[0]["ours"]}
+    med = benchlib.medians([r["ours"] for r in rounds])
     reach_med = statistics.median(r["panda_gym_reach"]["steps_per_s"] for r in rounds)
     stack_med = statistics.median(r["panda_gym_stack"]["steps_per_s"] for r in rounds)
     ratios = {
@@ -178,11 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         "control_steps_at_least_panda_gym_reach": ratios["control_steps_vs_panda_gym_reach"] >= 1.0,
         "real_time_factor_with_image_at_least_20": med["real_time_factor_with_image_every_16"] >= 20.0,
     }
-    result = {
-        "benchmark": "bench/sim.py",
-        "timestamp_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-        "versions": versions(),
+    result = benchlib.header(__file__) | {
         "peer": {k: rounds[0]["panda_gym_reach"][k] for k in ("panda_gym", "pybullet", "n_substeps", "timestep")},
         "params": {"rounds": args.rounds, "seconds": args.seconds, "macro_step": MACRO_STEP},
         "median": med | {"panda_gym_reach_steps_per_s": reach_med, "panda_gym_stack_steps_per_s": stack_med},
@@ -190,10 +171,8 @@ def main(argv: list[str] | None = None) -> int:
         "goals_met": goals,
         "rounds": rounds,
     }
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({"median": result["median"], "ratios": ratios, "goals_met": result["goals_met"]}, indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -20,7 +20,6 @@ drawn, in <= 2 s with no console errors.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -29,15 +28,12 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))  # run from a checkout without installing
-from machine_load import finish, start  # noqa: E402 - bench/machine_load.py, next to this script
+import benchlib  # bench/benchlib.py, first: it puts this checkout on sys.path
 
-from ros_nodes.launch.launcher import run_task  # noqa: E402
-from skillgraph.seeding import versions  # noqa: E402
-from skillgraph.views.gif import write_gif  # noqa: E402
-from skillgraph.views.video import write_video  # noqa: E402
-from skillgraph.wire import topics as tn  # noqa: E402
+from ros_nodes.launch.launcher import run_task
+from skillgraph.views.gif import write_gif
+from skillgraph.views.video import write_video
+from skillgraph.wire import topics as tn
 
 
 def _report_load(bag: Path, d: Path, rounds: int) -> dict:
@@ -94,10 +90,9 @@ def _report_load(bag: Path, d: Path, rounds: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = benchlib.parser(__doc__, __file__)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--camera-every", type=int, default=2, help="control steps between static camera frames")
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         res = run_task("ABCD", seed=0, record=True, policy="sac-n-gmm", out=Path(d), static_every=args.camera_every,
@@ -107,7 +102,7 @@ def main() -> int:
         completed = sum(bool(s["success"]) for s in res.result["skills"])
         cores = os.sched_getaffinity(0)
         os.sched_setaffinity(0, {sorted(cores)[0]})  # one core for the video
-        load_watch = start()
+        load_watch = benchlib.start()
         rounds = []
         for r in range(args.rounds):
             t0 = time.perf_counter()
@@ -126,24 +121,22 @@ def main() -> int:
     mp4 = statistics.median(r["mp4_s"] for r in rounds)
     gif = statistics.median(r["gif_s"] for r in rounds)
     per100 = round(100 * mp4 / frames, 3)
-    result = {"benchmark": "video", "script": "bench/video.py", "versions": versions(),
-              "params": {"task": "ABCD", "seed": 0, "policy": "sac-n-gmm (shipped agent)",
-                         "skills_completed": completed,
-                         "camera_every_control_steps": args.camera_every, "rounds": args.rounds, "cpus": 1,
-                         "codec": "libx264 crf 23 preset veryfast, yuv420p"},
-              "frames": frames, "mp4_s_median": mp4, "gif_s_median": gif,
-              "mp4_s_per_100_frames": per100, "gif_s_per_100_frames": round(100 * gif / frames, 3),
-              "mp4_over_gif_time": round(mp4 / gif, 3),
-              "report_page": page,
-              "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0,
-                            "report page loads (plots drawn) in <= 2 s with no console errors":
-                                page["drawn_s_median"] <= 2.0 and not page["console_errors"]},
-              "rounds": rounds}
-    finish(load_watch, result)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    result = benchlib.header(__file__) | {
+        "params": {"task": "ABCD", "seed": 0, "policy": "sac-n-gmm (shipped agent)",
+                   "skills_completed": completed,
+                   "camera_every_control_steps": args.camera_every, "rounds": args.rounds, "cpus": 1,
+                   "codec": "libx264 crf 23 preset veryfast, yuv420p"},
+        "frames": frames, "mp4_s_median": mp4, "gif_s_median": gif,
+        "mp4_s_per_100_frames": per100, "gif_s_per_100_frames": round(100 * gif / frames, 3),
+        "mp4_over_gif_time": round(mp4 / gif, 3),
+        "report_page": page,
+        "goals_met": {"mp4 <= 2 s per 100 frames on one core": per100 <= 2.0,
+                      "report page loads (plots drawn) in <= 2 s with no console errors":
+                          page["drawn_s_median"] <= 2.0 and not page["console_errors"]},
+        "rounds": rounds}
+    benchlib.save(result, args.out, load_watch)
     print(json.dumps({k: result[k] for k in ("frames", "mp4_s_per_100_frames", "gif_s_per_100_frames",
                                              "mp4_over_gif_time", "report_page", "goals_met")}, indent=2))
-    print(f"saved {args.out}")
     return 0
 
 

@@ -1,7 +1,9 @@
-"""bench/machine_load.py: a benchmark on a busy machine claims no goal (issue 18)."""
+"""bench/machine_load.py: a benchmark on a busy machine claims no goal (issue 18); bench/benchlib.py is the one
+place that edits sys.path (issue 27)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
 import signal
@@ -58,3 +60,35 @@ def test_a_detached_busy_process_counts_as_foreign_and_our_own_children_do_not(m
     keys = ["loadavg_1m"] + ["cpu_pressure_some_avg10"] * Path("/proc/pressure/cpu").is_file()
     for key in keys:
         assert key in report["before"] and key in report["after"], report
+
+
+def _edits_sys_path(tree: ast.AST) -> list[str]:
+    """``sys.path.insert(...)`` and any other call on, or assignment to, ``sys.path``."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and \
+                ast.unparse(node.func.value) == "sys.path":
+            found.append(f"{node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, ast.Assign | ast.AugAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            found += [f"{node.lineno}: {ast.unparse(t)} = ..." for t in targets
+                      if ast.unparse(t).startswith(("sys.path[", "sys.path ")) or ast.unparse(t) == "sys.path"]
+    return found
+
+
+def test_only_the_common_module_edits_sys_path():
+    # Every bench script gets the checkout on sys.path by importing bench/benchlib.py (directly or
+    # through bench/graph.py), never by editing it itself.
+    scripts = sorted(p for p in (REPO / "bench").glob("*.py") if p.name not in ("benchlib.py", "machine_load.py"))
+    assert len(scripts) >= 12, scripts
+    edits, missing = {}, []
+    for path in scripts:
+        tree = ast.parse(path.read_text(), str(path))
+        if found := _edits_sys_path(tree):
+            edits[path.name] = found
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        if not imported & {"benchlib", "graph"}:
+            missing.append(path.name)
+    assert not edits, f"sys.path edited outside bench/benchlib.py: {edits}"
+    assert not missing, f"bench scripts that import neither benchlib nor graph: {missing}"
+    assert _edits_sys_path(ast.parse((REPO / "bench" / "benchlib.py").read_text()))
