@@ -112,8 +112,23 @@ def main(argv: list[str] | None = None) -> int:
     report.add_argument("--out", type=Path, default=None, help="the report folder (default: report/ beside the bag)")
     report.add_argument("--topic", default="/static_camera/image_raw", help="the video's image topic")
     report.add_argument("--fps", type=float, default=10.0, help="frames per second of the video (default 10)")
+    compare = sub.add_parser("compare", help="compare two bags message by message (decoded, in order, log times "
+                                             "ignored); exit code 1 when they differ")
+    compare.add_argument("a", type=Path, help="a bag directory")
+    compare.add_argument("b", type=Path, help="the other bag directory")
+    compare.add_argument("--prefix", action="store_true",
+                         help="compare only the messages both bags have on each topic (a run's tail after its end "
+                              "may differ in length)")
     args = parser.parse_args(argv)
     try:
+        if args.command == "compare":
+            from skillgraph.bags.compare import compare_bags, comparison_table
+
+            result = compare_bags(args.a, args.b)
+            print(comparison_table(result))
+            same = result.equal(prefix=args.prefix)
+            print("equal" + (" (messages both have)" if args.prefix else "") if same else "DIFFERENT")
+            return 0 if same else 1
         if args.command == "report":
             from skillgraph.views.report import write_report
 
