@@ -151,3 +151,24 @@ def test_one_cli_home_and_views_apart_from_bag_io() -> None:
     views = {"video.py", "gif.py", "report.py"}
     assert not views & {p.name for p in (FOLDERS["skillgraph"] / "bags").glob("*.py")}
     assert views <= {p.name for p in (FOLDERS["skillgraph"] / "views").glob("*.py")}
+
+
+RETRY_PATTERNS = ("mark.flaky", "reruns=", "for attempt in", "for retry in", "rerunfailures")
+
+
+def _retries(root: Path) -> list[str]:
+    this = Path(__file__).resolve()  # the check's own patterns are not retries
+    return [f"{p.relative_to(root)}:{i} {line.strip()}" for p in sorted(root.rglob("*.py")) if p.resolve() != this
+            for i, line in enumerate(p.read_text().splitlines(), 1) if any(pat in line for pat in RETRY_PATTERNS)]
+
+
+def test_no_test_retries_a_flake() -> None:
+    # A flaky test is a bug to diagnose, never a retry loop (issue 27: the split-graph monitor
+    # and the Foxglove frame were both fixed at their cause).
+    assert _retries(REPO / "tests") == []
+    assert "rerunfailures" not in (REPO / "pyproject.toml").read_text()
+
+
+def test_the_retry_check_finds_one(tmp_path: Path) -> None:
+    (tmp_path / "test_x.py").write_text("def test_a():\n    for attempt in range(3):\n        pass\n")
+    assert _retries(tmp_path) == ["test_x.py:2 for attempt in range(3):"]
