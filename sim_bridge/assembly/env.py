@@ -21,7 +21,8 @@ Episodes have a fixed horizon (``terminated`` always False, ``truncated`` at ``m
 One part as the task (``task="spacer_a"``, ..., registered as ``skillgraph/AssemblySpacerA-v0``
 and so on): the same scene, but the intentions are that part's own (lift, near, placed) and
 the main one is placing it; ``info["rewards"]`` holds those three, ``info["placed"]`` still
-lists every part placed.
+lists every part placed. One shaft (``task="shaft_a"``, ``skillgraph/AssemblyShaftA-v0``):
+its spacer's and gear's lift, near and placed, and the main one both placed at once.
 """
 
 from __future__ import annotations
@@ -71,14 +72,21 @@ IMAGE_CAMERA = cameras.CameraSpec(96, 96, fov_deg=50.0)
 
 
 MAIN_TASK = "assemble"  # the whole assembly; a part's name makes that part alone the task
+SHAFT_TASKS = ("shaft_a", "shaft_b", "shaft_c")  # one shaft's spacer and gear, both placed
 
 
 def task_intentions(task: str) -> tuple[tuple[str, ...], np.ndarray | None]:
-    """(the task's intentions, the indices of their rewards among ``INTENTIONS``, None for all)."""
+    """(the task's intentions, the indices of their rewards among ``INTENTIONS``, None for all).
+    A shaft task's last intention (both its parts placed) has no column there: it is derived."""
     if task == MAIN_TASK:
         return INTENTIONS, None
+    if task in SHAFT_TASKS:
+        parts = (f"spacer_{task[-1]}", f"gear_{task[-1]}")
+        names = tuple(f"{kind}_{p}" for kind in ("lift", "near", "placed") for p in parts)
+        return (*names, task), np.array([INTENTIONS.index(n) for n in names])
     if task not in PART_NAMES:
-        raise ValueError(f"task must be {MAIN_TASK!r} or a part ({', '.join(PART_NAMES)}), got {task!r}")
+        raise ValueError(f"task must be {MAIN_TASK!r}, a shaft ({', '.join(SHAFT_TASKS)}) or a part "
+                         f"({', '.join(PART_NAMES)}), got {task!r}")
     names = (f"lift_{task}", f"near_{task}", f"placed_{task}")
     return names, np.array([INTENTIONS.index(n) for n in names])
 
@@ -93,6 +101,7 @@ class AssemblyEnv(GridEnv):
 
     intentions: tuple[str, ...] = INTENTIONS
     main_intention = INTENTIONS[MAIN_INDEX]
+    recorded_intentions: tuple[str, ...] = INTENTIONS  # what the graph's bags record, whatever the task
     part_names: tuple[str, ...] = PART_NAMES  # what info["placed"] lists
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
@@ -146,7 +155,18 @@ class AssemblyEnv(GridEnv):
 
     def _rewards(self, r: _Reading) -> np.ndarray:
         self._full_rewards = all_rewards(r.state, self.reward_config, self._stable)
-        return self._full_rewards if self._task_index is None else self._full_rewards[self._task_index]
+        return self._full_rewards if self._task_index is None else self.task_rewards(self._full_rewards)
+
+    def task_rewards(self, full: np.ndarray) -> np.ndarray:
+        """This task's rewards from the whole assembly's (``INTENTIONS`` order, last axis): what
+        a bag recorded on the whole assembly is worth here."""
+        if self._task_index is None:
+            return full
+        picked = full[..., self._task_index]
+        if self.task in SHAFT_TASKS:  # both of the shaft's parts placed now
+            both = (picked[..., -2] > 0) & (picked[..., -1] > 0)
+            return np.concatenate([picked, both[..., None]], axis=-1).astype(np.float32)
+        return picked
 
     def _info(self, rewards: np.ndarray, r: _Reading) -> dict[str, Any]:
         half = np.array(TABLE_SIZE[:2]) / 2.0
@@ -159,5 +179,5 @@ class AssemblyEnv(GridEnv):
                 "hand_cell": self._hand_cell()}
 
 
-__all__ = ["MAIN_TASK", "AssemblyEnv", "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION",
+__all__ = ["MAIN_TASK", "SHAFT_TASKS", "AssemblyEnv", "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION",
            "task_intentions"]

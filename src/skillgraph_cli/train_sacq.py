@@ -219,7 +219,7 @@ def main(args: argparse.Namespace) -> int:
         made = [env]  # the env made above (to read its spaces) is the one training uses
         with _collection_pool(args, cfg) as (pool, workers):
             # the collection workers read the bags too, one job per bag, when there are any
-            demos, sources = (_demos(args.from_bags, args.demo_episodes, tuple(scene.intentions), pool)
+            demos, sources = (_demos(args.from_bags, args.demo_episodes, scene, pool)
                               if args.from_bags else (None, None))
             summary = train_sacq(cfg, lambda: made.pop(), args.steps, out, eval_every=args.eval_every,
                                  eval_episodes=args.eval_episodes, progress=not args.no_progress,
@@ -320,16 +320,21 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
         raise SkillgraphError(f"bad SAC-Q settings: {exc}") from exc
 
 
-def _demos(paths: list[Path], limit: int | None, intentions: tuple[str, ...], pool=None):
+def _demos(paths: list[Path], limit: int | None, scene, pool=None):
     """The complete episodes of the bags under ``paths`` (refused with the reason when a bag has no
     behaviour probabilities or a different action set) in their merge order (by recorded seed
     and stamp; read in parallel on ``pool`` when given), the first ``limit`` of them when
-    given, and the bags' names."""
+    given, and the bags' names. A task that is part of what the bags recorded (one shaft of
+    the assembly) gets its rewards from the env's ``task_rewards``."""
     from skillgraph.sacngmm.rollout_bag import find_bags
-    from skillgraph.sacq.bag import read_many
+    from skillgraph.sacq.bag import read_many, retarget
 
     bags = find_bags(paths)
-    demos, _ = read_many(bags, intentions, pool)
+    intentions = tuple(scene.intentions)
+    recorded = tuple(getattr(scene, "recorded_intentions", intentions))
+    demos, _ = read_many(bags, recorded, pool)
+    if recorded != intentions:
+        demos = retarget(demos, recorded, intentions, scene.task_rewards)
     if not demos:
         raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
     if limit is not None:

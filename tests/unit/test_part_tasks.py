@@ -42,7 +42,7 @@ def test_a_part_task_has_that_parts_intentions_and_the_same_scene():
     finally:
         env.close()
         whole.close()
-    with pytest.raises(ValueError, match="task must be 'assemble' or a part"):
+    with pytest.raises(ValueError, match="task must be .assemble., a shaft"):
         AssemblyEnv(task="spacer_z")
 
 
@@ -59,3 +59,42 @@ def test_a_whole_assembly_bag_reads_as_one_part_and_another_scenes_is_refused():
     stack = REPO / "recordings" / "demos_stack" / "expert_eps0.2_seed100000" / "bag"
     with pytest.raises(BagError, match="a bag of another scene"):
         read_trajectories(stack, SPACER_A)
+
+
+def test_a_shaft_task_fires_when_both_its_parts_are_placed():
+    env = gymnasium.make("skillgraph/AssemblyShaftA-v0").unwrapped
+    try:
+        assert env.intentions[-1] == "shaft_a" and env.main_intention == "shaft_a" and env.max_steps == 150
+        assert env.intentions[:6] == ("lift_spacer_a", "lift_gear_a", "near_spacer_a", "near_gear_a",
+                                      "placed_spacer_a", "placed_gear_a")
+        expert = AssemblyExpert()
+        obs, info = env.reset(seed=3)
+        fired = []
+        for _ in range(150):
+            obs, r, _, _, info = env.step(expert.act(obs))
+            rw = info["rewards"]
+            assert r == rw[-1] == float(rw[4] > 0 and rw[5] > 0)
+            fired.append(r > 0)
+        assert any(fired) and info["success"] and set(info["placed"]) >= {"spacer_a", "gear_a"}
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_whole_assembly_bags_train_a_shaft_task_with_its_derived_main_reward():
+    from skillgraph.sacq.bag import retarget
+
+    bag = REPO / "recordings" / "demos_assembly" / "expert_eps0.1_forward_seed400000" / "bag"
+    whole = read_trajectories(bag)
+    env = gymnasium.make("skillgraph/AssemblyShaftA-v0").unwrapped
+    try:
+        shaft = retarget(whole.trajectories[:3], whole.intentions, env.intentions, env.task_rewards)
+    finally:
+        env.close()
+    i_s, i_g = whole.intentions.index("placed_spacer_a"), whole.intentions.index("placed_gear_a")
+    for w, t in zip(whole.trajectories[:3], shaft, strict=True):
+        assert t.rewards.shape == (len(w), 7)
+        both = (w.rewards[:, i_s] > 0) & (w.rewards[:, i_g] > 0)
+        assert np.array_equal(t.rewards[:, -1] > 0, both) and both.any()  # the forward expert does shaft a first
+    with pytest.raises(BagError, match="expected"):
+        retarget(whole.trajectories[:1], whole.intentions, env.intentions, lambda r: r)

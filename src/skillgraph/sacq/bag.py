@@ -14,7 +14,7 @@ says so.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -186,6 +186,22 @@ def _subset_columns(recorded: tuple[str, ...], wanted: tuple[str, ...] | None) -
 def _subset_acting(acting: np.ndarray, recorded: tuple[str, ...], wanted: tuple[str, ...]) -> np.ndarray:
     main = len(wanted) - 1
     return np.array([wanted.index(recorded[i]) if recorded[i] in wanted else main for i in acting], np.int64)
+
+
+def retarget(trajectories: list[Trajectory], recorded: tuple[str, ...], wanted: tuple[str, ...],
+             rewards_of: Any) -> list[Trajectory]:
+    """Episodes recorded with the intentions ``recorded`` as episodes of a task with ``wanted``:
+    ``rewards_of`` maps the recorded reward columns to the task's (e.g. one shaft of the
+    assembly, whose main reward is derived); a step's acting intention not among ``wanted``
+    counts as the task's main (an expert's episodes act for the whole task)."""
+    out = []
+    for t in trajectories:
+        rewards = np.asarray(rewards_of(t.rewards), np.float32)
+        if rewards.shape != (len(t), len(wanted)):
+            raise BagError(f"bag {t.bag}: episode {t.episode}: the task's rewards have shape {rewards.shape}, "
+                           f"expected {(len(t), len(wanted))}")
+        out.append(replace(t, rewards=rewards, intentions=_subset_acting(t.intentions, recorded, wanted)))
+    return out
 
 
 def merge_order(trajectories: list[Trajectory]) -> list[Trajectory]:
