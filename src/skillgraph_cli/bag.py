@@ -72,7 +72,7 @@ def describe(bag: Path) -> str:
     return "\n".join(lines + warnings)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skillgraph-bag", description="Inspect rosbag2 (MCAP) bags.")
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="topics, message counts, duration and custom data")
@@ -119,16 +119,24 @@ def main(argv: list[str] | None = None) -> int:
     compare.add_argument("--prefix", action="store_true",
                          help="compare only the messages both bags have on each topic (a run's tail after its end "
                               "may differ in length)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from skillgraph.bags.compare import compare_bags, comparison_table
+
+    result = compare_bags(args.a, args.b)
+    print(comparison_table(result))
+    same = result.equal(prefix=args.prefix)
+    print("equal" + (" (messages both have)" if args.prefix else "") if same else "DIFFERENT")
+    return 0 if same else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     try:
         if args.command == "compare":
-            from skillgraph.bags.compare import compare_bags, comparison_table
-
-            result = compare_bags(args.a, args.b)
-            print(comparison_table(result))
-            same = result.equal(prefix=args.prefix)
-            print("equal" + (" (messages both have)" if args.prefix else "") if same else "DIFFERENT")
-            return 0 if same else 1
+            return _compare(args)
         if args.command == "report":
             from skillgraph.views.report import write_report
 
