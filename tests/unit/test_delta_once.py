@@ -7,11 +7,11 @@ A delta from the wire is validated on arrival (``ExecutorMachine.on_delta``) int
 from __future__ import annotations
 
 import ast
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_thin_nodes import Delta, Prog  # the parsed messages' stand-ins
 
 from skillgraph.errors import DeltaError
 from skillgraph.executor_machine import ExecutorMachine, Target
@@ -23,23 +23,6 @@ from skillgraph.skills.skill_file import load_skills
 REPO = Path(__file__).resolve().parents[2]
 SKILLS = load_skills(REPO / "policies" / "skills")
 POS, QUAT = np.array([0.45, 0.0, 0.45]), np.array([1.0, 0.0, 0.0, 0.0])
-
-
-@dataclass(frozen=True)
-class Delta:  # msgs_py.skill_msgs.ParamDelta's fields
-    skill_id: str
-    stamp_ns: int
-    delta: np.ndarray
-
-
-@dataclass(frozen=True)
-class Prog:  # msgs_py.skill_msgs.Progress's fields
-    stamp_ns: int
-    active: str
-    index: int
-    step: int
-    state: str
-    ended: str = ""
 
 
 def _good(sid: str) -> np.ndarray:
