@@ -477,6 +477,17 @@ def sacq_scratch_1m() -> list[str]:
 
 LADDER = {"all four (forward and reverse orders)": f"{EVAL}/assembly/ladder/bc-main-s0/summary.json",
           "the two forward-order bags": f"{EVAL}/assembly/ladder/bc-main-forward-s0/summary.json"}
+# Variants of the forward-order row, one factor each (the rung's own tables).
+LADDER_VARIANTS = {
+    "forward, + DAgger 4 x 20 relabelled clone episodes": f"{EVAL}/assembly/ladder/dagger-forward-s0/summary.json",
+    "forward, torso 512-512, head 128, 100 epochs": f"{EVAL}/assembly/ladder/bc-forward-wide-s0/summary.json",
+}
+# Rungs (b) and (c): SAC-Q on one part, then one shaft, each with the forward-order expert bags.
+SACQ_LADDER = {
+    "(b) spacer a: SAC-Q, mix 0.5, bc-weight 1": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-bc1-s0",
+    "(b) spacer a: SAC-Q, mix 0.5 (no demonstration term)": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-s0",
+    "(c) shaft a: SAC-Q, mix 0.5, bc-weight 1": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-s0",
+}
 
 
 def _eval_episodes(summary: dict[str, Any]) -> int:
@@ -486,11 +497,11 @@ def _eval_episodes(summary: dict[str, Any]) -> int:
     return int(m[1])
 
 
-def bc_ladder() -> list[str]:
+def bc_ladder(rows: dict[str, str] | None = None) -> list[str]:
     """Rung (a), behaviour cloning of the main head: recordings/eval/assembly/ladder/*/summary.json."""
     lines = _header("bags", "episodes (train / val)", "expert steps", "accuracy train / val",
                     "assembled (greedy, sampled)", "placed at the end, greedy (sampled)")
-    for label, file in LADDER.items():
+    for label, file in (rows or LADDER).items():
         s = _json(file)
         n = _eval_episodes(s)
         modes = {m: s["evaluation"]["modes"][m]["assemble"] for m in ("greedy", "sampled")}
@@ -501,6 +512,29 @@ def bc_ladder() -> list[str]:
                           f"{s['train_accuracy'][-1]:.3f} / {s['val_accuracy'][-1]:.3f}",
                           f"{modes['greedy']['successes']}/{n}, {modes['sampled']['successes']}/{n}",
                           ", ".join(placed) or "none"))
+    return lines
+
+
+def bc_ladder_variants() -> list[str]:
+    """Rung (a)'s variants of the forward-order clone: one factor each."""
+    return bc_ladder(LADDER_VARIANTS)
+
+
+def sacq_ladder() -> list[str]:
+    """Rungs (b) and (c): training_summary.json and the tuning-seed results.json of each run."""
+    lines = _header("rung and variant", "actions (wall)", "main head, tuning seeds (greedy, sampled)",
+                    "in-training evaluations of the main head (10 episodes each)")
+    for label, folder in SACQ_LADDER.items():
+        t = _json(f"{folder}/training_summary.json")
+        res = _json(f"{folder}/results.json")
+        modes, n = res["results"][0]["modes"], res["protocol"]["episodes"]
+        main = t["eval_protocol"]["intentions"][-1]
+        g, smp = modes["greedy"][main], modes["sampled"][main]
+        rows = list(csv.DictReader((REPO / folder / "eval.csv").open()))
+        curve = ", ".join(f"{int(r['env_steps']) // 1000}K {float(r['success_rate']):.1f}"
+                          for r in rows if r["intention"] == main)
+        lines.append(_row(label, f"{_n(t['env_steps'])} ({t['wall_s'] / 60:.0f} min)",
+                          f"{g['successes']}/{n}, {smp['successes']}/{n} ({res['protocol']['seeds']})", curve))
     return lines
 
 
@@ -676,12 +710,54 @@ def scale() -> list[str]:
                  f"2 actors: **{r['ssp_ray_2_over_ray_1']:.2f}x** of 1", goal("ssp_ray_2_over_ray_1"))]
 
 
+RERUNS = {"busy": "bench/reruns/2026-12-23-issue27", "quiet": "bench/reruns/2026-12-23-issue27-quiet"}
+RERUN_RATIOS = (  # (benchmark, ratio, key path in its JSON)
+    ("graph", "lockstep graph / in-process", "ratios/graph_lockstep_vs_inprocess"),
+    ("graph", "same, image every 16 / in-process", "ratios/graph_lockstep_img16_vs_inprocess"),
+    ("graph", "sim <-> executor only / in-process", "ratios/graph_two_node_vs_inprocess"),
+    ("graph_timeline", "graph with probe / in-process", "ratio_with_probe"),
+    ("gmm", "single query ours / gmr", "ratios/single_ours_over_gmr_single"),
+    ("gmm", "batch 1000 ours / gmr", "ratios/batch1000_ours_over_gmr_batch1000"),
+    ("sacq_updates", "SAC-Q / one-step SAC updates", "ratio_sacq_over_one_step"),
+    ("sacq_env", "stack (state) / tabletop env", "ratios/stack_state_vs_tabletop"),
+    ("sacq_env", "assembly / stack (state)", "ratios/assembly_state_vs_stack_state"),
+    ("video", "MP4 / GIF time", "mp4_over_gif_time"),
+    ("foxglove", "with a client / plain run", "ratios/foxglove_client_over_plain"),
+    ("recorder_cameras", "lossless / offered rate", "paced/lossless_fraction"),
+)
+
+
+def _at(doc: Any, path: str) -> Any:
+    for part in path.split("/"):
+        doc = doc[part]
+    return doc
+
+
+def _rerun_cell(folder: str, bench: str, path: str) -> str:
+    f = REPO / folder / f"{bench}.json"
+    if not f.is_file():
+        return "not rerun"
+    doc = _json(f"{folder}/{bench}.json")
+    return f"{_at(doc, path):.3f} ({'quiet' if doc['machine_load']['quiet'] else 'busy'})"
+
+
+def bench_reruns() -> list[str]:
+    """Issue 27's benchmark reruns against the committed bench/*.json, ratio by ratio."""
+    lines = _header("benchmark", "ratio", "before (bench/NAME.json)", "rerun, busy", "rerun, quiet")
+    for bench, label, path in RERUN_RATIOS:
+        before = _json(f"bench/{bench}.json")
+        lines.append(_row(f"`{bench}.py`", label,
+                          f"{_at(before, path):.3f} ({'quiet' if before['machine_load']['quiet'] else 'busy'})",
+                          _rerun_cell(RERUNS["busy"], bench, path), _rerun_cell(RERUNS["quiet"], bench, path)))
+    return lines
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m,
-    bc_ladder,
-    bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph,
+    bc_ladder, bc_ladder_variants, sacq_ladder,
+    bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
     scale)}
 
 
@@ -1089,6 +1165,9 @@ ASSEMBLY_QUOTES = [
       f"{ASM}/ladder/bc-main-forward-s0/summary.json#evaluation/modes",
       fmt=lambda m: _range((20 * m[k]["assemble"]["placed_at_end"]["spacer_a"] for k in ("greedy", "sampled")),
                            "{:.0f}")),
+    q(ASSEMBLY, "its own states rose only from {} to {} % over four rounds",
+      f"{ASM}/ladder/dagger-forward-s0/summary.json#dagger/rounds",
+      fmt=lambda r: (f"{100 * r[0]['agreement']:.0f}", f"{100 * r[-1]['agreement']:.0f}")),
 ]
 
 BENCH = "docs/benchmarks.md"
