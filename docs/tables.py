@@ -486,7 +486,9 @@ LADDER_VARIANTS = {
 SACQ_LADDER = {
     "(b) spacer a: SAC-Q, mix 0.5, bc-weight 1": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-bc1-s0",
     "(b) spacer a: SAC-Q, mix 0.5 (no demonstration term)": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-s0",
+    "(b) spacer a: SAC-Q, mix 0.5, bc-weight 1, Q-filtered": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-bc1qf-s0",
     "(c) shaft a: SAC-Q, mix 0.5, bc-weight 1": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-s0",
+    "(c) shaft a: the same, torso 256-256, head 64": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-s0",
 }
 
 
