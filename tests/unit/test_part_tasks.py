@@ -48,17 +48,26 @@ def test_a_part_task_has_that_parts_intentions_and_the_same_scene():
 
 @pytest.mark.slow
 def test_a_whole_assembly_bag_reads_as_one_part_and_another_scenes_is_refused():
+    from skillgraph.sacq.bag import retarget
+
     bag = REPO / "recordings" / "demos_assembly" / "expert_eps0.1_forward_seed400000" / "bag"
     whole = read_trajectories(bag)
-    part = read_trajectories(bag, SPACER_A)
-    assert part.intentions == SPACER_A and len(part.trajectories) == len(whole.trajectories)
+    env = gymnasium.make("skillgraph/AssemblySpacerA-v0").unwrapped
+    try:
+        assert env.intentions == SPACER_A
+        part = retarget(whole.trajectories, whole.intentions, env.intentions, env.task_rewards)
+    finally:
+        env.close()
+    assert len(part) == len(whole.trajectories)
     cols = [whole.intentions.index(n) for n in SPACER_A]
-    for w, p in zip(whole.trajectories[:5], part.trajectories[:5], strict=True):
+    for w, p in zip(whole.trajectories[:5], part[:5], strict=True):
         assert np.array_equal(p.rewards, w.rewards[:, cols]) and np.array_equal(p.obs, w.obs)
         assert set(np.unique(p.intentions)) <= {0, 1, 2}
     stack = REPO / "recordings" / "demos_stack" / "expert_eps0.2_seed100000" / "bag"
     with pytest.raises(BagError, match="a bag of another scene"):
         read_trajectories(stack, SPACER_A)
+    with pytest.raises(BagError, match="a bag of another scene"):
+        read_trajectories(stack, AssemblyEnv.recorded_intentions)  # what the trainer reads a part task's bags with
 
 
 def test_a_shaft_task_fires_when_both_its_parts_are_placed():

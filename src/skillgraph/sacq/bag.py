@@ -105,10 +105,8 @@ def _recorded_intentions(bag: Path, msgs: _Messages) -> tuple[str, ...]:
 def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = None) -> BagTrajectories:
     """Every complete episode of a bag of a SAC-Q graph (stacking or assembly), by episode
     number (see module docstring). The scene's intentions come from the bag's rewards records;
-    with ``intentions`` given, a bag of another intention set is refused with both named. A
-    subset of the recorded set (one part of the assembly as the task) is read as that subset:
-    its rewards' columns, and steps whose acting intention is not among them as its main's
-    (an expert's episodes act for the whole task)."""
+    with ``intentions`` given, a bag of another intention set is refused with both named. (A
+    task that is a part of what the bag recorded reads it through :func:`retarget`.)"""
     bag = Path(path)
     msgs, custom = read_bag_and_custom_data(bag, tn.SACQ_TOPICS)
     check_single_publishers(bag, custom, tn.SACQ_TOPICS)
@@ -120,8 +118,7 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
             f"bag {bag} has no {tn.SACQ_ACTION} records: without the actions and their behaviour "
             f"probabilities b(a|s) it cannot be used for Retrace")
     recorded = _recorded_intentions(bag, msgs)
-    columns = _subset_columns(recorded, intentions)
-    if intentions is not None and tuple(intentions) != recorded and columns is None:
+    if intentions is not None and tuple(intentions) != recorded:
         raise BagError(f"bag {bag} records the intentions {','.join(recorded)}; expected {','.join(intentions)} "
                        f"(a bag of another scene)")
     obs_counts: dict[tuple[int, int], int] = {}
@@ -130,7 +127,7 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
     actions = _records(bag, msgs, tn.SACQ_ACTION, "action", 2, counts=action_counts)
     _check_one_action_per_step(bag, obs_counts, action_counts)
     rewards = _records(bag, msgs, tn.SACQ_REWARDS, "rewards", len(recorded), recorded)
-    result = BagTrajectories(intentions=recorded if columns is None else tuple(intentions or ()))
+    result = BagTrajectories(intentions=recorded)
     for ep in sorted({e for e, _ in rewards}):
         steps = sorted(s for e, s in rewards if e == ep)
         t = len(steps)
@@ -159,28 +156,18 @@ def read_trajectories(path: str | Path, intentions: tuple[str, ...] | None = Non
         flags = [rewards[(ep, s)][0] for s in range(t)]
         if any(f["terminated"] or f["truncated"] for f in flags[:-1]):
             raise BagError(f"bag {bag}: episode {ep} ends before its last step")
-        step_rewards = np.stack([rewards[(ep, s)][1] for s in range(t)]).astype(np.float32)
-        if columns is not None:
-            step_rewards, ints = step_rewards[:, columns], _subset_acting(ints, recorded, tuple(intentions or ()))
         result.trajectories.append(Trajectory(
             episode=ep,
             obs=np.stack([obs[(ep, s)][1] for s in range(t + 1)]).astype(np.float32),
             actions=acts.astype(np.int64),
             behaviour_probs=np.array([actions[(ep, s)][1][1] for s in range(t)]),
             intentions=ints,
-            rewards=step_rewards,
+            rewards=np.stack([rewards[(ep, s)][1] for s in range(t)]).astype(np.float32),
             terminated=np.array([f["terminated"] for f in flags]),
             truncated=np.array([f["truncated"] for f in flags]),
             seed=obs[(ep, 0)][0].get("seed"), stamp_ns=obs[(ep, 0)][0].get("stamp_ns"), bag=str(bag),
         ))
     return result
-
-
-def _subset_columns(recorded: tuple[str, ...], wanted: tuple[str, ...] | None) -> np.ndarray | None:
-    """Columns of ``wanted`` among ``recorded`` when it is a proper subset of them, else None."""
-    if wanted is None or tuple(wanted) == recorded or not set(wanted) < set(recorded):
-        return None
-    return np.array([recorded.index(n) for n in wanted])
 
 
 def _subset_acting(acting: np.ndarray, recorded: tuple[str, ...], wanted: tuple[str, ...]) -> np.ndarray:
