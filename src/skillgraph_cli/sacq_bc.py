@@ -31,17 +31,16 @@ import sys
 import time
 from pathlib import Path
 
+from sim_bridge.sacq_scenes import SCENES
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng, versions
-
-SCENE_ENV = {"assembly": "skillgraph/Assembly-v0", "stack": "skillgraph/Stack-v0"}
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m skillgraph_cli.sacq_bc", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bags", type=Path, nargs="+", help="expert bags, or folders of them")
-    ap.add_argument("--scene", choices=sorted(SCENE_ENV), default="assembly", help="the scene (default assembly)")
+    ap.add_argument("--scene", choices=sorted(SCENES), default="assembly", help="the scene (default assembly)")
     ap.add_argument("--out", type=Path, required=True, help="output folder (agent/ and summary.json)")
     ap.add_argument("--hidden", type=int, nargs="+", default=[128, 128], help="torso widths (default 128 128)")
     ap.add_argument("--head-hidden", type=int, default=32, help="hidden units per head (default 32)")
@@ -82,7 +81,7 @@ def run(args: argparse.Namespace) -> dict:
     train_eps, val_eps = split_episodes(episodes, args.val_fraction, rng)
     cfg = SACQConfig(obs_dim=sc.state_size(), intentions=sc.intentions(), main_intention=main,
                      hidden=tuple(args.hidden), head_hidden=args.head_hidden, seed=seed, method="main-only",
-                     horizon=horizon, extra={"env_id": SCENE_ENV[args.scene], "trainer": "behaviour cloning",
+                     horizon=horizon, extra={"env_id": sc.env_id, "trainer": "behaviour cloning",
                                              "bags": [str(b) for b in bags]})
     t0 = time.perf_counter()
     train, val = expert_steps(train_eps), (expert_steps(val_eps) if val_eps else None)
@@ -125,8 +124,6 @@ def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng) -> tuple:
 
     from sim_bridge.expert_relabel import relabel_visits
 
-    if args.dagger_rounds < 0 or args.dagger_episodes < 1:
-        raise SkillgraphError("--dagger-rounds must be >= 0 and --dagger-episodes >= 1")
     expert = sc.make_expert(args.order)
     env = sc.make_env()
     obs, acts = train
@@ -155,7 +152,11 @@ def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng) -> tuple:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.dagger_rounds < 0 or args.dagger_episodes < 1:  # before any folder or fit
+        ap.error(f"--dagger-rounds must be >= 0 and --dagger-episodes >= 1, got {args.dagger_rounds} "
+                 f"and {args.dagger_episodes}")
     try:
         args.out.mkdir(parents=True, exist_ok=False)
         summary = run(args)

@@ -92,3 +92,14 @@ def test_the_bc_command_runs_dagger_rounds_on_the_stacking_scene(tmp_path):
     assert r["visited"] == 120 and r["seeds"] == [810000, 810000]  # one 120-action stacking episode
     assert summary["expert_steps"]["train"] == r["train_steps"]  # the last clone saw the relabelled steps too
     assert (out / "agent" / "config.json").is_file()
+
+
+def test_bad_dagger_options_are_refused_before_anything_is_written(tmp_path, capsys):
+    from skillgraph_cli import sacq_bc
+
+    for bad in (["--dagger-rounds", "-1"], ["--dagger-rounds", "1", "--dagger-episodes", "0"]):
+        with pytest.raises(SystemExit) as exit_:
+            sacq_bc.main([str(tmp_path), "--out", str(tmp_path / "bc"), *bad])
+        assert exit_.value.code == 2
+        assert "--dagger-rounds must be >= 0 and --dagger-episodes >= 1" in capsys.readouterr().err
+        assert not (tmp_path / "bc").exists()
