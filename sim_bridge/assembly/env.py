@@ -27,6 +27,7 @@ its spacer's and gear's lift, near and placed, and the main one both placed at o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -123,6 +124,11 @@ class AssemblyEnv(GridEnv):
         self.world = AssemblyWorld(gui=gui, step_m=float(step_m))
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
                         STATE_LAYOUT, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3))
+
+    def _expert(self) -> Callable[[np.ndarray], int]:
+        from sim_bridge.assembly.expert import AssemblyExpert  # the expert reads this module's layout
+
+        return AssemblyExpert(step_m=self.step_m).act  # the forward order, as the shipped bags
 
     def _start_cell(self) -> np.ndarray:
         return np.clip(START_CELL, self.cell_low, self.cell_high).copy()

@@ -4,6 +4,7 @@ the env loop itself (``GridEnv``)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -67,6 +68,17 @@ def joint_state(joints: np.ndarray, velocities: np.ndarray) -> np.ndarray:
                            np.clip(velocities, -MAX_JOINT_SPEED, MAX_JOINT_SPEED)]).astype(np.float32)
 
 
+def expert_steps_option(options: dict | None) -> int:
+    """The ``expert_steps`` of a reset's options (0 when absent); ValueError naming what is wrong."""
+    unknown = sorted(set(options or {}) - {"expert_steps"})
+    if unknown:
+        raise ValueError(f"reset options: unknown {', '.join(map(repr, unknown))} (known: 'expert_steps')")
+    k = (options or {}).get("expert_steps", 0)
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+        raise ValueError(f"reset options: expert_steps must be an integer >= 0, got {k!r}")
+    return int(k)
+
+
 SUBSTEPS_PER_ACTION = 16  # two 30 Hz control steps of 8 physics steps at 240 Hz: 1/15 s an action
 
 
@@ -79,6 +91,7 @@ class GridEnv(gym.Env):
     ``_condition`` (the main task holds now), ``_rewards`` and ``_info``."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+    supports_expert_resets = True  # reset(options={"expert_steps": k}), see reset
     intentions: tuple[str, ...]  # the order of info["rewards"] and of SAC-Q's heads
     main_intention: str
     world: Any
@@ -129,6 +142,10 @@ class GridEnv(gym.Env):
     def _info(self, rewards: np.ndarray, state: Any) -> dict[str, Any]:
         raise NotImplementedError
 
+    def _expert(self) -> Callable[[np.ndarray], int]:
+        """A fresh scripted expert of the scene: flat state observation -> action."""
+        raise NotImplementedError
+
     # -- the shared loop ------------------------------------------------------------------
     def _observation(self, joints: np.ndarray, velocities: np.ndarray,
                      state: Any) -> np.ndarray | dict[str, np.ndarray]:
@@ -144,28 +161,42 @@ class GridEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict[str, Any]]:
         """Start an episode: the hand at the scene's start cell with the gripper open, the
         scene's objects dropped at random. The scene depends only on the env's RNG, so on
-        ``seed`` (``options`` is not used)."""
+        ``seed``. ``options={"expert_steps": k}`` then lets the scene's scripted expert act
+        k times (not counted in the horizon): a start along the expert's trajectory."""
+        expert_steps = expert_steps_option(options)
         super().reset(seed=seed)
         self._cell = self._start_cell()
         self._gripper_target_m = MAX_GRIPPER_WIDTH_M
         self.world.reset(self.np_random, self._cell, self._gripper_target_m)
         self._after_world_reset()
         self._stable = 0
-        self._steps = 0
         joints, velocities, state = self._read()
+        if expert_steps:
+            expert = self._expert()
+            for _ in range(expert_steps):
+                flat = np.clip(np.concatenate(self._state_vector(joints, state)).astype(np.float32),
+                               self._state_low, self._state_high)
+                joints, velocities, state = self._advance(expert(flat))
+        self._steps = 0
         rewards = self._rewards(state)
         return self._observation(joints, velocities, state), self._info(rewards, state)
+
+    def _advance(self, action: int) -> tuple[np.ndarray, np.ndarray, Any]:
+        """Act once on the grid, run the physics, count the main task's stable steps; the reading."""
+        assert self._cell is not None  # after a reset
+        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
+                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
+        joints, velocities, state = self._read()
+        self._stable = self._stable + 1 if self._condition(state) else 0
+        return joints, velocities, state
 
     def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """One discrete action (IntentionError unless an integer 0..7), then SUBSTEPS_PER_ACTION
         physics steps; returns the main reward, terminated=False, truncated at max_steps."""
         if self._cell is None:
             raise RuntimeError("call reset() before step()")
-        self._gripper_target_m = act_on_grid(self.world, action, self._cell, self._gripper_target_m,
-                                             self.cell_low, self.cell_high, SUBSTEPS_PER_ACTION)
+        joints, velocities, state = self._advance(action)
         self._steps += 1
-        joints, velocities, state = self._read()
-        self._stable = self._stable + 1 if self._condition(state) else 0
         rewards = self._rewards(state)
         truncated = self._steps >= self.max_steps
         obs = self._observation(joints, velocities, state)

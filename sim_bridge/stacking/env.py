@@ -26,6 +26,7 @@ need it just stay 0 (it cannot come back) and ``info["box_off_table"]`` says so.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -90,6 +91,11 @@ class StackEnv(GridEnv):
 
     def _start_cell(self) -> np.ndarray:
         return self.start_cell.copy()
+
+    def _expert(self) -> Callable[[np.ndarray], int]:
+        from sim_bridge.stacking.expert import StackExpert
+
+        return StackExpert(step_m=self.step_m, box_size_m=self.reward_config.box_size_m).act
 
     def _after_world_reset(self) -> None:
         self._green_start = self.world.box_state(self.world.green).position

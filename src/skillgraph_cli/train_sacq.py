@@ -136,6 +136,13 @@ def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
     g.add_argument("--bc-q-filter", action="store_true",
                    help="apply --bc-weight only where the critic rates the expert's action at least as high "
                         "as the head's policy (the Q-filter)")
+    g.add_argument("--expert-resets", type=float, default=d.expert_resets, metavar="P",
+                   help="start this fraction (0..1) of the training episodes along the scene's scripted expert: "
+                        "after it acted k times, k uniform in 1..--expert-reset-steps (Nair et al. 2018's "
+                        "demonstration resets; evaluation always starts plainly; default "
+                        f"{d.expert_resets:g}: off, SAC-Q as published)")
+    g.add_argument("--expert-reset-steps", type=int, default=d.expert_reset_steps, metavar="N",
+                   help="longest expert start for --expert-resets (default 0: half the episode horizon)")
     g.add_argument("--tau", type=float, default=d.tau, help=f"Polyak step of the target critic (default {d.tau})")
     g.add_argument("--target-period", type=int, default=d.target_period,
                    help="hard target copy every N updates instead of Polyak (default 0: Polyak)")
@@ -308,7 +315,8 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
                           hidden=tuple(args.hidden),
                           head_hidden=args.head_hidden, twin=not args.no_twin,
                           clip_targets=not args.no_clip_targets, cql=args.cql, bc_weight=args.bc_weight,
-                          bc_q_filter=args.bc_q_filter, lr_actor=args.lr,
+                          bc_q_filter=args.bc_q_filter, expert_resets=args.expert_resets,
+                          expert_reset_steps=args.expert_reset_steps, lr_actor=args.lr,
                           lr_critic=args.lr, gamma=args.gamma, retrace_lambda=args.lam, n_steps=args.n_steps,
                           batch=args.batch, alpha=args.alpha, tau=args.tau, target_period=args.target_period,
                           seed=seed, method=args.method, xi=args.xi, eta=args.eta,

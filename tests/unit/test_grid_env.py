@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from sim_bridge.assembly.env import AssemblyEnv
@@ -53,3 +54,24 @@ def test_both_reward_configs_use_it() -> None:
     StackRewardConfig(table_top_z_m=-0.5)  # a height may be negative
     with pytest.raises(AssemblyConfigError, match="AssemblyRewardConfig.near_z_m must be >= 0"):
         AssemblyRewardConfig(near_z_m=-1.0)
+
+
+@pytest.mark.parametrize("scene", [StackEnv, AssemblyEnv])
+def test_a_reset_along_the_expert_is_the_expert_acting_first_and_leaves_the_whole_horizon(scene) -> None:
+    env = scene(max_steps=100)
+    expert = env._expert()
+    walked, _ = env.reset(seed=11)
+    for _ in range(12):  # the expert acting through step() from the plain start ...
+        walked, *_ = env.step(expert(walked))
+    started, info = env.reset(seed=11, options={"expert_steps": 12})  # ... is where this start lands
+    env.max_steps = 5
+    assert np.array_equal(started, walked)
+    assert [env.step(7)[3] for _ in range(5)] == [False] * 4 + [True]  # the prefix is not in the horizon
+    plain, _ = env.reset(seed=11)
+    assert np.array_equal(plain, env.reset(seed=11, options={"expert_steps": 0})[0])
+    for options, says in (({"expert_steps": -1}, "expert_steps must be an integer >= 0"),
+                          ({"expert_steps": 2.5}, "expert_steps must be an integer >= 0"),
+                          ({"steps": 3}, "unknown 'steps'")):
+        with pytest.raises(ValueError, match=says):
+            env.reset(seed=11, options=options)
+    env.close()

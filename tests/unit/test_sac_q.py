@@ -3,6 +3,7 @@ auxiliary intention, and the training loop (toy chain env; the stacking env if p
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
+from skillgraph.sacq.collect import EnvContractError, draw_expert_steps
 from skillgraph.sacq.retrace import retrace_targets, retrace_window_numpy
 from skillgraph.sacq.scheduler import (
     BoltzmannScheduler,
@@ -680,3 +682,64 @@ def test_the_demonstration_term_needs_demonstrations(tmp_path, capsys):
     assert train_main(["sac-q", "--bc-weight", "1", "--steps", "10", "--out", str(tmp_path / "x")]) == 2
     assert "--bc-weight needs --from-bags" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+# -- Starts along the expert's trajectory -----------------------------------------------------
+class ExpertChainEnv(ChainEnv):
+    """ChainEnv whose reset may start after k actions of its expert (who steps right)."""
+
+    supports_expert_resets = True
+
+    def __init__(self, **kw) -> None:
+        super().__init__(**kw)
+        self.starts: list[int] = []
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed)
+        k = int((options or {}).get("expert_steps", 0))
+        self.starts.append(k)
+        self.x = min(self.length - 1, k)
+        return self._obs(), info
+
+
+def test_expert_starts_teach_the_main_head_alone_to_reach_the_end_from_the_plain_start(tmp_path):
+    """main-only fails the chain from scratch (test above); with half of its training episodes
+    started along the expert's path it learns the way from the plain start, where it is evaluated."""
+    envs: list[ExpertChainEnv] = []
+
+    def make() -> ExpertChainEnv:
+        envs.append(ExpertChainEnv())
+        return envs[-1]
+
+    cfg = chain_cfg(method="main-only", expert_resets=0.5, expert_reset_steps=7)
+    s = train_sacq(cfg, make, 1500, tmp_path, eval_every=10_000, eval_episodes=10, progress=False)
+    assert s["final_eval"]["results"]["stack"]["success_rate"] >= 0.8, s["final_eval"]
+    trained = [env for env in envs if any(env.starts)]
+    assert len(trained) == 1  # the other envs (evaluation) start plainly
+    train_starts = trained[0].starts
+    assert 0 in train_starts and set(train_starts) - {0} <= set(range(1, 8)) and len(set(train_starts)) > 3
+    with open(tmp_path / "log.csv", newline="") as f:
+        logged = [int(row["expert_steps"]) for row in csv.DictReader(f)]
+    assert [k for k in logged if k] == [k for k in train_starts if k]  # the env also serves plain resets
+    assert s["train_success_rate_last_20"] is not None  # from the plain starts only
+
+
+def test_expert_starts_off_draw_nothing_and_need_an_env_that_takes_them(tmp_path):
+    rng = np.random.default_rng(3)
+    before = rng.bit_generator.state
+    assert draw_expert_steps(chain_cfg(), rng) == 0 and rng.bit_generator.state == before
+    draws = [draw_expert_steps(chain_cfg(expert_resets=1.0), rng) for _ in range(200)]
+    assert min(draws) == 1 and max(draws) == 10  # default: up to half the horizon of 20
+    with pytest.raises(EnvContractError, match="expert resets need an env whose reset takes options"):
+        train_sacq(chain_cfg(expert_resets=0.5), lambda: ChainEnv(), 40, tmp_path, eval_episodes=0, progress=False)
+    for bad, says in (({"expert_resets": 1.5}, "expert_resets must be a fraction in"),
+                      ({"expert_reset_steps": -1}, "expert_reset_steps must be >= 0")):
+        with pytest.raises(ValueError, match=says):
+            chain_cfg(**bad)
+
+
+def test_the_cli_refuses_expert_starts_out_of_range(tmp_path, capsys):
+    from skillgraph_cli.train import main as train_main
+
+    assert train_main(["sac-q", "--expert-resets", "2", "--steps", "10", "--out", str(tmp_path / "x")]) == 2
+    assert "expert_resets must be a fraction in [0, 1]" in capsys.readouterr().err

@@ -120,6 +120,12 @@ class SACQConfig:
     learning_starts: int = 2000  # stored steps before updates begin (random actions before)
     buffer_size: int = 300_000  # steps
     eval_greedy: bool = False  # evaluation acts by sampling each head (True: argmax)
+    # Starts along the expert's trajectory (Nair et al. 2018's demonstration resets): this
+    # fraction of training episodes begins after the scene's scripted expert acted k times,
+    # k uniform in 1..expert_reset_steps (0: half the horizon), so the late phases of a long
+    # task are practised from the first episodes. 0: off (SAC-Q as published).
+    expert_resets: float = 0.0
+    expert_reset_steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)  # free-form provenance saved with checkpoints
 
     def __post_init__(self) -> None:
@@ -145,6 +151,10 @@ class SACQConfig:
         if not (self.bc_weight >= 0 and np.isfinite(self.bc_weight)):
             raise ValueError(f"bc_weight must be a finite number >= 0 (the demonstration term's weight), "
                              f"got {self.bc_weight}")
+        if not 0 <= self.expert_resets <= 1:
+            raise ValueError(f"expert_resets must be a fraction in [0, 1] (of the episodes), got {self.expert_resets}")
+        if self.expert_reset_steps < 0:
+            raise ValueError(f"expert_reset_steps must be >= 0 (0: half the horizon), got {self.expert_reset_steps}")
         if not (self.cql >= 0 and np.isfinite(self.cql)):
             raise ValueError(f"cql must be a finite number >= 0 (the conservative term's weight), got {self.cql}")
 

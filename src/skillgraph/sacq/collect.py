@@ -49,6 +49,20 @@ def step_rewards(info: Mapping[str, Any], k: int, step: int) -> np.ndarray:
     return r
 
 
+def draw_expert_steps(cfg: SACQConfig, rng: np.random.Generator) -> int:
+    """How many expert actions start the next episode (0: a plain reset). Draws nothing when
+    expert resets are off, so the published recipe's generator stream stays as it was."""
+    if cfg.expert_resets <= 0:
+        return 0
+    longest = cfg.expert_reset_steps or max(1, cfg.horizon // 2)
+    return int(rng.integers(1, longest + 1)) if rng.random() < cfg.expert_resets else 0
+
+
+def reset_options(expert_steps: int) -> dict[str, int] | None:
+    """The env's reset options for a start after ``expert_steps`` expert actions (None: plain)."""
+    return {"expert_steps": expert_steps} if expert_steps else None
+
+
 STEP_FIELDS = ("obs", "actions", "b", "rewards", "intentions", "terminated", "truncated", "next_obs")
 
 
@@ -58,6 +72,7 @@ class EpisodeJob:
     reset_seed: int
     action_seed: int  # seeds the worker's generator for the scheduler and the actions
     random: bool = False  # warm-up: uniform actions (b = 1/n_actions), no policy needed
+    expert_steps: int = 0  # start after the scene's expert acted this often (SACQConfig.expert_resets)
 
 
 @dataclass
@@ -100,7 +115,7 @@ def collect_episode(env: gym.Env[np.ndarray, int], agent: SACQAgent, scheduler: 
     actions for a warm-up job) and ``scheduler``'s intentions every xi steps."""
     cfg = agent.cfg
     rng = make_rng(job.action_seed, "EpisodeJob.action_seed")
-    obs, _ = env.reset(seed=job.reset_seed)
+    obs, _ = env.reset(seed=job.reset_seed, options=reset_options(job.expert_steps))
     ep: dict[str, list[Any]] = {n: [] for n in STEP_FIELDS}
     schedule: list[int] = []
     info: dict[str, Any]

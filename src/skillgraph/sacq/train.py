@@ -56,6 +56,8 @@ from skillgraph.sacq.collect import (
     EnvContractError,
     EpisodeJob,
     collect,
+    draw_expert_steps,
+    reset_options,
     step_rewards,
     take_snapshot,
 )
@@ -398,6 +400,9 @@ class SACQTrainer:
         if obs_shape is None or len(obs_shape) != 1 or obs_shape[0] != cfg.obs_dim:
             raise EnvContractError(f"env observation space {env.observation_space} is not a flat Box of "
                                    f"{cfg.obs_dim} numbers (SACQConfig.obs_dim)")
+        if cfg.expert_resets > 0 and not getattr(env.unwrapped, "supports_expert_resets", False):
+            raise EnvContractError(f"expert resets need an env whose reset takes options={{'expert_steps': k}} "
+                                   f"(the grid scenes'); {type(env.unwrapped).__name__} does not")
 
     def _make_or_restore(self, resume: bool) -> None:
         """A fresh agent, scheduler and replay, or those of the resume checkpoint with its generator states."""
@@ -434,7 +439,7 @@ class SACQTrainer:
         cfg, out, state = self.cfg, self.out, self.state
         log_header = ["episode", "env_steps", "updates", "schedule", *[f"return_{n}" for n in cfg.intentions],
                       "success", "critic_loss", "actor_loss", *[f"entropy_{n}" for n in cfg.intentions],
-                      *[f"q_{n}" for n in cfg.intentions], "wall_s"]
+                      *[f"q_{n}" for n in cfg.intentions], "wall_s", "expert_steps"]
         eval_header = ["env_steps", "updates", "intention", "success_rate", "mean_return", "main_success_rate",
                        "wall_s"]
         episodes, env_steps = (state["episode"], state["env_steps"]) if state is not None else (0, 0)
@@ -538,11 +543,13 @@ class SACQTrainer:
             self.agent.fit_obs_normalizer(seen)
         self.normalized = True
 
-    def _collect_episode(self) -> tuple[dict[str, np.ndarray], list[int], bool] | None:
+    def _collect_episode(self) -> tuple[dict[str, np.ndarray], list[int], bool, int] | None:
         """One episode in this process, updating every update_every steps; None when the
         step budget ends within it."""
         cfg, rng, k = self.cfg, self.rng, len(self.cfg.intentions)
-        obs, _ = self.env.reset(seed=int(rng.integers(2**31)))  # every reset seeded by the run's rng
+        reset_seed = int(rng.integers(2**31))  # every reset seeded by the run's rng
+        expert_steps = draw_expert_steps(cfg, rng)
+        obs, _ = self.env.reset(seed=reset_seed, options=reset_options(expert_steps))
         ep: dict[str, list[Any]] = {n: [] for n in STEP_FIELDS}
         schedule: list[int] = []
         done, t = False, 0
@@ -574,7 +581,7 @@ class SACQTrainer:
         arrays = {n: np.asarray(v, np.float32 if n in ("obs", "rewards", "next_obs") else None)
                   for n, v in ep.items()}
         success = bool(info.get("success", arrays["rewards"][:, cfg.main_index].max() > 0))
-        return arrays, schedule, success
+        return arrays, schedule, success, expert_steps
 
     def _collect_round(self) -> bool:
         """Up to ``workers`` whole episodes on the pool, stored in job order, then the updates
@@ -586,30 +593,33 @@ class SACQTrainer:
         if not self.normalized and len(self.replay) >= max(cfg.learning_starts, 2):
             self._fit_normalizer()
         jobs = [EpisodeJob(index=self.episode + i, reset_seed=int(rng.integers(2**31)),
-                           action_seed=int(rng.integers(2**31)), random=not self.normalized) for i in range(n_jobs)]
+                           action_seed=int(rng.integers(2**31)), random=not self.normalized,
+                           expert_steps=draw_expert_steps(cfg, rng)) for i in range(n_jobs)]
         tw = time.perf_counter()
         episodes = collect(self.pool, jobs, take_snapshot(self.agent, self.scheduler) if self.normalized else None)
         self.collect_wait += time.perf_counter() - tw  # the learner waits on its workers
         for ep in episodes:
             before = self.env_steps
             self.env_steps += len(ep)
-            self._store(ep.steps, ep.schedule, ep.success)
+            self._store(ep.steps, ep.schedule, ep.success, ep.job.expert_steps)
             if self.normalized:
                 for _ in range(self.env_steps // cfg.update_every - before // cfg.update_every):
                     self.update()
-            self._log_episode(ep.steps, ep.schedule, ep.success)
+            self._log_episode(ep.steps, ep.schedule, ep.success, ep.job.expert_steps)
             self.bar.update(len(ep))
         return True
 
-    def _store(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+    def _store(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool, expert_steps: int) -> None:
         cfg = self.cfg
         self.replay.add_trajectory(ep["obs"], ep["actions"], ep["b"], ep["rewards"], ep["intentions"],
                                    ep["terminated"], ep["truncated"], ep["next_obs"])
+        if expert_steps:
+            return  # a start along the expert's path: the scheduler and the success rate judge the task's own start
         if len(self.replay) > cfg.learning_starts:  # random warm-up episodes say nothing about the policies
             self.scheduler.update(schedule, ep["rewards"][:, cfg.main_index])
         self.successes.append(success)
 
-    def _log_episode(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool) -> None:
+    def _log_episode(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool, expert_steps: int) -> None:
         cfg, last = self.cfg, self.last
         self.log.writerow([self.episode, self.env_steps, self.agent.updates,
                            ">".join(cfg.intentions[i] for i in schedule),
@@ -618,7 +628,7 @@ class SACQTrainer:
                            round(last.get("actor_loss", float("nan")), 5),
                            *[round(last.get(f"entropy_{n}", float("nan")), 4) for n in cfg.intentions],
                            *[round(last.get(f"q_{n}", float("nan")), 3) for n in cfg.intentions],
-                           round(time.perf_counter() - self.t0, 2)])
+                           round(time.perf_counter() - self.t0, 2), expert_steps])
         self.episode += 1
 
     # -- update -----------------------------------------------------------------------------
