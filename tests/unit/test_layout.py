@@ -172,3 +172,21 @@ def test_no_test_retries_a_flake() -> None:
 def test_the_retry_check_finds_one(tmp_path: Path) -> None:
     (tmp_path / "test_x.py").write_text("def test_a():\n    for attempt in range(3):\n        pass\n")
     assert _retries(tmp_path) == ["test_x.py:2 for attempt in range(3):"]
+
+
+def test_every_shipped_agent_folder_is_package_data() -> None:
+    """A non-editable install carries every agent under policies/ (each file matched by a pattern)."""
+    import fnmatch
+    import tomllib
+
+    patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["policies"]
+    shipped = [p.relative_to(REPO / "policies").as_posix()
+               for p in (REPO / "policies").glob("*/agent/*") if p.is_file()]
+    assert shipped, "no agent under policies/"
+
+    def globbed(path: str, pattern: str) -> bool:  # setuptools' glob: "*" stays within one folder
+        parts, pats = path.split("/"), pattern.split("/")
+        return len(parts) == len(pats) and all(fnmatch.fnmatchcase(a, b) for a, b in zip(parts, pats, strict=True))
+
+    missing = [f for f in shipped if not any(globbed(f, pat) for pat in patterns)]
+    assert not missing, f"not package data (pyproject.toml [tool.setuptools.package-data] policies): {missing}"
