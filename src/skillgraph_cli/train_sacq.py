@@ -107,6 +107,8 @@ def _add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
     """The algorithm's settings (group "SAC-Q"), their defaults from ``d`` (a ``SACQConfig``)."""
+    from skillgraph.sacq.agent import TORSOS
+
     g.add_argument("--xi", type=int, default=d.xi, help=f"actions per scheduled intention (default {d.xi})")
     g.add_argument("--eta", type=float, default=d.eta, help=f"scheduler temperature (default {d.eta})")
     g.add_argument("--scheduler-lr", type=float, default=d.scheduler_lr,
@@ -123,6 +125,9 @@ def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
                    help=f"torso layer sizes (default {' '.join(map(str, d.hidden))})")
     g.add_argument("--head-hidden", type=int, default=d.head_hidden,
                    help=f"hidden units of each intention head, 0 for linear heads (default {d.head_hidden})")
+    g.add_argument("--torso", choices=TORSOS, default=d.torso,
+                   help=f"shared: one torso with a head per intention (SAC-X's networks); per-intention: a whole "
+                        f"network of the same layers for each intention (default {d.torso})")
     g.add_argument("--no-twin", action="store_true", help="one critic instead of twin critics")
     g.add_argument("--no-clip-targets", action="store_true",
                    help="do not clamp the critic's targets to [0, 1/(1-gamma)], the range of 0/1-reward returns")
@@ -313,7 +318,7 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
     try:
         return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
                           hidden=tuple(args.hidden),
-                          head_hidden=args.head_hidden, twin=not args.no_twin,
+                          head_hidden=args.head_hidden, torso=args.torso, twin=not args.no_twin,
                           clip_targets=not args.no_clip_targets, cql=args.cql, bc_weight=args.bc_weight,
                           bc_q_filter=args.bc_q_filter, expert_resets=args.expert_resets,
                           expert_reset_steps=args.expert_reset_steps, lr_actor=args.lr,

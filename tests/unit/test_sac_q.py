@@ -743,3 +743,33 @@ def test_the_cli_refuses_expert_starts_out_of_range(tmp_path, capsys):
 
     assert train_main(["sac-q", "--expert-resets", "2", "--steps", "10", "--out", str(tmp_path / "x")]) == 2
     assert "expert_resets must be a fraction in [0, 1]" in capsys.readouterr().err
+
+
+def test_per_intention_networks_share_nothing_between_intentions():
+    """With torso="per-intention" a gradient through one intention's output reaches only that
+    intention's own weights; the shared torso carries it to every intention's features."""
+    obs = torch.randn(5, 8)
+    for torso, others_move in (("per-intention", False), ("shared", True)):
+        agent = SACQAgent(chain_cfg(torso=torso))
+        out = agent.actor(obs)
+        assert out.shape == (5, len(INTENTIONS), N_ACTIONS)
+        out[:, 0].sum().backward()
+        before = agent.actor(obs).detach().clone()
+        with torch.no_grad():
+            for p in agent.actor.parameters():
+                if p.grad is not None:
+                    p -= 0.1 * p.grad
+        after = agent.actor(obs).detach()
+        assert not torch.allclose(after[:, 0], before[:, 0])
+        assert (not torch.allclose(after[:, 1:], before[:, 1:])) == others_move, torso
+    with pytest.raises(ValueError, match="torso must be one of shared, per-intention"):
+        chain_cfg(torso="split")
+
+
+@pytest.mark.slow  # a training run
+def test_per_intention_networks_learn_the_chain_and_round_trip_a_checkpoint(tmp_path):
+    cfg = chain_cfg(method="sac-q", torso="per-intention")
+    s = train_sacq(cfg, lambda: ChainEnv(), 1500, tmp_path, eval_every=10_000, eval_episodes=10, progress=False)
+    assert s["final_eval"]["results"]["stack"]["success_rate"] >= 0.8, s["final_eval"]
+    agent, _ = load_checkpoint(tmp_path / "agent", expect=cfg)
+    assert isinstance(agent.actor, type(SACQAgent(cfg).actor)) and agent.cfg.torso == "per-intention"

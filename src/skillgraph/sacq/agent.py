@@ -60,6 +60,7 @@ CHECKPOINT_FORMAT = "skillgraph-sac-q"
 OBS_STD_MIN = 0.01
 OBS_CLIP = 10.0
 METHODS = ("sac-q", "sac-u", "main-only")
+TORSOS = ("shared", "per-intention")
 # Fields that shape the networks: a checkpoint differing in any of them cannot be loaded.
 ARCHITECTURE = ("obs_dim", "n_actions", "intentions", "hidden", "head_hidden", "twin")
 
@@ -73,6 +74,9 @@ class SACQConfig:
     hidden: tuple[int, ...] = (128, 128)  # shared torso (actor; each critic has its own)
     head_hidden: int = 32  # per-intention hidden layer in each head (0: linear heads)
     twin: bool = True  # two critics, min in targets and in the actor's objective
+    # "shared": one torso, one head per intention (SAC-X's networks); "per-intention": every
+    # intention its own network of the same layers (torso, then head), nothing shared.
+    torso: str = "shared"
     lr_actor: float = 3e-4
     lr_critic: float = 3e-4
     # 0.98: an effective horizon of ~50 actions covers a segment of xi=40 and the ~30-60
@@ -151,6 +155,8 @@ class SACQConfig:
         if not (self.bc_weight >= 0 and np.isfinite(self.bc_weight)):
             raise ValueError(f"bc_weight must be a finite number >= 0 (the demonstration term's weight), "
                              f"got {self.bc_weight}")
+        if self.torso not in TORSOS:
+            raise ValueError(f"torso must be one of {', '.join(TORSOS)}, got {self.torso!r}")
         if not 0 <= self.expert_resets <= 1:
             raise ValueError(f"expert_resets must be a fraction in [0, 1] (of the episodes), got {self.expert_resets}")
         if self.expert_reset_steps < 0:
@@ -221,6 +227,43 @@ class MultiHead(nn.Module):
         return h.view(-1, self.k, self.out)
 
 
+class StackedLinear(nn.Module):
+    """K independent Linear layers on K inputs in one batched matmul: (K, B, in) -> (K, B, out)."""
+
+    def __init__(self, k: int, fan_in: int, fan_out: int) -> None:
+        super().__init__()
+        bound = 1.0 / np.sqrt(fan_in)  # nn.Linear's default init, per network
+        self.weight = nn.Parameter(torch.empty(k, fan_in, fan_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(k, 1, fan_out).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class PerIntentionNet(nn.Module):
+    """One whole network per intention (torso layers, head layer, output), nothing shared:
+    (B, obs_dim) -> (B, K, n_actions), the K networks evaluated together."""
+
+    def __init__(self, cfg: SACQConfig) -> None:
+        super().__init__()
+        self.k = len(cfg.intentions)
+        sizes = [cfg.obs_dim, *cfg.hidden, *([cfg.head_hidden] if cfg.head_hidden > 0 else []), cfg.n_actions]
+        self.layers = nn.ModuleList(StackedLinear(self.k, a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        h = obs.unsqueeze(0).expand(self.k, -1, -1)
+        for i, layer in enumerate(self.layers):
+            h = layer(h)
+            if i < len(self.layers) - 1:
+                h = F.relu(h)
+        return h.transpose(0, 1)
+
+
+def intention_net(cfg: SACQConfig) -> nn.Module:
+    """The actor's or one critic's network, as ``cfg.torso`` says."""
+    return PerIntentionNet(cfg) if cfg.torso == "per-intention" else IntentionNet(cfg)
+
+
 class IntentionNet(nn.Module):
     """Shared torso + one head per intention: (B, obs_dim) -> (B, K, n_actions)."""
 
@@ -244,7 +287,7 @@ class Critic(nn.Module):
 
     def __init__(self, cfg: SACQConfig) -> None:
         super().__init__()
-        self.nets = nn.ModuleList([IntentionNet(cfg) for _ in range(2 if cfg.twin else 1)])
+        self.nets = nn.ModuleList([intention_net(cfg) for _ in range(2 if cfg.twin else 1)])
 
     def forward(self, obs: torch.Tensor) -> list[torch.Tensor]:
         return [net(obs) for net in self.nets]
@@ -259,7 +302,7 @@ class SACQAgent:
     def __init__(self, cfg: SACQConfig) -> None:
         self.cfg = cfg
         torch.manual_seed(cfg.seed)
-        self.actor = IntentionNet(cfg)
+        self.actor = intention_net(cfg)
         self.critic = Critic(cfg)
         self.critic_target = freeze_as_target(Critic(cfg), self.critic)
         # fused: one kernel per step instead of a dozen small ops per tensor (~2.5x faster on CPU)
