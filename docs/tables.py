@@ -489,7 +489,13 @@ SACQ_LADDER = {
     "(b) spacer a: SAC-Q, mix 0.5, bc-weight 1, Q-filtered": f"{EVAL}/assembly/ladder/b-spacer_a-sacq-bc1qf-s0",
     "(c) shaft a: SAC-Q, mix 0.5, bc-weight 1": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-s0",
     "(c) shaft a: the same, torso 256-256, head 64": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-s0",
+    "(c) shaft a: 256-256, scheduling period xi 150 (one intention per episode)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-xi150-s0",
+    "(c) shaft a: 256-256, half the episodes started along the expert (--expert-resets 0.5)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-er05-s0",
 }
+# Starts along the expert's path (skillgraph_cli.sacq_phases): which phase a head fails in.
+PHASES = {"(c) shaft a, 256-256 (the row above)": f"{EVAL}/assembly/phases/c-shaft_a-sacq-bc1-w256-s0/phases.json"}
 
 
 def _eval_episodes(summary: dict[str, Any]) -> int:
@@ -520,6 +526,20 @@ def bc_ladder(rows: dict[str, str] | None = None) -> list[str]:
 def bc_ladder_variants() -> list[str]:
     """Rung (a)'s variants of the forward-order clone: one factor each."""
     return bc_ladder(LADDER_VARIANTS)
+
+
+def sacq_phases() -> list[str]:
+    """The main head (greedy) after k expert actions: what held at the start, what it fired then."""
+    lines = _header("agent", "expert actions first", "held at the start", "fired after it (greedy)",
+                    "fired after it (sampled)")
+    for label, file in PHASES.items():
+        ph = _json(file)
+        for g, smp in zip(ph["modes"]["greedy"], ph["modes"]["sampled"], strict=True):
+            held = ", ".join(n for n, v in g["held_at_start"].items() if v >= 0.5) or "nothing"
+            lines.append(_row(f"{label}, seeds {ph['seeds']}", g["expert_steps"], held,
+                              ", ".join(f"{n} {v:.2f}" for n, v in g["fired"].items()),
+                              ", ".join(f"{n} {v:.2f}" for n, v in smp["fired"].items())))
+    return lines
 
 
 def sacq_ladder() -> list[str]:
@@ -758,7 +778,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m,
-    bc_ladder, bc_ladder_variants, sacq_ladder,
+    bc_ladder, bc_ladder_variants, sacq_ladder, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
     scale)}
 

@@ -98,6 +98,11 @@ def run(args: argparse.Namespace) -> dict:
                      "train_loss": fit.train_loss, "train_accuracy": fit.train_accuracy,
                      "val_accuracy": fit.val_accuracy, "fit_s": round(time.perf_counter() - t0, 1),
                      "config": cfg.to_json(), "versions": versions()}
+    if val is not None:
+        from skillgraph.sacq.behaviour_cloning import confusions
+        from skillgraph.wire.intentions import ACTIONS
+
+        summary["val_confusions"] = confusions(agent, cfg.main_index, val, ACTIONS)
     if rounds:
         summary["dagger"] = {"order": args.order or "forward", "episodes_per_round": args.dagger_episodes,
                              "first_seed": args.dagger_first_seed, "rounds": rounds}

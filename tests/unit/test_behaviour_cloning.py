@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.bag import Trajectory
-from skillgraph.sacq.behaviour_cloning import clone_head, expert_steps, split_episodes
+from skillgraph.sacq.behaviour_cloning import clone_head, confusions, expert_steps, split_episodes
 
 OBS_DIM, N_ACTIONS, EPSILON = 8, 8, 0.2
 
@@ -103,3 +104,20 @@ def test_bad_dagger_options_are_refused_before_anything_is_written(tmp_path, cap
         assert exit_.value.code == 2
         assert "--dagger-rounds must be >= 0 and --dagger-episodes >= 1" in capsys.readouterr().err
         assert not (tmp_path / "bc").exists()
+
+
+def test_confusions_count_which_expert_action_the_clone_took_for_which():
+    cfg = SACQConfig(obs_dim=OBS_DIM, intentions=("main",), main_intention="main", hidden=(8,), head_hidden=0,
+                     seed=0, method="main-only")
+    agent = SACQAgent(cfg)
+    obs = np.eye(OBS_DIM, dtype=np.float32)[[0, 1, 2, 3, 4, 5]]
+    with torch.no_grad():
+        clone = agent.actor(agent.normalize(torch.as_tensor(obs)))[:, 0].argmax(-1).numpy()
+    expert = (clone + np.array([0, 0, 1, 1, 1, 2])) % N_ACTIONS  # two agree, three off by one, one by two
+    names = [f"a{i}" for i in range(N_ACTIONS)]
+    got = confusions(agent, 0, (obs, expert), names)
+    assert sum(c["steps"] for c in got) == 4
+    for c in got:
+        assert c["share_of_steps"] == round(c["steps"] / 6, 4)
+        assert any(names[e] == c["expert"] and names[p] == c["clone"] for e, p in zip(expert, clone, strict=True))
+    assert [c["steps"] for c in got] == sorted((c["steps"] for c in got), reverse=True)

@@ -26,7 +26,7 @@ from skillgraph.sacq.agent import SACQAgent
 from skillgraph.sacq.bag import Trajectory
 from skillgraph.sacq.trajectory_replay import EXPERT_PROBABILITY_MIN
 
-__all__ = ["CloneResult", "clone_head", "expert_steps", "split_episodes"]
+__all__ = ["CloneResult", "clone_head", "confusions", "expert_steps", "split_episodes"]
 
 @dataclass
 class CloneResult:
@@ -68,6 +68,20 @@ def _accuracy(agent: SACQAgent, head: int, obs: torch.Tensor, acts: torch.Tensor
     with torch.no_grad():
         logits = agent.actor(agent.normalize(obs))[:, head]
         return float((logits.argmax(-1) == acts).float().mean()) if len(acts) else float("nan")
+
+
+def confusions(agent: SACQAgent, head: int, steps: tuple[np.ndarray, np.ndarray],
+               action_names: Sequence[str], top: int = 12) -> list[dict[str, object]]:
+    """The clone's most frequent disagreements with the expert on ``steps``: which expert action
+    it took for which (axis-order swaps are harmless, "up" for "down" is not), largest first."""
+    with torch.no_grad():
+        logits = agent.actor(agent.normalize(torch.as_tensor(steps[0])))[:, head]
+    pred, acts = logits.argmax(-1).numpy(), steps[1]
+    wrong = pred != acts
+    pairs, counts = np.unique(np.stack([acts[wrong], pred[wrong]], 1), axis=0, return_counts=True)
+    order = np.argsort(-counts, kind="stable")[:top]
+    return [{"expert": action_names[int(pairs[i, 0])], "clone": action_names[int(pairs[i, 1])],
+             "steps": int(counts[i]), "share_of_steps": round(float(counts[i]) / len(acts), 4)} for i in order]
 
 
 def clone_head(agent: SACQAgent, head: int, train: tuple[np.ndarray, np.ndarray],
