@@ -493,9 +493,11 @@ SACQ_LADDER = {
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-xi150-s0",
     "(c) shaft a: 256-256, half the episodes started along the expert (--expert-resets 0.5)":
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-er05-s0",
+    "(c) shaft a: per-intention networks (128-128 each, head 32), nothing shared":
+        f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-per-intention-s0",
 }
 # Starts along the expert's path (skillgraph_cli.sacq_phases): which phase a head fails in.
-PHASES = {"(c) shaft a, 256-256 (the row above)": f"{EVAL}/assembly/phases/c-shaft_a-sacq-bc1-w256-s0/phases.json"}
+PHASES = {"(c) shaft a, SAC-Q 256-256": f"{EVAL}/assembly/phases/c-shaft_a-sacq-bc1-w256-s0/phases.json"}
 
 
 def _eval_episodes(summary: dict[str, Any]) -> int:
@@ -528,9 +530,25 @@ def bc_ladder_variants() -> list[str]:
     return bc_ladder(LADDER_VARIANTS)
 
 
+HORIZONTAL = {"forward", "backward", "left", "right"}
+
+
+def bc_confusions() -> list[str]:
+    """Rung (a)'s forward-order clone: its most frequent disagreements on held-out expert steps."""
+    s = _json(LADDER["the two forward-order bags"])
+    lines = _header("expert's action", "clone's action", "held-out expert steps", "share of them", "kind")
+    for c in s["val_confusions"]:
+        both = {c["expert"], c["clone"]} <= HORIZONTAL
+        kind = ("one horizontal move for another (harmless while both offsets remain)" if both
+                else "vertical or gripper for another: loses alignment or the part")
+        lines.append(_row(c["expert"], c["clone"], c["steps"], f"{c['share_of_steps']:.3f}", kind))
+    return lines
+
+
 def sacq_phases() -> list[str]:
     """The main head (greedy) after k expert actions: what held at the start, what it fired then."""
-    lines = _header("agent", "expert actions first", "held at the start", "fired after it (greedy)",
+    lines = _header("agent", "expert actions first", "held at the start (in half the episodes or more)",
+                    "fired after it (greedy)",
                     "fired after it (sampled)")
     for label, file in PHASES.items():
         ph = _json(file)
@@ -778,7 +796,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m,
-    bc_ladder, bc_ladder_variants, sacq_ladder, sacq_phases,
+    bc_ladder, bc_ladder_variants, bc_confusions, sacq_ladder, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
     scale)}
 
