@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> dict:
     from skillgraph_cli.sacq_eval import evaluate_agent
 
     seed = check_seed(args.seed, "--seed")
+    torch.set_num_threads(1)  # small nets on 2 shared cores: one intra-op thread is far faster
     torch.manual_seed(seed)
     rng = make_rng(seed, "--seed")
     sc = sacq_scene(args.scene)

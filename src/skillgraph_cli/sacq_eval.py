@@ -41,11 +41,13 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
     """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
     (``max_steps`` None: the horizon the agent was trained with)."""
     import gymnasium
+    import torch
 
     import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
     from skillgraph.sacq.agent import SACQAgent
     from skillgraph.sacq.train import placed_rates
 
+    torch.set_num_threads(1)  # small nets, one observation at a time, 2 shared cores
     agent = SACQAgent.load(agent_dir)
     cfg = agent.cfg
     intentions = tuple(cfg.intentions)

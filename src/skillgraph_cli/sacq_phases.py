@@ -96,6 +96,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.episodes < 1 or any(k < 0 for k in args.expert_steps):
         raise SkillgraphError("--episodes must be >= 1 and every --expert-steps >= 0")
     seed = check_seed(args.seed, "--seed")
+    import torch
+
+    torch.set_num_threads(1)  # small nets, one observation at a time, 2 shared cores
     agent = SACQAgent.load(args.agent)
     cfg = agent.cfg
     head = cfg.intentions.index(args.head) if args.head in cfg.intentions else None
