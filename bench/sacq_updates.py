@@ -1,9 +1,11 @@
 """SAC-Q gradient updates/s against a plain one-step discrete SAC update on the same nets.
 
     .venv/bin/python bench/sacq_updates.py --rounds 5 --seconds 2
+    .venv/bin/python bench/sacq_updates.py --rounds 5 --seconds 2 --heads 19 --out bench/sacq_updates_19heads.json
 
-Both sides use one ``SACQAgent``'s networks and optimisers (torso + 4 intention heads,
-twin critics, 8 actions) and update all 4 intentions:
+Both sides use one ``SACQAgent``'s networks and optimisers (torso + one head per intention:
+the stacking scene's 5, or with ``--heads 19`` the gear assembly's; twin critics, 8 actions)
+and update every intention:
 
 * SAC-Q: ``SACQAgent.update`` on ``--batch`` windows of ``--n-steps`` from a
   ``TrajectoryReplay`` (sampling included): Retrace targets over each window.
@@ -32,6 +34,8 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from sim_bridge.assembly.env import STATE_SIZE as ASSEMBLY_STATE_SIZE
+from sim_bridge.assembly.rewards import INTENTIONS as ASSEMBLY_INTENTIONS
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.trajectory_replay import TrajectoryReplay, WindowBatch
 from skillgraph.wire.intentions import INTENTIONS, N_ACTIONS
@@ -72,13 +76,13 @@ def one_step_update(agent: SACQAgent, batch: WindowBatch) -> float:
     return float(critic_loss.detach())
 
 
-def fill(replay: TrajectoryReplay, episodes: int, rng: np.random.Generator) -> None:
+def fill(replay: TrajectoryReplay, episodes: int, rng: np.random.Generator, k: int = len(INTENTIONS)) -> None:
     d, t = replay.obs_dim, 120
     for _ in range(episodes):
         states = rng.normal(size=(t + 1, d)).astype(np.float32)
         replay.add_trajectory(states[:-1], rng.integers(0, N_ACTIONS, t),
-                              rng.uniform(0.05, 1, t), (rng.random((t, len(INTENTIONS))) < 0.05).astype(np.float32),
-                              rng.integers(0, len(INTENTIONS), t), np.zeros(t, bool),
+                              rng.uniform(0.05, 1, t), (rng.random((t, k)) < 0.05).astype(np.float32),
+                              rng.integers(0, k, t), np.zeros(t, bool),
                               np.r_[np.zeros(t - 1, bool), True], states[1:])
 
 
@@ -91,7 +95,11 @@ def main(argv: list[str] | None = None) -> int:
     p = benchlib.parser(__doc__, __file__)
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--seconds", type=float, default=2.0, help="timed seconds per side per round")
-    p.add_argument("--obs-dim", type=int, default=29, help="observation size (the stacking env's state: 29)")
+    p.add_argument("--heads", type=int, default=len(INTENTIONS), choices=(len(INTENTIONS), len(ASSEMBLY_INTENTIONS)),
+                   help=f"intentions: the stacking scene's {len(INTENTIONS)} (default) or the gear assembly's "
+                        f"{len(ASSEMBLY_INTENTIONS)}")
+    p.add_argument("--obs-dim", type=int, default=None,
+                   help="observation size (default: the scene's state, 29 for stacking, 91 for the assembly)")
     p.add_argument("--batch", type=int, default=32, help="windows per SAC-Q update")
     p.add_argument("--n-steps", type=int, default=8, help="steps per window")
     p.add_argument("--hidden", type=int, nargs="+", default=None, help="torso sizes (default: SACQConfig's)")
@@ -100,15 +108,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     load_watch = benchlib.start()  # the machine's load before, during and after (bench/machine_load.py)
     torch.set_num_threads(1)
-    kw = {"obs_dim": args.obs_dim, "batch": args.batch, "n_steps": args.n_steps, "seed": args.seed}
+    intentions = INTENTIONS if args.heads == len(INTENTIONS) else ASSEMBLY_INTENTIONS
+    obs_dim = args.obs_dim or (29 if intentions == INTENTIONS else ASSEMBLY_STATE_SIZE)
+    kw = {"obs_dim": obs_dim, "batch": args.batch, "n_steps": args.n_steps, "seed": args.seed,
+          "intentions": intentions, "main_intention": intentions[-1]}
     if args.hidden:
         kw["hidden"] = tuple(args.hidden)
     if args.head_hidden is not None:
         kw["head_hidden"] = args.head_hidden
     cfg = SACQConfig(**kw)
     rng = np.random.default_rng(args.seed)
-    replay = TrajectoryReplay(100 * 120, cfg.obs_dim, len(INTENTIONS), N_ACTIONS)
-    fill(replay, 100, rng)
+    replay = TrajectoryReplay(100 * 120, cfg.obs_dim, len(intentions), N_ACTIONS)
+    fill(replay, 100, rng, len(intentions))
     sacq, plain = SACQAgent(cfg), SACQAgent(cfg)
 
     def sacq_step() -> None:
