@@ -493,6 +493,8 @@ SACQ_LADDER = {
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-xi150-s0",
     "(c) shaft a: 256-256, half the episodes started along the expert (--expert-resets 0.5)":
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-er05-s0",
+    "(c) shaft a: 256-256, batch 64 windows (twice the default)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-b64-s0",
     "(c) shaft a: per-intention networks (128-128 each, head 32), nothing shared":
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-per-intention-s0",
 }
