@@ -504,7 +504,8 @@ def test_train_sacq_writes_logs_curve_and_a_loadable_checkpoint(tmp_path):
 def _rows(path: Path) -> list[list[str]]:
     """A training CSV without its wall-clock column (the only thing a resumed run may change)."""
     rows = [r.split(",") for r in path.read_text().splitlines()]
-    return [r[:-1] for r in rows]
+    wall = rows[0].index("wall_s")
+    return [r[:wall] + r[wall + 1:] for r in rows]
 
 
 def test_a_resumed_run_equals_one_that_was_never_stopped(tmp_path):
@@ -514,7 +515,7 @@ def test_a_resumed_run_equals_one_that_was_never_stopped(tmp_path):
     train_sacq(cfg, lambda: ChainEnv(), 200, tmp_path / "split", **kw)
     # what a run killed after its last checkpoint leaves behind: rows past it, to be done again
     with open(tmp_path / "split" / "log.csv", "a") as f:
-        f.write("99,999,0,x,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0\n")
+        f.write("99,999,0,x,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0\n")
     resumed = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "split", resume=True, **kw)
     assert (resumed["env_steps"], resumed["episodes"], resumed["updates"]) == \
            (whole["env_steps"], whole["episodes"], whole["updates"]) == (400, 20, whole["updates"])
