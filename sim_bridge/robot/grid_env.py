@@ -151,6 +151,10 @@ class GridEnv(gym.Env):
                      state: Any) -> np.ndarray | dict[str, np.ndarray]:
         if self.obs_mode == "image":
             return {"state": joint_state(joints, velocities), "images": self._images()}
+        return self._flat_state(joints, state)
+
+    def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
+        """The state observation (whatever ``obs_mode``): what the scene's expert reads."""
         vec = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
         return np.clip(vec, self._state_low, self._state_high)
 
@@ -174,9 +178,7 @@ class GridEnv(gym.Env):
         if expert_steps:
             expert = self._expert()
             for _ in range(expert_steps):
-                flat = np.clip(np.concatenate(self._state_vector(joints, state)).astype(np.float32),
-                               self._state_low, self._state_high)
-                joints, velocities, state = self._advance(expert(flat))
+                joints, velocities, state = self._advance(expert(self._flat_state(joints, state)))
         self._steps = 0
         rewards = self._rewards(state)
         return self._observation(joints, velocities, state), self._info(rewards, state)
