@@ -332,6 +332,8 @@ def test_checkpoint_round_trip_and_refusals(tmp_path):
         SACQAgent.load(tmp_path / "agent", expect=three)
     with pytest.raises(CheckpointError, match="obs_dim is 6, this agent needs 29"):
         SACQAgent.load(tmp_path / "agent", expect=chain_cfg(obs_dim=29))
+    with pytest.raises(CheckpointError, match="torso is shared, this agent needs per-intention"):
+        SACQAgent.load(tmp_path / "agent", expect=chain_cfg(obs_dim=6, torso="per-intention"))
     (tmp_path / "agent" / "weights.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="weights.pt"):
         SACQAgent.load(tmp_path / "agent")

@@ -62,7 +62,7 @@ OBS_CLIP = 10.0
 METHODS = ("sac-q", "sac-u", "main-only")
 TORSOS = ("shared", "per-intention")
 # Fields that shape the networks: a checkpoint differing in any of them cannot be loaded.
-ARCHITECTURE = ("obs_dim", "n_actions", "intentions", "hidden", "head_hidden", "twin")
+ARCHITECTURE = ("obs_dim", "n_actions", "intentions", "hidden", "head_hidden", "torso", "twin")
 
 
 @dataclass
