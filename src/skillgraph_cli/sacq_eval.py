@@ -36,28 +36,36 @@ if TYPE_CHECKING:
     from sim_bridge.stacking.env import StackEnv
 
 
-def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
-                   seed: int = 0) -> dict:
-    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
-    (``max_steps`` None: the horizon the agent was trained with)."""
+def agent_and_env(agent_dir: Path, max_steps: int | None = None) -> tuple[Any, StackEnv | AssemblyEnv, str]:
+    """(the agent of ``agent_dir``, the unwrapped env it was trained on, that env's id), with one
+    torch thread; SkillgraphError when the env's intentions are not the agent's."""
     import gymnasium
     import torch
 
     import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
     from skillgraph.sacq.agent import SACQAgent
-    from skillgraph.sacq.train import placed_rates
 
     torch.set_num_threads(1)  # small nets, one observation at a time, 2 shared cores
     agent = SACQAgent.load(agent_dir)
+    env_id = agent.cfg.extra.get("env_id", "skillgraph/Stack-v0")
+    # The skillgraph/* ids: a StackEnv or an AssemblyEnv under the wrappers.
+    env = cast("StackEnv | AssemblyEnv", gymnasium.make(env_id, max_steps=max_steps or agent.cfg.horizon).unwrapped)
+    if tuple(env.intentions) != tuple(agent.cfg.intentions):
+        env.close()
+        raise SkillgraphError(f"{agent_dir}: the agent's intentions differ from {env_id}'s")
+    return agent, env, env_id
+
+
+def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
+                   seed: int = 0) -> dict:
+    """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
+    (``max_steps`` None: the horizon the agent was trained with)."""
+    from skillgraph.sacq.train import placed_rates
+
+    agent, env, env_id = agent_and_env(agent_dir, max_steps)
     cfg = agent.cfg
     intentions = tuple(cfg.intentions)
     names = intentions if all_intentions else (cfg.main_intention,)
-    env_id = cfg.extra.get("env_id", "skillgraph/Stack-v0")
-    # The skillgraph/* ids: a StackEnv or an AssemblyEnv under the wrappers.
-    env = cast("StackEnv | AssemblyEnv", gymnasium.make(env_id, max_steps=max_steps or cfg.horizon).unwrapped)
-    if tuple(env.intentions) != intentions:
-        env.close()
-        raise SkillgraphError(f"{agent_dir}: the agent's intentions differ from {env_id}'s")
     out: dict = {"agent": str(agent_dir), "method": cfg.method, "updates": agent.updates, "env": env_id,
                  "max_steps": env.max_steps, "provenance": cfg.extra, "modes": {}}
     t0 = time.perf_counter()

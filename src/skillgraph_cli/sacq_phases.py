@@ -88,28 +88,17 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    import gymnasium
-
-    import sim_bridge.envs  # noqa: F401 - registers the skillgraph/* ids
-    from skillgraph.sacq.agent import SACQAgent
+    from skillgraph_cli.sacq_eval import agent_and_env
 
     if args.episodes < 1 or any(k < 0 for k in args.expert_steps):
         raise SkillgraphError("--episodes must be >= 1 and every --expert-steps >= 0")
     seed = check_seed(args.seed, "--seed")
-    import torch
-
-    torch.set_num_threads(1)  # small nets, one observation at a time, 2 shared cores
-    agent = SACQAgent.load(args.agent)
+    agent, env, env_id = agent_and_env(args.agent)
     cfg = agent.cfg
-    head = cfg.intentions.index(args.head) if args.head in cfg.intentions else None
-    if args.head is not None and head is None:
-        raise SkillgraphError(f"--head {args.head!r} is not an intention of the agent ({', '.join(cfg.intentions)})")
-    head = cfg.main_index if head is None else head
-    env_id = cfg.extra.get("env_id", "skillgraph/Stack-v0")
-    env: Any = gymnasium.make(env_id, max_steps=cfg.horizon).unwrapped  # a GridEnv: intentions, max_steps
-    if tuple(env.intentions) != tuple(cfg.intentions):
+    if args.head is not None and args.head not in cfg.intentions:
         env.close()
-        raise SkillgraphError(f"{args.agent}: the agent's intentions differ from {env_id}'s")
+        raise SkillgraphError(f"--head {args.head!r} is not an intention of the agent ({', '.join(cfg.intentions)})")
+    head = cfg.main_index if args.head is None else cfg.intentions.index(args.head)
     too_long = [k for k in args.expert_steps if k >= env.max_steps]
     if too_long:
         env.close()
