@@ -2,22 +2,28 @@
 ``gymnasium.make("skillgraph/TabletopSkill-v0", skill="A")``, ``"skillgraph/Stack-v0"`` or
 ``"skillgraph/Assembly-v0"``, and one part of the assembly as the whole task:
 ``"skillgraph/AssemblySpacerA-v0"`` (``GearA``, ``SpacerB``, ..., 100 actions) and one
-shaft's two parts: ``"skillgraph/AssemblyShaftA-v0"`` (``ShaftB``, ``ShaftC``, 150 actions)."""
+shaft's two parts: ``"skillgraph/AssemblyShaftA-v0"`` (``ShaftB``, ``ShaftC``, 150 actions).
+``"skillgraph/AssemblyGrasps-v0"``, ``"skillgraph/AssemblyShaftAGrasps-v0"``, ...: the same task
+with a ``grasp_<p>`` intention per part of it."""
 
 import gymnasium
 
 gymnasium.register(id="skillgraph/TabletopSkill-v0", entry_point="sim_bridge.tabletop.gym_env:TabletopSkillEnv")
 gymnasium.register(id="skillgraph/Stack-v0", entry_point="sim_bridge.stacking.env:StackEnv")
 gymnasium.register(id="skillgraph/Assembly-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv")
+# ...Grasps-v0: the same task with a grasp intention per part (grasp_<p>, read from the
+# observation); a name of its own, since the task without them stays current (its agents).
+gymnasium.register(id="skillgraph/AssemblyGrasps-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv",
+                   kwargs={"grasp_intentions": True})
 
 # One part alone (the SAC-Q diagnosis ladder's rung (b)): the env id says which, so every
 # process that makes the env from a checkpoint's id (collection workers, evaluation) agrees.
 PART_ENV_IDS: dict[str, str] = {}
-for _part in ("spacer_a", "gear_a", "spacer_b", "gear_b", "spacer_c", "gear_c"):
-    PART_ENV_IDS[_part] = f"skillgraph/Assembly{_part.title().replace('_', '')}-v0"
-    gymnasium.register(id=PART_ENV_IDS[_part], entry_point="sim_bridge.assembly.env:AssemblyEnv",
-                       kwargs={"task": _part, "max_steps": 100})
-for _shaft in ("shaft_a", "shaft_b", "shaft_c"):
-    PART_ENV_IDS[_shaft] = f"skillgraph/Assembly{_shaft.title().replace('_', '')}-v0"
-    gymnasium.register(id=PART_ENV_IDS[_shaft], entry_point="sim_bridge.assembly.env:AssemblyEnv",
-                       kwargs={"task": _shaft, "max_steps": 150})
+for _task, _steps in [(p, 100) for p in ("spacer_a", "gear_a", "spacer_b", "gear_b", "spacer_c", "gear_c")] + \
+        [(s, 150) for s in ("shaft_a", "shaft_b", "shaft_c")]:
+    _name = _task.title().replace('_', '')
+    PART_ENV_IDS[_task] = f"skillgraph/Assembly{_name}-v0"
+    for _suffix, _grasps in (("", False), ("Grasps", True)):
+        gymnasium.register(id=f"skillgraph/Assembly{_name}{_suffix}-v0",
+                           entry_point="sim_bridge.assembly.env:AssemblyEnv",
+                           kwargs={"task": _task, "max_steps": _steps, "grasp_intentions": _grasps})

@@ -32,8 +32,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from sim_bridge.assembly.observation import STATE_LAYOUT, STATE_SIZE, grasp_rewards
 from sim_bridge.assembly.parts import PART_NAMES, PARTS
 from sim_bridge.assembly.rewards import (
+    GRASP_INTENTIONS,
     INTENTIONS,
     MAIN_INDEX,
     AssemblyConfigError,
@@ -48,18 +50,6 @@ from sim_bridge.robot import cameras
 from sim_bridge.robot.grid_env import SUBSTEPS_PER_ACTION, GridEnv, check_env_args
 from sim_bridge.robot.grid_world import TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M
 
-_PART_FIELDS: tuple[tuple[str, int], ...] = (
-    ("position", 3),
-    ("quat_xyzw", 4),
-    ("minus_grasp", 3),  # part centre - grasp point
-    ("seat_minus", 3),  # where its centre sits when placed - where it is
-)
-STATE_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("joint_positions", 9),
-    ("grasp_position", 3),
-    ("gripper_width", 1),
-) + tuple((f"{part}_{field}", n) for part in PART_NAMES for field, n in _PART_FIELDS)
-STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18
 Observation = np.ndarray | dict[str, np.ndarray]
 
@@ -76,23 +66,34 @@ MAIN_TASK = "assemble"  # the whole assembly; a part's name makes that part alon
 SHAFT_TASKS = ("shaft_a", "shaft_b", "shaft_c")  # one shaft's spacer and gear, both placed
 
 
-def task_intentions(task: str) -> tuple[tuple[str, ...], np.ndarray | None]:
-    """(the task's intentions, the indices of their rewards among ``INTENTIONS``, None for all).
-    A shaft task's last intention (both its parts placed) has no column there: it is derived."""
+def task_parts(task: str) -> tuple[str, ...]:
+    """The parts a task is about: all of them, a shaft's spacer and gear, or one part."""
     if task == MAIN_TASK:
-        return INTENTIONS, None
+        return PART_NAMES
     if task in SHAFT_TASKS:
-        parts = (f"spacer_{task[-1]}", f"gear_{task[-1]}")
-        names = tuple(f"{kind}_{p}" for kind in ("lift", "near", "placed") for p in parts)
-        return (*names, task), np.array([INTENTIONS.index(n) for n in names])
+        return (f"spacer_{task[-1]}", f"gear_{task[-1]}")
     if task not in PART_NAMES:
         raise ValueError(f"task must be {MAIN_TASK!r}, a shaft ({', '.join(SHAFT_TASKS)}) or a part "
                          f"({', '.join(PART_NAMES)}), got {task!r}")
-    names = (f"lift_{task}", f"near_{task}", f"placed_{task}")
-    return names, np.array([INTENTIONS.index(n) for n in names])
+    return (task,)
+
+
+def task_intentions(task: str, grasps: bool = False) -> tuple[tuple[str, ...], np.ndarray | None]:
+    """(the task's intentions, the indices among ``INTENTIONS`` of those recorded there, None for
+    all). A shaft task's last intention (both its parts placed) has no column there: it is
+    derived; with ``grasps`` the task's ``grasp_<p>`` intentions come first, read from the
+    observation."""
+    parts = task_parts(task)
+    grasp = tuple(f"grasp_{p}" for p in parts) if grasps else ()
+    if task == MAIN_TASK:
+        return (*grasp, *INTENTIONS), (np.arange(len(INTENTIONS)) if grasps else None)
+    names = tuple(f"{kind}_{p}" for kind in ("lift", "near", "placed") for p in parts)
+    main = (task,) if task in SHAFT_TASKS else ()
+    return (*grasp, *names, *main), np.array([INTENTIONS.index(n) for n in names])
 
 
 class _Reading(NamedTuple):
+    joints: np.ndarray  # the 9 joint positions (fingers last)
     grasp: np.ndarray  # the point between the fingertips
     state: AssemblyState
 
@@ -107,11 +108,12 @@ class AssemblyEnv(GridEnv):
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False, task: str = MAIN_TASK) -> None:
+                 gui: bool = False, task: str = MAIN_TASK, grasp_intentions: bool = False) -> None:
         super().__init__()
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         self.task = task
-        self.intentions, self._task_index = task_intentions(task)
+        self.intentions, self._task_index = task_intentions(task, grasp_intentions)
+        self._grasp_parts = tuple(n[len("grasp_"):] for n in self.intentions if n in GRASP_INTENTIONS)
         self.main_intention = self.intentions[-1]
         self._full_rewards = np.zeros(len(INTENTIONS), np.float32)
         if step_m != 0.03:
@@ -144,7 +146,7 @@ class AssemblyEnv(GridEnv):
             s = w.body_state(body)
             parts[name] = PartState(s.position, s.quat_xyzw, float(np.linalg.norm(s.linear_velocity)),
                                     body in touched)
-        return joints, velocities, _Reading(grasp, AssemblyState(parts))
+        return joints, velocities, _Reading(joints, grasp, AssemblyState(parts))
 
     def _state_vector(self, joints: np.ndarray, r: _Reading) -> list[Any]:
         chunks = [joints, r.grasp, [float(joints[7] + joints[8])]]
@@ -161,18 +163,28 @@ class AssemblyEnv(GridEnv):
 
     def _rewards(self, r: _Reading) -> np.ndarray:
         self._full_rewards = all_rewards(r.state, self.reward_config, self._stable)
-        return self._full_rewards if self._task_index is None else self.task_rewards(self._full_rewards)
+        if self._task_index is None:
+            return self._full_rewards
+        # The grasp rewards read the observation itself, as they do from a bag.
+        obs = self._flat_state(r.joints, r) if self._grasp_parts else None
+        return self.task_rewards(self._full_rewards, obs)
 
-    def task_rewards(self, full: np.ndarray) -> np.ndarray:
-        """This task's rewards from the whole assembly's (``INTENTIONS`` order, last axis): what
-        a bag recorded on the whole assembly is worth here."""
+    def task_rewards(self, full: np.ndarray, obs: np.ndarray | None = None) -> np.ndarray:
+        """This task's rewards from the whole assembly's (``INTENTIONS`` order, last axis) and,
+        for the grasp intentions, the state observations the rewards came with (the one after
+        each action; same leading axes): what a bag recorded on the whole assembly is worth here."""
         if self._task_index is None:
             return full
         picked = full[..., self._task_index]
         if self.task in SHAFT_TASKS:  # both of the shaft's parts placed now
             both = (picked[..., -2] > 0) & (picked[..., -1] > 0)
-            return np.concatenate([picked, both[..., None]], axis=-1).astype(np.float32)
-        return picked
+            picked = np.concatenate([picked, both[..., None]], axis=-1)
+        if self._grasp_parts:
+            if obs is None:
+                raise ValueError(f"the grasp intentions of task {self.task!r} are read from the observations: "
+                                 f"task_rewards needs them")
+            picked = np.concatenate([grasp_rewards(obs, self._grasp_parts, self.reward_config), picked], axis=-1)
+        return np.asarray(picked, np.float32)
 
     def _info(self, rewards: np.ndarray, r: _Reading) -> dict[str, Any]:
         half = np.array(TABLE_SIZE[:2]) / 2.0
@@ -185,5 +197,6 @@ class AssemblyEnv(GridEnv):
                 "hand_cell": self._hand_cell()}
 
 
-__all__ = ["MAIN_TASK", "SHAFT_TASKS", "AssemblyEnv", "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION",
+__all__ = ["MAIN_TASK", "SHAFT_TASKS", "AssemblyEnv", "task_parts",
+           "INTENTIONS", "STATE_LAYOUT", "STATE_SIZE", "SUBSTEPS_PER_ACTION",
            "task_intentions"]

@@ -22,18 +22,13 @@ from typing import cast
 
 import numpy as np
 
-from sim_bridge.assembly.env import STATE_LAYOUT
+from sim_bridge.assembly.observation import GRASP, WIDTH, held_centred, part_states
 from sim_bridge.assembly.parts import PART_NAMES, PARTS, RADIAL_CLEARANCE_M, valid_order
 from sim_bridge.assembly.rewards import INTENTIONS, AssemblyRewardConfig, PartState, seated
 from sim_bridge.assembly.world import GRID_ORIGIN
 from skillgraph.wire.intentions import ACTIONS
 
 FORWARD, BACKWARD, LEFT, RIGHT, UP, DOWN, OPEN, CLOSE = range(len(ACTIONS))
-
-_GRASP = slice(9, 12)
-_WIDTH = 12
-_PART0 = sum(n for name, n in STATE_LAYOUT[:3])
-_PART_STRIDE = 13  # position 3, quat 4, minus_grasp 3, seat_minus 3
 
 ORDERS: dict[str, tuple[str, ...]] = {
     "forward": ("spacer_a", "gear_a", "spacer_b", "gear_b", "spacer_c", "gear_c"),
@@ -45,15 +40,6 @@ TRAVEL_K = 3  # grasp point 10.5 cm up: a held part's bottom (9 cm) clears the s
 # shaft, so it slides down to its seat (3 cm for a gear, 5 cm for a spacer). Lower, a gear
 # would land on its spacer with the hand still pressing and could wedge both (measured).
 INSERT_K = 2
-
-
-def part_states(obs: np.ndarray) -> dict[str, PartState]:
-    """The parts' poses from a state observation (touch is not observed: False)."""
-    out = {}
-    for n, name in enumerate(PART_NAMES):
-        base = _PART0 + _PART_STRIDE * n
-        out[name] = PartState(obs[base:base + 3], obs[base + 3:base + 7], 0.0, False)
-    return out
 
 
 class AssemblyExpert:
@@ -79,9 +65,7 @@ class AssemblyExpert:
         return LEFT if delta_xy[1] > 0 else RIGHT
 
     def _held(self, name: str, part: PartState, grasp: np.ndarray, width: float) -> bool:
-        offset = np.asarray(part.position) - grasp
-        grip = 2.0 * PARTS[name].outer_apothem_m
-        return bool(np.linalg.norm(offset[:2]) < 0.012 and abs(offset[2]) < 0.012 and abs(width - grip) < 0.008)
+        return bool(held_centred(name, part.position, grasp, width, self._cfg))
 
     def target(self, obs: np.ndarray) -> str | None:
         """The first part of the order that is not seated (None: all are)."""
@@ -93,7 +77,7 @@ class AssemblyExpert:
 
     def act(self, obs: np.ndarray) -> int:
         obs = np.asarray(obs, dtype=float)
-        grasp, width = obs[_GRASP], float(obs[_WIDTH])
+        grasp, width = obs[GRASP], float(obs[WIDTH])
         k = int(round((grasp[2] - GRID_ORIGIN[2]) / self.step_m))
         parts = part_states(obs)
         name = self.target(obs)

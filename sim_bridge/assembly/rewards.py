@@ -10,6 +10,9 @@ For every part ``p`` of ``parts.PART_NAMES`` (in that order, one block per kind)
 * ``placed_<p>``: seated, the check the report calls the difficulty of telling whether the
   gears are assembled properly (see ``seated``): on its own shaft, at its own level of the
   stack, upright, let go of;
+* ``grasp_<p>`` (optional, ``GRASP_INTENTIONS``, not among ``INTENTIONS``): held centred
+  between closed fingers, read from the observation alone (``observation.held_centred``) so
+  recorded episodes get it too; the grasp that lifts a part without losing it on the way;
 * ``assemble`` (the main task): every part placed, all of them nearly still, for
   ``stable_steps`` consecutive actions (the env keeps the streak, as in stacking).
 
@@ -42,6 +45,7 @@ INTENTIONS: tuple[str, ...] = (
     + tuple(f"placed_{p}" for p in PART_NAMES) + (MAIN_INTENTION,)
 )
 MAIN_INDEX = INTENTIONS.index(MAIN_INTENTION)
+GRASP_INTENTIONS: tuple[str, ...] = tuple(f"grasp_{p}" for p in PART_NAMES)
 
 
 class AssemblyConfigError(SkillgraphError, ValueError):
@@ -60,6 +64,11 @@ class AssemblyRewardConfig:
     seat_tolerance_m: float = 0.004
     max_part_speed_m_s: float = 0.05
     stable_steps: int = 2
+    # grasp_<p> (the optional grasp intentions, see observation.held_centred): the part's
+    # centre this close to the grasp point, the gripper this close to the part's width.
+    grasp_xy_m: float = 0.012
+    grasp_z_m: float = 0.012
+    grasp_width_m: float = 0.008
 
     def __post_init__(self) -> None:
         check_reward_config(self, AssemblyConfigError)

@@ -92,8 +92,10 @@ def _add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint (same settings; --steps is the total)")
     p.add_argument("--env-id", default=DEFAULT_ENV,
-                   help=f"gymnasium id: {DEFAULT_ENV} or skillgraph/Assembly-v0 (the gear scene); the env names "
-                        f"its intentions and horizon (default {DEFAULT_ENV})")
+                   help=f"gymnasium id: {DEFAULT_ENV}, skillgraph/Assembly-v0 (the gear scene), one shaft or part of "
+                        f"it (skillgraph/AssemblyShaftA-v0, skillgraph/AssemblySpacerA-v0, ...) or any of those with "
+                        f"grasp intentions (skillgraph/AssemblyGrasps-v0, skillgraph/AssemblyShaftAGrasps-v0, ...); "
+                        f"the env names its intentions and horizon (default {DEFAULT_ENV})")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
                    help="learn from these recorded bags (or folders of bags) with no simulator; --steps = updates")
     p.add_argument("--mix", type=float, default=None, metavar="P",

@@ -106,4 +106,82 @@ def test_whole_assembly_bags_train_a_shaft_task_with_its_derived_main_reward():
         both = (w.rewards[:, i_s] > 0) & (w.rewards[:, i_g] > 0)
         assert np.array_equal(t.rewards[:, -1] > 0, both) and both.any()  # the forward expert does shaft a first
     with pytest.raises(BagError, match="expected"):
-        retarget(whole.trajectories[:1], whole.intentions, env.intentions, lambda r: r)
+        retarget(whole.trajectories[:1], whole.intentions, env.intentions, lambda r, o: r)
+
+
+def _obs_holding(name: str, offset_m=(0.0, 0.0, 0.0), width_m: float | None = None) -> np.ndarray:
+    """A state observation with the grasp point at ``name``'s centre minus ``offset_m`` and the
+    gripper ``width_m`` wide (default: closed on the part)."""
+    from sim_bridge.assembly.observation import GRASP, STATE_SIZE, WIDTH, part_position
+    from sim_bridge.assembly.parts import PART_NAMES, PARTS
+
+    obs = np.zeros(STATE_SIZE, np.float32)
+    for i in range(len(PART_NAMES)):  # parts on a row, far from each other
+        base = 13 + 13 * i
+        obs[base:base + 3] = (0.5, -0.15 + 0.06 * i, 0.02)
+    obs[GRASP] = part_position(obs, name) - np.asarray(offset_m, np.float32)
+    obs[WIDTH] = 2.0 * PARTS[name].outer_apothem_m if width_m is None else width_m
+    return obs
+
+
+@pytest.mark.parametrize(("offset", "width", "fires"), [
+    ((0.0, 0.0, 0.0), None, True),
+    ((0.008, -0.008, 0.0), None, True),  # within 12 mm horizontally
+    ((0.015, 0.0, 0.0), None, False),  # closed on the rim, half a cell off
+    ((0.0, 0.0, 0.015), None, False),  # below or above the grasp point
+    ((0.0, 0.0, 0.0), 0.08, False),  # fingers open around it
+    ((0.0, 0.0, 0.0), 0.01, False),  # fingers shut past it: not holding it
+])
+def test_grasp_fires_only_when_the_part_is_held_centred_between_closed_fingers(offset, width, fires):
+    from sim_bridge.assembly.observation import grasp_rewards
+    from sim_bridge.assembly.rewards import AssemblyRewardConfig
+
+    obs = _obs_holding("gear_a", offset, width)
+    r = grasp_rewards(obs, ("spacer_a", "gear_a"), AssemblyRewardConfig())
+    assert r.dtype == np.float32 and r.tolist() == [0.0, 1.0 if fires else 0.0]
+    batch = grasp_rewards(np.stack([obs, _obs_holding("spacer_a")]), ("spacer_a", "gear_a"), AssemblyRewardConfig())
+    assert batch.shape == (2, 2) and batch[1].tolist() == [1.0, 0.0]
+    with pytest.raises(ValueError, match="91 floats"):
+        grasp_rewards(obs[:-1], ("gear_a",), AssemblyRewardConfig())
+
+
+def test_the_grasps_task_is_the_task_plus_grasps_the_expert_earns_and_bags_read_alike():
+    """With grasp intentions the scene is the same step for step; the expert's grasp of each part
+    fires its grasp reward, and the rewards read from a recorded episode equal the live ones."""
+    from skillgraph.sacq.bag import Trajectory, retarget
+
+    env = gymnasium.make("skillgraph/AssemblyShaftAGrasps-v0").unwrapped
+    plain = gymnasium.make("skillgraph/AssemblyShaftA-v0").unwrapped
+    whole = AssemblyEnv()
+    try:
+        assert env.intentions[:2] == ("grasp_spacer_a", "grasp_gear_a") and env.main_intention == "shaft_a"
+        assert env.intentions[2:] == plain.intentions and env.max_steps == 150
+        expert = AssemblyExpert()
+        obs, _ = env.reset(seed=5)
+        plain.reset(seed=5)
+        whole.reset(seed=5)
+        observations, actions, live, recorded = [obs], [], [], []
+        for _ in range(150):
+            a = expert.act(obs)
+            obs, r, _, _, info = env.step(a)
+            obs_p, r_p, _, _, info_p = plain.step(a)
+            _, _, _, _, info_w = whole.step(a)
+            assert np.array_equal(obs, obs_p) and r == r_p and np.array_equal(info["rewards"][2:], info_p["rewards"])
+            observations.append(obs)
+            actions.append(a)
+            live.append(info["rewards"])
+            recorded.append(info_w["rewards"])
+        live_a = np.array(live)
+        assert live_a[:, 0].any() and live_a[:, 1].any() and info["success"]
+        assert not (live_a[:, 0] * live_a[:, 1]).any()  # one part in the hand at a time
+        n = len(actions)
+        episode = Trajectory(0, np.array(observations), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
+                             np.array(recorded), np.zeros(n, bool), np.eye(1, n, n - 1, dtype=bool)[0])
+        (read,) = retarget([episode], whole.intentions, env.intentions, env.task_rewards)
+        assert np.array_equal(read.rewards, live_a)
+        with pytest.raises(ValueError, match="needs them"):
+            env.task_rewards(np.array(recorded))
+    finally:
+        env.close()
+        plain.close()
+        whole.close()

@@ -1,0 +1,68 @@
+"""The assembly's flat state observation: its layout, and what can be read from it alone.
+
+The scripted expert and the grasp rewards read the observation, not the simulator, so a
+recorded observation (a bag) gives the same answer as the live scene did."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim_bridge.assembly.parts import PART_NAMES, PARTS
+from sim_bridge.assembly.rewards import AssemblyRewardConfig, PartState
+
+_PART_FIELDS: tuple[tuple[str, int], ...] = (
+    ("position", 3),
+    ("quat_xyzw", 4),
+    ("minus_grasp", 3),  # part centre - grasp point
+    ("seat_minus", 3),  # where its centre sits when placed - where it is
+)
+STATE_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("joint_positions", 9),
+    ("grasp_position", 3),
+    ("gripper_width", 1),
+) + tuple((f"{part}_{field}", n) for part in PART_NAMES for field, n in _PART_FIELDS)
+STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
+
+GRASP = slice(9, 12)
+WIDTH = 12
+_PART0 = 13
+_PART_STRIDE = sum(n for _, n in _PART_FIELDS)
+
+
+def part_position(obs: np.ndarray, name: str) -> np.ndarray:
+    """The centre of part ``name``, (..., 3), from observations (..., STATE_SIZE)."""
+    base = _PART0 + _PART_STRIDE * PART_NAMES.index(name)
+    return np.asarray(obs[..., base:base + 3], dtype=float)
+
+
+def part_states(obs: np.ndarray) -> dict[str, PartState]:
+    """The parts' poses from one state observation (speed and touch are not observed: 0, False)."""
+    out = {}
+    for n, name in enumerate(PART_NAMES):
+        base = _PART0 + _PART_STRIDE * n
+        out[name] = PartState(obs[base:base + 3], obs[base + 3:base + 7], 0.0, False)
+    return out
+
+
+def held_centred(name: str, position: np.ndarray, grasp: np.ndarray, width: np.ndarray | float,
+                 cfg: AssemblyRewardConfig) -> np.ndarray:
+    """Part ``name`` sits centred between the fingers, which are closed on it: its centre within
+    ``grasp_xy_m`` / ``grasp_z_m`` of the grasp point and the gripper as wide as the part
+    (within ``grasp_width_m``). Broadcasts over leading axes; a bool array."""
+    offset = np.asarray(position, dtype=float) - np.asarray(grasp, dtype=float)
+    grip = 2.0 * PARTS[name].outer_apothem_m
+    return ((np.linalg.norm(offset[..., :2], axis=-1) < cfg.grasp_xy_m)
+            & (np.abs(offset[..., 2]) < cfg.grasp_z_m)
+            & (np.abs(np.asarray(width, dtype=float) - grip) < cfg.grasp_width_m))
+
+
+def grasp_rewards(obs: np.ndarray, names: tuple[str, ...], cfg: AssemblyRewardConfig) -> np.ndarray:
+    """``grasp_<p>`` for each part of ``names``, float32 (..., len(names)), from observations
+    (..., STATE_SIZE): 1 where ``held_centred``."""
+    obs = np.asarray(obs)
+    if obs.shape[-1] != STATE_SIZE:
+        raise ValueError(f"grasp rewards need assembly state observations of {STATE_SIZE} floats, "
+                         f"got shape {obs.shape}")
+    grasp, width = obs[..., GRASP], obs[..., WIDTH]
+    cols = [held_centred(n, part_position(obs, n), grasp, width, cfg) for n in names]
+    return np.stack(cols, axis=-1).astype(np.float32)
