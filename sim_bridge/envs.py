@@ -10,6 +10,9 @@ import gymnasium
 
 gymnasium.register(id="skillgraph/TabletopSkill-v0", entry_point="sim_bridge.tabletop.gym_env:TabletopSkillEnv")
 gymnasium.register(id="skillgraph/Stack-v0", entry_point="sim_bridge.stacking.env:StackEnv")
+# The same scene with the place intentions (place_over_red, release_on_red) before stack.
+gymnasium.register(id="skillgraph/StackPlace-v0", entry_point="sim_bridge.stacking.env:StackEnv",
+                   kwargs={"place_intentions": True})
 gymnasium.register(id="skillgraph/Assembly-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv")
 # ...Grasps-v0: the same task with a grasp intention per part (grasp_<p>, read from the
 # observation); a name of its own, since the task without them stays current (its agents).

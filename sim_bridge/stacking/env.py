@@ -15,7 +15,9 @@ Observations:
   images=uint8 (2, 64, 64, 3))``, the stereo "head" pair (left eye first).
 
 Rewards: ``info["rewards"]`` holds every sparse 0/1 reward (float32, ``INTENTIONS``
-order: reach, move, lift, stack) after every step, for SAC-Q's scheduled intentions; the
+order: reach, move, lift, hover, stack; with ``place_intentions``, registered as
+``skillgraph/StackPlace-v0``, also place_over_red and release_on_red before stack)
+after every step, for SAC-Q's scheduled intentions; the
 returned ``reward`` is the main one (stack). ``info["success"]`` is the stack reward as bool.
 
 Episodes have a fixed horizon: ``terminated`` is always False (SAC-Q switches intentions
@@ -32,22 +34,18 @@ from typing import Any
 import numpy as np
 
 from sim_bridge.robot.grid_env import SUBSTEPS_PER_ACTION, GridEnv, check_env_args
-from sim_bridge.stacking.rewards import StackConfigError, StackRewardConfig, StackState, all_rewards, stack_condition
+from sim_bridge.stacking.observation import STATE_LAYOUT, STATE_SIZE, rewards_from_observation
+from sim_bridge.stacking.rewards import (
+    PLACE_INTENTIONS,
+    StackConfigError,
+    StackRewardConfig,
+    StackState,
+    all_rewards,
+    stack_condition,
+)
 from sim_bridge.stacking.world import GRID_ORIGIN, HEAD_CAMERA, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z_M, StackWorld
 from skillgraph.wire.intentions import INTENTIONS
 
-# Flat state observation: (name, size) in order.
-STATE_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("joint_positions", 9),  # 7 arm joints (rad), 2 finger joints (m)
-    ("grasp_position", 3),  # point between the fingertips (m, base frame)
-    ("gripper_width", 1),  # measured finger opening (m)
-    ("green_position", 3),
-    ("green_quat_xyzw", 4),
-    ("red_position", 3),
-    ("green_minus_grasp", 3),
-    ("red_minus_green", 3),
-)
-STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 IMAGE_STATE_SIZE = 18  # joint positions + velocities in obs_mode "image"
 Observation = np.ndarray | dict[str, np.ndarray]
 
@@ -65,11 +63,16 @@ class StackEnv(GridEnv):
 
     intentions: tuple[str, ...] = INTENTIONS
     main_intention = "stack"
+    recorded_intentions: tuple[str, ...] = INTENTIONS  # what the graph's bags record
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 120, step_m: float = 0.03,
                  reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False) -> None:
+                 gui: bool = False, place_intentions: bool = False) -> None:
         super().__init__()
+        if place_intentions:  # before the main task, which stays last
+            self.intentions = (*INTENTIONS[:-1], *PLACE_INTENTIONS, INTENTIONS[-1])
+        self._place = PLACE_INTENTIONS if place_intentions else ()
+        self._joints = np.zeros(9)
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         if not np.isfinite(step_m) or not 0.005 <= step_m <= 0.06:
             raise ValueError(f"step_m must be in [0.005, 0.06] m, got {step_m!r}")
@@ -103,6 +106,7 @@ class StackEnv(GridEnv):
     def _read(self) -> tuple[np.ndarray, np.ndarray, StackState]:
         w = self.world
         joints, velocities, _ = w.robot.joint_state()
+        self._joints = joints  # what the place rewards read, through the observation
         grasp = w.grasp_position()
         green, red = w.box_state(w.green), w.box_state(w.red)
         state = StackState(
@@ -127,7 +131,21 @@ class StackEnv(GridEnv):
         return stack_condition(s, self.reward_config)
 
     def _rewards(self, s: StackState) -> np.ndarray:
-        return all_rewards(s, self.reward_config, self._stable)
+        full = all_rewards(s, self.reward_config, self._stable)
+        if not self._place:
+            return full
+        return self.task_rewards(full, self._flat_state(self._joints, s))
+
+    def task_rewards(self, full: np.ndarray, obs: np.ndarray | None = None) -> np.ndarray:
+        """This env's rewards from the ``INTENTIONS`` ones (last axis) and the state observations
+        they came with (the one after each action): what a recorded episode is worth here."""
+        if not self._place:
+            return full
+        if obs is None:
+            raise ValueError("the place intentions are read from the observations: task_rewards needs them")
+        place = rewards_from_observation(obs, self._place, self.reward_config)
+        full = np.asarray(full)
+        return np.concatenate([full[..., :-1], place, full[..., -1:]], axis=-1).astype(np.float32)
 
     def _info(self, rewards: np.ndarray, s: StackState) -> dict[str, Any]:
         off = bool(min(s.green_position[2], s.red_position[2]) < TABLE_TOP_Z_M - 0.01

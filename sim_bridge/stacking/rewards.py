@@ -9,6 +9,12 @@ The five rewards come in ``skillgraph.wire.intentions.INTENTIONS`` order (the re
 * ``lift``: the green box's lowest corner is more than ``lift_m`` above the table top;
 * ``hover``: lifted, and held over the red box (centres within ``hover_xy_m``
   horizontally, green bottom more than ``hover_gap_m`` above red top);
+* ``place_over_red`` and ``release_on_red`` (optional, ``PLACE_INTENTIONS``, not among
+  ``INTENTIONS``): green lifted with its centre within ``place_xy_m`` of red's horizontally
+  (a region of about 5 x 5 grid cells: the wide stepping stone before hover, SAC-X's
+  place-wide); green resting on red (the stack's tolerances) with the gripper open, the
+  instant of letting go (no stable streak). Both read only what the observation holds
+  (``rewards_from_observation``), so recorded episodes get them too;
 * ``stack`` (the main task): the green box rests on the red one (centres within
   ``stack_xy_m`` horizontally, green bottom within ``stack_z_m`` of red top), the gripper
   has let go (width above ``released_width_m`` and no finger touching green), both boxes
@@ -49,6 +55,7 @@ class StackRewardConfig:
     hover_xy_m: float = 0.03  # hover: green held over red within this (looser than stacking)
     hover_gap_m: float = 0.005  # ... with its bottom at least this far above red's top
     released_width_m: float = 0.06  # the gripper counts as open above this width (box: 0.05)
+    place_xy_m: float = 0.065  # place_over_red: green's centre within this of red's (2 cells and a bit)
     max_box_speed_m_s: float = 0.05
     stable_steps: int = 2
     box_size_m: float = BOX_SIZE_M
@@ -113,6 +120,25 @@ def hover_reward(state: StackState, cfg: StackRewardConfig) -> float:
     offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
     gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
     return 1.0 if offset < cfg.hover_xy_m and gap > cfg.hover_gap_m and lift_reward(state, cfg) > 0 else 0.0
+
+
+def place_over_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
+    """Green lifted and anywhere over the region around red: the wide stepping stone to hover."""
+    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
+    above = green_bottom_z(state, cfg) - red_top_z(state, cfg) > cfg.hover_gap_m  # held, not resting on it
+    return 1.0 if offset < cfg.place_xy_m and above and lift_reward(state, cfg) > 0 else 0.0
+
+
+def release_on_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
+    """Green rests on red within the stack's tolerances and the gripper is open, this instant."""
+    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
+    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    released = state.gripper_width_m > cfg.released_width_m
+    return 1.0 if offset < cfg.stack_xy_m and abs(gap) <= cfg.stack_z_m and released else 0.0
+
+
+PLACE_REWARDS = {"place_over_red": place_over_red_reward, "release_on_red": release_on_red_reward}
+PLACE_INTENTIONS: tuple[str, ...] = tuple(PLACE_REWARDS)
 
 
 def stack_condition(state: StackState, cfg: StackRewardConfig) -> bool:

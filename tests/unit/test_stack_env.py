@@ -23,7 +23,9 @@ from sim_bridge.stacking.rewards import (
     hover_reward,
     lift_reward,
     move_reward,
+    place_over_red_reward,
     reach_reward,
+    release_on_red_reward,
     stack_condition,
     stack_reward,
 )
@@ -90,6 +92,66 @@ def test_stack_fires_when_resting_released_and_stable():
     assert stack_reward(s, CFG, stable_count=CFG.stable_steps) == 1.0
     # resting on red: lifted (off the table) and moved, not hovering (it touches red)
     assert all_rewards(s, CFG, CFG.stable_steps).tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
+
+
+def test_place_over_red_fires_when_lifted_anywhere_over_the_region_around_red():
+    held = dict(grasp_position=RED + [0.0, 0.0, 0.07], fingers_touch_green=True, gripper_width_m=0.049)
+    for xy in ([0.0, 0.0], [0.04, 0.0], [0.03, -0.05]):  # over red, or a cell or two beside it
+        assert place_over_red_reward(scene(green_position=RED + [*xy, 0.07], **held), CFG) == 1.0, xy
+    assert place_over_red_reward(scene(green_position=RED + [0.07, 0.0, 0.07], **held), CFG) == 0.0  # too far
+    assert place_over_red_reward(scene(green_position=RED + [0.0, 0.0, 0.04], **held), CFG) == 0.0  # not lifted
+    assert place_over_red_reward(scene(), CFG) == 0.0  # resting on red: not above its top
+    assert place_over_red_reward(on_table(), CFG) == 0.0
+
+
+def test_release_on_red_fires_when_resting_on_red_with_the_gripper_open_at_once():
+    assert release_on_red_reward(scene(), CFG) == 1.0
+    assert release_on_red_reward(scene(green_speed_m_s=0.3, fingers_touch_green=True), CFG) == 1.0  # no streak
+    assert release_on_red_reward(scene(gripper_width_m=0.049), CFG) == 0.0  # still holding it
+    assert release_on_red_reward(scene(green_position=RED + [0.03, 0.0, 0.05]), CFG) == 0.0  # off centre
+    assert release_on_red_reward(scene(green_position=RED + [0.0, 0.0, 0.08]), CFG) == 0.0  # above it
+    assert release_on_red_reward(on_table(), CFG) == 0.0
+
+
+def test_the_place_task_is_the_stack_task_plus_rewards_read_back_from_its_observations():
+    """skillgraph/StackPlace-v0 steps exactly as Stack-v0; its expert earns place_over_red
+    before hover and release_on_red no later than stack; a recorded episode of the plain
+    scene reads back with the same rewards."""
+    from sim_bridge.stacking.expert import StackExpert
+    from skillgraph.sacq.bag import Trajectory, retarget
+
+    place, plain = gym.make("skillgraph/StackPlace-v0").unwrapped, gym.make("skillgraph/Stack-v0").unwrapped
+    try:
+        names = place.intentions
+        assert names == ("reach", "move", "lift", "hover", "place_over_red", "release_on_red", "stack")
+        assert place.main_intention == "stack"
+        expert = StackExpert()
+        obs, _ = place.reset(seed=4)
+        plain.reset(seed=4)
+        observations, actions, live, recorded = [obs], [], [], []
+        for _ in range(60):
+            a = expert.act(obs)
+            obs, r, _, _, info = place.step(a)
+            obs_p, r_p, _, _, info_p = plain.step(a)
+            assert np.array_equal(obs, obs_p) and r == r_p
+            observations.append(obs)
+            actions.append(a)
+            live.append(info["rewards"])
+            recorded.append(info_p["rewards"])
+        live_a = np.array(live)
+        first = {n: int(np.argmax(live_a[:, i] > 0)) for i, n in enumerate(names) if live_a[:, i].any()}
+        assert set(first) == set(names)
+        assert first["place_over_red"] <= first["hover"] and first["release_on_red"] <= first["stack"]
+        n = len(actions)
+        episode = Trajectory(0, np.array(observations), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
+                             np.array(recorded), np.zeros(n, bool), np.eye(1, n, n - 1, dtype=bool)[0])
+        (read,) = retarget([episode], plain.intentions, names, place.task_rewards)
+        assert np.array_equal(read.rewards, live_a)
+        with pytest.raises(ValueError, match="needs them"):
+            place.task_rewards(np.array(recorded))
+    finally:
+        place.close()
+        plain.close()
 
 
 def test_hover_fires_only_when_held_over_red():
