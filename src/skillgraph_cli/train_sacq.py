@@ -76,6 +76,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                          "policy of the round's start (default: collect in the learner itself; with --engine "
                          "ray: this machine's cores). --from-bags: the bags are read on them too, one job "
                          "per bag, and merged by their recorded seeds and stamps")
+    c.add_argument("--collect-ahead", action="store_true",
+                   help="with --workers: send the next round out before this round's updates run (the workers "
+                        "then act with the policy one round old), so collection and learning overlap; the same "
+                        "update-to-data ratio (default: off, each round waits for the updates before it)")
     _add_eval_arguments(p.add_argument_group("evaluation and output"))
     p.set_defaults(func=main)
     return p
@@ -239,7 +243,7 @@ def main(args: argparse.Namespace) -> int:
                                  eval_episodes=args.eval_episodes, progress=not args.no_progress,
                                  save_every=args.save_every, env_name=args.env_id, demos=demos, mix=mix or 0.0,
                                  demo_sources=sources, resume=args.resume, eval_intentions=heads, pool=pool,
-                                 workers=workers)
+                                 workers=workers, collect_ahead=args.collect_ahead)
             if pool is not None:
                 summary["collection"] = {"engine": args.engine, "workers": workers, "ray_address": args.ray_address,
                                          "worker_restarts": getattr(pool, "restarts", 0)}

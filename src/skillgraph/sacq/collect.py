@@ -169,9 +169,14 @@ def run_job(job: EpisodeJob, snap: PolicySnapshot | None) -> Episode:
     return collect_episode(_WORKER["env"], _WORKER["agent"], _WORKER["scheduler"], job)
 
 
-def collect(pool: Any, jobs: list[EpisodeJob], snap: PolicySnapshot | None) -> list[Episode]:
-    """Run ``jobs`` on ``pool`` (``skillgraph.scale.engines.job_pool``) with one shared copy of
-    ``snap``; the episodes in job order, whatever order they finished in."""
+def submit(pool: Any, jobs: list[EpisodeJob], snap: PolicySnapshot | None) -> list[Any]:
+    """Send ``jobs`` to ``pool`` (``skillgraph.scale.engines.job_pool``) with one shared copy of
+    ``snap``; their futures, in job order."""
     shared = pool.share(snap) if hasattr(pool, "share") else snap
-    futures = [pool.submit(run_job, job, shared) for job in jobs]
-    return [f.result() for f in futures]
+    return [pool.submit(run_job, job, shared) for job in jobs]
+
+
+def collect(pool: Any, jobs: list[EpisodeJob], snap: PolicySnapshot | None) -> list[Episode]:
+    """Run ``jobs`` on ``pool`` with one shared copy of ``snap``; the episodes in job order,
+    whatever order they finished in."""
+    return [f.result() for f in submit(pool, jobs, snap)]

@@ -55,10 +55,10 @@ from skillgraph.sacq.collect import (
     STEP_FIELDS,
     EnvContractError,
     EpisodeJob,
-    collect,
     draw_expert_steps,
     reset_options,
     step_rewards,
+    submit,
     take_snapshot,
 )
 from skillgraph.sacq.scheduler import Scheduler, make_scheduler, read_scheduler
@@ -260,7 +260,7 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
                env_name: str = "", demos: list[Trajectory] | None = None, mix: float = 0.0,
                demo_sources: list[str] | None = None, resume: bool = False,
                eval_intentions: tuple[int, ...] | None = None, pool: Any = None,
-               workers: int = 0) -> dict[str, Any]:
+               workers: int = 0, collect_ahead: bool = False) -> dict[str, Any]:
     """Train for ``steps`` env steps; write log.csv, eval.csv, summary.json, curve.png, agent/.
 
     Evaluation runs ``eval_episodes`` episodes with each head of ``eval_intentions`` (default:
@@ -285,13 +285,17 @@ def train_sacq(cfg: SACQConfig, env_fn: Callable[[], Any], steps: int, out: str 
     the policy snapshot taken at the round's start, merged in job order; then the updates
     those steps are due (``update_every``), evaluation and checkpoints at round ends. The run
     is the same on every engine (tested); it differs from the in-process collection, where
-    the policy changes within an episode.
+    the policy changes within an episode. ``collect_ahead``: the next round goes out to the
+    workers before this round's updates run (its snapshot is the policy before them, one
+    round of lag, as an asynchronous actor-learner has), so collection and learning overlap;
+    never across a checkpoint, so a resumed run still equals one never stopped.
 
     A thin front of ``SACQTrainer``, which holds the run's state and its steps.
     """
     trainer = SACQTrainer(cfg, env_fn, out, eval_every=eval_every, eval_episodes=eval_episodes, progress=progress,
                           save_every=save_every, env_name=env_name, demos=demos, mix=mix, demo_sources=demo_sources,
-                          eval_intentions=eval_intentions, pool=pool, workers=workers)
+                          eval_intentions=eval_intentions, pool=pool, workers=workers,
+                          collect_ahead=collect_ahead)
     return trainer.learn(steps, resume=resume)
 
 
@@ -343,8 +347,11 @@ class SACQTrainer:
     def __init__(self, cfg: SACQConfig, env_fn: Callable[[], Any], out: str | Path, *, eval_every: int = 10_000,
                  eval_episodes: int = 10, progress: bool = True, save_every: int | None = None, env_name: str = "",
                  demos: list[Trajectory] | None = None, mix: float = 0.0, demo_sources: list[str] | None = None,
-                 eval_intentions: tuple[int, ...] | None = None, pool: Any = None, workers: int = 0) -> None:
+                 eval_intentions: tuple[int, ...] | None = None, pool: Any = None, workers: int = 0,
+                 collect_ahead: bool = False) -> None:
         self.cfg, self.env_fn, self.out = cfg, env_fn, Path(out)
+        self.collect_ahead = bool(collect_ahead)
+        self._ahead: tuple[list[EpisodeJob], list[Any]] | None = None  # the round out on the workers
         self.eval_every, self.eval_episodes, self.progress = eval_every, eval_episodes, progress
         self.save_every, self.env_name = save_every, env_name
         self.demos, self.mix, self.demo_sources = demos, mix, demo_sources
@@ -369,6 +376,9 @@ class SACQTrainer:
         if self.pool is not None and self.workers < 1:
             raise ValueError(f"a collection pool needs workers >= 1, got {self.workers}")
         self.workers = self.workers if self.pool is not None else 0
+        if self.collect_ahead and self.pool is None:
+            raise ValueError("collect_ahead (--collect-ahead) needs collection workers (--workers N): in the learner "
+                             "nothing overlaps")
         self._make_or_restore(resume)
         self.eval_seeds = [EVAL_SEED_OFFSET + self.cfg.seed * 10_000 + i for i in range(self.eval_episodes)]
         self.save_period = self.save_every or max(self.eval_every, 1)
@@ -412,6 +422,12 @@ class SACQTrainer:
         if state is not None and state.get("workers", 0) != self.workers:
             raise SkillgraphError(f"cannot resume {out}: its run collected with {state.get('workers', 0)} worker(s) "
                                   f"(0: in the learner), this one with {self.workers}; give the same --workers")
+        if state is not None and state.get("collect_ahead", False) != self.collect_ahead:
+            def how(ahead: bool) -> str:
+                return "ahead of" if ahead else "in step with"
+
+            raise SkillgraphError(f"cannot resume {out}: its run collected {how(state.get('collect_ahead', False))} "
+                                  f"its updates, this one {how(self.collect_ahead)}; give the same --collect-ahead")
         self.state = state
         if state is None:
             self.agent = SACQAgent(cfg)
@@ -533,6 +549,11 @@ class SACQTrainer:
         self._log_episode(*got)
         return True
 
+    def _fit_normalizer_when_due(self) -> None:
+        """Fit the input standardisation once the replay holds the warm-up's steps (workers' rounds)."""
+        if not self.normalized and len(self.replay) >= max(self.cfg.learning_starts, 2):
+            self._fit_normalizer()
+
     def _fit_normalizer(self) -> None:
         cfg = self.cfg
         if cfg.obs_norm:  # once, from the random warm-up data, before any update
@@ -585,19 +606,21 @@ class SACQTrainer:
 
     def _collect_round(self) -> bool:
         """Up to ``workers`` whole episodes on the pool, stored in job order, then the updates
-        their steps are due; False when the budget holds no whole episode more."""
-        cfg, rng = self.cfg, self.rng
-        n_jobs = min(self.workers, (self.steps - self.env_steps) // cfg.horizon)
-        if n_jobs < 1:
+        their steps are due; False when the budget holds no whole episode more. With
+        ``collect_ahead`` the next round is sent out before those updates."""
+        cfg = self.cfg
+        sent = self._ahead if self._ahead is not None else self._send_round(self.env_steps, self.episode)
+        self._ahead = None
+        if sent is None:
             return False
-        if not self.normalized and len(self.replay) >= max(cfg.learning_starts, 2):
-            self._fit_normalizer()
-        jobs = [EpisodeJob(index=self.episode + i, reset_seed=int(rng.integers(2**31)),
-                           action_seed=int(rng.integers(2**31)), random=not self.normalized,
-                           expert_steps=draw_expert_steps(cfg, rng)) for i in range(n_jobs)]
+        jobs, futures = sent
         tw = time.perf_counter()
-        episodes = collect(self.pool, jobs, take_snapshot(self.agent, self.scheduler) if self.normalized else None)
+        episodes = [f.result() for f in futures]
         self.collect_wait += time.perf_counter() - tw  # the learner waits on its workers
+        after = self.env_steps + sum(len(ep) for ep in episodes)
+        if self.collect_ahead and after < self.next_save:  # a checkpoint holds no round in flight
+            self._ahead = self._send_round(after, self.episode + len(jobs))
+        self._fit_normalizer_when_due()  # as a round sent now would (a no-op in step: one just was)
         for ep in episodes:
             before = self.env_steps
             self.env_steps += len(ep)
@@ -608,6 +631,19 @@ class SACQTrainer:
             self._log_episode(ep.steps, ep.schedule, ep.success, ep.job.expert_steps)
             self.bar.update(len(ep))
         return True
+
+    def _send_round(self, env_steps: int, episode: int) -> tuple[list[EpisodeJob], list[Any]] | None:
+        """The jobs of the round starting at ``env_steps`` / ``episode``, sent to the pool with
+        the policy as it is now (None when the budget holds no whole episode more)."""
+        cfg, rng = self.cfg, self.rng
+        n_jobs = min(self.workers, (self.steps - env_steps) // cfg.horizon)
+        if n_jobs < 1:
+            return None
+        self._fit_normalizer_when_due()
+        jobs = [EpisodeJob(index=episode + i, reset_seed=int(rng.integers(2**31)),
+                           action_seed=int(rng.integers(2**31)), random=not self.normalized,
+                           expert_steps=draw_expert_steps(cfg, rng)) for i in range(n_jobs)]
+        return jobs, submit(self.pool, jobs, take_snapshot(self.agent, self.scheduler) if self.normalized else None)
 
     def _store(self, ep: dict[str, np.ndarray], schedule: list[int], success: bool, expert_steps: int) -> None:
         cfg = self.cfg
@@ -681,7 +717,7 @@ class SACQTrainer:
         self.next_save = (self.env_steps // self.save_period + 1) * self.save_period
         _save_resume(self.out, self.agent, self.scheduler, self.replay, cfg, self.demo_info, {
             "env_steps": self.env_steps, "episode": self.episode, "successes": self.successes,
-            "normalized": self.normalized, "workers": self.workers,
+            "normalized": self.normalized, "workers": self.workers, "collect_ahead": self.collect_ahead,
             "next_eval": self.next_eval, "next_save": self.next_save, "evals": self.evals,
             "rng": self.rng.bit_generator.state, "eval_rng": self.eval_rng.bit_generator.state},
             {**self.run_info, "env_steps": self.env_steps, "episodes": self.episode})
@@ -711,7 +747,7 @@ class SACQTrainer:
             "updates": self.agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
             "wall_s": round(wall, 1), "eval_s": round(self.eval_time, 1),
             "actions_per_s": self.env_steps / train_time if train_time > 0 else None,
-            "workers": self.workers,
+            "workers": self.workers, "collect_ahead": self.collect_ahead,
             "learner_idle_fraction": (round(self.collect_wait / train_time, 4) if self.workers and train_time > 0
                                       else None),
             "train_success_rate_last_20": float(np.mean(self.successes[-20:])) if self.successes else None,
