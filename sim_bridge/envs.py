@@ -4,7 +4,9 @@
 ``"skillgraph/AssemblySpacerA-v0"`` (``GearA``, ``SpacerB``, ..., 100 actions) and one
 shaft's two parts: ``"skillgraph/AssemblyShaftA-v0"`` (``ShaftB``, ``ShaftC``, 150 actions).
 ``"skillgraph/AssemblyGrasps-v0"``, ``"skillgraph/AssemblyShaftAGrasps-v0"``, ...: the same task
-with a ``grasp_<p>`` intention per part of it."""
+with a ``grasp_<p>`` intention per part of it; ``...Cues-v0`` (``AssemblyCues-v0``,
+``AssemblyShaftACues-v0``, ...) appends the 0/1 cues of ``sim_bridge.assembly.observation.PREDICATE_LAYOUT``
+to the state observation, and ``...GraspsCues-v0`` has both."""
 
 import gymnasium
 
@@ -16,8 +18,12 @@ gymnasium.register(id="skillgraph/StackPlace-v0", entry_point="sim_bridge.stacki
 gymnasium.register(id="skillgraph/Assembly-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv")
 # ...Grasps-v0: the same task with a grasp intention per part (grasp_<p>, read from the
 # observation); a name of its own, since the task without them stays current (its agents).
-gymnasium.register(id="skillgraph/AssemblyGrasps-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv",
-                   kwargs={"grasp_intentions": True})
+# ...Cues-v0: the observation's 0/1 cues (over each part, held, seated) appended; both: GraspsCues.
+VARIANTS = {"": (False, False), "Grasps": (True, False), "Cues": (False, True), "GraspsCues": (True, True)}
+for _suffix, (_grasps, _cues) in VARIANTS.items():
+    if _suffix:
+        gymnasium.register(id=f"skillgraph/Assembly{_suffix}-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv",
+                           kwargs={"grasp_intentions": _grasps, "predicates": _cues})
 
 # One part alone (the SAC-Q diagnosis ladder's rung (b)): the env id says which, so every
 # process that makes the env from a checkpoint's id (collection workers, evaluation) agrees.
@@ -26,7 +32,8 @@ for _task, _steps in [(p, 100) for p in ("spacer_a", "gear_a", "spacer_b", "gear
         [(s, 150) for s in ("shaft_a", "shaft_b", "shaft_c")]:
     _name = _task.title().replace('_', '')
     PART_ENV_IDS[_task] = f"skillgraph/Assembly{_name}-v0"
-    for _suffix, _grasps in (("", False), ("Grasps", True)):
+    for _suffix, (_grasps, _cues) in VARIANTS.items():
         gymnasium.register(id=f"skillgraph/Assembly{_name}{_suffix}-v0",
                            entry_point="sim_bridge.assembly.env:AssemblyEnv",
-                           kwargs={"task": _task, "max_steps": _steps, "grasp_intentions": _grasps})
+                           kwargs={"task": _task, "max_steps": _steps, "grasp_intentions": _grasps,
+                                   "predicates": _cues})

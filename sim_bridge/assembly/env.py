@@ -9,7 +9,9 @@ clear the shafts by 4 mm, so they go on at any yaw. Every action runs
 
 Observations:
 
-* ``obs_mode="state"`` (default): a float32 vector laid out as ``STATE_LAYOUT``;
+* ``obs_mode="state"`` (default): a float32 vector laid out as ``STATE_LAYOUT``, with
+  ``predicates`` followed by the 18 0/1 cues of ``observation.PREDICATE_LAYOUT`` (the grasp
+  point over each part, each part held centred, each part seated);
 * ``obs_mode="image"``: ``Dict(state=<9 joint positions + 9 joint velocities>,
   images=uint8 (1, 96, 96, 3))``, a view of the table from across it.
 
@@ -32,7 +34,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sim_bridge.assembly.observation import STATE_LAYOUT, STATE_SIZE, grasp_rewards
+from sim_bridge.assembly.observation import (
+    PREDICATE_LAYOUT,
+    STATE_LAYOUT,
+    STATE_SIZE,
+    grasp_rewards,
+    with_predicates,
+)
 from sim_bridge.assembly.parts import PART_NAMES, PARTS
 from sim_bridge.assembly.rewards import (
     GRASP_INTENTIONS,
@@ -108,7 +116,8 @@ class AssemblyEnv(GridEnv):
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False, task: str = MAIN_TASK, grasp_intentions: bool = False) -> None:
+                 gui: bool = False, task: str = MAIN_TASK, grasp_intentions: bool = False,
+                 predicates: bool = False) -> None:
         super().__init__()
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         self.task = task
@@ -124,8 +133,10 @@ class AssemblyEnv(GridEnv):
             raise AssemblyConfigError(f"reward_config must be an AssemblyRewardConfig, got "
                                       f"{type(reward_config).__name__}")
         self.world = AssemblyWorld(gui=gui, step_m=float(step_m))
+        self.predicates = bool(predicates)
+        layout = STATE_LAYOUT + (PREDICATE_LAYOUT if self.predicates else ())
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
-                        STATE_LAYOUT, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3))
+                        layout, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3))
 
     def _expert(self) -> Callable[[np.ndarray], int]:
         from sim_bridge.assembly.expert import AssemblyExpert  # the expert reads this module's layout
@@ -154,6 +165,17 @@ class AssemblyEnv(GridEnv):
             p = r.state.parts[name]
             chunks += [p.position, p.quat_xyzw, p.position - r.grasp, SEAT_CENTRES[name] - p.position]
         return chunks
+
+    def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
+        base = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
+        base = np.clip(base, self._state_low[:STATE_SIZE], self._state_high[:STATE_SIZE])
+        return with_predicates(base, self.reward_config) if self.predicates else base
+
+    def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
+        """This env's state observations from recorded ones (the 91 floats every bag holds):
+        the cues appended when ``predicates``, computed as the live env computes them."""
+        obs = np.asarray(obs, np.float32)
+        return with_predicates(obs, self.reward_config) if self.predicates and obs.shape[-1] == STATE_SIZE else obs
 
     def _images(self) -> np.ndarray:
         return self.world.observation_image(IMAGE_CAMERA)[None]

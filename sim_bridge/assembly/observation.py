@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.assembly.parts import PART_NAMES, PARTS
+from sim_bridge.assembly.parts import PART_NAMES, PARTS, RADIAL_CLEARANCE_M
 from sim_bridge.assembly.rewards import AssemblyRewardConfig, PartState
 
 _PART_FIELDS: tuple[tuple[str, int], ...] = (
@@ -22,6 +22,15 @@ STATE_LAYOUT: tuple[tuple[str, int], ...] = (
     ("gripper_width", 1),
 ) + tuple((f"{part}_{field}", n) for part in PART_NAMES for field, n in _PART_FIELDS)
 STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
+
+# Optional cues appended to the state (``AssemblyEnv(predicates=True)``), 0/1 per part in
+# PART_NAMES order, computed from the state itself: the grasp point over the part's cell
+# (within half a 3 cm cell on both axes), the part held centred, the part seated. Each is a
+# sharp threshold on a few millimetres of one input that a small network, on standardised
+# inputs, otherwise has to learn from the few steps where it flips.
+PREDICATE_LAYOUT: tuple[tuple[str, int], ...] = (("over_part_flags", 6), ("held_flags", 6), ("seated_flags", 6))
+PREDICATE_SIZE = sum(n for _, n in PREDICATE_LAYOUT)
+OVER_PART_M = 0.015
 
 GRASP = slice(9, 12)
 WIDTH = 12
@@ -56,11 +65,45 @@ def held_centred(name: str, position: np.ndarray, grasp: np.ndarray, width: np.n
             & (np.abs(np.asarray(width, dtype=float) - grip) < cfg.grasp_width_m))
 
 
+def seated_flags(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
+    """``rewards.seated`` of every part from observations (..., >= STATE_SIZE): bool (..., 6)."""
+    cos_max = np.cos(np.radians(cfg.max_tilt_deg))
+    cols = []
+    for n, name in enumerate(PART_NAMES):
+        base = _PART0 + _PART_STRIDE * n
+        pos, q = np.asarray(obs[..., base:base + 3], float), np.asarray(obs[..., base + 3:base + 7], float)
+        norm = np.maximum((q * q).sum(-1), 1e-12)
+        upright = 1.0 - 2.0 * (q[..., 0] ** 2 + q[..., 1] ** 2) / norm >= cos_max
+        spec = PARTS[name]
+        around = np.linalg.norm(pos[..., :2] - spec.shaft_xy, axis=-1) <= RADIAL_CLEARANCE_M + cfg.axis_tolerance_m
+        level = np.abs(pos[..., 2] - spec.height_m / 2.0 - spec.seat_z_m) <= cfg.seat_tolerance_m
+        cols.append(upright & around & level)
+    return np.stack(cols, axis=-1)
+
+
+def predicates(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
+    """The ``PREDICATE_LAYOUT`` cues of observations (..., >= STATE_SIZE): float32 (..., 18)."""
+    obs = np.asarray(obs)
+    grasp, width = np.asarray(obs[..., GRASP], float), obs[..., WIDTH]
+    over = [(np.abs(part_position(obs, n)[..., :2] - grasp[..., :2]) < OVER_PART_M).all(-1) for n in PART_NAMES]
+    held = [held_centred(n, part_position(obs, n), grasp, width, cfg) for n in PART_NAMES]
+    return np.concatenate([np.stack(over, -1), np.stack(held, -1), seated_flags(obs, cfg)], -1).astype(np.float32)
+
+
+def with_predicates(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
+    """State observations (..., STATE_SIZE) with their cues appended: (..., STATE_SIZE + 18)."""
+    obs = np.asarray(obs, np.float32)
+    if obs.shape[-1] != STATE_SIZE:
+        raise ValueError(f"cues are computed from assembly state observations of {STATE_SIZE} floats, "
+                         f"got shape {obs.shape}")
+    return np.concatenate([obs, predicates(obs, cfg)], -1)
+
+
 def grasp_rewards(obs: np.ndarray, names: tuple[str, ...], cfg: AssemblyRewardConfig) -> np.ndarray:
     """``grasp_<p>`` for each part of ``names``, float32 (..., len(names)), from observations
-    (..., STATE_SIZE): 1 where ``held_centred``."""
+    (..., STATE_SIZE, or with the cues appended): 1 where ``held_centred``."""
     obs = np.asarray(obs)
-    if obs.shape[-1] != STATE_SIZE:
+    if obs.shape[-1] not in (STATE_SIZE, STATE_SIZE + PREDICATE_SIZE):
         raise ValueError(f"grasp rewards need assembly state observations of {STATE_SIZE} floats, "
                          f"got shape {obs.shape}")
     grasp, width = obs[..., GRASP], obs[..., WIDTH]

@@ -37,7 +37,7 @@ def check_env_args(obs_mode: str, render_mode: str | None, render_modes: list[st
 
 def state_bounds(layout: tuple[tuple[str, int], ...]) -> tuple[np.ndarray, np.ndarray]:
     """Low and high of a flat state observation, entry by entry of ``layout``: joint limits,
-    the gripper's width, unit quaternions (``*quat_xyzw``), differences of positions
+    the gripper's width, unit quaternions (``*quat_xyzw``), 0/1 cues (``*_flags``), differences of positions
     (``*minus*``: twice the position bound) and positions."""
     low, high = [], []
     for name, size in layout:
@@ -47,6 +47,8 @@ def state_bounds(layout: tuple[tuple[str, int], ...]) -> tuple[np.ndarray, np.nd
             lo, hi = np.zeros(1), np.full(1, MAX_GRIPPER_WIDTH_M)
         elif name.endswith("quat_xyzw"):
             lo, hi = -np.ones(size), np.ones(size)
+        elif name.endswith("_flags"):  # 0/1 cues
+            lo, hi = np.zeros(size), np.ones(size)
         else:
             bound = 2 * POS_BOUND_M if "minus" in name else POS_BOUND_M
             lo, hi = np.full(size, -bound), np.full(size, bound)

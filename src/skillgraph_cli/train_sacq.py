@@ -353,7 +353,8 @@ def _demos(paths: list[Path], limit: int | None, scene, pool=None):
     recorded = tuple(getattr(scene, "recorded_intentions", intentions))
     demos, _ = read_many(bags, recorded, pool)
     if recorded != intentions:
-        demos = retarget(demos, recorded, intentions, scene.task_rewards)
+        demos = retarget(demos, recorded, intentions, scene.task_rewards,
+                         getattr(scene, "observation_of_recorded", None))
     if not demos:
         raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
     if limit is not None:

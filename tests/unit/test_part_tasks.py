@@ -185,3 +185,74 @@ def test_the_grasps_task_is_the_task_plus_grasps_the_expert_earns_and_bags_read_
         env.close()
         plain.close()
         whole.close()
+
+
+def test_the_cues_say_over_which_part_the_hand_is_what_it_holds_and_what_is_seated():
+    from sim_bridge.assembly.observation import PREDICATE_SIZE, STATE_SIZE, predicates, with_predicates
+    from sim_bridge.assembly.parts import PART_NAMES, PARTS
+    from sim_bridge.assembly.rewards import AssemblyRewardConfig
+
+    cfg = AssemblyRewardConfig()
+    i_gear = PART_NAMES.index("gear_a")
+    held = predicates(_obs_holding("gear_a"), cfg)
+    assert held.shape == (PREDICATE_SIZE,) and held.dtype == np.float32
+    over, holding, seated = held[:6], held[6:12], held[12:]
+    assert over.tolist() == [float(i == i_gear) for i in range(6)] and holding.tolist() == over.tolist()
+    assert not seated.any()  # every part on the table, far from its shaft
+    beside = predicates(_obs_holding("gear_a", (0.0, 0.02, 0.0), width_m=0.08), cfg)
+    assert not beside[:12].any()  # 2 cm off along one axis: not over it; fingers open: not held
+    assert predicates(_obs_holding("gear_a", (0.012, -0.012, 0.03), width_m=0.08), cfg)[i_gear] == 1.0
+    obs = _obs_holding("gear_a", (0.0, 0.0, 0.05), width_m=0.08)
+    base = 13 + 13 * PART_NAMES.index("spacer_b")  # spacer b seated on its shaft, upright
+    spec = PARTS["spacer_b"]
+    obs[base:base + 3] = (*spec.shaft_xy, spec.seat_z_m + spec.height_m / 2.0)
+    obs[base + 3:base + 7] = (0.0, 0.0, 0.0, 1.0)
+    assert predicates(obs, cfg)[12:].tolist() == [float(n == "spacer_b") for n in PART_NAMES]
+    obs[base + 3:base + 7] = (0.2, 0.0, 0.0, 0.98)  # tilted 23 degrees: not seated
+    assert not predicates(obs, cfg)[12:].any()
+    two = np.stack([obs, _obs_holding("gear_a")])
+    rows = with_predicates(two, cfg)
+    assert rows.shape == (2, STATE_SIZE + PREDICATE_SIZE) and np.array_equal(rows[:, :STATE_SIZE], two)
+    assert np.array_equal(rows[:, STATE_SIZE:], predicates(two, cfg))
+    with pytest.raises(ValueError, match="91 floats"):
+        with_predicates(rows, cfg)
+
+
+def test_the_cued_task_sees_the_same_scene_and_reads_its_cues_back_from_a_recorded_episode():
+    """AssemblyShaftAGraspsCues-v0 is AssemblyShaftAGrasps-v0 with the cues appended: the same
+    physics under the same actions, the cues within the observation space, and a recorded
+    91-float episode maps to exactly the observations and rewards the live env gave."""
+    from sim_bridge.assembly.observation import STATE_SIZE, with_predicates
+    from skillgraph.sacq.bag import Trajectory, retarget
+
+    cued = gymnasium.make("skillgraph/AssemblyShaftAGraspsCues-v0").unwrapped
+    whole = AssemblyEnv()
+    try:
+        assert cued.predicates and cued.observation_space.shape == (STATE_SIZE + 18,)
+        expert = AssemblyExpert()
+        obs, _ = cued.reset(seed=7)
+        obs_w, _ = whole.reset(seed=7)
+        observations, recorded_obs, actions, live, recorded = [obs], [obs_w], [], [], []
+        for _ in range(80):
+            a = expert.act(obs)  # the expert reads the first 91 floats: the same actions
+            assert a == expert.act(obs_w)
+            obs, _, _, _, info = cued.step(a)
+            obs_w, _, _, _, info_w = whole.step(a)
+            assert np.array_equal(obs[:STATE_SIZE], obs_w) and cued.observation_space.contains(obs)
+            assert np.array_equal(obs, with_predicates(obs_w, cued.reward_config))
+            observations.append(obs)
+            recorded_obs.append(obs_w)
+            actions.append(a)
+            live.append(info["rewards"])
+            recorded.append(info_w["rewards"])
+        cues = np.array(observations)[:, STATE_SIZE:]
+        assert cues[:, 6].any() and cues[:, 12].any()  # spacer a held, then seated, within 80 actions
+        n = len(actions)
+        episode = Trajectory(0, np.array(recorded_obs), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
+                             np.array(recorded), np.zeros(n, bool), np.zeros(n, bool))
+        (read,) = retarget([episode], whole.intentions, cued.intentions, cued.task_rewards,
+                           cued.observation_of_recorded)
+        assert np.array_equal(read.obs, np.array(observations)) and np.array_equal(read.rewards, np.array(live))
+    finally:
+        cued.close()
+        whole.close()

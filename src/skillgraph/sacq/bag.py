@@ -176,19 +176,21 @@ def _subset_acting(acting: np.ndarray, recorded: tuple[str, ...], wanted: tuple[
 
 
 def retarget(trajectories: list[Trajectory], recorded: tuple[str, ...], wanted: tuple[str, ...],
-             rewards_of: Any) -> list[Trajectory]:
+             rewards_of: Any, obs_of: Any = None) -> list[Trajectory]:
     """Episodes recorded with the intentions ``recorded`` as episodes of a task with ``wanted``:
     ``rewards_of(rewards, next_obs)`` maps the recorded reward columns, with the observation
     after each step, to the task's (e.g. one shaft of the assembly, whose main reward is
-    derived, or rewards read from the observation); a step's acting intention not among
-    ``wanted`` counts as the task's main (an expert's episodes act for the whole task)."""
+    derived, or rewards read from the observation); ``obs_of`` (when given) maps the recorded
+    observations to the task's (e.g. cues computed from them); a step's acting intention not
+    among ``wanted`` counts as the task's main (an expert's episodes act for the whole task)."""
     out = []
     for t in trajectories:
         rewards = np.asarray(rewards_of(t.rewards, t.obs[1:]), np.float32)
         if rewards.shape != (len(t), len(wanted)):
             raise BagError(f"bag {t.bag}: episode {t.episode}: the task's rewards have shape {rewards.shape}, "
                            f"expected {(len(t), len(wanted))}")
-        out.append(replace(t, rewards=rewards, intentions=_subset_acting(t.intentions, recorded, wanted)))
+        obs = t.obs if obs_of is None else np.asarray(obs_of(t.obs), np.float32)
+        out.append(replace(t, obs=obs, rewards=rewards, intentions=_subset_acting(t.intentions, recorded, wanted)))
     return out
 
 
