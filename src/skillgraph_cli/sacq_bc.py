@@ -29,6 +29,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from sim_bridge.sacq_scenes import SCENES
@@ -56,6 +57,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--dagger-first-seed", type=int, default=810000,
                     help="first reset seed of the DAgger roll-outs (default 810000; keep apart from the evaluation)")
     ap.add_argument("--order", default="", help="assembly: the relabelling expert's order (default forward)")
+    ap.add_argument("--cues", action="store_true",
+                    help="assembly: clone on the state with its 0/1 cues appended (skillgraph/AssemblyCues-v0: "
+                         "over each part, held, seated), computed from the recorded observations")
     return ap
 
 
@@ -74,22 +78,27 @@ def run(args: argparse.Namespace) -> dict:
     torch.manual_seed(seed)
     rng = make_rng(seed, "--seed")
     sc = sacq_scene(args.scene)
-    env = sc.make_env()
-    main, horizon = env.main_intention, int(env.max_steps)
+    if args.cues and args.scene != "assembly":
+        raise SkillgraphError(f"--cues is the assembly's (its 0/1 cues), not the {args.scene} scene's")
+    env_kw, env_id = ({"predicates": True}, "skillgraph/AssemblyCues-v0") if args.cues else ({}, sc.env_id)
+    env = sc.make_env(**env_kw)
+    main, horizon, obs_dim = env.main_intention, int(env.max_steps), int(env.observation_space.shape[0])
     env.close()
     bags = find_bags(args.bags)
     episodes, dropped = read_many(bags, sc.intentions())
+    if args.cues:  # the cues of every recorded state, as the live env computes them
+        episodes = [replace(t, obs=env.observation_of_recorded(t.obs)) for t in episodes]
     train_eps, val_eps = split_episodes(episodes, args.val_fraction, rng)
-    cfg = SACQConfig(obs_dim=sc.state_size(), intentions=sc.intentions(), main_intention=main,
+    cfg = SACQConfig(obs_dim=obs_dim, intentions=sc.intentions(), main_intention=main,
                      hidden=tuple(args.hidden), head_hidden=args.head_hidden, seed=seed, method="main-only",
-                     horizon=horizon, extra={"env_id": sc.env_id, "trainer": "behaviour cloning",
+                     horizon=horizon, extra={"env_id": env_id, "trainer": "behaviour cloning",
                                              "bags": [str(b) for b in bags]})
     t0 = time.perf_counter()
     train, val = expert_steps(train_eps), (expert_steps(val_eps) if val_eps else None)
     agent, fit = _clone(cfg, train, val, args, rng)
     rounds: list[dict] = []
     if args.dagger_rounds:
-        agent, fit, rounds = _dagger(sc, cfg, agent, train, val, args, rng)
+        agent, fit, rounds = _dagger(sc, cfg, agent, train, val, args, rng, env_kw)
     agent.save(args.out / "agent", extra=cfg.extra)
     # The command as a user types it, with no path of this machine in it.
     command = " ".join(["python -m skillgraph_cli.sacq_bc", *sys.argv[1:]])
@@ -123,7 +132,7 @@ def _clone(cfg, train, val, args: argparse.Namespace, rng) -> tuple:
     return agent, clone_head(agent, cfg.main_index, train, val, args.epochs, args.batch, args.lr, rng)
 
 
-def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng) -> tuple:
+def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng, env_kw: dict) -> tuple:
     """DAgger rounds: the clone's greedy roll-outs relabelled by the expert, then a fresh clone
     on everything so far. (last agent, its CloneResult, one summary dict per round)."""
     import numpy as np
@@ -131,7 +140,7 @@ def _dagger(sc, cfg, agent, train, val, args: argparse.Namespace, rng) -> tuple:
     from sim_bridge.expert_relabel import relabel_visits
 
     expert = sc.make_expert(args.order)
-    env = sc.make_env()
+    env = sc.make_env(**env_kw)
     obs, acts = train
     rounds, fit = [], None
     try:

@@ -95,6 +95,25 @@ def test_the_bc_command_runs_dagger_rounds_on_the_stacking_scene(tmp_path):
     assert (out / "agent" / "config.json").is_file()
 
 
+@pytest.mark.slow
+def test_the_bc_command_clones_on_the_cued_observation_and_saves_an_agent_of_the_cued_env(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from sim_bridge.assembly.observation import PREDICATE_SIZE, STATE_SIZE
+    from skillgraph_cli import sacq_bc
+
+    out = tmp_path / "bc"
+    bag = Path(__file__).resolve().parents[2] / "recordings" / "demos_assembly" / "expert_eps0.1_forward_seed400000"
+    assert sacq_bc.main([str(bag), "--cues", "--out", str(out), "--epochs", "1"]) == 0
+    config = json.loads((out / "agent" / "config.json").read_text())
+    assert config["config"]["obs_dim"] == STATE_SIZE + PREDICATE_SIZE
+    assert config["extra"]["env_id"] == "skillgraph/AssemblyCues-v0"
+    stack = Path(__file__).resolve().parents[2] / "recordings" / "demos_stack" / "expert_eps0.2_seed100000"
+    assert sacq_bc.main([str(stack), "--scene", "stack", "--cues", "--out", str(tmp_path / "no")]) == 2
+    assert "--cues is the assembly's" in capsys.readouterr().err
+
+
 def test_bad_dagger_options_are_refused_before_anything_is_written(tmp_path, capsys):
     from skillgraph_cli import sacq_bc
 
