@@ -352,9 +352,9 @@ def _demos(paths: list[Path], limit: int | None, scene, pool=None):
     intentions = tuple(scene.intentions)
     recorded = tuple(getattr(scene, "recorded_intentions", intentions))
     demos, _ = read_many(bags, recorded, pool)
-    if recorded != intentions:
-        demos = retarget(demos, recorded, intentions, scene.task_rewards,
-                         getattr(scene, "observation_of_recorded", None))
+    obs_of = getattr(scene, "observation_of_recorded", None)  # e.g. the assembly's cues
+    if recorded != intentions or obs_of is not None:
+        demos = retarget(demos, recorded, intentions, getattr(scene, "task_rewards", lambda r, o: r), obs_of)
     if not demos:
         raise SkillgraphError(f"no complete SAC-Q episodes in {', '.join(map(str, bags))}")
     if limit is not None:

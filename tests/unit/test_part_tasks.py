@@ -256,3 +256,23 @@ def test_the_cued_task_sees_the_same_scene_and_reads_its_cues_back_from_a_record
     finally:
         cued.close()
         whole.close()
+
+
+def test_the_trainer_reads_whole_assembly_bags_with_the_cues_of_the_cued_env():
+    from sim_bridge.assembly.observation import STATE_SIZE
+    from skillgraph_cli.train_sacq import _demos
+
+    bag = REPO / "recordings" / "demos_assembly" / "expert_eps0.1_forward_seed400000"
+    cued = gymnasium.make("skillgraph/AssemblyCues-v0").unwrapped
+    plain = AssemblyEnv()
+    try:
+        assert cued.intentions == plain.intentions  # the cues alone change no intention
+        with_cues, _ = _demos([bag], 2, cued)
+        without, _ = _demos([bag], 2, plain)
+    finally:
+        cued.close()
+        plain.close()
+    for c, p in zip(with_cues, without, strict=True):
+        assert c.obs.shape == (len(p) + 1, STATE_SIZE + 18) and p.obs.shape == (len(p) + 1, STATE_SIZE)
+        assert np.array_equal(c.obs[:, :STATE_SIZE], p.obs) and np.array_equal(c.rewards, p.rewards)
+        assert np.array_equal(c.obs, cued.observation_of_recorded(p.obs))
