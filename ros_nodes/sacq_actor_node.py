@@ -33,6 +33,7 @@ from msgs_py import topics as T
 from policies import SAC_Q_AGENT
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.sources import SourceWatch
+from sim_bridge.sacq_scenes import agent_observation
 from sim_bridge.sacq_scenes import scene as sacq_scene
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import make_rng
@@ -105,6 +106,12 @@ class SACQActor(Node):
             if tuple(self.agent.cfg.intentions) != scene.intentions():
                 raise ParameterError(f"parameter 'checkpoint': the agent was trained with the intentions "
                                      f"{','.join(self.agent.cfg.intentions)}, not the {p.scene} scene's")
+        try:  # the scene's observation as the agent takes it (e.g. with the assembly's cues)
+            self.to_agent_obs = agent_observation(p.scene, self.agent.cfg.obs_dim,
+                                                  getattr(self.agent.cfg, "extra", {}).get("env_id"))
+        except SkillgraphError as exc:
+            raise ParameterError(f"parameter 'checkpoint': {exc}") from exc
+        self.obs_size = scene.state_size()
         self.intention_names = tuple(self.agent.cfg.intentions)
         self.rng = make_rng(p.seed, "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
@@ -126,14 +133,14 @@ class SACQActor(Node):
 
     def _on_obs(self, msg: Float64MultiArray) -> None:
         try:
-            values, data = sacq_msgs.parse_record(msg, "observation", self.agent.cfg.obs_dim)
+            values, data = sacq_msgs.parse_record(msg, "observation", self.obs_size)
         except SkillgraphError as exc:
             self.counters["malformed"] += 1
             self.get_logger().warning(f"malformed observation ignored: {exc}")
             return
         key = (values["episode"], values["step"])
         self.answered.discard(key)  # a republished observation: the bridge lost our action, answer again
-        self.pending[key] = (data, values["stamp_ns"])
+        self.pending[key] = (self.to_agent_obs(data), values["stamp_ns"])
         self._act()
 
     def _on_intention(self, msg: Float64MultiArray) -> None:

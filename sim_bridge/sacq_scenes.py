@@ -98,3 +98,30 @@ def scene(name: str) -> SacqScene:
         return SCENES[name]
     except KeyError:
         raise SceneError(f"unknown SAC-Q scene {name!r}: expected one of {', '.join(SCENES)}") from None
+
+
+def agent_observation(name: str, obs_dim: int, env_id: str | None) -> Callable[[Any], Any]:
+    """What turns scene ``name``'s state observation (what its bridge publishes) into the input
+    of an agent taking ``obs_dim`` floats trained on ``env_id``: the observation itself, or
+    with the assembly's 0/1 cues appended for an agent of a ``...Cues`` id (computed as that
+    env computes them). SceneError when the agent takes neither."""
+    sc = scene(name)
+    size = sc.state_size()
+    if obs_dim == size:
+        return lambda obs: obs
+    if name == "assembly" and env_id:
+        import gymnasium
+
+        import sim_bridge.envs  # noqa: F401 - registers the ids
+        from sim_bridge.assembly.observation import PREDICATE_SIZE, with_predicates
+        from sim_bridge.assembly.rewards import AssemblyRewardConfig
+
+        try:
+            cues = bool(gymnasium.spec(env_id).kwargs.get("predicates", False))
+        except gymnasium.error.Error:
+            cues = False
+        if cues and obs_dim == size + PREDICATE_SIZE:
+            cfg = AssemblyRewardConfig()
+            return lambda obs: with_predicates(obs, cfg)
+    raise SceneError(f"the agent takes {obs_dim} observation values (trained on {env_id or 'an unnamed env'}), "
+                     f"but the {name} scene publishes {size}")

@@ -101,6 +101,26 @@ def test_trainer_learns_from_the_assembly_bag(assembly_run, tmp_path):
             and {r.split(",")[0] for r in rows[1:]} == {"0", "240"})
 
 
+def test_an_agent_of_the_cued_env_acts_on_the_graph_from_the_published_state(assembly_run, tmp_path):
+    """An agent trained on skillgraph/AssemblyCues-v0 takes 109 inputs; the bridge publishes the
+    scene's 91 and the actor appends the cues as the env computes them, so it acts every step."""
+    from skillgraph_cli.train import main as train_main
+
+    agent_dir = tmp_path / "cued"
+    code = train_main(["sac-q", "--env-id", "skillgraph/AssemblyCues-v0", "--from-bags", str(assembly_run.bag),
+                       "--mix", "0.5", "--steps", "120", "--learning-starts", "60", "--max-steps", str(STEPS),
+                       "--xi", str(XI), "--hidden", "16", "16", "--eval-episodes", "0", "--no-progress",
+                       "--out", str(agent_dir)])
+    assert code == 0
+    with reserve_domain_id() as domain:
+        res = run_stack(episodes=1, seed=SEED, checkpoint=agent_dir / "agent", scene="assembly", xi=XI,
+                        max_steps=STEPS, out=tmp_path / "runs", domain_id=domain, timeout_s=180, log=lambda *a: None)
+    assert res.ok, f"cued agent run failed: died={res.died}, logs in {res.run_dir}"
+    assert [e["steps"] for e in res.result["episodes"]] == [STEPS]
+    log = (res.run_dir / "logs" / "sacq_actor.log").read_text()
+    assert "'malformed': 0" in log and "'policy_errors': 0" in log  # every observation taken and acted on
+
+
 def test_a_bag_of_one_scene_is_refused_for_the_other(assembly_run, tmp_path, capsys):
     from skillgraph_cli.train import main as train_main
 

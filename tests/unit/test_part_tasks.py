@@ -276,3 +276,19 @@ def test_the_trainer_reads_whole_assembly_bags_with_the_cues_of_the_cued_env():
         assert c.obs.shape == (len(p) + 1, STATE_SIZE + 18) and p.obs.shape == (len(p) + 1, STATE_SIZE)
         assert np.array_equal(c.obs[:, :STATE_SIZE], p.obs) and np.array_equal(c.rewards, p.rewards)
         assert np.array_equal(c.obs, cued.observation_of_recorded(p.obs))
+
+
+def test_a_cued_agent_gets_its_cues_from_the_observation_the_scene_publishes():
+    from sim_bridge.assembly.observation import STATE_SIZE, with_predicates
+    from sim_bridge.assembly.rewards import AssemblyRewardConfig
+    from sim_bridge.sacq_scenes import SceneError, agent_observation
+
+    obs = _obs_holding("spacer_b")
+    plain = agent_observation("assembly", STATE_SIZE, "skillgraph/Assembly-v0")
+    assert plain(obs) is obs
+    cued = agent_observation("assembly", STATE_SIZE + 18, "skillgraph/AssemblyCues-v0")
+    assert np.array_equal(cued(obs), with_predicates(obs, AssemblyRewardConfig()))
+    for dim, env_id in ((STATE_SIZE + 18, "skillgraph/Assembly-v0"), (STATE_SIZE + 18, None),
+                        (STATE_SIZE + 18, "no/Such-v0"), (29, "skillgraph/Stack-v0")):
+        with pytest.raises(SceneError, match=f"takes {dim} observation values.*publishes {STATE_SIZE}"):
+            agent_observation("assembly", dim, env_id)
