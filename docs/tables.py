@@ -498,6 +498,22 @@ SACQ_LADDER = {
     "(c) shaft a: per-intention networks (128-128 each, head 32), nothing shared":
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-per-intention-s0",
 }
+# Rung (c) again, 2026-12-24: the demonstration term's weight, twice the budget, the grasp
+# intentions and the observation's cues (sim_bridge.assembly.observation), one factor each
+# against the 256-256 row above.
+SACQ_LADDER_CUES = {
+    "(c) shaft a: 256-256, bc-weight 4": f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc4-w256-s0",
+    "(c) shaft a: 256-256, twice the budget (resumed at 60K: the wall time is the second half's)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-120k-s0",
+    "(c) shaft a: 256-256, + grasp intentions (AssemblyShaftAGrasps-v0)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-grasps-sacq-bc1-w256-s0",
+}
+# Rung (a) for the cues: the forward-order clone at the SAC-Q agent's width, with and without.
+LADDER_CUES = {
+    "forward, torso 256-256, head 64": f"{EVAL}/assembly/ladder/bc-forward-w256-s0/summary.json",
+    "forward, torso 256-256, head 64, + the 18 cues (--cues)":
+        f"{EVAL}/assembly/ladder/bc-forward-cues-w256-s0/summary.json",
+}
 # Starts along the expert's path (skillgraph_cli.sacq_phases): which phase a head fails in.
 PHASES = {"(c) shaft a, SAC-Q 256-256": f"{EVAL}/assembly/phases/c-shaft_a-sacq-bc1-w256-s0/phases.json"}
 
@@ -532,6 +548,11 @@ def bc_ladder_variants() -> list[str]:
     return bc_ladder(LADDER_VARIANTS)
 
 
+def bc_ladder_cues() -> list[str]:
+    """Rung (a) with and without the observation's cues, at the SAC-Q agent's width."""
+    return bc_ladder(LADDER_CUES)
+
+
 HORIZONTAL = {"forward", "backward", "left", "right"}
 
 
@@ -562,11 +583,11 @@ def sacq_phases() -> list[str]:
     return lines
 
 
-def sacq_ladder() -> list[str]:
+def sacq_ladder(rows: dict[str, str] | None = None) -> list[str]:
     """Rungs (b) and (c): training_summary.json and the tuning-seed results.json of each run."""
     lines = _header("rung and variant", "actions (wall)", "main head, tuning seeds (greedy, sampled)",
                     "in-training evaluations of the main head (10 episodes each)")
-    for label, folder in SACQ_LADDER.items():
+    for label, folder in (rows or SACQ_LADDER).items():
         t = _json(f"{folder}/training_summary.json")
         res = _json(f"{folder}/results.json")
         modes, n = res["results"][0]["modes"], res["protocol"]["episodes"]
@@ -578,6 +599,11 @@ def sacq_ladder() -> list[str]:
         lines.append(_row(label, f"{_n(t['env_steps'])} ({t['wall_s'] / 60:.0f} min)",
                           f"{g['successes']}/{n}, {smp['successes']}/{n} ({res['protocol']['seeds']})", curve))
     return lines
+
+
+def sacq_ladder_cues() -> list[str]:
+    """Rung (c), 2026-12-24: one factor each against the 256-256 row of ``sacq_ladder``."""
+    return sacq_ladder(SACQ_LADDER_CUES)
 
 
 # --- docs/benchmarks.md -----------------------------------------------------------------------
@@ -798,7 +824,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m,
-    bc_ladder, bc_ladder_variants, bc_confusions, sacq_ladder, sacq_phases,
+    bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
     scale)}
 
