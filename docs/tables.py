@@ -473,6 +473,47 @@ def sacq_scratch_1m() -> list[str]:
     return lines
 
 
+# From scratch with the place intentions (skillgraph/StackPlace-v0) against the 1M run of seed 0.
+SCRATCH_PLACE = f"{EVAL}/sac-q-scratch-place/runs/sac-q-s0"
+SCRATCH_1M_S0 = f"{EVAL}/sac-q-scratch-1m/runs/sac-q-s0"
+
+
+def _fired_per_bin(log_gz: str, names: Iterable[str], width: int) -> dict[int, dict[str, float]]:
+    """The share of training episodes in which each reward fired, per ``width`` actions."""
+    import gzip
+
+    bins: dict[int, list[dict[str, str]]] = {}
+    with gzip.open(REPO / log_gz, "rt") as f:
+        for r in csv.DictReader(f):
+            bins.setdefault(int(r["env_steps"]) // width, []).append(r)
+    return {k: {n: sum(float(r[f"return_{n}"]) > 0 for r in rs) / len(rs) for n in names}
+            for k, rs in sorted(bins.items())}
+
+
+def sacq_scratch_place() -> list[str]:
+    """Training episodes with each reward, per 100K actions: Stack-v0 (1M run, seed 0) and StackPlace-v0."""
+    base = _fired_per_bin(f"{SCRATCH_1M_S0}/log.csv.gz", ("lift", "hover", "stack"), 100_000)
+    place = _fired_per_bin(f"{SCRATCH_PLACE}/log.csv.gz",
+                           ("lift", "place_over_red", "hover", "release_on_red", "stack"), 100_000)
+    lines = _header("actions", "Stack-v0: lift / hover / stack", "StackPlace-v0: lift / place over red / hover / "
+                    "release on red / stack")
+    for k in sorted(place):
+        b = " / ".join(f"{v:.3f}" for v in base[k].values()) if k in base else ""
+        lines.append(_row(f"{k * 100}K-{(k + 1) * 100}K", b, " / ".join(f"{v:.3f}" for v in place[k].values())))
+    return lines
+
+
+def sacq_scratch_place_evals() -> list[str]:
+    """The StackPlace-v0 run's in-training evaluations of every head (eval.csv)."""
+    rows = list(csv.DictReader((REPO / SCRATCH_PLACE / "eval.csv").open()))
+    heads = list(dict.fromkeys(r["intention"] for r in rows))
+    lines = _header("actions", *heads)
+    for step in dict.fromkeys(r["env_steps"] for r in rows):
+        got = {r["intention"]: float(r["success_rate"]) for r in rows if r["env_steps"] == step}
+        lines.append(_row(_n(int(step)), *(f"{got[h]:.1f}" for h in heads)))
+    return lines
+
+
 # --- docs/assembly.md -------------------------------------------------------------------------
 
 LADDER = {"all four (forward and reverse orders)": f"{EVAL}/assembly/ladder/bc-main-s0/summary.json",
@@ -507,6 +548,8 @@ SACQ_LADDER_CUES = {
         f"{EVAL}/assembly/ladder/c-shaft_a-sacq-bc1-w256-120k-s0",
     "(c) shaft a: 256-256, + grasp intentions (AssemblyShaftAGrasps-v0)":
         f"{EVAL}/assembly/ladder/c-shaft_a-grasps-sacq-bc1-w256-s0",
+    "(c) shaft a: 256-256, + the cues (AssemblyShaftACues-v0)":
+        f"{EVAL}/assembly/ladder/c-shaft_a-cues-sacq-bc1-w256-s0",
 }
 # Rung (a) for the cues: the forward-order clone at the SAC-Q agent's width, with and without.
 LADDER_CUES = {
@@ -823,7 +866,7 @@ def bench_reruns() -> list[str]:
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
-    sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m,
+    sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
     scale)}
