@@ -8,6 +8,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
+from episode_helpers import as_trajectory, lockstep
 
 import sim_bridge.envs  # noqa: F401 - registers the ids
 from sim_bridge.assembly.env import AssemblyEnv
@@ -148,7 +149,7 @@ def test_grasp_fires_only_when_the_part_is_held_centred_between_closed_fingers(o
 def test_the_grasps_task_is_the_task_plus_grasps_the_expert_earns_and_bags_read_alike():
     """With grasp intentions the scene is the same step for step; the expert's grasp of each part
     fires its grasp reward, and the rewards read from a recorded episode equal the live ones."""
-    from skillgraph.sacq.bag import Trajectory, retarget
+    from skillgraph.sacq.bag import retarget
 
     env = gymnasium.make("skillgraph/AssemblyShaftAGrasps-v0").unwrapped
     plain = gymnasium.make("skillgraph/AssemblyShaftA-v0").unwrapped
@@ -156,31 +157,16 @@ def test_the_grasps_task_is_the_task_plus_grasps_the_expert_earns_and_bags_read_
     try:
         assert env.intentions[:2] == ("grasp_spacer_a", "grasp_gear_a") and env.main_intention == "shaft_a"
         assert env.intentions[2:] == plain.intentions and env.max_steps == 150
-        expert = AssemblyExpert()
-        obs, _ = env.reset(seed=5)
-        plain.reset(seed=5)
-        whole.reset(seed=5)
-        observations, actions, live, recorded = [obs], [], [], []
-        for _ in range(150):
-            a = expert.act(obs)
-            obs, r, _, _, info = env.step(a)
-            obs_p, r_p, _, _, info_p = plain.step(a)
-            _, _, _, _, info_w = whole.step(a)
-            assert np.array_equal(obs, obs_p) and r == r_p and np.array_equal(info["rewards"][2:], info_p["rewards"])
-            observations.append(obs)
-            actions.append(a)
-            live.append(info["rewards"])
-            recorded.append(info_w["rewards"])
-        live_a = np.array(live)
-        assert live_a[:, 0].any() and live_a[:, 1].any() and info["success"]
+        actions, (live, p, w) = lockstep([env, plain, whole], AssemblyExpert().act, 5, 150)
+        assert all(np.array_equal(o, o_p) for o, o_p in zip(live.observations, p.observations, strict=True))
+        assert live.returned == p.returned and np.array_equal(np.array(live.rewards)[:, 2:], np.array(p.rewards))
+        live_a = np.array(live.rewards)
+        assert live_a[:, 0].any() and live_a[:, 1].any() and live.info["success"]
         assert not (live_a[:, 0] * live_a[:, 1]).any()  # one part in the hand at a time
-        n = len(actions)
-        episode = Trajectory(0, np.array(observations), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
-                             np.array(recorded), np.zeros(n, bool), np.eye(1, n, n - 1, dtype=bool)[0])
-        (read,) = retarget([episode], whole.intentions, env.intentions, env.task_rewards)
+        (read,) = retarget([as_trajectory(w, actions)], whole.intentions, env.intentions, env.task_rewards)
         assert np.array_equal(read.rewards, live_a)
         with pytest.raises(ValueError, match="needs them"):
-            env.task_rewards(np.array(recorded))
+            env.task_rewards(np.array(w.rewards))
     finally:
         env.close()
         plain.close()
@@ -223,36 +209,23 @@ def test_the_cued_task_sees_the_same_scene_and_reads_its_cues_back_from_a_record
     physics under the same actions, the cues within the observation space, and a recorded
     91-float episode maps to exactly the observations and rewards the live env gave."""
     from sim_bridge.assembly.observation import STATE_SIZE, with_predicates
-    from skillgraph.sacq.bag import Trajectory, retarget
+    from skillgraph.sacq.bag import retarget
 
     cued = gymnasium.make("skillgraph/AssemblyShaftAGraspsCues-v0").unwrapped
     whole = AssemblyEnv()
     try:
         assert cued.predicates and cued.observation_space.shape == (STATE_SIZE + 18,)
-        expert = AssemblyExpert()
-        obs, _ = cued.reset(seed=7)
-        obs_w, _ = whole.reset(seed=7)
-        observations, recorded_obs, actions, live, recorded = [obs], [obs_w], [], [], []
-        for _ in range(80):
-            a = expert.act(obs)  # the expert reads the first 91 floats: the same actions
-            assert a == expert.act(obs_w)
-            obs, _, _, _, info = cued.step(a)
-            obs_w, _, _, _, info_w = whole.step(a)
-            assert np.array_equal(obs[:STATE_SIZE], obs_w) and cued.observation_space.contains(obs)
-            assert np.array_equal(obs, with_predicates(obs_w, cued.reward_config))
-            observations.append(obs)
-            recorded_obs.append(obs_w)
-            actions.append(a)
-            live.append(info["rewards"])
-            recorded.append(info_w["rewards"])
-        cues = np.array(observations)[:, STATE_SIZE:]
+        expert = AssemblyExpert()  # it reads the first 91 floats: the same actions from either
+        actions, (live, w) = lockstep([cued, whole], expert.act, 7, 80)
+        for o, o_w in zip(live.observations, w.observations, strict=True):
+            assert expert.act(o) == expert.act(o_w) and cued.observation_space.contains(o)
+            assert np.array_equal(o, with_predicates(o_w, cued.reward_config))
+        cues = np.array(live.observations)[:, STATE_SIZE:]
         assert cues[:, 6].any() and cues[:, 12].any()  # spacer a held, then seated, within 80 actions
-        n = len(actions)
-        episode = Trajectory(0, np.array(recorded_obs), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
-                             np.array(recorded), np.zeros(n, bool), np.zeros(n, bool))
-        (read,) = retarget([episode], whole.intentions, cued.intentions, cued.task_rewards,
+        (read,) = retarget([as_trajectory(w, actions)], whole.intentions, cued.intentions, cued.task_rewards,
                            cued.observation_of_recorded)
-        assert np.array_equal(read.obs, np.array(observations)) and np.array_equal(read.rewards, np.array(live))
+        assert np.array_equal(read.obs, np.array(live.observations))
+        assert np.array_equal(read.rewards, np.array(live.rewards))
     finally:
         cued.close()
         whole.close()

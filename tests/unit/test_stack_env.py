@@ -117,38 +117,27 @@ def test_the_place_task_is_the_stack_task_plus_rewards_read_back_from_its_observ
     """skillgraph/StackPlace-v0 steps exactly as Stack-v0; its expert earns place_over_red
     before hover and release_on_red no later than stack; a recorded episode of the plain
     scene reads back with the same rewards."""
+    from episode_helpers import as_trajectory, lockstep
+
     from sim_bridge.stacking.expert import StackExpert
-    from skillgraph.sacq.bag import Trajectory, retarget
+    from skillgraph.sacq.bag import retarget
 
     place, plain = gym.make("skillgraph/StackPlace-v0").unwrapped, gym.make("skillgraph/Stack-v0").unwrapped
     try:
         names = place.intentions
         assert names == ("reach", "move", "lift", "hover", "place_over_red", "release_on_red", "stack")
         assert place.main_intention == "stack"
-        expert = StackExpert()
-        obs, _ = place.reset(seed=4)
-        plain.reset(seed=4)
-        observations, actions, live, recorded = [obs], [], [], []
-        for _ in range(60):
-            a = expert.act(obs)
-            obs, r, _, _, info = place.step(a)
-            obs_p, r_p, _, _, info_p = plain.step(a)
-            assert np.array_equal(obs, obs_p) and r == r_p
-            observations.append(obs)
-            actions.append(a)
-            live.append(info["rewards"])
-            recorded.append(info_p["rewards"])
-        live_a = np.array(live)
+        actions, (live, p) = lockstep([place, plain], StackExpert().act, 4, 60)
+        assert all(np.array_equal(o, o_p) for o, o_p in zip(live.observations, p.observations, strict=True))
+        assert live.returned == p.returned
+        live_a = np.array(live.rewards)
         first = {n: int(np.argmax(live_a[:, i] > 0)) for i, n in enumerate(names) if live_a[:, i].any()}
         assert set(first) == set(names)
         assert first["place_over_red"] <= first["hover"] and first["release_on_red"] <= first["stack"]
-        n = len(actions)
-        episode = Trajectory(0, np.array(observations), np.array(actions), np.full(n, 0.9), np.zeros(n, np.int64),
-                             np.array(recorded), np.zeros(n, bool), np.eye(1, n, n - 1, dtype=bool)[0])
-        (read,) = retarget([episode], plain.intentions, names, place.task_rewards)
+        (read,) = retarget([as_trajectory(p, actions)], plain.intentions, names, place.task_rewards)
         assert np.array_equal(read.rewards, live_a)
         with pytest.raises(ValueError, match="needs them"):
-            place.task_rewards(np.array(recorded))
+            place.task_rewards(np.array(p.rewards))
     finally:
         place.close()
         plain.close()
