@@ -529,6 +529,10 @@ def test_a_resumed_run_equals_one_that_was_never_stopped(tmp_path):
         for key, value in a[part].items():
             assert torch.equal(value, b[part][key]), (part, key)
     assert resumed["final_eval"] == whole["final_eval"]
+    # the rate and wall time are each process's own: the resumed one collected 200 of the 400
+    assert whole["resumed_at"] == 0 and resumed["resumed_at"] == 200 and resumed["actions_per_s"] > 0
+    again = train_sacq(cfg, lambda: ChainEnv(), 400, tmp_path / "split", resume=True, **kw)
+    assert again["resumed_at"] == 400 and again["actions_per_s"] is None  # nothing collected: no rate
     # refused: other settings, or nothing to resume from
     with pytest.raises(SkillgraphError, match="other settings.*gamma"):
         train_sacq(chain_cfg(method="sac-q", learning_starts=60, gamma=0.5), lambda: ChainEnv(), 500,

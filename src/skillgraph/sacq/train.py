@@ -490,6 +490,7 @@ class SACQTrainer:
             self.successes, self.normalized = state["successes"], state["normalized"]
             self.next_eval, self.next_save = state["next_eval"], state["next_save"]
             self.bar.update(self.env_steps)
+        self.resumed_at = self.env_steps  # what this process collected starts here (0: a fresh run)
         self.collect_wait = 0.0
 
     # -- the run loop -----------------------------------------------------------------------
@@ -746,7 +747,11 @@ class SACQTrainer:
             "algorithm": cfg.method, "env": self.env_name, "env_steps": self.env_steps, "episodes": self.episode,
             "updates": self.agent.updates, "update_to_data": cfg.updates_per_round / cfg.update_every,
             "wall_s": round(wall, 1), "eval_s": round(self.eval_time, 1),
-            "actions_per_s": self.env_steps / train_time if train_time > 0 else None,
+            # wall_s and the rate are this process's, from resumed_at on (a resumed run's earlier parts
+            # ran in other processes)
+            "resumed_at": self.resumed_at,
+            "actions_per_s": ((self.env_steps - self.resumed_at) / train_time
+                              if train_time > 0 and self.env_steps > self.resumed_at else None),
             "workers": self.workers, "collect_ahead": self.collect_ahead,
             "learner_idle_fraction": (round(self.collect_wait / train_time, 4) if self.workers and train_time > 0
                                       else None),
