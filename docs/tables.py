@@ -863,12 +863,30 @@ def bench_reruns() -> list[str]:
     return lines
 
 
+def bench_sacq_training() -> list[str]:
+    """SAC-Q throughput: bench/sacq_training.json (a whole training) and bench/sacq_updates_19heads.json."""
+    t, u19 = _json("bench/sacq_training.json"), _json("bench/sacq_updates_19heads.json")
+    quiet = "quiet" if t["machine_load"]["quiet"] else "busy: no goal claimed"
+    ratio = t["ratio_ahead_over_baseline"]
+    upd = u19["ratio_sacq_over_one_step"]
+    return [*_header("measure", "value", "against", "ratio"),
+            _row(f"SAC-Q training actions/s, stacking, one update per 8 actions, --workers 2 --collect-ahead "
+                 f"({t['params']['rounds']} rounds of {_n(t['params']['steps'])} actions, {quiet})",
+                 _n(t["ahead"]["median_actions_per_s"]),
+                 f"the 1M runs' recipe, collection in the learner: {_n(t['baseline']['median_actions_per_s'])}",
+                 f"**{ratio:.2f}x** (rounds {', '.join(f'{r:.2f}' for r in t['ratios_per_round'])}) -- "
+                 f"goal >= 2x: {'met' if t['goal_met'] else '**not met**'}"),
+            _row("SAC-Q updates/s, 19 heads (the assembly's), 91 inputs", _n(u19["sacq_updates_per_s"]["median"]),
+                 f"one-step discrete SAC, same nets: {_n(u19['one_step_sac_updates_per_s']['median'])}",
+                 f"**{upd:.2f}x** -- goal >= 1.05x: {'met' if upd >= 1.05 else '**not met**'}")]
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
-    bench_sim, bench_sac, bench_projection, bench_sacq, bench_graph, bench_reruns,
+    bench_sim, bench_sac, bench_projection, bench_sacq, bench_sacq_training, bench_graph, bench_reruns,
     scale)}
 
 
