@@ -87,6 +87,8 @@ bench-sac: $(STAMP) $(BENCH_VENV)/.sb3-installed
 bench-sacq: $(STAMP)
 	$(BIN)/python bench/sacq_env.py
 	$(BIN)/python bench/sacq_updates.py
+	$(BIN)/python bench/sacq_updates.py --heads 19 --out bench/sacq_updates_19heads.json
+	$(BIN)/python bench/sacq_training.py
 
 bench: bench-sim bench-gmm bench-graph bench-sac bench-sacq
 
