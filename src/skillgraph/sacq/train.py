@@ -524,7 +524,7 @@ class SACQTrainer:
     def _show_progress(self) -> None:
         elapsed = time.perf_counter() - self.t0 - self.eval_time
         recent = self.successes[-20:]
-        post = {"act_s": f"{self.env_steps / max(elapsed, 1e-9):.0f}", "upd": self.agent.updates,
+        post = {"act_s": f"{(self.env_steps - self.resumed_at) / max(elapsed, 1e-9):.0f}", "upd": self.agent.updates,
                 "stack": f"{np.mean(recent):.2f}" if recent else "-"}  # none yet: every episode began along the expert
         if self.evals:
             post["eval"] = "/".join(f"{r['success_rate']:.1f}" for r in self.evals[-1]["results"].values())
