@@ -101,7 +101,6 @@ def task_intentions(task: str, grasps: bool = False) -> tuple[tuple[str, ...], n
 
 
 class _Reading(NamedTuple):
-    joints: np.ndarray  # the 9 joint positions (fingers last)
     grasp: np.ndarray  # the point between the fingertips
     state: AssemblyState
 
@@ -157,7 +156,7 @@ class AssemblyEnv(GridEnv):
             s = w.body_state(body)
             parts[name] = PartState(s.position, s.quat_xyzw, float(np.linalg.norm(s.linear_velocity)),
                                     body in touched)
-        return joints, velocities, _Reading(joints, grasp, AssemblyState(parts))
+        return joints, velocities, _Reading(grasp, AssemblyState(parts))
 
     def _state_vector(self, joints: np.ndarray, r: _Reading) -> list[Any]:
         chunks = [joints, r.grasp, [float(joints[7] + joints[8])]]
@@ -183,13 +182,12 @@ class AssemblyEnv(GridEnv):
     def _condition(self, r: _Reading) -> bool:
         return assembly_condition(r.state, self.reward_config)
 
-    def _rewards(self, r: _Reading) -> np.ndarray:
+    def _rewards(self, r: _Reading, flat: np.ndarray) -> np.ndarray:
         self._full_rewards = all_rewards(r.state, self.reward_config, self._stable)
         if self._task_index is None:
             return self._full_rewards
         # The grasp rewards read the observation itself, as they do from a bag.
-        obs = self._flat_state(r.joints, r) if self._grasp_parts else None
-        return self.task_rewards(self._full_rewards, obs)
+        return self.task_rewards(self._full_rewards, flat if self._grasp_parts else None)
 
     def task_rewards(self, full: np.ndarray, obs: np.ndarray | None = None) -> np.ndarray:
         """This task's rewards from the whole assembly's (``INTENTIONS`` order, last axis) and,

@@ -138,7 +138,8 @@ class GridEnv(gym.Env):
     def _condition(self, state: Any) -> bool:
         raise NotImplementedError
 
-    def _rewards(self, state: Any) -> np.ndarray:
+    def _rewards(self, state: Any, flat: np.ndarray) -> np.ndarray:
+        """Every intention's reward for ``state``, whose state observation is ``flat``."""
         raise NotImplementedError
 
     def _info(self, rewards: np.ndarray, state: Any) -> dict[str, Any]:
@@ -150,10 +151,10 @@ class GridEnv(gym.Env):
 
     # -- the shared loop ------------------------------------------------------------------
     def _observation(self, joints: np.ndarray, velocities: np.ndarray,
-                     state: Any) -> np.ndarray | dict[str, np.ndarray]:
+                     flat: np.ndarray) -> np.ndarray | dict[str, np.ndarray]:
         if self.obs_mode == "image":
             return {"state": joint_state(joints, velocities), "images": self._images()}
-        return self._flat_state(joints, state)
+        return flat
 
     def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
         """The state observation (whatever ``obs_mode``): what the scene's expert reads."""
@@ -182,8 +183,9 @@ class GridEnv(gym.Env):
             for _ in range(expert_steps):
                 joints, velocities, state = self._advance(expert(self._flat_state(joints, state)))
         self._steps = 0
-        rewards = self._rewards(state)
-        return self._observation(joints, velocities, state), self._info(rewards, state)
+        flat = self._flat_state(joints, state)  # once per reading: the rewards read it too
+        rewards = self._rewards(state, flat)
+        return self._observation(joints, velocities, flat), self._info(rewards, state)
 
     def _advance(self, action: int) -> tuple[np.ndarray, np.ndarray, Any]:
         """Act once on the grid, run the physics, count the main task's stable steps; the reading."""
@@ -201,9 +203,10 @@ class GridEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         joints, velocities, state = self._advance(action)
         self._steps += 1
-        rewards = self._rewards(state)
+        flat = self._flat_state(joints, state)  # once per reading: the rewards read it too
+        rewards = self._rewards(state, flat)
         truncated = self._steps >= self.max_steps
-        obs = self._observation(joints, velocities, state)
+        obs = self._observation(joints, velocities, flat)
         return obs, float(rewards[self._main_index]), False, truncated, self._info(rewards, state)
 
     def render(self) -> np.ndarray | None:

@@ -72,7 +72,6 @@ class StackEnv(GridEnv):
         if place_intentions:  # before the main task, which stays last
             self.intentions = (*INTENTIONS[:-1], *PLACE_INTENTIONS, INTENTIONS[-1])
         self._place = PLACE_INTENTIONS if place_intentions else ()
-        self._joints = np.zeros(9)
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         if not np.isfinite(step_m) or not 0.005 <= step_m <= 0.06:
             raise ValueError(f"step_m must be in [0.005, 0.06] m, got {step_m!r}")
@@ -106,7 +105,6 @@ class StackEnv(GridEnv):
     def _read(self) -> tuple[np.ndarray, np.ndarray, StackState]:
         w = self.world
         joints, velocities, _ = w.robot.joint_state()
-        self._joints = joints  # what the place rewards read, through the observation
         grasp = w.grasp_position()
         green, red = w.box_state(w.green), w.box_state(w.red)
         state = StackState(
@@ -130,11 +128,11 @@ class StackEnv(GridEnv):
     def _condition(self, s: StackState) -> bool:
         return stack_condition(s, self.reward_config)
 
-    def _rewards(self, s: StackState) -> np.ndarray:
+    def _rewards(self, s: StackState, flat: np.ndarray) -> np.ndarray:
         full = all_rewards(s, self.reward_config, self._stable)
         if not self._place:
             return full
-        return self.task_rewards(full, self._flat_state(self._joints, s))
+        return self.task_rewards(full, flat)  # the place rewards read the observation, as from a bag
 
     def task_rewards(self, full: np.ndarray, obs: np.ndarray | None = None) -> np.ndarray:
         """This env's rewards from the ``INTENTIONS`` ones (last axis) and the state observations
