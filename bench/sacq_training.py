@@ -8,8 +8,9 @@ default networks), from scratch, with one update per ``--update-every`` actions 
 1M-action runs of 2026-12-17) after ``--learning-starts`` random ones, no evaluation:
 
 * baseline: that recipe as it ran -- every action collected in the learner itself;
-* ahead: ``--workers 2 --collect-ahead`` -- two worker processes collect rounds of whole
-  episodes, the next round out before this round's updates run.
+* ahead: ``--workers 2 --collect-ahead --fast-update`` -- two worker processes collect
+  rounds of whole episodes, the next round out before this round's updates run, and the
+  learner runs the faster update (``SACQConfig.fast_update``, the same losses).
 
 ``--rounds`` rounds alternate the two (who goes first alternates); each side's rate is its
 ``summary.json`` ``actions_per_s`` (actions over the training's wall time, pool start-up
@@ -46,7 +47,7 @@ def run_side(ahead: bool, steps: int, update_every: int, learning_starts: int, s
     scene = probe.unwrapped
     cfg = SACQConfig(obs_dim=int(probe.observation_space.shape[0]), intentions=tuple(scene.intentions),
                      main_intention=scene.main_intention, horizon=int(scene.max_steps), seed=seed,
-                     update_every=update_every, learning_starts=learning_starts)
+                     update_every=update_every, learning_starts=learning_starts, fast_update=ahead)
     probe.close()
     kw = dict(eval_every=10 * steps, eval_episodes=0, progress=False, env_name="skillgraph/Stack-v0")
     if not ahead:
@@ -82,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         "params": benchlib.params(args),
         "baseline": {"recipe": "in-learner collection, update every 8 (the 1M-action runs)", "rounds": rows["baseline"],
                      "median_actions_per_s": benchlib.median(r["actions_per_s"] for r in rows["baseline"])},
-        "ahead": {"recipe": "--workers 2 --collect-ahead, the same update-to-data ratio", "rounds": rows["ahead"],
+        "ahead": {"recipe": "--workers 2 --collect-ahead --fast-update, the same update-to-data ratio",
+                  "rounds": rows["ahead"],
                   "median_actions_per_s": benchlib.median(r["actions_per_s"] for r in rows["ahead"])},
         "ratios_per_round": ratios,
         "ratio_ahead_over_baseline": benchlib.median(ratios),

@@ -8,15 +8,16 @@ the stacking scene's 5, or with ``--heads 19`` the gear assembly's; twin critics
 and update every intention:
 
 * SAC-Q: ``SACQAgent.update`` on ``--batch`` windows of ``--n-steps`` from a
-  ``TrajectoryReplay`` (sampling included): Retrace targets over each window.
+  ``TrajectoryReplay`` (sampling included): Retrace targets over each window. Timed twice:
+  the update as published and with ``fast_update`` (``--fast-update`` of the trainer).
 * one-step SAC: the same batch*n_steps transitions, sampled uniformly, with the target
   r + gamma (1 - done) E_pi Q_target(s', .) (no traces) and the same critic and actor
   losses (``one_step_update`` below); sampling included.
 
 Replay content: random trajectories of 120 steps with the stacking env's observation
 size (``--obs-dim``, default 29), random behaviour probabilities and sparse rewards: the
-update's cost does not depend on the values. ``--rounds`` rounds alternate the two (SAC-Q
-first on odd rounds), each timed for ``--seconds``; medians are reported, with the ratio
+update's cost does not depend on the values. ``--rounds`` rounds take the three in turn (the order
+reversed every other round), each timed for ``--seconds``; medians are reported, with the ratios
 SAC-Q / one-step. One torch thread (``torch.set_num_threads(1)``): small nets on a shared
 2-core machine. Also timed: ``act`` (one observation, the rollout path) and
 ``TrajectoryReplay.sample``. Results go to ``bench/sacq_updates.json``.
@@ -121,23 +122,28 @@ def main(argv: list[str] | None = None) -> int:
     replay = TrajectoryReplay(100 * 120, cfg.obs_dim, len(intentions), N_ACTIONS)
     fill(replay, 100, rng, len(intentions))
     sacq, plain = SACQAgent(cfg), SACQAgent(cfg)
+    fast = SACQAgent(SACQConfig(**kw, fast_update=True))
 
     def sacq_step() -> None:
         sacq.update(replay.sample(cfg.batch, cfg.n_steps, rng))
 
+    def fast_step() -> None:
+        fast.update(replay.sample(cfg.batch, cfg.n_steps, rng))
+
     def plain_step() -> None:  # batch * n_steps independent transitions: windows of length 1
         one_step_update(plain, replay.sample(cfg.batch * cfg.n_steps, 1, rng))
 
-    sacq_rates, plain_rates = [], []
+    sacq_rates, fast_rates, plain_rates = [], [], []
     for r in range(args.rounds):
-        for fn, store in benchlib.in_turn(r, [(sacq_step, sacq_rates), (plain_step, plain_rates)]):
+        for fn, store in benchlib.in_turn(r, [(sacq_step, sacq_rates), (fast_step, fast_rates),
+                                              (plain_step, plain_rates)]):
             store.append(rate(fn, args.seconds))
-        print(f"round {r + 1}: SAC-Q {sacq_rates[-1]:.1f} upd/s, one-step SAC {plain_rates[-1]:.1f} upd/s",
-              file=sys.stderr)
+        print(f"round {r + 1}: SAC-Q {sacq_rates[-1]:.1f} upd/s, fast {fast_rates[-1]:.1f}, one-step SAC "
+              f"{plain_rates[-1]:.1f} upd/s", file=sys.stderr)
     obs = rng.normal(size=cfg.obs_dim).astype(np.float32)
     act_rate = rate(lambda: sacq.act(obs, 3, rng), args.seconds)
     sample_rate = rate(lambda: replay.sample(cfg.batch, cfg.n_steps, rng), args.seconds)
-    med_q, med_p = statistics.median(sacq_rates), statistics.median(plain_rates)
+    med_q, med_f, med_p = (statistics.median(x) for x in (sacq_rates, fast_rates, plain_rates))
     result = benchlib.header(__file__, torch_threads=torch.get_num_threads(),
                              load_average_1min=os.getloadavg()[0] if hasattr(os, "getloadavg") else None) | {
         "params": {"rounds": args.rounds, "seconds": args.seconds, "seed": args.seed, "obs_dim": cfg.obs_dim,
@@ -145,8 +151,12 @@ def main(argv: list[str] | None = None) -> int:
                    "n_steps": cfg.n_steps, "transitions_per_update": cfg.batch * cfg.n_steps,
                    "hidden": list(cfg.hidden), "head_hidden": cfg.head_hidden, "twin": cfg.twin},
         "sacq_updates_per_s": {"median": med_q, "rounds": sacq_rates},
+        "sacq_fast_updates_per_s": {"median": med_f, "rounds": fast_rates},
         "one_step_sac_updates_per_s": {"median": med_p, "rounds": plain_rates},
         "ratio_sacq_over_one_step": med_q / med_p,
+        "ratio_fast_over_one_step": med_f / med_p,
+        # per round, the sides timed within the same round: less exposed to the load drifting
+        "ratio_fast_over_one_step_per_round": [f / p for f, p in zip(fast_rates, plain_rates, strict=True)],
         "act_per_s": act_rate,
         "replay_samples_per_s": sample_rate,
         "note": "sampling included on both sides; SAC-Q's networks see the N+1 states of each window in one pass "
@@ -154,8 +164,8 @@ def main(argv: list[str] | None = None) -> int:
                 "one-step SAC passes s and s' separately (2*B*N rows)",
     }
     benchlib.save(result, args.out, load_watch)
-    print(json.dumps({k: result[k] for k in ("ratio_sacq_over_one_step", "act_per_s")} |
-                     {"sacq_median": med_q, "one_step_median": med_p}, indent=1))
+    print(json.dumps({k: result[k] for k in ("ratio_sacq_over_one_step", "ratio_fast_over_one_step", "act_per_s")} |
+                     {"sacq_median": med_q, "fast_median": med_f, "one_step_median": med_p}, indent=1))
     return 0
 
 

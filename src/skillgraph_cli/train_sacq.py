@@ -135,6 +135,10 @@ def _add_sacq_arguments(g: argparse._ArgumentGroup, d: SACQConfig) -> None:
                    help=f"shared: one torso with a head per intention (SAC-X's networks); per-intention: a whole "
                         f"network of the same layers for each intention (default {d.torso})")
     g.add_argument("--no-twin", action="store_true", help="one critic instead of twin critics")
+    g.add_argument("--fast-update", action="store_true",
+                   help="the faster update: the actor's gradient pass skips each window's last next-state and "
+                        "Retrace runs as an affine scan; the same losses, equal to the published update up to "
+                        "float rounding (default: off, bit for bit as published)")
     g.add_argument("--no-clip-targets", action="store_true",
                    help="do not clamp the critic's targets to [0, 1/(1-gamma)], the range of 0/1-reward returns")
     g.add_argument("--cql", type=float, default=d.cql,
@@ -325,6 +329,7 @@ def _config(args: argparse.Namespace, seed: int, obs_dim: int, n_actions: int, i
         return SACQConfig(obs_dim=obs_dim, n_actions=n_actions, intentions=intentions, main_intention=main,
                           hidden=tuple(args.hidden),
                           head_hidden=args.head_hidden, torso=args.torso, twin=not args.no_twin,
+                          fast_update=args.fast_update,
                           clip_targets=not args.no_clip_targets, cql=args.cql, bc_weight=args.bc_weight,
                           bc_q_filter=args.bc_q_filter, expert_resets=args.expert_resets,
                           expert_reset_steps=args.expert_reset_steps, lr_actor=args.lr,

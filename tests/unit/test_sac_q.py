@@ -17,7 +17,7 @@ from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacq.agent import SACQAgent, SACQConfig
 from skillgraph.sacq.collect import EnvContractError, draw_expert_steps
-from skillgraph.sacq.retrace import retrace_targets, retrace_window_numpy
+from skillgraph.sacq.retrace import retrace_targets, retrace_targets_affine, retrace_window_numpy
 from skillgraph.sacq.scheduler import (
     BoltzmannScheduler,
     FixedScheduler,
@@ -134,6 +134,41 @@ def test_retrace_torch_matches_the_numpy_sum_for_random_windows():
                                            pi[i, :lengths[i], k], b[i, :lengths[i]], term[i, :lengths[i]], 0.95, 0.9,
                                            i=j)
                 assert out[i, j, k] == pytest.approx(ref, abs=1e-4), (i, j, k)
+
+
+def test_the_affine_scan_gives_the_loops_retrace_targets():
+    rng = np.random.default_rng(5)
+    B, N = 16, 8
+    q, v = rng.uniform(0, 40, size=(2, B, N, K))
+    r = (rng.random((B, N, K)) < 0.2).astype(float)
+    pi, b = rng.uniform(0.02, 1, size=(2, B, N, K))
+    b = b[..., 0]
+    term = rng.random((B, N)) < 0.1
+    mask = np.arange(N)[None] < rng.integers(1, N + 1, B)[:, None]
+    args = [_t(q), _t(v), _t(r), _t(pi), _t(b), torch.as_tensor(term), torch.as_tensor(mask)]
+    loop = retrace_targets(*args, 0.98, 0.95).numpy()
+    scan = retrace_targets_affine(*args, 0.98, 0.95).numpy()
+    assert np.abs(scan - loop)[mask].max() <= 1e-6 * max(1.0, np.abs(loop[mask]).max())
+    with pytest.raises(ValueError, match="rewards has shape"):
+        retrace_targets_affine(args[0], args[1], args[2][:, :-1], *args[3:], 0.98, 0.95)
+
+
+def test_the_fast_update_matches_the_published_one_on_fixed_batches():
+    cfg_kw = dict(obs_dim=6, hidden=(32, 32), head_hidden=16, bc_weight=1.0, seed=2)
+    rng = np.random.default_rng(6)
+    rp = _filled_replay(SACQConfig(**cfg_kw), rng)
+    batches = [rp.sample(8, 8, rng) for _ in range(5)]
+    published, fast = SACQAgent(SACQConfig(**cfg_kw)), SACQAgent(SACQConfig(**cfg_kw, fast_update=True))
+    for batch in batches:
+        a, b = published.update(batch, demo_windows=2), fast.update(batch, demo_windows=2)
+        assert a.keys() == b.keys()
+        for key in a:
+            assert b[key] == pytest.approx(a[key], rel=1e-6, abs=1e-6), key
+    pairs = [*zip(published.actor.parameters(), fast.actor.parameters(), strict=True),
+             *zip(published.critic.parameters(), fast.critic.parameters(), strict=True)]
+    assert max(float((x - y).abs().max()) for x, y in pairs) <= 1e-6
+    assert SACQConfig.from_json(fast.cfg.to_json()).fast_update  # saved with the agent, so --resume checks it
+    assert not SACQConfig.from_json(dict(cfg_kw)).fast_update  # configs saved before the flag: published
 
 
 def test_retrace_with_on_policy_data_and_lambda_1_is_the_n_step_return():

@@ -49,7 +49,7 @@ from skillgraph.jsonfile import read_json
 from skillgraph.rl.replay import NonFiniteError
 from skillgraph.rl.sac import CheckpointError, freeze_as_target
 from skillgraph.rl.weights import require_finite
-from skillgraph.sacq.retrace import retrace_targets
+from skillgraph.sacq.retrace import retrace_targets, retrace_targets_affine
 from skillgraph.sacq.trajectory_replay import EXPERT_PROBABILITY_MIN, WindowBatch
 from skillgraph.seeding import check_seed, versions
 from skillgraph.wire.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
@@ -112,6 +112,11 @@ class SACQConfig:
     # that, saved with the weights): the stacking state mixes radians with centimetre
     # offsets, and the offsets that matter would otherwise be tiny inputs.
     obs_norm: bool = True
+    # The faster update: the actor's gradient pass over the N states of a window only (its
+    # last next-state without gradient) and Retrace as an affine scan. The same losses;
+    # the updates equal the published path's up to float rounding, not bit for bit. False:
+    # SAC-Q as published.
+    fast_update: bool = False
     seed: int = 0
     method: str = "sac-q"
     # Scheduler and collection (used by skillgraph.sacq.train; saved with the agent).
@@ -395,23 +400,21 @@ class SACQAgent:
         maskf = mask.reshape(b_, n_, 1).float()
         n_valid = maskf.sum().clamp(min=1.0)
         weight = self.intention_weight
+        obs = states.view(b_, n_ + 1, -1)[:, :n_].reshape(b_ * n_, -1)
 
-        # Policy at s_0..s_N: with gradient at s_j (the actor's loss), detached at s_{j+1}.
-        logp_all = F.log_softmax(self.actor(states).view(b_, n_ + 1, k, a_), -1)
-        logp = logp_all[:, :n_]
+        logp, pi_all = self._window_policy(states, obs, b_, n_)
         pi = logp.exp()
         with torch.no_grad():
-            pi_all = logp_all.detach().exp()
             q_t = self.critic_target.min_q(states).view(b_, n_ + 1, k, a_)
             q_taken_t = q_t[:, :n_].gather(-1, actions).squeeze(-1)  # (B, N, K)
             v_next = (pi_all[:, 1:] * q_t[:, 1:]).sum(-1)  # E_pi Q(s_{j+1}, .) exactly
             pi_taken = pi_all[:, :n_].gather(-1, actions).squeeze(-1)
-            target = retrace_targets(q_taken_t, v_next, torch.as_tensor(batch.rewards), pi_taken,
-                                     torch.as_tensor(batch.behaviour_probs), torch.as_tensor(batch.terminated),
-                                     mask, cfg.gamma, cfg.retrace_lambda)
+            targets_of = retrace_targets_affine if cfg.fast_update else retrace_targets
+            target = targets_of(q_taken_t, v_next, torch.as_tensor(batch.rewards), pi_taken,
+                                torch.as_tensor(batch.behaviour_probs), torch.as_tensor(batch.terminated),
+                                mask, cfg.gamma, cfg.retrace_lambda)
             if cfg.clip_targets:
                 target.clamp_(0.0, 1.0 / (1.0 - cfg.gamma))
-        obs = states.view(b_, n_ + 1, -1)[:, :n_].reshape(b_ * n_, -1)
         qs = [q.view(b_, n_, k, a_) for q in self.critic(obs)]
         critic_loss = torch.zeros(())
         for q in qs:
@@ -452,6 +455,23 @@ class SACQAgent:
             out[f"entropy_{name}"] = stats[2 + i]
             out[f"q_{name}"] = stats[2 + k + i]
         return out
+
+    def _window_policy(self, states: torch.Tensor, obs: torch.Tensor, b_: int,
+                       n_: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """log pi at s_0..s_{N-1} with gradient (the actor's loss) and pi at s_0..s_N detached
+        (the targets). As published, one pass over the N+1 states with gradient on all of
+        them; ``fast_update`` passes the N states with gradient and the last one without,
+        so the backward pass skips the rows the loss never reads."""
+        k, a_ = len(self.cfg.intentions), self.cfg.n_actions
+        if not self.cfg.fast_update:
+            logp_all = F.log_softmax(self.actor(states).view(b_, n_ + 1, k, a_), -1)
+            return logp_all[:, :n_], logp_all.detach().exp()
+        logp = F.log_softmax(self.actor(obs).view(b_, n_, k, a_), -1)
+        with torch.no_grad():
+            last = states.view(b_, n_ + 1, -1)[:, n_]
+            pi_last = F.softmax(self.actor(last).view(b_, 1, k, a_), -1)
+            pi_all = torch.cat([logp.detach().exp(), pi_last], 1)
+        return logp, pi_all
 
     def _demo_term(self, logp: torch.Tensor, q_pi: torch.Tensor, batch: WindowBatch, demo_windows: int) -> torch.Tensor:
         """The main head's mean cross-entropy to the expert's actions in the demonstration windows
