@@ -15,6 +15,11 @@ Success = the intention's reward fired at least once in the episode; success at 
 part's rate of being placed at the end. Writes
 ``results.json`` (per agent, mode and intention, with the seeds, the agent's provenance
 and the versions) and prints a table.
+
+``--schedule NAME:STEPS ...`` runs a fixed chain of heads instead, e.g.
+``place_over_red:40 hover:20 stack:60``: each episode lets each head act for its steps in
+turn (the horizon is their sum) and reports how often every intention's reward fired --
+whether the heads connect, one's end state inside the next one's basin.
 """
 
 from __future__ import annotations
@@ -103,6 +108,50 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
     return out
 
 
+def parse_schedule(items: list[str], intentions: tuple[str, ...]) -> list[tuple[int, int]]:
+    """``["hover:20", "stack:60"]`` -> [(intention index, steps), ...]; SkillgraphError naming the bad item."""
+    out = []
+    for item in items:
+        name, _, steps = item.rpartition(":")
+        if name not in intentions:
+            raise SkillgraphError(f"--schedule {item!r}: {name!r} is not an intention of this agent "
+                                  f"({', '.join(intentions)})")
+        if not steps.isdigit() or int(steps) < 1:
+            raise SkillgraphError(f"--schedule {item!r}: steps must be an integer >= 1 after the colon")
+        out.append((intentions.index(name), int(steps)))
+    return out
+
+
+def evaluate_schedule(agent_dir: Path, schedule: list[str], episodes: int, first_seed: int, seed: int = 0) -> dict:
+    """How often each intention's reward fired when the heads of ``schedule`` act in turn, greedy and sampled."""
+    agent, env, env_id = agent_and_env(agent_dir)
+    intentions = tuple(agent.cfg.intentions)
+    out: dict = {"agent": str(agent_dir), "method": agent.cfg.method, "updates": agent.updates, "env": env_id,
+                 "schedule": schedule, "provenance": agent.cfg.extra, "modes": {}}
+    t0 = time.perf_counter()
+    try:
+        chain = parse_schedule(schedule, intentions)
+        env.max_steps = sum(n for _, n in chain)
+        for mode in ("greedy", "sampled"):
+            rng = make_rng(seed, "--seed")
+            fired = np.zeros((episodes, len(intentions)), bool)
+            at_end = []
+            for ep in range(episodes):
+                obs, info = env.reset(seed=first_seed + ep)
+                for k, steps in chain:
+                    for _ in range(steps):
+                        a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=mode == "greedy")
+                        obs, _, _, _, info = env.step(a)
+                        fired[ep] |= np.asarray(info["rewards"]) > 0
+                at_end.append(bool(info.get("success", False)))
+            out["modes"][mode] = {"fired": dict(zip(intentions, fired.mean(0).round(4).tolist(), strict=True)),
+                                  "success_at_end_rate": float(np.mean(at_end))}
+    finally:
+        env.close()
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m skillgraph_cli.sacq_eval", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -113,6 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, default=None,
                     help="episode horizon in actions (default: the agent's training horizon)")
     ap.add_argument("--all-intentions", action="store_true", help="also evaluate every auxiliary head")
+    ap.add_argument("--schedule", nargs="+", metavar="NAME:STEPS", default=None,
+                    help="a fixed chain of heads to run instead of each head alone, e.g. place_over_red:40 "
+                         "stack:80 (the episode's horizon is the sum of the steps)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the sampled actions (default 0)")
     ap.add_argument("--out", type=Path, default=None, help="folder for results.json (default: print only)")
     args = ap.parse_args(argv)
@@ -126,10 +178,15 @@ def main(argv: list[str] | None = None) -> int:
                 raise SkillgraphError(f"{a} is not a SAC-Q agent folder (no config.json): give a training run's agent/")
         results = []
         for a in args.agents:
-            r = evaluate_agent(a, args.episodes, args.first_seed, args.all_intentions, args.max_steps, args.seed)
+            if args.schedule:
+                r = evaluate_schedule(a, args.schedule, args.episodes, args.first_seed, args.seed)
+                line = "  ".join(f"{mode} {name} {v:.2f}" for mode, per in r["modes"].items()
+                                 for name, v in per["fired"].items())
+            else:
+                r = evaluate_agent(a, args.episodes, args.first_seed, args.all_intentions, args.max_steps, args.seed)
+                line = "  ".join(f"{mode} {name} {v['success_rate']:.2f}" for mode, per in r["modes"].items()
+                                 for name, v in per.items())
             results.append(r)
-            line = "  ".join(f"{mode} {name} {v['success_rate']:.2f}" for mode, per in r["modes"].items()
-                             for name, v in per.items())
             print(f"{a}: {line}  ({r['wall_s']} s)", flush=True)
     except SkillgraphError as exc:
         print(f"sacq_eval: error: {exc}", file=sys.stderr)
@@ -138,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         doc = {"protocol": {"episodes": args.episodes,
                             "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
-                            "max_steps": args.max_steps, "action_seed": args.seed,
+                            "max_steps": args.max_steps, "action_seed": args.seed, "schedule": args.schedule,
                             "success": "the intention's reward fired at least once in the episode"},
                "results": results, "versions": versions()}
         (args.out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")

@@ -815,3 +815,31 @@ def test_per_intention_networks_learn_the_chain_and_round_trip_a_checkpoint(tmp_
     assert s["final_eval"]["results"]["stack"]["success_rate"] >= 0.8, s["final_eval"]
     agent, _ = load_checkpoint(tmp_path / "agent", expect=cfg)
     assert isinstance(agent.actor, type(SACQAgent(cfg).actor)) and agent.cfg.torso == "per-intention"
+
+
+def test_a_fixed_schedule_of_heads_runs_each_for_its_steps_and_bad_items_are_named(tmp_path, capsys, monkeypatch):
+    from sim_bridge.stacking.env import STATE_SIZE
+    from skillgraph_cli import sacq_eval
+
+    SACQAgent(SACQConfig(obs_dim=STATE_SIZE, hidden=(16, 16), head_hidden=8)).save(tmp_path / "agent")
+    heads, act = [], SACQAgent.act
+
+    def counting_act(self, obs, intention, rng, greedy=False):
+        heads.append(intention)
+        return act(self, obs, intention, rng, greedy)
+
+    monkeypatch.setattr(SACQAgent, "act", counting_act)
+    out = tmp_path / "eval"
+    assert sacq_eval.main([str(tmp_path / "agent"), "--schedule", "reach:3", "stack:2", "--episodes", "2",
+                           "--first-seed", "800000", "--out", str(out)]) == 0
+    reach, stack = INTENTIONS.index("reach"), INTENTIONS.index("stack")
+    assert heads == [reach] * 3 + [stack] * 2 + [reach] * 3 + [stack] * 2 + ([reach] * 3 + [stack] * 2) * 2
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["protocol"]["schedule"] == ["reach:3", "stack:2"]
+    for mode in ("greedy", "sampled"):
+        fired = doc["results"][0]["modes"][mode]["fired"]
+        assert set(fired) == set(INTENTIONS) and all(0.0 <= v <= 1.0 for v in fired.values())
+    for bad, why in ((["hover:x"], "steps must be an integer"), (["grasp:3"], "'grasp' is not an intention"),
+                     (["stack:0"], "steps must be an integer >= 1")):
+        assert sacq_eval.main([str(tmp_path / "agent"), "--schedule", *bad, "--episodes", "1"]) == 2
+        assert why in capsys.readouterr().err
