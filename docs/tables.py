@@ -611,18 +611,38 @@ def bc_confusions() -> list[str]:
     return lines
 
 
-def sacq_phases() -> list[str]:
+def sacq_phases(files: dict[str, str] | None = None) -> list[str]:
     """The main head (greedy) after k expert actions: what held at the start, what it fired then."""
     lines = _header("agent", "expert actions first", "held at the start (in half the episodes or more)",
                     "fired after it (greedy)",
                     "fired after it (sampled)")
-    for label, file in PHASES.items():
+    for label, file in (files or PHASES).items():
         ph = _json(file)
         for g, smp in zip(ph["modes"]["greedy"], ph["modes"]["sampled"], strict=True):
             held = ", ".join(n for n, v in g["held_at_start"].items() if v >= 0.5) or "nothing"
             lines.append(_row(f"{label}, seeds {ph['seeds']}", g["expert_steps"], held,
                               ", ".join(f"{n} {v:.2f}" for n, v in g["fired"].items()),
                               ", ".join(f"{n} {v:.2f}" for n, v in smp["fired"].items())))
+    return lines
+
+
+SCRATCH_DIAGNOSIS = "recordings/eval/sac-q-scratch-place/diagnosis"
+
+
+def sacq_scratch_phases() -> list[str]:
+    """The from-scratch StackPlace run's stack head after k expert actions."""
+    return sacq_phases({"StackPlace-v0 seed 0 at 850K, stack head": f"{SCRATCH_DIAGNOSIS}/phases_stack/phases.json"})
+
+
+def sacq_scratch_chains() -> list[str]:
+    """The same agent's heads chained (sacq_eval --schedule): which rewards fired."""
+    lines = _header("heads in turn (actions each)", "greedy: fired in the episodes", "sampled: fired in the episodes")
+    shown = ("lift", "place_over_red", "hover", "release_on_red", "stack")
+    for folder in sorted((REPO / SCRATCH_DIAGNOSIS).glob("chain_*")):
+        doc = _json(f"{SCRATCH_DIAGNOSIS}/{folder.name}/results.json")
+        run = doc["results"][0]
+        cells = [", ".join(f"{n} {run['modes'][m]['fired'][n]:.2f}" for n in shown) for m in ("greedy", "sampled")]
+        lines.append(_row(" > ".join(run["schedule"]) + f" ({doc['protocol']['seeds']})", *cells))
     return lines
 
 
@@ -885,6 +905,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
+    sacq_scratch_phases, sacq_scratch_chains,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_sacq_training, bench_graph, bench_reruns,
     scale)}
