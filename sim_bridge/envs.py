@@ -1,6 +1,7 @@
 """Registers the Gymnasium ids: ``import sim_bridge.envs``, then
 ``gymnasium.make("skillgraph/TabletopSkill-v0", skill="A")``, ``"skillgraph/Stack-v0"`` or
-``"skillgraph/Assembly-v0"``, and one part of the assembly as the whole task:
+``"skillgraph/Assembly-v0"`` (``StackPlace-v0`` and ``StackApproach-v0``: stacking with the
+place intentions), and one part of the assembly as the whole task:
 ``"skillgraph/AssemblySpacerA-v0"`` (``GearA``, ``SpacerB``, ..., 100 actions) and one
 shaft's two parts: ``"skillgraph/AssemblyShaftA-v0"`` (``ShaftB``, ``ShaftC``, 150 actions).
 ``"skillgraph/AssemblyGrasps-v0"``, ``"skillgraph/AssemblyShaftAGrasps-v0"``, ...: the same task
@@ -15,6 +16,9 @@ gymnasium.register(id="skillgraph/Stack-v0", entry_point="sim_bridge.stacking.en
 # The same scene with the place intentions (place_over_red, release_on_red) before stack.
 gymnasium.register(id="skillgraph/StackPlace-v0", entry_point="sim_bridge.stacking.env:StackEnv",
                    kwargs={"place_intentions": True})
+# ... and with low_over_red between them: the approach from which letting go stacks.
+gymnasium.register(id="skillgraph/StackApproach-v0", entry_point="sim_bridge.stacking.env:StackEnv",
+                   kwargs={"place_intentions": ("place_over_red", "low_over_red", "release_on_red")})
 gymnasium.register(id="skillgraph/Assembly-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv")
 # ...Grasps-v0: the same task with a grasp intention per part (grasp_<p>, read from the
 # observation); a name of its own, since the task without them stays current (its agents).

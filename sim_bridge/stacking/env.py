@@ -16,7 +16,8 @@ Observations:
 
 Rewards: ``info["rewards"]`` holds every sparse 0/1 reward (float32, ``INTENTIONS``
 order: reach, move, lift, hover, stack; with ``place_intentions``, registered as
-``skillgraph/StackPlace-v0``, also place_over_red and release_on_red before stack)
+``skillgraph/StackPlace-v0``, also place_over_red and release_on_red before stack;
+``skillgraph/StackApproach-v0`` adds low_over_red between them)
 after every step, for SAC-Q's scheduled intentions; the
 returned ``reward`` is the main one (stack). ``info["success"]`` is the stack reward as bool.
 
@@ -37,6 +38,7 @@ from sim_bridge.robot.grid_env import SUBSTEPS_PER_ACTION, GridEnv, check_env_ar
 from sim_bridge.stacking.observation import STATE_LAYOUT, STATE_SIZE, rewards_from_observation
 from sim_bridge.stacking.rewards import (
     PLACE_INTENTIONS,
+    PLACE_REWARDS,
     StackConfigError,
     StackRewardConfig,
     StackState,
@@ -58,6 +60,19 @@ START_POSITION_M = np.array([0.50, 0.0, 0.11])
 WORKSPACE_LOW_M = np.array([0.38, -0.15, 0.02])
 WORKSPACE_HIGH_M = np.array([0.62, 0.15, 0.14])
 
+def place_intention_names(place_intentions: bool | tuple[str, ...]) -> tuple[str, ...]:
+    """The observation-read intentions an env adds: True for ``PLACE_INTENTIONS``, or names of ``PLACE_REWARDS``."""
+    if place_intentions is True:
+        return PLACE_INTENTIONS
+    if place_intentions is False:
+        return ()
+    names = tuple(place_intentions)
+    unknown = [n for n in names if n not in PLACE_REWARDS]
+    if unknown or len(set(names)) != len(names):
+        raise StackConfigError(f"place_intentions {names}: each must be one of {', '.join(PLACE_REWARDS)}, once")
+    return names
+
+
 class StackEnv(GridEnv):
     """Stack the green cube on the red one with 8 discrete actions (see the module docstring)."""
 
@@ -67,11 +82,11 @@ class StackEnv(GridEnv):
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 120, step_m: float = 0.03,
                  reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False, place_intentions: bool = False) -> None:
+                 gui: bool = False, place_intentions: bool | tuple[str, ...] = False) -> None:
         super().__init__()
-        if place_intentions:  # before the main task, which stays last
-            self.intentions = (*INTENTIONS[:-1], *PLACE_INTENTIONS, INTENTIONS[-1])
-        self._place = PLACE_INTENTIONS if place_intentions else ()
+        self._place = place_intention_names(place_intentions)
+        if self._place:  # before the main task, which stays last
+            self.intentions = (*INTENTIONS[:-1], *self._place, INTENTIONS[-1])
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         if not np.isfinite(step_m) or not 0.005 <= step_m <= 0.06:
             raise ValueError(f"step_m must be in [0.005, 0.06] m, got {step_m!r}")

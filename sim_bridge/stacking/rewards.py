@@ -56,6 +56,7 @@ class StackRewardConfig:
     hover_gap_m: float = 0.005  # ... with its bottom at least this far above red's top
     released_width_m: float = 0.06  # the gripper counts as open above this width (box: 0.05)
     place_xy_m: float = 0.065  # place_over_red: green's centre within this of red's (2 cells and a bit)
+    low_gap_m: float = 0.035  # low_over_red: green's bottom at most this above red's top (one step and a bit)
     max_box_speed_m_s: float = 0.05
     stable_steps: int = 2
     box_size_m: float = BOX_SIZE_M
@@ -137,8 +138,19 @@ def release_on_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
     return 1.0 if offset < cfg.stack_xy_m and abs(gap) <= cfg.stack_z_m and released else 0.0
 
 
-PLACE_REWARDS = {"place_over_red": place_over_red_reward, "release_on_red": release_on_red_reward}
-PLACE_INTENTIONS: tuple[str, ...] = tuple(PLACE_REWARDS)
+def low_over_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
+    """Green held low over red within the stack's tolerance: one opening of the gripper from a stack."""
+    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
+    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    low = cfg.hover_gap_m < gap <= cfg.low_gap_m  # above red's top (held), not far above it
+    return 1.0 if offset < cfg.stack_xy_m and low and lift_reward(state, cfg) > 0 else 0.0
+
+
+# The rewards read from the state observation alone (sim_bridge.stacking.observation).
+PLACE_REWARDS = {"place_over_red": place_over_red_reward, "low_over_red": low_over_red_reward,
+                 "release_on_red": release_on_red_reward}
+PLACE_INTENTIONS: tuple[str, ...] = ("place_over_red", "release_on_red")  # skillgraph/StackPlace-v0
+APPROACH_INTENTIONS: tuple[str, ...] = ("place_over_red", "low_over_red", "release_on_red")  # StackApproach-v0
 
 
 def stack_condition(state: StackState, cfg: StackRewardConfig) -> bool:

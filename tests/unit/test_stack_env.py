@@ -22,6 +22,7 @@ from sim_bridge.stacking.rewards import (
     green_bottom_z,
     hover_reward,
     lift_reward,
+    low_over_red_reward,
     move_reward,
     place_over_red_reward,
     reach_reward,
@@ -104,6 +105,27 @@ def test_place_over_red_fires_when_lifted_anywhere_over_the_region_around_red():
     assert place_over_red_reward(on_table(), CFG) == 0.0
 
 
+def test_low_over_red_fires_when_held_within_the_stacks_tolerance_just_above_red():
+    held = dict(fingers_touch_green=True, gripper_width_m=0.049)
+    assert low_over_red_reward(scene(green_position=RED + [0.01, 0.01, 0.07], **held), CFG) == 1.0  # 2 cm up
+    assert low_over_red_reward(scene(green_position=RED + [0.0, 0.0, 0.084], **held), CFG) == 1.0  # 3.4 cm
+    assert low_over_red_reward(scene(green_position=RED + [0.0, 0.0, 0.09], **held), CFG) == 0.0  # too high
+    assert low_over_red_reward(scene(green_position=RED + [0.025, 0.0, 0.07], **held), CFG) == 0.0  # hover, not low
+    assert low_over_red_reward(scene(**held), CFG) == 0.0  # resting on red: no gap left
+    assert low_over_red_reward(on_table(), CFG) == 0.0
+
+
+def test_place_intentions_are_named_from_the_observation_rewards():
+    from sim_bridge.stacking.env import place_intention_names
+
+    assert place_intention_names(True) == ("place_over_red", "release_on_red")
+    assert place_intention_names(False) == ()
+    assert place_intention_names(("low_over_red",)) == ("low_over_red",)
+    for bad in (("grasp",), ("low_over_red", "low_over_red")):
+        with pytest.raises(StackConfigError, match="place_intentions"):
+            place_intention_names(bad)
+
+
 def test_release_on_red_fires_when_resting_on_red_with_the_gripper_open_at_once():
     assert release_on_red_reward(scene(), CFG) == 1.0
     assert release_on_red_reward(scene(green_speed_m_s=0.3, fingers_touch_green=True), CFG) == 1.0  # no streak
@@ -141,6 +163,31 @@ def test_the_place_task_is_the_stack_task_plus_rewards_read_back_from_its_observ
     finally:
         place.close()
         plain.close()
+
+
+def test_the_approach_task_adds_low_over_red_which_the_expert_earns_before_letting_go():
+    from episode_helpers import lockstep
+
+    from sim_bridge.stacking.expert import StackExpert
+
+    approach, place = (gym.make("skillgraph/StackApproach-v0").unwrapped,
+                       gym.make("skillgraph/StackPlace-v0").unwrapped)
+    try:
+        names = approach.intentions
+        assert names == ("reach", "move", "lift", "hover", "place_over_red", "low_over_red", "release_on_red",
+                         "stack")
+        low = names.index("low_over_red")
+        for seed in (4, 5):
+            _, (a, p) = lockstep([approach, place], StackExpert().act, seed, 60)
+            assert all(np.array_equal(o, o_p) for o, o_p in zip(a.observations, p.observations, strict=True))
+            ra, rp = np.array(a.rewards), np.array(p.rewards)
+            assert np.array_equal(np.delete(ra, low, axis=1), rp)  # the other rewards are the place task's
+            released = ra[:, names.index("release_on_red")] > 0
+            assert ra[:, low].any() and released.any(), seed
+            assert np.argmax(ra[:, low] > 0) < np.argmax(released), seed  # low over red, then let go
+    finally:
+        approach.close()
+        place.close()
 
 
 def test_hover_fires_only_when_held_over_red():
