@@ -664,6 +664,31 @@ def sacq_ladder(rows: dict[str, str] | None = None) -> list[str]:
     return lines
 
 
+# Rung (d), the whole assembly with the cues: each training seed's run, evaluated on held-out seeds.
+RUNG_D = {0: f"{EVAL}/assembly/rung-d/sac-q-s0", 1: f"{EVAL}/assembly/rung-d/sac-q-s1"}
+
+
+def sacq_assembly_heldout() -> list[str]:
+    """Rung (d): held-out in-process results (results.json) and training (training_summary.json, eval.csv)."""
+    lines = _header("training seed", "actions (wall)", "assembled at the end, greedy", "assembled at the end, sampled",
+                    "each part placed at the end, greedy / sampled", "in-training evaluations (5 sampled episodes)")
+    for seed, folder in RUNG_D.items():
+        if not (REPO / folder / "results.json").is_file():
+            continue
+        t, res = _json(f"{folder}/training_summary.json"), _json(f"{folder}/results.json")
+        modes, n = res["results"][0]["modes"], res["protocol"]["episodes"]
+        g, smp = modes["greedy"]["assemble"], modes["sampled"]["assemble"]
+        parts = ", ".join(f"{p} {g['placed_at_end'][p]:.2f} / {smp['placed_at_end'][p]:.2f}"
+                          for p in g["placed_at_end"])
+        rows = list(csv.DictReader((REPO / folder / "eval.csv").open()))
+        curve = ", ".join(f"{int(r['env_steps']) // 1000}K {float(r['success_rate']):.1f}" for r in rows)
+        lines.append(_row(seed, f"{_n(t['env_steps'])} ({t['wall_s'] / 60:.0f} min)",
+                          f"{round(g['success_at_end_rate'] * n)}/{n}",
+                          f"{round(smp['success_at_end_rate'] * n)}/{n} (seeds {res['protocol']['seeds']})",
+                          parts, curve))
+    return lines
+
+
 def sacq_ladder_cues() -> list[str]:
     """Rung (c), 2026-12-24: one factor each against the 256-256 row of ``sacq_ladder``."""
     return sacq_ladder(SACQ_LADDER_CUES)
@@ -905,7 +930,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
-    sacq_scratch_phases, sacq_scratch_chains,
+    sacq_scratch_phases, sacq_scratch_chains, sacq_assembly_heldout,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_sacq_training, bench_graph, bench_reruns,
     scale)}

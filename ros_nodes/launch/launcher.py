@@ -85,8 +85,17 @@ STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "sta
               "sacq_scheduler", "sacq_actor", "foxglove", "recorder")  # recorder last
 DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint (stacking)
 DEFAULT_SACQ_AGENTS = {"stack": SAC_Q_AGENT, "assembly": SAC_Q_ASSEMBLY_AGENT}  # per scene
+# How each scene's SAC-Q actor acts unless --sample/--greedy says: the shipped stacking agent
+# was measured greedy; the assembly's greedy head loops where its policy is unsure (docs/assembly.md).
+SAMPLES_BY_DEFAULT = {"stack": False, "assembly": True}
 GRACE_S = 10.0
 DEFAULT_AGENT = SAC_N_GMM_AGENT  # where a shipped SAC-N-GMM agent goes
+
+
+def acts_greedily(scene: str, sample: bool | None) -> bool:
+    """Whether the SAC-Q actor takes the most probable action: as ``--sample``/``--greedy`` say
+    (``sample``), else the scene's default."""
+    return not (SAMPLES_BY_DEFAULT[scene] if sample is None else sample)
 
 
 class LaunchError(SkillgraphError):
@@ -837,7 +846,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", default="main", choices=("main", "checkpoint", "uniform"),
                    help="stack: main = always the stack intention (evaluation, default); checkpoint = the "
                         "trained Boltzmann scheduler; uniform = SAC-U's")
-    r.add_argument("--sample", action="store_true", help="stack: sample actions instead of the greedy policy")
+    acting = r.add_mutually_exclusive_group()
+    acting.add_argument("--sample", action="store_true", default=None,
+                        help="stack, assembly: sample the SAC-Q policy's actions (the assembly's default: its "
+                             "greedy head can loop between two cells where its policy is unsure)")
+    acting.add_argument("--greedy", dest="sample", action="store_false",
+                        help="stack, assembly: the most probable action every step (the stacking default)")
     r.add_argument("--camera-every", type=int, default=0, metavar="N",
                    help="publish (and with --record, record) the static camera every N actions (stack, "
                         "assembly; default 0: no camera) or control steps (tabletop; default 30), for a video "
@@ -905,7 +919,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise LaunchError(f"--scene {args.scene} runs --policy sac-q or expert, not {args.policy}")
             res = run_stack(args.episodes, args.seed, args.record,
                             args.checkpoint or DEFAULT_SACQ_AGENTS[args.scene], args.scheduler,
-                            greedy=not args.sample, out=args.out, domain_id=args.domain_id, timeout_s=args.timeout,
+                            greedy=acts_greedily(args.scene, args.sample), out=args.out, domain_id=args.domain_id,
+                            timeout_s=args.timeout,
                             external_recorder=args.wait_for_recorder, policy=args.policy or "sac-q",
                             epsilon=args.epsilon, static_every=args.camera_every, scene=args.scene,
                             order=args.order)

@@ -149,3 +149,16 @@ def test_expert_options_are_checked(tmp_path):
         run_stack(scene="stack", policy="expert", order="reverse", out=tmp_path)
     with pytest.raises(LaunchError, match="unknown SAC-Q scene"):
         run_stack(scene="kitchen", out=tmp_path)
+
+
+def test_the_assembly_samples_by_default_and_either_scene_takes_sample_or_greedy():
+    from ros_nodes.launch.launcher import acts_greedily, build_parser
+
+    def greedy(*argv: str) -> bool:
+        args = build_parser().parse_args(["run", *argv])
+        return acts_greedily(args.scene, args.sample)
+
+    assert greedy("--scene", "stack") and not greedy("--scene", "assembly")
+    assert not greedy("--scene", "stack", "--sample") and greedy("--scene", "assembly", "--greedy")
+    with pytest.raises(SystemExit):  # one or the other
+        build_parser().parse_args(["run", "--scene", "assembly", "--sample", "--greedy"])
