@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         if not (args.agent / "config.json").is_file():
             raise SkillgraphError(f"{args.agent} is not a SAC-Q agent folder (no config.json)")
         agent = SACQAgent.load(args.agent)
+        if agent.acting_only:
+            raise SkillgraphError(f"{args.agent} was saved for acting only: it has no critic to check")
         bags = find_bags(args.bags)
         trajectories, _ = read_many(bags, tuple(agent.cfg.intentions))
         res = critic_check(agent, trajectories, args.episodes, args.first_steps)

@@ -843,3 +843,39 @@ def test_a_fixed_schedule_of_heads_runs_each_for_its_steps_and_bad_items_are_nam
                      (["stack:0"], "steps must be an integer >= 1")):
         assert sacq_eval.main([str(tmp_path / "agent"), "--schedule", *bad, "--episodes", "1"]) == 2
         assert why in capsys.readouterr().err
+
+
+def test_a_shipped_agent_acts_like_its_run_but_refuses_to_train(tmp_path, capsys):
+    from skillgraph.sacq.scheduler import make_scheduler
+    from skillgraph.sacq.train import save_checkpoint
+    from skillgraph_cli.sacq_ship import main as ship_main
+
+    cfg = chain_cfg(obs_dim=6)
+    rng = np.random.default_rng(8)
+    agent = SACQAgent(cfg)
+    rp = _filled_replay(cfg, rng)
+    for _ in range(3):
+        agent.update(rp.sample(8, 8, rng))
+    run = tmp_path / "run"
+    scheduler = make_scheduler(cfg.method, cfg.xi, cfg.horizon, cfg.eta, cfg.scheduler_lr, cfg.gamma,
+                               intentions=cfg.intentions, main=cfg.main_intention)
+    save_checkpoint(agent, scheduler, run / "agent", {"env_id": "x"})
+    (run / "summary.json").write_text('{"env_steps": 3}\n')
+    assert ship_main([str(run), "--out", str(tmp_path / "shipped")]) == 0
+    shipped, scheduler = load_checkpoint(tmp_path / "shipped" / "agent")
+    assert shipped.acting_only and scheduler is not None
+    assert SACQAgent.read_config(tmp_path / "shipped" / "agent")[1]["extra"] == {"env_id": "x"}
+    assert shipped.cfg == agent.cfg
+    obs = rng.normal(size=6)
+    for k in range(len(cfg.intentions)):
+        assert np.array_equal(shipped.probabilities(obs, k), agent.probabilities(obs, k))
+    full, small = ((run / "agent" / "weights.pt").stat().st_size,
+                   (tmp_path / "shipped" / "agent" / "weights.pt").stat().st_size)
+    assert small < full / 3
+    assert json.loads((tmp_path / "shipped" / "training_summary.json").read_text()) == {"env_steps": 3}
+    with pytest.raises(CheckpointError, match="acting only"):
+        shipped.update(rp.sample(8, 8, rng))
+    assert ship_main([str(tmp_path / "shipped"), "--out", str(tmp_path / "again")]) == 2
+    assert "already an acting-only agent" in capsys.readouterr().err
+    assert ship_main([str(tmp_path / "nothing"), "--out", str(tmp_path / "again")]) == 2
+    assert "no config.json" in capsys.readouterr().err

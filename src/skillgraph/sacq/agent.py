@@ -326,6 +326,7 @@ class SACQAgent:
         self.obs_mean = torch.zeros(cfg.obs_dim)
         self.obs_std = torch.ones(cfg.obs_dim)
         self.updates = 0
+        self.acting_only = False  # loaded from an acting-only folder: no critic, no optimiser state
 
     def fit_obs_normalizer(self, obs: np.ndarray) -> None:
         """Fix the observation standardisation to the mean/std of ``obs`` (N, obs_dim)."""
@@ -391,6 +392,9 @@ class SACQAgent:
     def update(self, batch: WindowBatch, demo_windows: int = 0) -> dict[str, float]:
         """One critic and one actor step on ``batch``; its last ``demo_windows`` windows come
         from the recorded episodes (what ``bc_weight`` clones)."""
+        if self.acting_only:
+            raise CheckpointError("this agent was saved for acting only (no critic, no optimiser state): "
+                                  "train from a training run's agent/ or resume/ instead")
         cfg = self.cfg
         b_, n_ = batch.mask.shape
         k, a_ = len(cfg.intentions), cfg.n_actions
@@ -503,16 +507,19 @@ class SACQAgent:
                 raise NonFiniteError(f"SAC-Q update {self.updates}: {name} is {float(value.detach())}; not applied")
 
     # -- checkpoints ---------------------------------------------------------------------
-    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
-        """Write ``path/weights.pt`` and ``path/config.json``; returns the folder."""
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None, acting_only: bool = False) -> Path:
+        """Write ``path/weights.pt`` and ``path/config.json``; returns the folder. ``acting_only``
+        keeps the actor and the normaliser alone (what a robot runs, a tenth of the size): such
+        an agent acts and is evaluated, but ``update`` refuses it."""
         d = Path(path)
         d.mkdir(parents=True, exist_ok=True)
-        blob = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                "critic_target": self.critic_target.state_dict(), "opt_actor": self.opt_actor.state_dict(),
-                "opt_critic": self.opt_critic.state_dict(), "updates": torch.tensor(self.updates),
-                "obs_mean": self.obs_mean, "obs_std": self.obs_std}
+        blob: dict[str, Any] = {"actor": self.actor.state_dict(), "updates": torch.tensor(self.updates),
+                                "obs_mean": self.obs_mean, "obs_std": self.obs_std}
+        if not acting_only:
+            blob |= {"critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
+                     "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict()}
         meta = {"format": CHECKPOINT_FORMAT, "version": 1, "config": self.cfg.to_json(), "seed": self.cfg.seed,
-                "updates": self.updates, "versions": versions(), "extra": extra or {}}
+                "updates": self.updates, "versions": versions(), "extra": extra or {}, "acting_only": acting_only}
         # Both files are written aside and then renamed: a crash leaves the last good pair.
         tmp_w, tmp_c = d / "weights.pt.tmp", d / "config.json.tmp"
         torch.save(blob, tmp_w)
@@ -540,7 +547,8 @@ class SACQAgent:
     def load(cls, path: str | Path, expect: SACQConfig | None = None) -> SACQAgent:
         """Load a checkpoint folder; with ``expect``, refuse one of another architecture."""
         d = Path(path)
-        cfg, _ = cls.read_config(d)
+        cfg, meta = cls.read_config(d)
+        acting_only = bool(meta.get("acting_only", False))
         if expect is not None:
             for name in ARCHITECTURE:
                 got, want = getattr(cfg, name), getattr(expect, name)
@@ -556,12 +564,14 @@ class SACQAgent:
             if isinstance(blob, dict) and isinstance(blob.get(part), dict):
                 require_finite(blob[part], f"checkpoint {d} ({part})")
         agent = cls(cfg)
+        agent.acting_only = acting_only
         try:
             agent.actor.load_state_dict(blob["actor"])
-            agent.critic.load_state_dict(blob["critic"])
-            agent.critic_target.load_state_dict(blob["critic_target"])
-            agent.opt_actor.load_state_dict(blob["opt_actor"])
-            agent.opt_critic.load_state_dict(blob["opt_critic"])
+            if not acting_only:
+                agent.critic.load_state_dict(blob["critic"])
+                agent.critic_target.load_state_dict(blob["critic_target"])
+                agent.opt_actor.load_state_dict(blob["opt_actor"])
+                agent.opt_critic.load_state_dict(blob["opt_critic"])
             agent.updates = int(blob["updates"])
             mean, std = blob["obs_mean"], blob["obs_std"]
             if mean.shape != (cfg.obs_dim,) or std.shape != (cfg.obs_dim,):
