@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import json
 import math
 import re
@@ -668,6 +669,24 @@ def sacq_ladder(rows: dict[str, str] | None = None) -> list[str]:
 RUNG_D = {0: f"{EVAL}/assembly/rung-d/sac-q-s0", 1: f"{EVAL}/assembly/rung-d/sac-q-s1"}
 
 
+def _logged_wall_s(log_gz: str) -> float:
+    """A run's wall time over all its resumed parts: each part's log restarts its wall clock."""
+    total, last = 0.0, 0.0
+    with gzip.open(REPO / log_gz, "rt") as f:
+        for r in csv.DictReader(f):
+            w = float(r["wall_s"])
+            if w < last:
+                total += last
+            last = w
+    return total + last
+
+
+def _assembled(results: dict[str, Any], mode: str) -> str:
+    """Episodes assembled at the end, of a sacq_eval results.json's first agent."""
+    r = results["results"][0]["modes"][mode]["assemble"]
+    return str(round(r["success_at_end_rate"] * results["protocol"]["episodes"]))
+
+
 def sacq_assembly_heldout() -> list[str]:
     """Rung (d): held-out in-process results (results.json) and training (training_summary.json, eval.csv)."""
     lines = _header("training seed", "actions (wall)", "assembled at the end, greedy", "assembled at the end, sampled",
@@ -682,7 +701,7 @@ def sacq_assembly_heldout() -> list[str]:
                           for p in g["placed_at_end"])
         rows = list(csv.DictReader((REPO / folder / "eval.csv").open()))
         curve = ", ".join(f"{int(r['env_steps']) // 1000}K {float(r['success_rate']):.1f}" for r in rows)
-        lines.append(_row(seed, f"{_n(t['env_steps'])} ({t['wall_s'] / 60:.0f} min)",
+        lines.append(_row(seed, f"{_n(t['env_steps'])} ({_logged_wall_s(f'{folder}/log.csv.gz') / 60:.0f} min)",
                           f"{round(g['success_at_end_rate'] * n)}/{n}",
                           f"{round(smp['success_at_end_rate'] * n)}/{n} (seeds {res['protocol']['seeds']})",
                           parts, curve))
@@ -909,21 +928,29 @@ def bench_reruns() -> list[str]:
 
 
 def bench_sacq_training() -> list[str]:
-    """SAC-Q throughput: bench/sacq_training.json (a whole training) and bench/sacq_updates_19heads.json."""
-    t, u19 = _json("bench/sacq_training.json"), _json("bench/sacq_updates_19heads.json")
+    """SAC-Q throughput: bench/sacq_training.json (a whole training), bench/sacq_updates.json and
+    bench/sacq_updates_19heads.json (the update, as published and --fast-update)."""
+    t = _json("bench/sacq_training.json")
     quiet = "quiet" if t["machine_load"]["quiet"] else "busy: no goal claimed"
     ratio = t["ratio_ahead_over_baseline"]
-    upd = u19["ratio_sacq_over_one_step"]
-    return [*_header("measure", "value", "against", "ratio"),
-            _row(f"SAC-Q training actions/s, stacking, one update per 8 actions, --workers 2 --collect-ahead "
-                 f"({t['params']['rounds']} rounds of {_n(t['params']['steps'])} actions, {quiet})",
-                 _n(t["ahead"]["median_actions_per_s"]),
-                 f"the 1M runs' recipe, collection in the learner: {_n(t['baseline']['median_actions_per_s'])}",
-                 f"**{ratio:.2f}x** (rounds {', '.join(f'{r:.2f}' for r in t['ratios_per_round'])}) -- "
-                 f"goal >= 2x: {'met' if t['goal_met'] else '**not met**'}"),
-            _row("SAC-Q updates/s, 19 heads (the assembly's), 91 inputs", _n(u19["sacq_updates_per_s"]["median"]),
-                 f"one-step discrete SAC, same nets: {_n(u19['one_step_sac_updates_per_s']['median'])}",
-                 f"**{upd:.2f}x** -- goal >= 1.05x: {'met' if upd >= 1.05 else '**not met**'}")]
+    lines = [*_header("measure", "value", "against", "ratio"),
+             _row(f"SAC-Q training actions/s, stacking, one update per 8 actions, {t['ahead']['recipe'].split(',')[0]} "
+                  f"({t['params']['rounds']} rounds of {_n(t['params']['steps'])} actions, {quiet})",
+                  _n(t["ahead"]["median_actions_per_s"]),
+                  f"the 1M runs' recipe, collection in the learner: {_n(t['baseline']['median_actions_per_s'])}",
+                  f"**{ratio:.2f}x** (rounds {', '.join(f'{r:.2f}' for r in t['ratios_per_round'])}) -- "
+                  f"goal >= 2x: {'met' if t['goal_met'] else '**not met**'}")]
+    for file, what in (("bench/sacq_updates.json", "5 heads (stacking), 29 inputs"),
+                       ("bench/sacq_updates_19heads.json", "19 heads (the assembly's), 91 inputs")):
+        u = _json(file)
+        one = f"one-step discrete SAC, same nets: {_n(u['one_step_sac_updates_per_s']['median'])}"
+        for label, key, ratio_key in (("as published", "sacq_updates_per_s", "ratio_sacq_over_one_step"),
+                                      ("--fast-update", "sacq_fast_updates_per_s", "ratio_fast_over_one_step")):
+            r = u[ratio_key]
+            lines.append(_row(f"SAC-Q updates/s, {what}, {label} ({u['params']['rounds']} rounds)",
+                              _n(u[key]["median"]), one,
+                              f"**{r:.2f}x** -- goal >= 1.05x: {'met' if r >= 1.05 else '**not met**'}"))
+    return lines
 
 
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
@@ -1435,8 +1462,12 @@ README_QUOTES = [
           _transition_counts(_rates(TRANSITIONS_AFTER["SAC-N-GMM"], "SAC-N-GMM"))[1]]),
     q(README, "an expert that assembles {} in each of three orders", *EXPERTS,
       fmt=lambda *e: f"{min(x['successes'] for x in e)}/{e[0]['episodes']}"),
-    q(README, "cloning of the main head ({} on tuning seeds", LADDER["all four (forward and reverse orders)"],
-      fmt=lambda s: f"{s['evaluation']['modes']['greedy']['assemble']['successes']}/{_eval_episodes(s)}"),
+    q(README, "SAC-Q assembles: {} and {} of 100 held-out episodes for two training seeds "
+              "(sampled; greedy\n  {} and {})",
+      f"{RUNG_D[0]}/results.json", f"{RUNG_D[1]}/results.json",
+      fmt=lambda a, b: (*(_assembled(d, "sampled") for d in (a, b)), *(_assembled(d, "greedy") for d in (a, b)))),
+    q(README, "{} of 10 on the graph with the shipped agent", f"{EVAL}/assembly/rung-d/graph_960000.json",
+      fmt=lambda d: str(sum(e["assembled_at_end"] for e in d["result"]["episodes"]))),
     q(README, "over the evaluation's 100 held-out ABCD trials the shipped agent\ncompletes {} of 4",
       _e(f"{ANY}/sac-n-gmm-s0"), fmt=lambda d: f"{d['per_task']['ABCD']['mean_completed']:.2f}"),
     q(README, "the shipped agent stacks {} held-out episodes",
