@@ -166,7 +166,7 @@ def test_the_fast_update_matches_the_published_one_on_fixed_batches():
             assert b[key] == pytest.approx(a[key], rel=1e-6, abs=1e-6), key
     pairs = [*zip(published.actor.parameters(), fast.actor.parameters(), strict=True),
              *zip(published.critic.parameters(), fast.critic.parameters(), strict=True)]
-    assert max(float((x - y).abs().max()) for x, y in pairs) <= 1e-6
+    assert max(float((x - y).detach().abs().max()) for x, y in pairs) <= 1e-6
     assert SACQConfig.from_json(fast.cfg.to_json()).fast_update  # saved with the agent, so --resume checks it
     assert not SACQConfig.from_json(dict(cfg_kw)).fast_update  # configs saved before the flag: published
 
