@@ -102,6 +102,13 @@ def red_top_z(state: StackState, cfg: StackRewardConfig) -> float:
     return float(state.red_position[2]) + _half_height(state.red_quat_xyzw, cfg.box_size_m)
 
 
+def green_over_red(state: StackState, cfg: StackRewardConfig) -> tuple[float, float]:
+    """(green's centre from red's horizontally, green's bottom above red's top): what the place,
+    hover and stack tests read."""
+    offset = float(np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2]))
+    return offset, green_bottom_z(state, cfg) - red_top_z(state, cfg)
+
+
 def reach_reward(state: StackState, cfg: StackRewardConfig) -> float:
     d = np.linalg.norm(np.asarray(state.grasp_position) - np.asarray(state.green_position))
     return 1.0 if d < cfg.reach_m else 0.0
@@ -118,30 +125,27 @@ def lift_reward(state: StackState, cfg: StackRewardConfig) -> float:
 
 def hover_reward(state: StackState, cfg: StackRewardConfig) -> float:
     """Green lifted and held over red: the last auxiliary before stacking."""
-    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
-    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    offset, gap = green_over_red(state, cfg)
     return 1.0 if offset < cfg.hover_xy_m and gap > cfg.hover_gap_m and lift_reward(state, cfg) > 0 else 0.0
 
 
 def place_over_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
     """Green lifted and anywhere over the region around red: the wide stepping stone to hover."""
-    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
-    above = green_bottom_z(state, cfg) - red_top_z(state, cfg) > cfg.hover_gap_m  # held, not resting on it
+    offset, gap = green_over_red(state, cfg)
+    above = gap > cfg.hover_gap_m  # held, not resting on it
     return 1.0 if offset < cfg.place_xy_m and above and lift_reward(state, cfg) > 0 else 0.0
 
 
 def release_on_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
     """Green rests on red within the stack's tolerances and the gripper is open, this instant."""
-    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
-    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    offset, gap = green_over_red(state, cfg)
     released = state.gripper_width_m > cfg.released_width_m
     return 1.0 if offset < cfg.stack_xy_m and abs(gap) <= cfg.stack_z_m and released else 0.0
 
 
 def low_over_red_reward(state: StackState, cfg: StackRewardConfig) -> float:
     """Green held low over red within the stack's tolerance: one opening of the gripper from a stack."""
-    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
-    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    offset, gap = green_over_red(state, cfg)
     low = cfg.hover_gap_m < gap <= cfg.low_gap_m  # above red's top (held), not far above it
     return 1.0 if offset < cfg.stack_xy_m and low and lift_reward(state, cfg) > 0 else 0.0
 
@@ -155,8 +159,7 @@ APPROACH_INTENTIONS: tuple[str, ...] = ("place_over_red", "low_over_red", "relea
 
 def stack_condition(state: StackState, cfg: StackRewardConfig) -> bool:
     """Green rests on red and the gripper has let go, this instant (the env counts the streak)."""
-    offset = np.linalg.norm(np.asarray(state.green_position)[:2] - np.asarray(state.red_position)[:2])
-    gap = green_bottom_z(state, cfg) - red_top_z(state, cfg)
+    offset, gap = green_over_red(state, cfg)
     released = state.gripper_width_m > cfg.released_width_m and not state.fingers_touch_green
     still = state.green_speed_m_s < cfg.max_box_speed_m_s and state.red_speed_m_s < cfg.max_box_speed_m_s
     return bool(offset < cfg.stack_xy_m and abs(gap) <= cfg.stack_z_m and released and still)
