@@ -171,6 +171,26 @@ def test_the_fast_update_matches_the_published_one_on_fixed_batches():
     assert not SACQConfig.from_json(dict(cfg_kw)).fast_update  # configs saved before the flag: published
 
 
+def test_an_updates_stats_read_late_are_those_of_that_update():
+    """The statistics wait for their first read: reading them after later updates must still
+    give that update's values, and they serialise as a plain dict."""
+    cfg = SACQConfig(obs_dim=6, hidden=(16,), head_hidden=8, seed=3)
+    rng = np.random.default_rng(7)
+    rp = _filled_replay(cfg, rng)
+    batches = [rp.sample(8, 4, rng) for _ in range(3)]
+    eager, lazy = SACQAgent(cfg), SACQAgent(cfg)
+    first_eager = dict(eager.update(batches[0]))
+    first_lazy = lazy.update(batches[0])
+    for b in batches[1:]:
+        eager.update(b)
+        lazy.update(b)
+    assert dict(first_lazy) == first_eager
+    per_intention = {f"{stat}_{n}" for stat in ("entropy", "q") for n in cfg.intentions}
+    assert set(first_eager) == {"critic_loss", "actor_loss", *per_intention}
+    assert all(np.isfinite(v) for v in first_eager.values())
+    assert json.loads(json.dumps(dict(first_lazy))) == first_eager
+
+
 def test_retrace_with_on_policy_data_and_lambda_1_is_the_n_step_return():
     """With b == pi and lambda = 1 the traces are 1 and the sum telescopes to the n-step
     return bootstrapped with E_pi Q at the window's last next-state, up to the terms

@@ -51,6 +51,7 @@ from skillgraph.rl.sac import CheckpointError, freeze_as_target
 from skillgraph.rl.weights import require_finite
 from skillgraph.sacq.retrace import retrace_targets, retrace_targets_affine
 from skillgraph.sacq.trajectory_replay import EXPERT_PROBABILITY_MIN, WindowBatch
+from skillgraph.sacq.update_stats import UpdateStats
 from skillgraph.seeding import check_seed, versions
 from skillgraph.wire.intentions import INTENTIONS, MAIN_INTENTION, N_ACTIONS, IntentionError
 
@@ -389,7 +390,7 @@ class SACQAgent:
         states[rows, last + 1] = batch.next_obs[rows, last]
         return states
 
-    def update(self, batch: WindowBatch, demo_windows: int = 0) -> dict[str, float]:
+    def update(self, batch: WindowBatch, demo_windows: int = 0) -> UpdateStats:
         """One critic and one actor step on ``batch``; its last ``demo_windows`` windows come
         from the recorded episodes (what ``bc_weight`` clones)."""
         if self.acting_only:
@@ -406,8 +407,7 @@ class SACQAgent:
         weight = self.intention_weight
         obs = states.view(b_, n_ + 1, -1)[:, :n_].reshape(b_ * n_, -1)
 
-        logp, pi_all = self._window_policy(states, obs, b_, n_)
-        pi = logp.exp()
+        logp, pi, pi_all = self._window_policy(states, obs, b_, n_)
         with torch.no_grad():
             q_t = self.critic_target.min_q(states).view(b_, n_ + 1, k, a_)
             q_taken_t = q_t[:, :n_].gather(-1, actions).squeeze(-1)  # (B, N, K)
@@ -449,33 +449,27 @@ class SACQAgent:
                     self.critic_target.load_state_dict(self.critic.state_dict())
             else:
                 torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
-            entropy = -(pi * logp).sum(-1)  # (B, N, K)
-            ent = (entropy * maskf).sum((0, 1)) / n_valid
-            qm = (q_taken_t * maskf).sum((0, 1)) / n_valid
-            # One conversion for every statistic: a float() per value was 2K + 2 tensor reads.
-            stats = torch.cat([torch.stack([critic_loss.detach(), actor_loss.detach()]), ent, qm]).tolist()
-        out = {"critic_loss": stats[0], "actor_loss": stats[1]}
-        for i, name in enumerate(cfg.intentions):
-            out[f"entropy_{name}"] = stats[2 + i]
-            out[f"q_{name}"] = stats[2 + k + i]
-        return out
+        return UpdateStats(cfg.intentions, critic_loss, actor_loss, pi, logp, q_taken_t, maskf, n_valid)
 
     def _window_policy(self, states: torch.Tensor, obs: torch.Tensor, b_: int,
-                       n_: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """log pi at s_0..s_{N-1} with gradient (the actor's loss) and pi at s_0..s_N detached
-        (the targets). As published, one pass over the N+1 states with gradient on all of
-        them; ``fast_update`` passes the N states with gradient and the last one without,
-        so the backward pass skips the rows the loss never reads."""
+                       n_: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """log pi and pi at s_0..s_{N-1} with gradient (the actor's loss) and pi at s_0..s_N
+        detached (the targets). As published, one pass over the N+1 states with gradient on
+        all of them; ``fast_update`` passes the N states with gradient and the last one
+        without, so the backward pass skips the rows the loss never reads, and takes the
+        exponential once."""
         k, a_ = len(self.cfg.intentions), self.cfg.n_actions
         if not self.cfg.fast_update:
             logp_all = F.log_softmax(self.actor(states).view(b_, n_ + 1, k, a_), -1)
-            return logp_all[:, :n_], logp_all.detach().exp()
+            logp = logp_all[:, :n_]
+            return logp, logp.exp(), logp_all.detach().exp()
         logp = F.log_softmax(self.actor(obs).view(b_, n_, k, a_), -1)
+        pi = logp.exp()
         with torch.no_grad():
             last = states.view(b_, n_ + 1, -1)[:, n_]
             pi_last = F.softmax(self.actor(last).view(b_, 1, k, a_), -1)
-            pi_all = torch.cat([logp.detach().exp(), pi_last], 1)
-        return logp, pi_all
+            pi_all = torch.cat([pi.detach(), pi_last], 1)
+        return logp, pi, pi_all
 
     def _demo_term(self, logp: torch.Tensor, q_pi: torch.Tensor, batch: WindowBatch, demo_windows: int) -> torch.Tensor:
         """The main head's mean cross-entropy to the expert's actions in the demonstration windows

@@ -74,19 +74,20 @@ def retrace_targets_affine(q_taken: torch.Tensor, v_next: torch.Tensor, rewards:
     """``retrace_targets`` with the recursion rewritten as the affine scan
     Q_ret_j = a_j + g_j Q_ret_{j+1}, g_j = gamma_j c_{j+1} and
     a_j = r_j + gamma_j (E_pi Q(s_{j+1}, .) - c_{j+1} Q(s_{j+1}, a_{j+1})): every
-    coefficient in a few whole-window ops, then one fused multiply-add per step (about
-    a third less time). Equal to the loop up to float rounding (1e-6 relative); same
-    shapes and contract as ``retrace_targets``."""
+    coefficient in a few whole-window ops in ``q_taken``'s dtype (rewards and behaviour
+    probabilities are cast, so nothing runs in float64), the traces only at the positions
+    1..N-1 that read them, then one in-place multiply-add per step. Equal to the loop up
+    to float rounding (1e-6 relative); same shapes and contract as ``retrace_targets``."""
     _check_shapes(q_taken, v_next, rewards, pi_taken, b_taken, terminated, mask)
-    c = lam * torch.clamp(pi_taken / b_taken.unsqueeze(-1), max=1.0) * mask.unsqueeze(-1).to(q_taken.dtype)
-    discount = gamma * (1.0 - terminated.to(q_taken.dtype)).unsqueeze(-1)
-    a = rewards + discount * v_next
-    g = discount[:, :-1] * c[:, 1:]  # (B, N-1, K): nothing follows the window's last step
-    a[:, :-1] -= g * q_taken[:, 1:]
-    targets = torch.empty_like(a)
-    targets[:, -1] = a[:, -1]
+    dtype = q_taken.dtype
+    c = pi_taken[:, 1:] / b_taken[:, 1:, None].to(dtype)
+    c = c.clamp_(max=1.0).mul_(mask[:, 1:, None].to(dtype)).mul_(lam)
+    discount = (~terminated).unsqueeze(-1).to(dtype).mul_(gamma)
+    targets = torch.addcmul(rewards.to(dtype), discount, v_next)  # a_j, then Q_ret_j in place
+    g = c.mul_(discount[:, :-1])  # (B, N-1, K): nothing follows the window's last step
+    targets[:, :-1].addcmul_(g, q_taken[:, 1:], value=-1.0)
     for j in range(q_taken.shape[1] - 2, -1, -1):
-        targets[:, j] = torch.addcmul(a[:, j], g[:, j], targets[:, j + 1])
+        targets[:, j].addcmul_(g[:, j], targets[:, j + 1])
     return targets
 
 

@@ -39,7 +39,7 @@ import json
 import shutil
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -337,7 +337,7 @@ class SACQTrainer:
     next_eval: int
     next_save: int
     successes: list[bool]  # main-task success of every training episode
-    last: dict[str, float]  # the last update's losses
+    last: Mapping[str, float]  # the last update's losses
     normalized: bool  # the input standardisation is fitted (updates may run)
     stopped: str | None
     t0: float
@@ -766,7 +766,7 @@ class SACQTrainer:
             "scheduler": self.scheduler.state_dict(),
             "checkpoint": "agent" if self.saved_at is not None else None, "checkpoint_env_steps": self.saved_at,
             "config": cfg.to_json(), "seed": cfg.seed, "versions": versions(), "stopped": self.stopped,
-            "last_losses": self.last,
+            "last_losses": dict(self.last),
             "demonstrations": None if demo is None or demos is None else {
                 "episodes": len(demos), "steps": len(demo), "mix": self.mix, "windows_per_update": self.n_demo,
                 "successful_episodes": int(sum(tr.rewards[:, cfg.main_index].max() > 0 for tr in demos)),
@@ -811,7 +811,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     if cfg.obs_norm:
         agent.fit_obs_normalizer(replay.obs[: len(replay)])
     rng = make_rng(cfg.seed, "SACQConfig.seed")
-    last: dict[str, float] = {}
+    last: Mapping[str, float] = {}
     stopped = None
     done = 0
     bar = tqdm_bar(updates, progress)
@@ -828,7 +828,7 @@ def train_sacq_from_bags(cfg: SACQConfig, bags: list[Path], updates: int, out: s
     summary = {"algorithm": "sac-q", "mode": "from-bags", "bags": [str(b) for b in bags],
                "episodes": len(trajectories), "steps": steps, "dropped_partial": dropped, "updates": done,
                "wall_s": round(time.perf_counter() - t0, 1), "config": cfg.to_json(), "versions": versions(),
-               "stopped": stopped, "last_losses": last}
+               "stopped": stopped, "last_losses": dict(last)}
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
 
