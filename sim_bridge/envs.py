@@ -19,6 +19,10 @@ gymnasium.register(id="skillgraph/StackPlace-v0", entry_point="sim_bridge.stacki
 # ... and with low_over_red between them: the approach from which letting go stacks.
 gymnasium.register(id="skillgraph/StackApproach-v0", entry_point="sim_bridge.stacking.env:StackEnv",
                    kwargs={"place_intentions": ("place_over_red", "low_over_red", "release_on_red")})
+# ... with the observation's 0/1 cues (over green, held, lifted, over red, low, on red, open) appended.
+gymnasium.register(id="skillgraph/StackApproachCues-v0", entry_point="sim_bridge.stacking.env:StackEnv",
+                   kwargs={"place_intentions": ("place_over_red", "low_over_red", "release_on_red"),
+                           "predicates": True})
 gymnasium.register(id="skillgraph/Assembly-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv")
 # ...Grasps-v0: the same task with a grasp intention per part (grasp_<p>, read from the
 # observation); a name of its own, since the task without them stays current (its agents).

@@ -92,6 +92,34 @@ SCENES: dict[str, SacqScene] = {
 }
 
 
+def _trained_with_cues(env_id: str) -> bool:
+    import gymnasium
+
+    import sim_bridge.envs  # noqa: F401 - registers the ids
+
+    try:
+        return bool(gymnasium.spec(env_id).kwargs.get("predicates", False))
+    except gymnasium.error.Error:
+        return False
+
+
+def _cue_appender(name: str) -> tuple[int, Callable[[Any], Any]] | None:
+    """(how many cues, state -> state with them) of scene ``name``."""
+    if name == "assembly":
+        from sim_bridge.assembly.observation import PREDICATE_SIZE, with_predicates
+        from sim_bridge.assembly.rewards import AssemblyRewardConfig
+
+        assembly_cfg = AssemblyRewardConfig()
+        return PREDICATE_SIZE, lambda obs: with_predicates(obs, assembly_cfg)
+    if name == "stack":
+        from sim_bridge.stacking.observation import CUE_SIZE, with_cues
+        from sim_bridge.stacking.rewards import StackRewardConfig
+
+        stack_cfg = StackRewardConfig()
+        return CUE_SIZE, lambda obs: with_cues(obs, stack_cfg)
+    return None
+
+
 def scene(name: str) -> SacqScene:
     """The scene called ``name``; SceneError naming the known ones otherwise."""
     try:
@@ -103,25 +131,15 @@ def scene(name: str) -> SacqScene:
 def agent_observation(name: str, obs_dim: int, env_id: str | None) -> Callable[[Any], Any]:
     """What turns scene ``name``'s state observation (what its bridge publishes) into the input
     of an agent taking ``obs_dim`` floats trained on ``env_id``: the observation itself, or
-    with the assembly's 0/1 cues appended for an agent of a ``...Cues`` id (computed as that
+    with the scene's 0/1 cues appended for an agent of a ``...Cues`` id (computed as that
     env computes them). SceneError when the agent takes neither."""
     sc = scene(name)
     size = sc.state_size()
     if obs_dim == size:
         return lambda obs: obs
-    if name == "assembly" and env_id:
-        import gymnasium
-
-        import sim_bridge.envs  # noqa: F401 - registers the ids
-        from sim_bridge.assembly.observation import PREDICATE_SIZE, with_predicates
-        from sim_bridge.assembly.rewards import AssemblyRewardConfig
-
-        try:
-            cues = bool(gymnasium.spec(env_id).kwargs.get("predicates", False))
-        except gymnasium.error.Error:
-            cues = False
-        if cues and obs_dim == size + PREDICATE_SIZE:
-            cfg = AssemblyRewardConfig()
-            return lambda obs: with_predicates(obs, cfg)
+    if env_id and _trained_with_cues(env_id):
+        appended = _cue_appender(name)
+        if appended is not None and obs_dim == size + appended[0]:
+            return appended[1]
     raise SceneError(f"the agent takes {obs_dim} observation values (trained on {env_id or 'an unnamed env'}), "
                      f"but the {name} scene publishes {size}")

@@ -17,7 +17,8 @@ Observations:
 Rewards: ``info["rewards"]`` holds every sparse 0/1 reward (float32, ``INTENTIONS``
 order: reach, move, lift, hover, stack; with ``place_intentions``, registered as
 ``skillgraph/StackPlace-v0``, also place_over_red and release_on_red before stack;
-``skillgraph/StackApproach-v0`` adds low_over_red between them)
+``skillgraph/StackApproach-v0`` adds low_over_red between them; ``...Cues-v0`` appends
+the 0/1 cues of ``observation.CUE_LAYOUT`` to the state observation)
 after every step, for SAC-Q's scheduled intentions; the
 returned ``reward`` is the main one (stack). ``info["success"]`` is the stack reward as bool.
 
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from sim_bridge.robot.grid_env import SUBSTEPS_PER_ACTION, GridEnv, check_env_args
-from sim_bridge.stacking.observation import STATE_LAYOUT, STATE_SIZE, rewards_from_observation
+from sim_bridge.stacking.observation import CUE_LAYOUT, STATE_LAYOUT, STATE_SIZE, rewards_from_observation, with_cues
 from sim_bridge.stacking.rewards import (
     PLACE_INTENTIONS,
     PLACE_REWARDS,
@@ -82,7 +83,8 @@ class StackEnv(GridEnv):
 
     def __init__(self, obs_mode: str = "state", max_steps: int = 120, step_m: float = 0.03,
                  reward_config: StackRewardConfig | None = None, render_mode: str | None = None,
-                 gui: bool = False, place_intentions: bool | tuple[str, ...] = False) -> None:
+                 gui: bool = False, place_intentions: bool | tuple[str, ...] = False,
+                 predicates: bool = False) -> None:
         super().__init__()
         self._place = place_intention_names(place_intentions)
         if self._place:  # before the main task, which stays last
@@ -100,8 +102,10 @@ class StackEnv(GridEnv):
             raise StackConfigError(f"reward_config.box_size_m must be in [0.02, 0.07] m for the Panda's "
                                    f"0.08 m gripper, got {self.reward_config.box_size_m}")
         self.world = StackWorld(gui=gui, step_m=float(step_m), box_size_m=self.reward_config.box_size_m)
+        self.predicates = bool(predicates)
+        layout = STATE_LAYOUT + (CUE_LAYOUT if self.predicates else ())
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
-                        STATE_LAYOUT, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3))
+                        layout, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3))
         self.start_cell = np.clip(np.round((START_POSITION_M - GRID_ORIGIN) / self.step_m).astype(int),
                                   self.cell_low, self.cell_high)
         self._green_start = np.zeros(3)
@@ -136,6 +140,17 @@ class StackEnv(GridEnv):
     def _state_vector(self, joints: np.ndarray, s: StackState) -> list[Any]:
         return [joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
                 s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position]
+
+    def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
+        base = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
+        base = np.clip(base, self._state_low[:STATE_SIZE], self._state_high[:STATE_SIZE])
+        return with_cues(base, self.reward_config) if self.predicates else base
+
+    def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
+        """This env's state observations from recorded ones (the 29 floats every bag holds):
+        the cues appended when ``predicates``, computed as the live env computes them."""
+        obs = np.asarray(obs, np.float32)
+        return with_cues(obs, self.reward_config) if self.predicates and obs.shape[-1] == STATE_SIZE else obs
 
     def _images(self) -> np.ndarray:
         return self.world.head_images()

@@ -382,3 +382,41 @@ def test_registered_id_renders():
         assert frame.shape == (200, 200, 3) and frame.dtype == np.uint8
     finally:
         e.close()
+
+
+def test_the_cued_approach_task_appends_cues_that_follow_the_experts_stack():
+    """StackApproachCues-v0 steps as StackApproach-v0 with 7 cues after the 29 floats: the
+    expert holds green before it is low over red, lets go onto red, and the cues read back
+    from the 29 recorded floats exactly as the live env gave them (and as the graph's actor
+    appends them to what the bridge publishes)."""
+    from episode_helpers import lockstep
+
+    from sim_bridge.sacq_scenes import SceneError, agent_observation
+    from sim_bridge.stacking.expert import StackExpert
+    from sim_bridge.stacking.observation import CUE_LAYOUT, CUE_SIZE, STATE_SIZE, rewards_from_observation
+
+    cued, plain = (gym.make("skillgraph/StackApproachCues-v0").unwrapped,
+                   gym.make("skillgraph/StackApproach-v0").unwrapped)
+    try:
+        assert CUE_SIZE == 7 and [n for n, _ in CUE_LAYOUT] == ["green_flags", "over_red_flags", "gripper_open_flags"]
+        assert cued.observation_space.shape == (STATE_SIZE + CUE_SIZE,)
+        _, (c, p) = lockstep([cued, plain], lambda o: StackExpert().act(o[:STATE_SIZE]), 4, 40)
+        obs, base = np.array(c.observations), np.array(p.observations)
+        assert np.array_equal(obs[:, :STATE_SIZE], base) and np.array_equal(np.array(c.rewards), np.array(p.rewards))
+        assert np.array_equal(obs, cued.observation_of_recorded(base))
+        assert set(np.unique(obs[:, STATE_SIZE:])) <= {0.0, 1.0}
+        over_green, held, lifted, over_red, low, on_red, released = obs[:, STATE_SIZE:].T.astype(bool)
+        stacked = np.array(c.rewards)[:, cued.intentions.index("stack")] > 0
+        first_stack = int(np.argmax(stacked)) + 1  # observation index after that action
+        assert stacked.any() and held.any() and not held[0] and released[0]
+        assert np.argmax(held) < np.argmax(low) < first_stack and on_red[first_stack] and released[first_stack]
+        assert lifted[first_stack] and over_red[first_stack] and not held[first_stack]
+        place = rewards_from_observation(obs, ("low_over_red",), cued.reward_config)[:, 0] > 0
+        assert np.array_equal(place, low & lifted)  # the cue is the reward's condition
+        act = agent_observation("stack", STATE_SIZE + CUE_SIZE, "skillgraph/StackApproachCues-v0")
+        assert np.array_equal(act(base[-1]), obs[-1])
+        with pytest.raises(SceneError, match=f"takes {STATE_SIZE + CUE_SIZE} observation values"):
+            agent_observation("stack", STATE_SIZE + CUE_SIZE, "skillgraph/StackApproach-v0")
+    finally:
+        cued.close()
+        plain.close()
