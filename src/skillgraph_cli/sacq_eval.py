@@ -1,7 +1,7 @@
 """Held-out evaluation of SAC-Q agents (stacking or gear assembly): success of each intention's own head.
 
     python -m skillgraph_cli.sacq_eval recordings/train/sacq_demos/d100/sac-q-s0/agent \\
-        --episodes 100 --first-seed 900000 --out recordings/eval/sac-q-demos
+        --episodes 100 --first-seed 910000 --out recordings/eval/sac-q-demos
 
 For every agent folder (``skillgraph-train sac-q`` output's ``agent/``), ``--episodes``
 episodes from reset seeds ``--first-seed ...`` -- seeds no training run uses: training
@@ -61,6 +61,23 @@ def agent_and_env(agent_dir: Path, max_steps: int | None = None) -> tuple[Any, S
     return agent, env, env_id
 
 
+def play_episode(agent: Any, env: StackEnv | AssemblyEnv, seed: int, heads: list[tuple[int, int]],
+                 rng: np.random.Generator, greedy: bool) -> tuple[np.ndarray, dict[str, Any]]:
+    """One episode from reset ``seed`` with the heads of ``heads`` ([(intention index, steps)])
+    acting in turn, until the env ends it: (whether each intention's reward fired, the last info)."""
+    obs, info = env.reset(seed=seed)
+    fired = np.zeros(len(agent.cfg.intentions), bool)
+    for k, steps in heads:
+        for _ in range(steps):
+            # made in obs_mode "state" (the default): obs is the flat vector
+            a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=greedy)
+            obs, _, terminated, truncated, info = env.step(a)
+            fired |= np.asarray(info["rewards"]) > 0
+            if terminated or truncated:
+                return fired, info
+    return fired, info
+
+
 def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentions: bool, max_steps: int | None,
                    seed: int = 0) -> dict:
     """Greedy and sampled success rates of one agent on seeds ``first_seed .. first_seed + episodes - 1``
@@ -80,23 +97,15 @@ def evaluate_agent(agent_dir: Path, episodes: int, first_seed: int, all_intentio
             res: dict[str, dict[str, Any]] = {}
             for name in names:
                 k = intentions.index(name)
-                fired, stacked_end, placed = [], [], []
+                fired, at_end, placed = [], [], []
                 for ep in range(episodes):
-                    obs, _ = env.reset(seed=first_seed + ep)
-                    info: dict[str, Any] = {}
-                    hit, done = False, False
-                    while not done:
-                        # made in obs_mode "state" (the default): obs is the flat vector
-                        a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=mode == "greedy")
-                        obs, _, terminated, truncated, info = env.step(a)
-                        hit = hit or info["rewards"][k] > 0
-                        done = terminated or truncated
-                    fired.append(hit)
-                    stacked_end.append(bool(info.get("success", False)))
+                    hit, info = play_episode(agent, env, first_seed + ep, [(k, env.max_steps)], rng, mode == "greedy")
+                    fired.append(bool(hit[k]))
+                    at_end.append(bool(info.get("success", False)))
                     if "placed" in info:
                         placed.append(set(info["placed"]))
                 res[name] = {"success_rate": float(np.mean(fired)), "successes": int(np.sum(fired)),
-                             "success_at_end_rate": float(np.mean(stacked_end))}
+                             "success_at_end_rate": float(np.mean(at_end))}
                 if env_id == "skillgraph/Stack-v0":
                     res[name]["stacked_at_end_rate"] = res[name]["success_at_end_rate"]
                 if placed:
@@ -124,28 +133,22 @@ def parse_schedule(items: list[str], intentions: tuple[str, ...]) -> list[tuple[
 
 def evaluate_schedule(agent_dir: Path, schedule: list[str], episodes: int, first_seed: int, seed: int = 0) -> dict:
     """How often each intention's reward fired when the heads of ``schedule`` act in turn, greedy and sampled."""
-    agent, env, env_id = agent_and_env(agent_dir)
-    intentions = tuple(agent.cfg.intentions)
+    from skillgraph.sacq.agent import SACQAgent
+
+    intentions = tuple(SACQAgent.read_config(agent_dir)[0].intentions)
+    chain = parse_schedule(schedule, intentions)  # before loading: a bad schedule costs nothing
+    agent, env, env_id = agent_and_env(agent_dir, max_steps=sum(n for _, n in chain))
     out: dict = {"agent": str(agent_dir), "method": agent.cfg.method, "updates": agent.updates, "env": env_id,
                  "schedule": schedule, "provenance": agent.cfg.extra, "modes": {}}
     t0 = time.perf_counter()
     try:
-        chain = parse_schedule(schedule, intentions)
-        env.max_steps = sum(n for _, n in chain)
         for mode in ("greedy", "sampled"):
             rng = make_rng(seed, "--seed")
-            fired = np.zeros((episodes, len(intentions)), bool)
-            at_end = []
-            for ep in range(episodes):
-                obs, info = env.reset(seed=first_seed + ep)
-                for k, steps in chain:
-                    for _ in range(steps):
-                        a, _ = agent.act(cast(np.ndarray, obs), k, rng, greedy=mode == "greedy")
-                        obs, _, _, _, info = env.step(a)
-                        fired[ep] |= np.asarray(info["rewards"]) > 0
-                at_end.append(bool(info.get("success", False)))
+            runs = [play_episode(agent, env, first_seed + ep, chain, rng, mode == "greedy") for ep in range(episodes)]
+            fired = np.array([f for f, _ in runs])
             out["modes"][mode] = {"fired": dict(zip(intentions, fired.mean(0).round(4).tolist(), strict=True)),
-                                  "success_at_end_rate": float(np.mean(at_end))}
+                                  "success_at_end_rate": float(np.mean([bool(i.get("success", False))
+                                                                        for _, i in runs]))}
     finally:
         env.close()
     out["wall_s"] = round(time.perf_counter() - t0, 1)
@@ -157,8 +160,9 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("agents", type=Path, nargs="+", help="agent folders (a training run's agent/)")
     ap.add_argument("--episodes", type=int, default=100, help="episodes per agent, mode and intention (default 100)")
-    ap.add_argument("--first-seed", type=int, default=900_000,
-                    help="first reset seed; held out from every training run (default 900000)")
+    ap.add_argument("--first-seed", type=int, default=910_000,
+                    help="first reset seed; held out from every training run (default 910000, the reporting "
+                         "seeds: 800000+ and 900000-900002 serve tuning and choices)")
     ap.add_argument("--max-steps", type=int, default=None,
                     help="episode horizon in actions (default: the agent's training horizon)")
     ap.add_argument("--all-intentions", action="store_true", help="also evaluate every auxiliary head")

@@ -73,3 +73,6 @@ def test_the_command_reads_the_shipped_stacking_bags_and_refuses_a_non_agent(tmp
     assert "is not a SAC-Q agent folder" in capsys.readouterr().err
     assert main([str(tmp_path / "agent"), "--bags", str(tmp_path / "nothing")]) == 2
     assert "no such bag or folder" in capsys.readouterr().err
+    SACQAgent(cfg).save(tmp_path / "shipped", acting_only=True)  # what sacq_ship writes: no critic
+    assert main([str(tmp_path / "shipped"), "--bags", str(bags[0])]) == 2
+    assert "saved for acting only: it has no critic to check" in capsys.readouterr().err
