@@ -175,14 +175,16 @@ def test_the_retry_check_finds_one(tmp_path: Path) -> None:
 
 
 def test_every_shipped_agent_folder_is_package_data() -> None:
-    """A non-editable install carries every agent under policies/ (each file matched by a pattern)."""
+    """A non-editable install carries every agent under policies/ and the training summary
+    beside it (each file matched by a pattern)."""
     import fnmatch
     import tomllib
 
     patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["policies"]
     shipped = [p.relative_to(REPO / "policies").as_posix()
-               for p in (REPO / "policies").glob("*/agent/*") if p.is_file()]
-    assert shipped, "no agent under policies/"
+               for pattern in ("*/agent/*", "*/training_summary.json")
+               for p in (REPO / "policies").glob(pattern) if p.is_file()]
+    assert any("/agent/" in f for f in shipped), "no agent under policies/"
 
     def globbed(path: str, pattern: str) -> bool:  # setuptools' glob: "*" stays within one folder
         parts, pats = path.split("/"), pattern.split("/")
