@@ -515,6 +515,47 @@ def sacq_scratch_place_evals() -> list[str]:
     return lines
 
 
+# From scratch with the approach intention (StackApproach-v0), and with the cues too, seed 0.
+SCRATCH_APPROACH = {"StackApproach-v0": f"{EVAL}/stack-approach/sac-q-s0",
+                    "StackApproachCues-v0": f"{EVAL}/stack-approach-cues/sac-q-s0"}
+APPROACH_STONES = ("lift", "place_over_red", "low_over_red", "release_on_red", "stack")
+
+
+def sacq_scratch_approach() -> list[str]:
+    """Training episodes with each stepping stone's reward, per 100K actions, of every approach
+    run on disk (the runs not yet finished are left out), with StackPlace-v0's for reference."""
+    runs = {"StackPlace-v0": _fired_per_bin(f"{SCRATCH_PLACE}/log.csv.gz", APPROACH_STONES[:2] + APPROACH_STONES[3:],
+                                            100_000)}
+    for name, folder in SCRATCH_APPROACH.items():
+        if (REPO / folder / "log.csv.gz").is_file():
+            runs[name] = _fired_per_bin(f"{folder}/log.csv.gz", APPROACH_STONES, 100_000)
+    lines = _header("actions", *(f"{n}: {' / '.join(next(iter(b.values())).keys())}".replace("_", " ")
+                                 for n, b in runs.items()))
+    for k in sorted({k for b in runs.values() for k in b}):
+        lines.append(_row(f"{k * 100}K-{(k + 1) * 100}K",
+                          *(" / ".join(f"{v:.3f}" for v in b[k].values()) if k in b else "" for b in runs.values())))
+    return lines
+
+
+def sacq_scratch_approach_heldout() -> list[str]:
+    """The approach runs' held-out stacks (main head, sacq_eval results.json) and their wall time."""
+    lines = _header("env", "actions", "wall (min, all parts)", "stacked, greedy", "stacked, sampled",
+                    "heads that fire, tuning seeds (sampled)")
+    for name, folder in SCRATCH_APPROACH.items():
+        if not (REPO / folder / "results.json").is_file():
+            continue
+        res = json.loads((REPO / folder / "results.json").read_text())
+        summary = json.loads((REPO / folder / "training_summary.json").read_text())
+        n = res["protocol"]["episodes"]
+        modes = res["results"][0]["modes"]
+        tuning = json.loads((REPO / folder / "tuning_all_1m.json").read_text())["results"][0]["modes"]["sampled"]
+        fired = ", ".join(f"{h} {v['success_rate']:.2f}" for h, v in tuning.items() if v["success_rate"] > 0)
+        lines.append(_row(name, _n(summary["env_steps"]), f"{_logged_wall_s(f'{folder}/log.csv.gz') / 60:.0f}",
+                          f"{round(modes['greedy']['stack']['success_rate'] * n)}/{n}",
+                          f"{round(modes['sampled']['stack']['success_rate'] * n)}/{n}", fired))
+    return lines
+
+
 # --- docs/assembly.md -------------------------------------------------------------------------
 
 LADDER = {"all four (forward and reverse orders)": f"{EVAL}/assembly/ladder/bc-main-s0/summary.json",
@@ -957,7 +998,8 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
-    sacq_scratch_phases, sacq_scratch_chains, sacq_assembly_heldout,
+    sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
+    sacq_assembly_heldout,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_sacq_training, bench_graph, bench_reruns,
     scale)}
