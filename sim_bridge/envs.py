@@ -32,6 +32,9 @@ for _suffix, (_grasps, _cues) in VARIANTS.items():
     if _suffix:
         gymnasium.register(id=f"skillgraph/Assembly{_suffix}-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv",
                            kwargs={"grasp_intentions": _grasps, "predicates": _cues})
+# ...SeatCues-v0: the cues and, after them, each part over its own seat (SEAT_CUE_LAYOUT).
+gymnasium.register(id="skillgraph/AssemblySeatCues-v0", entry_point="sim_bridge.assembly.env:AssemblyEnv",
+                   kwargs={"predicates": True, "seat_cues": True})
 
 # One part alone (the SAC-Q diagnosis ladder's rung (b)): the env id says which, so every
 # process that makes the env from a checkpoint's id (collection workers, evaluation) agrees.

@@ -92,25 +92,29 @@ SCENES: dict[str, SacqScene] = {
 }
 
 
-def _trained_with_cues(env_id: str) -> bool:
+def _env_kwargs(env_id: str) -> dict[str, Any]:
     import gymnasium
 
     import sim_bridge.envs  # noqa: F401 - registers the ids
 
     try:
-        return bool(gymnasium.spec(env_id).kwargs.get("predicates", False))
+        return dict(gymnasium.spec(env_id).kwargs)
     except gymnasium.error.Error:
-        return False
+        return {}
 
 
-def _cue_appender(name: str) -> tuple[int, Callable[[Any], Any]] | None:
-    """(how many cues, state -> state with them) of scene ``name``."""
+def _trained_with_cues(env_id: str) -> bool:
+    return bool(_env_kwargs(env_id).get("predicates", False))
+
+
+def _cue_appender(name: str, env_id: str) -> tuple[int, Callable[[Any], Any]] | None:
+    """(how many cues, state -> state with them) of scene ``name`` as env ``env_id`` appends them."""
     if name == "assembly":
-        from sim_bridge.assembly.observation import PREDICATE_SIZE, with_predicates
+        from sim_bridge.assembly.observation import PREDICATE_SIZE, SEAT_CUE_SIZE, with_predicates
         from sim_bridge.assembly.rewards import AssemblyRewardConfig
 
-        assembly_cfg = AssemblyRewardConfig()
-        return PREDICATE_SIZE, lambda obs: with_predicates(obs, assembly_cfg)
+        assembly_cfg, seats = AssemblyRewardConfig(), bool(_env_kwargs(env_id).get("seat_cues", False))
+        return PREDICATE_SIZE + (SEAT_CUE_SIZE if seats else 0), lambda obs: with_predicates(obs, assembly_cfg, seats)
     if name == "stack":
         from sim_bridge.stacking.observation import CUE_SIZE, with_cues
         from sim_bridge.stacking.rewards import StackRewardConfig
@@ -138,7 +142,7 @@ def agent_observation(name: str, obs_dim: int, env_id: str | None) -> Callable[[
     if obs_dim == size:
         return lambda obs: obs
     if env_id and _trained_with_cues(env_id):
-        appended = _cue_appender(name)
+        appended = _cue_appender(name, env_id)
         if appended is not None and obs_dim == size + appended[0]:
             return appended[1]
     raise SceneError(f"the agent takes {obs_dim} observation values (trained on {env_id or 'an unnamed env'}), "

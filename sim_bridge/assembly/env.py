@@ -11,7 +11,8 @@ Observations:
 
 * ``obs_mode="state"`` (default): a float32 vector laid out as ``STATE_LAYOUT``, with
   ``predicates`` followed by the 18 0/1 cues of ``observation.PREDICATE_LAYOUT`` (the grasp
-  point over each part, each part held centred, each part seated);
+  point over each part, each part held centred, each part seated), and with ``seat_cues``
+  then the 6 of ``observation.SEAT_CUE_LAYOUT`` (each part over its own seat, not yet seated);
 * ``obs_mode="image"``: ``Dict(state=<9 joint positions + 9 joint velocities>,
   images=uint8 (1, 96, 96, 3))``, a view of the table from across it.
 
@@ -36,6 +37,7 @@ import numpy as np
 
 from sim_bridge.assembly.observation import (
     PREDICATE_LAYOUT,
+    SEAT_CUE_LAYOUT,
     STATE_LAYOUT,
     STATE_SIZE,
     grasp_rewards,
@@ -116,7 +118,7 @@ class AssemblyEnv(GridEnv):
     def __init__(self, obs_mode: str = "state", max_steps: int = 300, step_m: float = 0.03,
                  reward_config: AssemblyRewardConfig | None = None, render_mode: str | None = None,
                  gui: bool = False, task: str = MAIN_TASK, grasp_intentions: bool = False,
-                 predicates: bool = False) -> None:
+                 predicates: bool = False, seat_cues: bool = False) -> None:
         super().__init__()
         max_steps = check_env_args(obs_mode, render_mode, self.metadata["render_modes"], max_steps)
         self.task = task
@@ -131,9 +133,12 @@ class AssemblyEnv(GridEnv):
         if not isinstance(self.reward_config, AssemblyRewardConfig):
             raise AssemblyConfigError(f"reward_config must be an AssemblyRewardConfig, got "
                                       f"{type(reward_config).__name__}")
+        self.predicates, self.seat_cues = bool(predicates), bool(seat_cues)
+        if self.seat_cues and not self.predicates:
+            raise AssemblyConfigError("seat_cues come after the cues: they need predicates=True")
         self.world = AssemblyWorld(gui=gui, step_m=float(step_m))
-        self.predicates = bool(predicates)
-        layout = STATE_LAYOUT + (PREDICATE_LAYOUT if self.predicates else ())
+        layout = STATE_LAYOUT + (PREDICATE_LAYOUT if self.predicates else ()) + \
+            (SEAT_CUE_LAYOUT if self.seat_cues else ())
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
                         layout, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3))
 
@@ -168,13 +173,15 @@ class AssemblyEnv(GridEnv):
     def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
         base = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
         base = np.clip(base, self._state_low[:STATE_SIZE], self._state_high[:STATE_SIZE])
-        return with_predicates(base, self.reward_config) if self.predicates else base
+        return with_predicates(base, self.reward_config, self.seat_cues) if self.predicates else base
 
     def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
         """This env's state observations from recorded ones (the 91 floats every bag holds):
         the cues appended when ``predicates``, computed as the live env computes them."""
         obs = np.asarray(obs, np.float32)
-        return with_predicates(obs, self.reward_config) if self.predicates and obs.shape[-1] == STATE_SIZE else obs
+        if self.predicates and obs.shape[-1] == STATE_SIZE:
+            return with_predicates(obs, self.reward_config, self.seat_cues)
+        return obs
 
     def _images(self) -> np.ndarray:
         return self.world.observation_image(IMAGE_CAMERA)[None]

@@ -31,6 +31,11 @@ STATE_SIZE = sum(n for _, n in STATE_LAYOUT)
 PREDICATE_LAYOUT: tuple[tuple[str, int], ...] = (("over_part_flags", 6), ("held_flags", 6), ("seated_flags", 6))
 PREDICATE_SIZE = sum(n for _, n in PREDICATE_LAYOUT)
 OVER_PART_M = 0.015
+# More cues after those (``AssemblyEnv(seat_cues=True)``): each part within half a cell of its
+# own shaft's axis horizontally and not yet seated -- over its seat, where letting go places
+# it; the traced failures drop a part one cell beside its shaft.
+SEAT_CUE_LAYOUT: tuple[tuple[str, int], ...] = (("over_seat_flags", 6),)
+SEAT_CUE_SIZE = sum(n for _, n in SEAT_CUE_LAYOUT)
 
 GRASP = slice(9, 12)
 WIDTH = 12
@@ -90,20 +95,29 @@ def predicates(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
     return np.concatenate([np.stack(over, -1), np.stack(held, -1), seated_flags(obs, cfg)], -1).astype(np.float32)
 
 
-def with_predicates(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
-    """State observations (..., STATE_SIZE) with their cues appended: (..., STATE_SIZE + 18)."""
+def over_seat_flags(obs: np.ndarray, cfg: AssemblyRewardConfig) -> np.ndarray:
+    """The ``SEAT_CUE_LAYOUT`` cues of observations (..., >= STATE_SIZE): bool (..., 6)."""
+    over = [np.linalg.norm(part_position(obs, n)[..., :2] - PARTS[n].shaft_xy, axis=-1) < OVER_PART_M
+            for n in PART_NAMES]
+    return np.stack(over, -1) & ~seated_flags(obs, cfg)
+
+
+def with_predicates(obs: np.ndarray, cfg: AssemblyRewardConfig, seats: bool = False) -> np.ndarray:
+    """State observations (..., STATE_SIZE) with their cues appended: (..., STATE_SIZE + 18), and
+    with ``seats`` the 6 over-seat cues after them (..., STATE_SIZE + 24)."""
     obs = np.asarray(obs, np.float32)
     if obs.shape[-1] != STATE_SIZE:
         raise ValueError(f"cues are computed from assembly state observations of {STATE_SIZE} floats, "
                          f"got shape {obs.shape}")
-    return np.concatenate([obs, predicates(obs, cfg)], -1)
+    extra = [over_seat_flags(obs, cfg).astype(np.float32)] if seats else []
+    return np.concatenate([obs, predicates(obs, cfg), *extra], -1)
 
 
 def grasp_rewards(obs: np.ndarray, names: tuple[str, ...], cfg: AssemblyRewardConfig) -> np.ndarray:
     """``grasp_<p>`` for each part of ``names``, float32 (..., len(names)), from observations
     (..., STATE_SIZE, or with the cues appended): 1 where ``held_centred``."""
     obs = np.asarray(obs)
-    if obs.shape[-1] not in (STATE_SIZE, STATE_SIZE + PREDICATE_SIZE):
+    if obs.shape[-1] not in (STATE_SIZE, STATE_SIZE + PREDICATE_SIZE, STATE_SIZE + PREDICATE_SIZE + SEAT_CUE_SIZE):
         raise ValueError(f"grasp rewards need assembly state observations of {STATE_SIZE} floats, "
                          f"got shape {obs.shape}")
     grasp, width = obs[..., GRASP], obs[..., WIDTH]

@@ -36,6 +36,12 @@ from sim_bridge.sacq_scenes import SCENES
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed, make_rng, versions
 
+# --cues KIND: the env's options and its id.
+CUE_ENVS: dict[str, tuple[dict[str, bool], str]] = {
+    "parts": ({"predicates": True}, "skillgraph/AssemblyCues-v0"),
+    "seats": ({"predicates": True, "seat_cues": True}, "skillgraph/AssemblySeatCues-v0"),
+}
+
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m skillgraph_cli.sacq_bc", description=__doc__,
@@ -57,9 +63,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--dagger-first-seed", type=int, default=810000,
                     help="first reset seed of the DAgger roll-outs (default 810000; keep apart from the evaluation)")
     ap.add_argument("--order", default="", help="assembly: the relabelling expert's order (default forward)")
-    ap.add_argument("--cues", action="store_true",
-                    help="assembly: clone on the state with its 0/1 cues appended (skillgraph/AssemblyCues-v0: "
-                         "over each part, held, seated), computed from the recorded observations")
+    ap.add_argument("--cues", nargs="?", const="parts", default=None, choices=sorted(CUE_ENVS),
+                    help="assembly: clone on the state with its 0/1 cues appended, computed from the recorded "
+                         "observations: 'parts' (the flag alone; skillgraph/AssemblyCues-v0: over each part, held, "
+                         "seated) or 'seats' (skillgraph/AssemblySeatCues-v0: also each part over its own seat)")
     return ap
 
 
@@ -80,7 +87,7 @@ def run(args: argparse.Namespace) -> dict:
     sc = sacq_scene(args.scene)
     if args.cues and args.scene != "assembly":
         raise SkillgraphError(f"--cues is the assembly's (its 0/1 cues), not the {args.scene} scene's")
-    env_kw, env_id = ({"predicates": True}, "skillgraph/AssemblyCues-v0") if args.cues else ({}, sc.env_id)
+    env_kw, env_id = CUE_ENVS[args.cues] if args.cues else ({}, sc.env_id)
     env = sc.make_env(**env_kw)
     main, horizon, obs_dim = env.main_intention, int(env.max_steps), int(env.observation_space.shape[0])
     env.close()

@@ -265,3 +265,37 @@ def test_a_cued_agent_gets_its_cues_from_the_observation_the_scene_publishes():
                         (STATE_SIZE + 18, "no/Such-v0"), (29, "skillgraph/Stack-v0")):
         with pytest.raises(SceneError, match=f"takes {dim} observation values.*publishes {STATE_SIZE}"):
             agent_observation("assembly", dim, env_id)
+
+
+def test_the_seat_cues_follow_the_cues_and_flag_each_part_over_its_own_seat_before_it_sits():
+    """AssemblySeatCues-v0 gives the cued env's 109 floats and then, per part, "over its own
+    shaft, not yet seated": on for the expert's descent onto each shaft, off once seated; the
+    recorded 91 floats read back to the same 115, on the graph too; without the cues refused."""
+    from sim_bridge.assembly.observation import PREDICATE_SIZE, SEAT_CUE_SIZE, STATE_SIZE, seated_flags
+    from sim_bridge.assembly.rewards import AssemblyConfigError, AssemblyRewardConfig
+    from sim_bridge.sacq_scenes import agent_observation
+
+    seats, cued = (gymnasium.make("skillgraph/AssemblySeatCues-v0").unwrapped,
+                   gymnasium.make("skillgraph/AssemblyCues-v0").unwrapped)
+    try:
+        n = STATE_SIZE + PREDICATE_SIZE
+        assert SEAT_CUE_SIZE == 6 and seats.observation_space.shape == (n + SEAT_CUE_SIZE,)
+        _, (s, c) = lockstep([seats, cued], lambda o: AssemblyExpert().act(o[:STATE_SIZE]), 800001, 300)
+        obs = np.array(s.observations)
+        assert np.array_equal(obs[:, :n], np.array(c.observations))
+        assert np.array_equal(np.array(s.rewards), np.array(c.rewards))
+        over = obs[:, n:].astype(bool)
+        seated = seated_flags(obs[:, :STATE_SIZE], AssemblyRewardConfig())
+        assert seated[-1].all(), "the expert assembles this seed"
+        for p in range(6):
+            first_seated = int(np.argmax(seated[:, p]))
+            assert over[:first_seated, p].any() and over[first_seated - 1, p], p  # over its seat, then seated
+            assert not (over[:, p] & seated[:, p]).any(), p
+        assert np.array_equal(seats.observation_of_recorded(obs[:, :STATE_SIZE]), obs)
+        act = agent_observation("assembly", n + SEAT_CUE_SIZE, "skillgraph/AssemblySeatCues-v0")
+        assert np.array_equal(act(obs[-1, :STATE_SIZE]), obs[-1])
+    finally:
+        seats.close()
+        cued.close()
+    with pytest.raises(AssemblyConfigError, match="need predicates=True"):
+        AssemblyEnv(seat_cues=True)
