@@ -598,6 +598,8 @@ LADDER_CUES = {
     "forward, torso 256-256, head 64": f"{EVAL}/assembly/ladder/bc-forward-w256-s0/summary.json",
     "forward, torso 256-256, head 64, + the 18 cues (--cues)":
         f"{EVAL}/assembly/ladder/bc-forward-cues-w256-s0/summary.json",
+    "forward, torso 256-256, head 64, + the 18 cues + 6 over-seat cues (--cues seats)":
+        f"{EVAL}/assembly/ladder/bc-forward-seatcues-w256-s0/summary.json",
 }
 # Starts along the expert's path (skillgraph_cli.sacq_phases): which phase a head fails in.
 PHASES = {"(c) shaft a, SAC-Q 256-256": f"{EVAL}/assembly/phases/c-shaft_a-sacq-bc1-w256-s0/phases.json"}
