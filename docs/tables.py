@@ -751,6 +751,34 @@ def sacq_assembly_heldout() -> list[str]:
     return lines
 
 
+# The curve against the number of expert episodes: rung (d)'s recipe, training seed 0, 150K actions.
+DEMOS_CURVE = {
+    20: ("the first 20 of the forward-order bags", f"{EVAL}/assembly/rung-d/sac-q-demos20-s0"),
+    50: ("the first 50 of the forward-order bags", f"{EVAL}/assembly/rung-d/sac-q-demos50-s0"),
+    100: ("the two forward-order bags", RUNG_D[0]),
+    200: ("the four bags, forward and reverse orders", f"{EVAL}/assembly/rung-d/sac-q-demos200-s0"),
+}
+
+
+def sacq_assembly_demos() -> list[str]:
+    """Rung (d), training seed 0: held-out assembly against the expert episodes mixed in (the
+    points not yet run are left out)."""
+    lines = _header("expert episodes", "bags", "actions (wall)", "assembled, greedy", "assembled, sampled",
+                    "each part placed, sampled")
+    for episodes, (bags, folder) in DEMOS_CURVE.items():
+        if not (REPO / folder / "results.json").is_file():
+            continue
+        t, res = _json(f"{folder}/training_summary.json"), _json(f"{folder}/results.json")
+        modes, n = res["results"][0]["modes"], res["protocol"]["episodes"]
+        smp = modes["sampled"]["assemble"]
+        lines.append(_row(episodes, bags,
+                          f"{_n(t['env_steps'])} ({_logged_wall_s(f'{folder}/log.csv.gz') / 60:.0f} min)",
+                          f"{round(modes['greedy']['assemble']['success_at_end_rate'] * n)}/{n}",
+                          f"{round(smp['success_at_end_rate'] * n)}/{n}",
+                          ", ".join(f"{p} {v:.2f}" for p, v in smp["placed_at_end"].items())))
+    return lines
+
+
 def sacq_ladder_cues() -> list[str]:
     """Rung (c), 2026-12-24: one factor each against the 256-256 row of ``sacq_ladder``."""
     return sacq_ladder(SACQ_LADDER_CUES)
@@ -1001,7 +1029,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
-    sacq_assembly_heldout,
+    sacq_assembly_heldout, sacq_assembly_demos,
     bc_ladder, bc_ladder_variants, bc_ladder_cues, bc_confusions, sacq_ladder, sacq_ladder_cues, sacq_phases,
     bench_sim, bench_sac, bench_projection, bench_sacq, bench_sacq_training, bench_graph, bench_reruns,
     scale)}
