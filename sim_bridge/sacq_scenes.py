@@ -103,17 +103,14 @@ def _env_kwargs(env_id: str) -> dict[str, Any]:
         return {}
 
 
-def _trained_with_cues(env_id: str) -> bool:
-    return bool(_env_kwargs(env_id).get("predicates", False))
-
-
-def _cue_appender(name: str, env_id: str) -> tuple[int, Callable[[Any], Any]] | None:
-    """(how many cues, state -> state with them) of scene ``name`` as env ``env_id`` appends them."""
+def _cue_appender(name: str, env_kwargs: dict[str, Any]) -> tuple[int, Callable[[Any], Any]] | None:
+    """(how many cues, state -> state with them) of scene ``name`` as an env made with
+    ``env_kwargs`` appends them."""
     if name == "assembly":
         from sim_bridge.assembly.observation import PREDICATE_SIZE, SEAT_CUE_SIZE, with_predicates
         from sim_bridge.assembly.rewards import AssemblyRewardConfig
 
-        assembly_cfg, seats = AssemblyRewardConfig(), bool(_env_kwargs(env_id).get("seat_cues", False))
+        assembly_cfg, seats = AssemblyRewardConfig(), bool(env_kwargs.get("seat_cues", False))
         return PREDICATE_SIZE + (SEAT_CUE_SIZE if seats else 0), lambda obs: with_predicates(obs, assembly_cfg, seats)
     if name == "stack":
         from sim_bridge.stacking.observation import CUE_SIZE, with_cues
@@ -141,8 +138,9 @@ def agent_observation(name: str, obs_dim: int, env_id: str | None) -> Callable[[
     size = sc.state_size()
     if obs_dim == size:
         return lambda obs: obs
-    if env_id and _trained_with_cues(env_id):
-        appended = _cue_appender(name, env_id)
+    env_kwargs = _env_kwargs(env_id) if env_id else {}
+    if env_kwargs.get("predicates", False):
+        appended = _cue_appender(name, env_kwargs)
         if appended is not None and obs_dim == size + appended[0]:
             return appended[1]
     raise SceneError(f"the agent takes {obs_dim} observation values (trained on {env_id or 'an unnamed env'}), "

@@ -137,10 +137,9 @@ class AssemblyEnv(GridEnv):
         if self.seat_cues and not self.predicates:
             raise AssemblyConfigError("seat_cues come after the cues: they need predicates=True")
         self.world = AssemblyWorld(gui=gui, step_m=float(step_m))
-        layout = STATE_LAYOUT + (PREDICATE_LAYOUT if self.predicates else ()) + \
-            (SEAT_CUE_LAYOUT if self.seat_cues else ())
+        cue_layout = (PREDICATE_LAYOUT if self.predicates else ()) + (SEAT_CUE_LAYOUT if self.seat_cues else ())
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
-                        layout, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3))
+                        STATE_LAYOUT, (1, IMAGE_CAMERA.height, IMAGE_CAMERA.width, 3), cue_layout)
 
     def _expert(self) -> Callable[[np.ndarray], int]:
         from sim_bridge.assembly.expert import AssemblyExpert  # the expert reads this module's layout
@@ -170,18 +169,8 @@ class AssemblyEnv(GridEnv):
             chunks += [p.position, p.quat_xyzw, p.position - r.grasp, SEAT_CENTRES[name] - p.position]
         return chunks
 
-    def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
-        base = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
-        base = np.clip(base, self._state_low[:STATE_SIZE], self._state_high[:STATE_SIZE])
-        return with_predicates(base, self.reward_config, self.seat_cues) if self.predicates else base
-
-    def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
-        """This env's state observations from recorded ones (the 91 floats every bag holds):
-        the cues appended when ``predicates``, computed as the live env computes them."""
-        obs = np.asarray(obs, np.float32)
-        if self.predicates and obs.shape[-1] == STATE_SIZE:
-            return with_predicates(obs, self.reward_config, self.seat_cues)
-        return obs
+    def _append_cues(self, state: np.ndarray) -> np.ndarray:
+        return with_predicates(state, self.reward_config, self.seat_cues)
 
     def _images(self) -> np.ndarray:
         return self.world.observation_image(IMAGE_CAMERA)[None]

@@ -100,13 +100,17 @@ class GridEnv(gym.Env):
 
     def _init_grid(self, obs_mode: str, max_steps: int, step_m: float, render_mode: str | None,
                    workspace_m: tuple[np.ndarray, np.ndarray], grid_origin: np.ndarray,
-                   state_layout: tuple[tuple[str, int], ...], image_shape: tuple[int, ...]) -> None:
+                   state_layout: tuple[tuple[str, int], ...], image_shape: tuple[int, ...],
+                   cue_layout: tuple[tuple[str, int], ...] = ()) -> None:
+        """``cue_layout``: 0/1 cues the scene appends to its state (``_append_cues``), () for none."""
         self.obs_mode = obs_mode
         self.max_steps = int(max_steps)
         self.step_m = float(step_m)
         self.render_mode = render_mode
         self.cell_low, self.cell_high = cell_limits(workspace_m[0], workspace_m[1], grid_origin, self.step_m)
-        self._state_low, self._state_high = state_bounds(state_layout)
+        self._state_low, self._state_high = state_bounds(state_layout + cue_layout)
+        self._recorded_size = sum(n for _, n in state_layout)  # what a bag holds: the state without cues
+        self._cued = bool(cue_layout)
         if obs_mode == "state":
             self.observation_space = spaces.Box(self._state_low, self._state_high, dtype=np.float32)
         else:
@@ -156,10 +160,22 @@ class GridEnv(gym.Env):
             return {"state": joint_state(joints, velocities), "images": self._images()}
         return flat
 
+    def _append_cues(self, state: np.ndarray) -> np.ndarray:
+        """State observations (..., recorded size) with the scene's cues appended (cued scenes only)."""
+        raise NotImplementedError
+
     def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
         """The state observation (whatever ``obs_mode``): what the scene's expert reads."""
         vec = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
-        return np.clip(vec, self._state_low, self._state_high)
+        n = self._recorded_size
+        vec = np.clip(vec, self._state_low[:n], self._state_high[:n])
+        return self._append_cues(vec) if self._cued else vec
+
+    def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
+        """This env's state observations from recorded ones (the state every bag holds): the
+        cues appended when the env has them, computed as the live env computes them."""
+        obs = np.asarray(obs, np.float32)
+        return self._append_cues(obs) if self._cued and obs.shape[-1] == self._recorded_size else obs
 
     def _hand_cell(self) -> tuple[int, ...]:
         assert self._cell is not None  # after a reset

@@ -103,9 +103,9 @@ class StackEnv(GridEnv):
                                    f"0.08 m gripper, got {self.reward_config.box_size_m}")
         self.world = StackWorld(gui=gui, step_m=float(step_m), box_size_m=self.reward_config.box_size_m)
         self.predicates = bool(predicates)
-        layout = STATE_LAYOUT + (CUE_LAYOUT if self.predicates else ())
         self._init_grid(obs_mode, max_steps, step_m, render_mode, (WORKSPACE_LOW_M, WORKSPACE_HIGH_M), GRID_ORIGIN,
-                        layout, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3))
+                        STATE_LAYOUT, (2, HEAD_CAMERA.height, HEAD_CAMERA.width, 3),
+                        CUE_LAYOUT if self.predicates else ())
         self.start_cell = np.clip(np.round((START_POSITION_M - GRID_ORIGIN) / self.step_m).astype(int),
                                   self.cell_low, self.cell_high)
         self._green_start = np.zeros(3)
@@ -141,16 +141,8 @@ class StackEnv(GridEnv):
         return [joints, s.grasp_position, [s.gripper_width_m], s.green_position, s.green_quat_xyzw,
                 s.red_position, s.green_position - s.grasp_position, s.red_position - s.green_position]
 
-    def _flat_state(self, joints: np.ndarray, state: Any) -> np.ndarray:
-        base = np.concatenate(self._state_vector(joints, state)).astype(np.float32)
-        base = np.clip(base, self._state_low[:STATE_SIZE], self._state_high[:STATE_SIZE])
-        return with_cues(base, self.reward_config) if self.predicates else base
-
-    def observation_of_recorded(self, obs: np.ndarray) -> np.ndarray:
-        """This env's state observations from recorded ones (the 29 floats every bag holds):
-        the cues appended when ``predicates``, computed as the live env computes them."""
-        obs = np.asarray(obs, np.float32)
-        return with_cues(obs, self.reward_config) if self.predicates and obs.shape[-1] == STATE_SIZE else obs
+    def _append_cues(self, state: np.ndarray) -> np.ndarray:
+        return with_cues(state, self.reward_config)
 
     def _images(self) -> np.ndarray:
         return self.world.head_images()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.stacking.rewards import PLACE_REWARDS, StackRewardConfig, StackState
+from sim_bridge.stacking.rewards import PLACE_REWARDS, StackRewardConfig, StackState, green_over_red, lift_reward
 
 STATE_LAYOUT: tuple[tuple[str, int], ...] = (
     ("joint_positions", 9),  # 7 arm joints (rad), 2 finger joints (m)
@@ -68,32 +68,24 @@ def rewards_from_observation(obs: np.ndarray, names: tuple[str, ...], cfg: Stack
     return out.reshape(*obs.shape[:-1], len(names))
 
 
-def _half_heights(quat_xyzw: np.ndarray, box_size_m: float) -> np.ndarray:
-    """``rewards._half_height`` over leading axes: the vertical half-extent of cubes (...,)."""
-    q = np.asarray(quat_xyzw, dtype=float)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    n = (q * q).sum(-1)
-    s = np.where(n > 0, 2.0 / np.maximum(n, 1e-12), 0.0)
-    r20, r21, r22 = s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)
-    return 0.5 * box_size_m * (np.abs(r20) + np.abs(r21) + np.abs(r22))
-
-
 def cues(obs: np.ndarray, cfg: StackRewardConfig) -> np.ndarray:
-    """The ``CUE_LAYOUT`` cues of observations (..., >= STATE_SIZE): float32 (..., CUE_SIZE).
-    Red is read as upright, as ``observed_state`` does (its orientation is not observed)."""
-    obs = np.asarray(obs, dtype=float)
-    grasp, width, green, red = obs[..., GRASP], obs[..., WIDTH], obs[..., GREEN], obs[..., RED]
-    to_green = green - grasp
-    over_green = (np.abs(to_green[..., :2]) < OVER_GREEN_M).all(-1)
-    held = over_green & (np.abs(to_green[..., 2]) < HELD_Z_M) & (np.abs(width - cfg.box_size_m) < HELD_WIDTH_M)
-    green_bottom = green[..., 2] - _half_heights(obs[..., GREEN_QUAT], cfg.box_size_m)
-    lifted = green_bottom - cfg.table_top_z_m > cfg.lift_m
-    gap = green_bottom - (red[..., 2] + 0.5 * cfg.box_size_m)
-    over_red = np.linalg.norm(green[..., :2] - red[..., :2], axis=-1) < cfg.stack_xy_m
-    low = over_red & (gap > cfg.hover_gap_m) & (gap <= cfg.low_gap_m)
-    on_red = over_red & (np.abs(gap) <= cfg.stack_z_m)
-    released = width > cfg.released_width_m
-    return np.stack([over_green, held, lifted, over_red, low, on_red, released], -1).astype(np.float32)
+    """The ``CUE_LAYOUT`` cues of observations (..., >= STATE_SIZE): float32 (..., CUE_SIZE),
+    each read through the rewards' own geometry (``green_over_red``, ``lift_reward``) from what
+    the observation tells (``observed_state``: red upright, its orientation is not observed)."""
+    obs = np.asarray(obs)
+    rows = obs.reshape(-1, obs.shape[-1])[:, :STATE_SIZE]
+    out = np.zeros((len(rows), CUE_SIZE), np.float32)
+    for i, row in enumerate(rows):
+        s = observed_state(row)
+        to_green = np.asarray(s.green_position, float) - np.asarray(s.grasp_position, float)
+        over_green = bool((np.abs(to_green[:2]) < OVER_GREEN_M).all())
+        held = over_green and abs(to_green[2]) < HELD_Z_M and abs(s.gripper_width_m - cfg.box_size_m) < HELD_WIDTH_M
+        offset, gap = green_over_red(s, cfg)
+        over_red = offset < cfg.stack_xy_m
+        low, on_red = over_red and cfg.hover_gap_m < gap <= cfg.low_gap_m, over_red and abs(gap) <= cfg.stack_z_m
+        out[i] = (over_green, held, lift_reward(s, cfg) > 0, over_red, low, on_red,
+                  s.gripper_width_m > cfg.released_width_m)
+    return out.reshape(*obs.shape[:-1], CUE_SIZE)
 
 
 def with_cues(obs: np.ndarray, cfg: StackRewardConfig) -> np.ndarray:
