@@ -393,7 +393,13 @@ def test_the_cued_approach_task_appends_cues_that_follow_the_experts_stack():
 
     from sim_bridge.sacq_scenes import SceneError, agent_observation
     from sim_bridge.stacking.expert import StackExpert
-    from sim_bridge.stacking.observation import CUE_LAYOUT, CUE_SIZE, STATE_SIZE, rewards_from_observation
+    from sim_bridge.stacking.observation import (
+        CUE_LAYOUT,
+        CUE_SIZE,
+        STATE_SIZE,
+        rewards_from_observation,
+        with_cues,
+    )
 
     cued, plain = (gym.make("skillgraph/StackApproachCues-v0").unwrapped,
                    gym.make("skillgraph/StackApproach-v0").unwrapped)
@@ -417,6 +423,10 @@ def test_the_cued_approach_task_appends_cues_that_follow_the_experts_stack():
         assert np.array_equal(act(base[-1]), obs[-1])
         with pytest.raises(SceneError, match=f"takes {STATE_SIZE + CUE_SIZE} observation values"):
             agent_observation("stack", STATE_SIZE + CUE_SIZE, "skillgraph/StackApproach-v0")
+        with pytest.raises(ValueError, match=f"stacking state observations of {STATE_SIZE} floats"):
+            with_cues(obs, cued.reward_config)  # already cued: the 36 floats are not a state
+        with pytest.raises(ValueError, match=f"stacking state observations of {STATE_SIZE} floats"):
+            rewards_from_observation(obs[:, :-1], ("low_over_red",), cued.reward_config)
     finally:
         cued.close()
         plain.close()
