@@ -119,12 +119,14 @@ class Progress:
     # The skill that ended at this step, as "A:success" / "A:failure" ("" when none did):
     # what a refiner needs to close its last transition (reward, terminated vs truncated).
     ended: str = ""
+    # The active skill makes its entry move at this step (skillgraph.skills.entry), not GMR.
+    entering: bool = False
 
 
-def progress_of(stamp_ns: int, now: Any) -> Progress:
+def progress_of(stamp_ns: int, now: Any, entering: bool = False) -> Progress:
     """The progress of a judged step (a ``skillgraph.task_machine.TaskStep``) stamped ``stamp_ns``."""
     return Progress(stamp_ns, now.active, now.index, now.skill_step, "done" if now.done else "running",
-                    now.ended_label)
+                    now.ended_label, entering)
 
 
 def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
@@ -137,7 +139,7 @@ def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
 
 def _progress_values(p: Progress, task: str) -> list[tuple[str, str]]:
     return [("task", task), ("active", p.active), ("index", str(p.index)), ("step", str(p.step)),
-            ("state", p.state), ("ended", p.ended)]
+            ("state", p.state), ("ended", p.ended), ("entering", "1" if p.entering else "0")]
 
 
 def progress_to_cdr(p: Progress, task: str) -> bytes:
@@ -151,7 +153,8 @@ def progress_to_cdr(p: Progress, task: str) -> bytes:
 
 def _progress_from(stamp_ns: int, v: dict[str, str]) -> Progress:
     try:
-        return Progress(stamp_ns, v["active"], int(v["index"]), int(v["step"]), v["state"], v.get("ended", ""))
+        return Progress(stamp_ns, v["active"], int(v["index"]), int(v["step"]), v["state"], v.get("ended", ""),
+                        v.get("entering", "0") == "1")
     except (KeyError, ValueError) as exc:
         raise ConversionError(f"malformed sequencer progress: {exc}") from exc
 

@@ -4,9 +4,10 @@ For every control step t (one ``/scene/joint_states`` + ``/scene/lights`` pair s
 it feeds the scene to the core's task state machine (``skillgraph.task_machine``, the one
 the in-process evaluation drives too), which judges the active skill with its success
 detector (scene state at the skill's start vs now), moves on when it succeeded and fails
-it after ``max_steps`` control steps. The node does the ROS work: pairs the two halves
-of each step by stamp, publishes ``/sequencer/progress`` stamped t (which skill is active
-from step t on) and ``/skill/active`` on every change, and at the end the per-skill
+it after ``max_steps`` control steps. The node does the ROS work: pairs the halves of
+each step by stamp (with entry moves on, the ``/ee_pose`` of the step too), publishes
+``/sequencer/progress`` stamped t (which skill is active from step t on, and whether step t
+is its entry move) and ``/skill/active`` on every change, and at the end the per-skill
 result on ``/sequencer/result`` (JSON, latched). It prints the result and exits 0 —
 whatever the success; a non-zero exit means an internal error.
 
@@ -27,6 +28,7 @@ import time
 from dataclasses import asdict, dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -46,9 +48,10 @@ from ros_nodes.runtime.node_main import (
 )
 from ros_nodes.runtime.scene_judge import SceneJudge
 from ros_nodes.runtime.sources import SourceWatch
-from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
+from sim_bridge.tabletop.skills import ENTRY, SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
+from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.task_machine import TaskStep, format_result
 from skillgraph.wire.faults import RejectLog
 
@@ -69,6 +72,9 @@ class Params:
     wait_for_recorder: bool = param(False, "also wait until the recorder subscribes to every contract topic "
                                     "that has a publisher")
     start_timeout_s: float = param(30.0, "start anyway after this long without them (logged)")
+    entry: str = param("auto", "entry moves, as the executor's parameter: auto and always follow them on "
+                               "/ee_pose and say so in the progress (entering); never reads no pose",
+                       one_of=ENTRY_MODES)
 
 
 PARAMS = params_of(Params)
@@ -88,7 +94,7 @@ class Sequencer(Node):
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
         self.judge = SceneJudge(self.task, p.max_steps, p.stop_on_failure, self.counters, self.rejects,
-                                self._judge)
+                                self._judge, None if p.entry == "never" else ENTRY, p.entry)
         self.judge.started = False  # states are kept until every expected node listens
         self.machine = self.judge.machine
         self.pub_progress = self.create_publisher(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS),
@@ -100,7 +106,11 @@ class Sequencer(Node):
                                  qos.reader_qos(T.SCENE_JOINTS), raw=True)
         self.create_subscription(JointState, T.relative(T.SCENE_LIGHTS), self.judge.on_lights,
                                  qos.reader_qos(T.SCENE_LIGHTS), raw=True)
-        self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS), self.counters)
+        if p.entry != "never":  # the entry move is followed on the poses (scene_judge)
+            self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self.judge.on_pose,
+                                     qos.reader_qos(T.EE_POSE), raw=True)
+        self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS)
+                                   + ((T.EE_POSE,) if p.entry != "never" else ()), self.counters)
         self._started = False
         self._waiting_since = time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
@@ -129,7 +139,7 @@ class Sequencer(Node):
         self.judge.drain()
 
     # -- the task ----------------------------------------------------------------------------
-    def _judge(self, stamp: int, step: int, now: TaskStep) -> None:
+    def _judge(self, stamp: int, step: int, now: TaskStep, entering: bool) -> None:
         self.counters["steps"] += 1
         if now.ended is not None:
             r = now.ended
@@ -139,7 +149,7 @@ class Sequencer(Node):
             self.get_logger().info(f"step {step}: start {now.active} ({now.index + 1}/{len(self.task)})")
         if now.finished:  # the result goes out before the step's progress, which says "done"
             self._end()
-        self._publish(stamp, now)
+        self._publish(stamp, now, entering)
 
     def _end(self) -> None:
         result = {"task": self.task_str, "skills": [asdict(r) for r in self.machine.results],
@@ -149,8 +159,8 @@ class Sequencer(Node):
         self.pub_result.publish(convert.string_to_msg(text))
         finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
 
-    def _publish(self, stamp: int, now: TaskStep) -> None:
-        prog = skill_msgs.progress_of(stamp, now)
+    def _publish(self, stamp: int, now: TaskStep, entering: bool) -> None:
+        prog = skill_msgs.progress_of(stamp, now, entering)
         # CDR bytes: building the rclpy message cost ~0.4 ms, on the loop's critical path.
         self.pub_progress.publish(skill_msgs.progress_to_cdr(prog, self.task_str))
         if now.active != self._active_published:

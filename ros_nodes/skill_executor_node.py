@@ -9,7 +9,9 @@ timing).
 
 ``/skill/param_delta`` deltas go through the core's refinement rule
 (``skillgraph.skills.refinement``, the refiner's macro-step schedule too): bounded and
-non-cumulative, each delta applied to the skill's original parameters.
+non-cumulative, each delta applied to the skill's original parameters. A skill whose first
+pose lies outside the SSP box makes its entry move first (``skillgraph.skills.entry``, the
+in-process rollouts' rule; ``entry`` parameter); ``/skill/status`` says ``entering``.
 A malformed delta (wrong layout or labels, wrong length, NaN/inf, out of bounds, for
 another skill) or an unknown skill id is logged with the reason (at a limited rate: a
 flood costs a counter each, not a log line each), counted in ``/skill/status`` and ignored:
@@ -45,8 +47,10 @@ from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
+from sim_bridge.tabletop.skills import ENTRY
 from skillgraph.errors import SkillgraphError
 from skillgraph.executor_machine import ExecutorMachine, Output, Target
+from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.skills.refinement import MACRO_STEP
 from skillgraph.skills.skill_file import load_skills
 from skillgraph.wire.topics import BASE_FRAME
@@ -63,6 +67,8 @@ class Params:
                                   "(a safety net: any timeout makes the run depend on timing)", above=0)
     gripper_m: float = param(0.0, "gripper opening commanded while a skill runs (skills keep it closed)")
     status_every: int = param(30, "publish /skill/status every N steps (and on every change)", at_least=1)
+    entry: str = param("auto", "entry moves (skillgraph.skills.entry): auto (a skill that starts outside the SSP "
+                               "box goes there first), always, never", one_of=ENTRY_MODES)
 
 
 PARAMS = params_of(Params)
@@ -75,7 +81,8 @@ class SkillExecutor(Node):
         folder = Path(p.skills_dir or SKILLS_DIR)
         self.machine = ExecutorMachine(load_skills(folder), p.macro_step, lockstep=p.lockstep,
                                        sync_refiner=p.sync_refiner, wait_timeout_s=p.wait_timeout_s,
-                                       status_every=p.status_every, log=self.get_logger().warning)
+                                       status_every=p.status_every, log=self.get_logger().warning,
+                                       entry=ENTRY, entry_mode=p.entry)
         self.counters = self.machine.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self._gripper_cdr = cdr.float64_cdr(p.gripper_m)  # a parameter: the same bytes every time
         # Per topic, logged at shutdown (drop accounting).

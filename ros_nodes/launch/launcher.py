@@ -57,6 +57,7 @@ from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
 from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
+from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.task_machine import format_result as format_task
 from skillgraph.wire import faults
 from skillgraph.wire import topics as tn
@@ -339,9 +340,12 @@ class RunSpec:
     foxglove_port: int | None = None
     connect_timeout_s: float = 60.0
     timeout_s: float = 600.0
+    entry: str = "auto"  # entry moves (skillgraph.skills.entry): auto, always, never
 
     def __post_init__(self) -> None:
         _check_domain_id(self.domain_id)
+        if self.entry not in ENTRY_MODES:
+            raise LaunchError(f"entry must be one of {', '.join(ENTRY_MODES)}, got {self.entry!r}")
         _check_recorder_choice(self.record, self.external_recorder)
         _check_part(self.only, self.join_domain, self.domain_id)
         parse_task(self.task)
@@ -405,7 +409,7 @@ class RunSpec:
     def nodes(self, run_dir: Path) -> dict[str, dict]:
         """Every node of the run's graph and its parameters."""
         # Start-up waits name the nodes that must listen (a viewer on the domain fills counts).
-        pose_readers = (["skill_executor"] + ["skill_refiner"] * self.refined
+        pose_readers = (["skill_executor"] + ["sequencer"] * (self.entry != "never") + ["skill_refiner"] * self.refined
                         + ["recorder"] * self.recorder_reads(tn.EE_POSE))
         progress_readers = (["skill_executor"] * self.lockstep + ["skill_refiner"] * self.refined
                             + ["recorder"] * self.recorder_reads(tn.SEQUENCER_PROGRESS))
@@ -417,8 +421,8 @@ class RunSpec:
                            "wait_for_nodes": _str_list(pose_readers),
                            "wait_for_subscribers": len(pose_readers), "wait_for_recorder": self.recorded},
             "skill_executor": {"skills_dir": str(self.skills_dir), "lockstep": self.lockstep,
-                               "sync_refiner": self.lockstep and self.refined},
-            "sequencer": {"task": self.task, "result_path": str(run_dir / "result.json"),
+                               "sync_refiner": self.lockstep and self.refined, "entry": self.entry},
+            "sequencer": {"task": self.task, "result_path": str(run_dir / "result.json"), "entry": self.entry,
                           "expected_nodes": _str_list(progress_readers),
                           "expected_subscribers": len(progress_readers), "wait_for_recorder": self.recorded},
         }
@@ -461,7 +465,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
              log=print, only: list[str] | None = None, join_domain: int | None = None,
-             static_every: int | None = None, foxglove_port: int | None = None) -> RunResult:
+             static_every: int | None = None, foxglove_port: int | None = None, entry: str = "auto") -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
     ``foxglove_port``: also run the Foxglove live view (``ros_nodes.foxglove_node``) on
@@ -481,7 +485,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
                    images=images, static_every=static_every, sim_time=sim_time, record=record,
                    recorder=recorder or {}, external_recorder=external_recorder, out=out, domain_id=domain_id,
                    only=only, join_domain=join_domain, foxglove_port=foxglove_port,
-                   connect_timeout_s=connect_timeout_s, timeout_s=timeout_s)
+                   connect_timeout_s=connect_timeout_s, timeout_s=timeout_s, entry=entry)
     return run_spec(spec, log)
 
 
@@ -858,6 +862,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "of the run: skillgraph-bag video BAG")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
+    r.add_argument("--entry", default="auto", choices=ENTRY_MODES,
+                   help="tabletop: entry moves -- a skill that starts outside the SSP box transits there first "
+                        "(auto, the default), always, or never (the skills as fitted)")
     r.add_argument("--skills-dir", default=str(SKILLS_DIR),
                    help="skill files (default: the shipped ones, policies/skills)")
     r.add_argument("--out", type=Path, default=Path("recordings/runs"), help="run folders go here")
@@ -937,7 +944,7 @@ def main(argv: list[str] | None = None) -> int:
                            images=not args.no_images, sim_time=args.use_sim_time,
                            recorder=_recorder_options(args), external_recorder=args.wait_for_recorder,
                            only=args.nodes, join_domain=args.join_domain, static_every=args.camera_every or None,
-                           foxglove_port=args.foxglove)
+                           foxglove_port=args.foxglove, entry=args.entry)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

@@ -5,6 +5,9 @@ each on arrival (a short, NaN or far-future state is counted and never kept, so 
 displace the good one for its step), pairs them by stamp and feeds the core's task machine
 (:class:`skillgraph.task_machine.TaskMachine`, with the skills' success detectors) one scene
 per step, in order; the sequencer publishes what it judges as ``/sequencer/progress``.
+With an entry spec it also takes ``/ee_pose`` for each step and follows the active skill's
+entry move (``skillgraph.skills.entry``: a function of the poses alone, the one the executor
+commands), so the progress says which steps are the entry move's.
 
 (Tried and measured: a lockstep executor running this same judge on the same stream, so
 that no step waits for the sequencer's hop. It made the step slower, 6.1 ms against 4.4 --
@@ -25,6 +28,7 @@ from sim_bridge.tabletop.layout import SCENE_JOINTS as SCENE_JOINT_NAMES
 from sim_bridge.tabletop.scene_state import scene_from_arrays
 from sim_bridge.tabletop.skills import is_success
 from skillgraph.errors import SkillgraphError
+from skillgraph.skills.entry import EntrySpec, SkillMotion
 from skillgraph.task_machine import TaskMachine, TaskStep
 from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
 
@@ -37,12 +41,13 @@ class SceneJudge:
     """Scene messages in, one judged :class:`TaskStep` per control step out (``on_step``).
 
     ``counters`` gets ``malformed_inputs`` and ``future_stamps``; rejects are logged through
-    ``rejects``. ``on_step(stamp_ns, step, task_step)`` runs for every judged step, in order.
+    ``rejects``. ``on_step(stamp_ns, step, task_step, entering)`` runs for every judged step, in order.
     While ``started`` is False states are kept, not judged (the sequencer's start-up wait).
     """
 
     def __init__(self, task: Sequence[str], max_steps: int, stop_on_failure: bool, counters: dict[str, int],
-                 rejects: RejectLog, on_step: Callable[[int, int, TaskStep], None]) -> None:
+                 rejects: RejectLog, on_step: Callable[[int, int, TaskStep, bool], None],
+                 entry: EntrySpec | None = None, entry_mode: str = "auto") -> None:
         self.machine = TaskMachine(task, is_success, max_steps, stop_on_failure)
         self.counters = counters
         counters.setdefault("malformed_inputs", 0)
@@ -53,6 +58,9 @@ class SceneJudge:
         self.last_step = -1
         self._joints: dict[int, tuple[list[str], np.ndarray]] = {}
         self._lights: dict[int, dict[str, bool]] = {}
+        self.entry, self.entry_mode = entry, entry_mode
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # only kept with an entry spec
+        self._motion: SkillMotion | None = None
 
     def on_joints(self, data: bytes) -> None:
         try:
@@ -76,6 +84,17 @@ class SceneJudge:
             return
         self._keep(self._lights, stamp, lights)
 
+    def on_pose(self, data: bytes) -> None:
+        if self.entry is None:
+            return
+        try:
+            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
+            cdr.check_pose(pos, quat)
+        except SkillgraphError as exc:
+            self._malformed("/ee_pose", exc)
+            return
+        self._keep(self._poses, stamp, (pos, quat))
+
     def _malformed(self, topic: str, exc: Exception) -> None:
         self.rejects.count(self.counters, "malformed_inputs", f"malformed {topic}", f"malformed {topic} ignored: {exc}")
 
@@ -92,9 +111,13 @@ class SceneJudge:
         """Judge every step whose joints and lights have both arrived, in order."""
         if not self.started:
             return
-        for stamp in sorted(set(self._joints) & set(self._lights)):
+        ready = set(self._joints) & set(self._lights)
+        if self.entry is not None:
+            ready &= set(self._poses)
+        for stamp in sorted(ready):
             names, pos = self._joints.pop(stamp)
             lights = self._lights.pop(stamp)
+            pose = self._poses.pop(stamp, None)
             step = round(stamp * 1e-9 / CONTROL_DT_S)
             if step <= self.last_step:
                 continue  # a republished state already judged
@@ -110,4 +133,14 @@ class SceneJudge:
                 del self._joints[old]
             for old in [s for s in self._lights if s < stamp]:
                 del self._lights[old]
-            self.on_step(stamp, step, now)
+            for old in [s for s in self._poses if s < stamp]:
+                del self._poses[old]
+            self.on_step(stamp, step, now, self._entering(now, pose))
+
+    def _entering(self, now: TaskStep, pose: tuple[np.ndarray, np.ndarray] | None) -> bool:
+        """Whether the executor, fed this step's pose, commands the entry move (module docstring)."""
+        if pose is None or not now.active or now.done:
+            return False
+        if self._motion is None or now.started:  # a skill's first step decides, from its pose
+            self._motion = SkillMotion(pose[0], pose[1], self.entry, self.entry_mode)
+        return self._motion.follow(pose[0])

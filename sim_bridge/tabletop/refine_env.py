@@ -14,8 +14,10 @@ Observation (Dict): ``ee_pose`` (7: position, quaternion xyzw), ``gripper_image`
 (64x64x3 uint8, rendered only here, at decision points), ``skill`` (one-hot over the 7
 skills) and ``skill_params`` (the skill's initial GMM parameters, flattened and padded:
 what the official code conditions on). Reward ``success_reward`` (10) on success.
-``terminated`` on success, ``truncated`` at ``max_skill_steps`` control steps (128) —
-kept apart, so a learner bootstraps through truncation.
+``terminated`` on success, ``truncated`` at ``max_skill_steps`` control steps (160) —
+kept apart, so a learner bootstraps through truncation. A skill that starts outside its
+basin makes its entry move first (``entry``, ``skillgraph.skills.entry``), within those steps,
+as on the graph; the decisions go on every ``macro_step`` steps through it.
 
 Chained starts (``chain_prob`` > 0, not in the paper): in that fraction of episodes the
 start is where a task would put it — the SSP start of a random *other* skill, that skill
@@ -49,12 +51,13 @@ from sim_bridge.robot.cameras import GRIPPER_CAMERA
 from sim_bridge.tabletop.gym_env import choose_episode
 from sim_bridge.tabletop.scene_state import SceneState
 from sim_bridge.tabletop.skill_rollout import GRIPPER_CLOSED_M, SKILL_STEP_LIMIT, reset_for
-from sim_bridge.tabletop.skills import SSP_REGION, StartRegion, is_success
+from sim_bridge.tabletop.skills import ENTRY, SSP_REGION, StartRegion, is_success
 from sim_bridge.tabletop.transitions import raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id, parse_task
+from skillgraph.skills.entry import SkillMotion, check_entry_mode
 from skillgraph.skills.refinement import N_FIELDS
 from skillgraph.skills.skill import Skill
 from skillgraph.task_machine import TaskMachine
@@ -70,7 +73,8 @@ class RefineEnv(gym.Env):
     def __init__(self, skills: Mapping[str, Skill], skill: str | None = None, macro_step: int = MACRO_STEP,
                  max_skill_steps: int = SKILL_STEP_LIMIT, success_reward: float = SUCCESS_REWARD,
                  region: StartRegion = SSP_REGION, render_mode: str | None = None,
-                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0, task: str | None = None) -> None:
+                 field_mask: np.ndarray | None = None, chain_prob: float = 0.0, task: str | None = None,
+                 entry: str = "auto") -> None:
         super().__init__()
         if not 0.0 <= chain_prob <= 1.0:
             raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
@@ -98,6 +102,7 @@ class RefineEnv(gym.Env):
         self.region = region
         self.render_mode = render_mode
         self.chain_prob = float(chain_prob)
+        self.entry = check_entry_mode(entry)
         self.world = TabletopWorld()
         n_act = sizes.pop()
         self._cond = conditioning_vectors(self.skills)
@@ -112,6 +117,7 @@ class RefineEnv(gym.Env):
         self.skill: str | None = None
         self._start_scene: SceneState | None = None
         self._task: TaskMachine | None = None  # the episode: a one-skill task
+        self._motion: SkillMotion | None = None  # the active skill's entry move, then GMR
         self._steps = 0
 
     @property
@@ -145,6 +151,7 @@ class RefineEnv(gym.Env):
                 self._start_scene = reset_for(self.world, [self.skill], episode_seed, self.region)
         self._task = TaskMachine(self.task or [self.skill], is_success, self.max_skill_steps)
         self._task.feed(0, self._start_scene)
+        self._motion = SkillMotion(*self.world.ee_pose(), ENTRY, self.entry)
         self._steps = 0
         return self._obs(), {"skill": self.skill, "episode_seed": episode_seed, "steps": 0,
                              "prev_skill": prev or "", "prefix_steps": prefix_steps}
@@ -177,8 +184,9 @@ class RefineEnv(gym.Env):
         # Non-cumulative: from the original parameters every time.
         refined = self.refiner.apply(self.skill, self.refiner.delta_from_action(self.skill, a))
         ended = None  # the skill's end, if it comes within this macro-step
+        assert self._motion is not None  # made at reset and at each handover
         for _ in range(self.macro_step):
-            target_pos, target_quat = refined.step(self.world.ee_pose()[0])
+            target_pos, target_quat = self._motion.step(self.world.ee_pose()[0], refined)
             self.world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
             self._steps += 1
             ended = self._task.feed(self._steps, self.world.scene_state()).ended
@@ -189,8 +197,9 @@ class RefineEnv(gym.Env):
         terminated = self._task.done and not truncated  # the last skill succeeded
         info: dict[str, Any] = {"skill": self.skill, "success": terminated, "steps": self._steps,
                                 "completed": self._task.completed}
-        if not self._task.done:
-            self.skill = self._task.active  # a task hands over to its next skill
+        if not self._task.done and self._task.active != self.skill:
+            self.skill = self._task.active  # a task hands over to its next skill, which may enter first
+            self._motion = SkillMotion(*self.world.ee_pose(), ENTRY, self.entry)
         return self._obs(), reward, terminated, truncated, info
 
     def render(self):

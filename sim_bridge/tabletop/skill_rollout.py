@@ -13,12 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT, SSP_REGION, StartRegion, is_success, sample_precondition
+from sim_bridge.tabletop.skills import ENTRY, SKILL_STEP_LIMIT, SSP_REGION, StartRegion, is_success, sample_precondition
 from sim_bridge.tabletop.world import SceneState, TabletopWorld
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.sacngmm.policies import RefinerObservation, RefinerPolicy
 from skillgraph.seeding import make_rng
 from skillgraph.skill_ids import canonical_skill_id, completed_in_order, parse_task
+from skillgraph.skills.entry import SkillMotion, check_entry_mode
 from skillgraph.skills.skill import Skill
 from skillgraph.task_machine import TaskMachine
 
@@ -71,6 +72,7 @@ class SkillRun:
     start_scene: SceneState
     final_scene: SceneState
     ee_path: np.ndarray | None = None  # (steps + 1, 3) when recorded
+    entry_steps: int = 0  # of ``steps``, those of the entry move (0: started in the basin)
 
 
 @dataclass
@@ -86,18 +88,22 @@ class TaskRun:
 
 
 def _drive(world: TabletopWorld, machine: TaskMachine, skills: Mapping[str, Skill],
-           hook: StepHook | None = None, record_path: bool = False) -> list[SkillRun]:
+           hook: StepHook | None = None, record_path: bool = False, entry: str = "auto") -> list[SkillRun]:
     """Step the world from its current state and feed ``machine`` each step until it is done:
-    one ``SkillRun`` per skill that ended. The sequencer node drives the same machine."""
+    one ``SkillRun`` per skill that ended. The sequencer node drives the same machine; each
+    skill makes its entry move first when ``entry`` (``skillgraph.skills.entry``) asks for one,
+    as the executor node does."""
+    check_entry_mode(entry)
     runs: list[SkillRun] = []
     now = machine.feed(0, world.scene_state())
     path = [world.ee_pose()[0]] if record_path else None
+    motion = SkillMotion(*world.ee_pose(), ENTRY, entry)
     step = 0
     while not now.done:
         sid = now.active
         start = machine.start_scene
         active = hook(sid, now.skill_step, skills[sid]) if hook else skills[sid]
-        target_pos, target_quat = active.step(world.ee_pose()[0])
+        target_pos, target_quat = motion.step(world.ee_pose()[0], active)
         world.step(target_pos, target_quat, GRIPPER_CLOSED_M)
         step += 1
         scene = world.scene_state()
@@ -106,16 +112,18 @@ def _drive(world: TabletopWorld, machine: TaskMachine, skills: Mapping[str, Skil
         now = machine.feed(step, scene)
         if now.ended is not None:
             r = now.ended
-            runs.append(SkillRun(r.skill, r.success, r.steps, start, scene, np.array(path) if path else None))
+            runs.append(SkillRun(r.skill, r.success, r.steps, start, scene, np.array(path) if path else None,
+                                 motion.entry_steps))
             path = [world.ee_pose()[0]] if record_path else None
+            motion = SkillMotion(*world.ee_pose(), ENTRY, entry)  # the next skill starts here
     return runs
 
 
 def run_skill(world: TabletopWorld, skill: Skill, max_steps: int = SKILL_STEP_LIMIT,
-              hook: StepHook | None = None, record_path: bool = False) -> SkillRun:
+              hook: StepHook | None = None, record_path: bool = False, entry: str = "auto") -> SkillRun:
     """Run ``skill`` from the world's current state until its detector fires or ``max_steps``."""
     sid = skill.skill_id
-    (run,) = _drive(world, TaskMachine([sid], is_success, max_steps), {sid: skill}, hook, record_path)
+    (run,) = _drive(world, TaskMachine([sid], is_success, max_steps), {sid: skill}, hook, record_path, entry)
     return run
 
 
@@ -131,7 +139,7 @@ def reset_for(world: TabletopWorld, skills: list[str], seed: int,
 
 def run_task(world: TabletopWorld, task: str, skills: Mapping[str, Skill], seed: int,
              max_steps: int = SKILL_STEP_LIMIT, stop_on_failure: bool = True,
-             region: StartRegion = SSP_REGION, hook: StepHook | None = None) -> TaskRun:
+             region: StartRegion = SSP_REGION, hook: StepHook | None = None, entry: str = "auto") -> TaskRun:
     """Run a task string (e.g. ``"ABCD"``): one seeded start, skills back to back."""
     ids = parse_task(task)
     missing = [s for s in ids if s not in skills]
@@ -139,15 +147,16 @@ def run_task(world: TabletopWorld, task: str, skills: Mapping[str, Skill], seed:
         raise KeyError(f"task {task}: no skill loaded for {missing}")
     reset_for(world, ids, seed, region)
     machine = TaskMachine(ids, is_success, max_steps, stop_on_failure)
-    return TaskRun(task, seed, _drive(world, machine, skills, hook))
+    return TaskRun(task, seed, _drive(world, machine, skills, hook, entry=entry))
 
 
 def skill_success_rate(world: TabletopWorld, skill: Skill, seeds, max_steps: int = SKILL_STEP_LIMIT,
-                       region: StartRegion = SSP_REGION, hook: StepHook | None = None) -> list[SkillRun]:
+                       region: StartRegion = SSP_REGION, hook: StepHook | None = None,
+                       entry: str = "auto") -> list[SkillRun]:
     """Run one skill from each seeded SSP start (scene in its precondition)."""
     sid = canonical_skill_id(skill.skill_id)
     runs = []
     for seed in seeds:
         reset_for(world, [sid], seed, region)
-        runs.append(run_skill(world, skill, max_steps, hook))
+        runs.append(run_skill(world, skill, max_steps, hook, entry=entry))
     return runs

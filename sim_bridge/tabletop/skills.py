@@ -18,8 +18,12 @@ from sim_bridge.tabletop.layout import LAYOUT
 from sim_bridge.tabletop.scene_state import SceneState, scene_limits, with_lights
 from skillgraph.errors import SceneStateError
 from skillgraph.skill_ids import canonical_skill_id
+from skillgraph.skills.entry import EntrySpec
 
-SKILL_STEP_LIMIT = 128  # control steps a skill may take (official sac_n_gmm default), 4.3 s at 30 Hz
+# Control steps a skill may take, its entry move included, 5.3 s at 30 Hz; the same for every
+# policy and the expert. The official sac_n_gmm's 128 leaves no room for a transit: the expert
+# needs 140-160 steps for four transitions, an entry move 48-54 (docs/tabletop.md, "Entry moves").
+SKILL_STEP_LIMIT = 160
 DRAWER_OPEN_M = 0.12  # A: opened by at least this much
 DRAWER_CLOSED_M = 0.02  # A': closed means opening below this
 SLIDER_MOVE_M = 0.15  # C / C': moved by at least this much
@@ -134,6 +138,11 @@ class StartRegion:
 
 
 SSP_REGION = StartRegion()
+# Skills are entered from the SSP box, where all their demonstrations from SSP starts begin;
+# the transit is the scripted expert's (experts.TRANSIT_Z_M, TRANSIT_SPEED_M, TURN_SPEED_RAD,
+# TRANSIT_TOLERANCE_M; a test holds them equal).
+ENTRY = EntrySpec(position=SSP_REGION.center_m, transit_z_m=0.30, speed_m=0.02, turn_rad=0.06, tolerance_m=0.02,
+                  basin_half_extent_m=SSP_REGION.half_extent_m)
 
 
 def perturb_quat(quat_xyzw: np.ndarray, rotvec_rad: np.ndarray) -> np.ndarray:

@@ -63,6 +63,7 @@ class TransitionTrial:
     prefix_steps: int
     policy_success: bool | None = None
     policy_steps: int | None = None
+    policy_entry_steps: int | None = None  # of policy_steps, the entry move's (0: none made)
     expert_success: bool | None = None  # within the policy's step budget (max_steps)
     expert_steps: int | None = None
     expert_success_extended: bool | None = None  # within expert_max_steps
@@ -83,9 +84,10 @@ def _start_vector(world: TabletopWorld) -> np.ndarray:
 def run_transition_trial(world: TabletopWorld, skills: Mapping[str, Skill], prev: str, skill: str, seed: int,
                          hook: StepHook | None = None, max_steps: int = SKILL_STEP_LIMIT,
                          region: StartRegion = SSP_REGION, expert_max_steps: int = MAX_EXPERT_STEPS,
-                         prefix: PrefixRunner | None = None) -> TransitionTrial:
+                         prefix: PrefixRunner | None = None, entry: str = "auto") -> TransitionTrial:
     """One transition trial (module docstring). ``hook`` refines Y (None: the raw GMM);
-    ``prefix`` replaces the raw-GMM prefix runner (tests force infeasible starts with it)."""
+    ``prefix`` replaces the raw-GMM prefix runner (tests force infeasible starts with it);
+    ``entry`` is Y's entry-move mode (``skillgraph.skills.entry``; the expert transits its own way)."""
     prefix = prefix or raw_prefix(skills)
     start = transition_start(world, prev, skill, seed, prefix, region, max_steps)
     base: dict[str, Any] = dict(prev=start.prev, skill=start.skill, seed=start.seed, feasible=start.feasible,
@@ -93,12 +95,13 @@ def run_transition_trial(world: TabletopWorld, skills: Mapping[str, Skill], prev
     if not start.feasible:
         return TransitionTrial(**base)
     policy_start = _start_vector(world)
-    policy = run_skill(world, skills[start.skill], max_steps, hook)
+    policy = run_skill(world, skills[start.skill], max_steps, hook, entry=entry)
 
     again = transition_start(world, prev, skill, seed, prefix, region, max_steps)
     diff = float(np.max(np.abs(_start_vector(world) - policy_start)))
     expert = run_expert(world, start.skill, seed, max(expert_max_steps, max_steps))
     return TransitionTrial(**base, policy_success=policy.success, policy_steps=policy.steps,
+                           policy_entry_steps=policy.entry_steps,
                            expert_success=bool(expert.success and expert.steps <= max_steps),
                            expert_steps=expert.steps, expert_success_extended=expert.success,
                            same_start=bool(again.feasible and diff <= SAME_START_TOL), start_diff=diff)

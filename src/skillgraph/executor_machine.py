@@ -41,6 +41,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.skills.entry import EntrySpec, SkillMotion, check_entry_mode
 from skillgraph.skills.refinement import MACRO_STEP, CheckedDelta, RefinementSpace, check_macro_step, is_decision
 from skillgraph.skills.skill import Skill
 from skillgraph.wire.faults import RejectLog
@@ -113,8 +114,13 @@ class ExecutorMachine:
 
     def __init__(self, skills: Mapping[str, Skill], macro_step: int = MACRO_STEP, *, lockstep: bool = True,
                  sync_refiner: bool = False, wait_timeout_s: float = 10.0, status_every: int = 30,
-                 log: Callable[[str], object] = print, clock: Callable[[], float] = time.monotonic) -> None:
+                 log: Callable[[str], object] = print, clock: Callable[[], float] = time.monotonic,
+                 entry: EntrySpec | None = None, entry_mode: str = "auto") -> None:
         self.skills = dict(skills)
+        # Each skill makes its entry move first when its start needs one (skillgraph.skills.entry):
+        # built from the pose of the skill's first step, as the in-process rollouts do.
+        self.entry, self.entry_mode = entry, check_entry_mode(entry_mode)
+        self.motion: SkillMotion | None = None
         self.macro_step = check_macro_step(macro_step, "executor machine")
         # One refinement space per skill, built once: the validation and the apply rule.
         self.spaces = {sid: RefinementSpace(skill) for sid, skill in self.skills.items()}
@@ -125,7 +131,8 @@ class ExecutorMachine:
         self.step_in_skill = 0
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
-                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0, "duplicate_progress": 0}
+                         "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0, "duplicate_progress": 0,
+                         "entry_steps": 0}
         self.last_reject = ""
         self._log = log
         self._clock = clock
@@ -261,7 +268,13 @@ class ExecutorMachine:
     def _compute(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
         spec_stamp, spec_skill, spec_target = self._speculated
         if self.current is not None:
-            if spec_stamp == stamp and spec_skill is self.current and spec_target is not None:
+            if self.motion is None:  # the skill's first step: is its start in the basin?
+                self.motion = SkillMotion(pos, quat, self.entry, self.entry_mode)
+            if self.motion.entering:  # the speculation is GMR's target, not the entry move's
+                before = self.motion.entry_steps
+                target_pos, target_quat = self.motion.step(pos, self.current)
+                self.counters["entry_steps"] += self.motion.entry_steps - before
+            elif spec_stamp == stamp and spec_skill is self.current and spec_target is not None:
                 target_pos, target_quat = spec_target
                 self.counters["speculated_targets"] += 1
             else:
@@ -288,6 +301,7 @@ class ExecutorMachine:
             return
         self.active = skill_id
         self.current = self.skills[skill_id] if skill_id else None  # a new skill starts unrefined
+        self.motion = None  # decided at the new skill's first step, from its pose
         self.step_in_skill = 0
         self._status("running" if skill_id else "idle")
 
@@ -318,8 +332,9 @@ class ExecutorMachine:
             self._status("running" if self.active else "idle", warn=True)
 
     def _status(self, state: str, warn: bool = False) -> None:
-        values = {"skill": self.active, "state": state, "step": self.step_in_skill, **self.counters,
-                  "last_reject_reason": self.last_reject}
+        entering = self.motion is not None and self.motion.entering
+        values = {"skill": self.active, "state": state, "step": self.step_in_skill, "entering": entering,
+                  **self.counters, "last_reject_reason": self.last_reject}
         self._out.append(Status(warn, f"{state} {self.active}".strip(), values))
 
     def _flush(self) -> list[Output]:

@@ -14,13 +14,16 @@ standard deviation of the per-seed means are reported. Results: ``results.json``
     skillgraph-eval --policy sac-n-gmm --agents policies/sac_n_gmm/agent
     skillgraph-eval --policy sac-n-gmm --agents A0 A1 --no-quaternion --out recordings/eval/ablation
     skillgraph-eval --compare recordings/eval/n-gmm recordings/eval/sac-n-gmm --out recordings/eval/compare
-    skillgraph-eval --transitions --policy n-gmm --transition-trials 20 --seeds 0
+    skillgraph-eval --transitions --policy n-gmm --transition-trials 20 --entry never
     skillgraph-eval --transitions --pairs "A>D" "C>B" --policy sac-n-gmm --agents policies/sac_n_gmm/agent
 
 Policies: ``n-gmm`` runs the raw GMM skills (no refinement): the baseline. ``sac-n-gmm``
 runs them refined every 16 control steps by a trained agent (``--agents``: one folder per
-training seed; seed set i uses agent i, so ``--seeds 0 1`` with two agents is the paper's
-"50 trials x 2 training seeds"); ``n-sac-gmm`` the same with one agent per skill.
+training seed; seed set i uses agent i mod the number of agents, so the default ``--seeds 100
+101`` with two agents is the paper's "50 trials x 2 training seeds"); ``n-sac-gmm`` the same with
+one agent per skill. Seed sets 0-8 are tuning sets, 50 the validation set, 100 and 101 (the
+default) the reporting sets. Every skill that starts outside the SSP box makes its entry move
+first (``--entry``, ``skillgraph.skills.entry``), inside its ``--max-steps``.
 
 Transitions (``--transitions``, instead of the per-skill and per-task evaluation): for each
 ordered pair (X, Y) of two skills (default all 42; ``--pairs "A>D" ...``), Y's success rate
@@ -50,7 +53,7 @@ from tqdm import tqdm
 from policies import SKILLS_DIR
 from sim_bridge.tabletop.expert_rollout import MAX_EXPERT_STEPS
 from sim_bridge.tabletop.skill_rollout import SKILL_STEP_LIMIT, RefinerHook, run_task, skill_success_rate
-from sim_bridge.tabletop.skills import SSP_REGION
+from sim_bridge.tabletop.skills import ENTRY, SSP_REGION
 from sim_bridge.tabletop.transition_trials import (
     SAME_START_TOL,
     pair_key,
@@ -66,6 +69,7 @@ from skillgraph.sacngmm.policies import load_policy
 from skillgraph.scale.engines import check_engine, job_pool
 from skillgraph.seeding import versions
 from skillgraph.skill_ids import EVAL_TASKS, SKILLS, parse_task
+from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.skills.refinement import rotation_free_mask
 from skillgraph.skills.skill_file import load_skills  # noqa: F401 - also imported from here by callers
 from skillgraph_cli.engine_args import add_engine_arguments
@@ -73,6 +77,11 @@ from skillgraph_cli.engine_args import add_engine_arguments
 log = logging.getLogger("skillgraph.eval")
 
 POLICIES = ("n-gmm", "sac-n-gmm", "n-sac-gmm")
+# Seed sets, named once (docs/tabletop.md, "Seeds"): a set s means task seeds 20000 + 1000 s,
+# transition seeds 30000 + 1000 s and, for its first set, per-skill seeds 10000 + 1000 s.
+TUNING_SEED_SETS = tuple(range(9))  # 0-8: looked at while choosing skills, recipes and entry moves
+VALIDATION_SEED_SET = 45  # checkpoint choice and early stopping; never reported (clear of EXAMPLE_SEED_BASE)
+REPORTING_SEED_SETS = (100, 101)  # the default: never used to fit, train, tune or choose
 SKILL_SEED_BASE = 10_000  # held out: demos use 0-7, tests 1000-1019
 TASK_SEED_BASE = 20_000
 EXAMPLE_SEED_BASE = 70_000  # --record-examples: graph runs, apart from every evaluation seed
@@ -84,7 +93,7 @@ EXPERT_RATE_FLOOR = 0.95
 _worker: dict = {}
 
 
-def _init_worker(skills_dir: str, max_steps: int, agents: list[str], no_quaternion: bool) -> None:
+def _init_worker(skills_dir: str, max_steps: int, agents: list[str], no_quaternion: bool, entry: str) -> None:
     # force: a forked worker inherits main()'s WARNING handler, and every clamped pose target
     # of a skill pushing the table would be printed through the progress bar.
     logging.basicConfig(level=logging.ERROR, force=True)
@@ -93,7 +102,7 @@ def _init_worker(skills_dir: str, max_steps: int, agents: list[str], no_quaterni
     torch.set_num_threads(1)  # one evaluation process per core
     world = TabletopWorld()
     skills = load_skills(Path(skills_dir))
-    _worker.update(world=world, skills=skills, max_steps=max_steps,
+    _worker.update(world=world, skills=skills, max_steps=max_steps, entry=entry,
                    hooks=[_hook(world, skills, a, no_quaternion) for a in agents])
 
 
@@ -111,7 +120,7 @@ def _hook_for(index: int) -> RefinerHook | None:
 
 def _skill_job(skill_id: str, seeds: list[int], agent: int) -> tuple[str, list[dict]]:
     runs = skill_success_rate(_worker["world"], _worker["skills"][skill_id], seeds, _worker["max_steps"],
-                              hook=_hook_for(agent))
+                              hook=_hook_for(agent), entry=_worker["entry"])
     return skill_id, [{"seed": s, "agent": agent, "success": r.success, "steps": r.steps}
                       for s, r in zip(seeds, runs, strict=True)]
 
@@ -121,9 +130,10 @@ def _task_job(task: str, seed_set: int, seeds: list[int]) -> tuple[str, int, lis
     for seed in seeds:
         # Seed set i runs with the agent of training seed i (the paper's "x 2 seeds").
         run = run_task(_worker["world"], task, _worker["skills"], seed, _worker["max_steps"],
-                       hook=_hook_for(seed_set))
+                       hook=_hook_for(seed_set), entry=_worker["entry"])
         out.append({"seed": seed, "completed": run.completed,
-                    "skills": [[r.skill, r.success, r.steps] for r in run.runs]})
+                    "skills": [[r.skill, r.success, r.steps] for r in run.runs],
+                    "entry_steps": [r.entry_steps for r in run.runs]})
     return task, seed_set, out
 
 
@@ -132,7 +142,8 @@ def _transition_job(prev: str, skill: str, seed_set: int, seeds: list[int]) -> l
     for seed in seeds:
         # Seed set i runs with the agent of training seed i, as the tasks do.
         trial = run_transition_trial(_worker["world"], _worker["skills"], prev, skill, seed,
-                                     hook=_hook_for(seed_set), max_steps=_worker["max_steps"])
+                                     hook=_hook_for(seed_set), max_steps=_worker["max_steps"],
+                                     entry=_worker["entry"])
         out.append({"seed_set": seed_set, **trial.to_dict()})
     return out
 
@@ -144,7 +155,8 @@ def _chunks(seq: list[int], n: int) -> list[list[int]]:
 
 def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int, seed_sets: list[int],
              tasks: list[str], workers: int, max_steps: int = SKILL_STEP_LIMIT, agents: list[str] | None = None,
-             no_quaternion: bool = False, engine: str = "local", ray_address: str | None = None) -> dict:
+             no_quaternion: bool = False, engine: str = "local", ray_address: str | None = None,
+             entry: str = "auto") -> dict:
     skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
     agents = list(agents or [])
     if (policy == "n-gmm") != (not agents):
@@ -154,7 +166,7 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
     # ("skill", skill id, seeds, agent) and ("task", task, seed set, seeds)
     jobs: list[tuple[str, str, list[int], int] | tuple[str, str, int, list[int]]] = []
     for s in SKILLS:
-        seeds = list(range(SKILL_SEED_BASE, SKILL_SEED_BASE + skill_trials))
+        seeds = skill_seeds(seed_sets[0], skill_trials)
         for agent in range(max(1, len(agents))):
             jobs += [("skill", s.skill_id, chunk, agent) for chunk in _chunks(seeds, 4)]
     for task in tasks:
@@ -163,7 +175,7 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
             jobs += [("task", task, ss, chunk) for chunk in _chunks(list(range(base, base + task_trials)), 2)]
     per_skill_runs: dict[str, list[dict]] = {s.skill_id: [] for s in SKILLS}
     per_task_runs: dict[str, dict[int, list[dict]]] = {t: {ss: [] for ss in seed_sets} for t in tasks}
-    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion),
+    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion, entry),
                   ray_address) as pool:
         futures = [pool.submit(_skill_job, *j[1:]) if j[0] == "skill" else pool.submit(_task_job, *j[1:])
                    for j in jobs]
@@ -196,6 +208,11 @@ def evaluate(skills_dir: Path, policy: str, skill_trials: int, task_trials: int,
                                                         for t, d in per_task_runs.items()}}}
 
 
+def skill_seeds(seed_set: int, trials: int) -> list[int]:
+    base = SKILL_SEED_BASE + seed_set * TASK_SEED_STRIDE
+    return list(range(base, base + trials))
+
+
 def transition_seeds(seed_set: int, trials: int) -> list[int]:
     base = TRANSITION_SEED_BASE + seed_set * TASK_SEED_STRIDE
     return list(range(base, base + trials))
@@ -204,7 +221,7 @@ def transition_seeds(seed_set: int, trials: int) -> list[int]:
 def evaluate_transitions(skills_dir: Path, policy: str, trials: int, seed_sets: list[int],
                          pairs: list[tuple[str, str]], workers: int, max_steps: int = SKILL_STEP_LIMIT,
                          agents: list[str] | None = None, no_quaternion: bool = False, engine: str = "local",
-                         ray_address: str | None = None) -> dict:
+                         ray_address: str | None = None, entry: str = "auto") -> dict:
     """The transition matrix (module docstring): per pair, ``trials`` starts per seed set."""
     skills = load_skills(skills_dir)  # fail fast, in this process, with the file's name
     agents = list(agents or [])
@@ -215,7 +232,7 @@ def evaluate_transitions(skills_dir: Path, policy: str, trials: int, seed_sets: 
     jobs = [(x, y, ss, chunk) for x, y in pairs for ss in seed_sets
             for chunk in _chunks(transition_seeds(ss, trials), 2)]
     raw: list[dict] = []
-    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion),
+    with job_pool(engine, workers, _init_worker, (str(skills_dir), max_steps, agents, no_quaternion, entry),
                   ray_address) as pool:
         futures = [pool.submit(_transition_job, *j) for j in jobs]
         for fut in tqdm(futures, desc=f"transitions {policy}", unit="job", file=sys.stderr, dynamic_ncols=True):
@@ -271,7 +288,7 @@ def _transitions_main(args, argv, label: str, out: Path) -> int:
         t0 = time.perf_counter()
         measured = evaluate_transitions(args.skills_dir, args.policy, args.transition_trials, args.seeds, pairs,
                                         args.workers, args.max_steps, args.agents, args.no_quaternion,
-                                        args.engine, args.ray_address)
+                                        args.engine, args.ray_address, args.entry)
     except SkillgraphError as exc:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2
@@ -284,7 +301,8 @@ def _transitions_main(args, argv, label: str, out: Path) -> int:
                    "pairs": [pair_key(x, y) for x, y in pairs], "prefix": "raw GMM skill (no refinement)",
                    "max_steps_per_skill": args.max_steps, "expert_max_steps": max(MAX_EXPERT_STEPS, args.max_steps),
                    "transition_seed_base": TRANSITION_SEED_BASE, "task_seed_stride": TASK_SEED_STRIDE,
-                   "no_quaternion": args.no_quaternion, "ssp_region": asdict(SSP_REGION)},
+                   "no_quaternion": args.no_quaternion, "ssp_region": asdict(SSP_REGION),
+                   "entry": args.entry, "entry_spec": asdict(ENTRY)},
         **_run_record(args, t0),
         **measured,
     }
@@ -359,10 +377,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skill files (default: the shipped ones, policies/skills)")
     p.add_argument("--skill-trials", type=int, default=100, help="SSP starts per skill (default 100)")
     p.add_argument("--task-trials", type=int, default=50, help="trials per task and seed (default 50)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="evaluation seed sets (default 0 1)")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(REPORTING_SEED_SETS),
+                   help=f"evaluation seed sets (default {' '.join(map(str, REPORTING_SEED_SETS))}, the reporting sets; "
+                        f"0-{TUNING_SEED_SETS[-1]} are tuning sets, {VALIDATION_SEED_SET} the validation set)")
     p.add_argument("--tasks", nargs="+", default=list(EVAL_TASKS), help="task strings (default: the paper's 8)")
     p.add_argument("--max-steps", type=int, default=SKILL_STEP_LIMIT,
-                   help=f"control steps per skill (default {SKILL_STEP_LIMIT})")
+                   help=f"control steps per skill, its entry move included (default {SKILL_STEP_LIMIT})")
+    p.add_argument("--entry", choices=ENTRY_MODES, default="auto",
+                   help="entry moves: auto (a skill that starts outside the SSP box transits there first, as the "
+                        "graph's executor does; default), always, never (the skills as fitted)")
     add_engine_arguments(p, os.cpu_count() or 1, "processes, or Ray actors with --engine ray (default: all cores "
                                                   "here)")
     p.add_argument("--agents", nargs="+", default=None,
@@ -442,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         check_engine(args.engine, args.workers, args.ray_address)
         result = evaluate(args.skills_dir, args.policy, args.skill_trials, args.task_trials, args.seeds,
                           args.tasks, args.workers, args.max_steps, args.agents, args.no_quaternion,
-                          args.engine, args.ray_address)
+                          args.engine, args.ray_address, args.entry)
     except SkillgraphError as exc:
         print(f"skillgraph-eval: error: {exc}", file=sys.stderr)
         return 2
@@ -451,7 +474,9 @@ def main(argv: list[str] | None = None) -> int:
         "params": {"skill_trials": args.skill_trials, "task_trials": args.task_trials, "seed_sets": args.seeds,
                    "tasks": args.tasks, "max_steps_per_skill": args.max_steps,
                    "skill_seed_base": SKILL_SEED_BASE, "task_seed_base": TASK_SEED_BASE,
-                   "task_seed_stride": TASK_SEED_STRIDE, "ssp_region": asdict(SSP_REGION)},
+                   "skill_seeds": [skill_seeds(args.seeds[0], args.skill_trials)[i] for i in (0, -1)],
+                   "task_seed_stride": TASK_SEED_STRIDE, "ssp_region": asdict(SSP_REGION),
+                   "entry": args.entry, "entry_spec": asdict(ENTRY)},
         **_run_record(args, t0),
         **result,
     }

@@ -46,7 +46,10 @@ def in_process_outcome():
         run = run_task_in_process(world, TASK, load_skills(SKILLS_DIR), SEED)
     finally:
         world.close()
-    return [{"skill": r.skill, "success": r.success, "steps": r.steps} for r in run.runs]
+    # A starts where D pressed the button, outside the SSP box: it makes its entry move first.
+    assert run.runs[0].entry_steps == 0 and run.runs[1].entry_steps > 0
+    return [{"skill": r.skill, "success": r.success, "steps": r.steps, "entry_steps": r.entry_steps}
+            for r in run.runs]
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +65,8 @@ def recorded_run(tmp_path_factory, in_process_outcome):
 def test_graph_outcome_equals_in_process_evaluation(recorded_run, in_process_outcome):
     res = recorded_run
     assert res.ok, (res.died, res.interrupted, res.run_dir)
-    assert res.result["skills"] == in_process_outcome
+    plain = [{k: v for k, v in r.items() if k != "entry_steps"} for r in in_process_outcome]
+    assert res.result["skills"] == plain
     leading = 0
     for r in in_process_outcome:
         if not r["success"]:
@@ -72,10 +76,20 @@ def test_graph_outcome_equals_in_process_evaluation(recorded_run, in_process_out
     # Lockstep held: no step was taken on a timeout (that would make the run timing-dependent).
     logs = res.run_dir / "logs"
     assert "'timeouts': 0" in (logs / "sim_bridge.log").read_text()
-    assert "'wait_timeouts': 0" in (logs / "skill_executor.log").read_text()
+    executor_log = (logs / "skill_executor.log").read_text()
+    assert "'wait_timeouts': 0" in executor_log
     # Every node stopped cleanly (exit 0), and the result file is where it says.
     assert set(res.exit_codes.values()) == {0}, res.exit_codes
-    assert json.loads((res.run_dir / "result.json").read_text())["skills"] == in_process_outcome
+    assert json.loads((res.run_dir / "result.json").read_text())["skills"] == plain
+    # The progress says which steps were the entry move's: as many as the executor and the
+    # in-process run made, all of them the second skill's.
+    with AnyReader([res.bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == T.SEQUENCER_PROGRESS]
+        progress = [skill_msgs.msg_to_progress(reader.deserialize(r, c.msgtype))
+                    for c, _, r in reader.messages(connections=conns)]
+    entering = [p for p in progress if p.entering]
+    assert len(entering) == in_process_outcome[1]["entry_steps"] and {p.active for p in entering} == {"A"}
+    assert re.search(rf"'entry_steps': {len(entering)}\b", executor_log), "the executor entered otherwise"
 
 
 def test_bag_has_every_topic_with_the_published_counts(recorded_run):
@@ -223,8 +237,9 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
     from std_msgs.msg import Float64MultiArray, String
 
     skills = load_skills(SKILLS_DIR)
+    # entry:=never: the probe's poses lie outside the SSP box, and this test is about the deltas.
     ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
-                                "-p", "lockstep:=false", "-p", "status_every:=1"])
+                                "-p", "entry:=never", "-p", "lockstep:=false", "-p", "status_every:=1"])
     with ros_domain.context() as ros:
         node = ros.node("probe")
         pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))

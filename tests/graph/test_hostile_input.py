@@ -134,8 +134,9 @@ def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_
     from skillgraph.skills.skill_file import load_skills
 
     skills = load_skills(SKILLS_DIR)
+    # entry:=never: the probe's pose lies outside the SSP box, and this test is about the deltas.
     ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
-                                "-p", "lockstep:=true", "-p", "sync_refiner:=true"],
+                                "-p", "entry:=never", "-p", "lockstep:=true", "-p", "sync_refiner:=true"],
                                 env={faults.REPORT_DIR_ENV: str(tmp_path)})
     size = skills["C"].n_components * 10
     good = np.zeros(size)
@@ -280,8 +281,10 @@ def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skip
 @pytest.mark.slow
 def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ros_domain, tmp_path):
     # A scene state lacking joints, one with NaN, and one stamped 1000 s ahead are counted
-    # and never kept: the good state that follows for the same step is the one judged.
+    # and never kept: the good state that follows for the same step is the one judged. The
+    # same for the EE pose the judge follows the entry move on: a NaN one is counted.
     from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
     from msgs_py import cdr
@@ -295,11 +298,13 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
         node = ros.node("probe")
         pub_j = node.create_publisher(JointState, T.SCENE_JOINTS, qos.qos_for(T.SCENE_JOINTS))
         pub_l = node.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
+        pub_p = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
         progress: list = []
         node.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, progress.append,
                                  qos.qos_for(T.SEQUENCER_PROGRESS))
         ros.spin_until(lambda: pub_j.get_subscription_count() and pub_l.get_subscription_count()
-                       and node.count_publishers(T.SEQUENCER_PROGRESS), 30, "the sequencer")
+                       and pub_p.get_subscription_count() and node.count_publishers(T.SEQUENCER_PROGRESS), 30,
+                       "the sequencer")
 
         def lights(t: int) -> None:
             pub_l.publish(cdr.joint_state_cdr(T.LIGHT_NAMES, [0.0, 0.0], stamp_ns=t))
@@ -312,12 +317,17 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
             pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t + 1000 * 10**9))  # far ahead
             pub_j.publish(cdr.joint_state_cdr(SCENE_JOINTS, good, stamp_ns=t))
             lights(t)
+            bad = cdr.pose_cdr([0.123456789, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], t, "panda_link0")
+            pub_p.publish(bad.replace(np.float64(0.123456789).tobytes(), np.float64(np.nan).tobytes()))
+            # Hooked at the drawer handle, outside the SSP box: A makes its entry move first.
+            pub_p.publish(cdr.pose_cdr([0.29, -0.33, 0.07], [1.0, 0.0, 0.0, 0.0], t, "panda_link0"))
             ros.spin_until(lambda step=step: len(progress) > step, 10, f"the progress of step {step}")
     assert seq.stop() == 0
-    stamps = [skill_msgs.msg_to_progress(m).stamp_ns for m in progress]
-    assert stamps == [0, STEP_NS, 2 * STEP_NS], stamps
+    judged = [skill_msgs.msg_to_progress(m) for m in progress]
+    assert [p.stamp_ns for p in judged] == [0, STEP_NS, 2 * STEP_NS], judged
+    assert all(p.entering for p in judged), judged
     counters = _report(tmp_path, "sequencer")
-    assert counters["malformed_inputs"] == 6, counters
+    assert counters["malformed_inputs"] == 9, counters
     assert counters["future_stamps"] == 3, counters
     assert counters["steps"] == 3, counters
 

@@ -59,6 +59,12 @@ def test_the_report_loads_offline_plays_its_video_and_renders_its_plots(run_fold
             assert {used for traces in drawn for _, used, _ in traces} == {"scatter", "scatter3d"}
             assert len(drawn[0]) == 2  # one segment per skill of task AB
             assert "A" in page.inner_text("table") and "success" in page.inner_text("table")
+            # B starts where A left the hand, at the drawer handle: the table says until when it entered.
+            rows = page.evaluate("Array.from(document.querySelectorAll('table')[0].rows)"
+                                 ".map(r => Array.from(r.cells).map(c => c.innerText))")
+            assert rows[0] == ["skill", "start (s)", "entry move until (s)", "end (s)", "result"], rows
+            (_, _, a_entry, _, _), (_, b_start, b_entry, b_end, _) = rows[1:3]
+            assert a_entry == "-" and float(b_start) < float(b_entry) < float(b_end), rows
             page.evaluate("document.getElementById('run-video').play()")
             page.wait_for_function("document.getElementById('run-video').currentTime > 0.3", timeout=20_000)
             shot = tmp_path / "report.png"

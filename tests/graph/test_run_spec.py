@@ -21,6 +21,7 @@ from ros_nodes.launch.launcher import LaunchError, RunSpec, StackRunSpec, run_ta
     ({"mode": "fast"}, "mode must be lockstep or free"),
     ({"policy": "greedy"}, "unknown policy"),
     ({"record": True, "external_recorder": True}, "give one of them"),
+    ({"entry": "sometimes"}, "entry must be one of auto, always, never"),
 ])
 def test_a_bad_choice_is_refused_before_a_run_folder_is_made(choices, msg, tmp_path):
     with pytest.raises(LaunchError, match=msg):
@@ -39,12 +40,16 @@ def test_a_spec_gives_the_graph_of_its_choices(tmp_path):
     assert all(params["use_sim_time"] is True for params in nodes.values())
     assert nodes["sim_bridge"]["image_every"] == 1 and nodes["sim_bridge"]["recorder_include"] == "['/ee_pose']"
     # the recorder records /ee_pose only: it is among the pose readers, not among the progress readers
-    assert nodes["sim_bridge"]["wait_for_nodes"] == "['skill_executor', 'skill_refiner', 'recorder']"
+    assert nodes["sim_bridge"]["wait_for_nodes"] == "['skill_executor', 'sequencer', 'skill_refiner', 'recorder']"
     assert nodes["sequencer"]["expected_nodes"] == "['skill_executor', 'skill_refiner']"
     assert nodes["sequencer"]["result_path"] == str(tmp_path / "result.json")
     assert nodes["recorder"]["output"] == str(tmp_path / "bag")
     assert spec.what == "task DA (D -> A)"
     assert dataclasses.replace(spec) == spec  # checking again changes nothing
+    # Without entry moves the sequencer reads no pose, and the sim does not wait for it to.
+    plain = dataclasses.replace(spec, entry="never").nodes(tmp_path)
+    assert plain["sim_bridge"]["wait_for_nodes"] == "['skill_executor', 'skill_refiner', 'recorder']"
+    assert plain["sequencer"]["entry"] == plain["skill_executor"]["entry"] == "never"
 
 
 def test_a_spec_without_images_and_refiner_renders_nothing(tmp_path):

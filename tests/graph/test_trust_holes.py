@@ -70,9 +70,10 @@ def test_a_forged_result_never_reads_as_the_runs(tmp_path, capsys):
         try:
             # Free mode (30 steps a second): the sequencer lives for seconds, long enough for DDS on a
             # busy machine to match it with the forger (a lockstep DCBA can end before that).
+            # --entry never: the raw skills as fitted fail part of DCBA (with entry moves they do not).
             rc = launcher.main(["run", "--task", "DCBA", "--seed", "0", "--policy", "n-gmm", "--no-images",
-                                "--mode", "free", "--domain-id", str(domain), "--out", str(tmp_path),
-                                "--timeout", "180"])
+                                "--mode", "free", "--entry", "never", "--domain-id", str(domain),
+                                "--out", str(tmp_path), "--timeout", "180"])
         finally:
             forger_log = _stop(forger)
     assert "forging" in forger_log, f"the forger never saw the real result: {forger_log!r}"

@@ -144,3 +144,21 @@ def test_fit_cli_defaults_make_the_shipped_skill(tmp_path, capsys):
     np.testing.assert_allclose(mine.gmm.means_e, shipped.gmm.means_e, atol=1e-9)
     np.testing.assert_allclose(mine.gmm.priors, shipped.gmm.priors, atol=1e-9)
     np.testing.assert_allclose(mine.goal, shipped.goal, atol=1e-12)
+
+
+def test_the_eval_seed_sets_default_to_reporting_and_never_share_a_seed():
+    ev = evaluate
+    default = ev.build_parser().parse_args([]).seeds
+    assert default == list(ev.REPORTING_SEED_SETS)
+    assert not set(default) & set(ev.TUNING_SEED_SETS) and ev.VALIDATION_SEED_SET not in default
+    sets = [*ev.TUNING_SEED_SETS, ev.VALIDATION_SEED_SET, *ev.REPORTING_SEED_SETS]
+    kinds = {"skill": lambda s: ev.skill_seeds(s, 100),
+             "task": lambda s: range(ev.TASK_SEED_BASE + s * ev.TASK_SEED_STRIDE,
+                                     ev.TASK_SEED_BASE + s * ev.TASK_SEED_STRIDE + 50),
+             "transition": lambda s: ev.transition_seeds(s, 20)}
+    owner: dict[int, tuple[str, int]] = {seed: ("examples", -1) for seed in range(ev.EXAMPLE_SEED_BASE,
+                                                                                   ev.EXAMPLE_SEED_BASE + 100)}
+    for kind, seeds_of in kinds.items():
+        for s in sets:
+            for seed in seeds_of(s):
+                assert owner.setdefault(seed, (kind, s)) == (kind, s), (seed, kind, s, owner[seed])

@@ -11,6 +11,7 @@ import pytest
 
 from policies import SKILLS_DIR
 from sim_bridge.tabletop.skill_rollout import RefinerHook, SkillRun, run_skill
+from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
 from sim_bridge.tabletop.transition_trials import parse_pair, run_transition_trial, summarize_pairs
 from sim_bridge.tabletop.transitions import TRANSITION_PAIRS, raw_prefix, transition_start
 from skillgraph.plots import plot_transitions
@@ -67,7 +68,7 @@ def _idle_prefix(world, sid: str, max_steps: int) -> SkillRun:
 
 def test_an_infeasible_start_is_reported_and_not_counted_as_a_failure(world, skills):
     failed = run_transition_trial(world, skills, "A", "D", 30_000, prefix=_failing_prefix)
-    assert not failed.feasible and failed.why_infeasible == "A failed after 128 steps"
+    assert not failed.feasible and failed.why_infeasible == f"A failed after {SKILL_STEP_LIMIT} steps"
     assert failed.policy_success is None and failed.expert_success is None
     # B "done" without turning the bulb on: B' (bulb on) cannot start.
     no_pre = run_transition_trial(world, skills, "B", "B'", 30_000, prefix=_idle_prefix)
@@ -77,7 +78,7 @@ def test_an_infeasible_start_is_reported_and_not_counted_as_a_failure(world, ski
     ad = summary["A>D"]
     assert (ad["trials"], ad["feasible"], ad["policy_successes"]) == (2, 0, 0)
     assert ad["policy_rate"] is None and ad["expert_rate"] is None
-    assert ad["infeasible"] == {"A failed after 128 steps": 2}
+    assert ad["infeasible"] == {f"A failed after {SKILL_STEP_LIMIT} steps": 2}
     db = summary["D>B'"]
     assert db["feasible"] == 1 and db["policy_rate"] == float(ok.policy_success)
 

@@ -64,7 +64,8 @@ class ReportResult:
 
 
 def _segments(progress: Iterable[tuple[int, Any]]) -> list[dict[str, Any]]:
-    """Skill segments (skill, start s, end s, result) from the sequencer's progress messages."""
+    """Skill segments (skill, start s, end s, result, entry: the last step of its entry move in s,
+    None without one) from the sequencer's progress messages."""
     segs: list[dict[str, Any]] = []
     for stamp, v in progress_records(progress):
         t = stamp / 1e9
@@ -76,9 +77,11 @@ def _segments(progress: Iterable[tuple[int, Any]]) -> list[dict[str, Any]]:
                     break
         active = v.get("active", "")
         if active and (not segs or segs[-1]["skill"] != active or segs[-1]["result"] is not None):
-            segs.append({"skill": active, "start": t, "end": t, "result": None})
+            segs.append({"skill": active, "start": t, "end": t, "result": None, "entry": None})
         elif active and segs:
             segs[-1]["end"] = t
+        if active and v.get("entering") == "1":
+            segs[-1]["entry"] = t
     return segs
 
 
@@ -281,8 +284,9 @@ def write_report(bag: str | Path, out: str | Path, topic: str = tn.STATIC_IMAGE,
 
     parts = _video_html(video, topic)
     if figs.segments:
-        parts += ["<h2>Skills</h2>", _table([[s["skill"], f"{s['start']:.2f}", f"{s['end']:.2f}", s["result"] or "-"]
-                                             for s in figs.segments], ["skill", "start (s)", "end (s)", "result"])]
+        rows = [[s["skill"], f"{s['start']:.2f}", "-" if s["entry"] is None else f"{s['entry']:.2f}",
+                 f"{s['end']:.2f}", s["result"] or "-"] for s in figs.segments]
+        parts += ["<h2>Skills</h2>", _table(rows, ["skill", "start (s)", "entry move until (s)", "end (s)", "result"])]
     parts += [f'<div class="figure">{fig_html}</div>' for _, fig_html in figs.figures]
     parts += _faults_html(faults)
     parts += _bag_html(bag)

@@ -84,6 +84,8 @@ def _progress_overlay(msgs: Iterable[tuple[int, Any]]) -> Overlay:
             where = f"skill {active} ({int(v.get('index', -1)) + 1}/{_task_length(task)})  step {int(v.get('step', 0))}"
         except ValueError:
             continue
+        if active and v.get("entering") == "1":
+            where += "  entry move"
         text = f"task {task}   " + (where if active else state) + last_end
         out.stamps.append(stamp)
         out.lines.append(text)
