@@ -1,7 +1,9 @@
 """``skillgraph-train``: train the SAC-N-GMM refiner (Stochastic Skill Pretraining) or SAC-Q.
 
-    skillgraph-train sac-n-gmm --steps 2000 --seed 0 --out recordings/train/sac-n-gmm-s0
-    skillgraph-train sac-n-gmm --steps 500 --hidden 256 256 --latent 64   # a small, fast agent
+    skillgraph-train sac-n-gmm --steps 31250 --seed 0     # the shipped agent's run: 500K interactions
+    skillgraph-train sac-n-gmm --steps 31250 --hidden 1024 1024 --latent 256 --ae-channels 32 64 128 256 \
+        --ae-updates-every 1 --ae-pretrain-demos none --lr 3e-5 --action-l2 0 --no-residual-init \
+        --chain-starts 0                                  # the paper's settings
     skillgraph-train sac-n-gmm --steps 4000 --record-bags recordings/rollouts/s0   # keep the rollouts
     skillgraph-train sac-n-gmm --from-bags recordings/rollouts/s0 --steps 4000      # learn from them, no sim
     skillgraph-train sac-q --help                                                  # box stacking
@@ -17,6 +19,12 @@ processes step while this process runs the gradient updates, so collection and l
 overlap on both cores (results are identical for a given seed and worker count). The
 first ``learning_starts`` decisions are random; then ``updates_per_step`` SAC updates per
 decision (the autoencoder every ``ae_updates_every`` updates).
+
+The defaults are the recipe of the shipped agent (``policies/sac_n_gmm/agent``, seed 0):
+256x256 networks, a 32-D latent of a small autoencoder pretrained on the experts' gripper
+images (recorded into ``recordings/demo_images`` on first use) and then frozen, critic lr
+3e-4 and actor lr 3e-5, an action penalty of 5, the residual start and half the episodes
+started where another skill ended (``--help`` names the paper's value of each).
 
 ``--record-bags DIR`` writes the rollouts as a rosbag2 bag (observations, deltas, rewards,
 terminated/truncated, skills, seeds: ``skillgraph.sacngmm.rollout_bag``, written by
@@ -42,6 +50,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import subprocess
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -66,6 +75,10 @@ from skillgraph_cli.engine_args import add_engine_arguments
 from skillgraph_cli.outputs import refuse_previous_run
 
 __all__ = ["SSPTrainer", "main", "make_refine_env", "ssp_trainer", "train"]
+
+# The shipped agent's autoencoder images: the experts' SSP demonstrations with the gripper camera.
+AE_IMAGES_DIR = Path("recordings/demo_images")
+AE_IMAGES_ARGS = ("--skill", "all", "--count", "6", "--seed", "100", "--images")
 
 
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
@@ -191,26 +204,32 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                    help="skill files (default: the shipped ones, policies/skills)")
     add_engine_arguments(p, 2, "environment processes, or Ray actors with --engine ray (default 2: both cores); "
                                "the learner keeps the policy and steps them all at once")
-    p.add_argument("--hidden", type=int, nargs="+", default=[1024, 1024], help="SAC layer sizes (default 1024 1024)")
-    p.add_argument("--latent", type=int, default=256, help="image latent size (default 256)")
-    p.add_argument("--ae-channels", type=int, nargs=4, default=[32, 64, 128, 256],
-                   help="autoencoder conv channels (default 32 64 128 256)")
-    p.add_argument("--ae-updates-every", type=int, default=1,
-                   help="one autoencoder update per N SAC updates (0: keep the pretrained encoder frozen)")
-    p.add_argument("--ae-pretrain-demos", type=Path, nargs="+", default=None,
-                   help="pretrain the autoencoder on these demonstration bags' gripper images first")
-    p.add_argument("--ae-pretrain-steps", type=int, default=2000, help="autoencoder pretraining minibatches")
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256],
+                   help="SAC layer sizes (default 256 256; the paper: 1024 1024)")
+    p.add_argument("--latent", type=int, default=32, help="image latent size (default 32; the paper: 256)")
+    p.add_argument("--ae-channels", type=int, nargs=4, default=[16, 32, 32, 64],
+                   help="autoencoder conv channels (default 16 32 32 64; the paper: 32 64 128 256)")
+    p.add_argument("--ae-updates-every", type=int, default=0,
+                   help="one autoencoder update per N SAC updates (default 0: the pretrained encoder stays "
+                        "frozen; the paper: 1)")
+    p.add_argument("--ae-pretrain-demos", nargs="+", default=["auto"], metavar="DIR",
+                   help="pretrain the autoencoder on these demonstration bags' gripper images first (default "
+                        f"auto: {AE_IMAGES_DIR}, recorded by the experts on first use, ~15 s; none: no pretraining)")
+    p.add_argument("--ae-pretrain-steps", type=int, default=1500, help="autoencoder pretraining minibatches "
+                                                                       "(default 1500)")
     p.add_argument("--conditioning", choices=("params", "onehot"), default="params",
                    help="condition on the skill's initial GMM parameters (official) or a one-hot")
     p.add_argument("--learning-starts", type=int, default=256, help="random decisions before learning")
-    p.add_argument("--residual-init", action="store_true",
+    p.add_argument("--residual-init", action=argparse.BooleanOptionalAction, default=True,
                    help="start the actor at the zero delta (std e^-4) and warm up with it instead of uniform "
-                        "random deltas: SSP starts from the raw skills (not in the paper)")
+                        "random deltas: SSP starts from the raw skills (default on; not in the paper)")
     p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=3e-5, help="learning rate (critic; actor too unless --lr-actor)")
-    p.add_argument("--lr-actor", type=float, default=None, help="actor learning rate (default --lr)")
-    p.add_argument("--action-l2", type=float, default=0.0,
-                   help="penalty on the squared action in the actor loss: keeps refinements small (default 0)")
+    p.add_argument("--lr", type=float, default=3e-4,
+                   help="learning rate (critic; actor too unless --lr-actor; default 3e-4; the paper: 3e-5)")
+    p.add_argument("--lr-actor", type=float, default=3e-5, help="actor learning rate (default 3e-5)")
+    p.add_argument("--action-l2", type=float, default=5.0,
+                   help="penalty on the squared action in the actor loss: keeps refinements small (default 5; "
+                        "the paper: 0)")
     p.add_argument("--save-every", type=int, default=1000)
     p.add_argument("--record-bags", type=Path, default=None, help="write the rollouts to this bag directory")
     p.add_argument("--from-bags", type=Path, nargs="+", default=None,
@@ -220,9 +239,17 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                    help="also keep the agent after N decisions in OUT/agent_at_<N>/ (e.g. 15625: 250K interactions)")
     p.add_argument("--no-quaternion", action="store_true",
                    help="ablation: no orientation refinement (the deltas' rotation fields are zeroed)")
-    p.add_argument("--chain-starts", type=float, default=0.0, metavar="P",
+    p.add_argument("--chain-starts", type=float, default=0.5, metavar="P",
                    help="fraction of episodes that start where another skill, run unrefined, ends -- as every "
-                        "skill but the first does in a task (default 0: the paper's SSP starts only)")
+                        "skill but the first does in a task (default 0.5; 0: the paper's SSP starts only)")
+
+
+def config_from_args(args: argparse.Namespace, seed: int) -> SACNGMMConfig:
+    """The agent's config from the sac-n-gmm / n-sac-gmm options (their defaults: the shipped recipe)."""
+    return SACNGMMConfig(latent_dim=args.latent, ae_channels=tuple(args.ae_channels), conditioning=args.conditioning,
+                         hidden=tuple(args.hidden), learning_starts=args.learning_starts, batch_size=args.batch_size,
+                         lr=args.lr, lr_actor=args.lr_actor, action_l2=args.action_l2,
+                         ae_updates_every=args.ae_updates_every, residual_init=args.residual_init, seed=seed)
 
 
 def _run_sac_n_gmm(args: argparse.Namespace) -> int:
@@ -233,14 +260,10 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         raise SkillgraphError("--steps must be >= 1")
     if args.ae_updates_every < 0:
         raise SkillgraphError("--ae-updates-every must be >= 0")
-    if args.ae_updates_every == 0 and not (args.ae_pretrain_demos or args.resume):
+    if args.ae_updates_every == 0 and not (_ae_image_dirs(args, record=False) or args.resume):
         raise SkillgraphError("--ae-updates-every 0 freezes the encoder: give --ae-pretrain-demos (or --resume)")
-    cfg = SACNGMMConfig(latent_dim=args.latent, ae_channels=tuple(args.ae_channels), conditioning=args.conditioning,
-                        hidden=tuple(args.hidden), learning_starts=args.learning_starts, batch_size=args.batch_size,
-                        lr=args.lr, lr_actor=args.lr_actor, action_l2=args.action_l2,
-                        ae_updates_every=args.ae_updates_every, residual_init=args.residual_init,
-                        seed=seed)
-    variant = ("-noquat" if args.no_quaternion else "") + ("-chain" if args.chain_starts else "")
+    cfg = config_from_args(args, seed)
+    variant = "-noquat" if args.no_quaternion else ""
     out = args.out or Path("recordings/train") / f"{args.algorithm}{variant}-s{seed}"
     refuse_previous_run(out, args.overwrite, args.resume)
     if args.no_quaternion and args.record_bags:
@@ -250,6 +273,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         return _run_n_sac_gmm(args, cfg, out)
     if args.from_bags:
         trainer = SSPTrainer(cfg, load_skills(args.skills_dir), out, resume=args.resume)
+        _pretrain(trainer, args)
         # delay: bags refused once read leave their one-line error, no empty bar above it
         with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr, delay=0.1) as bar:
             summary = trainer.run_from_bags(find_bags(args.from_bags), args.steps, lambda k: bar.update(k - bar.n))
@@ -267,11 +291,31 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
     return 0 if summary["stopped"] is None else 1
 
 
+def _ae_image_dirs(args: argparse.Namespace, record: bool = True) -> list[Path]:
+    """The folders of ``--ae-pretrain-demos``; ``auto`` is AE_IMAGES_DIR, recorded first if absent."""
+    names = list(args.ae_pretrain_demos or [])
+    if names in (["none"], []):
+        return []
+    if names != ["auto"]:
+        if "auto" in names or "none" in names:
+            raise SkillgraphError("--ae-pretrain-demos: auto and none stand alone, not among folders")
+        return [Path(n) for n in names]
+    if record and not any(AE_IMAGES_DIR.glob("*/*_seed*/metadata.yaml")):
+        # skillgraph-demos writes ROS messages: run as a process, so this command imports no ROS layer.
+        cmd = [sys.executable, "-m", "ros_nodes.launch.demos", *AE_IMAGES_ARGS, "--out", str(AE_IMAGES_DIR)]
+        print(f"autoencoder images: recording {AE_IMAGES_DIR} (skillgraph-demos {' '.join(AE_IMAGES_ARGS)})",
+              file=sys.stderr)
+        if subprocess.run(cmd, check=False).returncode != 0:
+            raise SkillgraphError(f"recording the autoencoder images into {AE_IMAGES_DIR} failed (see above)")
+    return [AE_IMAGES_DIR]
+
+
 def _pretrain(trainer: SSPTrainer, args: argparse.Namespace) -> None:
-    if args.ae_pretrain_demos:
+    dirs = [] if args.resume else _ae_image_dirs(args)  # a resumed agent keeps its encoder
+    if dirs:
         from skillgraph.sacngmm.agent import demo_images
 
-        losses = trainer.agent.pretrain_ae(demo_images(args.ae_pretrain_demos), args.ae_pretrain_steps, True)
+        losses = trainer.agent.pretrain_ae(demo_images(dirs), args.ae_pretrain_steps, True)
         print(f"autoencoder pretrained: reconstruction MSE {losses[0]:.4f} -> {np.mean(losses[-50:]):.4f}",
               file=sys.stderr)
 

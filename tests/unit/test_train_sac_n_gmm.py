@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim_bridge.tabletop.refine_env import RefineEnv
+from sim_bridge.tabletop.skills import SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.sac import CheckpointError
 from skillgraph.sacngmm.agent import SACNGMMAgent, SACNGMMConfig
@@ -35,7 +36,7 @@ def test_short_ssp_run_writes_a_loadable_agent(tmp_path):
     assert summary["versions"]["torch"]
     with open(tmp_path / "log.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == summary["episodes_finished"] and all(int(r["control_steps"]) <= 128 for r in rows)
+    assert len(rows) == summary["episodes_finished"] and all(int(r["control_steps"]) <= SKILL_STEP_LIMIT for r in rows)
     assert (tmp_path / "curve.png").stat().st_size > 1000
     agent = SACNGMMAgent.load(tmp_path / "agent")
     assert agent.sac.updates == 20  # one update per decision after learning_starts
@@ -315,8 +316,31 @@ def test_bags_holding_fewer_transitions_than_one_batch_are_refused_with_one_line
     bag = _rollout_bag(tmp_path / "rollouts", 3)
     out = tmp_path / "run"
     assert train.main(["sac-n-gmm", "--from-bags", str(bag), "--steps", "5", "--batch-size", "8", "--latent", "8",
-                       "--ae-channels", "8", "8", "8", "8", "--hidden", "32", "32", "--out", str(out)]) == 2
+                       "--ae-channels", "8", "8", "8", "8", "--hidden", "32", "32", "--ae-updates-every", "1",
+                       "--ae-pretrain-demos", "none", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err  # no progress bar above it
     assert f"error: the bags hold 3 transitions, fewer than one batch (8): {bag}" in err, err
     assert not (out / "agent").exists()
+
+
+def _ssp_args(*extra: str):
+    import argparse
+
+    p = argparse.ArgumentParser()
+    train._add_ssp_args(p)
+    return p.parse_args(["--steps", "31250", *extra])
+
+
+def test_the_trainers_defaults_are_the_shipped_agents_recipe():
+    from policies import SAC_N_GMM_AGENT
+
+    shipped = json.loads((Path(SAC_N_GMM_AGENT) / "agent.json").read_text())["config"]
+    args = _ssp_args()
+    cfg = json.loads(json.dumps(train.config_from_args(args, 0).__dict__))
+    assert cfg == shipped, {k: (cfg[k], shipped[k]) for k in cfg if cfg[k] != shipped.get(k)}
+    assert args.chain_starts == 0.5 and args.ae_pretrain_steps == 1500 and args.ae_pretrain_demos == ["auto"]
+    assert train._ae_image_dirs(_ssp_args("--ae-pretrain-demos", "none")) == []
+    assert train._ae_image_dirs(_ssp_args("--ae-pretrain-demos", "a", "b")) == [Path("a"), Path("b")]
+    with pytest.raises(SkillgraphError, match="auto and none stand alone"):
+        train._ae_image_dirs(_ssp_args("--ae-pretrain-demos", "a", "none"))
