@@ -257,13 +257,16 @@ def _transition_counts(rates: dict[str, tuple[int, int]]) -> tuple[int, int, int
 def transitions_summary() -> list[str]:
     """Transitions before -> after, summed: recordings/eval/transitions-*/transitions.json (before)
     and recordings/eval/any-start/transitions-*/transitions.json (after)."""
+    return _transitions_summary(TRANSITIONS_BEFORE, TRANSITIONS_AFTER)
+
+
+def _transitions_summary(before_files: dict[str, str], after_files: dict[str, str]) -> list[str]:
     lines = _header("", "pairs below 80 %", "below 95 %", "at 0 %", "Y's successes over all feasible starts")
-    rows = {"expert": (_rates(TRANSITIONS_BEFORE["N-GMM"], "expert"), _rates(TRANSITIONS_AFTER["N-GMM"], "expert"))}
-    rows |= {who: (_rates(TRANSITIONS_BEFORE[who], who), _rates(TRANSITIONS_AFTER[who], who))
-             for who in ("N-GMM", "SAC-N-GMM")}
-    after_pairs = _json(TRANSITIONS_AFTER["N-GMM"])["pairs"]
-    extended = _json(TRANSITIONS_AFTER["N-GMM"])["params"]["expert_max_steps"]
-    limit = _json(TRANSITIONS_AFTER["N-GMM"])["params"]["max_steps_per_skill"]
+    rows = {"expert": (_rates(before_files["N-GMM"], "expert"), _rates(after_files["N-GMM"], "expert"))}
+    rows |= {who: (_rates(before_files[who], who), _rates(after_files[who], who)) for who in ("N-GMM", "SAC-N-GMM")}
+    after_pairs = _json(after_files["N-GMM"])["pairs"]
+    extended = _json(after_files["N-GMM"])["params"]["expert_max_steps"]
+    limit = _json(after_files["N-GMM"])["params"]["max_steps_per_skill"]
     for who, (before, after) in rows.items():
         b, a = _transition_counts(before), _transition_counts(after)
         bold = (lambda s: f"**{s}**") if who == "SAC-N-GMM" else (lambda s: s)
@@ -278,8 +281,9 @@ def transitions_summary() -> list[str]:
     return lines
 
 
-def _matrix(who: str) -> list[str]:
-    before, after = _rates(TRANSITIONS_BEFORE[who], who), _rates(TRANSITIONS_AFTER[who], who)
+def _matrix(who: str, before_files: dict[str, str] = TRANSITIONS_BEFORE,
+            after_files: dict[str, str] = TRANSITIONS_AFTER) -> list[str]:
+    before, after = _rates(before_files[who], who), _rates(after_files[who], who)
     lines = _header("X \\ Y", *SKILLS)
     for x in SKILLS:
         cells = []
@@ -298,6 +302,48 @@ def transitions_sac_n_gmm() -> list[str]:
 def transitions_n_gmm() -> list[str]:
     """N-GMM's transition matrix, before -> after: the two n-gmm transitions.json."""
     return _matrix("N-GMM")
+
+
+# Entry moves, on the reporting seed sets 100 and 101: without (128 steps) -> with (160 steps).
+ENTRY_BEFORE = {"N-GMM": f"{EVAL}/entry/transitions-n-gmm-before/transitions.json",
+                "SAC-N-GMM": f"{EVAL}/entry/transitions-sac-n-gmm-before/transitions.json"}
+ENTRY_AFTER = {"N-GMM": f"{EVAL}/entry/transitions-n-gmm/transitions.json",
+               "SAC-N-GMM": f"{EVAL}/entry/transitions-sac-n-gmm/transitions.json"}
+
+
+def entry_transitions_summary() -> list[str]:
+    """Transitions without -> with entry moves, summed: recordings/eval/entry/transitions-*/transitions.json."""
+    return _transitions_summary(ENTRY_BEFORE, ENTRY_AFTER)
+
+
+def entry_transitions_sac_n_gmm() -> list[str]:
+    """SAC-N-GMM's transition matrix without -> with entry moves (reporting sets 100 and 101)."""
+    return _matrix("SAC-N-GMM", ENTRY_BEFORE, ENTRY_AFTER)
+
+
+def entry_transitions_n_gmm() -> list[str]:
+    """N-GMM's transition matrix without -> with entry moves (reporting sets 100 and 101)."""
+    return _matrix("N-GMM", ENTRY_BEFORE, ENTRY_AFTER)
+
+
+ENTRY_TASKS = {"N-GMM": "entry/n-gmm", "SAC-N-GMM seed 0 (the shipped agent)": "entry/sac-n-gmm-s0",
+               "SAC-N-GMM seed 1 (trained with entry moves)": "entry/sac-n-gmm-entry-s1"}
+
+
+def entry_tasks() -> list[str]:
+    """Skills completed per task, reporting sets 100 and 101: recordings/eval/entry/*/results.json;
+    the last column the SAC-N-GMM training seeds' mean."""
+    runs = {name: _eval(folder)["per_task"] for name, folder in ENTRY_TASKS.items()}
+    seeds = [r for name, r in runs.items() if name.startswith("SAC-N-GMM")]
+    lines = _header("task", *runs, "SAC-N-GMM, mean over the training seeds")
+    first = next(iter(runs.values()))
+    for task in first:
+        over = sum(r[task]["mean_completed"] for r in seeds) / len(seeds)
+        lines.append(_row(task, *(_mean_std(r[task]) for r in runs.values()), f"{over:.2f}"))
+    means = [sum(r[t]["mean_completed"] for t in FOUR_SKILL_TASKS) / len(FOUR_SKILL_TASKS) for r in runs.values()]
+    over = sum(means[list(runs).index(name)] for name in runs if name.startswith("SAC-N-GMM")) / len(seeds)
+    lines.append(_row("mean of the 8 four-skill tasks", *(f"{m:.2f}" for m in means), f"{over:.2f}"))
+    return lines
 
 
 def any_start_tasks() -> list[str]:
@@ -1026,7 +1072,8 @@ def bench_sacq_training() -> list[str]:
 
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
-    transitions_n_gmm, any_start_tasks, finetune, any_start_goals,
+    transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
+    entry_tasks, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
     sacq_assembly_heldout, sacq_assembly_demos,
@@ -1158,6 +1205,11 @@ ANY = "any-start"
 C_A = "C>A'"
 SSP500_DCBA = f"{ANY}/finetune-DCBA/ssp-500k"
 TABLETOP_QUOTES = [
+    q("docs/tabletop.md", "an entry move took about 50 steps ({}-{},\n  `policy_entry_steps` in each trial of the "
+                          "JSON) and no successful skill more than {} in all.", ENTRY_AFTER["SAC-N-GMM"],
+      fmt=lambda d: (str(min(t["policy_entry_steps"] for t in d["raw"] if t["feasible"] and t["policy_entry_steps"])),
+                     str(max(t["policy_entry_steps"] for t in d["raw"] if t["feasible"])),
+                     str(max(t["policy_steps"] for t in d["raw"] if t["feasible"] and t["policy_success"])))),
     q(TABLETOP, "On the held-out transition starts (seed sets 1 and 2) the\nexpert solves {} of {} within 128 steps: "
       "all but {} ({}/{}; {}/{} within 240)", TRANSITIONS_AFTER["N-GMM"],
       fmt=lambda d: (lambda r, low: (str(sum(k for k, _ in r.values())), str(sum(n for _, n in r.values())), low,
@@ -1522,16 +1574,27 @@ SCALING_QUOTES = [
 ]
 
 README = "README.md"
+
+
+def _readme_transitions() -> list[str]:
+    """The shipped agent's and the raw skills' transitions with the entry move, and without (rounded %)."""
+    out = []
+    for who in ("SAC-N-GMM", "N-GMM"):
+        after, before = (_transition_counts(_rates(f[who], who)) for f in (ENTRY_AFTER, ENTRY_BEFORE))
+        out += [f"{after[3]}/{after[4]}", f"{100 * before[3] / before[4]:.0f} %"]
+    return out
+
+
 README_QUOTES = [
-    q(README, "the shipped agent completes {} of 4 skills over the paper's eight tasks (the raw skills {}), {} of 7 "
-      "on ABCDA'B'C'", _e(f"{ANY}/sac-n-gmm-s0"),
-      fmt=lambda d: (f"{_mean_tasks(f'{ANY}/sac-n-gmm-s0'):.2f}", f"{_mean_tasks(f'{ANY}/n-gmm'):.2f}",
-                     f"{d['per_task'][SEVEN_SKILL_TASKS[0]]['mean_completed']:.0f}")),
-    q(README, "N-SAC-GMM (one SAC per skill) does as well ({});", _e(f"{ANY}/n-sac-gmm-s0"),
-      fmt=lambda _: f"{_mean_tasks(f'{ANY}/n-sac-gmm-s0'):.2f}"),
-    q(README, "{} transitions stay below 95 %", TRANSITIONS_AFTER["SAC-N-GMM"],
-      fmt=lambda _: ("no", "one", "two", "three", "four", "five", "six", "seven", "eight")[
-          _transition_counts(_rates(TRANSITIONS_AFTER["SAC-N-GMM"], "SAC-N-GMM"))[1]]),
+    q(README, "every transition succeeds (the shipped agent {},\n  {} without the move; the raw skills {}, {} "
+              "without)", *(f[who] for who in ("SAC-N-GMM", "N-GMM") for f in (ENTRY_AFTER, ENTRY_BEFORE)),
+      fmt=lambda *_: tuple(_readme_transitions())),
+    q(README, "the shipped agent completes\n  {} of 4 skills over the paper's eight tasks (the raw skills {}), {} of 7 "
+              "on both\n  seven-skill tasks; a second training seed, trained with entry moves, {}.",
+      _e("entry/sac-n-gmm-s0"), _e("entry/n-gmm"), _e("entry/sac-n-gmm-entry-s1"),
+      fmt=lambda d, *_: (f"{_mean_tasks('entry/sac-n-gmm-s0'):.2f}", f"{_mean_tasks('entry/n-gmm'):.2f}",
+                         f"{min(d['per_task'][t]['mean_completed'] for t in SEVEN_SKILL_TASKS):.2f}",
+                         f"{_mean_tasks('entry/sac-n-gmm-entry-s1'):.2f}")),
     q(README, "an expert that assembles {} in each of three orders", *EXPERTS,
       fmt=lambda *e: f"{min(x['successes'] for x in e)}/{e[0]['episodes']}"),
     q(README, "SAC-Q assembles: {} and {} of 100 held-out episodes for two training seeds "
@@ -1540,8 +1603,8 @@ README_QUOTES = [
       fmt=lambda a, b: (*(_assembled(d, "sampled") for d in (a, b)), *(_assembled(d, "greedy") for d in (a, b)))),
     q(README, "{} of 10 on the graph with the shipped agent", f"{EVAL}/assembly/rung-d/graph_960000.json",
       fmt=lambda d: str(sum(e["assembled_at_end"] for e in d["result"]["episodes"]))),
-    q(README, "over the evaluation's 100 held-out ABCD trials the shipped agent\ncompletes {} of 4",
-      _e(f"{ANY}/sac-n-gmm-s0"), fmt=lambda d: f"{d['per_task']['ABCD']['mean_completed']:.2f}"),
+    q(README, "over the evaluation's 100 ABCD trials on the reporting seeds the shipped\nagent completes {} of 4",
+      _e("entry/sac-n-gmm-s0"), fmt=lambda d: f"{d['per_task']['ABCD']['mean_completed']:.2f}"),
     q(README, "the shipped agent stacks {} held-out episodes",
       f"{DEMOS}/graph_heldout_950000_greedy.json#stack_success_rate", fmt=_of(20)),
     q(README, "no agent learns to stack ({})", f"{SCRATCH_1M}/heldout/sac-q-s0_900000-900099.json",
