@@ -327,7 +327,8 @@ def entry_transitions_n_gmm() -> list[str]:
 
 
 ENTRY_TASKS = {"N-GMM": "entry/n-gmm", "SAC-N-GMM seed 0 (the shipped agent)": "entry/sac-n-gmm-s0",
-               "SAC-N-GMM seed 1 (trained with entry moves)": "entry/sac-n-gmm-entry-s1"}
+               "SAC-N-GMM seed 1 (trained with entry moves)": "entry/sac-n-gmm-entry-s1",
+               "SAC-N-GMM seed 2 (trained with entry moves)": "entry/sac-n-gmm-entry-s2"}
 
 
 def entry_tasks() -> list[str]:
