@@ -50,6 +50,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -236,7 +237,8 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
                    help="learn from these rollout bags (or folders of bags), no simulator")
     p.add_argument("--resume", type=Path, default=None, help="continue from this saved agent folder")
     p.add_argument("--snapshot-at", type=int, nargs="+", default=[], metavar="N",
-                   help="also keep the agent after N decisions in OUT/agent_at_<N>/ (e.g. 15625: 250K interactions)")
+                   help="also keep the agent after N decisions in OUT/agent_at_<N>/ (e.g. 15625: 250K interactions); "
+                        "n-sac-gmm: each skill's agent after N // 7 decisions, gathered in OUT/at_<N>/")
     p.add_argument("--no-quaternion", action="store_true",
                    help="ablation: no orientation refinement (the deltas' rotation fields are zeroed)")
     p.add_argument("--chain-starts", type=float, default=0.5, metavar="P",
@@ -327,6 +329,8 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
     if args.from_bags or args.resume:
         raise SkillgraphError("n-sac-gmm trains from scratch online (no --from-bags / --resume)")
     per_skill = max(1, args.steps // len(SKILL_IDS))
+    # A total budget N is N // 7 decisions of each skill's agent, as --steps is split.
+    budgets = {n: max(1, n // len(SKILL_IDS)) for n in args.snapshot_at}
     summaries = {}
     for sid in SKILL_IDS:
         sub = out / skill_info(sid).slug
@@ -335,8 +339,13 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
                               skill=sid, no_quaternion=args.no_quaternion, chain_prob=args.chain_starts,
                               engine=args.engine, ray_address=args.ray_address)
         _pretrain(trainer, args)
-        summaries[sid] = run_online(trainer, per_skill, args.save_every)
+        summaries[sid] = run_online(trainer, per_skill, args.save_every, snapshots=tuple(budgets.values()))
+        for budget, at in budgets.items():
+            if (sub / f"agent_at_{at}").is_dir():  # evaluable as one policy: OUT/at_<N>/<skill>/agent
+                shutil.copytree(sub / f"agent_at_{at}", out / f"at_{budget}" / skill_info(sid).slug / "agent",
+                                dirs_exist_ok=True)
     total = {"algorithm": "n-sac-gmm", "decisions_per_skill": per_skill,
+             "snapshots": {str(b): f"at_{b}" for b, at in budgets.items() if at <= per_skill},
              "decisions": sum(s["decisions"] for s in summaries.values()),
              "elapsed_s": round(sum(s["elapsed_s"] for s in summaries.values()), 1),
              "success_rate_last_50": {sid: s["success_rate_last_50"] for sid, s in summaries.items()},
@@ -346,6 +355,9 @@ def _run_n_sac_gmm(args: argparse.Namespace, cfg: SACNGMMConfig, out: Path) -> i
     print(json.dumps({k: total[k] for k in ("decisions", "elapsed_s", "success_rate_last_50", "stopped")}, indent=1))
     print(f"written to {out}/ (one agent folder per skill; evaluate with skillgraph-eval --policy n-sac-gmm "
           f"--agents {out})")
+    for budget, at in budgets.items():
+        if at <= per_skill:
+            print(f"the agents at a total budget of {budget} decisions: {out / f'at_{budget}'}")
     return 0 if total["stopped"] is None else 1
 
 

@@ -344,3 +344,23 @@ def test_the_trainers_defaults_are_the_shipped_agents_recipe():
     assert train._ae_image_dirs(_ssp_args("--ae-pretrain-demos", "a", "b")) == [Path("a"), Path("b")]
     with pytest.raises(SkillgraphError, match="auto and none stand alone"):
         train._ae_image_dirs(_ssp_args("--ae-pretrain-demos", "a", "none"))
+
+
+@pytest.mark.slow  # seven short SSP runs, one per skill
+def test_n_sac_gmm_keeps_every_skill_at_a_share_of_the_total_budget(tmp_path):
+    """--snapshot-at N: each skill's agent after N // 7 decisions, gathered into one evaluable folder."""
+    from skillgraph.sacngmm.policies import PerSkillSACPolicy
+
+    out = tmp_path / "n"
+    argv = ["n-sac-gmm", "--steps", "28", "--snapshot-at", "14", "--out", str(out), "--workers", "1",
+            "--hidden", "16", "16", "--latent", "8", "--ae-channels", "8", "8", "8", "8", "--ae-updates-every", "1",
+            "--ae-pretrain-demos", "none", "--learning-starts", "1", "--batch-size", "2", "--chain-starts", "0",
+            "--save-every", "100"]
+    assert train.main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["decisions_per_skill"] == 4 and summary["snapshots"] == {"14": "at_14"}
+    for slug in ("A", "B", "C", "D", "A_prime", "B_prime", "C_prime"):
+        snap = json.loads((out / "at_14" / slug / "agent" / "agent.json").read_text())
+        assert snap["decisions"] == 2, slug  # 14 // 7, not the skill's whole 4
+        assert json.loads((out / slug / "agent" / "agent.json").read_text())["decisions"] == 4
+    PerSkillSACPolicy(out / "at_14", load_skills(SKILLS_DIR))  # loads as one N-SAC-GMM policy
