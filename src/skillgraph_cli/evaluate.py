@@ -21,7 +21,7 @@ Policies: ``n-gmm`` runs the raw GMM skills (no refinement): the baseline. ``sac
 runs them refined every 16 control steps by a trained agent (``--agents``: one folder per
 training seed; seed set i uses agent i mod the number of agents, so the default ``--seeds 100
 101`` with two agents is the paper's "50 trials x 2 training seeds"); ``n-sac-gmm`` the same with
-one agent per skill. Seed sets 0-8 are tuning sets, 50 the validation set, 100 and 101 (the
+one agent per skill. Seed sets 0-8 are tuning sets, 45 the validation set, 100 and 101 (the
 default) the reporting sets. Every skill that starts outside the SSP box makes its entry move
 first (``--entry``, ``skillgraph.skills.entry``), inside its ``--max-steps``.
 

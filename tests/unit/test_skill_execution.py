@@ -151,6 +151,8 @@ def test_the_eval_seed_sets_default_to_reporting_and_never_share_a_seed():
     default = ev.build_parser().parse_args([]).seeds
     assert default == list(ev.REPORTING_SEED_SETS)
     assert not set(default) & set(ev.TUNING_SEED_SETS) and ev.VALIDATION_SEED_SET not in default
+    about = " ".join((ev.__doc__ or "").split())  # the --help description names the sets the code uses
+    assert f"{ev.VALIDATION_SEED_SET} the validation set" in about and "0-8 are tuning sets" in about, about
     sets = [*ev.TUNING_SEED_SETS, ev.VALIDATION_SEED_SET, *ev.REPORTING_SEED_SETS]
     kinds = {"skill": lambda s: ev.skill_seeds(s, 100),
              "task": lambda s: range(ev.TASK_SEED_BASE + s * ev.TASK_SEED_STRIDE,
