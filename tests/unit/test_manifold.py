@@ -66,6 +66,20 @@ def test_transport_moves_the_geodesic_direction_onto_itself():
     np.testing.assert_allclose(mf.transport(w, p, q), -mf.log_map(q, p), atol=1e-9)
 
 
+@settings(max_examples=100, deadline=None)
+@given(vec4, vec4, small_vec3)
+def test_the_transport_matrix_is_transport_as_a_matrix_alone_and_in_a_batch(p, q, u):
+    p, q = unit(p), unit(q)
+    m = mf.transport_matrix(p, q)
+    assert m.shape == (3, 3)
+    np.testing.assert_allclose(m @ u, mf.transport(u, p, q), atol=1e-12)  # columns, not rows
+    batch = mf.transport_matrix(np.stack([p, q, p]), np.stack([q, p, p]))
+    assert batch.shape == (3, 3, 3)
+    np.testing.assert_array_equal(batch[0], m)  # batched: the same numbers, bit for bit
+    np.testing.assert_allclose(batch[1] @ m, np.eye(3), atol=1e-9)  # back again
+    np.testing.assert_allclose(batch[2], np.eye(3), atol=1e-12)
+
+
 def test_frechet_mean_of_one_point_and_of_a_symmetric_set():
     p = unit(np.array([0.3, -0.1, 0.4, 0.8]))
     np.testing.assert_allclose(mf.frechet_mean(p[None]), p, atol=1e-12)

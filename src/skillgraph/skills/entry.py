@@ -131,6 +131,7 @@ class SkillMotion:
                  mode: str = "auto") -> None:
         enter = spec is not None and needs_entry(start_position, spec, mode)
         self.entry = EntryMove(start_position, start_quat_xyzw, spec) if enter and spec is not None else None
+        self._aim: tuple[Skill, np.ndarray] | None = None  # a skill and its orientation at the entry point
 
     @property
     def entering(self) -> bool:
@@ -150,8 +151,15 @@ class SkillMotion:
 
     def step(self, position: np.ndarray, skill: Skill) -> tuple[np.ndarray, np.ndarray]:
         if self.entry is not None and not self.entry.done:
-            _, q_at_entry = skill.step(np.asarray(self.entry.spec.position, dtype=float))
-            target = self.entry.step(position, q_at_entry)
+            target = self.entry.step(position, self._orientation_at_entry(skill))
             if not self.entry.done:
                 return target
         return skill.step(np.asarray(position, dtype=float))
+
+    def _orientation_at_entry(self, skill: Skill) -> np.ndarray:
+        # A skill's mixture never changes in place (its GMR model is cached the same way) and a
+        # refiner swaps in a new skill at most once a decision: one query per skill, not per step.
+        if self._aim is None or self._aim[0] is not skill:
+            assert self.entry is not None
+            self._aim = (skill, skill.step(np.asarray(self.entry.spec.position, dtype=float))[1])
+        return self._aim[1]

@@ -172,11 +172,11 @@ def transport(v: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 def transport_matrix(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """The 3x3 matrix of ``transport`` from T_src to T_dst (for moving covariances: A S A^T)."""
-    src = np.asarray(src, dtype=float)
-    dst = np.asarray(dst, dtype=float)
-    eye = np.broadcast_to(np.eye(3), np.broadcast_shapes(src.shape[:-1], dst.shape[:-1]) + (3, 3))
-    cols = [transport(eye[..., :, i], src, dst) for i in range(3)]
-    return np.stack(cols, axis=-1)
+    src = np.asarray(src, dtype=float)[..., None, :]  # one geodesic for the three basis vectors
+    dst = np.asarray(dst, dtype=float)[..., None, :]
+    eye = np.broadcast_to(np.eye(3), np.broadcast_shapes(src.shape[:-2], dst.shape[:-2]) + (3, 3))
+    rows: np.ndarray = transport(eye, src, dst)  # row i: the image of basis vector i
+    return np.swapaxes(rows, -1, -2)
 
 
 def frechet_mean(q: np.ndarray, weights: np.ndarray | None = None, init: np.ndarray | None = None,

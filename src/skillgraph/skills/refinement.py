@@ -176,11 +176,12 @@ class RefinementSpace:
         priors = np.exp(logits - logits.max())
         priors /= priors.sum()
         covs = base.covs.copy()
-        for k in range(self.n_components):
-            if np.any(d[k, _ROT] != 0.0):
-                t = np.eye(covs.shape[1])
-                t[6:, 6:] = mf.transport_matrix(base.means_q[k], means_q[k])
-                covs[k] = t @ covs[k] @ t.T
+        turned = np.flatnonzero(np.any(d[:, _ROT] != 0.0, axis=1))
+        moves = mf.transport_matrix(base.means_q[turned], means_q[turned])  # all turned components at once
+        for k, move in zip(turned, moves, strict=True):
+            t = np.eye(covs.shape[1])
+            t[6:, 6:] = move
+            covs[k] = t @ covs[k] @ t.T
         refined = self.original.with_gmm(ManifoldGMM(priors, means_e, means_q, covs))
         return AppliedDelta(refined, d, clipped)
 
