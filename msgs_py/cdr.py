@@ -131,6 +131,16 @@ def parse_pose_cdr(data: bytes | memoryview) -> tuple[int, str, np.ndarray, np.n
     return stamp, frame, values[:3], values[3:]
 
 
+def parse_pose_in(data: bytes | memoryview, frame_id: str) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, position, quaternion) of a PoseStamped that must be finite, unit and in ``frame_id``:
+    a pose in another frame is a stranger's (or a bug's), not a pose of this robot to act on."""
+    stamp, frame, pos, quat = parse_pose_cdr(data)
+    if frame != frame_id:
+        raise ConversionError(f"pose in frame {frame!r}, expected {frame_id!r}")
+    check_pose(pos, quat)
+    return stamp, pos, quat
+
+
 def check_pose(position: np.ndarray, quat_xyzw: np.ndarray) -> None:
     """ConversionError unless the pose is finite and the quaternion a unit one (as msgs_py.convert.msg_to_pose)."""
     _check_quat(_vector(quat_xyzw, 4, "pose orientation"), "pose orientation")

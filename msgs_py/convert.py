@@ -178,14 +178,22 @@ def pose_to_msg(
     return msg
 
 
-def msg_to_pose(msg: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(position (3,) m, quaternion (4,) x, y, z, w) from a PoseStamped (or a bare Pose)."""
+def msg_to_pose(msg: Any, frame_id: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(position (3,) m, quaternion (4,) x, y, z, w) from a PoseStamped (or a bare Pose); with
+    ``frame_id``, a PoseStamped in another frame is refused."""
+    if frame_id is not None and msg.header.frame_id != frame_id:
+        raise ConversionError(f"pose in frame {msg.header.frame_id!r}, expected {frame_id!r}")
     pose = getattr(msg, "pose", msg)
     pos, ori = pose.position, pose.orientation
     p = _vector([pos.x, pos.y, pos.z], 3, "pose position")
     q = _vector([ori.x, ori.y, ori.z, ori.w], 4, "pose orientation")
     _check_quat(q, "pose orientation")
     return p, q
+
+
+def base_frame_pose(msg: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``msg_to_pose`` of a PoseStamped that must be in the robot's base frame."""
+    return msg_to_pose(msg, DEFAULT_FRAME)
 
 
 # --------------------------------------------------------------------------- joint states

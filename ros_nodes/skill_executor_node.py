@@ -107,8 +107,7 @@ class SkillExecutor(Node):
     # -- callbacks: parse, feed the machine, publish what it answers --------------------------
     def _on_pose(self, data: bytes) -> None:
         try:
-            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
-            cdr.check_pose(pos, quat)
+            stamp, pos, quat = cdr.parse_pose_in(data, BASE_FRAME)
         except (ValueError, SkillgraphError) as exc:
             self._send(self.machine.reject("malformed_inputs", f"malformed EE pose ignored: {exc}", "malformed pose"))
             return

@@ -89,7 +89,7 @@ class SkillRefiner(Node):
                                                     qos.qos_for(T.REFINER_TRANSITION))
         self.transitions = RefinerTransitions(seed=p.seed, control_dt_ns=round(CONTROL_DT_S * 1e9))
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), lambda m: self._on_observation(
-            "pose", m, convert.msg_to_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
+            "pose", m, convert.base_frame_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
         self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), lambda m: self._on_observation(
             "image", m, convert.msg_to_image, "gripper image"), qos.reader_qos(T.GRIPPER_IMAGE))
         self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,

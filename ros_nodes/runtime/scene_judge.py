@@ -31,6 +31,7 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.skills.entry import EntrySpec, SkillMotion
 from skillgraph.task_machine import TaskMachine, TaskStep
 from skillgraph.wire.faults import FUTURE_MARGIN_NS, RejectLog
+from skillgraph.wire.topics import BASE_FRAME
 
 __all__ = ["FUTURE_MARGIN_STEPS", "SceneJudge"]
 
@@ -74,7 +75,7 @@ class SceneJudge:
         except SkillgraphError as exc:
             self._malformed("/scene/joint_states", exc)
             return
-        self._keep(self._joints, stamp, (names, pos))
+        self._keep(self._joints, stamp, (names, pos), "scene state")
 
     def on_lights(self, data: bytes) -> None:
         try:
@@ -82,27 +83,26 @@ class SceneJudge:
         except SkillgraphError as exc:
             self._malformed("/scene/lights", exc)
             return
-        self._keep(self._lights, stamp, lights)
+        self._keep(self._lights, stamp, lights, "scene lights")
 
     def on_pose(self, data: bytes) -> None:
         if self.entry is None:
             return
         try:
-            stamp, _, pos, quat = cdr.parse_pose_cdr(data)
-            cdr.check_pose(pos, quat)
+            stamp, pos, quat = cdr.parse_pose_in(data, BASE_FRAME)
         except SkillgraphError as exc:
             self._malformed("/ee_pose", exc)
             return
-        self._keep(self._poses, stamp, (pos, quat))
+        self._keep(self._poses, stamp, (pos, quat), "EE pose")
 
     def _malformed(self, topic: str, exc: Exception) -> None:
         self.rejects.count(self.counters, "malformed_inputs", f"malformed {topic}", f"malformed {topic} ignored: {exc}")
 
-    def _keep(self, store: dict, stamp: int, value) -> None:
+    def _keep(self, store: dict, stamp: int, value, what: str) -> None:
         step = round(stamp * 1e-9 / CONTROL_DT_S)
         if step > max(self.last_step, 0) + FUTURE_MARGIN_STEPS:
-            self.rejects.count(self.counters, "future_stamps", "future scene",
-                               f"scene state of step {step} while the task is at step {self.last_step}: ignored")
+            self.rejects.count(self.counters, "future_stamps", f"future {what}",
+                               f"{what} of step {step} while the task is at step {self.last_step}: ignored")
             return
         store.setdefault(stamp, value)
         self.drain()

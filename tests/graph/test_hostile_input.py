@@ -125,18 +125,20 @@ def test_a_bad_pose_target_never_takes_the_step_and_a_second_source_is_caught(ro
 
 
 @pytest.mark.slow
-def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_domain, tmp_path):
+@pytest.mark.parametrize("entry", ["never", "auto"])  # auto: the start is outside the box, the entry move runs
+def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_domain, tmp_path, entry):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64MultiArray
 
+    from sim_bridge.tabletop.skills import ENTRY
     from skillgraph.sacngmm.macro_step import MacroStepRefiner
+    from skillgraph.skills.entry import SkillMotion
     from skillgraph.skills.skill_file import load_skills
 
     skills = load_skills(SKILLS_DIR)
-    # entry:=never: the probe's pose lies outside the SSP box, and this test is about the deltas.
     ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
-                                "-p", "entry:=never", "-p", "lockstep:=true", "-p", "sync_refiner:=true"],
+                                "-p", f"entry:={entry}", "-p", "lockstep:=true", "-p", "sync_refiner:=true"],
                                 env={faults.REPORT_DIR_ENV: str(tmp_path)})
     size = skills["C"].n_components * 10
     good = np.zeros(size)
@@ -158,6 +160,7 @@ def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_
         pub_delta.publish(skill_msgs.delta_to_msg("C", -good, t))  # a second one for the same step
         ros.spin_for(1.0)  # all three taken before the state comes
         pos = skills["C"].goal + np.array([-0.05, -0.1, 0.1])
+        pub_pose.publish(_raw_pose(t, pos + 0.05, [1.0, 0, 0, 0], frame="world"))  # first, in a foreign frame
         pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], t))
         ros.spin_until(lambda: targets, 10, "the target of the step")
         # A flood of NaN deltas for the step just executed, and a good-looking stale one.
@@ -166,10 +169,15 @@ def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_
         pub_delta.publish(skill_msgs.delta_to_msg("C", good, t))
         ros.spin_for(2.0)
     assert ex.stop() == 0
-    got, _ = convert.msg_to_pose(targets[0])
-    expected, _ = MacroStepRefiner(skills=skills).apply("C", good).step(pos)
-    np.testing.assert_allclose(got, expected, atol=1e-12)
+    got = convert.msg_to_pose(targets[0])
+    motion = SkillMotion(pos, np.array([1.0, 0, 0, 0]), ENTRY, entry)
+    assert motion.entering == (entry == "auto")
+    expected = motion.step(pos, MacroStepRefiner(skills=skills).apply("C", good))
+    np.testing.assert_allclose(got[0], expected[0], atol=1e-12)
+    np.testing.assert_allclose(got[1], expected[1], atol=1e-12)  # entering: turned toward the refined skill
     counters = _report(tmp_path, "skill_executor")
+    assert counters["malformed_inputs"] == 1, counters  # the foreign-frame pose
+    assert counters["entry_steps"] == (entry == "auto"), counters
     assert counters["deltas_applied"] == 1, counters
     assert counters["duplicate_deltas"] == 1, counters
     assert counters["stale_deltas"] == 1, counters
@@ -260,6 +268,7 @@ def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skip
             pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(t, "C", 0, k, "running"), "C"))
             ros.spin_for(0.01)
 
+        pub_pose.publish(_raw_pose(0, pos, quat, frame="world"))  # first for step 0, but in a foreign frame
         step(0)
         ros.spin_until(lambda: len(deltas) == 1, 10, "the first decision")
         pub_pose.publish(convert.pose_to_msg(pos, quat, 1000 * 10**9))  # a stranger's pose, +1000 s
@@ -274,6 +283,7 @@ def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skip
     stamps = [skill_msgs.msg_to_delta(m).stamp_ns for m in deltas]
     assert stamps == [0, 16 * STEP_NS, 32 * STEP_NS, 64 * STEP_NS]
     counters = _report(tmp_path, "skill_refiner")
+    assert counters["malformed_inputs"] == 1, counters
     assert counters["future_stamps"] == 1, counters
     assert counters["decisions_skipped"] == 1, counters
 
@@ -282,7 +292,8 @@ def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skip
 def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ros_domain, tmp_path):
     # A scene state lacking joints, one with NaN, and one stamped 1000 s ahead are counted
     # and never kept: the good state that follows for the same step is the one judged. The
-    # same for the EE pose the judge follows the entry move on: a NaN one is counted.
+    # same for the EE pose the judge follows the entry move on: NaN, foreign-frame and
+    # far-future poses are counted and never displace the good one.
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
@@ -319,6 +330,10 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
             lights(t)
             bad = cdr.pose_cdr([0.123456789, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], t, "panda_link0")
             pub_p.publish(bad.replace(np.float64(0.123456789).tobytes(), np.float64(np.nan).tobytes()))
+            # Inside the SSP box (no entry move, were it the one judged), in a foreign frame and +1000 s ahead:
+            inside = [0.34, 0.0, 0.24]
+            pub_p.publish(cdr.pose_cdr(inside, [1.0, 0.0, 0.0, 0.0], t, "world"))
+            pub_p.publish(cdr.pose_cdr(inside, [1.0, 0.0, 0.0, 0.0], t + 1000 * 10**9, "panda_link0"))
             # Hooked at the drawer handle, outside the SSP box: A makes its entry move first.
             pub_p.publish(cdr.pose_cdr([0.29, -0.33, 0.07], [1.0, 0.0, 0.0, 0.0], t, "panda_link0"))
             ros.spin_until(lambda step=step: len(progress) > step, 10, f"the progress of step {step}")
@@ -327,8 +342,8 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
     assert [p.stamp_ns for p in judged] == [0, STEP_NS, 2 * STEP_NS], judged
     assert all(p.entering for p in judged), judged
     counters = _report(tmp_path, "sequencer")
-    assert counters["malformed_inputs"] == 9, counters
-    assert counters["future_stamps"] == 3, counters
+    assert counters["malformed_inputs"] == 12, counters
+    assert counters["future_stamps"] == 6, counters
     assert counters["steps"] == 3, counters
 
 

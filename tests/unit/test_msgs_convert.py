@@ -158,6 +158,21 @@ def test_msg_to_pose_rejects_nan() -> None:
         cv.msg_to_pose(msg)
 
 
+
+def test_a_pose_read_as_the_robots_is_refused_in_another_frame() -> None:
+    from msgs_py import cdr
+
+    msg = cv.pose_to_msg([0.3, 0, 0.2], [1, 0, 0, 0], 5, frame_id="world")
+    cv.msg_to_pose(msg)  # no frame asked for: read as it is
+    with pytest.raises(ValueError, match="pose in frame 'world', expected 'panda_link0'"):
+        cv.base_frame_pose(msg)
+    raw = cdr.pose_cdr([0.3, 0, 0.2], [1, 0, 0, 0], 5, "world")
+    with pytest.raises(ValueError, match="pose in frame 'world', expected 'panda_link0'"):
+        cdr.parse_pose_in(raw, cv.DEFAULT_FRAME)
+    stamp, pos, quat = cdr.parse_pose_in(cdr.pose_cdr([0.3, 0, 0.2], [1, 0, 0, 0], 5, cv.DEFAULT_FRAME),
+                                       cv.DEFAULT_FRAME)
+    assert stamp == 5 and pos.tolist() == [0.3, 0, 0.2] and quat.tolist() == [1, 0, 0, 0]
+
 # --------------------------------------------------------------------------- joint states
 
 
