@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # Bench-only peer (panda-gym) lives in its own venv so its pins never touch ours.
 BENCH_VENV := .venv-bench
 
-.PHONY: demo demos test test-fast lint browser install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
+.PHONY: interfaces demo demos test test-fast lint browser install bench bench-sim bench-gmm bench-graph bench-sac bench-sacq skills eval-ngmm demos-ship demos-transitions-ship clean help
 
 help:
 	@echo "make demo   - create .venv, install skillgraph, run the main job"
@@ -16,18 +16,25 @@ help:
 	@echo "make lint   - ruff and mypy (pyproject.toml: [tool.ruff], [tool.mypy]); CI runs it before the tests"
 	@echo "make bench  - run the benchmarks in bench/ (JSON results next to each script)"
 
-$(STAMP): pyproject.toml setup.py setup.cfg
+IFACES := msgs_py/interfaces
+$(STAMP): pyproject.toml setup.py setup.cfg $(IFACES)/requirements.txt $(IFACES)/constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=python3 ...)"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade "pip>=24"
-	$(BIN)/python -m pip install -e ".[test,lint]"
+	$(BIN)/python -m pip install -e ".[test,lint]" -r $(IFACES)/requirements.txt
 	touch $(STAMP)
 
-install: $(STAMP)
+# The ROS interface packages (skillgraph_interfaces, tf2_msgs), built from the ros-jazzy-*
+# wheels into build/interfaces and linked into the venv; a no-op when nothing changed.
+# colcon stops at the repo-root package, so they have their own command (docs/colcon.md).
+interfaces: $(STAMP)
+	$(BIN)/python $(IFACES)/build.py --venv $(VENV) --out build/interfaces --jobs 2
+
+install: $(STAMP) interfaces
 
 # Main job: the node graph (sim_bridge, skill_executor, sequencer, recorder as separate
 # processes) runs task ABCD with the shipped GMM skills and records everything to a bag.
-demo: $(STAMP)
+demo: $(STAMP) interfaces
 	$(BIN)/skillgraph run --task ABCD --seed 0 --record
 
 # Expert demonstrations for all 7 skills, with the expert success table.
@@ -42,7 +49,7 @@ browser:
 	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
 	@test -x $(CHROMIUM) || { echo "no Chromium at $(CHROMIUM): install it (apt-get install chromium)"; exit 1; }
 
-test: $(STAMP) browser
+test: $(STAMP) interfaces browser
 	$(BIN)/python -m pytest
 
 # The linters, as CI runs them (.ci/run): ruff over the tree, mypy (strict on the core).
@@ -51,7 +58,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # The quick subset while editing: everything not marked slow (pyproject.toml: markers).
-test-fast: $(STAMP)
+test-fast: $(STAMP) interfaces
 	$(BIN)/python -m pytest -m "not slow" -q
 
 $(BENCH_VENV)/.installed:

@@ -28,7 +28,7 @@ FOLDERS = {  # top-level package -> its folder
 }
 PROJECT = set(FOLDERS)
 ROS = {"rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
-       "rosgraph_msgs", "builtin_interfaces", "msgs_py"}
+       "rosgraph_msgs", "builtin_interfaces", "action_msgs", "skillgraph_interfaces", "tf2_msgs", "msgs_py"}
 # What each package may import among the project's packages and the ROS / simulator modules.
 FORBIDDEN: dict[str, set[str]] = {
     "skillgraph": (PROJECT - {"skillgraph"}) | ROS | {"pybullet", "pybullet_data", "pybullet_utils"},

@@ -1,0 +1,10 @@
+# How one skill of a task ended.
+
+# Skill id.
+string skill
+# True when the skill's success detector fired.
+bool success
+# Control steps the skill ran, entry move included.
+uint32 steps
+# Of those, steps spent on the entry move (0 when none was needed).
+uint32 entry_steps
