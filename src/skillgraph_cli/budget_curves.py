@@ -7,7 +7,8 @@
 
 Each ``--point METHOD SEED INTERACTIONS DIR`` is one ``skillgraph-eval`` result
 (``DIR/results.json``) of an agent trained with ``SEED`` for ``INTERACTIONS`` control steps
-(the paper's count: 16 per decision). Written to ``--out``: ``budget_curves.png`` (the mean
+(the paper's count: 16 per decision); ``--baseline NAME DIR`` adds an untrained policy's
+result as a dashed level. Written to ``--out``: ``budget_curves.png`` (the mean
 over the eight four-skill tasks, then one panel per task: thin lines per seed, thick the mean
 over seeds) and ``budget_curves.json`` (every point, and per budget which method is ahead on
 how many tasks, a tie being within ``--tie``).
@@ -48,16 +49,18 @@ def read_point(method: str, seed: str, interactions: str, folder: Path) -> dict[
 
 
 def over_seeds(points: list[dict[str, Any]]) -> dict[str, dict[int, dict[str, float]]]:
-    """{method: {interactions: {task or "mean": the mean over that budget's seeds}}}."""
+    """{method: {interactions: {task or "mean": the mean over that budget's seeds}}}, the methods in
+    the order of their first point (the first two are the ones ``ahead_counts`` compares)."""
     groups: dict[tuple[str, int], list[dict[str, Any]]] = defaultdict(list)
     for p in points:
         groups[(p["method"], p["interactions"])].append(p)
-    out: dict[str, dict[int, dict[str, float]]] = defaultdict(dict)
-    for (method, n), group in sorted(groups.items()):
+    order = list(dict.fromkeys(p["method"] for p in points))
+    out: dict[str, dict[int, dict[str, float]]] = {}
+    for (method, n), group in sorted(groups.items(), key=lambda kv: (order.index(kv[0][0]), kv[0][1])):
         cell = {t: sum(p["tasks"][t] for p in group) / len(group) for t in EVAL_TASKS}
         cell["mean"] = sum(cell[t] for t in EVAL_TASKS) / len(EVAL_TASKS)
-        out[method][n] = cell
-    return dict(out)
+        out.setdefault(method, {})[n] = cell
+    return out
 
 
 def ahead_counts(means: dict[str, dict[int, dict[str, float]]], tie: float = TIE) -> list[dict[str, Any]]:
@@ -74,7 +77,8 @@ def ahead_counts(means: dict[str, dict[int, dict[str, float]]], tie: float = TIE
     return rows
 
 
-def plot(points: list[dict[str, Any]], means: dict[str, dict[int, dict[str, float]]], out: Path) -> Path:
+def plot(points: list[dict[str, Any]], means: dict[str, dict[int, dict[str, float]]], out: Path,
+         baseline: dict[str, Any] | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,6 +98,9 @@ def plot(points: list[dict[str, Any]], means: dict[str, dict[int, dict[str, floa
             ns = sorted(by_n)
             ax.plot([n / 1e3 for n in ns], [by_n[n][panel] for n in ns], color=colours[method], lw=2.2,
                     marker="o", label=f"{method} (mean of {len(seeds)} seeds)")
+        if baseline is not None:  # an unrefined policy: no budget, one level
+            ax.axhline(baseline["mean"] if panel == "mean" else baseline["tasks"][panel], color="0.4", ls="--",
+                       lw=1.2, label=f"{baseline['method']} (no training)")
         ax.set_title("mean of the 8 four-skill tasks" if panel == "mean" else panel, fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
@@ -114,20 +121,23 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--point", nargs=4, action="append", required=True,
                     metavar=("METHOD", "SEED", "INTERACTIONS", "DIR"), help="one evaluated agent (repeat)")
+    ap.add_argument("--baseline", nargs=2, metavar=("NAME", "DIR"), default=None,
+                    help="an untrained policy's result (e.g. N-GMM), drawn as a dashed level")
     ap.add_argument("--out", type=Path, required=True, help="folder for budget_curves.png and .json")
     ap.add_argument("--tie", type=float, default=TIE, help=f"task scores within this are a tie (default {TIE})")
     args = ap.parse_args(argv)
     try:
         points = [read_point(m, s, n, Path(d)) for m, s, n, d in args.point]
+        base = read_point(args.baseline[0], "0", "0", Path(args.baseline[1])) if args.baseline else None
     except SkillgraphError as exc:
         print(f"budget_curves: {exc}", file=sys.stderr)
         return 2
     means = over_seeds(points)
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {"points": points, "over_seeds": {m: {str(n): v for n, v in by.items()} for m, by in means.items()},
-               "ahead": ahead_counts(means, args.tie), "tie": args.tie}
+               "ahead": ahead_counts(means, args.tie), "tie": args.tie, "baseline": base}
     (args.out / "budget_curves.json").write_text(json.dumps(summary, indent=1) + "\n")
-    print(f"written: {plot(points, means, args.out)}, {args.out / 'budget_curves.json'}")
+    print(f"written: {plot(points, means, args.out, base)}, {args.out / 'budget_curves.json'}")
     for row in summary["ahead"]:
         print(json.dumps({k: v for k, v in row.items() if k != "difference"}))
     return 0

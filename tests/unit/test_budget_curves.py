@@ -25,12 +25,15 @@ def test_the_curves_count_the_tasks_each_method_is_ahead_on_with_ties_apart(tmp_
         args += ["--point", "SAC-N-GMM", str(seed), "250000", _result(tmp_path / f"s{seed}", shared)]
         args += ["--point", "N-SAC-GMM", str(seed), "250000", _result(tmp_path / f"n{seed}", per_skill)]
     args += ["--point", "SAC-N-GMM", "1", "100000", _result(tmp_path / "s1-100k", base)]
+    args += ["--baseline", "N-GMM", _result(tmp_path / "raw", base)]
     assert budget_curves.main([*args, "--out", str(tmp_path / "out")]) == 0
     summary = json.loads((tmp_path / "out" / "budget_curves.json").read_text())
+    assert list(summary["over_seeds"]) == ["SAC-N-GMM", "N-SAC-GMM"]  # as first given: the first is compared first
     (row,) = summary["ahead"]  # only 250K has both methods
     assert row["interactions"] == 250000
     assert (row["SAC-N-GMM ahead"], row["N-SAC-GMM ahead"], row["ties"]) == (2, 1, 5)
     assert summary["over_seeds"]["SAC-N-GMM"]["100000"]["mean"] == 3.5
+    assert summary["baseline"]["method"] == "N-GMM" and summary["baseline"]["mean"] == 3.5
     assert (tmp_path / "out" / "budget_curves.png").stat().st_size > 10_000
 
 
