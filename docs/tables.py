@@ -347,6 +347,50 @@ def entry_tasks() -> list[str]:
     return lines
 
 
+BUDGET = "recordings/eval/budget/budget_curves.json"
+
+
+def budget_tasks() -> list[str]:
+    """Per task, each method's mean over its training seeds at each budget, and per budget on how
+    many tasks each is strictly ahead (a tie within the file's ``tie``): recordings/eval/budget/
+    budget_curves.json (python -m skillgraph_cli.budget_curves)."""
+    doc = _json(BUDGET)
+    over = doc["over_seeds"]
+    cols = [(m, n) for n in sorted({int(n) for by in over.values() for n in by}) for m in over]
+    lines = _header("task", *(f"{m}, {n // 1000}K" for m, n in cols))
+    for task in (*FOUR_SKILL_TASKS, "mean"):
+        lines.append(_row("mean of the 8" if task == "mean" else task,
+                          *(f"{over[m][str(n)][task]:.2f}" for m, n in cols)))
+    a, b = list(over)[:2]
+    at = "; ".join(f"at {row['interactions'] // 1000}K {a} on {row[a + ' ahead']}, {b} on {row[b + ' ahead']}, "
+                   f"{row['ties']} ties" for row in doc["ahead"])
+    return [*lines, "", *textwrap.wrap(f"Strictly ahead (a tie is within {doc['tie']:g}): {at}.", **WRAP)]
+
+
+def budget_seeds() -> list[str]:
+    """Each training seed's mean over the 8 four-skill tasks at each budget: the same file."""
+    points = _json(BUDGET)["points"]
+    runs = sorted({(p["method"], p["seed"]) for p in points})
+    budgets = sorted({p["interactions"] for p in points})
+    mean = {(p["method"], p["seed"], p["interactions"]): p["mean"] for p in points}
+    lines = _header("method, training seed", *(f"{n // 1000}K" for n in budgets))
+    for m, seed in runs:
+        lines.append(_row(f"{m}, seed {seed}", *(f"{mean[(m, seed, n)]:.2f}" if (m, seed, n) in mean else "--"
+                                                for n in budgets)))
+    return lines
+
+
+def solver_iterations() -> list[str]:
+    """N-GMM success against PyBullet's solver iterations: recordings/eval/physics/solver_iterations.json."""
+    runs = _json(f"{EVAL}/physics/solver_iterations.json")["runs"]
+    tasks = list(runs[0]["tasks"])
+    lines = _header("solver iterations", *SKILLS, *tasks)
+    for r in runs:
+        lines.append(_row(r["solver_iterations"], *(_of(50)(r["skills"][s]) for s in SKILLS),
+                          *(f"{r['tasks'][t]:.2f}" for t in tasks)))
+    return lines
+
+
 def any_start_tasks() -> list[str]:
     """Tabletop: skills completed per task, held-out seed sets 7 and 8, recordings/eval/any-start/."""
     runs = {name: _eval(f"any-start/{name}")["per_task"]
@@ -1074,7 +1118,7 @@ def bench_sacq_training() -> list[str]:
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
-    entry_tasks, any_start_tasks, finetune, any_start_goals,
+    entry_tasks, budget_tasks, budget_seeds, solver_iterations, any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
     sacq_assembly_heldout, sacq_assembly_demos,
@@ -1206,6 +1250,21 @@ ANY = "any-start"
 C_A = "C>A'"
 SSP500_DCBA = f"{ANY}/finetune-DCBA/ssp-500k"
 TABLETOP_QUOTES = [
+    q("README.md", "the shared agent is ahead on {} of 8 tasks at\n  100K interactions and on {} at 250K", BUDGET,
+      fmt=lambda d: (str(d["ahead"][0]["SAC-N-GMM ahead"]), "none" if d["ahead"][1]["SAC-N-GMM ahead"] == 0
+                     else str(d["ahead"][1]["SAC-N-GMM ahead"]))),
+    q(TABLETOP, "at 100K it is ahead on {} of 8 tasks ({} against {})", BUDGET,
+      fmt=lambda d: (str(d["ahead"][0]["SAC-N-GMM ahead"]), f"{d['over_seeds']['SAC-N-GMM']['100000']['mean']:.2f}",
+                     f"{d['over_seeds']['N-SAC-GMM']['100000']['mean']:.2f}")),
+    q(TABLETOP, "the raw skills (N-GMM, dashed: {})", BUDGET, fmt=lambda d: f"{d['baseline']['mean']:.2f}"),
+    q(TABLETOP, "within the trials' noise of each other ({} and {})", BUDGET,
+      fmt=lambda d: (f"{d['over_seeds']['SAC-N-GMM']['250000']['mean']:.2f}",
+                     f"{d['over_seeds']['N-SAC-GMM']['250000']['mean']:.2f}")),
+    q(TABLETOP, "**Not met: SAC-N-GMM is not ahead at 250K** ({} of 8;", BUDGET,
+      fmt=lambda d: str(d["ahead"][1]["SAC-N-GMM ahead"])),
+    q(TABLETOP, "(seeds 1 and 2 took {} and {} s)", "recordings/eval/entry/training/sac-n-gmm-entry-s1/summary.json",
+      "recordings/eval/entry/training/sac-n-gmm-entry-s2/summary.json",
+      fmt=lambda a, b: (_n(a["elapsed_s"]), _n(b["elapsed_s"]))),
     q("docs/tabletop.md", "an entry move took about 50 steps ({}-{},\n  `policy_entry_steps` in each trial of the "
                           "JSON) and no successful skill more than {} in all.", ENTRY_AFTER["SAC-N-GMM"],
       fmt=lambda d: (str(min(t["policy_entry_steps"] for t in d["raw"] if t["feasible"] and t["policy_entry_steps"])),
