@@ -1262,7 +1262,15 @@ TABLETOP_QUOTES = [
                      f"{d['over_seeds']['N-SAC-GMM']['250000']['mean']:.2f}")),
     q(TABLETOP, "**Not met: SAC-N-GMM is not ahead at 250K** ({} of 8;", BUDGET,
       fmt=lambda d: str(d["ahead"][1]["SAC-N-GMM ahead"])),
-    q(TABLETOP, "(seeds 1 and 2 took {} and {} s)", "recordings/eval/entry/training/sac-n-gmm-entry-s1/summary.json",
+    q(TABLETOP, "On the quiet machine (`bench/ssp_wall.json`) it took **{} s** ({}\nmin; the training loop {} s at {} "
+      "decisions/s), {}x the physics floor of {} s", "bench/ssp_wall.json",
+      fmt=lambda d: (_n(d["wall_s"]), f"{d['wall_s'] / 60:.1f}", _n(d["training_elapsed_s"]),
+                     f"{d['decisions_per_s']:.1f}", f"{d['wall_over_physics_floor']:.1f}", _n(d["physics_floor_s"]))),
+    q("docs/benchmarks.md", "took **{} s** ({} min), {}x the physics floor measured in the same run ({} s)",
+      "bench/ssp_wall.json", fmt=lambda d: (_n(d["wall_s"]), f"{d['wall_s'] / 60:.1f}",
+                                            f"{d['wall_over_physics_floor']:.1f}", _n(d["physics_floor_s"]))),
+    q(TABLETOP, "(seeds 1 and 2 took {} and {} s on a machine",
+      "recordings/eval/entry/training/sac-n-gmm-entry-s1/summary.json",
       "recordings/eval/entry/training/sac-n-gmm-entry-s2/summary.json",
       fmt=lambda a, b: (_n(a["elapsed_s"]), _n(b["elapsed_s"]))),
     q("docs/tabletop.md", "an entry move took about 50 steps ({}-{},\n  `policy_entry_steps` in each trial of the "
