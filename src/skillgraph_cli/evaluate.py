@@ -335,11 +335,25 @@ def _agent_meta(folder: str) -> dict:
             "sha256": _file_sha(Path(folder) / "sac.pt") if (Path(folder) / "sac.pt").is_file() else None}
 
 
+def portable(token: str) -> str:
+    """An absolute path inside the working directory as a relative one (results get committed: no
+    machine's paths in them); anything else as it is."""
+    path = Path(token)
+    if not path.is_absolute():
+        return token
+    try:
+        return path.relative_to(Path.cwd()).as_posix()
+    except ValueError:
+        return token
+
+
 def _provenance(args: argparse.Namespace, label: str, argv: list[str] | None) -> dict:
     """What a result says about its policy and the command that made it."""
-    return {"policy": args.policy, "label": label, "agents": args.agents or [],
-            "agent_meta": [_agent_meta(a) for a in args.agents or []],
-            "command": " ".join(["skillgraph-eval"] + (argv if argv is not None else sys.argv[1:]))}
+    agents = [portable(a) for a in args.agents or []]
+    tokens = argv if argv is not None else sys.argv[1:]
+    return {"policy": args.policy, "label": label, "agents": agents,
+            "agent_meta": [_agent_meta(a) | {"folder": portable(a)} for a in args.agents or []],
+            "command": " ".join(["skillgraph-eval", *map(portable, tokens)])}
 
 
 def _run_record(args: argparse.Namespace, t0: float) -> dict:

@@ -164,3 +164,15 @@ def test_the_eval_seed_sets_default_to_reporting_and_never_share_a_seed():
         for s in sets:
             for seed in seeds_of(s):
                 assert owner.setdefault(seed, (kind, s)) == (kind, s), (seed, kind, s, owner[seed])
+
+
+def test_a_result_names_paths_inside_the_working_directory_relative_to_it(tmp_path, monkeypatch):
+    import argparse
+
+    monkeypatch.chdir(tmp_path)
+    agent = tmp_path / "runs" / "s1" / "agent"
+    args = argparse.Namespace(policy="sac-n-gmm", agents=[str(agent)])
+    got = evaluate._provenance(args, "sac-n-gmm", ["--agents", str(agent), "--out", "/elsewhere/out", "--seeds", "100"])
+    assert got["command"] == "skillgraph-eval --agents runs/s1/agent --out /elsewhere/out --seeds 100"
+    assert got["agents"] == ["runs/s1/agent"] and got["agent_meta"] == [{"folder": "runs/s1/agent"}]
+    assert evaluate.portable("relative/path") == "relative/path"
