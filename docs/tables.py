@@ -1250,6 +1250,8 @@ ANY = "any-start"
 C_A = "C>A'"
 SSP500_DCBA = f"{ANY}/finetune-DCBA/ssp-500k"
 TABLETOP_QUOTES = [
+    q("README.md", "SSP of 500K interactions in 5 minutes (a quiet run took {} min)", "bench/ssp_wall.json",
+      fmt=lambda d: f"{d['wall_s'] / 60:.1f}"),
     q("README.md", "the shared agent is ahead on {} of 8 tasks at\n  100K interactions and on {} at 250K", BUDGET,
       fmt=lambda d: (str(d["ahead"][0]["SAC-N-GMM ahead"]), "none" if d["ahead"][1]["SAC-N-GMM ahead"] == 0
                      else str(d["ahead"][1]["SAC-N-GMM ahead"]))),
