@@ -149,10 +149,7 @@ class SimBridge(Node):
     def _on_target(self, data: bytes) -> None:
         # Checked before it may take the step: a bad target never uses up a step.
         try:
-            stamp, frame, pos, quat = cdr.parse_pose_cdr(data)
-            cdr.check_pose(pos, quat)
-            if frame != BASE_FRAME:
-                raise ValueError(f"frame_id {frame!r}, expected {BASE_FRAME!r}")
+            stamp, pos, quat = cdr.parse_pose_in(data, BASE_FRAME)
         except (ValueError, AttributeError, SkillgraphError) as exc:
             self.counters["malformed_targets"] += 1
             self.rejects.warn("malformed target", f"malformed pose target ignored ({exc}); "
