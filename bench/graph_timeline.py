@@ -58,16 +58,16 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
 def timeline(run_dir: Path, steps: int, seed: int, warmup_steps: int, peer) -> dict:
     """One lockstep graph: the per-step source-stamp timeline over ``steps`` steps; ``peer()``
     (the in-process rate) runs with the graph paused right before and after them."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
+    from skillgraph_interfaces.msg import SequencerProgress
 
     from msgs_py import cdr
     from msgs_py import topics as T
 
     topics = {T.SCENE_JOINTS: JointState, T.SCENE_LIGHTS: JointState, T.EE_POSE: PoseStamped,
-              T.SEQUENCER_PROGRESS: DiagnosticArray, T.POSE_TARGET: PoseStamped, T.JOINT_STATES: JointState}
+              T.SEQUENCER_PROGRESS: SequencerProgress, T.POSE_TARGET: PoseStamped, T.JOINT_STATES: JointState}
     stamps: dict[str, dict[int, int]] = {t: {} for t in topics}
     nodes = bench_graph.control_nodes(bench_graph.TASK_UNIT * 60, seed, 0, 0, False)
     res: dict = {}

@@ -13,8 +13,7 @@ other subscriber see no difference. (``rclpy.serialization.serialize_message`` r
 trailing bytes; the published messages have none.)
 
 Covered: geometry_msgs/PoseStamped, sensor_msgs/JointState, rosgraph_msgs/Clock,
-std_msgs/Float64, diagnostic_msgs/DiagnosticArray (the sequencer's progress), and the
-reading of std_msgs/Float64MultiArray (parameter deltas).
+std_msgs/Float64 (the project's own messages: :mod:`msgs_py.typed_cdr`).
 Encoders validate like their ``msgs_py.convert`` counterparts (finite values, unit quaternion,
 stamp range); decoders check the structure and raise :class:`msgs_py.convert.ConversionError`
 for bytes that are not such a message, and leave value checks (NaN, quaternion norm) to the
@@ -27,7 +26,6 @@ import functools
 import math
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,15 +34,11 @@ from msgs_py.convert import ConversionError, _check_ns, _check_quat, _names, _ve
 from msgs_py.topics import LIGHT_NAMES
 
 __all__ = [
-    "ArrayDim",
     "check_pose",
     "clock_cdr",
-    "diagnostic_array_cdr",
     "float64_cdr",
     "joint_state_cdr",
-    "parse_diagnostic_array_cdr",
     "parse_float64_cdr",
-    "parse_float64_multiarray_cdr",
     "parse_joint_state_cdr",
     "parse_lights_cdr",
     "parse_pose_cdr",
@@ -272,132 +266,3 @@ def parse_float64_cdr(data: bytes | memoryview) -> float:
     except struct.error as exc:
         raise ConversionError(f"not a Float64 CDR message ({len(data)} bytes)") from exc
     return float(v)
-
-
-# --------------------------------------------------------------------------- Float64MultiArray
-
-
-@dataclass(frozen=True)
-class ArrayDim:
-    """One std_msgs/MultiArrayDimension as read from CDR (the fields the delta layout reads)."""
-
-    label: str
-    size: int
-    stride: int
-
-
-_MAX_DIMS = 16  # a delta has 2; a longer sequence is garbage, read no further
-
-
-def parse_float64_multiarray_cdr(data: bytes | memoryview) -> tuple[list[ArrayDim], int, np.ndarray]:
-    """(dims, data_offset, data (n,) float64) of a std_msgs/Float64MultiArray's CDR bytes.
-
-    Structure only, like the other decoders: values are not judged here. Cheap enough to
-    reject a flood of malformed deltas without building rclpy message objects.
-    """
-    n_bytes = len(data)
-    try:
-        (n_dims,) = _U32.unpack_from(data, 4)
-        if n_dims > _MAX_DIMS:
-            raise ConversionError(f"Float64MultiArray CDR: {n_dims} dimensions")
-        off = 8
-        dims = []
-        for _ in range(n_dims):
-            (n,) = _U32.unpack_from(data, off)
-            end = off + 4 + n
-            if n == 0 or end > n_bytes:
-                raise ConversionError(f"Float64MultiArray CDR: bad label length {n}")
-            label = bytes(data[off + 4:end - 1]).decode("utf-8")
-            off = end + _pad(end - 4, 4)
-            size, stride = _U32.unpack_from(data, off)[0], _U32.unpack_from(data, off + 4)[0]
-            dims.append(ArrayDim(label, size, stride))
-            off += 8
-        (data_offset,) = _U32.unpack_from(data, off)
-        (n_values,) = _U32.unpack_from(data, off + 4)
-        off += 8
-        off += _pad(off - 4, 8)
-        if off + 8 * n_values > n_bytes:
-            raise ConversionError(f"Float64MultiArray CDR: {n_values} values in {n_bytes} bytes")
-    except struct.error as exc:
-        raise ConversionError(f"not a Float64MultiArray CDR message ({n_bytes} bytes)") from exc
-    except UnicodeDecodeError as exc:
-        raise ConversionError(f"Float64MultiArray CDR: label is not UTF-8: {exc}") from exc
-    values = np.frombuffer(data, dtype="<f8", count=n_values, offset=off) if n_values else np.zeros(0)
-    return dims, int(data_offset), values.astype(np.float64, copy=True)
-
-
-# --------------------------------------------------------------------------- DiagnosticArray (progress)
-
-
-def _aligned_string(buf: bytearray, s: str) -> None:
-    """Append a CDR string at a 4-byte aligned offset (offsets count from after the encapsulation)."""
-    buf += b"\x00" * _pad(len(buf) - 4, 4)
-    buf += _string(s)
-
-
-def diagnostic_array_cdr(stamp_ns: int, statuses: Sequence[tuple[int, str, str, str, Sequence[tuple[str, str]]]],
-                         frame_id: str = "") -> bytes:
-    """diagnostic_msgs/DiagnosticArray CDR: header, then (level, name, message, hardware_id,
-    [(key, value), ...]) per status -- the sequencer's progress without rclpy message objects."""
-    buf = bytearray(_ENCAPSULATION + _header(stamp_ns, frame_id))
-    buf += b"\x00" * _pad(len(buf) - 4, 4)
-    buf += _U32.pack(len(statuses))
-    for level, name, message, hardware_id, values in statuses:
-        if not 0 <= int(level) <= 255:
-            raise ConversionError(f"diagnostic level must be a byte, got {level}")
-        buf.append(int(level))
-        for s in (name, message, hardware_id):
-            _aligned_string(buf, s)
-        buf += b"\x00" * _pad(len(buf) - 4, 4)
-        buf += _U32.pack(len(values))
-        for key, value in values:
-            _aligned_string(buf, key)
-            _aligned_string(buf, value)
-    return bytes(buf)
-
-
-def _read_string(data: bytes | memoryview, off: int) -> tuple[str, int]:
-    off += _pad(off - 4, 4)
-    (n,) = _U32.unpack_from(data, off)
-    end = off + 4 + n
-    if n == 0 or end > len(data):
-        raise ConversionError(f"DiagnosticArray CDR: bad string length {n} at byte {off}")
-    return bytes(data[off + 4:end - 1]).decode("utf-8"), end
-
-
-_MAX_STATUSES = 64  # progress holds one; far more is garbage
-
-
-def parse_diagnostic_array_cdr(data: bytes | memoryview) -> tuple[int, list[tuple[int, str, str, str, dict[str, str]]]]:
-    """(stamp ns, [(level, name, message, hardware_id, {key: value}), ...]) of a DiagnosticArray's CDR bytes."""
-    try:
-        stamp = stamp_of_cdr(data)
-        _, off = _read_string(data, 12)
-        off += _pad(off - 4, 4)
-        (count,) = _U32.unpack_from(data, off)
-        off += 4
-        if count > _MAX_STATUSES:
-            raise ConversionError(f"DiagnosticArray CDR: {count} statuses")
-        statuses = []
-        for _ in range(count):
-            level = data[off]
-            off += 1
-            name, off = _read_string(data, off)
-            message, off = _read_string(data, off)
-            hardware_id, off = _read_string(data, off)
-            off += _pad(off - 4, 4)
-            (n_values,) = _U32.unpack_from(data, off)
-            off += 4
-            if n_values > len(data):
-                raise ConversionError(f"DiagnosticArray CDR: {n_values} key/values in {len(data)} bytes")
-            values = {}
-            for _ in range(n_values):
-                key, off = _read_string(data, off)
-                value, off = _read_string(data, off)
-                values[key] = value
-            statuses.append((int(level), name, message, hardware_id, values))
-    except (struct.error, IndexError) as exc:
-        raise ConversionError(f"not a DiagnosticArray CDR message ({len(data)} bytes)") from exc
-    except UnicodeDecodeError as exc:
-        raise ConversionError(f"DiagnosticArray CDR: a string is not UTF-8: {exc}") from exc
-    return stamp, statuses

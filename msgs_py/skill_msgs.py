@@ -1,31 +1,39 @@
 """Skill-level messages: parameter deltas, skill status, sequencer progress.
 
-Parameter delta (``/skill/param_delta``, std_msgs/Float64MultiArray): the labelled layout
-of ``skillgraph.wire.delta`` (labels, checks and the parser live there, ROS-free).
+Parameter delta (``/skill/param_delta``, skillgraph_interfaces/ParamDelta): the skill, the
+stamp of the observation it was computed from, the flat delta and its shape (checks in
+``skillgraph.wire.delta``, ROS-free, shared with the bag readers).
 
 Skill status (``/skill/status``, diagnostic_msgs/DiagnosticStatus): ``name`` is the
 node, ``level`` OK/WARN/ERROR, ``message`` a one-line summary, ``values`` key/value
 pairs (skill, state, step, counters, last rejection reason).
 
-Sequencer progress (``/sequencer/progress``, diagnostic_msgs/DiagnosticArray): header
-stamp = the control step the sequencer judged; one status whose values say which skill
-is active from that step on, its index in the task and how many steps it has run.
+Sequencer progress (``/sequencer/progress``, skillgraph_interfaces/SequencerProgress):
+header stamp = the control step the sequencer judged; which skill is active from that step
+on, its index in the task, how many steps it has run, the skill that ended there.
+
+Both typed messages go out and come in as CDR bytes (:mod:`msgs_py.typed_cdr`): they are
+on the lockstep loop's critical path.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from skillgraph_interfaces import msg as iface
 
 from msgs_py.convert import ConversionError, ns_from_stamp, stamp_from_ns
+from msgs_py.typed_cdr import DeltaRecord, ProgressRecord, delta_cdr, parse_delta_cdr, parse_progress_cdr, progress_cdr
 from skillgraph.errors import DeltaError
+from skillgraph.skill_ids import parse_task
 from skillgraph.skills.refinement import N_FIELDS
-from skillgraph.wire.delta import delta_layout_labels, parse_delta_layout
+from skillgraph.wire.delta import check_delta_shape, read_delta
+from skillgraph.wire.progress import ended_label
 
 
 def _level_int(level: Any) -> int:
@@ -38,23 +46,25 @@ STATUS_WARN = _level_int(DiagnosticStatus.WARN)
 STATUS_ERROR = _level_int(DiagnosticStatus.ERROR)
 
 
-def delta_to_msg(skill_id: str, delta: np.ndarray, stamp_ns: int) -> Float64MultiArray:
-    """A labelled Float64MultiArray from a flat delta (K * 10,) for ``skill_id``."""
+def _delta_record(skill_id: str, delta: np.ndarray, stamp_ns: int) -> DeltaRecord:
     d = np.asarray(delta, dtype=np.float64).ravel()
     if d.size == 0 or d.size % N_FIELDS:
         raise ConversionError(f"delta has {d.size} values, not a multiple of {N_FIELDS} fields")
-    if not isinstance(skill_id, str) or not skill_id or ";" in skill_id or "=" in skill_id:
+    if not isinstance(skill_id, str) or not skill_id:
         raise ConversionError(f"bad skill id for a delta: {skill_id!r}")
-    k = d.size // N_FIELDS
-    msg = Float64MultiArray()
-    head, fields = delta_layout_labels(skill_id, stamp_ns)
-    msg.layout.dim = [
-        MultiArrayDimension(label=head, size=k, stride=k * N_FIELDS),
-        MultiArrayDimension(label=fields, size=N_FIELDS, stride=N_FIELDS),
-    ]
-    msg.layout.data_offset = 0
-    msg.data = d.tolist()
-    return msg
+    return DeltaRecord(int(stamp_ns), skill_id, d, d.size // N_FIELDS, N_FIELDS)
+
+
+def delta_to_msg(skill_id: str, delta: np.ndarray, stamp_ns: int) -> Any:
+    """A ``ParamDelta`` message from a flat delta (K * 10,) for ``skill_id``."""
+    r = _delta_record(skill_id, delta, stamp_ns)
+    return iface.ParamDelta(stamp=stamp_from_ns(r.stamp_ns), skill=r.skill, delta=r.delta.tolist(),
+                            n_components=r.n_components, fields_per_component=r.fields_per_component)
+
+
+def delta_to_cdr(skill_id: str, delta: np.ndarray, stamp_ns: int) -> bytes:
+    """:func:`delta_to_msg` as CDR bytes, without building the rclpy message."""
+    return delta_cdr(_delta_record(skill_id, delta, stamp_ns))
 
 
 @dataclass(frozen=True)
@@ -71,12 +81,11 @@ class ParamDelta:
 def msg_to_delta(msg: Any) -> ParamDelta:
     """Parse and check a delta message; ConversionError says what is malformed.
 
-    Checks the layout (two dimensions, the labels above, sizes and strides consistent
-    with ``data``) -- not the values: bounds and NaN are the refinement rule's to judge.
-    The rules live in the core (``skillgraph.wire.delta``), shared with the bag readers.
+    Checks the shape (sizes consistent with ``delta``) -- not the values: bounds and NaN
+    are the refinement rule's to judge. The rules live in the core (``skillgraph.wire.delta``).
     """
     try:
-        skill, stamp, data = parse_delta_layout(msg.layout.dim, msg.layout.data_offset, msg.data)
+        skill, stamp, data = read_delta(msg)
     except DeltaError as exc:
         raise ConversionError(str(exc)) from None
     return ParamDelta(skill, stamp, data)
@@ -84,14 +93,12 @@ def msg_to_delta(msg: Any) -> ParamDelta:
 
 def cdr_to_delta(data: bytes | memoryview) -> ParamDelta:
     """:func:`msg_to_delta` on a delta's CDR bytes (a ``raw=True`` subscription)."""
-    from msgs_py.cdr import parse_float64_multiarray_cdr
-
-    dims, data_offset, values = parse_float64_multiarray_cdr(data)
+    r = parse_delta_cdr(data)
     try:
-        skill, stamp, values = parse_delta_layout(dims, data_offset, values)
+        values = check_delta_shape(r.skill, r.n_components, r.fields_per_component, r.delta)
     except DeltaError as exc:
         raise ConversionError(str(exc)) from None
-    return ParamDelta(skill, stamp, values)
+    return ParamDelta(r.skill, r.stamp_ns, values)
 
 
 def status_to_msg(name: str, level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
@@ -115,7 +122,7 @@ class Progress:
     active: str  # skill id active from this step on ("" = none: the task is over)
     index: int  # position of the active skill in the task (-1 when none)
     step: int  # control steps the active skill has run
-    state: str  # "running", "succeeded", "failed", "done"
+    state: str  # "running" or "done"
     # The skill that ended at this step, as "A:success" / "A:failure" ("" when none did):
     # what a refiner needs to close its last transition (reward, terminated vs truncated).
     ended: str = ""
@@ -129,48 +136,75 @@ def progress_of(stamp_ns: int, now: Any, entering: bool = False) -> Progress:
                     now.ended_label, entering)
 
 
-def progress_to_msg(p: Progress, task: str) -> DiagnosticArray:
-    arr = DiagnosticArray()
-    arr.header.stamp = stamp_from_ns(p.stamp_ns)
-    arr.status = [status_to_msg("sequencer", STATUS_OK, f"{task}: {p.state} {p.active or '-'}",
-                                dict(_progress_values(p, task)))]
-    return arr
+@functools.lru_cache(maxsize=64)
+def _task_length(task: str) -> int:
+    try:
+        return len(parse_task(task))
+    except (KeyError, ValueError):  # a scene whose skills are not letters: one name per skill, space separated
+        return len(task.split())
 
 
-def _progress_values(p: Progress, task: str) -> list[tuple[str, str]]:
-    return [("task", task), ("active", p.active), ("index", str(p.index)), ("step", str(p.step)),
-            ("state", p.state), ("ended", p.ended), ("entering", "1" if p.entering else "0")]
+def _record(p: Progress, task: str) -> ProgressRecord:
+    skill, _, how = p.ended.rpartition(":")
+    return ProgressRecord(p.stamp_ns, task, p.active, p.index, _task_length(task), p.step, p.state, skill,
+                          how == "success", p.entering)
+
+
+def progress_to_msg(p: Progress, task: str) -> Any:
+    r = _record(p, task)
+    msg = iface.SequencerProgress(task=r.task, active_skill=r.active_skill, skill_index=r.skill_index,
+                                  skill_count=r.skill_count, step=r.step, state=r.state, ended_skill=r.ended_skill,
+                                  ended_success=r.ended_success, entering=r.entering)
+    msg.header.stamp = stamp_from_ns(r.stamp_ns)
+    return msg
 
 
 def progress_to_cdr(p: Progress, task: str) -> bytes:
-    """:func:`progress_to_msg` as CDR bytes (``msgs_py.cdr``): the same message, without building
-    rclpy objects -- the sequencer's publish is on the lockstep loop's critical path."""
-    from msgs_py.cdr import diagnostic_array_cdr
-
-    return diagnostic_array_cdr(p.stamp_ns, [(STATUS_OK, "sequencer", f"{task}: {p.state} {p.active or '-'}",
-                                              "skillgraph", _progress_values(p, task))])
+    """:func:`progress_to_msg` as CDR bytes, without building rclpy objects -- the sequencer's
+    publish is on the lockstep loop's critical path."""
+    return progress_cdr(_record(p, task))
 
 
-def _progress_from(stamp_ns: int, v: dict[str, str]) -> Progress:
-    try:
-        return Progress(stamp_ns, v["active"], int(v["index"]), int(v["step"]), v["state"], v.get("ended", ""),
-                        v.get("entering", "0") == "1")
-    except (KeyError, ValueError) as exc:
-        raise ConversionError(f"malformed sequencer progress: {exc}") from exc
+def _progress_from(r: ProgressRecord) -> Progress:
+    if r.state not in ("running", "done") or r.skill_index < -1 or (r.active_skill == "") != (r.skill_index == -1):
+        raise ConversionError(f"malformed sequencer progress: state {r.state!r}, skill {r.active_skill!r} "
+                              f"at index {r.skill_index}")
+    return Progress(r.stamp_ns, r.active_skill, r.skill_index, r.step, r.state,
+                    ended_label(r.ended_skill, r.ended_success), r.entering)
 
 
 def cdr_to_progress(data: bytes | memoryview) -> Progress:
     """:func:`msg_to_progress` on a progress message's CDR bytes (a ``raw=True`` subscription)."""
-    from msgs_py.cdr import parse_diagnostic_array_cdr
-
-    stamp, statuses = parse_diagnostic_array_cdr(data)
-    if len(statuses) != 1:
-        raise ConversionError(f"sequencer progress must hold one status, got {len(statuses)}")
-    return _progress_from(stamp, statuses[0][4])
+    return _progress_from(parse_progress_cdr(data))
 
 
 def msg_to_progress(msg: Any) -> Progress:
-    if len(msg.status) != 1:
-        raise ConversionError(f"sequencer progress must hold one status, got {len(msg.status)}")
-    _, _, _, v = msg_to_status(msg.status[0])
-    return _progress_from(ns_from_stamp(msg.header.stamp), v)
+    return _progress_from(ProgressRecord(ns_from_stamp(msg.header.stamp), msg.task, msg.active_skill,
+                                         int(msg.skill_index), int(msg.skill_count), int(msg.step), msg.state,
+                                         msg.ended_skill, bool(msg.ended_success), bool(msg.entering)))
+
+
+def result_to_msg(result: Mapping[str, Any], stamp_ns: int) -> Any:
+    """The sequencer's result (``task``, ``skills`` of ``SkillResult`` dicts, ``completed``,
+    ``max_steps``, ``stop_on_failure``) as a ``TaskResult`` stamped with the step it ended."""
+    msg = iface.TaskResult(task=result["task"], completed=int(result["completed"]),
+                           skills=[iface.SkillOutcome(skill=s["skill"], success=bool(s["success"]),
+                                                      steps=int(s["steps"])) for s in result["skills"]],
+                           max_steps=int(result["max_steps"]), stop_on_failure=bool(result["stop_on_failure"]))
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    return msg
+
+
+def msg_to_result(msg: Any) -> dict[str, Any]:
+    """:func:`result_to_msg` back: the dict the sequencer wrote to its result file."""
+    return {"task": msg.task, "skills": [{"skill": s.skill, "success": bool(s.success), "steps": int(s.steps)}
+                                         for s in msg.skills],
+            "completed": int(msg.completed), "max_steps": int(msg.max_steps),
+            "stop_on_failure": bool(msg.stop_on_failure)}
+
+
+def transition_to_msg(fields: Mapping[str, Any]) -> Any:
+    """A ``RefinerTransition`` of one decision (``skillgraph.sacngmm.rollout_bag.transition_fields``)."""
+    f = dict(fields)
+    obs, nxt = stamp_from_ns(f.pop("obs_stamp_ns")), stamp_from_ns(f.pop("next_obs_stamp_ns"))
+    return iface.RefinerTransition(obs_stamp=obs, next_obs_stamp=nxt, **f)

@@ -17,10 +17,12 @@ from skillgraph.wire.topics import (
     GRIPPER_COMMAND,
     GRIPPER_IMAGE,
     JOINT_STATES,
+    LEGACY_TOPIC_TYPES,
     LIGHT_NAMES,
     PARAM_DELTA,
     POSE_TARGET,
     RECORDER_STATS,
+    RECORDER_STATS_TYPE,
     REFINER_TRANSITION,
     ROBOT_DESCRIPTION,
     SACQ_ACTION,
@@ -44,6 +46,8 @@ __all__ = [
     "CLOCK",
     "EE_POSE",
     "GRIPPER_COMMAND",
+    "LEGACY_TOPIC_TYPES",
+    "RECORDER_STATS_TYPE",
     "GRIPPER_IMAGE",
     "JOINT_STATES",
     "LIGHT_NAMES",
@@ -85,8 +89,8 @@ def relative(topic: str) -> str:
 INTERFACE_PACKAGES = frozenset({
     "action_msgs", "actionlib_msgs", "builtin_interfaces", "diagnostic_msgs", "geometry_msgs",
     "lifecycle_msgs", "nav_msgs", "rcl_interfaces", "rosgraph_msgs", "sensor_msgs", "service_msgs",
-    "shape_msgs", "std_msgs", "stereo_msgs", "trajectory_msgs", "type_description_interfaces",
-    "unique_identifier_msgs", "visualization_msgs",
+    "shape_msgs", "skillgraph_interfaces", "std_msgs", "stereo_msgs", "tf2_msgs", "trajectory_msgs",
+    "type_description_interfaces", "unique_identifier_msgs", "visualization_msgs",
 })
 _TYPE_NAME = re.compile(r"[A-Z][A-Za-z0-9]*")
 

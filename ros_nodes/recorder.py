@@ -29,9 +29,10 @@ from typing import Any, cast
 
 from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.node import Node
-from std_msgs.msg import String
+from skillgraph_interfaces.msg import RecorderStats
 
 from msgs_py.qos import COMMAND_QOS
+from msgs_py.recorder_msgs import stats_to_msg
 from msgs_py.topics import ALL_TOPICS
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.recording import LogTimeClock, TopicRecorder, drain_queues
@@ -65,7 +66,7 @@ class Params:  # their ranges are checked by RecorderConfig.from_params (ROS-fre
     compress: bool = param(False, "zstd-compress the MCAP chunks")
     discovery_period_s: float = param(0.5, "how often to look for new topics and publishers (s)")
     queue_depth: int = param(1000, "keep-last depth of each recording subscription")
-    stats_period_s: float = param(1.0, f"period of the JSON statistics on {STATS_TOPIC} (s); 0 = never")
+    stats_period_s: float = param(1.0, f"period of the statistics on {STATS_TOPIC} (s); 0 = never")
 
 
 PARAMS = params_of(Params)
@@ -111,7 +112,7 @@ class Recorder(Node):
         self._matches = self._topics.matches
         self._started = time.monotonic()
         self._closed = False
-        self._stats_pub = self.create_publisher(String, STATS_TOPIC, COMMAND_QOS)
+        self._stats_pub = self.create_publisher(RecorderStats, STATS_TOPIC, COMMAND_QOS)
         # Periodic work runs on the steady clock: under sim time a paused sim must not
         # stop discovery, flushing or statistics.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -131,7 +132,7 @@ class Recorder(Node):
                                  time.monotonic() - self._started)
 
     def _publish_stats(self) -> None:
-        self._stats_pub.publish(String(data=json.dumps(self.stats())))
+        self._stats_pub.publish(stats_to_msg(self.stats()))
 
     def drain(self, spin_once: Callable[[float], None]) -> None:
         """After a stop request: take what is still queued (``drain_queues``: until 0.1 s without a

@@ -4,7 +4,9 @@ Subscribes ``/sacq/observation`` and ``/sacq/intention``; for observation (E, T)
 for the intention scheduled at (E, T - T % xi), then publishes ``/sacq/action`` (E, T):
 the action index and its behaviour probability b(a|s) under the intention's policy head
 (1 for ``greedy:=true``, a deterministic policy) -- what Retrace needs to learn from the
-bag later. A policy that returns NaN is an error logged and counted; the step is
+bag later -- stamped with the observation's simulated time (typed ``skillgraph_interfaces``
+records, ``skillgraph.wire.sacq``). A malformed observation or intention is logged and
+counted and takes no step. A policy that returns NaN is an error logged and counted; the step is
 answered with the last good action's index so the loop never stalls.
 
 ``policy:=expert`` acts with the scene's scripted expert (``scene:=stack`` or ``assembly``,
@@ -26,7 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import SacqAction, SacqIntention, SacqObservation
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
@@ -115,14 +117,14 @@ class SACQActor(Node):
         self.intention_names = tuple(self.agent.cfg.intentions)
         self.rng = make_rng(p.seed, "parameter 'seed'")
         self.intentions: dict[tuple[int, int], int] = {}
-        self.pending: dict[tuple[int, int], tuple[np.ndarray, int | None]] = {}  # (observation, stamp)
+        self.pending: dict[tuple[int, int], tuple[np.ndarray, int]] = {}  # (observation, its stamp_ns)
         self.answered: set[tuple[int, int]] = set()
         self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0, "duplicate_intentions": 0}
         self._last_action = 0
-        self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs,
+        self.pub = self.create_publisher(SacqAction, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
+        self.create_subscription(SacqObservation, T.relative(T.SACQ_OBSERVATION), self._on_obs,
                                  qos.reader_qos(T.SACQ_OBSERVATION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_INTENTION), self._on_intention,
+        self.create_subscription(SacqIntention, T.relative(T.SACQ_INTENTION), self._on_intention,
                                  qos.reader_qos(T.SACQ_INTENTION))
         self.sources = SourceWatch(self, (T.SACQ_OBSERVATION, T.SACQ_INTENTION), self.counters)
         if p.policy == "expert":
@@ -131,7 +133,7 @@ class SACQActor(Node):
             self.get_logger().info(f"SAC-Q policy {p.checkpoint} ({self.agent.cfg.method}), "
                                    f"{'greedy' if p.greedy else 'sampled'} actions")
 
-    def _on_obs(self, msg: Float64MultiArray) -> None:
+    def _on_obs(self, msg: SacqObservation) -> None:
         try:
             values, data = sacq_msgs.parse_record(msg, "observation", self.obs_size)
         except SkillgraphError as exc:
@@ -143,7 +145,7 @@ class SACQActor(Node):
         self.pending[key] = (self.to_agent_obs(data), values["stamp_ns"])
         self._act()
 
-    def _on_intention(self, msg: Float64MultiArray) -> None:
+    def _on_intention(self, msg: SacqIntention) -> None:
         try:
             values, _ = sacq_msgs.parse_record(msg, "intention")
             idx = intention_index(values["name"], self.intention_names)

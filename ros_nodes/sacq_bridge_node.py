@@ -5,10 +5,11 @@ Runs the scene's env (``sim_bridge.sacq_scenes``: ``stack``, the box-stacking ``
 records of ``skillgraph.wire.sacq``): ``/sacq/observation`` (E, T); then waits for
 ``/sacq/action`` (E, T), executes it and publishes ``/sacq/rewards`` (E, T) -- one reward per
 intention, with terminated/truncated -- and the next observation. Episode E starts from seed
-``seed + E``. After ``episodes`` episodes it prints a per-episode table, writes ``result_path``
-(JSON) and exits 0.
+``seed + E``. The records are the typed ``skillgraph_interfaces/msg/Sacq*`` messages, each
+stamped with the simulated time (1/15 s per action, also on ``/clock``). After ``episodes``
+episodes it prints a per-episode table, writes ``result_path`` (JSON) and exits 0.
 
-A malformed action (bad layout, NaN, unknown index) or one for another step is logged, counted
+A malformed action (NaN probability, bad stamp, unknown index) or one for another step is logged, counted
 and ignored: the bridge keeps waiting on its last good state. Without an action for
 ``action_timeout_s`` it publishes the observation again (a lost message never stalls the loop);
 the actor's second answer to it, and its answer to an episode's final observation, are
@@ -30,7 +31,7 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import SacqAction, SacqObservation, SacqRewards
 
 from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
@@ -76,15 +77,15 @@ class SacqBridge(Node):
         self.scene = sacq_scene(self.scene_name)
         self.env = self.scene.make_env(max_steps=p.max_steps or None)
         self.intentions = tuple(self.env.intentions)
-        self.pub_obs = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_OBSERVATION),
+        self.pub_obs = self.create_publisher(SacqObservation, T.relative(T.SACQ_OBSERVATION),
                                              qos.qos_for(T.SACQ_OBSERVATION))
-        self.pub_rew = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_REWARDS), qos.qos_for(T.SACQ_REWARDS))
+        self.pub_rew = self.create_publisher(SacqRewards, T.relative(T.SACQ_REWARDS), qos.qos_for(T.SACQ_REWARDS))
         # Simulated time, for nodes and recorders on use_sim_time: 1/15 s per action, never reset.
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
         self.pub_static = (self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
                            if p.static_every else None)
         self.sim_time_ns = 0
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_ACTION), self._on_action,
+        self.create_subscription(SacqAction, T.relative(T.SACQ_ACTION), self._on_action,
                                  qos.reader_qos(T.SACQ_ACTION))
         self.episodes = SacqEpisodes(self.scene_name, self.scene.noun, self.intentions, p.seed, p.episodes)
         self.counters = self.episodes.counters  # the fault report's (SourceWatch adds foreign_publishers)
@@ -134,7 +135,7 @@ class SacqBridge(Node):
         self._last_publish = time.monotonic()
 
     # -- the loop -----------------------------------------------------------------------------
-    def _on_action(self, msg: Float64MultiArray) -> None:
+    def _on_action(self, msg: SacqAction) -> None:
         if not self._gate.opened or self._done:
             return
         try:

@@ -1,11 +1,13 @@
 """sacq_scheduler: the SAC-Q scheduler on the graph -- picks the intention every xi steps.
 
 Subscribes ``/sacq/observation``; at steps 0, xi, 2 xi, ... of each episode it chooses an
-intention and publishes ``/sacq/intention`` (name, episode, step; data = the scheduler's
-probabilities over the intentions). Modes: ``main`` (always the main task, stack: how a
-trained agent is evaluated), ``checkpoint`` (the Boltzmann table learned in training,
-from ``checkpoint``'s ``scheduler.json``), ``uniform`` (SAC-U). Choices come from a numpy
-generator seeded with ``seed``, so a lockstep run repeats exactly.
+intention and publishes ``/sacq/intention`` (typed ``SacqIntention``: name, episode, step,
+the scheduler's probabilities over the intentions, stamped with the observation's
+simulated time). A malformed observation is logged and counted and decides nothing.
+Modes: ``main`` (always the main task, stack: how a trained agent is evaluated),
+``checkpoint`` (the Boltzmann table learned in training, from ``checkpoint``'s
+``scheduler.json``), ``uniform`` (SAC-U). Choices come from a numpy generator seeded with
+``seed``, so a lockstep run repeats exactly.
 
     skillgraph-scheduler --ros-args -p mode:=main -p xi:=40
 """
@@ -19,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import SacqIntention, SacqObservation
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
@@ -71,8 +73,8 @@ class SACQScheduler(Node):
         self.history: dict[int, list[int]] = {}
         self.decided: set[tuple[int, int]] = set()
         self.counters = {"decisions": 0, "malformed": 0}
-        self.pub = self.create_publisher(Float64MultiArray, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
-        self.create_subscription(Float64MultiArray, T.relative(T.SACQ_OBSERVATION), self._on_obs,
+        self.pub = self.create_publisher(SacqIntention, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
+        self.create_subscription(SacqObservation, T.relative(T.SACQ_OBSERVATION), self._on_obs,
                                  qos.reader_qos(T.SACQ_OBSERVATION))
         self.sources = SourceWatch(self, (T.SACQ_OBSERVATION,), self.counters)
 
@@ -87,7 +89,7 @@ class SACQScheduler(Node):
         assert self.scheduler is not None  # mode checkpoint: loaded by __init__
         return self.scheduler.probabilities(history)
 
-    def _on_obs(self, msg: Float64MultiArray) -> None:
+    def _on_obs(self, msg: SacqObservation) -> None:
         try:
             values, _ = sacq_msgs.parse_record(msg, "observation")
         except SkillgraphError as exc:

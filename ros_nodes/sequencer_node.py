@@ -8,7 +8,7 @@ it after ``max_steps`` control steps. The node does the ROS work: pairs the halv
 each step by stamp (with entry moves on, the ``/ee_pose`` of the step too), publishes
 ``/sequencer/progress`` stamped t (which skill is active from step t on, and whether step t
 is its entry move) and ``/skill/active`` on every change, and at the end the per-skill
-result on ``/sequencer/result`` (JSON, latched). It prints the result and exits 0 —
+result on ``/sequencer/result`` (``TaskResult``, latched). It prints the result and exits 0 —
 whatever the success; a non-zero exit means an internal error.
 
 Hostile input: a malformed scene state is counted (``malformed_inputs``) and logged at a
@@ -22,15 +22,14 @@ is a foreign one (``ros_nodes.runtime.sources``). The counters go into the fault
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import asdict, dataclass
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from skillgraph_interfaces.msg import SequencerProgress, TaskResult
 from std_msgs.msg import String
 
 from msgs_py import convert, qos, skill_msgs
@@ -93,14 +92,14 @@ class Sequencer(Node):
         self._active_published: str | None = None
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
-        self.judge = SceneJudge(self.task, p.max_steps, p.stop_on_failure, self.counters, self.rejects,
-                                self._judge, None if p.entry == "never" else ENTRY, p.entry)
+        self.judge = SceneJudge(self.task, p.max_steps, p.stop_on_failure, self.counters,
+                                self.rejects, self._judge, None if p.entry == "never" else ENTRY, p.entry)
         self.judge.started = False  # states are kept until every expected node listens
-        self.machine = self.judge.machine
-        self.pub_progress = self.create_publisher(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS),
-                                                  qos.qos_for(T.SEQUENCER_PROGRESS))
-        self.pub_active = self.create_publisher(String, T.relative(T.SKILL_ACTIVE), qos.qos_for(T.SKILL_ACTIVE))
-        self.pub_result = self.create_publisher(String, T.relative(T.SEQUENCER_RESULT), qos.qos_for(T.SEQUENCER_RESULT))
+        def publisher(typ: type, topic: str):
+            return self.create_publisher(typ, T.relative(topic), qos.qos_for(topic))
+        self.pub_progress = publisher(SequencerProgress, T.SEQUENCER_PROGRESS)
+        self.pub_active = publisher(String, T.SKILL_ACTIVE)
+        self.pub_result = publisher(TaskResult, T.SEQUENCER_RESULT)
         # Raw (CDR bytes, msgs_py.cdr): the scene state is on the lockstep loop's critical path.
         self.create_subscription(JointState, T.relative(T.SCENE_JOINTS), self.judge.on_joints,
                                  qos.reader_qos(T.SCENE_JOINTS), raw=True)
@@ -111,8 +110,7 @@ class Sequencer(Node):
                                      qos.reader_qos(T.EE_POSE), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS)
                                    + ((T.EE_POSE,) if p.entry != "never" else ()), self.counters)
-        self._started = False
-        self._waiting_since = time.monotonic()
+        self._started, self._waiting_since = False, time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
         self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p.max_steps} steps per skill; "
                                f"waiting for {p.expected_subscribers} subscriber(s) of the progress")
@@ -148,15 +146,18 @@ class Sequencer(Node):
         if now.started:
             self.get_logger().info(f"step {step}: start {now.active} ({now.index + 1}/{len(self.task)})")
         if now.finished:  # the result goes out before the step's progress, which says "done"
-            self._end()
+            self._end(stamp)
         self._publish(stamp, now, entering)
 
-    def _end(self) -> None:
-        result = {"task": self.task_str, "skills": [asdict(r) for r in self.machine.results],
-                  "completed": self.machine.completed,
-                  "max_steps": self.p.max_steps, "stop_on_failure": self.p.stop_on_failure}
-        text = json.dumps(result)
-        self.pub_result.publish(convert.string_to_msg(text))
+    def _result(self) -> dict:
+        m = self.judge.machine
+        return {"task": self.task_str, "skills": [asdict(r) for r in m.results] if m else [],
+                "completed": m.completed if m else 0, "max_steps": self.p.max_steps,
+                "stop_on_failure": self.p.stop_on_failure}
+
+    def _end(self, stamp: int) -> None:
+        result = self._result()
+        self.pub_result.publish(skill_msgs.result_to_msg(result, stamp))
         finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
 
     def _publish(self, stamp: int, now: TaskStep, entering: bool) -> None:

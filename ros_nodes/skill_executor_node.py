@@ -36,10 +36,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from std_msgs.msg import Float64, Float64MultiArray, String
+from skillgraph_interfaces.msg import ParamDelta, SequencerProgress
+from std_msgs.msg import Float64, String
 
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
@@ -92,10 +93,10 @@ class SkillExecutor(Node):
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE), raw=True)
         self.create_subscription(String, T.relative(T.SKILL_ACTIVE), self._on_active, qos.reader_qos(T.SKILL_ACTIVE))
         # Raw: a flood of malformed deltas is rejected from its bytes, without building messages.
-        self.create_subscription(Float64MultiArray, T.relative(T.PARAM_DELTA), self._on_delta,
+        self.create_subscription(ParamDelta, T.relative(T.PARAM_DELTA), self._on_delta,
                                  qos.reader_qos(T.PARAM_DELTA), raw=True)
         if p.lockstep:
-            self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
+            self.create_subscription(SequencerProgress, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
             steady_timer(self, 0.05, lambda: self._send(self.machine.watchdog()))
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)

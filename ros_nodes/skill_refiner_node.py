@@ -32,11 +32,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import ParamDelta, RefinerTransition, SequencerProgress
 
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
@@ -48,7 +47,7 @@ from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph.errors import SkillgraphError, UnknownSkillError
 from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
 from skillgraph.sacngmm.policies import RefinerObservation, load_policy
-from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
+from skillgraph.sacngmm.rollout_bag import transition_fields
 from skillgraph.sacngmm.transitions import RefinerTransitions, parse_ended
 from skillgraph.skills.skill_file import load_skills
 from skillgraph.wire.faults import RejectLog
@@ -84,15 +83,15 @@ class SkillRefiner(Node):
         self.rejects = RejectLog(self.get_logger().warning)
         # By stamp; the clock is the sequencer's progress (never an observation's, which anyone can set).
         self.join = StampJoin(("pose", "image", "decision"), on_evict=self._evicted)
-        self.pub = self.create_publisher(Float64MultiArray, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
-        self.pub_transition = self.create_publisher(DiagnosticStatus, T.relative(T.REFINER_TRANSITION),
+        self.pub = self.create_publisher(ParamDelta, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
+        self.pub_transition = self.create_publisher(RefinerTransition, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
         self.transitions = RefinerTransitions(seed=p.seed, control_dt_ns=round(CONTROL_DT_S * 1e9))
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), lambda m: self._on_observation(
             "pose", m, convert.base_frame_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
         self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), lambda m: self._on_observation(
             "image", m, convert.msg_to_image, "gripper image"), qos.reader_qos(T.GRIPPER_IMAGE))
-        self.create_subscription(DiagnosticArray, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
+        self.create_subscription(SequencerProgress, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                  qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
         # A delta published before the executor's subscription matched is lost (volatile), and a lockstep
@@ -146,8 +145,7 @@ class SkillRefiner(Node):
 
     def _publish_transitions(self, transitions: list[dict]) -> None:
         for t in transitions:
-            self.pub_transition.publish(skill_msgs.status_to_msg(
-                TRANSITION_NAME, skill_msgs.STATUS_OK, "decision", transition_values(**t)))
+            self.pub_transition.publish(skill_msgs.transition_to_msg(transition_fields(**t)))
             self.counters["transitions"] += 1
 
     def _decide_when_held(self) -> None:
@@ -177,7 +175,7 @@ class SkillRefiner(Node):
             if decision.warning:
                 self.counters["repaired"] += 1
                 self.rejects.warn("repaired", f"{prog.active} step {prog.step}: {decision.warning}")
-            self.pub.publish(skill_msgs.delta_to_msg(prog.active, decision.delta, stamp))
+            self.pub.publish(skill_msgs.delta_to_cdr(prog.active, decision.delta, stamp))
             self.counters["deltas"] += 1
             self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
         # Observations older than the oldest due decision (or than the newest progress, the run's

@@ -228,7 +228,7 @@ class _Monitor:
     def __init__(self, domain_id: int, joined: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
-        from std_msgs.msg import String
+        from skillgraph_interfaces.msg import TaskResult
 
         from msgs_py import qos
         from msgs_py import topics as T
@@ -250,7 +250,7 @@ class _Monitor:
         self.started = False
         self._start_sub: Subscription | None = None
         self._seen: set[str] = set()
-        sub = self.node.create_subscription(String, T.SEQUENCER_RESULT, self._on_result,
+        sub = self.node.create_subscription(TaskResult, T.SEQUENCER_RESULT, self._on_result,
                                             qos.qos_for(T.SEQUENCER_RESULT))
         # Every publisher ever matched on the result topic, even one gone again: only the sequencer may.
         self.result_publishers = MatchCounter()
@@ -261,10 +261,9 @@ class _Monitor:
         self.results_received += 1
         if self.result is not None:
             return
-        try:
-            self.result = json.loads(msg.data)
-        except (ValueError, RecursionError):
-            self.result = {"error": f"unreadable result: {msg.data[:200]!r}"}
+        from msgs_py.skill_msgs import msg_to_result
+
+        self.result = msg_to_result(msg)
 
     def watch_start(self, topic: str) -> None:
         """Note the first message on ``topic``: the graph's start-up waits are over and it runs.

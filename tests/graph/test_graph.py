@@ -109,6 +109,28 @@ def test_bag_has_every_topic_with_the_published_counts(recorded_run):
     assert counts[T.PARAM_DELTA] >= 2
 
 
+def test_every_topic_of_the_bag_decodes_by_field_name_from_the_bag_alone(recorded_run):
+    """No label protocol is left: each contract topic has its typed message, and a reader with none of
+    this project's code (rosbags from the bag's own ros2msg schemas, as Foxglove reads them) gets fields."""
+    with AnyReader([recorded_run.bag]) as reader:  # no typestore: the definitions come from the bag
+        first = {}
+        for c in reader.connections:
+            raw = next(r for _, _, r in reader.messages(connections=[c]))
+            first[c.topic] = (c.msgtype, reader.deserialize(raw, c.msgtype))
+    for topic, (msgtype, _) in first.items():
+        if topic in T.TOPIC_TYPES:
+            assert msgtype == T.TOPIC_TYPES[topic], topic
+    assert {t for t, (m, _) in first.items() if m.startswith("skillgraph_interfaces/")} == {
+        T.PARAM_DELTA, T.REFINER_TRANSITION, T.SEQUENCER_PROGRESS, T.SEQUENCER_RESULT}
+    result = first[T.SEQUENCER_RESULT][1]
+    assert result.task == TASK
+    assert [s.skill for s in result.skills] == [s["skill"] for s in recorded_run.result["skills"]]
+    assert first[T.SEQUENCER_PROGRESS][1].skill_count == len(TASK)
+    delta = first[T.PARAM_DELTA][1]
+    assert delta.fields_per_component == 10 and len(delta.delta) == 10 * delta.n_components
+    assert first[T.REFINER_TRANSITION][1].skill == delta.skill
+
+
 def _compose(a, b):
     """(t, q) of frame b expressed through a: a * b, quaternions x, y, z, w."""
     (ta, qa), (tb, qb) = a, b
@@ -234,7 +256,8 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
     """The executor alone (free mode), driven by a probe node; execution must go on."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Float64MultiArray, String
+    from skillgraph_interfaces.msg import ParamDelta
+    from std_msgs.msg import String
 
     skills = load_skills(SKILLS_DIR)
     # entry:=never: the probe's poses lie outside the SSP box, and this test is about the deltas.
@@ -244,7 +267,7 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         node = ros.node("probe")
         pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
         pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
-        pub_delta = node.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        pub_delta = node.create_publisher(ParamDelta, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
         targets, statuses = [], []
         node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
         node.create_subscription(DiagnosticStatus, T.SKILL_STATUS, statuses.append, qos.qos_for(T.SKILL_STATUS))
@@ -281,9 +304,9 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         bad.append(out_of_bounds)
         other_skill = skill_msgs.delta_to_msg("A", np.zeros(size), 0)
         bad.append(other_skill)
-        wrong_labels = skill_msgs.delta_to_msg("C", np.zeros(size), 0)
-        wrong_labels.layout.dim[1].label = "field;x,y"
-        bad.append(wrong_labels)
+        wrong_shape = skill_msgs.delta_to_msg("C", np.zeros(size), 0)
+        wrong_shape.fields_per_component = 5
+        bad.append(wrong_shape)
         pub_delta.publish(good)
         for msg in bad:
             pub_delta.publish(msg)
@@ -308,7 +331,8 @@ def test_malformed_deltas_and_unknown_skills_are_rejected_and_counted(ros_domain
         np.testing.assert_allclose(got, expected, atol=1e-12)
     assert ex.stop() == 0
     log = ex.output()
-    for reason in ("shape", "nan", "out of bounds", "while C is active", "field labels", "unknown skill 'Z'"):
+    for reason in ("shape", "nan", "out of bounds", "while C is active", "fields_per_component 5",
+                   "unknown skill 'Z'"):
         assert reason in log, reason
 
 
@@ -464,21 +488,24 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
         7, {"lightbulb": True, "led": False})
     assert cdr.clock_cdr(42_000_000_007) == serialize_message(convert.clock_to_msg(42_000_000_007))
     assert cdr.float64_cdr(0.25) == serialize_message(convert.float64_to_msg(0.25))
-    # The sequencer's progress (DiagnosticArray) and the refiner's deltas (Float64MultiArray).
-    from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64MultiArray
+    # The sequencer's progress and the refiner's deltas (skillgraph_interfaces, msgs_py.typed_cdr).
+    from skillgraph_interfaces.msg import ParamDelta, SequencerProgress
+
+    from skillgraph.bags.typestore import typestore
 
     for prog, task in ((skill_msgs.Progress(123_456_789, "C'", 2, 17, "running"), "ABC'D"),
                        (skill_msgs.Progress(5, "", -1, 0, "done", "A:success"), "A")):
         data = skill_msgs.progress_to_cdr(prog, task)
-        assert deserialize_message(data, DiagnosticArray) == skill_msgs.progress_to_msg(prog, task)
-        store.deserialize_cdr(data, "diagnostic_msgs/msg/DiagnosticArray")
+        assert deserialize_message(data, SequencerProgress) == skill_msgs.progress_to_msg(prog, task)
+        typestore().deserialize_cdr(data, T.TOPIC_TYPES[T.SEQUENCER_PROGRESS])
         assert skill_msgs.cdr_to_progress(serialize_message(skill_msgs.progress_to_msg(prog, task))) == prog
     for k in (1, 8):
         delta = rng.normal(size=10 * k)
         parsed = skill_msgs.cdr_to_delta(serialize_message(skill_msgs.delta_to_msg("B'", delta, 99)))
         assert (parsed.skill_id, parsed.stamp_ns) == ("B'", 99) and np.array_equal(parsed.delta, delta)
-    deserialize_message(serialize_message(skill_msgs.delta_to_msg("A", np.zeros(10), 0)), Float64MultiArray)
+        data = skill_msgs.delta_to_cdr("B'", delta, 99)
+        assert deserialize_message(data, ParamDelta) == skill_msgs.delta_to_msg("B'", delta, 99)
+        typestore().deserialize_cdr(data, T.TOPIC_TYPES[T.PARAM_DELTA])
     for bad in (b"", b"\x00\x01\x00\x00", cdr.pose_cdr([0, 0, 0], [0, 0, 0, 1], 1, "x")[:30],
                 b"\x00\x01\x00\x00" + b"\xff" * 40):
         for parse in (cdr.parse_pose_cdr, cdr.parse_joint_state_cdr, skill_msgs.cdr_to_progress,

@@ -127,9 +127,8 @@ def test_a_bad_pose_target_never_takes_the_step_and_a_second_source_is_caught(ro
 @pytest.mark.slow
 @pytest.mark.parametrize("entry", ["never", "auto"])  # auto: the start is outside the box, the entry move runs
 def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_domain, tmp_path, entry):
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Float64MultiArray
+    from skillgraph_interfaces.msg import ParamDelta, SequencerProgress
 
     from sim_bridge.tabletop.skills import ENTRY
     from skillgraph.sacngmm.macro_step import MacroStepRefiner
@@ -146,8 +145,8 @@ def test_the_executor_keeps_the_good_delta_whatever_else_comes_for_the_step(ros_
     with ros_domain.context() as ros:
         node = ros.node("probe")
         pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
-        pub_delta = node.create_publisher(Float64MultiArray, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
+        pub_prog = node.create_publisher(SequencerProgress, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_delta = node.create_publisher(ParamDelta, T.PARAM_DELTA, qos.qos_for(T.PARAM_DELTA))
         targets: list = []
         node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
@@ -193,11 +192,11 @@ _REFINER_ZERO = ["skillgraph-skill-refiner", "--ros-args", "-p", "policy:=zero",
 
 def _refiner_inputs(node):
     """The probe's publishers of what a refiner decides from: (/ee_pose, /sequencer/progress)."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from skillgraph_interfaces.msg import SequencerProgress
 
     return (node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE)),
-            node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS)))
+            node.create_publisher(SequencerProgress, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS)))
 
 
 @pytest.mark.slow
@@ -206,7 +205,7 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
     # lockstep executor waited 10 s for it. It is held -- but a stranger's subscription that
     # never matches (transient local against a volatile publisher) cannot stall it for good.
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
+    from skillgraph_interfaces.msg import ParamDelta
 
     ref = ros_domain.start_node(_REFINER_ZERO, env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
@@ -219,23 +218,23 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
         pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(0, "C", 0, 0, "running"), "C"))
         ros.spin_for(1.0)  # the decision is due, and nobody listens for deltas yet
         deltas: list = []
-        node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
+        node.create_subscription(ParamDelta, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
         ros.spin_until(lambda: deltas, 10, "the held first delta")
         # Second run of the refiner's wait: a subscription that can never match.
         stranger = ros.node("stranger")
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        stranger.create_subscription(Float64MultiArray, T.PARAM_DELTA, lambda m: None, latched)
+        stranger.create_subscription(ParamDelta, T.PARAM_DELTA, lambda m: None, latched)
     assert ref.stop() == 0
     assert [skill_msgs.msg_to_delta(m).stamp_ns for m in deltas] == [0]
     ref2 = ros_domain.start_node(_REFINER_ZERO, name="refiner2")
     with ros_domain.context() as ros:
         node = ros.node("probe2")
         stranger = ros.node("stranger2")
-        stranger.create_subscription(Float64MultiArray, T.PARAM_DELTA, lambda m: None, latched)
+        stranger.create_subscription(ParamDelta, T.PARAM_DELTA, lambda m: None, latched)
         pub_pose, pub_prog = _refiner_inputs(node)
         deltas2: list = []
-        node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas2.append, qos.qos_for(T.PARAM_DELTA))
+        node.create_subscription(ParamDelta, T.PARAM_DELTA, deltas2.append, qos.qos_for(T.PARAM_DELTA))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
                        and node.count_publishers(T.PARAM_DELTA), 30, "the second refiner")
         pub_pose.publish(convert.pose_to_msg(pos, quat, 0))
@@ -249,14 +248,14 @@ def test_the_refiner_holds_its_first_delta_until_the_executor_is_matched(ros_dom
 
 @pytest.mark.slow
 def test_a_future_stamped_pose_does_not_stall_the_refiner_and_a_lost_one_is_skipped(ros_domain, tmp_path):
-    from std_msgs.msg import Float64MultiArray
+    from skillgraph_interfaces.msg import ParamDelta
 
     ref = ros_domain.start_node(_REFINER_ZERO, env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
         node = ros.node("probe")
         pub_pose, pub_prog = _refiner_inputs(node)
         deltas: list = []
-        node.create_subscription(Float64MultiArray, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
+        node.create_subscription(ParamDelta, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
                        and node.count_publishers(T.PARAM_DELTA), 30, "the refiner")
         pos, quat = np.array([0.4, 0.0, 0.3]), np.array([1.0, 0, 0, 0])
@@ -294,9 +293,9 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
     # and never kept: the good state that follows for the same step is the one judged. The
     # same for the EE pose the judge follows the entry move on: NaN, foreign-frame and
     # far-future poses are counted and never displace the good one.
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
+    from skillgraph_interfaces.msg import SequencerProgress
 
     from msgs_py import cdr
     from sim_bridge.tabletop.layout import SCENE_JOINTS
@@ -311,7 +310,7 @@ def test_the_sequencer_judges_the_good_scene_whatever_else_comes_for_the_step(ro
         pub_l = node.create_publisher(JointState, T.SCENE_LIGHTS, qos.qos_for(T.SCENE_LIGHTS))
         pub_p = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
         progress: list = []
-        node.create_subscription(DiagnosticArray, T.SEQUENCER_PROGRESS, progress.append,
+        node.create_subscription(SequencerProgress, T.SEQUENCER_PROGRESS, progress.append,
                                  qos.qos_for(T.SEQUENCER_PROGRESS))
         ros.spin_until(lambda: pub_j.get_subscription_count() and pub_l.get_subscription_count()
                        and pub_p.get_subscription_count() and node.count_publishers(T.SEQUENCER_PROGRESS), 30,
@@ -397,12 +396,12 @@ _FLOODER = """
 import sys, time, rclpy
 import numpy as np
 from rclpy.serialization import serialize_message
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import ParamDelta
 from msgs_py import qos, skill_msgs
 rate = float(sys.argv[1])
 rclpy.init()
 node = rclpy.create_node("flooder")
-pub = node.create_publisher(Float64MultiArray, "/skill/param_delta", qos.qos_for("/skill/param_delta"))
+pub = node.create_publisher(ParamDelta, "/skill/param_delta", qos.qos_for("/skill/param_delta"))
 data = serialize_message(skill_msgs.delta_to_msg("D", np.zeros(70), 0))  # 7 components: wrong length
 print("publishing", flush=True)
 n, t0, burst = 0, time.monotonic(), max(1, int(rate / 100))

@@ -64,7 +64,7 @@ SERVER = textwrap.dedent(
                 goal_handle.publish_feedback(ExecuteTask.Feedback(
                     skill_index=i, skill_count=len(goal.skills), skill=skill, step=step, last_outcome=last))
                 time.sleep(STEP_S)
-            outcomes.append(SkillOutcome(skill=skill, success=True, steps=STEPS_PER_SKILL, entry_steps=1))
+            outcomes.append(SkillOutcome(skill=skill, success=True, steps=STEPS_PER_SKILL))
             last = "success"
         goal_handle.succeed()
         return ExecuteTask.Result(outcomes=outcomes, completed=len(outcomes), message="done")
@@ -125,7 +125,7 @@ CLIENT = textwrap.dedent(
         report["status"] = res.status
         report["succeeded"] = res.status == GoalStatus.STATUS_SUCCEEDED
         report["completed"] = res.result.completed
-        report["outcomes"] = [[o.skill, o.success, o.steps, o.entry_steps] for o in res.result.outcomes]
+        report["outcomes"] = [[o.skill, o.success, o.steps] for o in res.result.outcomes]
         report["message"] = res.result.message
         report["feedback"] = [[f.skill_index, f.skill_count, f.skill, f.step, f.last_outcome] for f in feedback]
 
@@ -233,7 +233,7 @@ def test_execute_task_action_roundtrip(ros_domain) -> None:
     assert r["accepted"] is True
     assert r["succeeded"] is True, r
     assert r["completed"] == 2
-    assert r["outcomes"] == [["open_drawer", True, 4, 1], ["turn_on_lightbulb", True, 4, 1]]
+    assert r["outcomes"] == [["open_drawer", True, 4], ["turn_on_lightbulb", True, 4]]
     assert r["message"] == "done"
     assert len(r["feedback"]) >= 2, r["feedback"]
     assert r["feedback"][0] == [0, 2, "open_drawer", 0, ""]
@@ -262,14 +262,14 @@ def test_serialization_roundtrip() -> None:
     assert back == delta
     assert list(back.delta) == [0.5 * i for i in range(20)]
 
-    result = TaskResult(task="ABCD", completed=1, trusted=True,
-                        skills=[SkillOutcome(skill="a", success=True, steps=7, entry_steps=2),
+    result = TaskResult(task="ABCD", completed=1, max_steps=160, stop_on_failure=True,
+                        skills=[SkillOutcome(skill="a", success=True, steps=7),
                                 SkillOutcome(skill="b", success=False, steps=9)])
     result.header.stamp = Time(sec=1)
     assert deserialize_message(serialize_message(result), TaskResult) == result
 
     progress = SequencerProgress(task="ABCD", active_skill="b", skill_index=1, skill_count=4, step=3,
-                                 status="running", entering=True)
+                                 state="running", ended_skill="a", ended_success=True, entering=True)
     assert deserialize_message(serialize_message(progress), SequencerProgress) == progress
 
     tf = TransformStamped(child_frame_id="tool")

@@ -78,17 +78,19 @@ def _publish_paced(ros: Any, pubs: dict[str, Any], msgs: dict[str, Any], n: int,
 
 
 class StatsProbe:
-    """Keeps the latest /recorder/stats document."""
+    """Keeps the latest /recorder/stats message, as the dict stats.json holds."""
 
     def __init__(self, node: Any) -> None:
-        from std_msgs.msg import String
+        from skillgraph_interfaces.msg import RecorderStats
 
         self.latest: dict[str, Any] = {}
         self.base: dict[str, int] = {}  # warm-up messages per topic (see _wait_subscribed)
-        node.create_subscription(String, STATS_TOPIC, self._on, 10)
+        node.create_subscription(RecorderStats, STATS_TOPIC, self._on, 10)
 
     def _on(self, msg: Any) -> None:
-        self.latest = json.loads(msg.data)
+        from msgs_py.recorder_msgs import msg_to_stats
+
+        self.latest = msg_to_stats(msg)
 
     def received(self, topic: str) -> int:
         return int(self.latest.get("topics", {}).get(topic, {}).get("received", 0))

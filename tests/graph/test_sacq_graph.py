@@ -196,18 +196,20 @@ def _write_bag(path, with_actions: bool, bad_label: bool = False, second_actor: 
             bag.add_topic(t, T.TOPIC_TYPES[t], qos.offered_qos(t))
         stamp = 1
         for step in range(3):
-            bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, step)))
+            bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, step,
+                                                                                             stamp)))
             if with_actions:
-                msg = sacq_msgs.action_to_msg(2, 0.5, 0, 0, step)
+                msg = sacq_msgs.action_to_msg(2, 0.5, 0, 0, step, stamp)
                 if bad_label:
-                    msg.layout.dim[0].label = "action;intention=fly;episode=0;step=" + str(step)
+                    msg.intention = "fly"
                 bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(msg))
                 if second_actor:  # another answer to an observation published once
-                    bag.write(T.SACQ_ACTION, stamp + 1, convert.to_cdr(sacq_msgs.action_to_msg(6, 1.0, 0, 0, step)))
+                    bag.write(T.SACQ_ACTION, stamp + 1,
+                              convert.to_cdr(sacq_msgs.action_to_msg(6, 1.0, 0, 0, step, stamp)))
             bag.write(T.SACQ_REWARDS, stamp + 2, convert.to_cdr(
-                sacq_msgs.rewards_to_msg(np.zeros(len(INTENTIONS)), 0, step, False, step == 2)))
+                sacq_msgs.rewards_to_msg(np.zeros(len(INTENTIONS)), 0, step, False, step == 2, stamp + 3)))
             stamp += 3
-        bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, 3)))
+        bag.write(T.SACQ_OBSERVATION, stamp, convert.to_cdr(sacq_msgs.observation_to_msg(np.zeros(4), 0, 3, stamp)))
 
 
 def test_bag_without_behaviour_probabilities_is_refused_for_retrace(tmp_path):
@@ -234,7 +236,7 @@ def test_a_bag_with_a_second_publishers_actions_is_refused(tmp_path):
 
 @pytest.mark.parametrize("scene", ["stack", "assembly"])
 def test_bridge_ignores_and_counts_malformed_actions(ros_domain, scene):
-    from std_msgs.msg import Float64MultiArray
+    from skillgraph_interfaces.msg import SacqAction, SacqObservation, SacqRewards
 
     from sim_bridge.sacq_scenes import scene as sacq_scene
 
@@ -244,22 +246,21 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain, scene):
     with ros_domain.context() as ros:
         node = ros.node("probe")
         obs, rewards = [], []
-        node.create_subscription(Float64MultiArray, T.SACQ_OBSERVATION, obs.append, qos.qos_for(T.SACQ_OBSERVATION))
-        node.create_subscription(Float64MultiArray, T.SACQ_REWARDS, rewards.append, qos.qos_for(T.SACQ_REWARDS))
-        pub = node.create_publisher(Float64MultiArray, T.SACQ_ACTION, qos.qos_for(T.SACQ_ACTION))
+        node.create_subscription(SacqObservation, T.SACQ_OBSERVATION, obs.append, qos.qos_for(T.SACQ_OBSERVATION))
+        node.create_subscription(SacqRewards, T.SACQ_REWARDS, rewards.append, qos.qos_for(T.SACQ_REWARDS))
+        pub = node.create_publisher(SacqAction, T.SACQ_ACTION, qos.qos_for(T.SACQ_ACTION))
         ros.spin_until(lambda: obs and pub.get_subscription_count(), 30, "the first observation")
-        bad = [sacq_msgs.action_to_msg(9, 0.5, 0, 0, 0),  # no such action
-               sacq_msgs.action_to_msg(1, 0.5, 0, 0, 0)]
-        bad[1].data = [float("nan"), 0.5]  # NaN index
-        wrong = sacq_msgs.action_to_msg(1, 0.5, 0, 0, 0)
-        wrong.layout.dim[0].label = "action;episode=0"  # malformed label
+        bad = [sacq_msgs.action_to_msg(9, 0.5, 0, 0, 0, 0),  # no such action
+               sacq_msgs.action_to_msg(1, float("nan"), 0, 0, 0, 0)]  # NaN b(a|s)
+        wrong = sacq_msgs.action_to_msg(1, 0.5, 0, 0, 0, 0)
+        wrong.stamp.nanosec = 2_000_000_000  # no simulated time
         bad.append(wrong)
         for msg in bad:
             pub.publish(msg)
         ros.spin_for(0.5)
         assert not rewards  # nothing was executed
         for step in range(2):  # the loop goes on with good actions
-            pub.publish(sacq_msgs.action_to_msg(4, 1.0, 0, 0, step))
+            pub.publish(sacq_msgs.action_to_msg(4, 1.0, 0, 0, step, step * round(1e9 / 15)))
             ros.spin_until(lambda step=step: len(rewards) > step, 10, f"rewards of step {step}")
         values, _ = parse_record(rewards[-1], "rewards", len(intentions), intentions)
         assert values["truncated"] and values["step"] == 1
@@ -271,7 +272,7 @@ def test_bridge_ignores_and_counts_malformed_actions(ros_domain, scene):
 def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny_checkpoint):
     """Bad observations and intentions are logged and counted; both nodes go on and answer
     the next good record (the scheduler an intention, the actor an action)."""
-    from std_msgs.msg import Float64MultiArray
+    from skillgraph_interfaces.msg import SacqAction, SacqIntention, SacqObservation
 
     from sim_bridge.stacking.env import STATE_SIZE
 
@@ -282,31 +283,30 @@ def test_actor_and_scheduler_ignore_and_count_malformed_records(ros_domain, tiny
     with ros_domain.context() as ros:
         node = ros.node("probe")
         actions, intentions = [], []
-        node.create_subscription(Float64MultiArray, T.SACQ_ACTION, actions.append, qos.qos_for(T.SACQ_ACTION))
-        node.create_subscription(Float64MultiArray, T.SACQ_INTENTION,  # the scheduler's, not our own bad one
-                                 lambda m: "name=fly" not in m.layout.dim[0].label and intentions.append(m),
-                                 qos.qos_for(T.SACQ_INTENTION))
-        pub_obs = node.create_publisher(Float64MultiArray, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
-        pub_int = node.create_publisher(Float64MultiArray, T.SACQ_INTENTION, qos.qos_for(T.SACQ_INTENTION))
+        node.create_subscription(SacqAction, T.SACQ_ACTION, actions.append, qos.qos_for(T.SACQ_ACTION))
+        node.create_subscription(SacqIntention, T.SACQ_INTENTION,  # the scheduler's, not our own bad one
+                                 lambda m: m.name != "fly" and intentions.append(m), qos.qos_for(T.SACQ_INTENTION))
+        pub_obs = node.create_publisher(SacqObservation, T.SACQ_OBSERVATION, qos.qos_for(T.SACQ_OBSERVATION))
+        pub_int = node.create_publisher(SacqIntention, T.SACQ_INTENTION, qos.qos_for(T.SACQ_INTENTION))
         # Intention subscribers: the probe's own and the actor's (>= 1 was met by the probe alone,
         # and the bad intention could then go out before the actor had matched).
         ros.spin_until(lambda: pub_obs.get_subscription_count() >= 2 and pub_int.get_subscription_count() >= 2
                        and node.count_publishers(T.SACQ_ACTION) and node.count_publishers(T.SACQ_INTENTION), 30,
                        "actor and scheduler on the graph")
         obs = np.zeros(STATE_SIZE)
-        short = sacq_msgs.observation_to_msg(obs[:3], 0, 1)  # wrong size: the actor refuses it (no scheduling step)
-        nan = sacq_msgs.observation_to_msg(obs, 0, 0)
-        nan.data = [float("nan")] + list(nan.data[1:])  # NaN: both refuse it
-        garbled = sacq_msgs.observation_to_msg(obs, 0, 0)
-        garbled.layout.dim[0].label = "observation;episode=-1;step=0"  # both refuse it
+        short = sacq_msgs.observation_to_msg(obs[:3], 0, 1, 0)  # wrong size: the actor refuses it (no scheduling step)
+        nan = sacq_msgs.observation_to_msg(obs, 0, 0, 0)
+        nan.state = [float("nan")] + list(nan.state[1:])  # NaN: both refuse it
+        garbled = sacq_msgs.observation_to_msg(obs, 0, 0, 0)
+        garbled.stamp.sec = -1  # before the simulation began: both refuse it
         for msg in (short, nan, garbled):
             pub_obs.publish(msg)
-        unknown = sacq_msgs.intention_to_msg(0, np.full(len(INTENTIONS), 0.2), 0, 0)
-        unknown.layout.dim[0].label = unknown.layout.dim[0].label.replace(INTENTIONS[0], "fly")
+        unknown = sacq_msgs.intention_to_msg(0, np.full(len(INTENTIONS), 0.2), 0, 0, 0)
+        unknown.name = "fly"
         pub_int.publish(unknown)
         ros.spin_for(0.5)
         assert not actions and not intentions  # nothing was answered
-        pub_obs.publish(sacq_msgs.observation_to_msg(obs, 0, 0))  # a good one: scheduled, then acted on
+        pub_obs.publish(sacq_msgs.observation_to_msg(obs, 0, 0, 0))  # a good one: scheduled, then acted on
         ros.spin_until(lambda: intentions and actions, 15, "an intention and an action for the good observation")
         values, data = parse_record(actions[-1], "action")
         assert (values["episode"], values["step"]) == (0, 0) and 0 <= data[0] < 8 and 0 < data[1] <= 1
@@ -357,6 +357,16 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
                         str(tmp_path / "o4")]) == 2  # no sac-u runs there
 
 
+def _legacy_record(label: str, data) -> object:
+    """A legacy labelled record (std_msgs/Float64MultiArray), as bags recorded before the typed messages hold."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    values = np.asarray(data, dtype=np.float64)
+    msg = Float64MultiArray(data=values.tolist())
+    msg.layout.dim = [MultiArrayDimension(label=label, size=values.size, stride=values.size)]
+    return msg
+
+
 @pytest.mark.parametrize("label, data, message", [
     ("rewards;intentions=reach,move,lift,hover,stack;episode=0;step=1;terminated=maybe;truncated=false",
      [0.0] * 5, "terminated='maybe'"),
@@ -372,22 +382,20 @@ def test_sacq_report_averages_seeds_and_finds_the_first_success(tmp_path):
     ("observation;episode=0;step=0;seed=-2", [0.0] * 5, "seed must be >= 0"),
     ("action;intention=lift;episode=0;step=0;seed=3", [0.0] * 2, "has keys"),
 ])
-def test_malformed_sacq_records_are_refused_with_the_reason(label, data, message):
-    from skillgraph.wire.sacq import RecordError
-
-    msg = sacq_msgs.observation_to_msg(np.asarray(data), 0, 0)
-    msg.layout.dim[0].label = label
+def test_malformed_legacy_sacq_records_are_refused_with_the_reason(label, data, message):
     with pytest.raises(RecordError, match=message):
-        parse_record(msg, label.split(";")[0])
+        parse_record(_legacy_record(label, data), label.split(";")[0])
 
 
 def test_sacq_record_with_nan_or_wrong_size_is_refused():
-    from skillgraph.wire.sacq import RecordError
-
-    with pytest.raises(RecordError, match="NaN"):
-        parse_record(sacq_msgs.observation_to_msg(np.array([0.0, np.nan]), 3, 4), "observation")
-    with pytest.raises(RecordError, match="expected 5"):
-        parse_record(sacq_msgs.observation_to_msg(np.zeros(4), 3, 4), "observation", 5)
+    for msg in (sacq_msgs.observation_to_msg(np.array([0.0, np.nan]), 3, 4, 0),
+                _legacy_record(make_label("observation", episode=3, step=4), [0.0, np.nan])):
+        with pytest.raises(RecordError, match=r"episode 3, step 4\) holds NaN"):
+            parse_record(msg, "observation")
+    for msg in (sacq_msgs.observation_to_msg(np.zeros(4), 3, 4, 0),
+                _legacy_record(make_label("observation", episode=3, step=4), [0.0] * 4)):
+        with pytest.raises(RecordError, match="expected 5"):
+            parse_record(msg, "observation", 5)
 
 
 def test_the_stacking_graph_publishes_its_simulated_time(stack_run):
@@ -416,8 +424,8 @@ def test_sacq_records_carry_the_simulated_time_of_their_step(stack_run):
         assert stamp == obs[key]
     for (ep, step), stamp in stamps["rewards"].items():
         assert stamp == obs[(ep, step + 1)]
-    # A record without a stamp (bags from before) still reads, as None.
-    old = sacq_msgs.observation_to_msg(np.zeros(3), 0, 0)
+    # A legacy record without a stamp (bags from before stamps) still reads, as None.
+    old = _legacy_record(make_label("observation", episode=0, step=0), [0.0] * 3)
     assert parse_record(old, "observation")[0]["stamp_ns"] is None
 
 

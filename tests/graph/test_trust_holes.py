@@ -36,26 +36,26 @@ def _stop(proc: subprocess.Popen) -> str:
 # ------------------------------------------------------------------ 1. a forged result
 
 _RESULT_FORGER = """
-import json, time, rclpy
-from std_msgs.msg import String
+import time, rclpy
+from skillgraph_interfaces.msg import TaskResult
 from msgs_py import qos
 rclpy.init()
 node = rclpy.create_node("viewer")
 topic = "/sequencer/result"
 real = []
-node.create_subscription(String, topic, lambda m: real.append(m.data), qos.qos_for(topic))
+node.create_subscription(TaskResult, topic, real.append, qos.qos_for(topic))
 print("ready", flush=True)
 while not real:
     rclpy.spin_once(node, timeout_sec=0.01)
 print("forging", flush=True)
-forged = json.loads(real[0])
-for r in forged["skills"]:
-    r["success"] = True
-forged["completed"] = len(forged["skills"])
-pub = node.create_publisher(String, topic, qos.qos_for(topic))
+forged = real[0]
+for r in forged.skills:
+    r.success = True
+forged.completed = len(forged.skills)
+pub = node.create_publisher(TaskResult, topic, qos.qos_for(topic))
 end = time.monotonic() + 3.0
 while time.monotonic() < end:
-    pub.publish(String(data=json.dumps(forged)))
+    pub.publish(forged)
     rclpy.spin_once(node, timeout_sec=0.05)
 print("forged", flush=True)
 """
@@ -101,9 +101,9 @@ def test_a_hit_and_run_progress_publisher_is_caught_however_short_it_lives(ros_d
     # sends progress for the coming steps, waits for the acks and is gone in milliseconds.
     import time
 
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.duration import Duration
+    from skillgraph_interfaces.msg import SequencerProgress
 
     from msgs_py import convert, qos, skill_msgs
     from msgs_py import topics as T
@@ -114,14 +114,14 @@ def test_a_hit_and_run_progress_publisher_is_caught_however_short_it_lives(ros_d
                                 "-p", "lockstep:=true"], env={faults.REPORT_DIR_ENV: str(tmp_path)})
     pose = ([0.45, 0.0, 0.45], [1.0, 0.0, 0.0, 0.0])
 
-    def progress(step: int, active: str) -> DiagnosticArray:
+    def progress(step: int, active: str) -> SequencerProgress:
         return skill_msgs.progress_to_msg(skill_msgs.Progress(step * STEP_NS, active, 0 if active else -1, step,
                                                               "running"), "A")
 
     with ros_domain.context() as ros:
         node = ros.node("probe")
         pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_prog = node.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        pub_prog = node.create_publisher(SequencerProgress, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
         targets: list = []
         node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
         ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
@@ -131,7 +131,7 @@ def test_a_hit_and_run_progress_publisher_is_caught_however_short_it_lives(ros_d
         ros.spin_until(lambda: targets, 10, "the first target")
         with RclpyContext(ros_domain.domain_id) as hit:
             intruder = hit.node("hit_and_run")
-            pub = intruder.create_publisher(DiagnosticArray, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+            pub = intruder.create_publisher(SequencerProgress, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
             wait_for(lambda: pub.get_subscription_count(), 20, "the executor to match the intruder", 0.001)
             matched_at = time.monotonic()
             for step in range(1, 15):
@@ -219,12 +219,12 @@ def test_the_recorder_counts_a_second_publisher_and_trainers_refuse_its_bag(ros_
 
 _ACTION_FORGER = """
 import rclpy
-from std_msgs.msg import Float64MultiArray
+from skillgraph_interfaces.msg import SacqAction, SacqObservation
 from msgs_py import qos, sacq_msgs
 from skillgraph.wire.intentions import INTENTIONS
 rclpy.init()
 node = rclpy.create_node("stranger")
-pub = node.create_publisher(Float64MultiArray, "/sacq/action", qos.qos_for("/sacq/action"))
+pub = node.create_publisher(SacqAction, "/sacq/action", qos.qos_for("/sacq/action"))
 
 def answer(msg):
     values, _ = sacq_msgs.parse_record(msg, "observation", None)
@@ -232,7 +232,7 @@ def answer(msg):
     if pub.get_subscription_count():
         print("answered", flush=True)
 
-node.create_subscription(Float64MultiArray, "/sacq/observation", answer, qos.qos_for("/sacq/observation"))
+node.create_subscription(SacqObservation, "/sacq/observation", answer, qos.qos_for("/sacq/observation"))
 print("ready", flush=True)
 while rclpy.ok():
     rclpy.spin_once(node, timeout_sec=0.05)

@@ -15,7 +15,7 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from skillgraph.bags.typestore import typestore
 from skillgraph.sacngmm import rollout_writer as rw
-from skillgraph.sacngmm.rollout_bag import TRANSITION_NAME, transition_values
+from skillgraph.sacngmm.rollout_bag import transition_fields
 from skillgraph.wire import qos as wire_qos
 from skillgraph.wire import topics as wire_topics
 from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME
@@ -32,7 +32,7 @@ def test_every_contract_topic_has_a_type_and_a_qos_class_in_the_core() -> None:
     assert set(wire_topics.TOPIC_TYPES) == set(wire_topics.ALL_TOPICS) == set(wire_qos.TOPIC_QOS)
     assert T.TOPIC_TYPES is wire_topics.TOPIC_TYPES  # re-exported, not copied
     for typ in wire_topics.TOPIC_TYPES.values():
-        assert typ in typestore().types, typ  # a Jazzy type rosbags can write
+        assert typ in typestore().types, typ  # a Jazzy or skillgraph_interfaces type rosbags can write
     with pytest.raises(KeyError, match="known topics"):
         wire_qos.offered_qos("/nope")
 
@@ -69,15 +69,14 @@ def _pairs() -> dict[str, tuple[object, object]]:
     p = np.asarray(pose, np.float64)
     image = np.random.default_rng(1).integers(0, 256, (64, 64, 3), dtype=np.uint8)
     delta = np.random.default_rng(2).normal(size=30)
-    values = transition_values(env=1, episode=4, decision=17, skill="C", episode_seed=12345, reward=0.1,
+    values = transition_fields(env=1, episode=4, decision=17, skill="C", episode_seed=12345, reward=0.1,
                                terminated=False, truncated=True, success=False, control_steps=128,
                                obs_stamp_ns=STAMP_NS, next_obs_stamp_ns=STAMP_NS + rw.RECORD_PERIOD_NS)
     return {
         T.EE_POSE: (convert.pose_to_msg(p[:3], p[3:], STAMP_NS, BASE_FRAME), rw.pose_msg(pose, STAMP_NS)),
         T.GRIPPER_IMAGE: (convert.image_to_msg(image, STAMP_NS, GRIPPER_CAMERA_FRAME), rw.image_msg(image, STAMP_NS)),
         T.PARAM_DELTA: (skill_msgs.delta_to_msg("C", delta, STAMP_NS), rw.delta_msg("C", delta, STAMP_NS)),
-        T.REFINER_TRANSITION: (skill_msgs.status_to_msg(TRANSITION_NAME, skill_msgs.STATUS_OK, "decision", values),
-                               rw.transition_msg(values)),
+        T.REFINER_TRANSITION: (skill_msgs.transition_to_msg(values), rw.transition_msg(values)),
     }
 
 
@@ -109,4 +108,4 @@ def test_rollout_messages_refuse_what_msgs_py_refuses() -> None:
     with pytest.raises(DeltaError, match="multiple of 10"):
         rw.delta_msg("C", np.zeros(7), STAMP_NS)
     with pytest.raises(DeltaError, match="bad skill id"):
-        rw.delta_msg("C;x", np.zeros(10), STAMP_NS)
+        rw.delta_msg("", np.zeros(10), STAMP_NS)

@@ -11,6 +11,13 @@ find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ParamDelta.msg"
+  "msg/RecordedTopic.msg"
+  "msg/RecorderStats.msg"
+  "msg/RefinerTransition.msg"
+  "msg/SacqAction.msg"
+  "msg/SacqIntention.msg"
+  "msg/SacqObservation.msg"
+  "msg/SacqRewards.msg"
   "msg/SequencerProgress.msg"
   "msg/SkillOutcome.msg"
   "msg/TaskResult.msg"

@@ -45,7 +45,7 @@ Item = tuple[Connection, int, bytes]  # (connection, log time in ns, raw CDR), a
 # Types whose CDR starts with a stamp (std_msgs/Header or builtin_interfaces/Time first).
 STAMPED_TYPES = frozenset({
     "geometry_msgs/msg/PoseStamped", "sensor_msgs/msg/JointState", "sensor_msgs/msg/Image",
-    "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock",
+    "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock", "skillgraph_interfaces/msg/SequencerProgress",
 })
 
 BATCH = 200  # messages per tick at rate 0: the node's other callbacks still get their turn

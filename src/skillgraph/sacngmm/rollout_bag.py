@@ -4,11 +4,13 @@ A rollout bag is an ordinary rosbag2 bag. Each refiner decision leaves:
 
 * the observation it was taken in: ``/ee_pose`` (PoseStamped) and
   ``/gripper_camera/image_raw`` (Image), found by header stamp;
-* the delta it published: ``/skill/param_delta`` (the labelled layout of
-  ``skillgraph.skills.refinement``; its ``stamp_ns`` label is the observation's stamp);
-* ``/refiner/transition`` (DiagnosticStatus): the keys of ``TRANSITION_KEYS`` — reward,
+* the delta it published: ``/skill/param_delta`` (``ParamDelta``, stamped with the observation's stamp);
+* ``/refiner/transition`` (``RefinerTransition``): the fields of ``TRANSITION_KEYS`` — reward,
   terminated/truncated (kept apart: truncation still bootstraps), skill, the stamps of
   the observation and next observation, env/episode/decision indices, seeds.
+
+Bags recorded before the typed messages (the delta as a labelled Float64MultiArray, the
+transition as DiagnosticStatus key/values) read the same way.
 
 The learner's action is recovered from the delta (``RefinementSpace.to_action``, exact
 for float32 actions), the conditioning vector from the skill id and the skill files, so
@@ -34,9 +36,8 @@ from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError, DeltaError
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.wire import topics as tn
-from skillgraph.wire.delta import parse_delta_layout
+from skillgraph.wire.delta import read_delta
 
-TRANSITION_NAME = "refiner_transition"
 TRANSITION_KEYS: tuple[str, ...] = (
     "env", "episode", "decision", "skill", "episode_seed", "reward", "terminated", "truncated", "success",
     "control_steps", "obs_stamp_ns", "next_obs_stamp_ns",
@@ -44,15 +45,52 @@ TRANSITION_KEYS: tuple[str, ...] = (
 ROLLOUT_TOPICS: tuple[str, ...] = (tn.EE_POSE, tn.GRIPPER_IMAGE, tn.PARAM_DELTA, tn.REFINER_TRANSITION)
 
 
-def transition_values(*, env: int, episode: int, decision: int, skill: str, episode_seed: int, reward: float,
+_INT_KEYS = ("env", "episode", "decision", "episode_seed", "control_steps", "obs_stamp_ns", "next_obs_stamp_ns")
+_FLAG_KEYS = ("terminated", "truncated", "success")
+_NS_PER_S = 1_000_000_000
+
+
+def transition_fields(*, env: int, episode: int, decision: int, skill: str, episode_seed: int, reward: float,
                       terminated: bool, truncated: bool, success: bool, control_steps: int, obs_stamp_ns: int,
-                      next_obs_stamp_ns: int) -> dict[str, str]:
-    """The key/value strings of one ``/refiner/transition`` status (``repr`` keeps floats exact)."""
-    vals = dict(env=env, episode=episode, decision=decision, skill=skill, episode_seed=episode_seed,
-                reward=repr(float(reward)), terminated=bool(terminated), truncated=bool(truncated),
-                success=bool(success), control_steps=control_steps, obs_stamp_ns=int(obs_stamp_ns),
-                next_obs_stamp_ns=int(next_obs_stamp_ns))
-    return {k: str(vals[k]).lower() if isinstance(vals[k], bool) else str(vals[k]) for k in TRANSITION_KEYS}
+                      next_obs_stamp_ns: int) -> dict[str, Any]:
+    """The fields of one ``/refiner/transition`` by ``TRANSITION_KEYS``, as plain ints, float, bools
+    (the message builders turn the two stamps into ``builtin_interfaces/Time``)."""
+    return dict(env=int(env), episode=int(episode), decision=int(decision), skill=str(skill),
+                episode_seed=int(episode_seed), reward=float(reward), terminated=bool(terminated),
+                truncated=bool(truncated), success=bool(success), control_steps=int(control_steps),
+                obs_stamp_ns=int(obs_stamp_ns), next_obs_stamp_ns=int(next_obs_stamp_ns))
+
+
+def _time_ns(t: Any) -> int:
+    return int(t.sec) * _NS_PER_S + int(t.nanosec)
+
+
+def _legacy_fields(bag: Path, i: int, m: Any) -> dict[str, Any]:
+    """An older bag's DiagnosticStatus transition: every key as a string."""
+    kv = {v.key: v.value for v in m.values}
+    missing = [k for k in TRANSITION_KEYS if k not in kv]
+    if missing:
+        raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i} lacks {', '.join(missing)}")
+    try:
+        ints = {k: int(kv[k]) for k in _INT_KEYS}
+        reward = float(kv["reward"])
+    except ValueError as exc:
+        raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i}: {exc}") from exc
+    flags = {k: _flag(bag, i, k, kv[k]) for k in _FLAG_KEYS}
+    return {**ints, **flags, "skill": kv["skill"], "reward": reward}
+
+
+def read_transition_fields(bag: Path, i: int, m: Any) -> dict[str, Any]:
+    """The fields (``transition_fields``) of transition message ``i`` of ``bag``: a typed
+    ``RefinerTransition`` or an older bag's DiagnosticStatus. BagError when malformed."""
+    if hasattr(m, "values"):
+        return _legacy_fields(bag, i, m)
+    if not np.isfinite(m.reward):
+        raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i}: reward {m.reward} is not finite")
+    return transition_fields(env=m.env, episode=m.episode, decision=m.decision, skill=m.skill,
+                             episode_seed=m.episode_seed, reward=m.reward, terminated=m.terminated,
+                             truncated=m.truncated, success=m.success, control_steps=m.control_steps,
+                             obs_stamp_ns=_time_ns(m.obs_stamp), next_obs_stamp_ns=_time_ns(m.next_obs_stamp))
 
 
 @dataclass(frozen=True)
@@ -116,7 +154,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
     deltas: dict[int, tuple[str, np.ndarray]] = {}
     for i, (_, m) in enumerate(msgs[tn.PARAM_DELTA]):
         try:
-            skill, stamp, delta = parse_delta_layout(m.layout.dim, m.layout.data_offset, m.data)
+            skill, stamp, delta = read_delta(m)
         except DeltaError as exc:
             raise BagError(f"bag {bag}: {tn.PARAM_DELTA} message {i}: {exc}") from exc
         deltas[stamp] = (skill, delta)
@@ -131,24 +169,15 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
     out = []
     decisions: dict[tuple[int, int, int], int] = {}  # (env, episode, decision) -> the message that holds it
     for i, (_, m) in enumerate(msgs[tn.REFINER_TRANSITION]):
-        kv = {v.key: v.value for v in m.values}
-        missing = [k for k in TRANSITION_KEYS if k not in kv]
-        if missing:
-            raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i} lacks {', '.join(missing)}")
-        try:
-            ints = {k: int(kv[k]) for k in ("env", "episode", "decision", "episode_seed", "control_steps",
-                                            "obs_stamp_ns", "next_obs_stamp_ns")}
-            reward = float(kv["reward"])
-        except ValueError as exc:
-            raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} message {i}: {exc}") from exc
-        key = (ints["env"], ints["episode"], ints["decision"])
+        f = read_transition_fields(bag, i, m)
+        key = (f["env"], f["episode"], f["decision"])
         if (first := decisions.setdefault(key, i)) != i:
             raise BagError(f"bag {bag}: {tn.REFINER_TRANSITION} messages {first} and {i} are both env {key[0]} "
                            f"episode {key[1]} decision {key[2]}: a second publisher's? Not used for training")
-        skill = kv["skill"]
+        skill = f["skill"]
         if skill not in spaces:
             raise BagError(f"bag {bag}: transition {i} is for skill {skill!r}, which the loaded skills lack")
-        stamp = ints["obs_stamp_ns"]
+        stamp = f["obs_stamp_ns"]
         if stamp not in deltas:
             raise BagError(f"bag {bag}: transition {i}: no {tn.PARAM_DELTA} for the observation at {stamp} ns")
         d_skill, delta = deltas[stamp]
@@ -159,14 +188,12 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
         except DeltaError as exc:
             raise BagError(f"bag {bag}: transition {i}: {exc}") from exc
         pose, image = obs_at(stamp, i, "observation")
-        next_pose, next_image = obs_at(ints["next_obs_stamp_ns"], i, "next observation")
+        next_pose, next_image = obs_at(f["next_obs_stamp_ns"], i, "next observation")
         out.append(RefinerTransition(
-            env=ints["env"], episode=ints["episode"], decision=ints["decision"], skill=skill,
-            episode_seed=ints["episode_seed"], ee_pose=pose, image=image, action=action, reward=reward,
-            next_ee_pose=next_pose, next_image=next_image,
-            terminated=_flag(bag, i, "terminated", kv["terminated"]),
-            truncated=_flag(bag, i, "truncated", kv["truncated"]),
-            success=_flag(bag, i, "success", kv["success"]), control_steps=ints["control_steps"]))
+            env=f["env"], episode=f["episode"], decision=f["decision"], skill=skill,
+            episode_seed=f["episode_seed"], ee_pose=pose, image=image, action=action, reward=f["reward"],
+            next_ee_pose=next_pose, next_image=next_image, terminated=f["terminated"], truncated=f["truncated"],
+            success=f["success"], control_steps=f["control_steps"]))
     return out
 
 

@@ -1,8 +1,8 @@
 """Write SSP rollouts as a rosbag2 bag the trainer can learn from later (``--from-bags``).
 
 The layout is ``skillgraph.sacngmm.rollout_bag``'s (read there): per decision the observation
-(``/ee_pose`` + ``/gripper_camera/image_raw``), the published delta and a
-``/refiner/transition`` status. Stamps are synthetic and strictly increasing (one
+(``/ee_pose`` + ``/gripper_camera/image_raw``), the published ``ParamDelta`` and a
+``RefinerTransition``. Stamps are synthetic and strictly increasing (one
 macro-step period per record), so every observation has its own log time and the
 reader finds it by stamp; transitions are read back in the order they were written,
 which is the order the online collector added them to its buffer.
@@ -26,11 +26,10 @@ import numpy as np
 from skillgraph.bags.rosbag import BagWriter
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import DeltaError, SkillgraphError
-from skillgraph.sacngmm.rollout_bag import ROLLOUT_TOPICS, TRANSITION_NAME, transition_values
+from skillgraph.sacngmm.rollout_bag import ROLLOUT_TOPICS, transition_fields
 from skillgraph.seeding import versions
 from skillgraph.skills.refinement import N_FIELDS
 from skillgraph.wire import topics as tn
-from skillgraph.wire.delta import delta_layout_labels
 from skillgraph.wire.qos import offered_qos
 from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME
 
@@ -40,19 +39,19 @@ __all__ = ["RECORD_PERIOD_NS", "RolloutBagWriter", "RolloutRecordError", "delta_
 RECORD_PERIOD_NS = 16 * 1_000_000_000 // 30  # one macro-step (16 control steps at 30 Hz) per record
 _NS_PER_S = 1_000_000_000
 _QUAT_NORM_TOL = 1e-3  # as msgs_py.convert: absorbs float32 round-off from the sim
-_STATUS_OK = 0  # diagnostic_msgs/DiagnosticStatus.OK
-_HARDWARE_ID = "skillgraph"  # as msgs_py.skill_msgs.status_to_msg
 
 
 class RolloutRecordError(SkillgraphError, ValueError):
     """An observation that cannot be recorded (shape, dtype, NaN/inf, non-unit quaternion)."""
 
 
-def _header(stamp_ns: int, frame_id: str) -> Any:
-    ts = typestore().types
+def _time(stamp_ns: int) -> Any:
     sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
-    return ts["std_msgs/msg/Header"](stamp=ts["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-                                     frame_id=frame_id)
+    return typestore().types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+
+def _header(stamp_ns: int, frame_id: str) -> Any:
+    return typestore().types["std_msgs/msg/Header"](stamp=_time(stamp_ns), frame_id=frame_id)
 
 
 def pose_msg(ee_pose: np.ndarray, stamp_ns: int, frame_id: str = BASE_FRAME) -> Any:
@@ -84,29 +83,22 @@ def image_msg(rgb: np.ndarray, stamp_ns: int, frame_id: str = GRIPPER_CAMERA_FRA
 
 
 def delta_msg(skill_id: str, delta: np.ndarray, obs_stamp_ns: int) -> Any:
-    """std_msgs/Float64MultiArray (rosbags) in the labelled layout of ``skillgraph.wire.delta``."""
-    if not isinstance(skill_id, str) or not skill_id or ";" in skill_id or "=" in skill_id:
-        raise DeltaError(f"bad skill id for a delta: {skill_id!r}")  # it goes into a ';'/'=' label
+    """skillgraph_interfaces/ParamDelta (rosbags) of a flat delta (K * 10,) for ``skill_id``."""
+    if not isinstance(skill_id, str) or not skill_id:
+        raise DeltaError(f"bad skill id for a delta: {skill_id!r}")
     d = np.asarray(delta, dtype=np.float64).ravel()
     if d.size == 0 or d.size % N_FIELDS:
         raise DeltaError(f"delta for skill {skill_id} has {d.size} values, not a multiple of {N_FIELDS} fields")
-    k = d.size // N_FIELDS
-    ts = typestore().types
-    dim = ts["std_msgs/msg/MultiArrayDimension"]
-    head, fields = delta_layout_labels(skill_id, obs_stamp_ns)
-    layout = ts["std_msgs/msg/MultiArrayLayout"](dim=[dim(label=head, size=k, stride=k * N_FIELDS),
-                                                      dim(label=fields, size=N_FIELDS, stride=N_FIELDS)],
-                                                 data_offset=0)
-    return ts["std_msgs/msg/Float64MultiArray"](layout=layout, data=d)
+    return typestore().types[tn.TOPIC_TYPES[tn.PARAM_DELTA]](
+        stamp=_time(obs_stamp_ns), skill=skill_id, delta=d, n_components=d.size // N_FIELDS,
+        fields_per_component=N_FIELDS)
 
 
-def transition_msg(values: Mapping[str, str]) -> Any:
-    """diagnostic_msgs/DiagnosticStatus (rosbags) of one ``/refiner/transition`` (``transition_values``)."""
-    ts = typestore().types
-    kv = ts["diagnostic_msgs/msg/KeyValue"]
-    return ts["diagnostic_msgs/msg/DiagnosticStatus"](
-        level=_STATUS_OK, name=TRANSITION_NAME, message="decision", hardware_id=_HARDWARE_ID,
-        values=[kv(key=str(k), value=str(v)) for k, v in values.items()])
+def transition_msg(fields: Mapping[str, Any]) -> Any:
+    """skillgraph_interfaces/RefinerTransition (rosbags) of one decision (``transition_fields``)."""
+    f = dict(fields)
+    obs, nxt = _time(f.pop("obs_stamp_ns")), _time(f.pop("next_obs_stamp_ns"))
+    return typestore().types[tn.TOPIC_TYPES[tn.REFINER_TRANSITION]](obs_stamp=obs, next_obs_stamp=nxt, **f)
 
 
 def _cdr(msg: Any) -> bytes:
@@ -154,8 +146,8 @@ class RolloutBagWriter:
 
     def transition(self, *, delta: np.ndarray, **values: Any) -> None:
         """Record the delta taken in the observation at ``obs_stamp_ns`` and what followed
-        (keywords: those of ``skillgraph.sacngmm.rollout_bag.transition_values``)."""
+        (keywords: those of ``skillgraph.sacngmm.rollout_bag.transition_fields``)."""
         t = self._stamp()
-        vals = transition_values(**values)
+        vals = transition_fields(**values)
         self._bag.write(tn.PARAM_DELTA, t, _cdr(delta_msg(values["skill"], delta, values["obs_stamp_ns"])))
         self._bag.write(tn.REFINER_TRANSITION, t, _cdr(transition_msg(vals)))

@@ -4,6 +4,9 @@ A bag of a SAC-Q graph (``skillgraph run --scene stack|assembly --record``) hold
 ``/sacq/*`` records of ``skillgraph.wire.sacq``: observation T, the action taken at T
 with its behaviour probability b and the intention that acted, the rewards of every
 intention for step T with the episode's terminated/truncated flags, and observation T+1.
+The records are the typed ``skillgraph_interfaces/msg/Sacq*`` messages; bags recorded with
+the legacy labelled Float64MultiArray records (the shipped ``recordings/demos_*``) read
+the same way, record by record (``parse_record``).
 :func:`read_trajectories` joins them by (episode, step) into whole episodes; an episode
 the recorder caught only in part (started before it, cut at the end, actions missed) is
 dropped and counted, never guessed. A bag without behaviour probabilities (no
@@ -60,7 +63,7 @@ class BagTrajectories:
 
 # A bag's messages per topic, as read_bag gives them: (log time ns, message) in time order.
 _Messages = Mapping[str, Sequence[tuple[int, Any]]]
-# One parsed record: its label values and its data.
+# One parsed record: its values (episode, step, stamp, names, flags) and its data.
 _Record = tuple[dict[str, Any], npt.NDArray[np.float64]]
 
 

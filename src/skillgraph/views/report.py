@@ -94,12 +94,12 @@ def _positions(msgs: Sequence[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray]
 def _deltas(msgs: Iterable[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray, list[str]]:
     from skillgraph.errors import DeltaError
     from skillgraph.skills.refinement import FIELDS, N_FIELDS
-    from skillgraph.wire.delta import parse_delta_layout
+    from skillgraph.wire.delta import read_delta
 
     ts, rows = [], []
     for _, m in msgs:
         try:
-            _, stamp, data = parse_delta_layout(m.layout.dim, m.layout.data_offset, m.data)
+            _, stamp, data = read_delta(m)
         except DeltaError:
             continue  # a malformed or foreign delta: the nodes counted it; it is not the run's
         ts.append(stamp / 1e9)

@@ -34,6 +34,7 @@ from skillgraph.errors import BagError, UnknownSkillError
 from skillgraph.skill_ids import parse_task
 from skillgraph.views.gif import image_array
 from skillgraph.wire import topics as tn
+from skillgraph.wire.progress import progress_values
 
 __all__ = ["Overlay", "VideoResult", "progress_records", "read_overlay", "write_video"]
 
@@ -57,11 +58,11 @@ class Overlay:
 
 
 def progress_records(msgs: Iterable[tuple[int, Any]]) -> Iterator[tuple[int, dict[str, str]]]:
-    """(stamp_ns, values) of each ``/sequencer/progress`` message of a bag (``read_bag`` rows);
-    one not of the sequencer's shape (a foreign publisher's) is skipped: nothing to show."""
+    """(stamp_ns, values) of each ``/sequencer/progress`` message of a bag (``read_bag`` rows; typed or
+    an older bag's DiagnosticArray); one not of the sequencer's shape (a foreign publisher's) is skipped."""
     for _, m in msgs:
-        if len(m.status) == 1:
-            yield _stamp_ns(m.header), {kv.key: kv.value for kv in m.status[0].values}
+        if (values := progress_values(m)) is not None:
+            yield _stamp_ns(m.header), values
 
 
 @lru_cache(maxsize=16)

@@ -1,16 +1,18 @@
-"""The wire layout of a parameter delta (``/skill/param_delta``, std_msgs/Float64MultiArray).
+"""A parameter delta on the wire (``/skill/param_delta``), read from either message it has had.
 
-``data`` is the flat delta of ``skillgraph.skills.refinement`` (component-major, ``FIELDS``
-per component); the layout has two dimensions whose labels carry what a reader needs to
-check it::
+``skillgraph_interfaces/msg/ParamDelta`` (what the graph publishes): ``stamp``, ``skill``, the
+flat ``delta`` and its shape, ``n_components`` x ``fields_per_component``. Read by
+:func:`read_delta`, which also takes the layout bags recorded before the typed message
+carried, a ``std_msgs/Float64MultiArray`` whose ``data`` is the flat delta of
+``skillgraph.skills.refinement`` (component-major, ``FIELDS`` per component) and whose
+layout has two dimensions whose labels carry what a reader needs to check it::
 
     dim[0]: label "component;skill=A;stamp_ns=533333333", size K, stride K * 10
     dim[1]: label "field;in_x,in_y,in_z,out_x,out_y,out_z,rot_x,rot_y,rot_z,prior", size 10, stride 10
 
 ``stamp_ns`` is the simulated time of the observation the delta was computed from. Any
-other label, size or stride is a malformed delta. ROS-free: ``msgs_py.skill_msgs`` builds
-rclpy messages from these labels, the bag readers parse rosbags' messages with the same
-:func:`parse_delta_layout`.
+other label, size or stride is a malformed delta. ROS-free: ``msgs_py.skill_msgs`` (rclpy's
+messages) and the bag readers (rosbags') check a delta with the same functions.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from skillgraph.errors import DeltaError
 from skillgraph.skills.refinement import FIELDS, N_FIELDS
 
 # N_FIELDS is re-exported: msgs_py.skill_msgs sizes the layout it builds with it.
-__all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "delta_layout_labels", "parse_delta_layout"]
+__all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "check_delta_shape", "delta_layout_labels", "parse_delta_layout",
+           "read_delta"]
 
 DIM_LABELS: tuple[str, str] = ("component", "field")  # the two dimensions of the layout
 FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
@@ -63,3 +66,26 @@ def parse_delta_layout(dims: Iterable[Any], data_offset: int, data: npt.ArrayLik
         raise DeltaError(f"delta layout says {head.size} components (stride {head.stride}, offset "
                          f"{data_offset}) but carries {values.size} values")
     return kv["skill"], stamp, values
+
+
+def check_delta_shape(skill: str, n_components: int, fields_per_component: int, data: npt.ArrayLike) -> np.ndarray:
+    """The flat delta of a typed ``ParamDelta`` as float64, once its shape fields agree with it;
+    DeltaError says what is malformed (values are ``check``'s to judge)."""
+    values = np.asarray(data, dtype=np.float64).ravel()
+    if not isinstance(skill, str) or not skill:
+        raise DeltaError(f"delta names no skill ({skill!r})")
+    if fields_per_component != N_FIELDS:
+        raise DeltaError(f"delta of {skill} has fields_per_component {fields_per_component}, expected {N_FIELDS}")
+    if n_components < 1 or n_components * N_FIELDS != values.size:
+        raise DeltaError(f"delta of {skill} says {n_components} components but carries {values.size} values")
+    return values
+
+
+def read_delta(msg: Any) -> tuple[str, int, np.ndarray]:
+    """(skill id, stamp_ns, flat delta) of a delta message, rclpy's or rosbags': the typed
+    ``ParamDelta`` or the labelled Float64MultiArray of older bags. DeltaError when malformed."""
+    if hasattr(msg, "layout"):
+        return parse_delta_layout(msg.layout.dim, msg.layout.data_offset, msg.data)
+    stamp = int(msg.stamp.sec) * 1_000_000_000 + int(msg.stamp.nanosec)
+    return msg.skill, stamp, check_delta_shape(msg.skill, int(msg.n_components), int(msg.fields_per_component),
+                                               msg.delta)

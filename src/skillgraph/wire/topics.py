@@ -19,19 +19,19 @@ SKILL_STATUS = "/skill/status"
 POSE_TARGET = "/skill/pose_target"
 GRIPPER_COMMAND = "/gripper/command"
 PARAM_DELTA = "/skill/param_delta"
-# diagnostic_msgs/DiagnosticStatus, one per refiner decision: what an off-policy learner
-# needs beside the observation and the delta (reward, terminated/truncated, skill, seeds,
-# and the stamps of the observations the transition joins). See skillgraph.sacngmm.rollout_bag.
+# One per refiner decision: what an off-policy learner needs beside the observation and the
+# delta (reward, terminated/truncated, skill, seeds, and the stamps of the observations the
+# transition joins). See skillgraph.sacngmm.rollout_bag.
 REFINER_TRANSITION = "/refiner/transition"
-# diagnostic_msgs/DiagnosticArray, stamped with the control step the sequencer judged:
-# the lockstep handshake (the executor computes step t's target once it has progress(t)).
+# Stamped with the control step the sequencer judged: the lockstep handshake (the executor
+# computes step t's target once it has progress(t)).
 SEQUENCER_PROGRESS = "/sequencer/progress"
-# std_msgs/String holding the task's per-skill result as JSON, latched, at the end of a run.
+# The task's per-skill result, latched, at the end of a run.
 SEQUENCER_RESULT = "/sequencer/result"
 
-# The stacking scene (SAC-Q): std_msgs/Float64MultiArray records labelled as in
-# skillgraph.wire.sacq -- state observation, the scheduler's intention, the action with its
-# behaviour probability, and one reward per intention with the episode boundaries.
+# The SAC-Q scenes (stacking, assembly): state observation, the scheduler's intention, the
+# action with its behaviour probability, and one reward per intention with the episode
+# boundaries (skillgraph.wire.sacq).
 SACQ_OBSERVATION = "/sacq/observation"
 SACQ_INTENTION = "/sacq/intention"
 SACQ_ACTION = "/sacq/action"
@@ -41,11 +41,10 @@ SACQ_TOPICS: tuple[str, ...] = (SACQ_OBSERVATION, SACQ_INTENTION, SACQ_ACTION, S
 # std_msgs/String holding the Panda's URDF, latched (what robot_state_publisher publishes):
 # with /joint_states what RViz and Foxglove draw the robot from (sim_bridge.robot.description).
 ROBOT_DESCRIPTION = "/robot_description"
-# tf2_msgs/TFMessage: written into bags by ``skillgraph-bag tf`` (the wheels lack tf2_msgs,
-# so nothing on the live graph publishes it); not one of ALL_TOPICS.
+# tf2_msgs/TFMessage: written into bags by ``skillgraph-bag tf``; not one of ALL_TOPICS.
 TF = "/tf"
-# std_msgs/String (JSON per-topic counts) from the recorder; never recorded itself, so not
-# one of ALL_TOPICS (the topics of the graph's contract).
+# Per-topic counts from the recorder; never recorded itself, so not one of ALL_TOPICS (the
+# topics of the graph's contract).
 RECORDER_STATS = "/recorder/stats"
 
 ALL_TOPICS: tuple[str, ...] = (
@@ -81,11 +80,26 @@ TOPIC_TYPES: dict[str, str] = {
     SKILL_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     POSE_TARGET: "geometry_msgs/msg/PoseStamped",
     GRIPPER_COMMAND: "std_msgs/msg/Float64",
+    PARAM_DELTA: "skillgraph_interfaces/msg/ParamDelta",
+    REFINER_TRANSITION: "skillgraph_interfaces/msg/RefinerTransition",
+    SEQUENCER_PROGRESS: "skillgraph_interfaces/msg/SequencerProgress",
+    SEQUENCER_RESULT: "skillgraph_interfaces/msg/TaskResult",
+    ROBOT_DESCRIPTION: "std_msgs/msg/String",
+    SACQ_OBSERVATION: "skillgraph_interfaces/msg/SacqObservation",
+    SACQ_INTENTION: "skillgraph_interfaces/msg/SacqIntention",
+    SACQ_ACTION: "skillgraph_interfaces/msg/SacqAction",
+    SACQ_REWARDS: "skillgraph_interfaces/msg/SacqRewards",
+}
+# The recorder's statistics (published, never recorded).
+RECORDER_STATS_TYPE = "skillgraph_interfaces/msg/RecorderStats"
+
+# What these topics carried before the typed messages (labelled std_msgs/diagnostic_msgs
+# layouts, JSON in String): bags recorded then still read (the readers take either).
+LEGACY_TOPIC_TYPES: dict[str, str] = {
     PARAM_DELTA: "std_msgs/msg/Float64MultiArray",
     REFINER_TRANSITION: "diagnostic_msgs/msg/DiagnosticStatus",
     SEQUENCER_PROGRESS: "diagnostic_msgs/msg/DiagnosticArray",
     SEQUENCER_RESULT: "std_msgs/msg/String",
-    ROBOT_DESCRIPTION: "std_msgs/msg/String",
     **{t: "std_msgs/msg/Float64MultiArray" for t in SACQ_TOPICS},
 }
 

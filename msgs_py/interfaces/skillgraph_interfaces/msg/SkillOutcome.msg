@@ -6,5 +6,3 @@ string skill
 bool success
 # Control steps the skill ran, entry move included.
 uint32 steps
-# Of those, steps spent on the entry move (0 when none was needed).
-uint32 entry_steps

@@ -1,12 +1,13 @@
-# Result of one task run, published once when the task ends.
+# The result of one task run, published once (latched) when the task ends.
 
-# stamp = the control step the task ended.
+# stamp = the control step the task ended (sim time).
 std_msgs/Header header
 # Task name.
 string task
-# Number of skills completed in order (the paper's metric).
+# Skills completed in order (the paper's metric).
 uint32 completed
 # One outcome per skill attempted, in task order.
 SkillOutcome[] skills
-# False when the run saw rejected or foreign messages and cannot be trusted.
-bool trusted
+# The step budget of a skill (control steps) and whether the task stops at a failed skill.
+uint32 max_steps
+bool stop_on_failure
