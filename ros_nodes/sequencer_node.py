@@ -16,8 +16,12 @@ limited rate; one stamped far ahead of the last judged step is not from this run
 (``future_stamps``) and never moves the task on; a second publisher on the scene topics
 is a foreign one (``ros_nodes.runtime.sources``). The counters go into the fault report.
 
+With ``serve:=true`` it stays up and takes tasks as ``execute_task`` goals (feedback, cancel,
+preempt: ``ros_nodes.runtime.task_server``); each task's result still goes out on ``/sequencer/result``.
+
     skillgraph-sequencer --ros-args -p task:=ABCD
     skillgraph-sequencer --ros-args -p task:="AB'C" -p max_steps:=200 -p stop_on_failure:=false
+    skillgraph-sequencer --ros-args -p serve:=true -p policy:=n-gmm
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from ros_nodes.runtime.node_main import (
 )
 from ros_nodes.runtime.scene_judge import SceneJudge
 from ros_nodes.runtime.sources import SourceWatch
+from ros_nodes.runtime.task_server import TaskServer
 from sim_bridge.tabletop.skills import ENTRY, SKILL_STEP_LIMIT
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
@@ -74,6 +79,9 @@ class Params:
     entry: str = param("auto", "entry moves, as the executor's parameter: auto and always follow them on "
                                "/ee_pose and say so in the progress (entering); never reads no pose",
                        one_of=ENTRY_MODES)
+    serve: bool = param(False, "stay up and take tasks as execute_task goals (ros_nodes.runtime.task_server); "
+                               "task is then unused")
+    policy: str = param("", "serve: the policy this graph runs, which goals may name (empty: any name refused)")
 
 
 PARAMS = params_of(Params)
@@ -92,7 +100,7 @@ class Sequencer(Node):
         self._active_published: str | None = None
         self.counters = {"steps": 0, "malformed_inputs": 0, "future_stamps": 0}
         self.rejects = RejectLog(self.get_logger().warning)
-        self.judge = SceneJudge(self.task, p.max_steps, p.stop_on_failure, self.counters,
+        self.judge = SceneJudge(None if p.serve else self.task, p.max_steps, p.stop_on_failure, self.counters,
                                 self.rejects, self._judge, None if p.entry == "never" else ENTRY, p.entry)
         self.judge.started = False  # states are kept until every expected node listens
         def publisher(typ: type, topic: str):
@@ -110,9 +118,11 @@ class Sequencer(Node):
                                      qos.reader_qos(T.EE_POSE), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS)
                                    + ((T.EE_POSE,) if p.entry != "never" else ()), self.counters)
-        self._started, self._waiting_since = False, time.monotonic()
+        self.server = TaskServer(self, p.policy) if p.serve else None
+        self._last_outcome, self._started, self._waiting_since = "", False, time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
-        self.get_logger().info(f"task {self.task_str}: {' -> '.join(self.task)}, {p.max_steps} steps per skill; "
+        what = "serving execute_task goals" if p.serve else f"task {self.task_str}: {' -> '.join(self.task)}"
+        self.get_logger().info(f"{what}, {p.max_steps} steps per skill; "
                                f"waiting for {p.expected_subscribers} subscriber(s) of the progress")
 
     def _check_start(self) -> None:
@@ -137,10 +147,15 @@ class Sequencer(Node):
         self.judge.drain()
 
     # -- the task ----------------------------------------------------------------------------
-    def _judge(self, stamp: int, step: int, now: TaskStep, entering: bool) -> None:
+    def _judge(self, stamp: int, step: int, now: TaskStep | None, entering: bool) -> None:
         self.counters["steps"] += 1
+        if now is None:  # a server between goals
+            return
+        if self.server is not None:
+            self.server.feedback(now, len(self.task), self._last_outcome)
         if now.ended is not None:
             r = now.ended
+            self._last_outcome = "success" if r.success else "failure"
             self.get_logger().info(f"step {step}: {r.skill} {'succeeded' if r.success else 'FAILED'} "
                                    f"after {r.steps} steps")
         if now.started:
@@ -158,7 +173,11 @@ class Sequencer(Node):
     def _end(self, stamp: int) -> None:
         result = self._result()
         self.pub_result.publish(skill_msgs.result_to_msg(result, stamp))
-        finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
+        if self.server is None:
+            finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
+            return
+        self.get_logger().info(format_result(result))
+        self.server.finished(result)
 
     def _publish(self, stamp: int, now: TaskStep, entering: bool) -> None:
         prog = skill_msgs.progress_of(stamp, now, entering)
@@ -172,7 +191,8 @@ class Sequencer(Node):
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parse_cli(argv, __doc__, PARAMS, prog="skillgraph-sequencer")
-    return run_node(Sequencer, argv, direct=True)
+    # A server's action (goals, cancels, its coroutine) wants the executor every spin, not 4 times a second.
+    return run_node(Sequencer, argv, direct=not any(a.replace(" ", "") == "serve:=true" for a in argv))
 
 
 if __name__ == "__main__":

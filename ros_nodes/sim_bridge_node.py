@@ -4,7 +4,8 @@ Publishes, for every 30 Hz control step, ``/scene/joint_states``, ``/scene/light
 (latched), ``/ee_pose``, ``/clock`` and ``/joint_states`` (what the loop waits on first);
 the gripper camera every ``image_every`` steps and the static camera every ``static_every``
 steps. All stamps are simulated time (control steps x 1/30 s since the reset). Subscribes
-to ``/skill/pose_target`` and ``/gripper/command``.
+to ``/skill/pose_target`` and ``/gripper/command``; in free mode it offers ``reset_world``
+(``ros_nodes.runtime.world_reset``: a seeded start, the clock kept).
 
 Modes:
   lockstep  after publishing the state of step t, wait for the pose target stamped t
@@ -44,6 +45,7 @@ from ros_nodes.runtime.graph_wait import StartupGate
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
+from ros_nodes.runtime.world_reset import serve_world_reset
 from sim_bridge.robot.description import panda_urdf
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
@@ -115,6 +117,7 @@ class SimBridge(Node):
         self.gate = StartupGate(self, self.pubs[T.EE_POSE], T.EE_POSE, p.wait_for_subscribers, match=waits,
                                 nodes=p.wait_for_nodes, recorder_include=p.recorder_include,
                                 recorder_topics=tuple(PUBLISHED) if p.wait_for_recorder else None)
+        serve_world_reset(self, self.world, self.stepper, p.mode == "free", self.counters, self.publish_state)
         if self.gate.ready():
             self.publish_state()
         # Free: a control step per tick; lockstep: the watchdog (and the start-up wait) a few times a second.

@@ -161,6 +161,8 @@ def _args(params: dict) -> list[str]:
     for k, v in params.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
+        elif v == "":
+            v = "''"  # rcl refuses an empty override; YAML's empty string
         out += ["-p", f"{k}:={v}"]
     return out
 
@@ -247,6 +249,7 @@ class _Monitor:
         self.executor.add_node(self.node)
         self.result: dict | None = None
         self.results_received = 0
+        self.one_result = True  # a one-task run: a second result is a stranger's
         self.started = False
         self._start_sub: Subscription | None = None
         self._seen: set[str] = set()
@@ -290,7 +293,7 @@ class _Monitor:
         if extra := self.result_publishers.extra(tn.SEQUENCER_RESULT):
             doubts.append(f"launcher: {extra} publisher(s) besides the sequencer matched on {tn.SEQUENCER_RESULT} "
                           "(a forged result?)")
-        if self.results_received > 1:
+        if self.one_result and self.results_received > 1:
             doubts.append(f"launcher: {self.results_received} results received on {tn.SEQUENCER_RESULT}, "
                           "where the sequencer publishes one")
         return doubts
@@ -700,14 +703,16 @@ def _run_domain(domain_id: int | None, run_dir: Path) -> Iterator[int]:
 
 def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunResult, ender: str, what: str,
                connect_timeout_s: float, timeout_s: float, log, expected: set[str] | None = None,
-               started_by: str = tn.SEQUENCER_PROGRESS) -> RunResult:
+               started_by: str = tn.SEQUENCER_PROGRESS, serving: bool = False) -> RunResult:
     """Start ``nodes``, wait until all of ``expected`` (default: ``nodes``) are on the graph, run
     until ``ender`` exits -- or, when it runs elsewhere, until the result is published -- stop.
-    ``started_by``: the topic whose first message says the graph is past its start-up waits."""
+    ``started_by``: the topic whose first message says the graph is past its start-up waits.
+    ``serving``: a skill server's graph, whose sequencer publishes a result per goal."""
     expected = set(nodes) if expected is None else expected
     elsewhere = sorted(expected - set(nodes))
     graph = Graph(nodes, run_dir, domain_id, joined=bool(elsewhere))
     monitor = _Monitor(domain_id, joined=bool(elsewhere))
+    monitor.one_result = not serving
     monitor.watch_start(started_by)
     log(f"starting {', '.join(nodes)} in ROS domain {domain_id} (logs: {run_dir / 'logs'})"
         + (f"; joining {', '.join(elsewhere)} started elsewhere" if elsewhere else ""))
@@ -890,6 +895,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
                         "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
+    from ros_nodes.launch.serve import add_serve_parser
+
+    add_serve_parser(sub)
     return p
 
 
@@ -911,8 +919,31 @@ def _sigterm_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _serve(args: argparse.Namespace) -> int:
+    from ros_nodes.launch.serve import serve_main
+
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    try:
+        res = serve_main(args)
+    except SkillgraphError as exc:
+        print(f"skillgraph serve: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print(res.faults.table())
+    print(f"run folder: {res.run_dir}")
+    if res.died:
+        print(f"FAILED: {', '.join(res.died)}", file=sys.stderr)
+        return 1
+    return 0 if res.faults.trusted else EXIT_UNTRUSTED
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "serve":
+        return _serve(args)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         if args.report and not args.record:

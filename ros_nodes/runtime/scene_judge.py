@@ -44,12 +44,19 @@ class SceneJudge:
     ``counters`` gets ``malformed_inputs`` and ``future_stamps``; rejects are logged through
     ``rejects``. ``on_step(stamp_ns, step, task_step, entering)`` runs for every judged step, in order.
     While ``started`` is False states are kept, not judged (the sequencer's start-up wait).
+    Without a task (``machine`` None: a skill server between goals) each step is judged idle:
+    ``on_step`` gets None for it. ``before_step(stamp)``, when set, runs before each step is
+    judged (a server starts or stops a task there).
     """
 
-    def __init__(self, task: Sequence[str], max_steps: int, stop_on_failure: bool, counters: dict[str, int],
-                 rejects: RejectLog, on_step: Callable[[int, int, TaskStep, bool], None],
+    def __init__(self, task: Sequence[str] | None, max_steps: int, stop_on_failure: bool, counters: dict[str, int],
+                 rejects: RejectLog, on_step: Callable[[int, int, TaskStep | None, bool], None],
                  entry: EntrySpec | None = None, entry_mode: str = "auto") -> None:
-        self.machine = TaskMachine(task, is_success, max_steps, stop_on_failure)
+        self.max_steps, self.stop_on_failure = max_steps, stop_on_failure
+        self.machine: TaskMachine | None = None
+        if task:
+            self.start_task(task)
+        self.before_step: Callable[[int], None] | None = None
         self.counters = counters
         counters.setdefault("malformed_inputs", 0)
         counters.setdefault("future_stamps", 0)
@@ -62,6 +69,11 @@ class SceneJudge:
         self.entry, self.entry_mode = entry, entry_mode
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # only kept with an entry spec
         self._motion: SkillMotion | None = None
+
+    def start_task(self, task: Sequence[str]) -> None:
+        """Judge ``task`` from the next step on."""
+        self.machine = TaskMachine(task, is_success, self.max_steps, self.stop_on_failure)
+        self._motion = None
 
     def on_joints(self, data: bytes) -> None:
         try:
@@ -126,7 +138,9 @@ class SceneJudge:
             except (SkillgraphError, ValueError) as exc:
                 self._malformed("scene state", exc)
                 continue
-            now = self.machine.feed(step, scene)
+            if self.before_step is not None:
+                self.before_step(stamp)
+            now = self.machine.feed(step, scene) if self.machine is not None else None
             self.last_step = step
             # Halves of pairs older than the step just judged will never be completed.
             for old in [s for s in self._joints if s < stamp]:
@@ -135,7 +149,7 @@ class SceneJudge:
                 del self._lights[old]
             for old in [s for s in self._poses if s < stamp]:
                 del self._poses[old]
-            self.on_step(stamp, step, now, self._entering(now, pose))
+            self.on_step(stamp, step, now, self._entering(now, pose) if now is not None else False)
 
     def _entering(self, now: TaskStep, pose: tuple[np.ndarray, np.ndarray] | None) -> bool:
         """Whether the executor, fed this step's pose, commands the entry move (module docstring)."""

@@ -81,6 +81,11 @@ class SimStepper:
         self.step(pos, quat)
         return True
 
+    def hold(self, pose: Pose) -> None:
+        """After the world was reset under it: hold ``pose`` until a target for the new state comes
+        (the latest target was for the old world)."""
+        self.target, self._pending = pose, None
+
     def free_tick(self) -> None:
         """Free mode: step with the latest target (or hold the last good one)."""
         self.step(*(self._pending if self._pending is not None else self.target))

@@ -24,6 +24,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "action/ExecuteTask.action"
   "srv/LoadSkill.srv"
   "srv/ListSkills.srv"
+  "srv/ResetWorld.srv"
   DEPENDENCIES builtin_interfaces std_msgs action_msgs
 )
 
