@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchlib import header, parser
+import benchlib  # the checkout on sys.path
 
 STEP_NS = 33_333_333
 
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     from ros_nodes.commander import SkillCommander
     from ros_nodes.launch.serve import ServerProcess
 
-    p = parser(__doc__, __file__)
+    p = benchlib.parser(__doc__, __file__)
     p.add_argument("--runs-dir", type=Path, default=Path(tempfile.gettempdir()) / "skillgraph-serve-timeline",
                    help="the server's run folder goes here")
     args = p.parse_args(argv)
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         with SkillCommander(domain_id=server.domain()) as sc:
             seen = _watch(sc)
             sc.spin(0.5)
-            out = {**header(__file__), "goal": goal_timeline(sc), "cancel": cancel_timeline(sc, seen),
+            out = {**benchlib.header(__file__), "goal": goal_timeline(sc), "cancel": cancel_timeline(sc, seen),
                    "preempt": preempt_timeline(sc)}
     finally:
         out_code = server.stop()

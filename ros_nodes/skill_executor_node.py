@@ -24,7 +24,9 @@ future one. A second publisher on a topic the node reads is a foreign one
 
 The lockstep join, the speculation and the watchdog are the core's
 (``skillgraph.executor_machine``): this node parses the CDR bytes, feeds the machine and
-publishes what it answers.
+publishes what it answers. Skills are swapped while it runs through its ``load_skill`` service
+(``ros_nodes.runtime.skill_services``: checked, versioned by content hash, from the skill's
+next start on, each install on ``/skill/loaded``); ``list_skills`` answers the versions.
 
     skillgraph-skill-executor --ros-args -p skills_dir:=policies/skills
 """
@@ -47,6 +49,7 @@ from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
+from ros_nodes.runtime.skill_services import SkillServices
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.tabletop.skills import ENTRY
 from skillgraph.errors import SkillgraphError
@@ -99,6 +102,7 @@ class SkillExecutor(Node):
             self.create_subscription(SequencerProgress, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                      qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
             steady_timer(self, 0.05, lambda: self._send(self.machine.watchdog()))
+        self.skill_services = SkillServices(self, self.machine)  # load_skill, list_skills: swaps while running
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
                                    + ((T.SEQUENCER_PROGRESS,) if p.lockstep else ()), self.counters)
         self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p.lockstep}")

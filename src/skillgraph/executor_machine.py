@@ -21,7 +21,10 @@ Deltas go through the refinement rule (``skillgraph.skills.refinement``, the one
 refiner's macro-step routine applies too): each is validated once, on arrival in
 :meth:`on_delta` (a bad one never takes the place of the step's good one), into a
 ``CheckedDelta`` that is stored and later applied, as it is, to the skill's original
-parameters. Counted: ``deltas_rejected`` (malformed, out of bounds, for another skill),
+parameters. :meth:`ExecutorMachine.load` replaces a skill while the graph runs (the node's
+``load_skill`` service): at once when it is not running, else at the next activation -- never
+mid-skill; ``versions`` holds each skill's content hash (``skill_version``), the active one's
+goes into every status. Counted: ``skills_loaded``, ``deltas_rejected`` (malformed, out of bounds, for another skill),
 ``duplicate_deltas`` (a second delta for a step), ``stale_deltas`` (for a step already
 executed), ``future_stamps`` (far ahead of the newest state), ``duplicate_progress`` (a
 second, different progress for a step), ``unknown_skills``, ``malformed_inputs``
@@ -42,8 +45,16 @@ import numpy as np
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.skills.entry import EntrySpec, SkillMotion, check_entry_mode
-from skillgraph.skills.refinement import MACRO_STEP, CheckedDelta, RefinementSpace, check_macro_step, is_decision
+from skillgraph.skills.refinement import (
+    MACRO_STEP,
+    N_FIELDS,
+    CheckedDelta,
+    RefinementSpace,
+    check_macro_step,
+    is_decision,
+)
 from skillgraph.skills.skill import Skill
+from skillgraph.skills.skill_file import skill_version
 from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.stamp_join import StampJoin, Verdict
 
@@ -124,6 +135,9 @@ class ExecutorMachine:
         self.macro_step = check_macro_step(macro_step, "executor machine")
         # One refinement space per skill, built once: the validation and the apply rule.
         self.spaces = {sid: RefinementSpace(skill) for sid, skill in self.skills.items()}
+        self.versions = {sid: skill_version(skill) for sid, skill in self.skills.items()}
+        # Skills loaded while they ran: installed at the next activation, never mid-skill.
+        self._pending: dict[str, tuple[Skill, str]] = {}
         self.lockstep, self.sync_refiner = lockstep, sync_refiner
         self.wait_timeout_s, self.status_every = wait_timeout_s, status_every
         self.active = ""
@@ -132,7 +146,7 @@ class ExecutorMachine:
         self.counters = {"steps": 0, "deltas_applied": 0, "deltas_rejected": 0, "duplicate_deltas": 0,
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
                          "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0, "duplicate_progress": 0,
-                         "entry_steps": 0}
+                         "entry_steps": 0, "skills_loaded": 0}
         self.last_reject = ""
         self._log = log
         self._clock = clock
@@ -215,6 +229,27 @@ class ExecutorMachine:
         else:
             self._drain()
         return self._flush()
+
+    def load(self, skill: Skill, version: str) -> str:
+        """Replace skill ``skill.skill_id`` from its next start on (now, when it is not running);
+        returns the version it replaces. SkillgraphError when it replaces nothing or changes K."""
+        sid = skill.skill_id
+        if sid not in self.skills:
+            raise SkillgraphError(f"no skill {sid!r} to replace (loaded: {sorted(self.skills)})")
+        k_old, k_new = self.skills[sid].gmm.n_components, skill.gmm.n_components
+        if k_new != k_old:
+            raise SkillgraphError(f"skill {sid} has {k_new} components, the loaded one {k_old}: the refiner's "
+                                  f"action has K x {N_FIELDS} values, so K must stay")
+        previous = self._pending.get(sid, (None, self.versions[sid]))[1]
+        if sid == self.active:
+            self._pending[sid] = (skill, version)
+        else:
+            self._install(sid, skill, version)
+        self.counters["skills_loaded"] += 1
+        return previous
+
+    def _install(self, sid: str, skill: Skill, version: str) -> None:
+        self.skills[sid], self.spaces[sid], self.versions[sid] = skill, RefinementSpace(skill), version
 
     def reject(self, counter: str, reason: str, kind: str) -> list[Output]:
         """A message the node could not parse (or check): counted, logged, ignored."""
@@ -299,6 +334,9 @@ class ExecutorMachine:
             self._reject(f"unknown skill {skill_id!r} (known: {sorted(self.skills)}); keeping {self.active or 'idle'}",
                          "unknown skill")
             return
+        for sid, (skill, version) in self._pending.items():  # the skill they replace has ended
+            self._install(sid, skill, version)
+        self._pending.clear()
         self.active = skill_id
         self.current = self.skills[skill_id] if skill_id else None  # a new skill starts unrefined
         self.motion = None  # decided at the new skill's first step, from its pose
@@ -333,7 +371,8 @@ class ExecutorMachine:
 
     def _status(self, state: str, warn: bool = False) -> None:
         entering = self.motion is not None and self.motion.entering
-        values = {"skill": self.active, "state": state, "step": self.step_in_skill, "entering": entering,
+        values = {"skill": self.active, "version": self.versions.get(self.active, ""), "state": state,
+                  "step": self.step_in_skill, "entering": entering,
                   **self.counters, "last_reject_reason": self.last_reject}
         self._out.append(Status(warn, f"{state} {self.active}".strip(), values))
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import subprocess
 import sys
 from pathlib import Path
 
@@ -60,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reg", type=float, default=DEFAULT_REG, help=f"covariance regularisation (default {DEFAULT_REG})")
     p.add_argument("--max-iter", type=int, default=200, help="EM iterations at most (default 200)")
     p.add_argument("--overwrite", action="store_true", help="replace existing skill files")
+    p.add_argument("--push", type=int, nargs="?", const=-1, default=None, metavar="DOMAIN",
+                   help="then deliver the fitted skill(s) to the running graph on this ROS domain (default: "
+                        "ROS_DOMAIN_ID): its executor runs them from each skill's next start (skillgraph-push-skill)")
     return p
 
 
@@ -92,7 +96,15 @@ def main(argv: list[str] | None = None) -> int:
         except SkillgraphError as exc:
             failed += 1
             print(f"skillgraph-fit: error: {exc}", file=sys.stderr)
-    return 2 if failed else 0
+    if failed:
+        return 2
+    return _push([out for _, out, _ in jobs], args.push) if args.push is not None else 0
+
+
+def _push(files: list[Path], domain: int) -> int:
+    """skillgraph-push-skill on the fitted files, as a process of its own: this layer runs no ROS."""
+    cmd = [sys.executable, "-m", "ros_nodes.push_skill", *map(str, files)]
+    return subprocess.call(cmd + (["--domain-id", str(domain)] if domain >= 0 else []))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ HELP = {
     "skillgraph-scheduler": ["mode", "xi", "checkpoint"],
     "skillgraph-actor": ["checkpoint", "greedy", "xi"],
     "skillgraph-train": ["sac-n-gmm", "n-sac-gmm", "sac-q"],
+    "skillgraph-push-skill": ["--domain-id", "load_skill", "next start"],
 }
 
 

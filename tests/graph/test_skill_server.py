@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,3 +130,105 @@ def test_bad_goals_are_rejected(commander, goal):
 
     with pytest.raises(CommanderError, match="rejected"):
         commander.send_task(**goal)
+
+
+# ------------------------------------------------------------------ skills swapped while running
+
+def _call(sc, client, request, timeout_s: float = 10.0):
+    assert client.wait_for_service(timeout_sec=timeout_s), "no executor service"
+    future = client.call_async(request)
+    sc._ros.spin_until(future.done, timeout_s, "the executor's answer")
+    return future.result()
+
+
+def test_a_skill_swapped_mid_task_runs_from_its_next_start_and_the_bag_says_which(tmp_path):
+    import json
+
+    from rosbags.highlevel import AnyReader
+    from skill_helpers import shifted
+    from skillgraph_interfaces.srv import ListSkills, LoadSkill
+
+    from policies import SKILLS_DIR
+    from ros_nodes.commander import SkillCommander
+    from ros_nodes.launch.serve import ServerProcess
+    from skillgraph.skills.skill_file import load_skills, skill_from_dict, skill_to_dict, skill_version
+
+    skills = load_skills(SKILLS_DIR)
+    new_a, new_b = shifted(skills["A"], 0.01), shifted(skills["B"], 0.005)
+    old_a = skill_version(skills["A"])
+    server = ServerProcess("--policy", "n-gmm", "--record", "--out", str(tmp_path))
+    try:
+        with SkillCommander(domain_id=server.domain(START_TIMEOUT_S)) as sc:
+            load = sc.node.create_client(LoadSkill, "load_skill")
+            listing = sc.node.create_client(ListSkills, "list_skills")
+
+            def request(skill, doc, version=""):
+                return LoadSkill.Request(skill=skill, skill_json=json.dumps(doc), version=version)
+
+            for req, reason in ((LoadSkill.Request(skill="A", skill_json="{not json"), "not JSON"),
+                                (request("A", skill_to_dict(new_a), "0" * 16), "not the content hash"),
+                                (request("B", skill_to_dict(new_a)), "is skill 'A', not 'B'"),
+                                (request("A", skill_to_dict(shifted(skills["A"], 0.0, k=3))), "3 components")):
+                resp = _call(sc, load, req)
+                assert not resp.accepted and reason in resp.reason, resp
+                assert resp.version == skill_version(skills[req.skill]), resp  # what it still runs
+            run = sc.send_task("AB", seed=1)
+            sc._ros.spin_until(lambda: any(f.skill == "A" and f.step >= 5 for f in run.feedback), 30, "A running")
+            for skill, doc in (("A", new_a), ("B", new_b)):
+                resp = _call(sc, load, request(skill, skill_to_dict(doc), skill_version(doc)))
+                assert resp.accepted and resp.version == skill_version(doc), resp
+            sc.wait(run, 60)
+            listed = _call(sc, listing, ListSkills.Request())
+            versions = dict(zip(listed.skills, listed.versions, strict=True))
+            assert versions["A"] == skill_version(new_a) and versions["B"] == skill_version(new_b)
+            second = sc.send_task("A", seed=1)
+            sc.wait(second, 60)
+            _push_from_the_command_line(sc, tmp_path, skills, listing)
+    finally:
+        assert server.stop() == 0, "\n".join(server.lines[-20:])
+    (bag,) = tmp_path.glob("*_serve_*/bag")
+    with AnyReader([bag]) as reader:
+        conns = {c.topic: c for c in reader.connections}
+
+        def messages(topic: str) -> list:
+            return [reader.deserialize(r, c.msgtype) for c, _, r in reader.messages(connections=[conns[topic]])]
+        loaded, statuses = messages("/skill/loaded"), messages("/skill/status")
+    assert [(m.skill, m.version, m.previous_version) for m in loaded[:2]] == [
+        ("A", skill_version(new_a), old_a), ("B", skill_version(new_b), skill_version(skills["B"]))]
+    assert [m.skill for m in loaded[2:]] == ["C"]  # the one skillgraph-fit --push delivered
+    for m in loaded:  # the bag holds the skill itself: a replay can run the very version
+        assert skill_version(skill_from_dict(json.loads(m.skill_json))) == m.version
+    ran = [(kv["skill"], kv["version"]) for kv in ({v.key: v.value for v in s.values} for s in statuses)
+           if kv["skill"] in ("A", "B")]
+    runs = [pair for i, pair in enumerate(ran) if i == 0 or ran[i - 1] != pair]  # A old, B new, A new
+    assert runs == [("A", old_a), ("B", skill_version(new_b)), ("A", skill_version(new_a))], runs
+
+
+def _push_from_the_command_line(sc, tmp_path, skills, listing) -> None:
+    """skillgraph-fit --push and skillgraph-push-skill against the running server: fitted, delivered,
+    listed; a corrupt file is named (exit 2), a refused skill says why (exit 1)."""
+    import subprocess
+    import sys
+
+    from skill_helpers import shifted
+    from skillgraph_interfaces.srv import ListSkills
+
+    from skillgraph.skills.skill_file import load_skill, save_skill, skill_version
+
+    domain = str(sc._ros.domain_id)
+    bin_dir = Path(sys.executable).parent
+    fitted = tmp_path / "C.json"
+    out = subprocess.run([str(bin_dir / "skillgraph-fit"), "--demos", str(Path("recordings/demos/C").resolve()),
+                          "--out", str(fitted), "--push", domain], capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).resolve().parents[2])
+    assert out.returncode == 0 and "installed, version" in out.stdout, out.stdout + out.stderr
+    listed = _call(sc, listing, ListSkills.Request())
+    assert dict(zip(listed.skills, listed.versions, strict=True))["C"] == skill_version(load_skill(fitted))
+    corrupt, fewer = tmp_path / "corrupt.json", tmp_path / "fewer.json"
+    corrupt.write_text("{\"format\": ")
+    save_skill(shifted(skills["D"], 0.0, k=2), fewer)
+    push = [str(bin_dir / "skillgraph-push-skill"), "--domain-id", domain]
+    bad = subprocess.run([*push, str(corrupt)], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "corrupt.json" in bad.stderr, bad.stderr
+    refused = subprocess.run([*push, str(fewer)], capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 1 and "REFUSED" in refused.stdout and "2 components" in refused.stdout, refused

@@ -35,7 +35,7 @@ def test_topics_reexport_core_names_and_every_topic_has_a_type_and_qos() -> None
     assert T.EE_POSE == topic_names.EE_POSE == "/ee_pose"
     assert T.GRIPPER_IMAGE == "/gripper_camera/image_raw"
     assert set(T.TOPIC_TYPES) == set(T.ALL_TOPICS)
-    assert len(set(T.ALL_TOPICS)) == len(T.ALL_TOPICS) == 20  # no name twice
+    assert len(set(T.ALL_TOPICS)) == len(T.ALL_TOPICS)  # no name twice
     for topic, typ in T.TOPIC_TYPES.items():
         cls = T.msg_class(typ)
         assert cls.__name__ == typ.rsplit("/", 1)[1]

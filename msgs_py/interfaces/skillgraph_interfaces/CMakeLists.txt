@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SacqObservation.msg"
   "msg/SacqRewards.msg"
   "msg/SequencerProgress.msg"
+  "msg/SkillLoaded.msg"
   "msg/SkillOutcome.msg"
   "msg/TaskResult.msg"
   "action/ExecuteTask.action"

@@ -12,6 +12,7 @@ JSON, not pickle: a skill file may come from anywhere, and loading one runs no c
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,13 @@ def skill_to_dict(skill: Skill) -> dict[str, Any]:
         "covariances": g.covs.tolist(),
         "metadata": skill.metadata,
     }
+
+
+def skill_version(skill: Skill) -> str:
+    """The skill's content hash: sha256 of its canonical JSON without the metadata (16 hex digits).
+    Two skills with the same version move the same way; a hot swap is recorded by it."""
+    doc = {k: v for k, v in skill_to_dict(skill).items() if k != "metadata"}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("utf-8")).hexdigest()[:16]
 
 
 def save_skill(skill: Skill, path: str | Path, overwrite: bool = False) -> Path:

@@ -82,6 +82,7 @@ TOPIC_QOS: dict[str, QosClass] = {
     t.SCENE_JOINTS: STATE,
     t.SCENE_LIGHTS: LATCHED_STATE,
     t.SKILL_ACTIVE: LATCHED,
+    t.SKILL_LOADED: LATCHED_STATE,  # the last 10 swaps reach a late joiner (a recorder)
     t.SKILL_STATUS: COMMAND,
     t.POSE_TARGET: COMMAND,
     t.GRIPPER_COMMAND: COMMAND,

@@ -19,6 +19,9 @@ SKILL_STATUS = "/skill/status"
 POSE_TARGET = "/skill/pose_target"
 GRIPPER_COMMAND = "/gripper/command"
 PARAM_DELTA = "/skill/param_delta"
+# A skill the executor installed while running (its LoadSkill service), with its JSON: a bag
+# says which version of each skill ran (the active skill's version is in /skill/status too).
+SKILL_LOADED = "/skill/loaded"
 # One per refiner decision: what an off-policy learner needs beside the observation and the
 # delta (reward, terminated/truncated, skill, seeds, and the stamps of the observations the
 # transition joins). See skillgraph.sacngmm.rollout_bag.
@@ -60,6 +63,7 @@ ALL_TOPICS: tuple[str, ...] = (
     POSE_TARGET,
     GRIPPER_COMMAND,
     PARAM_DELTA,
+    SKILL_LOADED,
     REFINER_TRANSITION,
     SEQUENCER_PROGRESS,
     SEQUENCER_RESULT,
@@ -81,6 +85,7 @@ TOPIC_TYPES: dict[str, str] = {
     POSE_TARGET: "geometry_msgs/msg/PoseStamped",
     GRIPPER_COMMAND: "std_msgs/msg/Float64",
     PARAM_DELTA: "skillgraph_interfaces/msg/ParamDelta",
+    SKILL_LOADED: "skillgraph_interfaces/msg/SkillLoaded",
     REFINER_TRANSITION: "skillgraph_interfaces/msg/RefinerTransition",
     SEQUENCER_PROGRESS: "skillgraph_interfaces/msg/SequencerProgress",
     SEQUENCER_RESULT: "skillgraph_interfaces/msg/TaskResult",
