@@ -1,4 +1,5 @@
-"""The skill executor's ``load_skill`` and ``list_skills`` services: skills swapped while running.
+"""The skill executor's services: ``load_skill`` and ``list_skills`` (skills swapped while
+running) and ``estop`` (std_srvs/SetBool: true holds the arm, false releases it).
 
 ``load_skill`` (skillgraph_interfaces/LoadSkill) takes a skill as JSON, checks it like a skill
 file (``skillgraph.skills.skill_file.skill_from_dict``: every field, shapes, SPD covariances,
@@ -8,6 +9,8 @@ through :meth:`skillgraph.executor_machine.ExecutorMachine.load`: from the skill
 on, never mid-skill. Each install goes out on ``/skill/loaded`` (``SkillLoaded``, with the
 JSON) so a bag says which version ran; a refused load is counted (``skill_loads_refused``)
 and logged with the reason, and changes nothing. ``list_skills`` answers ids and versions.
+``estop`` engages the safety layer's hold (``skillgraph.safety``): from the next target on every
+target is the measured pose, counted as ``safety_estop_holds``, until it is released.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Any
 
 from skillgraph_interfaces.msg import SkillLoaded
 from skillgraph_interfaces.srv import ListSkills, LoadSkill
+from std_srvs.srv import SetBool
 
 from msgs_py import qos
 from msgs_py import topics as T
@@ -25,9 +29,10 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.executor_machine import ExecutorMachine
 from skillgraph.skills.skill_file import skill_from_dict, skill_version
 
-__all__ = ["LIST_SERVICE", "LOAD_SERVICE", "MAX_SKILL_JSON_BYTES", "SkillServices"]
+__all__ = ["ESTOP_SERVICE", "LIST_SERVICE", "LOAD_SERVICE", "MAX_SKILL_JSON_BYTES", "SkillServices"]
 
-LOAD_SERVICE, LIST_SERVICE = "load_skill", "list_skills"  # relative: move with the node's namespace
+# Relative names: they move with the node's namespace.
+LOAD_SERVICE, LIST_SERVICE, ESTOP_SERVICE = "load_skill", "list_skills", "estop"
 MAX_SKILL_JSON_BYTES = 1 << 20  # a K = 8 skill is ~10 kB; far larger is not a skill
 
 
@@ -40,6 +45,17 @@ class SkillServices:
         self.pub = node.create_publisher(SkillLoaded, T.relative(T.SKILL_LOADED), qos.qos_for(T.SKILL_LOADED))
         node.create_service(LoadSkill, LOAD_SERVICE, self._load)
         node.create_service(ListSkills, LIST_SERVICE, self._list)
+        node.create_service(SetBool, ESTOP_SERVICE, self._estop)
+
+    def _estop(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
+        self.machine.safety.engage(req.data)
+        resp.success = True
+        resp.message = "e-stop engaged: holding the measured pose" if req.data else "e-stop released"
+        if req.data:  # rclpy refuses two severities from one call site
+            self.node.get_logger().error(resp.message)
+        else:
+            self.node.get_logger().warning(resp.message)
+        return resp
 
     def _load(self, req: LoadSkill.Request, resp: LoadSkill.Response) -> LoadSkill.Response:
         try:
@@ -49,7 +65,7 @@ class SkillServices:
                 raise SkillgraphError(f"version {req.version!r} is not the content hash {version!r} "
                                       "(forged or corrupted on the way)")
             previous = self.machine.load(skill, version)
-        except SkillgraphError as exc:
+        except Exception as exc:  # noqa: BLE001 - any bad input is refused and counted; the node runs on
             self.machine.counters["skill_loads_refused"] += 1
             resp.accepted, resp.reason = False, f"load_skill {req.skill!r} refused: {exc}"
             resp.version = self.machine.versions.get(req.skill, "")

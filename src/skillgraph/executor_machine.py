@@ -23,8 +23,10 @@ refiner's macro-step routine applies too): each is validated once, on arrival in
 ``CheckedDelta`` that is stored and later applied, as it is, to the skill's original
 parameters. :meth:`ExecutorMachine.load` replaces a skill while the graph runs (the node's
 ``load_skill`` service): at once when it is not running, else at the next activation -- never
-mid-skill; ``versions`` holds each skill's content hash (``skill_version``), the active one's
-goes into every status. Counted: ``skills_loaded``, ``deltas_rejected`` (malformed, out of bounds, for another skill),
+mid-skill. Every target passes the safety layer (``skillgraph.safety``: e-stop hold, workspace,
+lead, path speed and acceleration; ``safety_*`` counters). ``versions`` holds each skill's
+content hash (``skill_version``), the active one's goes into every status. Counted:
+``skills_loaded``, ``deltas_rejected`` (malformed, out of bounds, for another skill),
 ``duplicate_deltas`` (a second delta for a step), ``stale_deltas`` (for a step already
 executed), ``future_stamps`` (far ahead of the newest state), ``duplicate_progress`` (a
 second, different progress for a step), ``unknown_skills``, ``malformed_inputs``
@@ -44,6 +46,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from skillgraph.errors import SkillgraphError
+from skillgraph.safety import LIMIT_COUNTERS, SafetyFilter, SafetyLimits
 from skillgraph.skills.entry import EntrySpec, SkillMotion, check_entry_mode
 from skillgraph.skills.refinement import (
     MACRO_STEP,
@@ -126,7 +129,7 @@ class ExecutorMachine:
     def __init__(self, skills: Mapping[str, Skill], macro_step: int = MACRO_STEP, *, lockstep: bool = True,
                  sync_refiner: bool = False, wait_timeout_s: float = 10.0, status_every: int = 30,
                  log: Callable[[str], object] = print, clock: Callable[[], float] = time.monotonic,
-                 entry: EntrySpec | None = None, entry_mode: str = "auto") -> None:
+                 entry: EntrySpec | None = None, entry_mode: str = "auto", safety: SafetyLimits | None = None) -> None:
         self.skills = dict(skills)
         # Each skill makes its entry move first when its start needs one (skillgraph.skills.entry):
         # built from the pose of the skill's first step, as the in-process rollouts do.
@@ -147,6 +150,9 @@ class ExecutorMachine:
                          "stale_deltas": 0, "future_stamps": 0, "unknown_skills": 0, "malformed_inputs": 0,
                          "wait_timeouts": 0, "repeated_states": 0, "speculated_targets": 0, "duplicate_progress": 0,
                          "entry_steps": 0, "skills_loaded": 0}
+        # Every target passes the safety layer (skillgraph.safety); its counters are the machine's.
+        self.safety = SafetyFilter(safety or SafetyLimits(), self.counters)
+        self.counters.update(dict.fromkeys(LIMIT_COUNTERS, 0))
         self.last_reject = ""
         self._log = log
         self._clock = clock
@@ -317,6 +323,9 @@ class ExecutorMachine:
             self.step_in_skill += 1
         else:
             target_pos, target_quat = pos, quat  # idle: hold where we are
+        if self.safety.estop:
+            target_quat = quat  # held: the orientation too
+        target_pos = self.safety.filter(pos, target_pos)
         # The gripper opening is a parameter: it goes out with the first target and then once a
         # second (for a late-joining sim), not every step -- a publish on the critical path costs
         # more than the rest of the executor's work.

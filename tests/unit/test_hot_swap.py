@@ -48,7 +48,7 @@ def test_a_skill_not_running_is_replaced_at_once(skills) -> None:
 
 def test_a_running_skill_is_replaced_at_its_next_start_never_mid_skill(skills) -> None:
     m = ExecutorMachine(skills, lockstep=False)
-    old, new = skills["B"], shifted(skills["B"])
+    old, new = skills["B"], shifted(skills["B"], 0.01)
     m.on_active("B")
     np.testing.assert_allclose(_target(m, 0), old.step(POS)[0])
     m.load(new, skill_version(new))

@@ -94,7 +94,7 @@ def test_every_folder_is_a_package_with_a_docstring() -> None:
 CORE_LAYERS: tuple[set[str], ...] = (
     {"errors"},
     {"jsonfile", "atomic_write", "seeding", "skill_ids", "scale"},
-    {"skills", "rl"},   # the algorithms' mathematics: GMMs on the manifold, GMR, SAC
+    {"skills", "rl", "safety"},  # the algorithms' mathematics: GMMs on the manifold, GMR, SAC; step limits
     {"wire"},           # the graph's contract: topics, layouts, intentions, faults
     {"bags"},           # bag I/O
     {"sacngmm", "sacq"},  # the two papers' learning

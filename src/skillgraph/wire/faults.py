@@ -62,6 +62,10 @@ FAULTS: dict[str, str] = {
     "unexpected_actions": "SAC-Q actions for a step already taken or not yet observed (a second publisher?)",
     "duplicate_intentions": "a second, different SAC-Q intention for a segment (a second publisher?)",
     "duplicate_progress": "a second, different sequencer progress for a step (a second publisher?)",
+    "safety_estop_holds": "control steps held by the e-stop (the task did not run as the policy would)",
+    "safety_lead": "pose targets too far from the measured pose, shortened by the safety layer",
+    "safety_speed": "pose target steps over the safety speed limit, shortened",
+    "safety_accel": "pose target steps over the safety acceleration limit, shortened",
 }
 
 

@@ -1,0 +1,77 @@
+"""The executor's e-stop service on the graph: the executor alone (free mode), driven by a probe.
+
+While ``estop`` is engaged every pose target equals the pose it answers (the arm holds), the
+holds are counted in ``/skill/status`` and in the fault report, which makes the run untrusted;
+released, the skill's GMR targets come back. (Each limit's own test: tests/unit/test_safety.py.)
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from msgs_py import convert, qos, skill_msgs
+from msgs_py import topics as T
+from policies import SKILLS_DIR
+from ros_helpers import ros_domain  # noqa: F401 - a fixture
+from skillgraph.skills.skill_file import load_skills
+from skillgraph.wire import faults
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
+STEP_NS = 33_333_333
+
+
+def test_estop_holds_every_target_until_released_and_is_a_counted_fault(ros_domain, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import String
+    from std_srvs.srv import SetBool
+
+    skill = load_skills(SKILLS_DIR)["C"]
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "entry:=never", "-p", "lockstep:=false", "-p", "status_every:=1"],
+                               env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        estop = node.create_client(SetBool, "estop")
+        targets, statuses = [], []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
+        node.create_subscription(DiagnosticStatus, T.SKILL_STATUS, statuses.append, qos.qos_for(T.SKILL_STATUS))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and estop.service_is_ready()
+                       and node.count_publishers(T.POSE_TARGET), 30, "the executor")
+        pub_active.publish(convert.string_to_msg("C"))
+        stamp = [0]
+        pos = skill.goal + np.array([-0.03, -0.05, 0.05])
+
+        def answer() -> np.ndarray:
+            """One pose in, its target out (by stamp)."""
+            stamp[0] += STEP_NS
+            pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], stamp[0]))
+            mine = ros.spin_until(lambda: [t for t in targets if convert.ns_from_stamp(t.header.stamp) == stamp[0]],
+                                  10, f"the target of step {stamp[0]}")
+            return convert.msg_to_pose(mine[0])[0]
+
+        def call(on: bool):
+            future = estop.call_async(SetBool.Request(data=on))
+            ros.spin_until(future.done, 10, "the e-stop's answer")
+            return future.result()
+
+        # /skill/active is latched: C is active once a target is GMR's (answer() polls step by step).
+        ros.spin_until(lambda: np.allclose(answer(), skill.step(pos)[0], atol=1e-12), 20, "C active")
+        assert "holding" in call(True).message
+        held = [answer() for _ in range(5)]
+        for t in held:
+            np.testing.assert_array_equal(t, pos)  # the measured pose, not GMR's
+        assert call(False).message == "e-stop released"
+        np.testing.assert_allclose(answer(), skill.step(pos)[0], atol=1e-12)
+        ros.spin_until(lambda: skill_msgs.msg_to_status(statuses[-1])[3].get("safety_estop_holds") == "5", 10,
+                       "5 e-stop holds in /skill/status")
+    assert ex.stop() == 0
+    report = json.loads((tmp_path / "skill_executor.json").read_text())
+    assert report["counters"]["safety_estop_holds"] == 5
+    summary = faults.summarize(faults.read_reports(tmp_path), {"skill_executor": 0})
+    assert not summary.trusted and any("safety_estop_holds" in u or "e-stop" in u for u in summary.untrusted)
