@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS_PAGES = ("docs/tabletop.md", "docs/stacking.md", "docs/assembly.md", "docs/benchmarks.md",
-                 "docs/scaling.md", "README.md")
+                 "docs/scaling.md", "docs/graph.md", "README.md")
 SKILLS = ("A", "B", "C", "D", "A'", "B'", "C'")
 FOUR_SKILL_TASKS = ("ABCD", "BACD", "CBAD", "DCBA", "ACBD", "BADC", "CADB", "DACB")
 SEVEN_SKILL_TASKS = ("ABCDA'B'C'", "DCBAC'B'A'")
@@ -389,6 +389,44 @@ def solver_iterations() -> list[str]:
         lines.append(_row(r["solver_iterations"], *(_of(50)(r["skills"][s]) for s in SKILLS),
                           *(f"{r['tasks'][t]:.2f}" for t in tasks)))
     return lines
+
+
+def safety_limits() -> list[str]:
+    """The safety layer's limits against what the skills command: recordings/eval/safety/limits_on_skills.json."""
+    d = _json(f"{EVAL}/safety/limits_on_skills.json")
+    lines = _header("policy", "task runs", "mean completed", "lead, max", "path speed, max", "path acceleration, max",
+                    "lead/speed/accel limits acted", "workspace clamps")
+    for name, r in d["policies"].items():
+        acted = sum(r["limit_acted"][k] for k in ("safety_lead", "safety_speed", "safety_accel"))
+        lines.append(_row(name, r["task_runs"], f"{r['mean_completed']:.2f}", f"{r['max_seen']['lead_m']:.3f} m",
+                          f"{r['max_seen']['speed_m_s']:.2f} m/s", f"{r['max_seen']['accel_m_s2']:.1f} m/s^2",
+                          acted, r["limit_acted"]["safety_workspace"]))
+    lim = d["limits"]
+    lines.append(_row("limit", "", "", f"{lim['max_lead_m']:.3f} m", f"{lim['max_speed_m_s']:.2f} m/s",
+                      f"{lim['max_accel_m_s2']:.1f} m/s^2", "", ""))
+    return lines
+
+
+def server_timeline() -> list[str]:
+    """The skill server's action timeline from a client: bench/skill_server_timeline.json."""
+    d = _json("bench/skill_server_timeline.json")
+    g, c, p = d["goal"], d["cancel"], d["preempt"]
+    status = {4: "SUCCEEDED", 5: "CANCELED", 6: "ABORTED"}
+    w = g["wall_s"]
+    skills = ", ".join(f"{o[0]} from {w[o[0] + '_seen']:.1f} s" for o in g["outcomes"][1:])
+    steps = ", ".join(str(o[2]) for o in g["outcomes"])
+    return [*_header("goal", "timeline"),
+            _row(g["goal"], f"accepted {w['accepted']:.3f} s, first feedback {w['first_feedback']:.3f} s (the world "
+                 f"reset in between), {skills}, result {w['result']:.1f} s: {status[g['status']]}, {g['message']} "
+                 f"({steps} steps), {g['feedback_msgs']} feedback messages"),
+            _row(c["goal"], f"cancel answered {c['wall_s']['cancel_answered']:.3f} s, result "
+                 f"{c['wall_s']['result']:.3f} s: {status[c['status']]}; the stop "
+                 f"{c['steps_from_last_seen_pose_to_stop']:g} step(s) after the last pose the client had seen, the "
+                 f"first held target {c['steps_from_stop_to_first_held_target']:g} step(s) after the stop"),
+            _row(p["goals"], f"second accepted {p['wall_s']['second_accepted']:.3f} s, first goal's result "
+                 f"{p['wall_s']['first_result']:.3f} s: {status[p['first']['status']]} (\"{p['first']['message']}\"); "
+                 f"second goal's first feedback {p['wall_s']['second_first_feedback']:.3f} s, its result "
+                 f"{p['wall_s']['second_result']:.1f} s: {status[p['second']['status']]}, {p['second']['message']}")]
 
 
 def any_start_tasks() -> list[str]:
@@ -1118,7 +1156,8 @@ def bench_sacq_training() -> list[str]:
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
-    entry_tasks, budget_tasks, budget_seeds, solver_iterations, any_start_tasks, finetune, any_start_goals,
+    entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, any_start_tasks,
+    finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
     sacq_assembly_heldout, sacq_assembly_demos,
@@ -1683,8 +1722,17 @@ README_QUOTES = [
                                      for d in docs for r in d["results"] for m in ("greedy", "sampled")))),
 ]
 
+GRAPH = "docs/graph.md"
+_SAFETY = f"{EVAL}/safety/limits_on_skills.json"
+GRAPH_QUOTES = [
+    q(GRAPH, "most {} m from the measured position), and the commanded path's **speed** ({} m/s) and "
+             "**acceleration** ({} m/s^2)", f"{_SAFETY}#limits/max_lead_m", f"{_SAFETY}#limits/max_speed_m_s",
+      f"{_SAFETY}#limits/max_accel_m_s2", fmt=lambda a, b, c: (f"{a:.2f}", f"{b:.1f}", f"{c:.0f}")),
+    q(GRAPH, "the eight four-skill tasks from tuning seeds {}-{}, in process", f"{_SAFETY}#seeds",
+      fmt=lambda s: (str(s[0]), str(s[1]))),
+]
 QUOTES: list[Quote] = [*TABLETOP_QUOTES, *STACKING_QUOTES, *ASSEMBLY_QUOTES, *BENCH_QUOTES, *SCALING_QUOTES,
-                       *README_QUOTES]
+                       *GRAPH_QUOTES, *README_QUOTES]
 
 
 # --- the check --------------------------------------------------------------------------------
