@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -54,6 +54,7 @@ from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.tabletop.skills import ENTRY
 from skillgraph.errors import SkillgraphError
 from skillgraph.executor_machine import ExecutorMachine, Output, Target
+from skillgraph.safety import SafetyLimits
 from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.skills.refinement import MACRO_STEP
 from skillgraph.skills.skill_file import load_skills
@@ -73,6 +74,13 @@ class Params:
     status_every: int = param(30, "publish /skill/status every N steps (and on every change)", at_least=1)
     entry: str = param("auto", "entry moves (skillgraph.skills.entry): auto (a skill that starts outside the SSP "
                                "box goes there first), always, never", one_of=ENTRY_MODES)
+    # The safety layer's step limits (skillgraph.safety), tunable while the arm runs.
+    max_lead_m: float = param(SafetyLimits.max_lead_m, "safety: a target at most this far from the measured pose (m)",
+                              above=0, dynamic=True)
+    max_speed_m_s: float = param(SafetyLimits.max_speed_m_s, "safety: commanded path speed limit (m/s)", above=0,
+                                 dynamic=True)
+    max_accel_m_s2: float = param(SafetyLimits.max_accel_m_s2, "safety: commanded path acceleration limit (m/s^2)",
+                                  above=0, dynamic=True)
 
 
 PARAMS = params_of(Params)
@@ -81,12 +89,14 @@ PARAMS = params_of(Params)
 class SkillExecutor(Node):
     def __init__(self) -> None:
         super().__init__("skill_executor")
-        self.p = p = read_params(self, Params)
+        self.p = p = read_params(self, Params, self._live)
         folder = Path(p.skills_dir or SKILLS_DIR)
         self.machine = ExecutorMachine(load_skills(folder), p.macro_step, lockstep=p.lockstep,
                                        sync_refiner=p.sync_refiner, wait_timeout_s=p.wait_timeout_s,
                                        status_every=p.status_every, log=self.get_logger().warning,
-                                       entry=ENTRY, entry_mode=p.entry)
+                                       entry=ENTRY, entry_mode=p.entry,
+                                       safety=SafetyLimits(max_lead_m=p.max_lead_m, max_speed_m_s=p.max_speed_m_s,
+                                                           max_accel_m_s2=p.max_accel_m_s2))
         self.counters = self.machine.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self._gripper_cdr = cdr.float64_cdr(p.gripper_m)  # a parameter: the same bytes every time
         # Per topic, logged at shutdown (drop accounting).
@@ -108,6 +118,11 @@ class SkillExecutor(Node):
         self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p.lockstep}")
         # The first status goes out with the first step: one published at start-up would
         # reach nobody (volatile QoS) and only confuse publish/record accounting.
+
+    def _live(self, name: str, value: float) -> None:
+        """A safety limit set while running (checked already): from the next target on."""
+        self.machine.safety.limits = replace(self.machine.safety.limits, **{name: value})
+        self.get_logger().warning(f"safety limit {name} = {value} from the next target on")
 
     # -- callbacks: parse, feed the machine, publish what it answers --------------------------
     def _on_pose(self, data: bytes) -> None:

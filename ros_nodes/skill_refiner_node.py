@@ -3,12 +3,12 @@
 Observes ``/ee_pose``, ``/gripper_camera/image_raw`` and which skill is active (from
 ``/sequencer/progress``, which also says how many steps the skill has run). At every
 macro-step (steps 0, 16, 32, ... of the active skill) it asks its policy for a delta and
-publishes it on ``/skill/param_delta`` (labelled layout, stamped with the observation's
-time). Policies: ``zero`` or a policy file (see ``skillgraph.sacngmm.policies``). The
-schedule and the guarded policy call are the core's macro-step routine
-(``skillgraph.sacngmm.macro_step``, as in the in-process evaluation): a policy that raises
-or returns NaN/inf falls back to the zero delta with a warning; an out-of-bounds delta is
-clipped: this node never publishes a delta outside the bounds.
+publishes it on ``/skill/param_delta`` (``ParamDelta``, stamped with the observation's time);
+``enabled:=false`` (dynamic) publishes the zero delta: the skills as fitted. Policies: ``zero``
+or a policy file (``skillgraph.sacngmm.policies``). The schedule and the guarded policy call are
+the core's macro-step routine (``skillgraph.sacngmm.macro_step``, as in the in-process
+evaluation): a policy that raises or returns NaN/inf falls back to the zero delta with a
+warning; an out-of-bounds delta is clipped: this node never publishes one outside the bounds.
 
 Hostile input. Observations and due decisions are joined by stamp in bounded stores
 (``skillgraph.wire.stamp_join``; a due decision pushed out is a skipped one); one stamped far
@@ -32,6 +32,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image
@@ -63,6 +64,7 @@ class Params:
     macro_step: int = param(MACRO_STEP, "control steps per macro-step", at_least=1)
     use_image: bool = param(True, "wait for the gripper image of the decision step (the sim must publish it)")
     seed: int = param(0, "the run's seed, recorded in every transition")
+    enabled: bool = param(True, "publish the policy's deltas (false: zero deltas, the skills as fitted)", dynamic=True)
 
 
 PARAMS = params_of(Params)
@@ -71,7 +73,8 @@ PARAMS = params_of(Params)
 class SkillRefiner(Node):
     def __init__(self) -> None:
         super().__init__("skill_refiner")
-        self.p = p = read_params(self, Params)
+        self.p = p = read_params(self, Params, lambda _name, on: setattr(self, "enabled", on))
+        self.enabled = p.enabled
         skills = load_skills(Path(p.skills_dir or SKILLS_DIR))
         self.policy = load_policy(p.policy, skills)
         if self.policy.needs_image and not p.use_image:  # else every decision fails, "repaired" to zero
@@ -94,9 +97,7 @@ class SkillRefiner(Node):
         self.create_subscription(SequencerProgress, T.relative(T.SEQUENCER_PROGRESS), self._on_progress,
                                  qos.reader_qos(T.SEQUENCER_PROGRESS), raw=True)
         self.sources = SourceWatch(self, (T.EE_POSE, T.GRIPPER_IMAGE, T.SEQUENCER_PROGRESS), self.counters)
-        # A delta published before the executor's subscription matched is lost (volatile), and a lockstep
-        # executor then waits 10 s for it: decisions are held until every subscriber the graph lists is
-        # matched -- for at most MATCH_WAIT_S: a stranger's subscription that never matches must not stall us.
+        # A delta sent before the executor matched is lost: hold decisions until it did (at most MATCH_WAIT_S).
         self.gate = StartupGate(self, self.pub, T.PARAM_DELTA, 1, give_up_s=MATCH_WAIT_S, give_up=(
             f"the delta publisher is not matched to every listed subscriber after {MATCH_WAIT_S:g} s; deciding anyway"))
         self._match_timer = steady_timer(self, 0.02, self._decide_when_held)
@@ -175,7 +176,8 @@ class SkillRefiner(Node):
             if decision.warning:
                 self.counters["repaired"] += 1
                 self.rejects.warn("repaired", f"{prog.active} step {prog.step}: {decision.warning}")
-            self.pub.publish(skill_msgs.delta_to_cdr(prog.active, decision.delta, stamp))
+            delta = decision.delta if self.enabled else np.zeros_like(decision.delta)
+            self.pub.publish(skill_msgs.delta_to_cdr(prog.active, delta, stamp))
             self.counters["deltas"] += 1
             self._publish_transitions(self.transitions.decision(prog.active, prog.index, prog.step, stamp))
         # Observations older than the oldest due decision (or than the newest progress, the run's

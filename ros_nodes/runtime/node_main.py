@@ -26,7 +26,7 @@ Each value is typed (the default's type) and checked by its parameter's validato
 (``at_least=``, ``above=``, ``one_of=``, or ``check=`` any callable answering the broken rule,
 e.g. ``between(0, 65535)``) where it is declared: a refusal is a ParameterError (exit 2) naming the node,
 the parameter, the value and the rule. Parameters are read once and read-only unless
-``dynamic=True`` (none is yet: see :class:`Param`).
+``dynamic=True`` (the executor's safety limits, the refiner's ``enabled``: see :class:`Param`).
 
 Shutdown. :func:`run_node` initialises rclpy *without* rclpy's own signal handlers and
 installs Python handlers for SIGINT and SIGTERM that only set a flag; the spin loop
@@ -347,11 +347,23 @@ def _check_live(dynamic: dict[str, Param], changes: Sequence[Any], node_name: st
     return SetParametersResult(successful=True)
 
 
-def read_params(node: Node, cls: type[P]) -> P:
+def read_params(node: Node, cls: type[P], on_change: Callable[[str, Any], None] | None = None) -> P:
     """Declare the parameters of the frozen dataclass ``cls`` (:func:`params_of`) on ``node``
     and return their values as an instance: ``self.p.macro_step``, typed for mypy, and a
-    misspelt name an AttributeError. ParameterError as :func:`declare_params`."""
-    return cls(**declare_params(node, params_of(cls)))
+    misspelt name an AttributeError. ParameterError as :func:`declare_params`.
+
+    ``on_change(name, value)`` runs after a dynamic parameter took a new value (checked and
+    typed): the node applies it there (the returned snapshot keeps the start-up value)."""
+    table = params_of(cls)
+    values = cls(**declare_params(node, table))
+    dynamic = {p.name: p for p in table if p.dynamic}
+    if on_change is not None and dynamic:
+        def applied(changed: Sequence[Any]) -> None:
+            for c in changed:
+                if c.name in dynamic:
+                    on_change(c.name, parse_value(dynamic[c.name], c.value, node.get_name()))
+        node.add_post_set_parameters_callback(applied)
+    return values
 
 
 def parse_cli(

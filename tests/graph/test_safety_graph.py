@@ -75,3 +75,92 @@ def test_estop_holds_every_target_until_released_and_is_a_counted_fault(ros_doma
     assert report["counters"]["safety_estop_holds"] == 5
     summary = faults.summarize(faults.read_reports(tmp_path), {"skill_executor": 0})
     assert not summary.trusted and any("safety_estop_holds" in u or "e-stop" in u for u in summary.untrusted)
+
+
+def _set_params(ros, node, target: str, **values):
+    """``ros2 param set`` from a plain client: one SetParameters call to ``target``."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = node.create_client(SetParameters, f"/{target}/set_parameters")
+    ros.spin_until(client.service_is_ready, 20, f"{target}'s parameter service")
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]))
+    ros.spin_until(future.done, 10, "the parameter answer")
+    return future.result().results
+
+
+def test_a_safety_limit_set_live_acts_from_the_next_target_and_a_bad_one_is_refused(ros_domain, tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import String
+
+    skill = load_skills(SKILLS_DIR)["C"]
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "entry:=never", "-p", "lockstep:=false"],
+                               env={faults.REPORT_DIR_ENV: str(tmp_path)})
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        targets = []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and node.count_publishers(T.POSE_TARGET), 30,
+                       "the executor")
+        pub_active.publish(convert.string_to_msg("C"))
+        pos, stamp = skill.goal + np.array([-0.03, -0.05, 0.05]), [0]
+
+        def answer() -> np.ndarray:
+            stamp[0] += STEP_NS
+            pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], stamp[0]))
+            mine = ros.spin_until(lambda: [t for t in targets if convert.ns_from_stamp(t.header.stamp) == stamp[0]],
+                                  10, f"the target of step {stamp[0]}")
+            return convert.msg_to_pose(mine[0])[0]
+
+        ros.spin_until(lambda: np.allclose(answer(), skill.step(pos)[0], atol=1e-12), 20, "C active")
+        lead = float(np.linalg.norm(skill.step(pos)[0] - pos))
+        (refused,) = _set_params(ros, node, "skill_executor", max_lead_m=-1.0)
+        assert not refused.successful and "max_lead_m" in refused.reason and "-1.0" in refused.reason
+        np.testing.assert_allclose(answer(), skill.step(pos)[0], atol=1e-12)  # unchanged by the refusal
+        (ok,) = _set_params(ros, node, "skill_executor", max_lead_m=lead / 2)
+        assert ok.successful, ok.reason
+        assert np.linalg.norm(answer() - pos) == pytest.approx(lead / 2, abs=1e-9)  # the next target obeys
+    assert ex.stop() == 0
+    report = json.loads((tmp_path / "skill_executor.json").read_text())
+    assert report["counters"]["safety_lead"] == 1
+
+
+def test_the_refiner_switched_off_live_publishes_zero_deltas(ros_domain, tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from skillgraph_interfaces.msg import ParamDelta, SequencerProgress
+
+    from skillgraph.skills.refinement import RefinementSpace
+
+    size = RefinementSpace(load_skills(SKILLS_DIR)["C"]).size
+    policy = tmp_path / "constant.json"
+    policy.write_text(json.dumps({"format": "skillgraph-refiner-constant", "version": 1,
+                                  "deltas": {"C": [0.001] * size}}))
+    ref = ros_domain.start_node(["skillgraph-skill-refiner", "--ros-args", "-p", f"policy:={policy}",
+                                 "-p", f"skills_dir:={SKILLS_DIR}", "-p", "use_image:=false"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_prog = node.create_publisher(SequencerProgress, T.SEQUENCER_PROGRESS, qos.qos_for(T.SEQUENCER_PROGRESS))
+        deltas: list = []
+        node.create_subscription(ParamDelta, T.PARAM_DELTA, deltas.append, qos.qos_for(T.PARAM_DELTA))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and pub_prog.get_subscription_count()
+                       and node.count_publishers(T.PARAM_DELTA), 30, "the refiner")
+
+        def decide(k: int) -> np.ndarray:
+            n = len(deltas)
+            pub_pose.publish(convert.pose_to_msg([0.4, 0.0, 0.3], [1.0, 0, 0, 0], k * STEP_NS))
+            pub_prog.publish(skill_msgs.progress_to_msg(skill_msgs.Progress(k * STEP_NS, "C", 0, k, "running"), "C"))
+            ros.spin_until(lambda: len(deltas) > n, 10, f"the decision at step {k}")
+            return np.asarray(deltas[-1].delta)
+
+        assert np.all(decide(0) == 0.001)
+        (ok,) = _set_params(ros, node, "skill_refiner", enabled=False)
+        assert ok.successful, ok.reason
+        assert np.all(decide(16) == 0.0)
+        (ok,) = _set_params(ros, node, "skill_refiner", enabled=True)
+        assert np.all(decide(32) == 0.001)
+    assert ref.stop() == 0

@@ -181,6 +181,9 @@ def test_help_lists_every_parameter_with_its_rule_and_dynamic_ones_say_so(capsys
 
 # ------------------------------------------------------------------ the nodes' tables
 
+LIVE = {"skill_executor_node": ("max_lead_m", "max_speed_m_s", "max_accel_m_s2"), "skill_refiner_node": ("enabled",)}
+
+
 @pytest.mark.parametrize("name", NODE_MODULES)
 def test_every_node_reads_a_frozen_dataclass_with_every_table_entry_and_its_type(name: str) -> None:
     mod = _module(name)
@@ -192,7 +195,8 @@ def test_every_node_reads_a_frozen_dataclass_with_every_table_entry_and_its_type
     for p in mod.PARAMS:
         assert getattr(defaults, p.name) == p.default
         assert parse_value(p, None, name) == p.default  # every default passes its own rule
-        assert not p.dynamic  # none is live yet: the nodes read their start-up snapshot
+        # The live ones are those a node applies while running (read_params' on_change); the rest are snapshots.
+        assert p.dynamic == (p.name in LIVE.get(name, ()))
     with pytest.raises(AttributeError):
         _ = defaults.no_such_parameter
 
