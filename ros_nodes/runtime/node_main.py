@@ -453,6 +453,30 @@ def _direct_spin_once(node: Node, executor: SingleThreadedExecutor, logger: Any)
         return executor.spin_once
 
 
+def namespaced_clock(args: Sequence[str]) -> list[str]:
+    """``args`` with ``-r /clock:=<ns>/clock`` added when they put the node in namespace ``<ns>``
+    (``-r __ns:=/robot1``) and do not remap the clock themselves.
+
+    A sim in a namespace publishes ``<ns>/clock`` (its topics are relative), but rclpy's time
+    source subscribes to the absolute ``/clock``: under ``use_sim_time`` every node of a
+    namespaced graph would read time 0. With the remap each robot's nodes run on its own sim."""
+    out, ns, clock_remapped, in_ros = list(args), None, False, False
+    for i, a in enumerate(out):
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a in ("-r", "--remap") and i + 1 < len(out):
+            rule = out[i + 1]
+            if rule.startswith("__ns:="):
+                ns = rule.split(":=", 1)[1].rstrip("/")
+            elif rule.split(":=", 1)[0] in ("/clock", "clock"):
+                clock_remapped = True
+    if ns and not clock_remapped:
+        out += ["--ros-args", "-r", f"/clock:={ns}/clock"]
+    return out
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *, direct: bool = False) -> int:
     """Init rclpy with ``args``, build the node, spin it until shutdown; return the exit code.
 
@@ -465,7 +489,8 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     stop = _StopFlag()
     stop.install()
     try:
-        rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=namespaced_clock(args if args is not None else sys.argv),
+                   signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - e.g. a malformed --ros-args section
         stop.restore()
         rclpy.logging.get_logger("run_node").error(f"cannot initialise rclpy: {exc}")
