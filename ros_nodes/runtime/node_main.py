@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 import signal
 import sys
 import textwrap
@@ -477,6 +478,23 @@ def namespaced_clock(args: Sequence[str]) -> list[str]:
     return out
 
 
+SPINNER_ENV = "SKILLGRAPH_SPINNER"  # "events": rclpy's EventsExecutor instead (bench/graph_ab.py A/B)
+
+
+def _spinner(node: Node, logger: Any, direct: bool) -> tuple[Any, Callable[[float], Any]]:
+    """The node's executor and the spin_once the loop calls: the DirectSpinner (``direct``), the
+    SingleThreadedExecutor, or with ``SKILLGRAPH_SPINNER=events`` rclpy's EventsExecutor."""
+    if os.environ.get(SPINNER_ENV, "") == "events":
+        from rclpy.experimental import EventsExecutor
+
+        events = EventsExecutor()
+        events.add_node(node)
+        return events, events.spin_once
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    return executor, _direct_spin_once(node, executor, logger) if direct else executor.spin_once
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *, direct: bool = False) -> int:
     """Init rclpy with ``args``, build the node, spin it until shutdown; return the exit code.
 
@@ -498,15 +516,13 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     logger = rclpy.logging.get_logger("run_node")
     node: Node | None = None
     node_name = ""
-    executor: SingleThreadedExecutor | None = None
+    executor: Any = None
     code = EXIT_OK
     try:
         node = node_factory()
         node_name = node.get_name()  # read now: the handle is gone after destroy_node
         logger = node.get_logger()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_once = _direct_spin_once(node, executor, logger) if direct else executor.spin_once
+        executor, spin_once = _spinner(node, logger, direct)
         while not stop and rclpy.ok():
             spin_once(SPIN_TIMEOUT_S)
             exit_code = getattr(node, "exit_code", None)
