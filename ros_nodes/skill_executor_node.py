@@ -48,7 +48,7 @@ from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
-from ros_nodes.runtime.publishers import CountingPublishers
+from ros_nodes.runtime.publishers import CountingPublishers, DelayLine
 from ros_nodes.runtime.skill_services import SkillServices
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.tabletop.skills import ENTRY
@@ -74,6 +74,8 @@ class Params:
     status_every: int = param(30, "publish /skill/status every N steps (and on every change)", at_least=1)
     entry: str = param("auto", "entry moves (skillgraph.skills.entry): auto (a skill that starts outside the SSP "
                                "box goes there first), always, never", one_of=ENTRY_MODES)
+    target_latency_ms: float = param(0.0, "publish each pose target this much later: a real robot link's latency, "
+                                          "injected to measure what it costs (free mode; 0 = at once)", at_least=0)
     # The safety layer's step limits (skillgraph.safety), tunable while the arm runs.
     max_lead_m: float = param(SafetyLimits.max_lead_m, "safety: a target at most this far from the measured pose (m)",
                               above=0, dynamic=True)
@@ -99,6 +101,7 @@ class SkillExecutor(Node):
                                                            max_accel_m_s2=p.max_accel_m_s2))
         self.counters = self.machine.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self._gripper_cdr = cdr.float64_cdr(p.gripper_m)  # a parameter: the same bytes every time
+        self.link = DelayLine(self, self._publish_now, p.target_latency_ms / 1000.0)
         # Per topic, logged at shutdown (drop accounting).
         self.pubs = CountingPublishers(self, {T.POSE_TARGET: PoseStamped, T.GRIPPER_COMMAND: Float64,
                                               T.SKILL_STATUS: DiagnosticStatus}, zeros=True)
@@ -159,12 +162,15 @@ class SkillExecutor(Node):
                 # CDR bytes (msgs_py.cdr): the same messages without rclpy message objects. When
                 # sent, the gripper command goes first: the sim applies it before the target.
                 if o.gripper:
-                    self.pubs.publish(T.GRIPPER_COMMAND, self._gripper_cdr)
-                self.pubs.publish(T.POSE_TARGET, cdr.pose_cdr(o.pos, o.quat, o.stamp_ns, BASE_FRAME))
+                    self.link.publish(T.GRIPPER_COMMAND, self._gripper_cdr)
+                self.link.publish(T.POSE_TARGET, cdr.pose_cdr(o.pos, o.quat, o.stamp_ns, BASE_FRAME))
             else:
                 level = skill_msgs.STATUS_WARN if o.warn else skill_msgs.STATUS_OK
                 self.pubs.publish(T.SKILL_STATUS, skill_msgs.status_to_msg("skill_executor", level, o.message,
                                                                            o.values))
+
+    def _publish_now(self, topic: str, data: bytes) -> None:
+        self.pubs.publish(topic, data)
 
     def destroy_node(self) -> bool:
         self.get_logger().info(self.pubs.log_line())

@@ -343,6 +343,7 @@ class RunSpec:
     connect_timeout_s: float = 60.0
     timeout_s: float = 600.0
     entry: str = "auto"  # entry moves (skillgraph.skills.entry): auto, always, never
+    latency_ms: float = 0.0  # free mode: each pose target published this much later (a robot link's)
 
     def __post_init__(self) -> None:
         _check_domain_id(self.domain_id)
@@ -355,6 +356,9 @@ class RunSpec:
         object.__setattr__(self, "refiner", _policy_refiner(self.policy, self.refiner))
         if self.mode not in ("lockstep", "free"):
             raise LaunchError(f"mode must be lockstep or free, got {self.mode!r}")
+        if self.latency_ms and (self.mode != "free" or not 0 < self.latency_ms <= 1000):
+            raise LaunchError(f"--latency-ms {self.latency_ms:g}: 0 < latency <= 1000 ms, with --mode free (in "
+                              "lockstep the sim waits for every target, so a latency only slows the loop)")
         if not self.images and Path(self.refiner).is_dir():
             raise LaunchError(f"--no-images: the refiner {self.refiner} is a trained agent, which decides from the "
                               "gripper image; drop --no-images, or use --policy n-gmm")
@@ -423,6 +427,7 @@ class RunSpec:
                            "wait_for_nodes": _str_list(pose_readers),
                            "wait_for_subscribers": len(pose_readers), "wait_for_recorder": self.recorded},
             "skill_executor": {"skills_dir": str(self.skills_dir), "lockstep": self.lockstep,
+                               "target_latency_ms": float(self.latency_ms),
                                "sync_refiner": self.lockstep and self.refined, "entry": self.entry},
             "sequencer": {"task": self.task, "result_path": str(run_dir / "result.json"), "entry": self.entry,
                           "expected_nodes": _str_list(progress_readers),
@@ -467,7 +472,8 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
              connect_timeout_s: float = 60.0, timeout_s: float = 600.0, images: bool = True,
              sim_time: bool = False, recorder: dict | None = None, external_recorder: bool = False,
              log=print, only: list[str] | None = None, join_domain: int | None = None,
-             static_every: int | None = None, foxglove_port: int | None = None, entry: str = "auto") -> RunResult:
+             static_every: int | None = None, foxglove_port: int | None = None, entry: str = "auto",
+             latency_ms: float = 0.0) -> RunResult:
     """Run one task on the graph (see the module docstring); returns what happened.
 
     ``foxglove_port``: also run the Foxglove live view (``ros_nodes.foxglove_node``) on
@@ -487,7 +493,7 @@ def run_task(task: str = "ABCD", seed: int = 0, record: bool = False, policy: st
                    images=images, static_every=static_every, sim_time=sim_time, record=record,
                    recorder=recorder or {}, external_recorder=external_recorder, out=out, domain_id=domain_id,
                    only=only, join_domain=join_domain, foxglove_port=foxglove_port,
-                   connect_timeout_s=connect_timeout_s, timeout_s=timeout_s, entry=entry)
+                   connect_timeout_s=connect_timeout_s, timeout_s=timeout_s, entry=entry, latency_ms=latency_ms)
     return run_spec(spec, log)
 
 
@@ -866,6 +872,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "of the run: skillgraph-bag video BAG")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
+    r.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
+                   help="with --mode free: publish each pose target MS later, as a real robot's link would "
+                        "(what timing costs: docs/graph.md); default 0")
     r.add_argument("--entry", default="auto", choices=ENTRY_MODES,
                    help="tabletop: entry moves -- a skill that starts outside the SSP box transits there first "
                         "(auto, the default), always, or never (the skills as fitted)")
@@ -974,7 +983,7 @@ def main(argv: list[str] | None = None) -> int:
                            images=not args.no_images, sim_time=args.use_sim_time,
                            recorder=_recorder_options(args), external_recorder=args.wait_for_recorder,
                            only=args.nodes, join_domain=args.join_domain, static_every=args.camera_every or None,
-                           foxglove_port=args.foxglove, entry=args.entry)
+                           foxglove_port=args.foxglove, entry=args.entry, latency_ms=args.latency_ms)
     except SkillgraphError as exc:
         print(f"skillgraph run: error: {exc}", file=sys.stderr)
         return 2

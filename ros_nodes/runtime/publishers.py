@@ -8,7 +8,9 @@ tests and ``bench/graph.py`` compare those counts with what the recorder wrote t
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from rclpy.node import Node
@@ -16,7 +18,7 @@ from rclpy.node import Node
 from msgs_py import qos
 from msgs_py import topics as T
 
-__all__ = ["CountingPublishers"]
+__all__ = ["CountingPublishers", "DelayLine"]
 
 
 class CountingPublishers:
@@ -39,3 +41,29 @@ class CountingPublishers:
     def log_line(self) -> str:
         """What the node logs at shutdown."""
         return "published " + json.dumps(self.counts, sort_keys=True)
+
+
+class DelayLine:
+    """Hands each message to ``send(topic, data)`` ``delay_s`` after it was given: a robot link's
+    latency injected on purpose (the executor's ``target_latency_ms``, for measurements). With no
+    delay it sends at once; in order either way. Polled by a 1 ms steady timer only when delaying."""
+
+    def __init__(self, node: Node, send: Callable[[str, Any], None], delay_s: float) -> None:
+        from ros_nodes.runtime.node_main import steady_timer
+
+        self._send, self.delay_s = send, float(delay_s)
+        self._queue: deque[tuple[float, str, Any]] = deque()
+        if self.delay_s > 0:
+            steady_timer(node, 0.001, self._due)
+
+    def publish(self, topic: str, data: Any) -> None:
+        if self.delay_s <= 0:
+            self._send(topic, data)
+        else:
+            self._queue.append((time.monotonic() + self.delay_s, topic, data))
+
+    def _due(self) -> None:
+        now = time.monotonic()
+        while self._queue and self._queue[0][0] <= now:
+            _, topic, data = self._queue.popleft()
+            self._send(topic, data)
