@@ -164,3 +164,33 @@ def test_the_refiner_switched_off_live_publishes_zero_deltas(ros_domain, tmp_pat
         (ok,) = _set_params(ros, node, "skill_refiner", enabled=True)
         assert np.all(decide(32) == 0.001)
     assert ref.stop() == 0
+
+
+def test_an_injected_latency_delays_every_target_and_keeps_their_order(ros_domain):
+    import time
+
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import String
+
+    ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
+                                "-p", "entry:=never", "-p", "lockstep:=false", "-p", "target_latency_ms:=200.0"])
+    with ros_domain.context() as ros:
+        node = ros.node("probe")
+        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        arrived: list[tuple[float, int]] = []
+        node.create_subscription(PoseStamped, T.POSE_TARGET, lambda m: arrived.append(
+            (time.monotonic(), convert.ns_from_stamp(m.header.stamp))), qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: pub_pose.get_subscription_count() and node.count_publishers(T.POSE_TARGET), 30,
+                       "the executor")
+        pub_active.publish(convert.string_to_msg("C"))
+        sent = {}
+        for k in range(1, 6):
+            sent[k * STEP_NS] = time.monotonic()
+            pub_pose.publish(convert.pose_to_msg([0.4, 0.0, 0.3], [1.0, 0, 0, 0], k * STEP_NS))
+            ros.spin_for(0.02)
+        ros.spin_until(lambda: len(arrived) >= 5, 20, "five delayed targets")
+    assert ex.stop() == 0
+    assert [s for _, s in arrived] == sorted(sent)  # in order
+    delays = [t - sent[s] for t, s in arrived]
+    assert min(delays) >= 0.2, delays  # never sooner than the latency (load only adds to it)
