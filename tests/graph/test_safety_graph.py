@@ -23,51 +23,63 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 STEP_NS = 33_333_333
 
 
+class ExecutorProbe:
+    """A probe of the executor alone (free mode): poses in, C active, each pose's target out."""
+
+    def __init__(self, ros, node) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from std_msgs.msg import String
+
+        self.ros, self.node, self.targets, self.stamp = ros, node, [], 0
+        self.pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
+        node.create_subscription(PoseStamped, T.POSE_TARGET, self.targets.append, qos.qos_for(T.POSE_TARGET))
+        ros.spin_until(lambda: self.pub_pose.get_subscription_count() and node.count_publishers(T.POSE_TARGET), 30,
+                       "the executor")
+        pub_active.publish(convert.string_to_msg("C"))
+        self.skill = load_skills(SKILLS_DIR)["C"]
+        self.pos = self.skill.goal + np.array([-0.03, -0.05, 0.05])
+        # /skill/active is latched: C is active once a target is GMR's.
+        ros.spin_until(lambda: np.allclose(self.answer(), self.gmr(), atol=1e-12), 20, "C active")
+
+    def gmr(self) -> np.ndarray:
+        return self.skill.step(self.pos)[0]
+
+    def answer(self) -> np.ndarray:
+        """One pose in (the next step), its target out (by stamp)."""
+        self.stamp += STEP_NS
+        self.pub_pose.publish(convert.pose_to_msg(self.pos, [1.0, 0, 0, 0], self.stamp))
+        mine = self.ros.spin_until(lambda: [t for t in self.targets if convert.ns_from_stamp(t.header.stamp)
+                                            == self.stamp], 10, f"the target of step {self.stamp}")
+        return convert.msg_to_pose(mine[0])[0]
+
+
 def test_estop_holds_every_target_until_released_and_is_a_counted_fault(ros_domain, tmp_path):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import String
     from std_srvs.srv import SetBool
 
-    skill = load_skills(SKILLS_DIR)["C"]
     ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
                                 "-p", "entry:=never", "-p", "lockstep:=false", "-p", "status_every:=1"],
                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
         node = ros.node("probe")
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
         estop = node.create_client(SetBool, "estop")
-        targets, statuses = [], []
-        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
+        statuses: list = []
         node.create_subscription(DiagnosticStatus, T.SKILL_STATUS, statuses.append, qos.qos_for(T.SKILL_STATUS))
-        ros.spin_until(lambda: pub_pose.get_subscription_count() and estop.service_is_ready()
-                       and node.count_publishers(T.POSE_TARGET), 30, "the executor")
-        pub_active.publish(convert.string_to_msg("C"))
-        stamp = [0]
-        pos = skill.goal + np.array([-0.03, -0.05, 0.05])
-
-        def answer() -> np.ndarray:
-            """One pose in, its target out (by stamp)."""
-            stamp[0] += STEP_NS
-            pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], stamp[0]))
-            mine = ros.spin_until(lambda: [t for t in targets if convert.ns_from_stamp(t.header.stamp) == stamp[0]],
-                                  10, f"the target of step {stamp[0]}")
-            return convert.msg_to_pose(mine[0])[0]
+        probe = ExecutorProbe(ros, node)
+        ros.spin_until(estop.service_is_ready, 10, "the e-stop service")
 
         def call(on: bool):
             future = estop.call_async(SetBool.Request(data=on))
             ros.spin_until(future.done, 10, "the e-stop's answer")
             return future.result()
 
-        # /skill/active is latched: C is active once a target is GMR's (answer() polls step by step).
-        ros.spin_until(lambda: np.allclose(answer(), skill.step(pos)[0], atol=1e-12), 20, "C active")
         assert "holding" in call(True).message
-        held = [answer() for _ in range(5)]
+        held = [probe.answer() for _ in range(5)]
         for t in held:
-            np.testing.assert_array_equal(t, pos)  # the measured pose, not GMR's
+            np.testing.assert_array_equal(t, probe.pos)  # the measured pose, not GMR's
         assert call(False).message == "e-stop released"
-        np.testing.assert_allclose(answer(), skill.step(pos)[0], atol=1e-12)
+        np.testing.assert_allclose(probe.answer(), probe.gmr(), atol=1e-12)
         ros.spin_until(lambda: skill_msgs.msg_to_status(statuses[-1])[3].get("safety_estop_holds") == "5", 10,
                        "5 e-stop holds in /skill/status")
     assert ex.stop() == 0
@@ -91,39 +103,19 @@ def _set_params(ros, node, target: str, **values):
 
 
 def test_a_safety_limit_set_live_acts_from_the_next_target_and_a_bad_one_is_refused(ros_domain, tmp_path):
-    from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import String
-
-    skill = load_skills(SKILLS_DIR)["C"]
     ex = ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", "-p", f"skills_dir:={SKILLS_DIR}",
                                 "-p", "entry:=never", "-p", "lockstep:=false"],
                                env={faults.REPORT_DIR_ENV: str(tmp_path)})
     with ros_domain.context() as ros:
         node = ros.node("probe")
-        pub_pose = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
-        pub_active = node.create_publisher(String, T.SKILL_ACTIVE, qos.qos_for(T.SKILL_ACTIVE))
-        targets = []
-        node.create_subscription(PoseStamped, T.POSE_TARGET, targets.append, qos.qos_for(T.POSE_TARGET))
-        ros.spin_until(lambda: pub_pose.get_subscription_count() and node.count_publishers(T.POSE_TARGET), 30,
-                       "the executor")
-        pub_active.publish(convert.string_to_msg("C"))
-        pos, stamp = skill.goal + np.array([-0.03, -0.05, 0.05]), [0]
-
-        def answer() -> np.ndarray:
-            stamp[0] += STEP_NS
-            pub_pose.publish(convert.pose_to_msg(pos, [1.0, 0, 0, 0], stamp[0]))
-            mine = ros.spin_until(lambda: [t for t in targets if convert.ns_from_stamp(t.header.stamp) == stamp[0]],
-                                  10, f"the target of step {stamp[0]}")
-            return convert.msg_to_pose(mine[0])[0]
-
-        ros.spin_until(lambda: np.allclose(answer(), skill.step(pos)[0], atol=1e-12), 20, "C active")
-        lead = float(np.linalg.norm(skill.step(pos)[0] - pos))
+        probe = ExecutorProbe(ros, node)
+        lead = float(np.linalg.norm(probe.gmr() - probe.pos))
         (refused,) = _set_params(ros, node, "skill_executor", max_lead_m=-1.0)
         assert not refused.successful and "max_lead_m" in refused.reason and "-1.0" in refused.reason
-        np.testing.assert_allclose(answer(), skill.step(pos)[0], atol=1e-12)  # unchanged by the refusal
+        np.testing.assert_allclose(probe.answer(), probe.gmr(), atol=1e-12)  # unchanged by the refusal
         (ok,) = _set_params(ros, node, "skill_executor", max_lead_m=lead / 2)
         assert ok.successful, ok.reason
-        assert np.linalg.norm(answer() - pos) == pytest.approx(lead / 2, abs=1e-9)  # the next target obeys
+        assert np.linalg.norm(probe.answer() - probe.pos) == pytest.approx(lead / 2, abs=1e-9)  # the next one obeys
     assert ex.stop() == 0
     report = json.loads((tmp_path / "skill_executor.json").read_text())
     assert report["counters"]["safety_lead"] == 1
