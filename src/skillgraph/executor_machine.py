@@ -325,7 +325,7 @@ class ExecutorMachine:
             target_pos, target_quat = pos, quat  # idle: hold where we are
         if self.safety.estop:
             target_quat = quat  # held: the orientation too
-        target_pos = self.safety.filter(pos, target_pos)
+        target_pos = self.safety.filter(pos, target_pos, stamp)
         # The gripper opening is a parameter: it goes out with the first target and then once a
         # second (for a late-joining sim), not every step -- a publish on the critical path costs
         # more than the rest of the executor's work.

@@ -63,17 +63,28 @@ class SafetyFilter:
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LIMIT_COUNTERS, 0))
     estop: bool = False
     _last: np.ndarray | None = None  # the last target let through
-    _last_step: np.ndarray | None = None  # its step from the one before
+    _last_step: np.ndarray | None = None  # its step from the one before, per control period
+    _last_stamp: int | None = None
 
     def engage(self, on: bool) -> None:
         """E-stop on (hold from the next target) or off (the path restarts from the measured pose)."""
         self.estop = bool(on)
-        self._last = self._last_step = None
+        self._last = self._last_step = self._last_stamp = None
 
-    def filter(self, measured: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """The target itself when no limit acts (bit for bit), else the limited one."""
+    def filter(self, measured: np.ndarray, target: np.ndarray, stamp_ns: int | None = None) -> np.ndarray:
+        """The target itself when no limit acts (bit for bit), else the limited one. ``stamp_ns``: the
+        state it answers; free-running, targets may skip states, and the path limits then allow the
+        time between the two states (at least one control period), not one period."""
         lim = self.limits
         pos = np.asarray(measured, float)
+        if self._last is not None and float(np.linalg.norm(pos - self._last)) > lim.max_lead_m:
+            # The arm is not where the path is (the sim world was reset, the arm was moved): the
+            # path limits restart from here; the lead limit still holds the target near the arm.
+            self._last = self._last_step = self._last_stamp = None
+        periods = 1.0
+        if stamp_ns is not None and self._last_stamp is not None:
+            periods = max(1.0, (stamp_ns - self._last_stamp) * 1e-9 / lim.dt_s)
+        self._last_stamp = stamp_ns
         if self.estop:
             self.counters["safety_estop_holds"] += 1
             out = pos.copy()
@@ -84,11 +95,11 @@ class SafetyFilter:
                 out = self._acted("safety_workspace", clipped)
             out = self._within(out, pos, lim.max_lead_m, "safety_lead")
             if self._last is not None:
-                out = self._within(out, self._last, lim.max_speed_m_s * lim.dt_s, "safety_speed")
-                if self._last_step is not None:
-                    out = self._within(out, self._last + self._last_step, lim.max_accel_m_s2 * lim.dt_s ** 2,
-                                       "safety_accel")
-        self._last_step = None if self._last is None else out - self._last
+                out = self._within(out, self._last, lim.max_speed_m_s * lim.dt_s * periods, "safety_speed")
+                if self._last_step is not None:  # the step per period may change by a_max dt^2 per period
+                    out = self._within(out, self._last + self._last_step * periods,
+                                       lim.max_accel_m_s2 * lim.dt_s ** 2 * periods ** 2, "safety_accel")
+        self._last_step = None if self._last is None else (out - self._last) / periods
         self._last = out
         return out
 

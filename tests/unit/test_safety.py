@@ -88,3 +88,23 @@ def test_the_workspace_is_the_controllers_own_and_its_clamps_are_no_fault() -> N
                                                                                    WORKSPACE_HIGH_M)
     assert "safety_workspace" not in FAULTS  # pressing the button asks below the desk: routine
     assert set(LIMIT_COUNTERS) - {"safety_workspace"} <= set(FAULTS)
+
+
+def test_a_target_after_skipped_states_is_allowed_the_time_between_them() -> None:
+    # Free-running, the executor may answer every other state: 2 periods, twice the distance.
+    f = SafetyFilter(SafetyLimits(max_lead_m=10.0))
+    step_ns = round(DT * 1e9)
+    f.filter(HOME, HOME, 0)
+    far = HOME + [0.09, 0.0, 0.0]  # 0.09 m in 2 periods = 1.35 m/s: within 1.5 m/s
+    assert np.array_equal(f.filter(HOME, far, 2 * step_ns), far)
+    g = SafetyFilter(SafetyLimits(max_lead_m=10.0))
+    g.filter(HOME, HOME, 0)
+    assert not np.array_equal(g.filter(HOME, far, step_ns), far) and _acted(g) == {"safety_speed": 1}
+
+
+def test_the_path_restarts_where_the_arm_is_after_a_jump_of_the_world() -> None:
+    f = SafetyFilter()
+    f.filter(HOME, HOME)
+    moved = HOME + [0.0, 0.3, 0.0]  # a seeded reset put the arm 0.3 m away: no step of a path
+    assert np.array_equal(f.filter(moved, moved + [0.01, 0, 0]), moved + [0.01, 0, 0])
+    assert _acted(f) == {}
