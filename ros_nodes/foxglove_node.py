@@ -3,11 +3,13 @@
 Subscribes to the graph's cameras, end-effector pose, pose targets, the robot description,
 joint states and the sequencer's progress, and relays every message as it arrives, still
 CDR-encoded, on a channel of the same topic whose schema is the message's ``ros2msg``
-definition (the ones the recorder writes into bags). The graph has no ``/tf`` (the Jazzy
-wheels lack tf2_msgs), so this node computes it from each ``/joint_states`` and the URDF on
-``/robot_description``, as ``skillgraph-bag tf`` does for bags, and serves it on ``/tf``. Open Foxglove, "Open
-connection", ``ws://localhost:PORT``: the 3D panel shows the robot from ``/tf`` and
-``/robot_description``, the image panels the cameras.
+definition (the ones the recorder writes into bags). It serves ``/tf`` computed from each
+``/joint_states`` and the URDF on ``/robot_description`` (every joint, the fixed ones too, with
+skillgraph.bags.tf's kinematics: what the sim bridge splits into ``/tf`` and ``/tf_static``), and
+the URDF's ``package://skillgraph/...`` meshes as assets (the installed files, found through
+the ament index, or where they are installed from). Open Foxglove, "Open connection",
+``ws://localhost:PORT``: the 3D panel shows the robot from ``/tf`` and ``/robot_description``,
+the image panels the cameras.
 
 The server is ``foxglove-sdk``'s (``foxglove.start_server``). The node subscribes to a graph
 topic only while a connected client watches its channel (``/tf``: the joint states and the
@@ -30,6 +32,7 @@ from std_msgs.msg import String
 from msgs_py import qos
 from msgs_py import topics as T
 from ros_nodes.runtime.node_main import between, param, params_of, parse_cli, read_params, run_node
+from sim_bridge.robot.description import package_file
 from skillgraph.bags.tf import TF_TYPE, UrdfKinematics, tf_message_cdr
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError
@@ -75,7 +78,7 @@ class FoxgloveRelay(Node):
         # was refused ("Unknown channel ID") and saw nothing on it all run. A client connecting
         # now gets all channels in its first advertise, recorded before its messages are read.
         # foxglove's ServerListener protocol lists every callback; a listener has only those it uses
-        self.server = foxglove.start_server(name="skillgraph", host=p.host, port=p.port,
+        self.server = foxglove.start_server(name="skillgraph", host=p.host, port=p.port, asset_handler=_asset,
                                             server_listener=self.watched)  # type: ignore[arg-type]
         self.store = store
         self.kinematics: UrdfKinematics | None = None
@@ -150,6 +153,12 @@ class _Watched:
     def topics(self) -> set[str]:
         with self._lock:
             return {t for t, n in self._count.items() if n > 0}
+
+
+def _asset(uri: str) -> bytes | None:
+    """A client's ``fetchAsset``: this package's files only (the robot description's meshes)."""
+    path = package_file(uri) if uri.startswith("package://skillgraph/") else None
+    return path.read_bytes() if path is not None else None
 
 
 def _deserialize(data: bytes, cls):

@@ -1,9 +1,10 @@
 """sim_bridge: the PyBullet tabletop on the graph.
 
-Publishes, for every 30 Hz control step, ``/scene/joint_states``, ``/scene/lights``
-(latched), ``/ee_pose``, ``/clock`` and ``/joint_states`` (what the loop waits on first);
-the gripper camera every ``image_every`` steps and the static camera every ``static_every``
-steps. All stamps are simulated time (control steps x 1/30 s since the reset). Subscribes
+Publishes, for every 30 Hz control step, ``/scene/joint_states``, ``/scene/lights`` (latched) and
+``/ee_pose`` (what the loop waits on, first), ``/clock``, ``/joint_states``, ``/tf``; the gripper camera
+every ``image_every`` steps, the static camera every ``static_every`` steps, each with its CameraInfo;
+``/robot_description`` and ``/tf_static`` once, latched (``ros_nodes.runtime.frames``). All stamps are
+simulated time (control steps x 1/30 s since the reset). Subscribes
 to ``/skill/pose_target`` and ``/gripper/command``; in free mode it offers ``reset_world``
 (``ros_nodes.runtime.world_reset``: a seeded start, the clock kept).
 
@@ -37,16 +38,16 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64
 
-from msgs_py import cdr, convert, qos
+from msgs_py import cdr, qos
 from msgs_py import topics as T
+from ros_nodes.runtime.frames import FRAME_TOPICS, SimFrames
 from ros_nodes.runtime.graph_wait import StartupGate
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
 from ros_nodes.runtime.world_reset import serve_world_reset
-from sim_bridge.robot.description import panda_urdf
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.layout import CONTROL_DT_S, SCENE_JOINTS
 from sim_bridge.tabletop.skill_rollout import reset_for
@@ -82,9 +83,9 @@ class Params:
 
 
 PARAMS = params_of(Params)
-# What it publishes, in this order (the recorder wait's topics too); the description is latched, once.
+# What it publishes (the recorder wait's topics too); the description and /tf_static are latched, once.
 PUBLISHED = {T.CLOCK: Clock, T.JOINT_STATES: JointState, T.EE_POSE: PoseStamped, T.SCENE_JOINTS: JointState,
-             T.SCENE_LIGHTS: JointState, T.GRIPPER_IMAGE: Image, T.STATIC_IMAGE: Image, T.ROBOT_DESCRIPTION: String}
+             T.SCENE_LIGHTS: JointState, T.GRIPPER_IMAGE: Image, T.STATIC_IMAGE: Image, **FRAME_TOPICS}
 
 
 class SimBridge(Node):
@@ -103,8 +104,8 @@ class SimBridge(Node):
                                   timeout_s=p.lockstep_timeout_s, log=self.get_logger().warning)
         self.counters = self.stepper.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self.pubs = CountingPublishers(self, PUBLISHED)  # per topic, logged at shutdown (drop accounting)
-        # Latched, once: with /joint_states what RViz/Foxglove (via robot_state_publisher) draw.
-        self.pubs[T.ROBOT_DESCRIPTION].publish(String(data=panda_urdf()))
+        # Latched, once: /robot_description and /tf_static (with /tf what RViz/Foxglove draw the robot from).
+        self.frames = SimFrames(self.pubs, self.world, p.image_every, p.static_every)
         # Raw (CDR bytes, msgs_py.cdr) on the lockstep path: no message objects. The gripper subscription
         # comes first: when both commands of a step are waiting, the direct spinner drains subscriptions
         # in creation order, so the gripper value of step t is set before the target of step t steps the sim.
@@ -139,13 +140,12 @@ class SimBridge(Node):
         publish(T.SCENE_LIGHTS, cdr.joint_state_cdr(T.LIGHT_NAMES, [1.0 if scene.lightbulb else 0.0,
                                                                     1.0 if scene.led else 0.0], stamp_ns=t))
         publish(T.EE_POSE, cdr.pose_cdr(*w.ee_pose(), t, BASE_FRAME))
-        if self.p.image_every and step % self.p.image_every == 0:
-            publish(T.GRIPPER_IMAGE, convert.image_to_msg(w.gripper_image(), t, "gripper_camera"))
+        self.frames.image(T.GRIPPER_IMAGE, step, t)
         publish(T.CLOCK, cdr.clock_cdr(t))
         q, dq, tau = w.joint_state()
         publish(T.JOINT_STATES, cdr.joint_state_cdr(JOINT_NAMES, q, dq, tau, stamp_ns=t))
-        if self.p.static_every and step % self.p.static_every == 0:
-            publish(T.STATIC_IMAGE, convert.image_to_msg(w.static_image(), t, "static_camera"))
+        self.frames.image(T.STATIC_IMAGE, step, t)
+        self.frames.tf(t, q)  # last: nothing of the loop waits on it
         self.stepper.published()
 
     # -- callbacks -------------------------------------------------------------------------

@@ -37,6 +37,7 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
@@ -124,7 +125,8 @@ class SkillExecutor(Node):
 
     def _live(self, name: str, value: float) -> None:
         """A safety limit set while running (checked already): from the next target on."""
-        self.machine.safety.limits = replace(self.machine.safety.limits, **{name: value})
+        changes: dict[str, Any] = {name: value}
+        self.machine.safety.limits = replace(self.machine.safety.limits, **changes)
         self.get_logger().warning(f"safety limit {name} = {value} from the next target on")
 
     # -- callbacks: parse, feed the machine, publish what it answers --------------------------

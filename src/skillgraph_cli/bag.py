@@ -3,7 +3,7 @@
     skillgraph-bag info recordings/demos/A/A_seed0
     skillgraph-bag info recordings/demos/A          # every bag under a folder
     skillgraph-bag echo recordings/demos/A/A_seed0 /ee_pose --limit 3
-    skillgraph-bag tf recordings/runs/RUN/bag --out recordings/runs/RUN/bag_tf   # + /tf for Foxglove/RViz
+    skillgraph-bag tf OLD_BAG --out OLD_BAG_tf     # + /tf, /tf_static for a bag recorded without them
     skillgraph-bag gif recordings/runs/RUN/bag --out run.gif   # the static camera as a looping GIF
     skillgraph-bag video recordings/runs/RUN/bag               # an MP4 with the active skill written on it
     skillgraph-bag report recordings/runs/RUN/bag              # an offline HTML report of the run
@@ -81,11 +81,12 @@ def _parser() -> argparse.ArgumentParser:
     echo.add_argument("path", type=Path, help="a bag directory")
     echo.add_argument("topic")
     echo.add_argument("--limit", type=int, default=10, help="print at most this many (default 10)")
-    tf = sub.add_parser("tf", help="write a copy of a bag with /tf computed from its /joint_states",
-                        description="Write a copy of BAG with /tf (tf2_msgs/msg/TFMessage) computed from its "
-                                    "/joint_states through the Panda's URDF: with /robot_description, Foxglove "
-                                    "and RViz draw the arm from the bag. (The live graph cannot publish /tf: the "
-                                    "Jazzy wheels lack tf2_msgs.)")
+    tf = sub.add_parser("tf", help="write a copy of a bag with /tf and /tf_static computed from its /joint_states",
+                        description="Write a copy of BAG with /tf (the URDF's moving joints, one per /joint_states) "
+                                    "and /tf_static (its fixed joints and cameras, once), tf2_msgs/msg/TFMessage, "
+                                    "computed through the bag's /robot_description as the sim bridge publishes "
+                                    "them live: Foxglove and RViz then draw the arm from a bag recorded without "
+                                    "them. A bag that holds /tf or /tf_static is refused.")
     tf.add_argument("path", type=Path, help="a bag directory")
     tf.add_argument("--out", type=Path, required=True, help="the new bag directory")
     tf.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             from skillgraph.bags.tf import add_tf
 
             n = add_tf(args.path, args.out, overwrite=args.overwrite)
-            print(f"wrote {args.out}: every message of {args.path} and {n} /tf messages")
+            print(f"wrote {args.out}: every message of {args.path}, {n} /tf messages and one /tf_static")
         else:
             msgs = read_bag(args.path, [args.topic]).get(args.topic)
             if msgs is None:

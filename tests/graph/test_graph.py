@@ -115,8 +115,9 @@ def test_every_topic_of_the_bag_decodes_by_field_name_from_the_bag_alone(recorde
     with AnyReader([recorded_run.bag]) as reader:  # no typestore: the definitions come from the bag
         first = {}
         for c in reader.connections:
-            raw = next(r for _, _, r in reader.messages(connections=[c]))
-            first[c.topic] = (c.msgtype, reader.deserialize(raw, c.msgtype))
+            raw = next((r for _, _, r in reader.messages(connections=[c])), None)
+            if raw is not None:  # a topic with a publisher and no message yet (/skill/loaded: no swap)
+                first[c.topic] = (c.msgtype, reader.deserialize(raw, c.msgtype))
     for topic, (msgtype, _) in first.items():
         if topic in T.TOPIC_TYPES:
             assert msgtype == T.TOPIC_TYPES[topic], topic
@@ -148,22 +149,27 @@ def _compose(a, b):
 
 
 def test_a_bag_draws_the_robot_from_its_description_and_tf(recorded_run, tmp_path):
-    """/robot_description is latched into the bag; skillgraph-bag tf adds /tf from /joint_states,
-    and the URDF chain base -> grasp target it gives is the recorded /ee_pose (issue 13)."""
+    """/robot_description is latched into the bag; skillgraph-bag tf adds /tf from /joint_states (on a
+    copy without the live ones), and the URDF chain base -> grasp target it gives is the recorded /ee_pose."""
     from skillgraph.bags.rosbag import read_bag
     from skillgraph_cli.bag import main as bag_main
+    from tf_helpers import copy_without, unresolved_mesh_uris
 
+    bag = copy_without(recorded_run.bag, tmp_path / "without_tf", {T.TF, T.TF_STATIC})  # the live ones out
     out = tmp_path / "with_tf"
-    assert bag_main(["tf", str(recorded_run.bag), "--out", str(out)]) == 0
-    assert bag_main(["tf", str(recorded_run.bag), "--out", str(out)]) == 2  # exists: refused, not overwritten
-    msgs = read_bag(out, [T.ROBOT_DESCRIPTION, T.TF, T.JOINT_STATES, T.EE_POSE])
+    assert bag_main(["tf", str(bag), "--out", str(out)]) == 0
+    assert bag_main(["tf", str(bag), "--out", str(out)]) == 2  # exists: refused, not overwritten
+    msgs = read_bag(out, [T.ROBOT_DESCRIPTION, T.TF, T.TF_STATIC, T.JOINT_STATES, T.EE_POSE])
     ((_, desc),) = msgs[T.ROBOT_DESCRIPTION]
-    assert '<robot name="panda"' in desc.data and "package://" not in desc.data and "file://" in desc.data
+    # Meshes by package:// URIs that the ament index resolves to installed files (the sim's own meshes).
+    assert '<robot name="panda"' in desc.data and "file://" not in desc.data
+    assert unresolved_mesh_uris(desc.data, tmp_path / "install") == []
     assert len(msgs[T.TF]) == len(msgs[T.JOINT_STATES])
     ee = {convert.ns_from_stamp(m.header.stamp): m.pose for _, m in msgs[T.EE_POSE]}
     checked = 0
+    ((_, static),) = msgs[T.TF_STATIC]  # the fixed joints (hand, grasp target, cameras)
     for _, tf in msgs[T.TF][::10]:
-        edges = {t.child_frame_id: t for t in tf.transforms}
+        edges = {t.child_frame_id: t for t in [*static.transforms, *tf.transforms]}
         frame, chain = "panda_grasptarget", []
         while frame in edges:
             chain.append(edges[frame])
@@ -516,33 +522,6 @@ def test_direct_cdr_codecs_read_and_write_what_rclpy_does():
         cdr.pose_cdr([0, 0, np.nan], [0, 0, 0, 1], 1, "x")
     with pytest.raises(convert.ConversionError):
         cdr.pose_cdr([0, 0, 0], [0, 0, 0, 2], 1, "x")
-
-
-def test_two_namespaced_graphs_share_a_domain_without_mixing(ros_domain, tmp_path):
-    """-r __ns:=/robotN moves every node's topics: two graphs in one domain, each its own result."""
-    seeds = {"robot1": 0, "robot2": 1}
-    seqs = {}
-    for ns, seed in seeds.items():
-        remap = ["-r", f"__ns:=/{ns}"]
-        ros_domain.start_node(["skillgraph-sim-bridge", "--ros-args", *remap, "-p", "task:=D", "-p", f"seed:={seed}",
-                               "-p", "image_every:=0", "-p", "static_every:=0", "-p", "wait_for_subscribers:=1",
-                               "-p", "wait_for_nodes:=['skill_executor']"], name=f"sim-{ns}")
-        ros_domain.start_node(["skillgraph-skill-executor", "--ros-args", *remap, "-p", f"skills_dir:={SKILLS_DIR}"],
-                              name=f"executor-{ns}")
-        seqs[ns] = ros_domain.start_node(
-            ["skillgraph-sequencer", "--ros-args", *remap, "-p", "task:=D", "-p", "expected_subscribers:=1",
-             "-p", "expected_nodes:=['skill_executor']", "-p", f"result_path:={tmp_path / ns}.json"], name=f"seq-{ns}")
-    for proc in seqs.values():
-        assert proc.wait(120) == 0, proc.output()[-2000:]
-    world = TabletopWorld()
-    try:
-        skills = load_skills(SKILLS_DIR)
-        for ns, seed in seeds.items():
-            got = json.loads((tmp_path / f"{ns}.json").read_text())["skills"]
-            run = run_task_in_process(world, "D", skills, seed)
-            assert got == [{"skill": r.skill, "success": r.success, "steps": r.steps} for r in run.runs], ns
-    finally:
-        world.close()
 
 
 def test_recorder_options_pass_through_the_launcher(tmp_path):

@@ -29,7 +29,8 @@ CONTROL_HZ = 30
 def test_a_namespace_brings_its_clock_and_a_users_remap_wins() -> None:
     assert namespaced_clock(["n", "--ros-args", "-r", "__ns:=/robot1/"])[-3:] == ["--ros-args", "-r",
                                                                                    "/clock:=/robot1/clock"]
-    assert namespaced_clock(["n", "--ros-args", "-r", "__ns:=/r", "-r", "/clock:=/sim/clock"])[-1] == "/clock:=/sim/clock"
+    user = ["n", "--ros-args", "-r", "__ns:=/r", "-r", "/clock:=/sim/clock"]
+    assert namespaced_clock(user) == user
     assert namespaced_clock(["n", "--ros-args", "-p", "a:=1"]) == ["n", "--ros-args", "-p", "a:=1"]
     assert namespaced_clock(["n", "-r", "__ns:=/x"]) == ["n", "-r", "__ns:=/x"]  # not a ROS argument
 

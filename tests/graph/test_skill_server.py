@@ -145,12 +145,12 @@ def test_a_skill_swapped_mid_task_runs_from_its_next_start_and_the_bag_says_whic
     import json
 
     from rosbags.highlevel import AnyReader
-    from skill_helpers import shifted
     from skillgraph_interfaces.srv import ListSkills, LoadSkill
 
     from policies import SKILLS_DIR
     from ros_nodes.commander import SkillCommander
     from ros_nodes.launch.serve import ServerProcess
+    from skill_helpers import shifted
     from skillgraph.skills.skill_file import load_skills, skill_from_dict, skill_to_dict, skill_version
 
     skills = load_skills(SKILLS_DIR)
@@ -210,9 +210,9 @@ def _push_from_the_command_line(sc, tmp_path, skills, listing) -> None:
     import subprocess
     import sys
 
-    from skill_helpers import shifted
     from skillgraph_interfaces.srv import ListSkills
 
+    from skill_helpers import shifted
     from skillgraph.skills.skill_file import load_skill, save_skill, skill_version
 
     domain = str(sc._ros.domain_id)

@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import pytest
-from skill_helpers import shifted
 
 from policies import SKILLS_DIR
+from skill_helpers import shifted
 from skillgraph.errors import SkillgraphError
 from skillgraph.executor_machine import ExecutorMachine, Target
 from skillgraph.skills.skill_file import load_skills, skill_from_dict, skill_to_dict, skill_version

@@ -1,16 +1,18 @@
-"""``/tf`` for a recorded bag, computed from its ``/joint_states``: :func:`add_tf` -- no ROS used here.
+"""A URDF's link transforms from joint positions (:class:`UrdfKinematics`), and ``/tf`` for a
+bag from its ``/joint_states`` (:func:`add_tf`) -- no ROS used here.
 
-The graph cannot publish ``/tf`` (the Jazzy wheels on PyPI lack ``tf2_msgs``), yet Foxglove
-and RViz place a URDF's links from ``/tf``. This writes a copy of a bag with every message
-as it was, plus one ``tf2_msgs/msg/TFMessage`` on ``/tf`` per ``/joint_states`` message: the
-parent-to-child transform of every joint of the bag's own ``/robot_description`` URDF
-(:class:`UrdfKinematics`: revolute, continuous, prismatic and fixed joints, as
-robot_state_publisher computes them), stamped with the joint state's header stamp and
-logged at its log time. A viewer then draws the robot as it moved.
+Foxglove and RViz place a URDF's links from ``/tf`` and ``/tf_static``. The live sim bridge
+publishes both through :class:`UrdfKinematics` (``ros_nodes.runtime.frames``); for a bag
+recorded without them, :func:`add_tf` writes a copy with every message as it was, plus what
+the sim bridge would have published: one ``tf2_msgs/msg/TFMessage`` on ``/tf`` per
+``/joint_states`` message (the moving joints of the bag's own ``/robot_description``:
+revolute, continuous, prismatic, as robot_state_publisher computes them) and one on
+``/tf_static`` (its fixed joints). A viewer then draws the robot as it moved.
 """
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -25,13 +27,14 @@ from skillgraph.bags.rosbag import BagWriter, bag_custom_data, check_bag_chunks
 from skillgraph.bags.typestore import typestore
 from skillgraph.errors import BagError, SkillgraphError
 from skillgraph.wire import topics as tn
+from skillgraph.wire.qos import offered_qos
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Msg, Typestore
     from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
 
-__all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "add_tf", "tf_message_cdr"]
+__all__ = ["TF_TYPE", "LinkTransform", "UrdfKinematics", "Values", "add_tf", "tf_message_cdr"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 
@@ -89,8 +92,17 @@ class _Joint:
     axis: np.ndarray
 
 
+Values = tuple[float, float, float, float, float, float, float]  # translation x, y, z; rotation x, y, z, w
+
+
 class UrdfKinematics:
-    """Parent-to-child transforms of a URDF's joints for given joint positions."""
+    """Parent-to-child transforms of a URDF's joints for given joint positions.
+
+    The split robot_state_publisher makes: a ``fixed`` joint's transform never changes
+    (:meth:`static_transforms`, for ``/tf_static``); the moving joints' (revolute, continuous,
+    prismatic: :meth:`moving_transforms`, for ``/tf``) follow the joint positions. The live
+    sim bridge and ``skillgraph-bag tf`` both compute through this class, so they agree.
+    """
 
     def __init__(self, urdf: str) -> None:
         try:
@@ -115,25 +127,60 @@ class UrdfKinematics:
                 raise BagError(f"robot description: joint {name} has a zero axis")
             self.joints.append(_Joint(name, kind, parent.get("link", ""), child.get("link", ""), xyz,
                                       _rpy_quat(*rpy), ax / (norm or 1.0)))
-        self._q = {j.name: 0.0 for j in self.joints}
+        self.moving = [j for j in self.joints if j.kind != "fixed"]
+        self.fixed = [j for j in self.joints if j.kind == "fixed"]
+        # Plain floats per moving joint: the sim bridge computes these every control step, and
+        # numpy's per-call overhead on 3- and 4-vectors would cost more than the arithmetic.
+        self._terms = [(j.kind == "prismatic", *(float(v) for v in j.xyz), *(float(v) for v in j.quat),
+                        *(float(v) for v in (_rotate(j.quat, j.axis) if j.kind == "prismatic" else j.axis)))
+                       for j in self.moving]
+        self._q = [0.0] * len(self.moving)  # the moving joints' last positions
+        self._slots: dict[tuple[str, ...], list[int]] = {}
+
+    def static_transforms(self) -> list[LinkTransform]:
+        """The fixed joints' transforms, in URDF order."""
+        return [LinkTransform(j.parent, j.child, (float(j.xyz[0]), float(j.xyz[1]), float(j.xyz[2])),
+                              (float(j.quat[0]), float(j.quat[1]), float(j.quat[2]), float(j.quat[3])))
+                for j in self.fixed]
+
+    def moving_values(self, names: Iterable[str], positions: Iterable[float]) -> list[Values]:
+        """The moving joints' transforms as 7 floats each, in the order of :attr:`moving`;
+        joints not named keep their last value (0 at first), as does a non-finite position."""
+        self._set(names, positions)
+        out = []
+        for (prismatic, tx, ty, tz, ox, oy, oz, ow, ax, ay, az), q in zip(self._terms, self._q, strict=True):
+            if prismatic:  # the rotated axis times q (rotation is linear)
+                out.append((tx + ax * q, ty + ay * q, tz + az * q, ox, oy, oz, ow))
+                continue
+            s, c = math.sin(q / 2), math.cos(q / 2)
+            bx, by, bz = ax * s, ay * s, az * s
+            out.append((tx, ty, tz, ow * bx + ox * c + oy * bz - oz * by, ow * by - ox * bz + oy * c + oz * bx,
+                        ow * bz + ox * by - oy * bx + oz * c, ow * c - ox * bx - oy * by - oz * bz))
+        return out
+
+    def moving_transforms(self, names: Iterable[str], positions: Iterable[float]) -> list[LinkTransform]:
+        """:meth:`moving_values` as LinkTransforms."""
+        return [LinkTransform(j.parent, j.child, v[:3], v[3:])
+                for j, v in zip(self.moving, self.moving_values(names, positions), strict=True)]
 
     def transforms(self, names: Iterable[str], positions: Iterable[float]) -> list[LinkTransform]:
-        """Every joint's transform; joints not named keep their last value (0 at first)."""
+        """Every joint's transform, fixed ones included, in URDF order."""
+        by_child = {t.child: t for t in [*self.static_transforms(), *self.moving_transforms(names, positions)]}
+        return [by_child[j.child] for j in self.joints]
+
+    def _set(self, names: Iterable[str], positions: Iterable[float]) -> None:
+        names = tuple(names)
+        slots = self._slots.get(names)
+        if slots is None:  # where each name's position goes, once per name list (a publisher's is fixed)
+            if len(self._slots) >= 64:  # a stranger's ever-new name lists do not grow this without bound
+                self._slots.clear()
+            index = {j.name: i for i, j in enumerate(self.moving)}
+            slots = self._slots.setdefault(names, [index.get(n, -1) for n in names])
+        values = positions.tolist() if isinstance(positions, np.ndarray) else list(positions)
         # strict=False: a JointState may leave ``position`` empty (only velocities or efforts)
-        for name, q in zip(names, positions, strict=False):
-            if name in self._q and np.isfinite(q):
-                self._q[name] = float(q)
-        out = []
-        for j in self.joints:
-            t, r = j.xyz, j.quat
-            q = self._q[j.name]
-            if j.kind in ("revolute", "continuous"):
-                r = _quat_mul(r, np.concatenate([j.axis * np.sin(q / 2), [np.cos(q / 2)]]))
-            elif j.kind == "prismatic":
-                t = t + _rotate(r, j.axis * q)
-            out.append(LinkTransform(j.parent, j.child, (float(t[0]), float(t[1]), float(t[2])),
-                                     (float(r[0]), float(r[1]), float(r[2]), float(r[3]))))
-        return out
+        for i, value in zip(slots, values, strict=False):
+            if i >= 0 and math.isfinite(value):
+                self._q[i] = float(value)
 
 
 def _tf_message(store: Typestore, transforms: Iterable[LinkTransform], stamp: Msg) -> object:
@@ -158,10 +205,14 @@ def tf_message_cdr(store: Typestore, transforms: list[LinkTransform], sec: int, 
 
 
 def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
-    """Write ``dst``: the bag ``src`` with ``/tf`` computed from its ``/joint_states``.
+    """Write ``dst``: the bag ``src`` with ``/tf`` and ``/tf_static`` computed from its ``/joint_states``.
 
-    Returns the number of ``/tf`` messages written. BagError names the bag when it cannot
-    be read, has no ``/joint_states``, or already holds a ``/tf`` topic.
+    What the live sim bridge publishes: per ``/joint_states`` message one ``/tf`` of the
+    URDF's moving joints, stamped as the joint state and logged at its log time; before the
+    first, one ``/tf_static`` of its fixed joints (the cameras' among them), stamped and
+    logged as that first joint state. Returns the number of ``/tf`` messages written.
+    BagError names the bag when it cannot be read, has no ``/joint_states``, or already holds
+    a ``/tf`` or ``/tf_static`` topic (a recording of the live ones).
     """
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
@@ -174,8 +225,9 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
             topics = {c.topic: c for c in reader.connections}
             if tn.JOINT_STATES not in topics:
                 raise BagError(f"bag {src} has no {tn.JOINT_STATES}: nothing to compute /tf from")
-            if tn.TF in topics:
-                raise BagError(f"bag {src} already has {tn.TF}")
+            for topic in (tn.TF, tn.TF_STATIC):
+                if topic in topics:
+                    raise BagError(f"bag {src} already has {topic}")
             if tn.ROBOT_DESCRIPTION not in topics:
                 raise BagError(f"bag {src} has no {tn.ROBOT_DESCRIPTION}: no URDF to compute /tf with")
             desc = [cast("String", reader.deserialize(raw, c.msgtype)).data
@@ -186,13 +238,17 @@ def add_tf(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> int:
                     if c.topic not in out.topics:
                         # rosbag2's ext; a ROS 1 bag's has no QoS: its AttributeError is a BagError below
                         out.add_topic(c.topic, c.msgtype, cast(ConnectionExtRosbag2, c.ext).offered_qos_profiles)
-                out.add_topic(tn.TF, TF_TYPE)
+                out.add_topic(tn.TF, TF_TYPE, offered_qos(tn.TF))
+                out.add_topic(tn.TF_STATIC, TF_TYPE, offered_qos(tn.TF_STATIC))
                 for conn, log_ns, raw in reader.messages():
                     out.write(conn.topic, log_ns, raw)
                     if conn.topic != tn.JOINT_STATES:
                         continue
                     js = cast("JointState", reader.deserialize(raw, conn.msgtype))
-                    tf = _tf_message(store, kin.transforms(list(js.name), list(js.position)), js.header.stamp)
+                    if n_tf == 0:
+                        static = _tf_message(store, kin.static_transforms(), js.header.stamp)
+                        out.write(tn.TF_STATIC, log_ns, store.serialize_cdr(static, TF_TYPE))
+                    tf = _tf_message(store, kin.moving_transforms(list(js.name), js.position), js.header.stamp)
                     out.write(tn.TF, log_ns, store.serialize_cdr(tf, TF_TYPE))
                     n_tf += 1
                 for key, value in bag_custom_data(src).items():

@@ -2,12 +2,13 @@
 
 Five classes of topic:
 
-* sensor data (best effort, keep last 5, volatile): clock, the static camera -- a late
-  sample is worthless;
-* state (reliable, keep last 100, volatile): joint states, ee pose, gripper camera, scene
-  joint states -- each one is a step of the lockstep loop (see ``STATE``);
+* sensor data (best effort, keep last 5, volatile): clock, the static camera and its info -- a
+  late sample is worthless;
+* state (reliable, keep last 100, volatile): joint states, ee pose, gripper camera and its info,
+  scene joint states, ``/tf`` -- each one is a step of the lockstep loop (see ``STATE``);
 * latched (reliable, keep last 1, transient local): ``/skill/active``,
-  ``/sequencer/result`` and ``/robot_description`` -- a node that joins late must still learn the current value;
+  ``/sequencer/result``, ``/robot_description`` and ``/tf_static`` -- a node that joins late must
+  still learn the current value;
 * latched state (reliable, keep last 10, transient local): ``/scene/lights`` (see
   ``LATCHED_STATE``);
 * commands (reliable, keep last 100, volatile): status, pose target, gripper command,
@@ -91,6 +92,12 @@ TOPIC_QOS: dict[str, QosClass] = {
     t.SEQUENCER_PROGRESS: COMMAND,
     t.SEQUENCER_RESULT: LATCHED,
     t.ROBOT_DESCRIPTION: LATCHED,
+    # As tf2_ros offers them: /tf reliable, keep last 100; /tf_static latched (one message holds all).
+    t.TF: STATE,
+    t.TF_STATIC: LATCHED,
+    # Each camera's info as its image (a viewer pairs them by stamp).
+    t.GRIPPER_CAMERA_INFO: STATE,
+    t.STATIC_CAMERA_INFO: SENSOR,
     # Reliable, keep-last 100: a learner needs every step (the lockstep loop waits on them).
     **{topic: COMMAND for topic in t.SACQ_TOPICS},
 }

@@ -11,6 +11,9 @@ JOINT_STATES = "/joint_states"
 EE_POSE = "/ee_pose"
 GRIPPER_IMAGE = "/gripper_camera/image_raw"
 STATIC_IMAGE = "/static_camera/image_raw"
+# sensor_msgs/CameraInfo of each camera, one with each image (same stamp and frame id).
+GRIPPER_CAMERA_INFO = "/gripper_camera/camera_info"
+STATIC_CAMERA_INFO = "/static_camera/camera_info"
 SCENE_JOINTS = "/scene/joint_states"
 # sensor_msgs/JointState with names LIGHT_NAMES and positions 0.0 (off) / 1.0 (on).
 SCENE_LIGHTS = "/scene/lights"
@@ -44,8 +47,11 @@ SACQ_TOPICS: tuple[str, ...] = (SACQ_OBSERVATION, SACQ_INTENTION, SACQ_ACTION, S
 # std_msgs/String holding the Panda's URDF, latched (what robot_state_publisher publishes):
 # with /joint_states what RViz and Foxglove draw the robot from (sim_bridge.robot.description).
 ROBOT_DESCRIPTION = "/robot_description"
-# tf2_msgs/TFMessage: written into bags by ``skillgraph-bag tf``; not one of ALL_TOPICS.
+# tf2_msgs/TFMessage from the sim bridge (``skillgraph-bag tf`` computes the same offline): the
+# URDF's moving joints every control step on TF, its fixed joints and the cameras once, latched,
+# on TF_STATIC.
 TF = "/tf"
+TF_STATIC = "/tf_static"
 # Per-topic counts from the recorder; never recorded itself, so not one of ALL_TOPICS (the
 # topics of the graph's contract).
 RECORDER_STATS = "/recorder/stats"
@@ -68,6 +74,10 @@ ALL_TOPICS: tuple[str, ...] = (
     SEQUENCER_PROGRESS,
     SEQUENCER_RESULT,
     ROBOT_DESCRIPTION,
+    TF,
+    TF_STATIC,
+    GRIPPER_CAMERA_INFO,
+    STATIC_CAMERA_INFO,
     *SACQ_TOPICS,
 )
 
@@ -90,6 +100,10 @@ TOPIC_TYPES: dict[str, str] = {
     SEQUENCER_PROGRESS: "skillgraph_interfaces/msg/SequencerProgress",
     SEQUENCER_RESULT: "skillgraph_interfaces/msg/TaskResult",
     ROBOT_DESCRIPTION: "std_msgs/msg/String",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
+    GRIPPER_CAMERA_INFO: "sensor_msgs/msg/CameraInfo",
+    STATIC_CAMERA_INFO: "sensor_msgs/msg/CameraInfo",
     SACQ_OBSERVATION: "skillgraph_interfaces/msg/SacqObservation",
     SACQ_INTENTION: "skillgraph_interfaces/msg/SacqIntention",
     SACQ_ACTION: "skillgraph_interfaces/msg/SacqAction",
@@ -111,7 +125,8 @@ LEGACY_TOPIC_TYPES: dict[str, str] = {
 # Joint names carried by SCENE_LIGHTS, in this order.
 LIGHT_NAMES: tuple[str, ...] = ("lightbulb", "led")
 
-# Frame ids: poses are in the robot base frame; camera images carry their camera's frame.
+# Frame ids: poses are in the robot base frame; camera images and CameraInfo carry their
+# camera's REP 103 optical frame (z forward, x right, y down; links of the robot description).
 BASE_FRAME = "panda_link0"
-GRIPPER_CAMERA_FRAME = "gripper_camera"
-STATIC_CAMERA_FRAME = "static_camera"
+GRIPPER_CAMERA_FRAME = "gripper_camera_optical_frame"
+STATIC_CAMERA_FRAME = "static_camera_optical_frame"

@@ -1,0 +1,72 @@
+"""The tabletop sim bridge's frames and cameras: ``/tf``, ``/tf_static``, each camera's image with its CameraInfo.
+
+The transforms come from the URDF the bridge publishes on ``/robot_description``, through
+:class:`skillgraph.bags.tf.UrdfKinematics`, split as robot_state_publisher splits them: the
+moving joints on ``/tf`` every control step, stamped as that step's ``/joint_states`` and from
+the same positions; the fixed joints (the cameras' links among them) once on ``/tf_static``,
+latched. ``skillgraph-bag tf`` computes the same from a bag's ``/joint_states``. Each image
+goes out in its camera's REP 103 optical frame with a ``sensor_msgs/CameraInfo`` of the same
+stamp and frame right after it (K and P from the renderer's field of view and size).
+
+Everything but the images is packed as CDR bytes (:mod:`msgs_py.frames_cdr`): on the lockstep
+loop, nine TransformStamped as rclpy objects would cost ~10x more.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+
+from msgs_py import convert
+from msgs_py import topics as T
+from msgs_py.frames_cdr import CameraInfoPacker, TfPacker
+from ros_nodes.runtime.publishers import CountingPublishers
+from sim_bridge.robot.description import CAMERAS, panda_urdf
+from sim_bridge.robot.panda import JOINT_NAMES
+from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.bags.tf import UrdfKinematics
+from skillgraph.wire.topics import GRIPPER_CAMERA_FRAME, STATIC_CAMERA_FRAME
+
+__all__ = ["FRAME_TOPICS", "SimFrames"]
+
+# What this publishes beside the images (the topics of the sim bridge's publishers too).
+FRAME_TOPICS = {T.ROBOT_DESCRIPTION: String, T.TF_STATIC: TFMessage, T.TF: TFMessage,
+                T.GRIPPER_CAMERA_INFO: CameraInfo, T.STATIC_CAMERA_INFO: CameraInfo}
+_INFO_TOPICS = {GRIPPER_CAMERA_FRAME: T.GRIPPER_CAMERA_INFO, STATIC_CAMERA_FRAME: T.STATIC_CAMERA_INFO}
+
+
+class SimFrames:
+    """Publishes a tabletop world's robot description, frames and camera images through ``pubs``
+    (which has :data:`FRAME_TOPICS` and the image topics); the description (not counted: no
+    loop message) and ``/tf_static`` once, now, stamped with the world's time."""
+
+    def __init__(self, pubs: CountingPublishers, world: TabletopWorld, image_every: int, static_every: int) -> None:
+        self._pubs, self._world = pubs, world
+        self._every = {T.GRIPPER_IMAGE: image_every, T.STATIC_IMAGE: static_every}
+        urdf = panda_urdf()
+        pubs[T.ROBOT_DESCRIPTION].publish(String(data=urdf))
+        self.kinematics = kin = UrdfKinematics(urdf)
+        self._tf = TfPacker([(j.parent, j.child) for j in kin.moving])
+        static = kin.static_transforms()
+        pubs.publish(T.TF_STATIC, TfPacker([(t.parent, t.child) for t in static]).pack(
+            world.sim_time_ns, [(*t.translation, *t.rotation_xyzw) for t in static]))
+        self._info = {_INFO_TOPICS[c.optical_frame]: CameraInfoPacker(c.optical_frame, c.spec.width, c.spec.height,
+                                                                      *c.spec.pinhole()) for c in CAMERAS}
+
+    def image(self, topic: str, step: int, stamp_ns: int) -> None:
+        """Camera ``topic``'s image of control step ``step`` and its CameraInfo, if the step is one it is due."""
+        every = self._every[topic]
+        if not every or step % every:
+            return
+        if topic == T.GRIPPER_IMAGE:
+            rgb, frame, info = self._world.gripper_image(), GRIPPER_CAMERA_FRAME, T.GRIPPER_CAMERA_INFO
+        else:
+            rgb, frame, info = self._world.static_image(), STATIC_CAMERA_FRAME, T.STATIC_CAMERA_INFO
+        self._pubs.publish(topic, convert.image_to_msg(rgb, stamp_ns, frame))
+        self._pubs.publish(info, self._info[info].pack(stamp_ns))
+
+    def tf(self, stamp_ns: int, positions: np.ndarray) -> None:
+        """``/tf`` of the arm's joint positions (``JOINT_NAMES`` order), as on ``/joint_states`` at ``stamp_ns``."""
+        self._pubs.publish(T.TF, self._tf.pack(stamp_ns, self.kinematics.moving_values(JOINT_NAMES, positions)))
