@@ -407,6 +407,17 @@ def safety_limits() -> list[str]:
     return lines
 
 
+def latency_table() -> list[str]:
+    """Skills completed per task against an injected pose-target latency: recordings/eval/latency/latency_table.json."""
+    d = _json(f"{EVAL}/latency/latency_table.json")
+    tasks = list(next(iter(d["table"].values()))["per_task"])
+    lines = _header("target latency", *tasks, "mean", "untrusted runs")
+    for latency, r in d["table"].items():
+        lines.append(_row(f"{latency} ms", *(f"{r['per_task'][t]:.0f}" for t in tasks), f"{r['mean_completed']:.2f}",
+                          f"{r['untrusted']} of {r['runs']}"))
+    return lines
+
+
 def server_timeline() -> list[str]:
     """The skill server's action timeline from a client: bench/skill_server_timeline.json."""
     d = _json("bench/skill_server_timeline.json")
@@ -1156,7 +1167,7 @@ def bench_sacq_training() -> list[str]:
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
-    entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, any_start_tasks,
+    entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, latency_table, any_start_tasks,
     finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,

@@ -5,7 +5,7 @@ injected on every pose target (the executor's ``target_latency_ms``: 0, 5, 20, 5
 
 The sim steps at 30 Hz real time with the newest target it has (free mode), as a robot's
 controller would; the executor publishes each target the latency later. The paper's eight
-four-skill tasks from seeds 61000 and 61001 (not used to tune or train anything), the shipped
+four-skill tasks from seed 61000 (not used to tune or train anything), the shipped
 SAC-N-GMM agent, entry moves on. Each run's skills completed in order and whether the run was
 trusted (no fault); one JSON line per run in runs.jsonl, skipped when already there.
 """
@@ -25,7 +25,7 @@ from skillgraph.skill_ids import EVAL_TASKS
 
 HERE = Path(__file__).resolve().parent
 LATENCIES_MS = (0, 5, 20, 50)
-SEEDS = (61000, 61001)
+SEEDS = (61000,)
 
 
 def main() -> int:
