@@ -826,6 +826,10 @@ def _save_run_files(res: RunResult, log) -> None:
             res.faults.untrusted.append(f"launcher: {exc}")
 
 
+LATENCY_HELP = ("with --mode free: publish each pose target MS later, as a real robot's link would (what timing "
+                "costs: docs/graph.md); default 0")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="skillgraph", description="skillgraph: run the ROS 2 skill graph.",
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -872,9 +876,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "of the run: skillgraph-bag video BAG")
     r.add_argument("--refiner", default="none", help="run the refiner node with this policy: zero or a policy file")
     r.add_argument("--mode", default="lockstep", choices=("lockstep", "free"), help="sim stepping (default lockstep)")
-    r.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
-                   help="with --mode free: publish each pose target MS later, as a real robot's link would "
-                        "(what timing costs: docs/graph.md); default 0")
+    r.add_argument("--latency-ms", type=float, default=0.0, metavar="MS", help=LATENCY_HELP)
     r.add_argument("--entry", default="auto", choices=ENTRY_MODES,
                    help="tabletop: entry moves -- a skill that starts outside the SSP box transits there first "
                         "(auto, the default), always, or never (the skills as fitted)")
@@ -904,7 +906,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
                         "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
-    from ros_nodes.launch.serve import add_serve_parser
+    from ros_nodes.launch.serve import add_serve_parser  # it imports this module
 
     add_serve_parser(sub)
     return p
