@@ -1167,8 +1167,8 @@ def bench_sacq_training() -> list[str]:
 TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
-    entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, latency_table, any_start_tasks,
-    finetune, any_start_goals,
+    entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, latency_table,
+    any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
     sacq_assembly_heldout, sacq_assembly_demos,
