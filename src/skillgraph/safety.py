@@ -22,6 +22,7 @@ ROS-free: the executor node applies it to every target it publishes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,8 +63,8 @@ class SafetyFilter:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LIMIT_COUNTERS, 0))
     estop: bool = False
-    _last: np.ndarray | None = None  # the last target let through
-    _last_step: np.ndarray | None = None  # its step from the one before, per control period
+    _last: tuple[float, ...] | None = None  # the last target let through
+    _last_step: tuple[float, ...] | None = None  # its step from the one before, per control period
     _last_stamp: int | None = None
 
     def engage(self, on: bool) -> None:
@@ -75,9 +76,10 @@ class SafetyFilter:
         """The target itself when no limit acts (bit for bit), else the limited one. ``stamp_ns``: the
         state it answers; free-running, targets may skip states, and the path limits then allow the
         time between the two states (at least one control period), not one period."""
+        # Three floats, not numpy: this runs on every target of the lockstep loop (~5 us, not ~20).
         lim = self.limits
-        pos = np.asarray(measured, float)
-        if self._last is not None and float(np.linalg.norm(pos - self._last)) > lim.max_lead_m:
+        pos = _vec(measured)
+        if self._last is not None and _dist(pos, self._last) > lim.max_lead_m:
             # The arm is not where the path is (the sim world was reset, the arm was moved): the
             # path limits restart from here; the lead limit still holds the target near the arm.
             self._last = self._last_step = self._last_stamp = None
@@ -85,30 +87,45 @@ class SafetyFilter:
         if stamp_ns is not None and self._last_stamp is not None:
             periods = max(1.0, (stamp_ns - self._last_stamp) * 1e-9 / lim.dt_s)
         self._last_stamp = stamp_ns
+        given = np.asarray(target, float)
         if self.estop:
             self.counters["safety_estop_holds"] += 1
-            out = pos.copy()
+            out = pos
         else:
-            out = np.asarray(target, float)
-            clipped = np.clip(out, lim.workspace_min_m, lim.workspace_max_m)
-            if not np.array_equal(clipped, out):
+            out = _vec(given)
+            clipped = tuple(min(max(v, lo), hi) for v, lo, hi in zip(out, lim.workspace_min_m, lim.workspace_max_m,
+                                                                      strict=True))
+            if clipped != out:
                 out = self._acted("safety_workspace", clipped)
             out = self._within(out, pos, lim.max_lead_m, "safety_lead")
             if self._last is not None:
                 out = self._within(out, self._last, lim.max_speed_m_s * lim.dt_s * periods, "safety_speed")
                 if self._last_step is not None:  # the step per period may change by a_max dt^2 per period
-                    out = self._within(out, self._last + self._last_step * periods,
-                                       lim.max_accel_m_s2 * lim.dt_s ** 2 * periods ** 2, "safety_accel")
-        self._last_step = None if self._last is None else (out - self._last) / periods
+                    ahead = tuple(a + b * periods for a, b in zip(self._last, self._last_step, strict=True))
+                    out = self._within(out, ahead, lim.max_accel_m_s2 * lim.dt_s ** 2 * periods ** 2, "safety_accel")
+        if self._last is not None:
+            self._last_step = tuple((a - b) / periods for a, b in zip(out, self._last, strict=True))
         self._last = out
-        return out
+        return given if not self.estop and out == _vec(given) else np.array(out)
 
-    def _within(self, p: np.ndarray, centre: np.ndarray, radius: float, counter: str) -> np.ndarray:
+    def _within(self, p: Vec, centre: Vec, radius: float, counter: str) -> Vec:
         """``p`` when it lies within ``radius`` of ``centre``; else the point at ``radius`` toward it."""
-        d = p - centre
-        n = float(np.linalg.norm(d))
-        return p if n <= radius else self._acted(counter, centre + d * (radius / n))
+        n = _dist(p, centre)
+        if n <= radius:
+            return p
+        return self._acted(counter, tuple(c + (a - c) * (radius / n) for a, c in zip(p, centre, strict=True)))
 
-    def _acted(self, counter: str, p: np.ndarray) -> np.ndarray:
+    def _acted(self, counter: str, p: Vec) -> Vec:
         self.counters[counter] += 1
         return p
+
+
+Vec = tuple[float, ...]
+
+
+def _vec(a: np.ndarray) -> Vec:
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _dist(a: Vec, b: Vec) -> float:
+    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
