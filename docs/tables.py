@@ -1618,6 +1618,15 @@ ASSEMBLY_QUOTES = [
 
 BENCH = "docs/benchmarks.md"
 BENCH_QUOTES = [
+    q(BENCH, "medians before {} and after {}: after / before **{}** (the median of the per-round ratios {})",
+      "bench/graph_ab_rounds.json", fmt=lambda d: (f"{d['median_ratio']['before']:.3f}",
+                                                  f"{d['median_ratio']['after']:.3f}",
+                                                  f"{d['after_over_before_medians']:.3f}",
+                                                  f"{d['after_over_before_per_round_median']:.3f}")),
+    q(BENCH, "the DirectSpinner {} against rclpy's EventsExecutor {} (`SKILLGRAPH_SPINNER=events`): "
+             "EventsExecutor / DirectSpinner **{}**", "bench/spinner_ab.json",
+      fmt=lambda d: (f"{d['median_ratio']['direct']:.3f}", f"{d['median_ratio']['events']:.3f}",
+                     f"{d['events_over_direct']:.3f}")),
     q(BENCH, "machine, {} (the machine's load recorded: {}):", "bench/sim.json",
       fmt=lambda b: (b["timestamp_utc"][:10], "quiet" if b["machine_load"]["quiet"] else "busy")),
     q(BENCH, "control-step rate >= panda-gym's ({}, **{}x**) and >= 20x real time with the gripper image "
