@@ -37,7 +37,7 @@ from typing import Any, TypeVar
 
 from machine_load import LoadWatch, finish, start
 
-__all__ = ["REPO", "LoadWatch", "header", "in_turn", "median", "median_over", "medians", "params", "parser",
+__all__ = ["REPO", "LoadWatch", "graph_ab", "header", "in_turn", "median", "median_over", "medians", "params", "parser",
            "rate", "rel", "save", "start"]
 
 REPO = Path(__file__).resolve().parents[1]
@@ -47,6 +47,24 @@ for _path in (REPO / "src", REPO):  # REPO ends up first, then REPO/src
     sys.path.insert(0, str(_path))
 
 T = TypeVar("T")
+
+
+# --------------------------------------------------------------------------- graph A/B rounds
+
+
+def graph_ab(checkout: Path, label: str, *node_env: str, env: dict[str, str] | None = None) -> dict[str, Any]:
+    """One ``bench/graph_ab.py`` call of ``checkout`` (``node_env``: its ``KEY=VALUE`` arguments, set for
+    the nodes): its lockstep ratio and the two rates, or ``{"failed": <the end of its output>}``."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, str(checkout / "bench" / "graph_ab.py"), label, *node_env],
+                         capture_output=True, text=True, timeout=300, check=False, cwd=checkout,
+                         env={**os.environ, **(env or {})})
+    line = next((x for x in out.stdout.splitlines() if x.startswith("RESULT ")), None)
+    if line is None:
+        return {"failed": (out.stdout + out.stderr)[-800:]}
+    _, _, ratio, graph, peer = line.split()
+    return {"ratio": float(ratio), "graph_steps_s": float(graph), "peer_steps_s": float(peer)}
 
 
 # --------------------------------------------------------------------------- timing

@@ -13,21 +13,14 @@ from __future__ import annotations
 import os
 import statistics
 import subprocess
-import sys
 from pathlib import Path
 
 import benchlib  # the checkout on sys.path
 
 
 def one(checkout: Path, label: str) -> dict:
-    env = {**os.environ, "PYTHONPATH": f"{checkout / 'src'}{os.pathsep}{checkout}"}
-    out = subprocess.run([sys.executable, str(checkout / "bench" / "graph_ab.py"), label], capture_output=True,
-                         text=True, timeout=300, check=False, cwd=checkout, env=env)
-    line = next((x for x in out.stdout.splitlines() if x.startswith("RESULT ")), None)
-    if line is None:
-        return {"failed": (out.stdout + out.stderr)[-800:]}
-    _, _, ratio, graph, peer = line.split()
-    return {"ratio": float(ratio), "graph_steps_s": float(graph), "peer_steps_s": float(peer)}
+    """The side's own code first on PYTHONPATH: the venv (and its editable install) is this checkout's."""
+    return benchlib.graph_ab(checkout, label, env={"PYTHONPATH": f"{checkout / 'src'}{os.pathsep}{checkout}"})
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,9 +11,6 @@ by their medians.
 from __future__ import annotations
 
 import statistics
-import subprocess
-import sys
-from pathlib import Path
 
 import benchlib  # the checkout on sys.path
 
@@ -21,14 +18,10 @@ SIDES = {"direct": [], "events": ["SKILLGRAPH_SPINNER=events"]}
 
 
 def one(side: str) -> dict:
-    script = Path(__file__).with_name("graph_ab.py")
-    out = subprocess.run([sys.executable, str(script), side, *SIDES[side]], capture_output=True, text=True,
-                         timeout=300, check=False)
-    line = next((x for x in out.stdout.splitlines() if x.startswith("RESULT ")), None)
-    if line is None:
-        raise SystemExit(f"{side}: no RESULT line:\n{out.stdout[-1500:]}\n{out.stderr[-1500:]}")
-    _, _, ratio, graph, peer = line.split()
-    return {"ratio": float(ratio), "graph_steps_s": float(graph), "peer_steps_s": float(peer)}
+    got = benchlib.graph_ab(benchlib.REPO, side, *SIDES[side])
+    if "failed" in got:
+        raise SystemExit(f"{side}: no RESULT line:\n{got['failed']}")
+    return got
 
 
 def main(argv: list[str] | None = None) -> int:
