@@ -106,7 +106,8 @@ def test_cancel_holds_the_pose_from_the_next_step(commander):
     after = [t for t in seen["target"] if _ns(t.header.stamp) > stop and _ns(t.header.stamp) in poses]
     assert len(after) > 10, "too few targets after the cancel to judge the hold"
     first = min(_ns(t.header.stamp) for t in after)
-    assert first - stop <= STEP_NS, (first, stop)  # held from the very next step
+    # Held from the very next step (stamps are rounded to the ns: one step is 33333333 or 33333334 ns).
+    assert round((first - stop) / STEP_NS) <= 1, (first, stop)
     for t in after:
         p = poses[_ns(t.header.stamp)]
         got = np.array([t.pose.position.x, t.pose.position.y, t.pose.position.z])
