@@ -102,8 +102,11 @@ class FoxgloveRelay(Node):
             def relay(data: bytes, t: str = topic) -> None:
                 self._relay(t, data)
 
+            profile = qos.qos_for(topic)
+            if topic == T.ROBOT_DESCRIPTION:  # latched, depth 1: a stranger's must not displace it unread
+                profile.depth = 10
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                _message_class(T.TOPIC_TYPES[topic]), topic, relay, qos.qos_for(topic), raw=True)
+                _message_class(T.TOPIC_TYPES[topic]), topic, relay, profile, raw=True)
         for topic in set(self.subscriptions_by_topic) - needed:
             self.destroy_subscription(self.subscriptions_by_topic.pop(topic))
 
@@ -111,7 +114,9 @@ class FoxgloveRelay(Node):
         now = self.get_clock().now().nanoseconds
         self.channels[topic].log(bytes(data), log_time=now)
         self.counters["relayed"] += 1
-        if not self.channels[T.TF].has_sinks():
+        # The description is kept whenever it comes (it is latched: it comes once, and may come
+        # before the client's /tf subscription reaches has_sinks); /tf is computed only for a sink.
+        if topic != T.ROBOT_DESCRIPTION and not self.channels[T.TF].has_sinks():
             return
         try:
             if topic == T.ROBOT_DESCRIPTION:
