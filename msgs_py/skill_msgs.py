@@ -32,7 +32,7 @@ from msgs_py.typed_cdr import DeltaRecord, ProgressRecord, delta_cdr, parse_delt
 from skillgraph.errors import DeltaError
 from skillgraph.skill_ids import parse_task
 from skillgraph.skills.refinement import N_FIELDS
-from skillgraph.wire.delta import check_delta_shape, read_delta
+from skillgraph.wire.delta import check_delta_shape, flat_delta, read_delta
 from skillgraph.wire.progress import ended_label
 
 
@@ -47,11 +47,10 @@ STATUS_ERROR = _level_int(DiagnosticStatus.ERROR)
 
 
 def _delta_record(skill_id: str, delta: np.ndarray, stamp_ns: int) -> DeltaRecord:
-    d = np.asarray(delta, dtype=np.float64).ravel()
-    if d.size == 0 or d.size % N_FIELDS:
-        raise ConversionError(f"delta has {d.size} values, not a multiple of {N_FIELDS} fields")
-    if not isinstance(skill_id, str) or not skill_id:
-        raise ConversionError(f"bad skill id for a delta: {skill_id!r}")
+    try:
+        d = flat_delta(skill_id, delta)
+    except DeltaError as exc:
+        raise ConversionError(str(exc)) from None
     return DeltaRecord(int(stamp_ns), skill_id, d, d.size // N_FIELDS, N_FIELDS)
 
 

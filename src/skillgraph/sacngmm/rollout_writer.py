@@ -25,11 +25,12 @@ import numpy as np
 
 from skillgraph.bags.rosbag import BagWriter
 from skillgraph.bags.typestore import typestore
-from skillgraph.errors import DeltaError, SkillgraphError
+from skillgraph.errors import SkillgraphError
 from skillgraph.sacngmm.rollout_bag import ROLLOUT_TOPICS, transition_fields
 from skillgraph.seeding import versions
 from skillgraph.skills.refinement import N_FIELDS
 from skillgraph.wire import topics as tn
+from skillgraph.wire.delta import flat_delta
 from skillgraph.wire.qos import offered_qos
 from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME
 
@@ -84,11 +85,7 @@ def image_msg(rgb: np.ndarray, stamp_ns: int, frame_id: str = GRIPPER_CAMERA_FRA
 
 def delta_msg(skill_id: str, delta: np.ndarray, obs_stamp_ns: int) -> Any:
     """skillgraph_interfaces/ParamDelta (rosbags) of a flat delta (K * 10,) for ``skill_id``."""
-    if not isinstance(skill_id, str) or not skill_id:
-        raise DeltaError(f"bad skill id for a delta: {skill_id!r}")
-    d = np.asarray(delta, dtype=np.float64).ravel()
-    if d.size == 0 or d.size % N_FIELDS:
-        raise DeltaError(f"delta for skill {skill_id} has {d.size} values, not a multiple of {N_FIELDS} fields")
+    d = flat_delta(skill_id, delta)
     return typestore().types[tn.TOPIC_TYPES[tn.PARAM_DELTA]](
         stamp=_time(obs_stamp_ns), skill=skill_id, delta=d, n_components=d.size // N_FIELDS,
         fields_per_component=N_FIELDS)

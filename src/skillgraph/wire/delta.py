@@ -27,8 +27,8 @@ from skillgraph.errors import DeltaError
 from skillgraph.skills.refinement import FIELDS, N_FIELDS
 
 # N_FIELDS is re-exported: msgs_py.skill_msgs sizes the layout it builds with it.
-__all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "check_delta_shape", "delta_layout_labels", "parse_delta_layout",
-           "read_delta"]
+__all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "check_delta_shape", "delta_layout_labels", "flat_delta",
+           "parse_delta_layout", "read_delta"]
 
 DIM_LABELS: tuple[str, str] = ("component", "field")  # the two dimensions of the layout
 FIELD_LABEL = f"{DIM_LABELS[1]};" + ",".join(FIELDS)
@@ -66,6 +66,17 @@ def parse_delta_layout(dims: Iterable[Any], data_offset: int, data: npt.ArrayLik
         raise DeltaError(f"delta layout says {head.size} components (stride {head.stride}, offset "
                          f"{data_offset}) but carries {values.size} values")
     return kv["skill"], stamp, values
+
+
+def flat_delta(skill_id: str, delta: npt.ArrayLike) -> np.ndarray:
+    """The flat float64 delta a ``ParamDelta`` carries for ``skill_id``, before it is sent: DeltaError
+    for an empty skill id or a size that is not a whole number of components."""
+    if not isinstance(skill_id, str) or not skill_id:
+        raise DeltaError(f"bad skill id for a delta: {skill_id!r}")
+    d = np.asarray(delta, dtype=np.float64).ravel()
+    if d.size == 0 or d.size % N_FIELDS:
+        raise DeltaError(f"delta for skill {skill_id} has {d.size} values, not a multiple of {N_FIELDS} fields")
+    return d
 
 
 def check_delta_shape(skill: str, n_components: int, fields_per_component: int, data: npt.ArrayLike) -> np.ndarray:
