@@ -1,7 +1,7 @@
 """``skillgraph-push-skill``: deliver skill files to a running graph's executor (``load_skill``).
 
     skillgraph-push-skill policies/skills/open_drawer.json --domain-id 7
-    skillgraph-fit --demos recordings/demos/A --out /tmp/A.json --push 7     # fits, then this
+    skillgraph-fit --demos recordings/demos/A --out A.json --push 7     # fits, then this
 
 Each file is read and checked here like any skill file, sent with its content hash
 (``skill_version``), and installed by the executor from the skill's next start on (never

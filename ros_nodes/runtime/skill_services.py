@@ -92,7 +92,6 @@ class SkillServices:
         return skill
 
     def _list(self, _req: ListSkills.Request, resp: ListSkills.Response) -> ListSkills.Response:
-        pending = {sid: v for sid, (_, v) in self.machine._pending.items()}
         ids = sorted(self.machine.skills)
-        resp.skills, resp.versions = ids, [pending.get(s, self.machine.versions[s]) for s in ids]
+        resp.skills, resp.versions = ids, [self.machine.next_version(s) for s in ids]
         return resp

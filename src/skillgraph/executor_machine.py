@@ -246,13 +246,18 @@ class ExecutorMachine:
         if k_new != k_old:
             raise SkillgraphError(f"skill {sid} has {k_new} components, the loaded one {k_old}: the refiner's "
                                   f"action has K x {N_FIELDS} values, so K must stay")
-        previous = self._pending.get(sid, (None, self.versions[sid]))[1]
+        previous = self.next_version(sid)
         if sid == self.active:
             self._pending[sid] = (skill, version)
         else:
             self._install(sid, skill, version)
         self.counters["skills_loaded"] += 1
         return previous
+
+    def next_version(self, sid: str) -> str:
+        """The version skill ``sid`` runs from its next start: a loaded one waiting, else ``versions``."""
+        pending = self._pending.get(sid)
+        return pending[1] if pending is not None else self.versions[sid]
 
     def _install(self, sid: str, skill: Skill, version: str) -> None:
         self.skills[sid], self.spaces[sid], self.versions[sid] = skill, RefinementSpace(skill), version

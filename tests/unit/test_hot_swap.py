@@ -69,3 +69,11 @@ def test_a_swap_that_changes_k_or_replaces_nothing_is_refused(skills) -> None:
     with pytest.raises(SkillgraphError, match="no skill 'D' to replace"):
         without_d.load(skills["D"], skill_version(skills["D"]))
     assert m.counters["skills_loaded"] == 0 and m.versions["B"] == skill_version(skills["B"])
+
+
+def test_the_next_version_is_the_waiting_one_while_the_running_one_keeps_its_own(skills) -> None:
+    m = ExecutorMachine(skills, lockstep=False)
+    new = shifted(skills["B"], 0.01)
+    m.on_active("B")
+    m.load(new, skill_version(new))
+    assert m.versions["B"] == skill_version(skills["B"]) and m.next_version("B") == skill_version(new)
