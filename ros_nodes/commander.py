@@ -17,7 +17,6 @@ wait is bounded and raises :class:`CommanderError` saying what did not come.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
@@ -52,12 +51,9 @@ class SkillCommander:
         from skillgraph_interfaces.action import ExecuteTask
 
         from ros_nodes.runtime.context import RclpyContext
-        from ros_nodes.runtime.domains import domain_env
+        from ros_nodes.runtime.domains import client_domain
 
-        domain = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
-        env = domain_env(domain)
-        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
-            os.environ.setdefault(key, env[key])  # read by rclpy.init: the graph's own discovery
+        domain = client_domain(domain_id)  # the graph's own discovery, before rclpy.init
         self._ros = RclpyContext(domain)
         self.node = self._ros.node("skill_commander")
         self._Goal = ExecuteTask.Goal

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -42,11 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     from skillgraph_interfaces.srv import LoadSkill
 
     from ros_nodes.runtime.context import RclpyContext
-    from ros_nodes.runtime.domains import domain_env
+    from ros_nodes.runtime.domains import client_domain
 
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0")) if args.domain_id is None else args.domain_id
-    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
-        os.environ.setdefault(key, domain_env(domain)[key])
+    domain = client_domain(args.domain_id)
     service = f"{args.namespace.rstrip('/')}/load_skill" if args.namespace else "load_skill"
     refused = 0
     with RclpyContext(domain) as ros:

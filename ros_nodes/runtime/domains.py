@@ -205,3 +205,15 @@ def domain_env(domain_id: int, base: Mapping[str, str] | None = None, joined: bo
     if joined and peers:
         env["ROS_STATIC_PEERS"] = peers
     return env
+
+
+def client_domain(domain_id: int | None) -> int:
+    """The domain a client of a running graph joins (``domain_id``, else ROS_DOMAIN_ID, else 0), with
+    this process's discovery set as the graph's (:func:`domain_env`) where the user has not set it:
+    read by ``rclpy.init``, so call this first."""
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "0")) if domain_id is None else int(domain_id)
+    env = domain_env(domain)
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        if key in env:
+            os.environ.setdefault(key, env[key])
+    return domain
