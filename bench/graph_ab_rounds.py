@@ -1,7 +1,7 @@
 """The lockstep graph ratio of this checkout against another one (its "before"), round by round.
 
-    git worktree add /tmp/before <COMMIT>
-    python bench/graph_ab_rounds.py --before /tmp/before --rounds 8     # -> bench/graph_ab_rounds.json
+    git worktree add ../before <COMMIT>
+    python bench/graph_ab_rounds.py --before ../before --rounds 8     # -> bench/graph_ab_rounds.json
 
 Each round runs ``bench/graph_ab.py`` of the other checkout and of this one, in turn, each with
 its own code first on PYTHONPATH (the venv is this one's), so the host's drift falls on both;
