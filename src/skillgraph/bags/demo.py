@@ -54,7 +54,7 @@ class Demo:
     gripper_command: np.ndarray  # (N,) float64
     images: np.ndarray | None  # (N, H, W, 3) uint8 gripper camera (64x64 in the sim), or None
     custom: dict[str, str] = field(default_factory=dict)
-    # The pose target commanded at each sample (/skill/pose_target, sample-and-hold), or None.
+    # The pose target that answered each sample (/skill/pose_target stamped alike), or None.
     target_position: np.ndarray | None = None  # (N, 3) m
     target_quat_xyzw: np.ndarray | None = None  # (N, 4)
     # The skill active at each sample (/skill/active, sample-and-hold; "" before its first
@@ -165,12 +165,24 @@ def _held_gripper(grip: list[tuple[int, Any]], t_ns: np.ndarray) -> np.ndarray:
     return _held(grip_all, grip, t_ns)
 
 
-def _held_targets(p: Path, tgt: list[tuple[int, Any]] | None,
-                  t_ns: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _header_ns(m: Any) -> int:
+    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+
+
+def _answered_targets(p: Path, poses: list[tuple[int, Any]], tgt: list[tuple[int, Any]] | None,
+                      t_ns: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The target that answered each pose: the first one stamped with the pose's own stamp (the
+    graph's contract), else the latest by log time. A graph run logs each answer after its pose,
+    so holding by log time alone paired every pose with the answer to the one before."""
     if not tgt:
         return None, None
     tp, tq = _pose_arrays(p, tn.POSE_TARGET, tgt)
-    return _held(tp, tgt, t_ns), _held(tq, tgt, t_ns)
+    first: dict[int, int] = {}
+    for i, (_, m) in enumerate(tgt):
+        first.setdefault(_header_ns(m), i)
+    held = _hold_index(_stamps(tgt), t_ns)
+    idx = np.array([first.get(_header_ns(m), int(h)) for (_, m), h in zip(poses, held, strict=True)], dtype=np.int64)
+    return tp[idx], tq[idx]
 
 
 def _held_active_skill(act: list[tuple[int, Any]] | None, t_ns: np.ndarray) -> np.ndarray | None:
@@ -209,7 +221,7 @@ def read_demo(path: str | Path) -> Demo:
     scene_names, scene_position = _held_scene(p, msgs[tn.SCENE_JOINTS], t_ns)
     lights = _held_lights(p, msgs[tn.SCENE_LIGHTS], t_ns)
     gripper_command = _held_gripper(msgs[tn.GRIPPER_COMMAND], t_ns)
-    target_position, target_quat = _held_targets(p, msgs.get(tn.POSE_TARGET), t_ns)
+    target_position, target_quat = _answered_targets(p, poses, msgs.get(tn.POSE_TARGET), t_ns)
     active_skill = _held_active_skill(msgs.get(tn.SKILL_ACTIVE), t_ns)
     images = _held_images(p, msgs.get(tn.GRIPPER_IMAGE), t_ns)
     return Demo(
