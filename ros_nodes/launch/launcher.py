@@ -59,6 +59,7 @@ from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import parse_task
 from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.task_machine import format_result as format_task
+from skillgraph.teleop import format_episodes as format_demonstrations
 from skillgraph.wire import faults
 from skillgraph.wire import topics as tn
 from skillgraph.wire.sacq_episodes import format_result as format_episodes
@@ -81,8 +82,9 @@ NODE_MODULES = {
     "sacq_scheduler": "ros_nodes.sacq_scheduler_node",
     "sacq_actor": "ros_nodes.sacq_actor_node",
     "foxglove": "ros_nodes.foxglove_node",
+    "teleop": "ros_nodes.teleop_node",
 }
-STOP_ORDER = ("sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "assembly_bridge",
+STOP_ORDER = ("teleop", "sequencer", "skill_refiner", "skill_executor", "sim_bridge", "stack_bridge", "assembly_bridge",
               "sacq_scheduler", "sacq_actor", "foxglove", "recorder")  # recorder last
 DEFAULT_SACQ_AGENT = SAC_Q_AGENT  # the shipped SAC-Q checkpoint (stacking)
 DEFAULT_SACQ_AGENTS = {"stack": SAC_Q_AGENT, "assembly": SAC_Q_ASSEMBLY_AGENT}  # per scene
@@ -138,6 +140,8 @@ class RunResult:
             return f"task {self.task}: no result"
         if self.result.get("scene") in ("stack", "assembly"):
             return format_episodes(self.result)
+        if self.result.get("mode") == "teleop":
+            return format_demonstrations(self.result)
         return format_task(self.result)
 
 
@@ -906,10 +910,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every node on the sim's /clock (use_sim_time:=true); the bag's log times are then "
                         "simulated time")
     r.add_argument("--timeout", type=float, default=600.0, help="wall seconds before the run is abandoned")
-    from ros_nodes.launch.serve import add_serve_parser  # it imports this module
+    _add_graph_commands(sub)
+    return p
+
+
+def _add_graph_commands(sub: argparse._SubParsersAction) -> None:
+    """``serve`` and ``teleop``: graphs that stay up for goals (their modules import this one)."""
+    from ros_nodes.launch.serve import add_serve_parser
+    from ros_nodes.launch.teleop import add_teleop_parser
 
     add_serve_parser(sub)
-    return p
+    add_teleop_parser(sub)
 
 
 def _domain_id_arg(text: str) -> int:
@@ -931,29 +942,35 @@ def _sigterm_as_interrupt(signum, frame) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    """``skillgraph serve`` and ``skillgraph teleop``: a graph that serves goals until it ends."""
     from ros_nodes.launch.serve import serve_main
+    from ros_nodes.launch.teleop import teleop_main
 
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
-        res = serve_main(args)
+        res = serve_main(args) if args.command == "serve" else teleop_main(args)
     except SkillgraphError as exc:
-        print(f"skillgraph serve: error: {exc}", file=sys.stderr)
+        print(f"skillgraph {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+    if args.command == "teleop":
+        print(res.table())
     print(res.faults.table())
     print(f"run folder: {res.run_dir}")
     if res.died:
         print(f"FAILED: {', '.join(res.died)}", file=sys.stderr)
+        return 1
+    if args.command == "teleop" and res.result is None:
         return 1
     return 0 if res.faults.trusted else EXIT_UNTRUSTED
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "serve":
+    if args.command in ("serve", "teleop"):
         return _serve(args)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:

@@ -98,7 +98,7 @@ CORE_LAYERS: tuple[set[str], ...] = (
     {"wire"},           # the graph's contract: topics, layouts, intentions, faults
     {"bags"},           # bag I/O
     {"sacngmm", "sacq"},  # the two papers' learning
-    {"executor_machine", "sim_stepper", "task_machine", "views", "plots"},  # what nodes drive; what people see
+    {"executor_machine", "sim_stepper", "task_machine", "teleop", "views", "plots"},  # what nodes drive; what is seen
 )
 
 

@@ -34,7 +34,8 @@ from ros_nodes.runtime.node_main import (  # noqa: E402 - after the skip
 )
 
 NODE_MODULES = ("skill_executor_node", "skill_refiner_node", "sequencer_node", "sim_bridge_node",
-                "sacq_bridge_node", "sacq_actor_node", "sacq_scheduler_node", "foxglove_node", "recorder", "player")
+                "sacq_bridge_node", "sacq_actor_node", "sacq_scheduler_node", "foxglove_node", "recorder", "player",
+                "teleop_node")
 
 
 def _module(name: str) -> Any:
@@ -221,6 +222,8 @@ RANGES = [
     ("sacq_scheduler_node", "xi", [0], [1]),
     ("sacq_scheduler_node", "mode", ["greedy"], ["main", "checkpoint", "uniform"]),
     ("foxglove_node", "port", [-1, 65536], [0, 65535]),
+    ("teleop_node", "episodes", [0], [1]),
+    ("teleop_node", "stale_s", [0.0, -1.0], [0.1]),
     ("foxglove_node", "topics", [["/no_such_topic"]], [["/ee_pose"], []]),
 ]
 

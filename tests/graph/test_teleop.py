@@ -1,0 +1,98 @@
+"""Teleop on the graph: a scripted person's Twist demonstrations, fitted and run; a stranger refused.
+
+The scripted person (``tests/graph/scripted_person.py``) follows the scripted expert of D by
+velocity commands only, as a person with a joystick would; an intruder on the same topic sends
+a wild velocity 50 times a second. Only the named publisher moves the arm.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
+
+from policies import SKILLS_DIR
+from ros_helpers import ros_domain, wait_for  # noqa: F401 - a fixture
+from ros_nodes.launch.launcher import run_task
+from ros_nodes.runtime.sender_take import SenderTake
+from sim_bridge.tabletop.skill_rollout import skill_success_rate
+from sim_bridge.tabletop.world import TabletopWorld
+from skillgraph.skills.skill_file import load_skill
+from skillgraph_cli import fit
+
+PERSON = str(Path(__file__).with_name("scripted_person.py"))
+EPISODES, DEMO_SEED = 6, 0
+HELD_OUT_SEEDS = range(100, 110)  # the fitted skill runs from starts no demonstration had
+# Measured before this test (two sessions, seeds 100-129): 28/30 and 26/30; the expert's own six
+# demonstrations fitted alike 29/30. Below 7 of 10 the teleop path lost something.
+MIN_SOLVED = 7
+
+
+def test_each_message_is_taken_with_its_own_publisher_s_node(ros_domain) -> None:
+    with ros_domain.context() as ros:
+        owner = ros.node("owner")
+        reader = SenderTake.create(owner, "twist_in", Twist, "/teleop/cmd_vel", QoSProfile(depth=10))
+        alice, mallory = ros.node("alice"), ros.node("mallory")
+        pubs = {n: n.create_publisher(Twist, "/teleop/cmd_vel", QoSProfile(depth=10)) for n in (alice, mallory)}
+        ros.spin_until(lambda: reader.subscription.get_publisher_count() == 2, 10, "both publishers")
+        for node, x in ((alice, 1.0), (mallory, 2.0)):
+            msg = Twist()
+            msg.linear.x = x
+            pubs[node].publish(msg)
+        got: list[tuple[float, str | None]] = []
+
+        def take() -> bool:
+            got.extend((deserialize_message(d, Twist).linear.x, reader.publisher_node(g)) for d, g in reader.take())
+            return len(got) >= 2
+
+        ros.spin_until(take, 10, "both messages")
+        reader.close()
+    assert sorted(got) == [(1.0, "/alice"), (2.0, "/mallory")]
+
+
+def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path) -> None:
+    # The session reserves a domain of its own (as a user's would) and says which: the person joins it.
+    session = ros_domain.start_node(
+        ["skillgraph", "teleop", "--skill", "D", "--trusted-publisher", "/scripted_person", "--episodes",
+         str(EPISODES), "--seed", str(DEMO_SEED), "--record", "--out", str(tmp_path / "runs"), "--timeout", "150"],
+        name="teleop", env={"PYTHONUNBUFFERED": "1"})
+    found = wait_for(lambda: re.search(r"in ROS domain (\d+)", session.output()) or session.poll() is not None, 60,
+                     "the session's domain")
+    assert isinstance(found, re.Match), session.output()
+    joined = {"ROS_DOMAIN_ID": found.group(1)}
+    ros_domain.start_node([sys.executable, PERSON, "--skill", "D", "--name", "scripted_person"], name="person",
+                          env=joined)
+    ros_domain.start_node([sys.executable, PERSON, "--intruder", "--name", "intruder"], name="intruder", env=joined)
+    assert session.wait(timeout=200) == 0, session.output()
+    run_dir = next((tmp_path / "runs").iterdir())
+    result = json.loads((run_dir / "result.json").read_text())
+    assert [o["success"] for o in result["episodes"]] == [True] * EPISODES, result
+    assert [o["seed"] for o in result["episodes"]] == list(range(DEMO_SEED, DEMO_SEED + EPISODES))
+    # The stranger was refused, every time, and named; the person's commands were taken.
+    assert result["refused_from"].get("/intruder", 0) > 50, result
+    assert set(result["refused_from"]) == {"/intruder"}
+    assert result["counters"]["teleop_accepted"] > 100
+
+    skills = tmp_path / "skills"
+    shutil.copytree(SKILLS_DIR, skills)
+    assert fit.main(["--demos", str(run_dir / "bag"), "--skill", "D", "--out", str(skills / "D.json"),
+                     "--overwrite"]) == 0
+    fitted = json.loads((skills / "D.json").read_text())
+    assert len(fitted["metadata"]["demos"][0]["segments"]) == EPISODES  # one demonstration per episode
+    assert not np.allclose(fitted["means"], json.loads((SKILLS_DIR / "D.json").read_text())["means"])
+    # Held out: starts no demonstration had. In process first (the graph in lockstep runs the same
+    # steps), then on the graph from the first start it solved.
+    world = TabletopWorld()
+    runs = skill_success_rate(world, load_skill(skills / "D.json"), HELD_OUT_SEEDS)
+    solved = [seed for seed, run in zip(HELD_OUT_SEEDS, runs, strict=True) if run.success]
+    assert len(solved) >= MIN_SOLVED, f"the fitted D solved only seeds {solved} of {list(HELD_OUT_SEEDS)}"
+    res = run_task("D", seed=solved[0], policy="n-gmm", skills_dir=skills, out=tmp_path / "eval", images=False,
+                   log=lambda _line: None)
+    assert res.result is not None and res.result["completed"] == 1, (solved[0], res.table())
