@@ -992,6 +992,11 @@ def main(argv: list[str] | None = None) -> int:
         else:
             if args.policy in ("sac-q", "expert"):
                 raise LaunchError(f"--policy {args.policy} is for --scene stack or assembly")
+            from ros_nodes.launch.client import run_if_served  # the task as a goal to a server there
+
+            served = run_if_served(args)
+            if served is not None:
+                return served
             # The shipped SAC-N-GMM agent refines the skills when it is there (the main job).
             policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
             if args.policy is None:

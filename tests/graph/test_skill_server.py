@@ -12,7 +12,10 @@ session, is stopped with SIGTERM (exit 0) and none of its node processes outlive
 from __future__ import annotations
 
 import os
+import re
 import signal
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -37,6 +40,7 @@ def commander(tmp_path_factory) -> Iterator:
     sc = None
     try:
         sc = SkillCommander(domain_id=server.domain(START_TIMEOUT_S))
+        sc.server_domain = server.domain()  # type: ignore[attr-defined]
         yield sc
     finally:
         if sc is not None:
@@ -88,6 +92,18 @@ def test_a_goal_runs_with_feedback_on_every_step_and_the_published_outcomes(comm
         assert steps == list(range(len(steps))), (skill, steps[:20])
     assert sum(1 for f in run.feedback if f.skill) == sum(o.steps for o in result.outcomes)
     assert {f.skill_count for f in run.feedback} == {4}
+
+
+def test_skillgraph_run_on_a_served_domain_sends_its_task_as_a_goal(commander, tmp_path):
+    exe = Path(sys.executable).parent / "skillgraph"
+    base = [str(exe), "run", "--task", "B", "--seed", "4", "--domain-id", str(commander.server_domain),
+            "--out", str(tmp_path / "runs")]
+    out = subprocess.run(base, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "goes to it as a goal" in out.stdout and re.search(r"task B: [01]/1 skills completed", out.stdout)
+    assert not (tmp_path / "runs").exists()  # no graph of its own: the server ran it
+    refused = subprocess.run(base + ["--policy", "sac-n-gmm"], capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "rejected the goal" in refused.stderr, refused.stdout + refused.stderr
 
 
 def test_cancel_holds_the_pose_from_the_next_step(commander):
