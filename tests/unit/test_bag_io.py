@@ -40,6 +40,7 @@ def write_demo_bag(
     images: bool = True,
     skip: str | None = None,
     joint_extra: int = 0,
+    pose_extra: int = 0,
 ) -> None:
     """A synthetic demonstration: n control steps at 30 Hz, lights toggling at step 10."""
     topics = [T.EE_POSE, T.JOINT_STATES, T.SCENE_JOINTS, T.SCENE_LIGHTS, T.GRIPPER_COMMAND]
@@ -71,6 +72,9 @@ def write_demo_bag(
         for k in range(joint_extra):
             ns = 1_000_000_000 + (n + k) * DT
             put(T.JOINT_STATES, ns, cv.joint_state_to_msg(PANDA, np.zeros(9), stamp_ns=ns))
+        for k in range(pose_extra):  # a pose whose joint state never came (the graph stopped between)
+            ns = 1_000_000_000 + (n + k) * DT
+            put(T.EE_POSE, ns, cv.pose_to_msg(*_pose(n + k), ns))
 
 
 # --------------------------------------------------------------------------- write + read
@@ -230,6 +234,14 @@ def test_read_demo_count_mismatch(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="6 messages") as info:
         read_demo(path)
     assert T.JOINT_STATES in str(info.value) and str(path) in str(info.value)
+
+
+def test_read_demo_leaves_out_a_last_pose_whose_joint_state_never_came(tmp_path: Path) -> None:
+    write_demo_bag(tmp_path / "stopped", n=5, pose_extra=1)
+    assert len(read_demo(tmp_path / "stopped")) == 5
+    write_demo_bag(tmp_path / "two", n=5, pose_extra=2)  # more than the one a stop can leave: refused
+    with pytest.raises(BagError, match="5 messages but .* has 7"):
+        read_demo(tmp_path / "two")
 
 
 # --------------------------------------------------------------------------- output paths

@@ -133,6 +133,14 @@ def _pose_arrays(p: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[np.n
     return pos, quat
 
 
+def _poses_with_states(poses: list[tuple[int, Any]], js: list[tuple[int, Any]]) -> list[tuple[int, Any]]:
+    """The poses, less a last one whose joint state never came: the sim publishes the pose first,
+    and a graph stopped between the two leaves that pose alone at the end of a free-running bag."""
+    if len(poses) == len(js) + 1 and js and _header_ns(poses[-1][1]) > _header_ns(js[-1][1]):
+        return poses[:-1]
+    return poses
+
+
 def _joint_states(p: Path, js: list[tuple[int, Any]], n: int) -> tuple[tuple[str, ...], np.ndarray]:
     if len(js) != n:
         raise BagError(
@@ -213,7 +221,7 @@ def read_demo(path: str | Path) -> Demo:
     p = Path(path)
     msgs, custom = read_bag_and_custom_data(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
     _check_required(p, msgs)
-    poses = msgs[tn.EE_POSE]
+    poses = _poses_with_states(msgs[tn.EE_POSE], msgs[tn.JOINT_STATES])
     t_ns = _stamps(poses)
     n = len(t_ns)
     pos, quat = _pose_arrays(p, tn.EE_POSE, poses)
