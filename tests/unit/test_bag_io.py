@@ -236,12 +236,12 @@ def test_read_demo_count_mismatch(tmp_path: Path) -> None:
     assert T.JOINT_STATES in str(info.value) and str(path) in str(info.value)
 
 
-def test_read_demo_leaves_out_a_last_pose_whose_joint_state_never_came(tmp_path: Path) -> None:
+def test_read_demo_leaves_out_a_few_poses_whose_joint_state_never_came(tmp_path: Path) -> None:
     write_demo_bag(tmp_path / "stopped", n=5, pose_extra=1)
     assert len(read_demo(tmp_path / "stopped")) == 5
-    write_demo_bag(tmp_path / "two", n=5, pose_extra=2)  # more than the one a stop can leave: refused
-    with pytest.raises(BagError, match="5 messages but .* has 7"):
-        read_demo(tmp_path / "two")
+    write_demo_bag(tmp_path / "three", n=5, pose_extra=3)  # more than a stop or a missed message: refused
+    with pytest.raises(BagError, match="5 messages but .* has 8"):
+        read_demo(tmp_path / "three")
 
 
 # --------------------------------------------------------------------------- output paths

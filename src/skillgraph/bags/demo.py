@@ -134,10 +134,16 @@ def _pose_arrays(p: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[np.n
 
 
 def _poses_with_states(poses: list[tuple[int, Any]], js: list[tuple[int, Any]]) -> list[tuple[int, Any]]:
-    """The poses, less a last one whose joint state never came: the sim publishes the pose first,
-    and a graph stopped between the two leaves that pose alone at the end of a free-running bag."""
-    if len(poses) == len(js) + 1 and js and _header_ns(poses[-1][1]) > _header_ns(js[-1][1]):
-        return poses[:-1]
+    """The poses that have their joint state (the sim stamps both alike). A free-running graph's bag
+    can lack a few: the graph stops between the two, and the recorder stops reading one topic a
+    message before another. Up to 2 such poses, or 1 %, are left out; more, and ``_joint_states``
+    refuses the bag as not one-to-one."""
+    if len(poses) == len(js):
+        return poses
+    stamps = {_header_ns(m) for _, m in js}
+    paired = [(t, m) for t, m in poses if _header_ns(m) in stamps]
+    if len(paired) == len(js) and len(poses) - len(paired) <= max(2, len(poses) // 100):
+        return paired
     return poses
 
 
