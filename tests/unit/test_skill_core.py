@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -250,3 +251,24 @@ def test_a_graph_runs_bag_is_fitted_by_the_stretches_of_the_skill_asked_for(tmp_
     assert err.count("\n") == 1 and "run0 is a run of several skills (A, B" in err and "--skill" in err, err
     assert fit_main(["--demos", str(runs), "--skill", "A", "--out", str(tmp_path / "A.json"), "--k", "2"]) == 0
     assert capsys.readouterr().out.startswith("A     2 demos")
+
+
+def _held_first(d, n: int):
+    """``d`` with ``n`` samples before it in which the target is held at the first pose (nothing commanded)."""
+    per_sample = {f: getattr(d, f) for f in ("t_ns", "ee_position", "ee_quat_xyzw", "joint_position", "scene_position",
+                                              "lights", "gripper_command")}
+    held = {f: np.concatenate([np.repeat(v[:1], n, axis=0), v]) for f, v in per_sample.items()}
+    held["target_position"] = np.concatenate([np.repeat(d.ee_position[:1], n, axis=0), d.target_position])
+    held["target_quat_xyzw"] = np.concatenate([np.repeat(d.ee_quat_xyzw[:1], n, axis=0), d.target_quat_xyzw])
+    return replace(d, images=None, **held)
+
+
+def test_a_stretch_is_fitted_from_its_first_commanded_move(tmp_path):
+    """A person starts a moment after the skill does: the held samples before are left out."""
+    a_bags = find_demo_bags(DEMOS / "A")[:2]
+    graph = [_graph_bag(tmp_path / f"run{i}", [("A", _held_first(read_demo(a), 5))]) for i, a in enumerate(a_bags)]
+    fit = dict(n_components=2, init="kmeans", max_iter=30)
+    from_graph, _ = fit_skill(graph, "A", **fit)
+    from_demos, _ = fit_skill(a_bags, "A", **fit)
+    assert is_close(from_graph, from_demos, tol=1e-9)
+    assert [d["segments"] for d in from_graph.metadata["demos"]] == [[[5, 5 + len(read_demo(a))]] for a in a_bags]

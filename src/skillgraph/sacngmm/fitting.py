@@ -171,12 +171,23 @@ def _segments(bag: Path, demo: Demo, skill_id: str) -> list[tuple[int, int]]:
     too short to be a demonstration left out, with a warning)."""
     if not demo.skills_run():
         return [(0, len(demo))]
-    segs = demo.skill_segments(skill_id)
+    segs = [_from_first_move(demo, a, z) for a, z in demo.skill_segments(skill_id)]
     short = [s for s in segs if s[1] - s[0] < MIN_SEGMENT_SAMPLES]
     if short:
         log.warning("bag %s: %s ran for fewer than %d samples at %s: left out", bag, skill_id, MIN_SEGMENT_SAMPLES,
                     ", ".join(f"{a}-{z}" for a, z in short))
     return [s for s in segs if s[1] - s[0] >= MIN_SEGMENT_SAMPLES]
+
+
+def _from_first_move(demo: Demo, start: int, stop: int) -> tuple[int, int]:
+    """The stretch from its first commanded move on: a person at the controls starts a moment after
+    the skill does, and those first samples, the target held at the arm, would teach the skill to
+    stand still where it started."""
+    if demo.target_position is None:
+        return start, stop
+    lead = np.linalg.norm(demo.target_position[start:stop] - demo.ee_position[start:stop], axis=1)
+    moving = np.flatnonzero(lead >= MIN_MOTION_M)
+    return (start + int(moving[0]), stop) if moving.size else (start, stop)
 
 
 def _display_path(p: Path) -> str:
