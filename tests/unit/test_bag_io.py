@@ -230,8 +230,8 @@ def test_read_demo_empty_topic(tmp_path: Path) -> None:
 
 def test_read_demo_count_mismatch(tmp_path: Path) -> None:
     path = tmp_path / "demo"
-    write_demo_bag(path, n=5, joint_extra=1)
-    with pytest.raises(BagError, match="6 messages") as info:
+    write_demo_bag(path, n=5, joint_extra=3)  # beyond the few a stopped graph leaves (below)
+    with pytest.raises(BagError, match="8 messages") as info:
         read_demo(path)
     assert T.JOINT_STATES in str(info.value) and str(path) in str(info.value)
 
@@ -239,6 +239,8 @@ def test_read_demo_count_mismatch(tmp_path: Path) -> None:
 def test_read_demo_leaves_out_a_few_poses_whose_joint_state_never_came(tmp_path: Path) -> None:
     write_demo_bag(tmp_path / "stopped", n=5, pose_extra=1)
     assert len(read_demo(tmp_path / "stopped")) == 5
+    write_demo_bag(tmp_path / "extra", n=5, joint_extra=1)
+    assert len(read_demo(tmp_path / "extra")) == 5
     write_demo_bag(tmp_path / "three", n=5, pose_extra=3)  # more than a stop or a missed message: refused
     with pytest.raises(BagError, match="5 messages but .* has 8"):
         read_demo(tmp_path / "three")

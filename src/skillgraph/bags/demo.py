@@ -133,18 +133,27 @@ def _pose_arrays(p: Path, topic: str, msgs: list[tuple[int, Any]]) -> tuple[np.n
     return pos, quat
 
 
-def _poses_with_states(poses: list[tuple[int, Any]], js: list[tuple[int, Any]]) -> list[tuple[int, Any]]:
-    """The poses that have their joint state (the sim stamps both alike). A free-running graph's bag
-    can lack a few: the graph stops between the two, and the recorder stops reading one topic a
-    message before another. Up to 2 such poses, or 1 %, are left out; more, and ``_joint_states``
-    refuses the bag as not one-to-one."""
+def _paired_states(poses: list[tuple[int, Any]],
+                   js: list[tuple[int, Any]]) -> tuple[list[tuple[int, Any]], list[tuple[int, Any]]]:
+    """Poses and joint states one-to-one, paired by stamp (the sim stamps both alike). A
+    free-running graph's bag can hold a few that do not pair: the graph stops between the two, a
+    world reset republishes a state. Up to 2 such poses or joint states, or 1 %, are left out;
+    more, and ``_joint_states`` refuses the bag as not one-to-one."""
     if len(poses) == len(js):
-        return poses
-    stamps = {_header_ns(m) for _, m in js}
-    paired = [(t, m) for t, m in poses if _header_ns(m) in stamps]
-    if len(paired) == len(js) and len(poses) - len(paired) <= max(2, len(poses) // 100):
-        return paired
-    return poses
+        return poses, js
+    by_stamp: dict[int, tuple[int, Any]] = {}
+    for t, m in js:
+        by_stamp.setdefault(_header_ns(m), (t, m))
+    kept, seen = [], set()
+    for t, m in poses:
+        stamp = _header_ns(m)
+        if stamp in by_stamp and stamp not in seen:
+            seen.add(stamp)
+            kept.append((t, m))
+    allowed = max(2, len(poses) // 100)
+    if len(poses) - len(kept) > allowed or len(js) - len(kept) > allowed:
+        return poses, js
+    return kept, [by_stamp[_header_ns(m)] for _, m in kept]
 
 
 def _joint_states(p: Path, js: list[tuple[int, Any]], n: int) -> tuple[tuple[str, ...], np.ndarray]:
@@ -227,11 +236,11 @@ def read_demo(path: str | Path) -> Demo:
     p = Path(path)
     msgs, custom = read_bag_and_custom_data(p, DEMO_REQUIRED_TOPICS + DEMO_OPTIONAL_TOPICS)
     _check_required(p, msgs)
-    poses = _poses_with_states(msgs[tn.EE_POSE], msgs[tn.JOINT_STATES])
+    poses, states = _paired_states(msgs[tn.EE_POSE], msgs[tn.JOINT_STATES])
     t_ns = _stamps(poses)
     n = len(t_ns)
     pos, quat = _pose_arrays(p, tn.EE_POSE, poses)
-    joint_names, joint_position = _joint_states(p, msgs[tn.JOINT_STATES], n)
+    joint_names, joint_position = _joint_states(p, states, n)
     scene_names, scene_position = _held_scene(p, msgs[tn.SCENE_JOINTS], t_ns)
     lights = _held_lights(p, msgs[tn.SCENE_LIGHTS], t_ns)
     gripper_command = _held_gripper(msgs[tn.GRIPPER_COMMAND], t_ns)
