@@ -69,6 +69,7 @@ class Params:
     stale_s: float = param(teleop.TeleopLimits.stale_s, "hold when the last trusted command is older than this (s)",
                            above=0)
     result_path: str = param("", "write the episodes' outcomes as JSON here")
+    pause_s: float = param(1.0, "seconds the arm holds between episodes", above=0)
     linger_s: float = param(0.5, "seconds to keep publishing after the last episode", at_least=0)
 
 
@@ -83,24 +84,21 @@ class Teleop(Node):
             raise ParameterError("parameter 'skill': name the skill to demonstrate, e.g. skill:=D")
         try:
             self.skill = canonical_skill_id(p.skill)
-            limits = teleop.TeleopLimits(max_linear_m_s=p.max_linear_m_s, max_angular_rad_s=p.max_angular_rad_s,
-                                  stale_s=p.stale_s)
+            limits = teleop.TeleopLimits(p.max_linear_m_s, p.max_angular_rad_s, stale_s=p.stale_s)
             self.twists = SenderTake.create(self, "twist_in", Twist, p.twist_topic, TWIST_QOS)
             self.counters = {"steps": 0, "malformed_inputs": 0, "teleop_accepted": 0, "teleop_refused": 0}
             self.trust = teleop.SenderFilter(p.trusted_publisher, self.twists.publisher_node, self.counters)
         except SkillgraphError as exc:
             raise ParameterError(str(exc)) from exc
         self.exit_code: int | None = None
-        self.integrator = teleop.TwistIntegrator(limits)
-        self.safety = SafetyFilter()
+        self.integrator, self.safety = teleop.TwistIntegrator(limits), SafetyFilter()
         self.session = teleop.TeleopEpisodes(self.skill, p.episodes, p.seed)
         self.command: teleop.TwistCommand | None = None
         self.rejects = RejectLog(self.get_logger().warning)
         self.pubs = CountingPublishers(self, {T.POSE_TARGET: PoseStamped, T.GRIPPER_COMMAND: Float64}, zeros=True)
-        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE),
-                                 raw=True)
-        self.tasks = ActionClient(self, ExecuteTask, ACTION)
-        self._goal_timer, self._waited = steady_timer(self, 0.1, self._first_goal), 0
+        self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE), raw=True)
+        self.tasks, self._waited = ActionClient(self, ExecuteTask, ACTION), 0
+        self._goal_timer = self._pause = steady_timer(self, 0.1, self._first_goal)
         self.get_logger().info(f"teleop of {self.skill}: {p.episodes} episode(s) from seed {p.seed}; Twist on "
                                f"{self.twists.subscription.topic_name} trusted from {self.trust.trusted_node} only")
 
@@ -109,8 +107,7 @@ class Teleop(Node):
         try:
             stamp, pos, quat = cdr.parse_pose_in(data, BASE_FRAME)
         except (ValueError, SkillgraphError) as exc:
-            self.rejects.count(self.counters, "malformed_inputs", "malformed pose", f"malformed EE pose ignored: {exc}")
-            return
+            return self.rejects.count(self.counters, "malformed_inputs", "malformed pose", f"malformed pose: {exc}")
         now = self.get_clock().now().nanoseconds
         self._take_twists(now)
         target, turn = self.integrator.step(self.command, now, CONTROL_DT_S, pos, quat)
@@ -148,6 +145,10 @@ class Teleop(Node):
         self._goal_timer.cancel()
         self._send_goal()
 
+    def _next_goal(self) -> None:
+        self._pause.cancel()
+        self._send_goal()
+
     def _send_goal(self) -> None:
         seed = self.session.next_seed
         self.get_logger().info(f"episode {len(self.session.outcomes) + 1}/{self.p.episodes}: {self.skill}, seed {seed}")
@@ -171,7 +172,9 @@ class Teleop(Node):
         self.get_logger().info(f"episode {len(self.session.outcomes)}: {'success' if success else 'FAILED'} "
                                f"after {steps} steps")
         if not self.session.done:
-            self._send_goal()
+            # A pause with no skill active between episodes: the bag's /skill/active then has a
+            # gap between them (back to back, two episodes' stretches could meet and merge).
+            self._pause = steady_timer(self, self.p.pause_s, self._next_goal)
             return
         result = self.session.result(self.counters, self.trust.refused_from)
         finish_run(self, result, self.p.result_path, teleop.format_episodes(result), self.p.linger_s)

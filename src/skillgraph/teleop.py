@@ -148,7 +148,7 @@ def full_node_name(name: str) -> str:
     """``/ns/name`` as the graph spells a node; a bare ``name`` is in the root namespace."""
     name = name.strip()
     if not name or name == "/":
-        raise SkillgraphError("teleop: name the node whose velocity commands are trusted (trusted_publisher)")
+        raise SkillgraphError(f"name the trusted node as /namespace/name (or name), got {name!r}")
     return name if name.startswith("/") else "/" + name
 
 

@@ -1,6 +1,6 @@
 """Teleop on the graph: a scripted person's Twist demonstrations, fitted and run; a stranger refused.
 
-The scripted person (``tests/graph/scripted_person.py``) follows the scripted expert of D by
+The scripted person (``ros_nodes.scripted_teleop``) follows the scripted expert of D by
 velocity commands only, as a person with a joystick would; an intruder on the same topic sends
 a wild velocity 50 times a second. Only the named publisher moves the arm.
 """
@@ -10,8 +10,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import sys
-from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Twist
@@ -27,12 +25,18 @@ from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.skills.skill_file import load_skill
 from skillgraph_cli import fit
 
-PERSON = str(Path(__file__).with_name("scripted_person.py"))
+PERSON = "skillgraph-scripted-teleop"
 EPISODES, DEMO_SEED = 6, 0
-HELD_OUT_SEEDS = range(100, 110)  # the fitted skill runs from starts no demonstration had
-# Measured before this test (two sessions, seeds 100-129): 28/30 and 26/30; the expert's own six
-# demonstrations fitted alike 29/30. Below 7 of 10 the teleop path lost something.
-MIN_SOLVED = 7
+HELD_OUT_SEEDS = range(100, 120)  # the fitted skill runs from starts no demonstration had
+# recordings/eval/teleop/teleop_fit.json: sessions like this one solved 21-30 of the starts 100-129
+# (14-20 of 100-119), the expert's own six demonstrations fitted alike all 30. Below 12 of 20 the
+# teleop path lost something.
+MIN_SOLVED = 12
+
+
+def _solves(skill, seed: int) -> bool:
+    with TabletopWorld() as world:  # a fresh world each: what the graph's sim starts from
+        return skill_success_rate(world, skill, [seed])[0].success
 
 
 def test_each_message_is_taken_with_its_own_publisher_s_node(ros_domain) -> None:
@@ -67,9 +71,8 @@ def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path
                      "the session's domain")
     assert isinstance(found, re.Match), session.output()
     joined = {"ROS_DOMAIN_ID": found.group(1)}
-    ros_domain.start_node([sys.executable, PERSON, "--skill", "D", "--name", "scripted_person"], name="person",
-                          env=joined)
-    ros_domain.start_node([sys.executable, PERSON, "--intruder", "--name", "intruder"], name="intruder", env=joined)
+    ros_domain.start_node([PERSON, "--skill", "D", "--name", "scripted_person"], name="person", env=joined)
+    ros_domain.start_node([PERSON, "--intruder", "--name", "intruder"], name="intruder", env=joined)
     assert session.wait(timeout=200) == 0, session.output()
     run_dir = next((tmp_path / "runs").iterdir())
     result = json.loads((run_dir / "result.json").read_text())
@@ -89,9 +92,8 @@ def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path
     assert not np.allclose(fitted["means"], json.loads((SKILLS_DIR / "D.json").read_text())["means"])
     # Held out: starts no demonstration had. In process first (the graph in lockstep runs the same
     # steps), then on the graph from the first start it solved.
-    world = TabletopWorld()
-    runs = skill_success_rate(world, load_skill(skills / "D.json"), HELD_OUT_SEEDS)
-    solved = [seed for seed, run in zip(HELD_OUT_SEEDS, runs, strict=True) if run.success]
+    skill = load_skill(skills / "D.json")
+    solved = [seed for seed in HELD_OUT_SEEDS if _solves(skill, seed)]
     assert len(solved) >= MIN_SOLVED, f"the fitted D solved only seeds {solved} of {list(HELD_OUT_SEEDS)}"
     res = run_task("D", seed=solved[0], policy="n-gmm", skills_dir=skills, out=tmp_path / "eval", images=False,
                    log=lambda _line: None)

@@ -97,7 +97,7 @@ def test_only_the_named_node_s_messages_pass_and_unknown_senders_are_refused() -
 
 
 def test_a_trusted_publisher_must_be_named() -> None:
-    with pytest.raises(SkillgraphError, match="trusted_publisher"):
+    with pytest.raises(SkillgraphError, match="name the trusted node"):
         full_node_name(" ")
     assert full_node_name("/ns/joy") == "/ns/joy"
 

@@ -1,6 +1,7 @@
-"""A scripted person at the joystick: drives a teleop session with geometry_msgs/Twist.
+"""skillgraph-scripted-teleop: a scripted person at the joystick, driving a teleop session by Twist.
 
-    python tests/graph/scripted_person.py --skill D --name scripted_person [--seed 0]
+    skillgraph teleop --skill D --trusted-publisher /scripted_person --record &
+    skillgraph-scripted-teleop --skill D --domain-id N      # N: the domain the session printed
 
 It watches what a person at a screen sees -- the arm's pose, the commanded target, the scene
 and which skill the session asks for -- and, for each episode, follows the project's scripted
@@ -13,6 +14,7 @@ velocity 50 times a second, whatever it sees: a stranger on the domain.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -25,6 +27,7 @@ from std_msgs.msg import String
 
 from msgs_py import qos
 from msgs_py import topics as T
+from ros_nodes.runtime.domains import client_domain
 from sim_bridge.robot.timing import CONTROL_DT_S
 from sim_bridge.tabletop.experts import ScriptedExpert
 from sim_bridge.tabletop.scene_state import scene_from_arrays
@@ -32,7 +35,7 @@ from skillgraph.seeding import make_rng
 from skillgraph.skills.manifold import log_map, multiply
 
 TWIST = "/teleop/cmd_vel"
-GAIN = 0.5
+GAIN = 0.2
 
 
 def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -90,7 +93,7 @@ class Person:
             last_pos, last_quat = self.last_goal or (pos, quat)
             self.last_goal = (goal_pos, goal_quat)
             cmd_pos, cmd_quat = self.commanded or (pos, quat)
-            # The expert's own velocity, and half the gap to the target seen: the command it
+            # The expert's own velocity, and a fifth of the gap to the target seen: the command it
             # answers arrives a step late, and a full correction would then overshoot.
             v = (goal_pos - last_pos + GAIN * (goal_pos - cmd_pos)) / CONTROL_DT_S
             w = (_turn(last_quat, goal_quat) + GAIN * _turn(cmd_quat, goal_quat)) / CONTROL_DT_S
@@ -101,11 +104,13 @@ class Person:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--skill", default="D")
-    ap.add_argument("--name", default="scripted_person")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--intruder", action="store_true")
+    ap.add_argument("--skill", default="D", help="the skill whose scripted expert it follows (default D)")
+    ap.add_argument("--name", default="scripted_person", help="its node name: what --trusted-publisher names")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the expert's noise (default 0)")
+    ap.add_argument("--intruder", action="store_true", help="send a wild velocity at 50 Hz instead (a stranger)")
+    ap.add_argument("--domain-id", type=int, default=None, help="the session's ROS domain (default: ROS_DOMAIN_ID)")
     args = ap.parse_args(argv)
+    os.environ["ROS_DOMAIN_ID"] = str(client_domain(args.domain_id))  # with the graph's discovery: before init
     rclpy.init()
     node = rclpy.create_node(args.name)
     if args.intruder:
