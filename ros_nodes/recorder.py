@@ -28,12 +28,12 @@ from dataclasses import asdict, dataclass
 from typing import Any, cast
 
 from rclpy.clock import Clock, ClockType, ROSClock
-from rclpy.node import Node
 from skillgraph_interfaces.msg import RecorderStats
 
 from msgs_py.qos import COMMAND_QOS
 from msgs_py.recorder_msgs import stats_to_msg
 from msgs_py.topics import ALL_TOPICS
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.recording import LogTimeClock, TopicRecorder, drain_queues
 from skillgraph.bags.recording import (
@@ -44,6 +44,7 @@ from skillgraph.bags.recording import (
     RecorderConfig,
     RecordingTable,
 )
+from skillgraph.bags.selection import bad_regex, compile_patterns
 from skillgraph.bags.split import MAX_CHUNK_TARGET_BYTES, SplitBagWriter
 from skillgraph.bags.trust import PUBLISHERS_KEY
 
@@ -54,8 +55,11 @@ class Params:  # their ranges are checked by RecorderConfig.from_params (ROS-fre
     output: str = param("", "bag directory to create; empty = recordings/rosbag2_<date-time> under the working "
                             "directory")
     overwrite: bool = param(False, "replace an existing bag at output (never deletes a non-bag directory)")
-    include: list[str] = param([], "regexes (matched against the whole topic name) of topics to record; empty = all")
-    exclude: list[str] = param(list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include")
+    # Live: a change (un)subscribes while recording; the bag keeps every topic recorded so far.
+    include: list[str] = param([], "regexes (matched against the whole topic name) of topics to record; empty = all",
+                               check=bad_regex, dynamic=True)
+    exclude: list[str] = param(list(DEFAULT_EXCLUDE), "regexes of topics never to record; wins over include",
+                               check=bad_regex, dynamic=True)
     max_bag_size_mb: float = param(0.0, "start a new .mcap file when the current one reaches this many MB (1e6 B); "
                                    "0 = never")
     max_duration_s: float = param(0.0, "start a new .mcap file when the current one spans this many seconds; 0 = never")
@@ -83,35 +87,42 @@ examples:
   skillgraph-record --ros-args -p use_sim_time:=true -p output:=recordings/run1"""
 
 
-class Recorder(Node):
-    """Node "recorder": discovers topics and writes their raw messages to a bag."""
+class Recorder(ManagedNode, name="recorder"):
+    """Node "recorder": discovers topics and writes their raw messages to a bag (managed:
+    configure opens the bag, activate subscribes, deactivate unsubscribes, cleanup closes it)."""
 
-    def __init__(self) -> None:
-        super().__init__("recorder")
-        p = read_params(self, Params)
+    def configure(self) -> None:
+        self.p = p = read_params(self, Params, self._live)
         try:
             config = RecorderConfig.from_params(asdict(p))
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
+        self._filters = {"include": config.include, "exclude": config.exclude}
         self._table = RecordingTable(config.include, config.exclude)
         self._bag = SplitBagWriter(config.output, max_file_bytes=config.max_file_bytes, compress=p.compress,
                                    max_file_duration_ns=config.max_file_duration_ns, chunk_bytes=config.chunk_bytes,
                                    overwrite=p.overwrite).open()
         try:
-            self._setup(p, config.queue_depth)
+            self._bag.set_metadata("recorded_by", LIBRARY)
+            self._bag.set_metadata("recording_started_wall", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+            # A Node's clock is a ROSClock (rclpy annotates get_clock() as the base Clock).
+            self._log_clock = LogTimeClock(cast(ROSClock, self.get_clock()), self._bag)
         except BaseException:
-            self._bag.close()  # a node that failed to start still leaves a valid (empty) bag
+            self._bag.close()  # a node that failed to configure still leaves a valid (empty) bag
             raise
-
-    def _setup(self, p: Params, depth: int) -> None:
-        self._bag.set_metadata("recorded_by", LIBRARY)
-        self._bag.set_metadata("recording_started_wall", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-        # A Node's clock is a ROSClock (rclpy annotates get_clock() as the base Clock).
-        self._log_clock = LogTimeClock(cast(ROSClock, self.get_clock()), self._bag)
-        self._topics = TopicRecorder(self, self._table, self._bag, self._log_clock, depth)
+        self._topics = TopicRecorder(self, self._table, self._bag, self._log_clock, config.queue_depth)
         self._matches = self._topics.matches
         self._started = time.monotonic()
         self._closed = False
+
+    def _live(self, name: str, patterns: list[str]) -> None:
+        """A new include or exclude (checked already by its rule): applied at once, by a discovery."""
+        self._filters[name] = tuple(compile_patterns(name, patterns))
+        self.get_logger().warning(f"{name} = {patterns}: re-filtering the topics")
+        self._topics.refilter(list(self._filters["include"]), list(self._filters["exclude"]), discover=self.active)
+
+    def activate(self) -> None:
+        p = self.p
         self._stats_pub = self.create_publisher(RecorderStats, STATS_TOPIC, COMMAND_QOS)
         # Periodic work runs on the steady clock: under sim time a paused sim must not
         # stop discovery, flushing or statistics.
@@ -123,6 +134,10 @@ class Recorder(Node):
             self.create_timer(p.stats_period_s, self._publish_stats, clock=steady)
         self.get_logger().info(f"recording into {self._bag.path}")
         self._topics.discover()
+
+    def deactivate(self) -> None:
+        self._topics.stop_all()  # the bag stays open: activate again records on into it
+        self._bag.flush()  # what it holds is safe in the file while nothing more comes
 
     # ---- statistics and shutdown
 
@@ -137,7 +152,8 @@ class Recorder(Node):
     def drain(self, spin_once: Callable[[float], None]) -> None:
         """After a stop request: take what is still queued (``drain_queues``: until 0.1 s without a
         message, at most 1 s)."""
-        drain_queues(spin_once, lambda: self._table.received)
+        if self.active:
+            drain_queues(spin_once, lambda: self._table.received)
 
     def close_bag(self) -> None:
         """Finish the bag (last chunk, summaries, metadata.yaml), write stats.json, log. Idempotent."""
@@ -157,18 +173,15 @@ class Recorder(Node):
 
     def _foreign_publishers(self) -> int:
         """Publishers beyond the graph's one on each contract topic (every contract topic has one)."""
-        extra = {t: self._matches.extra(t) for t in self._table.recordings if t in ALL_TOPICS}
+        extra = {t: self._matches.extra(t) for t in self._table.everything if t in ALL_TOPICS}
         for topic, n in extra.items():
             if n:
                 self.get_logger().error(f"{topic}: {n + 1} publishers matched where the graph has one; the bag "
                                         "holds a stranger's messages (trainers refuse it)")
         return sum(extra.values())
 
-    def destroy_node(self) -> None:
-        try:
-            self.close_bag()
-        finally:
-            super().destroy_node()
+    def release(self) -> None:
+        self.close_bag()
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -27,12 +27,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from rclpy.node import Node
 from skillgraph_interfaces.msg import SacqAction, SacqIntention, SacqObservation
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
 from policies import SAC_Q_AGENT
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import agent_observation
@@ -79,9 +79,8 @@ class _ExpertPolicy:
         return self.policy.act(obs, rng)
 
 
-class SACQActor(Node):
-    def __init__(self) -> None:
-        super().__init__("sacq_actor")
+class SACQActor(ManagedNode, name="sacq_actor"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params)
         try:
             scene = sacq_scene(p.scene)
@@ -121,6 +120,9 @@ class SACQActor(Node):
         self.answered: set[tuple[int, int]] = set()
         self.counters = {"actions": 0, "malformed": 0, "policy_errors": 0, "duplicate_intentions": 0}
         self._last_action = 0
+
+    def activate(self) -> None:
+        p = self.p
         self.pub = self.create_publisher(SacqAction, T.relative(T.SACQ_ACTION), qos.qos_for(T.SACQ_ACTION))
         self.create_subscription(SacqObservation, T.relative(T.SACQ_OBSERVATION), self._on_obs,
                                  qos.reader_qos(T.SACQ_OBSERVATION))
@@ -183,9 +185,8 @@ class SACQActor(Node):
             self.intentions = {k: v for k, v in self.intentions.items() if k[0] >= ep - 1}
             self.answered = {k for k in self.answered if k[0] >= ep - 1}
 
-    def destroy_node(self) -> bool:
+    def release(self) -> None:
         self.get_logger().info(f"sacq_actor stopping: {self.counters}")
-        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -28,7 +28,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 from skillgraph_interfaces.msg import SacqAction, SacqObservation, SacqRewards
@@ -36,6 +35,7 @@ from skillgraph_interfaces.msg import SacqAction, SacqObservation, SacqRewards
 from msgs_py import cdr, convert, qos, sacq_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import StartupGate
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import finish_run, param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
@@ -66,17 +66,28 @@ class Params:
 PARAMS = params_of(Params)
 
 
-class SacqBridge(Node):
+class SacqBridge(ManagedNode):
     """The bridge of one scene; its node name is ``<scene>_bridge``."""
 
     scene_name = "stack"
 
     def __init__(self) -> None:
         super().__init__(f"{self.scene_name}_bridge")
+
+    def configure(self) -> None:
         self.p = p = read_params(self, Params)
         self.scene = sacq_scene(self.scene_name)
         self.env = self.scene.make_env(max_steps=p.max_steps or None)
         self.intentions = tuple(self.env.intentions)
+        self.episodes = SacqEpisodes(self.scene_name, self.scene.noun, self.intentions, p.seed, p.episodes)
+        self.counters = self.episodes.counters  # the fault report's (SourceWatch adds foreign_publishers)
+        self._obs: np.ndarray | None = None
+        self._done = False
+        self.exit_code: int | None = None
+        self.sim_time_ns = 0  # simulated time, 1/15 s per action, never reset
+
+    def activate(self) -> None:
+        p = self.p
         self.pub_obs = self.create_publisher(SacqObservation, T.relative(T.SACQ_OBSERVATION),
                                              qos.qos_for(T.SACQ_OBSERVATION))
         self.pub_rew = self.create_publisher(SacqRewards, T.relative(T.SACQ_REWARDS), qos.qos_for(T.SACQ_REWARDS))
@@ -84,11 +95,8 @@ class SacqBridge(Node):
         self.pub_clock = self.create_publisher(Clock, T.relative(T.CLOCK), qos.qos_for(T.CLOCK))
         self.pub_static = (self.create_publisher(Image, T.relative(T.STATIC_IMAGE), qos.qos_for(T.STATIC_IMAGE))
                            if p.static_every else None)
-        self.sim_time_ns = 0
         self.create_subscription(SacqAction, T.relative(T.SACQ_ACTION), self._on_action,
                                  qos.reader_qos(T.SACQ_ACTION))
-        self.episodes = SacqEpisodes(self.scene_name, self.scene.noun, self.intentions, p.seed, p.episodes)
-        self.counters = self.episodes.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self.sources = SourceWatch(self, (T.SACQ_ACTION,), self.counters)
         # Every /sacq topic, the actor's and scheduler's too: a bag without the first actions
         # would lose whole episodes for a learner (their behaviour probabilities).
@@ -96,10 +104,7 @@ class SacqBridge(Node):
         self._gate = StartupGate(self, self.pub_obs, T.SACQ_OBSERVATION, p.wait_for_subscribers,
                                  recorder_topics=wanted if p.wait_for_recorder else None,
                                  recorder_what="every /sacq topic")
-        self._obs: np.ndarray | None = None
-        self._done = False
         self._last_publish = time.monotonic()
-        self.exit_code: int | None = None
         steady_timer(self, 0.05, self._tick)
 
     # -- start-up and watchdog ------------------------------------------------------------
@@ -169,10 +174,9 @@ class SacqBridge(Node):
         result = ep.result()
         finish_run(self, result, self.p.result_path, format_result(result), self.p.linger_s)
 
-    def destroy_node(self) -> bool:
+    def release(self) -> None:
         self.get_logger().info(f"{self.scene_name}_bridge stopping: {self.counters}")
         self.env.close()
-        return super().destroy_node()
 
 
 class AssemblyBridge(SacqBridge):

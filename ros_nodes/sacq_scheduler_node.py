@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from rclpy.node import Node
 from skillgraph_interfaces.msg import SacqIntention, SacqObservation
 
 from msgs_py import qos, sacq_msgs
 from msgs_py import topics as T
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.sacq_scenes import scene as sacq_scene
@@ -47,9 +47,8 @@ class Params:
 PARAMS = params_of(Params)
 
 
-class SACQScheduler(Node):
-    def __init__(self) -> None:
-        super().__init__("sacq_scheduler")
+class SACQScheduler(ManagedNode, name="sacq_scheduler"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params)
         self.scheduler: Scheduler | None = None  # mode:=checkpoint's
         try:
@@ -73,6 +72,8 @@ class SACQScheduler(Node):
         self.history: dict[int, list[int]] = {}
         self.decided: set[tuple[int, int]] = set()
         self.counters = {"decisions": 0, "malformed": 0}
+
+    def activate(self) -> None:
         self.pub = self.create_publisher(SacqIntention, T.relative(T.SACQ_INTENTION), qos.qos_for(T.SACQ_INTENTION))
         self.create_subscription(SacqObservation, T.relative(T.SACQ_OBSERVATION), self._on_obs,
                                  qos.reader_qos(T.SACQ_OBSERVATION))
@@ -86,7 +87,7 @@ class SACQScheduler(Node):
             return probs
         if self.p.mode == "uniform":
             return np.full(k, 1.0 / k)
-        assert self.scheduler is not None  # mode checkpoint: loaded by __init__
+        assert self.scheduler is not None  # mode checkpoint: loaded by configure
         return self.scheduler.probabilities(history)
 
     def _on_obs(self, msg: SacqObservation) -> None:
@@ -110,9 +111,8 @@ class SACQScheduler(Node):
             del self.history[old]
             self.decided = {d for d in self.decided if d[0] >= ep - 1}
 
-    def destroy_node(self) -> bool:
+    def release(self) -> None:
         self.get_logger().info(f"sacq_scheduler stopping: {self.counters}")
-        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

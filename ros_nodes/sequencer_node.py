@@ -7,9 +7,9 @@ detector (scene state at the skill's start vs now), moves on when it succeeded a
 it after ``max_steps`` control steps. The node does the ROS work: pairs the halves of
 each step by stamp (with entry moves on, the ``/ee_pose`` of the step too), publishes
 ``/sequencer/progress`` stamped t (which skill is active from step t on, and whether step t
-is its entry move) and ``/skill/active`` on every change, and at the end the per-skill
-result on ``/sequencer/result`` (``TaskResult``, latched). It prints the result and exits 0 —
-whatever the success; a non-zero exit means an internal error.
+is its entry move) and ``/skill/active`` on every change, and at the end the per-skill result
+on ``/sequencer/result`` (``TaskResult``, latched). It prints the result and exits 0, whatever
+the success (non-zero: an internal error). Managed: ``ros_nodes.runtime.lifecycle``.
 
 Hostile input: a malformed scene state is counted (``malformed_inputs``) and logged at a
 limited rate; one stamped far ahead of the last judged step is not from this run
@@ -31,7 +31,6 @@ import time
 from dataclasses import asdict, dataclass
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from skillgraph_interfaces.msg import SequencerProgress, TaskResult
 from std_msgs.msg import String
@@ -39,6 +38,7 @@ from std_msgs.msg import String
 from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from ros_nodes.runtime.graph_wait import nodes_listen, recorder_listens
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import (
     ParameterError,
     finish_run,
@@ -87,9 +87,8 @@ class Params:
 PARAMS = params_of(Params)
 
 
-class Sequencer(Node):
-    def __init__(self) -> None:
-        super().__init__("sequencer")
+class Sequencer(ManagedNode, name="sequencer"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params)
         try:
             self.task = parse_task(p.task)
@@ -103,6 +102,9 @@ class Sequencer(Node):
         self.judge = SceneJudge(None if p.serve else self.task, p.max_steps, p.stop_on_failure, self.counters,
                                 self.rejects, self._judge, None if p.entry == "never" else ENTRY, p.entry)
         self.judge.started = False  # states are kept until every expected node listens
+
+    def activate(self) -> None:
+        p = self.p
         def publisher(typ: type, topic: str):
             return self.create_publisher(typ, T.relative(topic), qos.qos_for(topic))
         self.pub_progress = publisher(SequencerProgress, T.SEQUENCER_PROGRESS)
@@ -122,8 +124,7 @@ class Sequencer(Node):
         self._last_outcome, self._started, self._waiting_since = "", False, time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
         what = "serving execute_task goals" if p.serve else f"task {self.task_str}: {' -> '.join(self.task)}"
-        self.get_logger().info(f"{what}, {p.max_steps} steps per skill; "
-                               f"waiting for {p.expected_subscribers} subscriber(s) of the progress")
+        self.get_logger().info(f"{what}, {p.max_steps} steps a skill; awaiting {p.expected_subscribers} reader(s)")
 
     def _check_start(self) -> None:
         """Hold the first step until every expected node listens (then a short settle)."""

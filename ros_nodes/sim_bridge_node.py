@@ -4,9 +4,9 @@ Publishes, for every 30 Hz control step, ``/scene/joint_states``, ``/scene/light
 ``/ee_pose`` (what the loop waits on, first), ``/clock``, ``/joint_states``, ``/tf``; the gripper camera
 every ``image_every`` steps, the static camera every ``static_every`` steps, each with its CameraInfo;
 ``/robot_description`` and ``/tf_static`` once, latched (``ros_nodes.runtime.frames``). All stamps are
-simulated time (control steps x 1/30 s since the reset). Subscribes
-to ``/skill/pose_target`` and ``/gripper/command``; in free mode it offers ``reset_world``
-(``ros_nodes.runtime.world_reset``: a seeded start, the clock kept).
+simulated time (control steps x 1/30 s since the reset). Subscribes to ``/skill/pose_target`` and
+``/gripper/command``; in free mode it offers ``reset_world`` (``ros_nodes.runtime.world_reset``: a
+seeded start, the clock kept). Managed (``ros_nodes.runtime.lifecycle``): configure builds the world.
 
 Modes:
   lockstep  after publishing the state of step t, wait for the pose target stamped t
@@ -15,17 +15,15 @@ Modes:
             a dead executor cannot hang the sim. Results do not depend on DDS timing.
   free      step at real_time_factor x 30 Hz with the latest target, whatever its stamp.
 
-Hostile input. A target is checked before it may take a step: NaN/inf, a zero or non-unit
-quaternion, or a ``frame_id`` other than the robot's base frame make it malformed -- counted
-(``malformed_targets``), logged at a limited rate, and the step still waits for a good target
-(after ``lockstep_timeout_s`` it holds the last good one, counted as a timeout). A second
-target for a step already taken is a counted duplicate (``duplicate_targets``), an answer to
-an older state a stale one (``skillgraph.sim_stepper`` judges them). A second publisher on
-``/skill/pose_target`` or ``/gripper/command`` is a foreign one (``ros_nodes.runtime.sources``).
-Every fault ends up in the node's fault report, which the launcher sums (``skillgraph.wire.faults``).
+Hostile input. A target is checked before it may take a step: NaN/inf, a zero or non-unit quaternion,
+or a ``frame_id`` other than the robot's base frame make it malformed -- counted (``malformed_targets``),
+logged at a limited rate, and the step still waits for a good target (after ``lockstep_timeout_s`` it
+holds the last good one, counted as a timeout). A second target for a step already taken is a counted
+duplicate (``duplicate_targets``), an answer to an older state a stale one (``skillgraph.sim_stepper``
+judges them). A second publisher on ``/skill/pose_target`` or ``/gripper/command`` is a foreign one
+(``ros_nodes.runtime.sources``). Every fault goes into the fault report (``skillgraph.wire.faults``).
 
-    skillgraph-sim-bridge --ros-args -p task:=ABCD -p seed:=3
-    skillgraph-sim-bridge --ros-args -p mode:=free -p real_time_factor:=2.0
+    skillgraph-sim-bridge --ros-args -p task:=ABCD -p seed:=3 -p mode:=free -p real_time_factor:=2.0
 """
 
 from __future__ import annotations
@@ -35,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64
@@ -44,6 +41,7 @@ from msgs_py import cdr, qos
 from msgs_py import topics as T
 from ros_nodes.runtime.frames import FRAME_TOPICS, SimFrames
 from ros_nodes.runtime.graph_wait import StartupGate
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sources import SourceWatch
@@ -88,14 +86,14 @@ PUBLISHED = {T.CLOCK: Clock, T.JOINT_STATES: JointState, T.EE_POSE: PoseStamped,
              T.SCENE_LIGHTS: JointState, T.GRIPPER_IMAGE: Image, T.STATIC_IMAGE: Image, **FRAME_TOPICS}
 
 
-class SimBridge(Node):
-    def __init__(self) -> None:
-        super().__init__("sim_bridge")
+class SimBridge(ManagedNode, name="sim_bridge"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params)
         seed = check_seed(p.seed, "parameter 'seed'")
+        task = parse_task(p.task) if p.task else None  # checked before the world is built: nothing to undo
         self.world = TabletopWorld(gui=p.gui)
-        if p.task:
-            reset_for(self.world, parse_task(p.task), seed)
+        if task is not None:
+            reset_for(self.world, task, seed)
         else:
             rng = make_rng(seed)
             self.world.reset(*SSP_REGION.sample(rng), scene=random_scene(rng))
@@ -103,12 +101,16 @@ class SimBridge(Node):
         self.stepper = SimStepper(self.world, self.world.ee_pose(), self.rejects, free=p.mode == "free",
                                   timeout_s=p.lockstep_timeout_s, log=self.get_logger().warning)
         self.counters = self.stepper.counters  # the fault report's (SourceWatch adds foreign_publishers)
+        self.get_logger().info(f"tabletop: {p.mode} mode, task {p.task or '(random)'}, seed {seed}, "
+                               f"scene {self.world.scene_state().as_dict()}")
+
+    def activate(self) -> None:
+        p = self.p
         self.pubs = CountingPublishers(self, PUBLISHED)  # per topic, logged at shutdown (drop accounting)
         # Latched, once: /robot_description and /tf_static (with /tf what RViz/Foxglove draw the robot from).
         self.frames = SimFrames(self.pubs, self.world, p.image_every, p.static_every)
-        # Raw (CDR bytes, msgs_py.cdr) on the lockstep path: no message objects. The gripper subscription
-        # comes first: when both commands of a step are waiting, the direct spinner drains subscriptions
-        # in creation order, so the gripper value of step t is set before the target of step t steps the sim.
+        # Raw CDR (msgs_py.cdr) on the lockstep path. The gripper first: the direct spinner drains subscriptions in
+        # creation order, so when both commands of step t wait, its gripper value is set before its target steps.
         self.create_subscription(Float64, T.relative(T.GRIPPER_COMMAND), self._on_gripper,
                                  qos.reader_qos(T.GRIPPER_COMMAND), raw=True)
         self.create_subscription(PoseStamped, T.relative(T.POSE_TARGET), self._on_target,
@@ -118,13 +120,13 @@ class SimBridge(Node):
         self.gate = StartupGate(self, self.pubs[T.EE_POSE], T.EE_POSE, p.wait_for_subscribers, match=waits,
                                 nodes=p.wait_for_nodes, recorder_include=p.recorder_include,
                                 recorder_topics=tuple(PUBLISHED) if p.wait_for_recorder else None)
-        serve_world_reset(self, self.world, self.stepper, p.mode == "free", self.counters, self.publish_state)
+        # A reset's state goes out only once the start-up wait is over: before, some listener may miss it.
+        serve_world_reset(self, self.world, self.stepper, p.mode == "free", self.counters,
+                          lambda: self.publish_state() if self.gate.opened else None)
         if self.gate.ready():
             self.publish_state()
         # Free: a control step per tick; lockstep: the watchdog (and the start-up wait) a few times a second.
         steady_timer(self, CONTROL_DT_S / p.real_time_factor if p.mode == "free" else 0.05, self._tick)
-        self.get_logger().info(f"tabletop ready: {p.mode} mode, task {p.task or '(random scene)'}, seed {seed}, "
-                               f"scene {self.world.scene_state().as_dict()}")
 
     # -- publishing ------------------------------------------------------------------------
     def publish_state(self) -> None:
@@ -182,11 +184,10 @@ class SimBridge(Node):
         elif self.stepper.watchdog():
             self.publish_state()
 
-    def destroy_node(self) -> bool:
-        self.get_logger().info(f"sim_bridge stopping: {self.counters}")
-        self.get_logger().info(self.pubs.log_line())
+    def release(self) -> None:
+        self.get_logger().info(f"sim_bridge stopping: {self.counters}; " + (
+            self.pubs.log_line() if hasattr(self, "pubs") else "never active"))
         self.world.close()
-        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -41,13 +41,13 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from skillgraph_interfaces.msg import ParamDelta, SequencerProgress
 from std_msgs.msg import Float64, String
 
 from msgs_py import cdr, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.publishers import CountingPublishers, DelayLine
 from ros_nodes.runtime.skill_services import SkillServices
@@ -89,9 +89,8 @@ class Params:
 PARAMS = params_of(Params)
 
 
-class SkillExecutor(Node):
-    def __init__(self) -> None:
-        super().__init__("skill_executor")
+class SkillExecutor(ManagedNode, name="skill_executor"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params, self._live)
         folder = Path(p.skills_dir or SKILLS_DIR)
         self.machine = ExecutorMachine(load_skills(folder), p.macro_step, lockstep=p.lockstep,
@@ -102,6 +101,10 @@ class SkillExecutor(Node):
                                                            max_accel_m_s2=p.max_accel_m_s2))
         self.counters = self.machine.counters  # the fault report's (SourceWatch adds foreign_publishers)
         self._gripper_cdr = cdr.float64_cdr(p.gripper_m)  # a parameter: the same bytes every time
+        self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p.lockstep}")
+
+    def activate(self) -> None:
+        p = self.p
         self.link = DelayLine(self, self._publish_now, p.target_latency_ms / 1000.0)
         # Per topic, logged at shutdown (drop accounting).
         self.pubs = CountingPublishers(self, {T.POSE_TARGET: PoseStamped, T.GRIPPER_COMMAND: Float64,
@@ -119,7 +122,6 @@ class SkillExecutor(Node):
         self.skill_services = SkillServices(self, self.machine)  # load_skill, list_skills: swaps while running
         self.sources = SourceWatch(self, (T.EE_POSE, T.SKILL_ACTIVE, T.PARAM_DELTA)
                                    + ((T.SEQUENCER_PROGRESS,) if p.lockstep else ()), self.counters)
-        self.get_logger().info(f"loaded {len(self.machine.skills)} skills from {folder}; lockstep={p.lockstep}")
         # The first status goes out with the first step: one published at start-up would
         # reach nobody (volatile QoS) and only confuse publish/record accounting.
 
@@ -174,10 +176,9 @@ class SkillExecutor(Node):
     def _publish_now(self, topic: str, data: bytes) -> None:
         self.pubs.publish(topic, data)
 
-    def destroy_node(self) -> bool:
-        self.get_logger().info(self.pubs.log_line())
-        self.get_logger().info(f"skill_executor stopping: {self.counters}")
-        return super().destroy_node()
+    def release(self) -> None:
+        self.get_logger().info(f"skill_executor stopping: {self.counters}; " + (
+            self.pubs.log_line() if hasattr(self, "pubs") else "never active"))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 from skillgraph_interfaces.msg import ParamDelta, RefinerTransition, SequencerProgress
 
@@ -42,6 +41,7 @@ from msgs_py import convert, qos, skill_msgs
 from msgs_py import topics as T
 from policies import SKILLS_DIR
 from ros_nodes.runtime.graph_wait import StartupGate
+from ros_nodes.runtime.lifecycle import ManagedNode
 from ros_nodes.runtime.node_main import ParameterError, param, params_of, parse_cli, read_params, run_node, steady_timer
 from ros_nodes.runtime.sources import SourceWatch
 from sim_bridge.robot.timing import CONTROL_DT_S
@@ -70,9 +70,8 @@ class Params:
 PARAMS = params_of(Params)
 
 
-class SkillRefiner(Node):
-    def __init__(self) -> None:
-        super().__init__("skill_refiner")
+class SkillRefiner(ManagedNode, name="skill_refiner"):
+    def configure(self) -> None:
         self.p = p = read_params(self, Params, lambda _name, on: setattr(self, "enabled", on))
         self.enabled = p.enabled
         skills = load_skills(Path(p.skills_dir or SKILLS_DIR))
@@ -86,10 +85,12 @@ class SkillRefiner(Node):
         self.rejects = RejectLog(self.get_logger().warning)
         # By stamp; the clock is the sequencer's progress (never an observation's, which anyone can set).
         self.join = StampJoin(("pose", "image", "decision"), on_evict=self._evicted)
+        self.transitions = RefinerTransitions(seed=p.seed, control_dt_ns=round(CONTROL_DT_S * 1e9))
+
+    def activate(self) -> None:
         self.pub = self.create_publisher(ParamDelta, T.relative(T.PARAM_DELTA), qos.qos_for(T.PARAM_DELTA))
         self.pub_transition = self.create_publisher(RefinerTransition, T.relative(T.REFINER_TRANSITION),
                                                     qos.qos_for(T.REFINER_TRANSITION))
-        self.transitions = RefinerTransitions(seed=p.seed, control_dt_ns=round(CONTROL_DT_S * 1e9))
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), lambda m: self._on_observation(
             "pose", m, convert.base_frame_pose, "EE pose"), qos.reader_qos(T.EE_POSE))
         self.create_subscription(Image, T.relative(T.GRIPPER_IMAGE), lambda m: self._on_observation(
@@ -101,7 +102,7 @@ class SkillRefiner(Node):
         self.gate = StartupGate(self, self.pub, T.PARAM_DELTA, 1, give_up_s=MATCH_WAIT_S, give_up=(
             f"the delta publisher is not matched to every listed subscriber after {MATCH_WAIT_S:g} s; deciding anyway"))
         self._match_timer = steady_timer(self, 0.02, self._decide_when_held)
-        self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {p.macro_step}")
+        self.get_logger().info(f"refiner policy {self.policy.name}, macro-step {self.p.macro_step}")
 
     def _on_observation(self, stream: str, msg, parse, what: str) -> None:
         try:
@@ -185,9 +186,8 @@ class SkillRefiner(Node):
         horizon = self.join.oldest("decision")
         self.join.drop_older(self.join.newest if horizon is None else horizon, ("pose", "image"))
 
-    def destroy_node(self) -> bool:
+    def release(self) -> None:
         self.get_logger().info(f"skill_refiner stopping: {self.counters}")
-        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -13,8 +13,12 @@ The nodes run in one isolated ROS domain (a free ROS_DOMAIN_ID reserved for the 
 discovery limited to this machine). The launcher waits until every node is on the
 graph, lets the sequencer run the task, and stops everything (SIGINT, then SIGKILL
 after a grace period) when the sequencer finishes, on Ctrl-C, or when any node dies —
-then it says which one, with the end of its log. Each run gets a folder
-``recordings/runs/<time>_<task>/`` with the nodes' logs, ``result.json`` and the bag.
+then it says which one, with the end of its log. The graph's nodes (the Foxglove view aside)
+are managed (lifecycle) nodes: started with ``autostart:=false``, then configured in order and
+activated in order by ``ros_nodes.launch.lifecycle_manager``, as Nav2's lifecycle manager does;
+one that fails to configure (a bad parameter, a missing skill file) stops the run with its name
+and reason (exit 2). Each run gets a folder ``recordings/runs/<time>_<task>/`` with the nodes'
+logs, ``result.json`` and the bag.
 
 Trust. Every node counts what it rejected (malformed, stale, duplicate, future-stamped or
 foreign messages, timeouts: ``skillgraph.wire.faults``) and leaves a fault report in
@@ -52,6 +56,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
+from ros_nodes.launch.lifecycle_manager import BringUpError, LifecycleManager, bring_up_order, unstarted
 from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
 from skillgraph.atomic_write import write_text_atomic
 from skillgraph.errors import SkillgraphError
@@ -720,7 +725,7 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
     ``serving``: a skill server's graph, whose sequencer publishes a result per goal."""
     expected = set(nodes) if expected is None else expected
     elsewhere = sorted(expected - set(nodes))
-    graph = Graph(nodes, run_dir, domain_id, joined=bool(elsewhere))
+    graph = Graph(unstarted(nodes), run_dir, domain_id, joined=bool(elsewhere))  # the managed ones: by the manager
     monitor = _Monitor(domain_id, joined=bool(elsewhere))
     monitor.one_result = not serving
     monitor.watch_start(started_by)
@@ -729,6 +734,14 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
     graph.start()
     try:
         deadline = time.monotonic() + connect_timeout_s
+        # Configure all in order, then activate all (ros_nodes.launch.lifecycle_manager); a node's death ends it.
+        manager = LifecycleManager(monitor.node, monitor.spin, graph.reports_dir,
+                                   stop=lambda: _died(graph, res, ender))
+        try:
+            if not manager.bring_up(bring_up_order(nodes), connect_timeout_s):
+                return _finish(graph, monitor, res, log, ender)
+        except BringUpError as exc:
+            raise LaunchError(str(exc)) from None
         # A node that already finished cleanly (a short task's sequencer) was connected too.
         while not expected <= monitor.node_names() | {n for n, c in graph.exited().items() if c == 0}:
             if ender not in nodes and monitor.result is not None:
@@ -767,6 +780,11 @@ def _run_graph(nodes: dict[str, dict], run_dir: Path, domain_id: int, res: RunRe
         _finish(graph, monitor, res, log, ender)
         raise
     return _finish(graph, monitor, res, log, ender)
+
+
+def _died(graph: Graph, res: RunResult, ender: str) -> bool:
+    _check_deaths(graph, res, ender)
+    return bool(res.died)
 
 
 def _check_deaths(graph: Graph, res: RunResult, ender: str) -> None:

@@ -56,6 +56,11 @@ Fault report. After the shutdown the node's ``counters`` (rejected and stale inp
 ``skillgraph.wire.faults``) are written to ``$SKILLGRAPH_REPORT_DIR/<node>.json`` when the
 launcher set that folder; the launcher sums them and says when a run cannot be trusted.
 
+Managed nodes. The graph's nodes are lifecycle nodes (``ros_nodes.runtime.lifecycle``): built
+unconfigured, then, with ``autostart`` (the default), configured and activated by run_node before
+it spins; a failed transition then ends the run with the exit code below. With ``autostart:=false``
+the node spins unconfigured until a lifecycle manager (the launcher) drives it.
+
 Exit codes: 0 after a requested shutdown (signal, Ctrl-C, ``rclpy.shutdown()`` elsewhere),
 the node's ``exit_code`` when it set one, 1 when building the node or a callback raised,
 2 for a bad command line (argparse) or parameter value.
@@ -323,7 +328,8 @@ def declare_params(node: Node, params: Sequence[Param]) -> dict[str, Any]:
         # answered "successful" would lie, so the set is refused instead.
         descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True, read_only=not p.dynamic)
         initial = None if isinstance(p.default, list) and not p.default else p.default
-        node.declare_parameter(p.name, initial, descriptor)
+        if not node.has_parameter(p.name):  # else declared by an earlier configure: read it again
+            node.declare_parameter(p.name, initial, descriptor)
         try:
             value = node.get_parameter(p.name).value
         except ParameterUninitializedException:
@@ -394,6 +400,8 @@ def parse_cli(
         lines += textwrap.wrap(p.help_line(), width=88, initial_indent="  ", subsequent_indent="      ")
     lines += [
         "  use_sim_time (bool, default False): built in; take time from /clock",
+        "  autostart (bool, default True): built in for managed nodes; configure and activate at once",
+        "      (false: wait for lifecycle_msgs ChangeState calls, as the launcher's manager makes them)",
         "",
         "remap topics with --ros-args -r FROM:=TO; see ROS 2 'ros2 run' conventions.",
     ]
@@ -523,7 +531,11 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         node_name = node.get_name()  # read now: the handle is gone after destroy_node
         logger = node.get_logger()
         executor, spin_once = _spinner(node, logger, direct)
-        while not stop and rclpy.ok():
+        # A managed node (ros_nodes.runtime.lifecycle) with autostart configures and activates here.
+        autostart = getattr(node, "autostart_now", None)
+        failed = autostart() if callable(autostart) else None
+        code = EXIT_OK if failed is None else failed
+        while failed is None and not stop and rclpy.ok():
             spin_once(SPIN_TIMEOUT_S)
             exit_code = getattr(node, "exit_code", None)
             if exit_code is not None:

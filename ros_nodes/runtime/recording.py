@@ -8,6 +8,7 @@ What is recorded and counted (topic selection, the QoS rules, the statistics) is
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -117,6 +118,37 @@ class TopicRecorder:
                 self._node.get_logger().info(f"not recording {topic} (include/exclude)")
             elif verdict == "new":
                 self._start(topic, types)
+            elif verdict == "resumed":
+                self._resume(topic)
+
+    def refilter(self, include: list[re.Pattern[str]], exclude: list[re.Pattern[str]], discover: bool = True) -> None:
+        """New include/exclude regexes while recording (checked already): unsubscribe from the topics
+        they leave out (what they recorded stays in the bag), subscribe to those they now let in
+        (``discover``: now; an inactive recorder subscribes nowhere until it is activated)."""
+        for rec in self.table.refilter(include, exclude):
+            self._stop(rec)
+            self._node.get_logger().info(f"not recording {rec.topic} any more (include/exclude changed); "
+                                         f"{rec.received} message(s) of it in the bag")
+        if discover:
+            self.discover()
+
+    def stop_all(self) -> None:
+        """Unsubscribe from every topic (the recorder deactivated); the bag stays open."""
+        for rec in self.table.stop_all():
+            self._stop(rec)
+
+    def _stop(self, rec: Recording) -> None:
+        if rec.subscription is not None:
+            self._node.destroy_subscription(rec.subscription)
+            rec.subscription = None
+
+    def _resume(self, topic: str) -> None:
+        pubs = self._node.get_publishers_info_by_topic(topic)
+        if not pubs:
+            return
+        rec = self.table.resume(topic, offers(pubs))  # registered in the bag already: same channel
+        rec.subscription = self._subscribe(rec, msg_class(rec.msgtype))
+        self._node.get_logger().info(f"recording {topic} again ({rec.qos_text}, {len(pubs)} publisher(s))")
 
     def _start(self, topic: str, types: list[str]) -> None:
         log = self._node.get_logger()

@@ -134,12 +134,14 @@ def test_a_bag_of_one_scene_is_refused_for_the_other(assembly_run, tmp_path, cap
 def test_the_stacking_agent_is_refused_on_the_assembly_scene(tmp_path):
     from policies import SAC_Q_AGENT
 
-    with reserve_domain_id() as domain:
-        res = run_stack(episodes=1, seed=0, checkpoint=SAC_Q_AGENT, scene="assembly", out=tmp_path,
-                        domain_id=domain, timeout_s=60, log=lambda *a: None)
-    assert not res.ok and any(d.startswith("sacq_actor") for d in res.died)
-    log = (res.run_dir / "logs" / "sacq_actor.log").read_text()
-    assert "trained with the intentions" in log and "assembly" in log
+    # The actor's configure refuses it; the launcher's lifecycle manager names the node and the reason.
+    with reserve_domain_id() as domain, pytest.raises(LaunchError, match=r"^sacq_actor failed to configure: "
+                                                                         r"parameter 'checkpoint': the agent was "
+                                                                         r"trained with the intentions .* assembly"):
+        run_stack(episodes=1, seed=0, checkpoint=SAC_Q_AGENT, scene="assembly", out=tmp_path,
+                  domain_id=domain, timeout_s=60, log=lambda *a: None)
+    (run_dir,) = tmp_path.iterdir()
+    assert "configure failed: parameter 'checkpoint'" in (run_dir / "logs" / "sacq_actor.log").read_text()
 
 
 def test_expert_options_are_checked(tmp_path):

@@ -456,6 +456,61 @@ def test_include_and_exclude_filter_topics(ros_domain: RosDomain, tmp_path: Path
     assert _anyreader_counts(out) == {T.EE_POSE: 5, T.SKILL_ACTIVE: 5}
 
 
+def _set_recorder_param(ros: Any, node: Any, name: str, value: list[str]) -> Any:
+    """``ros2 param set /recorder NAME VALUE`` from a plain client: the SetParametersResult."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = node.create_client(SetParameters, "/recorder/set_parameters")
+    ros.spin_until(client.service_is_ready, START_S, "the recorder's parameter service")
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    ros.spin_until(future.done, 10, "the parameter answer")
+    (result,) = future.result().results
+    return result
+
+
+def test_include_and_exclude_change_live_and_the_bag_keeps_what_was_recorded(ros_domain: RosDomain,
+                                                                               tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    msgs = _stream_msgs()
+    with ros_domain.context() as ros:
+        node = ros.node("publisher")
+        stats = StatsProbe(node)
+        pubs = _publishers(node, (T.EE_POSE, T.JOINT_STATES))
+
+        def burst(n: int, want: dict[str, int]) -> None:
+            for _ in range(n):
+                for topic, pub in pubs.items():
+                    pub.publish(msgs[topic])
+            ros.spin_until(lambda: all(stats.received(t) == c for t, c in want.items()), 10, f"the counts {want}")
+
+        rec = _start_recorder(ros_domain, out, "include:=['/ee_pose']")
+        _wait_subscribed(ros, {T.EE_POSE: pubs[T.EE_POSE]}, rec)
+        ros.spin_until(lambda: f"not recording {T.JOINT_STATES} (include/exclude)" in rec.output(), START_S,
+                       "the filter decision")
+        burst(3, {T.EE_POSE: 3})
+        bad = _set_recorder_param(ros, node, "include", ["/ee_pose", "/joint_(states"])
+        assert not bad.successful and "'/joint_(states' is not one" in bad.reason, bad.reason
+        ok = _set_recorder_param(ros, node, "include", ["/ee_pose", "/joint_states"])
+        assert ok.successful, ok.reason
+        _wait_subscribed(ros, pubs, rec)  # subscribed while recording, no restart
+        burst(4, {T.EE_POSE: 7, T.JOINT_STATES: 4})
+        ok = _set_recorder_param(ros, node, "exclude", ["/ee_pose"])
+        assert ok.successful, ok.reason
+        ros.spin_until(lambda: pubs[T.EE_POSE].get_subscription_count() == 0, START_S, "/ee_pose unsubscribed")
+        burst(5, {T.EE_POSE: 7, T.JOINT_STATES: 9})  # the stopped topic's count stays in the statistics
+        bad = _set_recorder_param(ros, node, "exclude", ["[a-"])
+        assert not bad.successful and "exclude" in bad.reason
+        assert f"not recording {T.EE_POSE} any more" in rec.output()
+    assert rec.stop() == 0, rec.output()
+    expected = {T.EE_POSE: 7, T.JOINT_STATES: 9}
+    assert _anyreader_counts(out) == expected
+    assert {e["topic_metadata"]["name"]: e["message_count"] for e in _metadata(out)["topics_with_message_count"]} \
+        == expected  # metadata.yaml lists the topic recorded before the change too
+    saved = json.loads((out / "stats.json").read_text())["topics"]
+    assert {t: v["received"] for t, v in saved.items()} == expected
+
+
 def test_qos_follows_the_publishers_of_a_topic_outside_the_contract(ros_domain: RosDomain, tmp_path: Path) -> None:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String

@@ -57,6 +57,9 @@ class FakeNode:
         self.declared[name] = descriptor
         self.overrides.setdefault(name, value)
 
+    def has_parameter(self, name: str) -> bool:
+        return name in self.declared
+
     def get_parameter(self, name: str) -> SimpleNamespace:
         return SimpleNamespace(value=self.overrides[name])
 
@@ -182,7 +185,8 @@ def test_help_lists_every_parameter_with_its_rule_and_dynamic_ones_say_so(capsys
 
 # ------------------------------------------------------------------ the nodes' tables
 
-LIVE = {"skill_executor_node": ("max_lead_m", "max_speed_m_s", "max_accel_m_s2"), "skill_refiner_node": ("enabled",)}
+LIVE = {"skill_executor_node": ("max_lead_m", "max_speed_m_s", "max_accel_m_s2"), "skill_refiner_node": ("enabled",),
+        "recorder": ("include", "exclude")}
 
 
 @pytest.mark.parametrize("name", NODE_MODULES)
@@ -225,6 +229,8 @@ RANGES = [
     ("teleop_node", "episodes", [0], [1]),
     ("teleop_node", "stale_s", [0.0, -1.0], [0.1]),
     ("foxglove_node", "topics", [["/no_such_topic"]], [["/ee_pose"], []]),
+    ("recorder", "include", [["(unclosed"], ["/ok", "*"]], [["/skill/.*"], []]),  # a live set is refused the same way
+    ("recorder", "exclude", [["[a-"]], [["/rosout"]]),
 ]
 
 

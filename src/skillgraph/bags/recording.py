@@ -67,8 +67,9 @@ __all__ = [
 ]
 
 STATS_TOPIC = RECORDER_STATS  # the name lives in the wire contract (skillgraph.wire.topics)
-# Recorded by default: everything but ROS's own chatter and the recorder's statistics.
-DEFAULT_EXCLUDE = ("/rosout", "/parameter_events", STATS_TOPIC)
+# Recorded by default: everything but ROS's own chatter (logs, parameter and lifecycle events: each
+# managed node publishes ~/transition_event) and the recorder's statistics.
+DEFAULT_EXCLUDE = ("/rosout", "/parameter_events", r".*/transition_event", STATS_TOPIC)
 LIBRARY = "skillgraph-recorder"
 LOG_TIME_KEY = "skillgraph.log_time"  # custom_data: "sim" or "wall", the clock of the log times
 _NS_PER_S = 1_000_000_000
@@ -163,28 +164,65 @@ class RecordingTable:
 
     def __init__(self, include: Sequence[re.Pattern[str]], exclude: Sequence[re.Pattern[str]]) -> None:
         self.filter = TopicFilter(include, exclude)
-        self.recordings: dict[str, Recording] = {}
-        self.ignored: set[str] = set()
+        self.recordings: dict[str, Recording] = {}  # recorded now
+        # Recorded until a new include/exclude left them out: still in the bag and the statistics.
+        self.stopped: dict[str, Recording] = {}
+        self.ignored: set[str] = set()  # for good (a type that is not installed)
+        self.filtered: set[str] = set()  # by include/exclude: triaged again when they change
 
-    def triage(self, topic: str) -> Literal["recording", "ignored", "excluded", "hidden", "new"]:
+    def triage(self, topic: str) -> Literal["recording", "ignored", "excluded", "hidden", "new", "resumed"]:
         """What a discovered topic is: recorded already, ignored already, newly left out by
-        include/exclude (``excluded``: say so) or as hidden (``hidden``: silently), or new."""
+        include/exclude (``excluded``: say so) or as hidden (``hidden``: silently), new, or
+        ``resumed``: recorded before a filter change, wanted again (:meth:`resume`)."""
         if topic in self.recordings:
             return "recording"
-        if topic in self.ignored:
+        if topic in self.ignored or topic in self.filtered:
             return "ignored"
         if not self.filter.wanted(topic):
-            self.ignored.add(topic)
+            self.filtered.add(topic)
             return "hidden" if is_hidden(topic) else "excluded"
-        return "new"
+        return "resumed" if topic in self.stopped else "new"
+
+    def refilter(self, include: Sequence[re.Pattern[str]], exclude: Sequence[re.Pattern[str]]) -> list[Recording]:
+        """New include/exclude regexes while recording: the recordings they no longer want, moved to
+        ``stopped`` (the caller destroys their subscriptions; what they recorded stays in the bag).
+        The topics the old ones left out are triaged again at the next discovery."""
+        self.filter = TopicFilter(include, exclude)
+        self.filtered.clear()
+        dropped = [r for t, r in self.recordings.items() if not self.filter.wanted(t)]
+        for r in dropped:
+            self.stopped[r.topic] = self.recordings.pop(r.topic)
+        return dropped
+
+    def resume(self, topic: str, offers: Sequence[Offer]) -> Recording:
+        """A stopped recording wanted again, with the QoS the publishers offer now. Its counters go on;
+        its sequence numbers start again (messages sent while it was stopped are not lost ones)."""
+        rec = self.stopped.pop(topic)
+        fresh = Recording.from_offers(topic, rec.msgtype, offers)
+        rec.reliable, rec.transient_local, rec.publishers = fresh.reliable, fresh.transient_local, fresh.publishers
+        rec.last_seq = None
+        self.recordings[topic] = rec
+        return rec
+
+    def stop_all(self) -> list[Recording]:
+        """Every recording stopped (the recorder deactivated): they resume when their topics are found again."""
+        dropped = list(self.recordings.values())
+        self.stopped.update(self.recordings)
+        self.recordings.clear()
+        return dropped
+
+    @property
+    def everything(self) -> dict[str, Recording]:
+        """Every topic recorded in this bag, now or before a filter change."""
+        return {**self.stopped, **self.recordings}
 
     @property
     def received(self) -> int:
-        return sum(r.received for r in self.recordings.values())
+        return sum(r.received for r in self.everything.values())
 
     @property
     def seq_gaps(self) -> int:
-        return sum(r.seq_gaps for r in self.recordings.values())
+        return sum(r.seq_gaps for r in self.everything.values())
 
     def stats(self, bag: Path, files: list[str], durable: Mapping[str, int], elapsed_s: float) -> dict[str, Any]:
         """Per-topic counters as published on /recorder/stats and saved to stats.json."""
@@ -200,15 +238,15 @@ class RecordingTable:
                     "seq_gaps": r.seq_gaps,
                     "publishers": r.publishers,
                 }
-                for t, r in sorted(self.recordings.items())
+                for t, r in sorted(self.everything.items())
             },
         }
 
     def summary(self, bag: Path, n_files: int) -> str:
         """The log line at the close."""
-        lines = [f"recorded {self.received} messages on {len(self.recordings)} topics into {bag} "
+        lines = [f"recorded {self.received} messages on {len(self.everything)} topics into {bag} "
                  f"({n_files} file(s))"]
-        for t, r in sorted(self.recordings.items()):
+        for t, r in sorted(self.everything.items()):
             gaps = f", {r.seq_gaps} lost (sequence gaps)" if r.seq_gaps else ""
             lines.append(f"  {t}: {r.received}{gaps}")
         return "\n".join(lines)

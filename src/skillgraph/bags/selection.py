@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-__all__ = ["TopicFilter", "compile_patterns", "is_hidden", "matches"]
+__all__ = ["TopicFilter", "bad_regex", "compile_patterns", "is_hidden", "matches"]
 
 HIDDEN_PREFIX = "_"
 
@@ -23,6 +23,16 @@ def compile_patterns(name: str, patterns: Sequence[str]) -> list[re.Pattern[str]
         except re.error as exc:
             raise ValueError(f"parameter {name!r}: {pat!r} is not a valid regex: {exc}") from exc
     return out
+
+
+def bad_regex(patterns: Sequence[str]) -> str | None:
+    """The rule a list of regexes breaks when one does not compile (a parameter's check), else None."""
+    for pat in patterns:
+        try:
+            re.compile(pat)
+        except re.error as exc:
+            return f"must be regular expressions: {pat!r} is not one ({exc})"
+    return None
 
 
 def matches(patterns: Sequence[re.Pattern[str]], topic: str) -> bool:

@@ -32,8 +32,10 @@ __all__ = [
     "REPORT_DIR_ENV",
     "FaultSummary",
     "RejectLog",
+    "read_failure",
     "read_reports",
     "summarize",
+    "write_failure",
     "write_report",
 ]
 
@@ -103,6 +105,32 @@ def write_report(node_name: str, counters: Mapping[str, int], exit_code: int,
     write_text_atomic(path, json.dumps({"node": node_name, "exit_code": int(exit_code),
                                         "counters": {k: int(v) for k, v in counters.items()}}, sort_keys=True) + "\n")
     return path
+
+
+def _failure_path(folder: str | os.PathLike[str], node_name: str, transition: str) -> Path:
+    # Not *.json: read_reports takes every .json in the folder for a node's fault report.
+    return Path(folder) / f"{node_name}.{transition}-failed.txt"
+
+
+def write_failure(node_name: str, transition: str, reason: str,
+                  directory: str | os.PathLike[str] | None = None) -> Path | None:
+    """Leave why a lifecycle ``transition`` (configure, activate) of ``node_name`` failed, for the
+    launcher's lifecycle manager: ChangeState answers only success or not. Where and when as
+    :func:`write_report` (None: no folder set)."""
+    folder = directory or os.environ.get(REPORT_DIR_ENV)
+    if not folder:
+        return None
+    path = _failure_path(folder, node_name, transition)
+    write_text_atomic(path, reason.strip() + "\n")
+    return path
+
+
+def read_failure(directory: str | os.PathLike[str], node_name: str, transition: str) -> str | None:
+    """The reason :func:`write_failure` left, or None when there is none (or it cannot be read)."""
+    try:
+        return _failure_path(directory, node_name, transition).read_text(encoding="utf-8", errors="replace").strip()
+    except OSError:
+        return None
 
 
 def read_reports(directory: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
