@@ -20,8 +20,7 @@ With ``serve:=true`` it stays up and takes tasks as ``execute_task`` goals (feed
 preempt: ``ros_nodes.runtime.task_server``); each task's result still goes out on ``/sequencer/result``.
 
     skillgraph-sequencer --ros-args -p task:=ABCD
-    skillgraph-sequencer --ros-args -p task:="AB'C" -p max_steps:=200 -p stop_on_failure:=false
-    skillgraph-sequencer --ros-args -p serve:=true -p policy:=n-gmm
+    skillgraph-sequencer --ros-args -p serve:=true -p policy:=n-gmm -p "trusted_clients:=['/skill_commander']"
 """
 
 from __future__ import annotations
@@ -82,6 +81,7 @@ class Params:
     serve: bool = param(False, "stay up and take tasks as execute_task goals (ros_nodes.runtime.task_server); "
                                "task is then unused")
     policy: str = param("", "serve: the policy this graph runs, which goals may name (empty: any name refused)")
+    trusted_clients: list[str] = param([], "serve: the only nodes whose goals and cancels are taken (empty: any)")
 
 
 PARAMS = params_of(Params)
@@ -120,7 +120,7 @@ class Sequencer(ManagedNode, name="sequencer"):
                                      qos.reader_qos(T.EE_POSE), raw=True)
         self.sources = SourceWatch(self, (T.SCENE_JOINTS, T.SCENE_LIGHTS)
                                    + ((T.EE_POSE,) if p.entry != "never" else ()), self.counters)
-        self.server = TaskServer(self, p.policy) if p.serve else None
+        self.server = TaskServer(self, p.policy, p.trusted_clients) if p.serve else None
         self._last_outcome, self._started, self._waiting_since = "", False, time.monotonic()
         self._start_timer = steady_timer(self, 0.05, self._check_start)
         what = "serving execute_task goals" if p.serve else f"task {self.task_str}: {' -> '.join(self.task)}"

@@ -35,6 +35,7 @@ from ros_nodes.launch.launcher import (
     _new_run_dir,
     _run_domain,
     _run_graph,
+    _str_list,
 )
 from skillgraph.errors import SkillgraphError
 from skillgraph.skills.entry import ENTRY_MODES
@@ -46,7 +47,7 @@ __all__ = ["ServerProcess", "add_serve_parser", "serve"]
 def serve(policy: str = "n-gmm", seed: int = 0, record: bool = False, domain_id: int | None = None,
           skills_dir: str | Path = SKILLS_DIR, out: Path | str = Path("recordings/runs"), entry: str = "auto",
           refiner: str = "none", connect_timeout_s: float = 60.0, timeout_s: float = math.inf,
-          log=print) -> RunResult:
+          trusted_clients: tuple[str, ...] = (), log=print) -> RunResult:
     """Bring the server's graph up and keep it up until interrupted (or ``timeout_s``); what happened."""
     spec = RunSpec(task="ABCD", seed=seed, policy=policy, refiner=refiner, mode="free", skills_dir=skills_dir,
                    record=record, out=out, domain_id=domain_id, entry=entry, connect_timeout_s=connect_timeout_s,
@@ -55,6 +56,8 @@ def serve(policy: str = "n-gmm", seed: int = 0, record: bool = False, domain_id:
     nodes = spec.nodes(run_dir)
     nodes["sim_bridge"]["task"] = ""  # a random scene of the seed until a goal resets it
     nodes["sequencer"].update(serve=True, policy=policy)
+    if trusted_clients:  # an empty list on the command line has no type for ROS
+        nodes["sequencer"]["trusted_clients"] = _str_list(list(trusted_clients))
     res = RunResult("serve", spec.seed, run_dir, bag=run_dir / "bag" if record else None)
     with _run_domain(spec.domain_id, run_dir) as domain:
         what = (f"the skill server: execute_task goals on ROS domain {domain} "
@@ -77,6 +80,9 @@ def add_serve_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--out", type=Path, default=Path("recordings/runs"), help="the run folder goes here")
     s.add_argument("--domain-id", type=_domain_id_arg, default=None,
                    help="ROS_DOMAIN_ID to serve on (default: a free one in 1-100, printed)")
+    s.add_argument("--trusted-client", nargs="+", default=(), metavar="NODE",
+                   help="take goals and cancels only while no other goal client than these nodes (/ns/name) is on "
+                        "the graph, e.g. /skill_commander (default: any client)")
     s.add_argument("--timeout", type=float, default=math.inf, help="stop after this many wall seconds (default: "
                                                                    "never)")
 
@@ -84,7 +90,7 @@ def add_serve_parser(sub: argparse._SubParsersAction) -> None:
 def serve_main(args: argparse.Namespace) -> RunResult:
     policy = args.policy or ("sac-n-gmm" if (DEFAULT_AGENT / "agent.json").is_file() else "n-gmm")
     return serve(policy, args.seed, args.record, args.domain_id, args.skills_dir, args.out, args.entry,
-                 timeout_s=args.timeout)
+                 timeout_s=args.timeout, trusted_clients=tuple(args.trusted_client))
 
 
 class ServerProcess:

@@ -21,6 +21,7 @@ node's one executor thread: the step callbacks and the action's coroutine never 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +36,7 @@ from ros_nodes.runtime.world_reset import SERVICE as RESET_SERVICE
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
 from skillgraph.task_machine import TaskStep
+from skillgraph.teleop import full_node_name
 
 __all__ = ["ACTION", "Begin", "TaskServer", "goal_skills"]
 
@@ -70,21 +72,41 @@ class TaskServer:
     """The action on the sequencer ``node`` (its ``judge``, ``pub_progress``, ``pub_active``, ``_result()``):
     starts each goal's task in the judge, stops it on cancel or preempt."""
 
-    def __init__(self, node: Any, policy: str) -> None:  # the sequencer (see the class docstring)
+    def __init__(self, node: Any, policy: str, trusted_clients: Sequence[str] = ()) -> None:  # the sequencer
         self.node, self.policy = node, policy
+        self.trusted = {full_node_name(n) for n in trusted_clients}  # empty: any client may send goals
         self._now = 0  # the step being judged
         node.judge.before_step = self.before_step
         self.pending: Begin | None = None  # accepted, waiting for its first step
         self.running: Begin | None = None
         self._cancel: set[int] = set()  # ids of goals whose cancel was accepted
-        self.counters = {"goals": 0, "goals_rejected": 0, "preempted": 0, "canceled": 0}
+        # The sequencer's own counters: they go into its fault report.
+        self.counters = node.counters
+        for key in ("goals", "goals_rejected", "goals_foreign", "cancels_foreign", "preempted", "canceled"):
+            self.counters.setdefault(key, 0)
         self.reset = node.create_client(ResetWorld, RESET_SERVICE)
         self.server = ActionServer(node, ExecuteTask, ACTION, execute_callback=self._execute,
                                    goal_callback=self._on_goal, handle_accepted_callback=self._on_accepted,
                                    cancel_callback=self._on_cancel)
 
     # -- the action's callbacks --------------------------------------------------------------
+    def _strangers(self, request: str) -> list[str]:
+        """Clients of ``request`` (send_goal, cancel_goal) on the graph that are not trusted. rclpy
+        names no request's sender, so while any stranger is there no request is taken as trusted."""
+        if not self.trusted:
+            return []
+        topic = f"rq{self.node.resolve_service_name(ACTION)}/_action/{request}Request"
+        writers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                   for i in self.node.get_publishers_info_by_topic(topic, no_mangle=True)}
+        return sorted(writers - self.trusted)
+
     def _on_goal(self, goal: ExecuteTask.Goal) -> GoalResponse:
+        strangers = self._strangers("send_goal")
+        if strangers:
+            self.counters["goals_foreign"] += 1
+            self.node.get_logger().error(f"goal refused: goal clients {strangers} besides the trusted "
+                                         f"{sorted(self.trusted)} are on the graph")
+            return GoalResponse.REJECT
         try:
             goal_skills(goal.task, list(goal.skills))
             if goal.policy not in ("", self.policy):
@@ -106,6 +128,12 @@ class TaskServer:
         handle.execute()
 
     def _on_cancel(self, handle: Any) -> CancelResponse:
+        strangers = self._strangers("cancel_goal")
+        if strangers:
+            self.counters["cancels_foreign"] += 1
+            self.node.get_logger().error(f"cancel refused: cancel clients {strangers} besides the trusted "
+                                         f"{sorted(self.trusted)} are on the graph")
+            return CancelResponse.REJECT
         self._cancel.add(id(handle))
         return CancelResponse.ACCEPT
 

@@ -11,6 +11,7 @@ session, is stopped with SIGTERM (exit 0) and none of its node processes outlive
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_helpers import alive, child_pids
+from ros_helpers import alive, child_pids, wait_for
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]  # a graph of node processes
 
@@ -156,6 +157,37 @@ def _call(sc, client, request, timeout_s: float = 10.0):
     future = client.call_async(request)
     sc._ros.spin_until(future.done, timeout_s, "the executor's answer")
     return future.result()
+
+
+def test_a_trusted_server_refuses_goals_while_a_stranger_s_client_is_on_the_graph(tmp_path):
+    from rclpy.action import ActionClient
+    from skillgraph_interfaces.action import ExecuteTask
+
+    from ros_nodes.commander import CommanderError, SkillCommander
+    from ros_nodes.launch.serve import ServerProcess
+
+    server = ServerProcess("--policy", "n-gmm", "--trusted-client", "/skill_commander", "--out", str(tmp_path))
+    try:
+        with SkillCommander(domain_id=server.domain(START_TIMEOUT_S)) as sc:
+            assert sc.run_task("B", seed=4, timeout_s=60).outcomes  # the trusted client alone: taken
+
+            def refused() -> bool:
+                try:
+                    sc.cancel(sc.send_task("B", seed=4))
+                except CommanderError as exc:
+                    return "rejected" in str(exc)
+                return False
+
+            stranger = sc._ros.node("mallory")
+            client = ActionClient(stranger, ExecuteTask, "execute_task")
+            wait_for(refused, 20, "a goal refused while mallory's client is there", interval=0.5)
+            client.destroy()
+            stranger.destroy_node()
+            wait_for(lambda: not refused(), 20, "goals taken again once mallory left", interval=0.5)
+    finally:
+        assert server.stop() == 0, "\n".join(server.lines[-30:])
+    report = json.loads(next(tmp_path.glob("*/reports/sequencer.json")).read_text())
+    assert report["counters"]["goals_foreign"] >= 1, report
 
 
 def test_a_skill_swapped_mid_task_runs_from_its_next_start_and_the_bag_says_which(tmp_path):
