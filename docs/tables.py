@@ -418,6 +418,21 @@ def latency_table() -> list[str]:
     return lines
 
 
+def teleop_fit() -> list[str]:
+    """Skill D fitted from teleop sessions, and from expert demonstrations: recordings/eval/teleop/teleop_fit.json."""
+    d = _json(f"{EVAL}/teleop/teleop_fit.json")
+    lo, hi, n = d["held_out_seeds"][0], d["held_out_seeds"][1], d["of"]
+    lines = _header("demonstrations of D (seeds 0-5)", "episodes succeeded", "intruder's Twists refused",
+                    f"held-out starts {lo}-{hi} solved")
+    for r in d["sessions"]:
+        lines.append(_row(f"teleop session {r['session'] + 1} (scripted person, real time)",
+                          f"{r['episodes_succeeded']}/{r['episodes']}", str(r["intruder_refused"]),
+                          f"{r['held_out_solved']}/{n}"))
+    lines.append(_row("the scripted expert's own six (lockstep)", "", "", f"{d['expert_six_demos_solved']}/{n}"))
+    lines.append(_row("the shipped D (8 SSP + transition demonstrations)", "", "", f"{d['shipped_D_solved']}/{n}"))
+    return lines
+
+
 def server_timeline() -> list[str]:
     """The skill server's action timeline from a client: bench/skill_server_timeline.json."""
     d = _json("bench/skill_server_timeline.json")
@@ -1168,6 +1183,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     ngmm_skills, ngmm_tasks, gmm_bench, k4_tasks, k4_skills, transitions_summary, transitions_sac_n_gmm,
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
     entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, latency_table,
+    teleop_fit,
     any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
