@@ -21,6 +21,7 @@ node's one executor thread: the step callbacks and the action's coroutine never 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +43,8 @@ __all__ = ["ACTION", "Begin", "TaskServer", "goal_skills"]
 
 ACTION = "execute_task"  # relative: moves with the node's namespace
 RESET_TIMEOUT_S = 10.0
+NAMING_WAIT_S = 2.0  # how long a just-discovered client may stay unnamed on the graph
+UNNAMED = "_NODE_NAME_UNKNOWN_"  # what rmw lists for an endpoint whose node is not known yet
 
 
 def goal_skills(task: str, skills: list[str]) -> list[str]:
@@ -100,12 +103,25 @@ class TaskServer:
                    for i in self.node.get_publishers_info_by_topic(topic, no_mangle=True)}
         return sorted(writers - self.trusted)
 
-    def _on_goal(self, goal: ExecuteTask.Goal) -> GoalResponse:
-        strangers = self._strangers("send_goal")
+    def _stranger_there(self, request: str, what: str, counter: str) -> bool:
+        """Whether a ``request`` is refused because a stranger's client is on the graph (counted, logged).
+        A client just discovered can be listed before its node is named (``_NODE_NAME_UNKNOWN_``):
+        its name is waited for, up to NAMING_WAIT_S, blocking (rmw's discovery thread names it; an
+        awaited timer inside rclpy's goal callback stalled the action server); one still unnamed
+        then counts as a stranger."""
+        strangers = self._strangers(request)
+        deadline = time.monotonic() + NAMING_WAIT_S
+        while any(UNNAMED in s for s in strangers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+            strangers = self._strangers(request)
         if strangers:
-            self.counters["goals_foreign"] += 1
-            self.node.get_logger().error(f"goal refused: goal clients {strangers} besides the trusted "
+            self.counters[counter] += 1
+            self.node.get_logger().error(f"{what} refused: {what} clients {strangers} besides the trusted "
                                          f"{sorted(self.trusted)} are on the graph")
+        return bool(strangers)
+
+    def _on_goal(self, goal: ExecuteTask.Goal) -> GoalResponse:
+        if self._stranger_there("send_goal", "goal", "goals_foreign"):
             return GoalResponse.REJECT
         try:
             goal_skills(goal.task, list(goal.skills))
@@ -128,11 +144,7 @@ class TaskServer:
         handle.execute()
 
     def _on_cancel(self, handle: Any) -> CancelResponse:
-        strangers = self._strangers("cancel_goal")
-        if strangers:
-            self.counters["cancels_foreign"] += 1
-            self.node.get_logger().error(f"cancel refused: cancel clients {strangers} besides the trusted "
-                                         f"{sorted(self.trusted)} are on the graph")
+        if self._stranger_there("cancel_goal", "cancel", "cancels_foreign"):
             return CancelResponse.REJECT
         self._cancel.add(id(handle))
         return CancelResponse.ACCEPT
