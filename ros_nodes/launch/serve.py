@@ -24,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from policies import SKILLS_DIR
@@ -41,7 +42,7 @@ from skillgraph.errors import SkillgraphError
 from skillgraph.skills.entry import ENTRY_MODES
 from skillgraph.wire import topics as tn
 
-__all__ = ["ServerProcess", "add_serve_parser", "serve"]
+__all__ = ["ServerProcess", "add_serve_parser", "run_serving", "serve"]
 
 
 def serve(policy: str = "n-gmm", seed: int = 0, record: bool = False, domain_id: int | None = None,
@@ -59,11 +60,19 @@ def serve(policy: str = "n-gmm", seed: int = 0, record: bool = False, domain_id:
     if trusted_clients:  # an empty list on the command line has no type for ROS
         nodes["sequencer"]["trusted_clients"] = _str_list(list(trusted_clients))
     res = RunResult("serve", spec.seed, run_dir, bag=run_dir / "bag" if record else None)
-    with _run_domain(spec.domain_id, run_dir) as domain:
-        what = (f"the skill server: execute_task goals on ROS domain {domain} "
-                f"(python: SkillCommander(domain_id={domain}).run_task('ABCD', seed=3)); Ctrl-C stops it")
+    return run_serving(nodes, spec.domain_id, res, "sequencer",
+                       lambda domain: f"the skill server: execute_task goals on ROS domain {domain} (python: "
+                                      f"SkillCommander(domain_id={domain}).run_task('ABCD', seed=3)); Ctrl-C stops it",
+                       connect_timeout_s, timeout_s, log)
+
+
+def run_serving(nodes: dict[str, dict], domain_id: int | None, res: RunResult, ender: str,
+                what: Callable[[int], str], connect_timeout_s: float, timeout_s: float, log=print) -> RunResult:
+    """Run a graph that serves goals (``serve``, ``teleop``) in its domain until ``ender`` exits or
+    it is interrupted; ``what(domain)`` is the line that says how to reach it."""
+    with _run_domain(domain_id, res.run_dir) as domain:
         # Between goals nothing is on the progress topic: the sim's first pose says the graph is up.
-        return _run_graph(nodes, run_dir, domain, res, "sequencer", what, connect_timeout_s, timeout_s, log,
+        return _run_graph(nodes, res.run_dir, domain, res, ender, what(domain), connect_timeout_s, timeout_s, log,
                           started_by=tn.EE_POSE, serving=True)
 
 

@@ -28,13 +28,11 @@ from ros_nodes.launch.launcher import (
     RunSpec,
     _domain_id_arg,
     _new_run_dir,
-    _run_domain,
-    _run_graph,
     _str_list,
 )
+from ros_nodes.launch.serve import run_serving
 from ros_nodes.teleop_node import TWIST_TOPIC
 from skillgraph.skill_ids import canonical_skill_id
-from skillgraph.wire import topics as tn
 
 __all__ = ["add_teleop_parser", "teleop", "teleop_main"]
 
@@ -62,11 +60,11 @@ def teleop(skill: str, trusted_publisher: str, episodes: int = 5, seed: int = 0,
                        "episodes": episodes, "seed": spec.seed, "result_path": str(run_dir / "result.json"),
                        **({"max_linear_m_s": max_linear_m_s} if max_linear_m_s is not None else {})}
     res = RunResult(f"teleop {skill}", spec.seed, run_dir, bag=run_dir / "bag" if record else None)
-    with _run_domain(spec.domain_id, run_dir) as domain:
-        what = (f"teleop of {skill}: publish geometry_msgs/Twist on {twist_topic} from node {trusted_publisher} "
-                f"in ROS domain {domain} ({episodes} episode(s); Ctrl-C stops)")
-        return _run_graph(nodes, run_dir, domain, res, "teleop", what, connect_timeout_s, timeout_s, log,
-                          started_by=tn.EE_POSE, serving=True)
+    return run_serving(nodes, spec.domain_id, res, "teleop",
+                       lambda domain: f"teleop of {skill}: publish geometry_msgs/Twist on {twist_topic} from "
+                                      f"node {trusted_publisher} in ROS domain {domain} ({episodes} episode(s); "
+                                      "Ctrl-C stops)",
+                       connect_timeout_s, timeout_s, log)
 
 
 def add_teleop_parser(sub: argparse._SubParsersAction) -> None:
