@@ -1639,6 +1639,8 @@ BENCH_QUOTES = [
                                                   f"{d['median_ratio']['after']:.3f}",
                                                   f"{d['after_over_before_medians']:.3f}",
                                                   f"{d['after_over_before_per_round_median']:.3f}")),
+    q(BENCH, "8 rounds: after / before {} (the JSON as committed in 07e0d84)",
+      "git:07e0d84:bench/graph_ab_rounds.json#after_over_before_medians", fmt=lambda r: f"{r:.3f}"),
     q(BENCH, "the DirectSpinner {} against rclpy's EventsExecutor {} (`SKILLGRAPH_SPINNER=events`): "
              "EventsExecutor / DirectSpinner **{}**", "bench/spinner_ab.json",
       fmt=lambda d: (f"{d['median_ratio']['direct']:.3f}", f"{d['median_ratio']['events']:.3f}",
