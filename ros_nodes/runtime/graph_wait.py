@@ -73,9 +73,14 @@ def _can_match(offered: QoSProfile, requested: QoSProfile) -> bool:
                 and offered.durability == DurabilityPolicy.VOLATILE)
 
 
+def endpoint_node(info: Any) -> str:
+    """The node (``/ns/name``) of a graph endpoint (rclpy's TopicEndpointInfo), as the graph names it."""
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
 def incompatible_subscribers(node: Node) -> list[str]:
     """``topic: node`` for each subscriber to ``node``'s publishers whose QoS can never match the offer."""
-    return [f"{pub.topic_name}: {info.node_namespace.rstrip('/')}/{info.node_name}"
+    return [f"{pub.topic_name}: {endpoint_node(info)}"
             for pub in node.publishers for info in node.get_subscriptions_info_by_topic(pub.topic_name)
             if not _can_match(pub.qos_profile, info.qos_profile)]
 

@@ -20,6 +20,8 @@ from typing import Any
 
 from rclpy.node import Node
 
+from ros_nodes.runtime.graph_wait import endpoint_node
+
 __all__ = ["SenderTake"]
 
 GID_SIZE = 16
@@ -95,15 +97,13 @@ class SenderTake:
 
     def publisher_nodes(self) -> list[str]:
         """The nodes (``/ns/name``) that publish on this topic now."""
-        return [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                for i in self.reader.get_publishers_info_by_topic(self.subscription.topic_name)]
+        return [endpoint_node(i) for i in self.reader.get_publishers_info_by_topic(self.subscription.topic_name)]
 
     def publisher_node(self, gid: bytes) -> str | None:
         """The node (``/ns/name``) of the publisher ``gid`` on this topic, as the graph knows it now."""
         for info in self.reader.get_publishers_info_by_topic(self.subscription.topic_name):
             if bytes(info.endpoint_gid)[:GID_SIZE] == gid:
-                ns = info.node_namespace.rstrip("/")
-                return f"{ns}/{info.node_name}"
+                return endpoint_node(info)
         return None
 
     def close(self) -> None:

@@ -27,6 +27,7 @@ from rclpy.event_handler import EventHandler, QoSSubscriptionEventType
 from rclpy.node import Node
 
 from msgs_py import topics as T
+from ros_nodes.runtime.graph_wait import endpoint_node
 from ros_nodes.runtime.node_main import steady_timer
 
 __all__ = ["MatchCounter", "SourceWatch", "watch_matches"]
@@ -103,7 +104,7 @@ class SourceWatch:
                     continue
                 self.foreign[topic].add(gid)
                 self._node.get_logger().error(
-                    f"foreign publisher on {topic}: node {info.node_namespace.rstrip('/')}/{info.node_name} "
+                    f"foreign publisher on {topic}: node {endpoint_node(info)} "
                     f"(gid {gid.hex()[:16]}...) besides the graph's own; this run's result cannot be trusted")
         self._update_count()
 

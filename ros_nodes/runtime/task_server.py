@@ -33,6 +33,7 @@ from skillgraph_interfaces.msg import SkillOutcome
 from skillgraph_interfaces.srv import ResetWorld
 
 from msgs_py import convert, skill_msgs
+from ros_nodes.runtime.graph_wait import endpoint_node
 from ros_nodes.runtime.world_reset import SERVICE as RESET_SERVICE
 from skillgraph.errors import SkillgraphError
 from skillgraph.skill_ids import parse_task
@@ -99,8 +100,7 @@ class TaskServer:
         if not self.trusted:
             return []
         topic = f"rq{self.node.resolve_service_name(ACTION)}/_action/{request}Request"
-        writers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                   for i in self.node.get_publishers_info_by_topic(topic, no_mangle=True)}
+        writers = {endpoint_node(i) for i in self.node.get_publishers_info_by_topic(topic, no_mangle=True)}
         return sorted(writers - self.trusted)
 
     def _stranger_there(self, request: str, what: str, counter: str) -> bool:
