@@ -90,6 +90,18 @@ def in_turn(round_: int, sides: Iterable[T]) -> list[T]:
     return order if round_ % 2 == 0 else order[::-1]
 
 
+def alternating_rounds(rounds: int, sides: Iterable[str], run: Callable[[str], dict]) -> list[dict[str, dict]]:
+    """``rounds`` rounds of ``run(side)`` for every side, in turn (:func:`in_turn`); each round printed
+    as it ends (a side's ``ratio``, or "failed" when its run gave none)."""
+    order, out = list(sides), []
+    for r in range(rounds):
+        row = {side: run(side) for side in in_turn(r, order)}
+        out.append(row)
+        print(f"round {r + 1}: " + "  ".join(f"{s} {v['ratio']:.3f}" if "ratio" in v else f"{s} failed"
+                                             for s, v in row.items()), flush=True)
+    return out
+
+
 def median(values: Iterable[float | None]) -> float | None:
     """Median of the values that are not None; None when there is none."""
     got = [v for v in values if v is not None]

@@ -32,11 +32,7 @@ def main(argv: list[str] | None = None) -> int:
                                    text=True, check=False).stdout.strip()
     watch = benchlib.start()
     sides = {"before": args.before.resolve(), "after": benchlib.REPO}
-    rounds = []
-    for r in range(args.rounds):
-        row = {label: one(sides[label], label) for label in benchlib.in_turn(r, list(sides))}
-        rounds.append(row)
-        print(f"round {r + 1}: " + "  ".join(f"{k} {v.get('ratio', 'failed')}" for k, v in row.items()), flush=True)
+    rounds = benchlib.alternating_rounds(args.rounds, sides, lambda label: one(sides[label], label))
     ok = [r for r in rounds if all("ratio" in v for v in r.values())]
     medians = {k: statistics.median(r[k]["ratio"] for r in ok) for k in sides}
     result = {**benchlib.header(__file__), "params": benchlib.params(args), "before_commit": before_commit,

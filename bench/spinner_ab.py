@@ -29,11 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=5)
     args = p.parse_args(argv)
     watch = benchlib.start()  # the machine's load around the run, in the JSON
-    rounds = []
-    for r in range(args.rounds):
-        row = {side: one(side) for side in benchlib.in_turn(r, list(SIDES))}
-        rounds.append(row)
-        print(f"round {r + 1}: " + "  ".join(f"{s} {v['ratio']:.3f}" for s, v in row.items()), flush=True)
+    rounds = benchlib.alternating_rounds(args.rounds, SIDES, one)
     medians = {s: statistics.median(r[s]["ratio"] for r in rounds) for s in SIDES}
     result = {**benchlib.header(__file__), "params": benchlib.params(args), "rounds": rounds,
               "median_ratio": medians, "events_over_direct": round(medians["events"] / medians["direct"], 3)}
