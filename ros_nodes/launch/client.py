@@ -66,13 +66,12 @@ def run_if_served(args: Any) -> int | None:
     or None (no server there: the launcher goes on, and refuses the held domain as before)."""
     if args.domain_id is None or args.nodes or not domain_held(args.domain_id):
         return None
-    if args.record or args.foxglove is not None or args.mode != "lockstep" or args.latency_ms:
-        log_only = "--record, --foxglove, --mode and --latency-ms are the server's (skillgraph serve --record)"
-    else:
-        log_only = ""
     result = run_on_server(args.domain_id, args.task, args.seed, args.policy or "")
     if result is None:
         return None
-    if log_only:
-        print(f"note: {log_only}; ignored here")
+    ignored = [flag for flag, given in (("--record", args.record), ("--foxglove", args.foxglove is not None),
+                                        ("--mode", args.mode != "lockstep"), ("--latency-ms", bool(args.latency_ms)))
+               if given]
+    if ignored:
+        print(f"note: {', '.join(ignored)} ignored: the server's own settings hold (skillgraph serve --record ...)")
     return 0
