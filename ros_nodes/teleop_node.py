@@ -6,12 +6,13 @@ For every ``/ee_pose`` it publishes a ``/skill/pose_target`` (and the closed gri
 when older than ``stale_s``), through the executor's safety filter. Velocity commands on
 ``twist_topic`` count only from the node named by ``trusted_publisher``: each is taken with
 its publisher's GID (``ros_nodes.runtime.sender_take``) and any other sender's is refused,
-counted (``teleop_refused``) and named in the log and the result.
+counted (``teleop_refused``) and named in the log and the result; a malformed pose or Twist is
+counted (``malformed_inputs``), a second publisher of poses is a foreign one (untrusted run).
 
 The episodes are goals of the sequencer's ``execute_task`` (``skillgraph teleop`` runs it as a
 skill server): goal i resets the world to ``seed + i`` and judges ``skill`` there, so the bag's
-``/skill/active`` marks each demonstration and ``skillgraph-fit --skill`` splits them. The
-result (one outcome per episode) goes to ``result_path``; then the node exits.
+``/skill/active`` marks each demonstration and ``skillgraph-fit --skill`` splits them; the
+result (one outcome per episode) goes to ``result_path``, and the node exits.
 
     skillgraph-teleop --ros-args -p skill:=D -p trusted_publisher:=/joy_teleop -p episodes:=5
 """
@@ -44,6 +45,7 @@ from ros_nodes.runtime.node_main import (
 )
 from ros_nodes.runtime.publishers import CountingPublishers
 from ros_nodes.runtime.sender_take import SenderTake
+from ros_nodes.runtime.sources import SourceWatch
 from ros_nodes.runtime.task_server import ACTION
 from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph import teleop
@@ -97,12 +99,12 @@ class Teleop(Node):
         self.rejects = RejectLog(self.get_logger().warning)
         self.pubs = CountingPublishers(self, {T.POSE_TARGET: PoseStamped, T.GRIPPER_COMMAND: Float64}, zeros=True)
         self.create_subscription(PoseStamped, T.relative(T.EE_POSE), self._on_pose, qos.reader_qos(T.EE_POSE), raw=True)
+        self.sources = SourceWatch(self, (T.EE_POSE,), self.counters)  # no executor here to watch the poses
         self.tasks, self._waited = ActionClient(self, ExecuteTask, ACTION), 0
         self._goal_timer = self._pause = steady_timer(self, 0.1, self._first_goal)
         self.get_logger().info(f"teleop of {self.skill}: {p.episodes} episode(s) from seed {p.seed}; Twist on "
                                f"{self.twists.subscription.topic_name} trusted from {self.trust.trusted_node} only")
 
-    # -- every step: the latest trusted command moves the target -------------------------------
     def _on_pose(self, data: bytes) -> None:
         try:
             stamp, pos, quat = cdr.parse_pose_in(data, BASE_FRAME)
@@ -131,7 +133,6 @@ class Teleop(Node):
                 self.rejects.count(self.counters, "malformed_inputs", "malformed twist",
                                    f"malformed velocity command ignored: {exc}")
 
-    # -- the episodes: one execute_task goal each --------------------------------------------
     def _first_goal(self) -> None:
         """The first episode starts once the sequencer serves and the trusted publisher is there."""
         if not self.tasks.server_is_ready():
@@ -139,8 +140,7 @@ class Teleop(Node):
         if self.trust.trusted_node not in self.twists.publisher_nodes():
             self._waited += 1
             if self._waited % 50 == 1:  # every 5 s
-                self.get_logger().info(f"waiting for {self.trust.trusted_node} to publish on "
-                                       f"{self.twists.subscription.topic_name}")
+                self.get_logger().info(f"waiting for {self.trust.trusted_node} on {self.p.twist_topic}")
             return
         self._goal_timer.cancel()
         self._send_goal()

@@ -10,14 +10,17 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
+from msgs_py import convert, qos
+from msgs_py import topics as T
 from policies import SKILLS_DIR
-from ros_helpers import ros_domain, wait_for  # noqa: F401 - a fixture
+from ros_helpers import RclpyContext, ros_domain, wait_for  # noqa: F401 - a fixture
 from ros_nodes.launch.launcher import run_task
 from ros_nodes.runtime.sender_take import SenderTake
 from sim_bridge.tabletop.skill_rollout import skill_success_rate
@@ -61,18 +64,42 @@ def test_each_message_is_taken_with_its_own_publisher_s_node(ros_domain) -> None
     assert sorted(got) == [(1.0, "/alice"), (2.0, "/mallory")]
 
 
-def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path) -> None:
-    # The session reserves a domain of its own (as a user's would) and says which: the person joins it.
+def _session(ros_domain, out: Path, episodes: int, *extra: str):
+    """A teleop session of D with the scripted person: the session and its ROS domain. The session
+    reserves a domain of its own (as a user's would) and says which: the person joins it."""
     session = ros_domain.start_node(
         ["skillgraph", "teleop", "--skill", "D", "--trusted-publisher", "/scripted_person", "--episodes",
-         str(EPISODES), "--seed", str(DEMO_SEED), "--record", "--out", str(tmp_path / "runs"), "--timeout", "150"],
+         str(episodes), "--seed", str(DEMO_SEED), "--out", str(out), "--timeout", "150", *extra],
         name="teleop", env={"PYTHONUNBUFFERED": "1"})
     found = wait_for(lambda: re.search(r"in ROS domain (\d+)", session.output()) or session.poll() is not None, 60,
                      "the session's domain")
     assert isinstance(found, re.Match), session.output()
-    joined = {"ROS_DOMAIN_ID": found.group(1)}
-    ros_domain.start_node([PERSON, "--skill", "D", "--name", "scripted_person"], name="person", env=joined)
-    ros_domain.start_node([PERSON, "--intruder", "--name", "intruder"], name="intruder", env=joined)
+    domain = int(found.group(1))
+    ros_domain.start_node([PERSON, "--skill", "D", "--name", "scripted_person"], name="person",
+                          env={"ROS_DOMAIN_ID": str(domain)})
+    return session, domain
+
+
+def test_garbage_poses_are_counted_the_stranger_untrusts_the_run_and_the_episode_is_whole(ros_domain, tmp_path):
+    session, domain = _session(ros_domain, tmp_path / "runs", 1)
+    with RclpyContext(domain) as ros:
+        node = ros.node("pose_forger")
+        pub = node.create_publisher(PoseStamped, T.EE_POSE, qos.qos_for(T.EE_POSE))
+        wrong_frame = convert.pose_to_msg([0.4, 0.0, 0.3], [1.0, 0.0, 0.0, 0.0], 10**15)
+        wrong_frame.header.frame_id = "world"
+        node.create_timer(0.02, lambda: pub.publish(wrong_frame))
+        ros.spin_until(lambda: session.poll() is not None, 150, "the session's end")
+    assert session.wait(timeout=10) == 3, session.output()  # a foreign publisher of poses: not trusted
+    run_dir = next((tmp_path / "runs").iterdir())
+    assert [o["success"] for o in json.loads((run_dir / "result.json").read_text())["episodes"]] == [True]
+    counters = json.loads((run_dir / "reports" / "teleop.json").read_text())["counters"]
+    assert counters["malformed_inputs"] > 10 and counters["foreign_publishers"] >= 1, counters
+
+
+def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path) -> None:
+    session, domain = _session(ros_domain, tmp_path / "runs", EPISODES, "--record")
+    ros_domain.start_node([PERSON, "--intruder", "--name", "intruder"], name="intruder",
+                          env={"ROS_DOMAIN_ID": str(domain)})
     assert session.wait(timeout=200) == 0, session.output()
     run_dir = next((tmp_path / "runs").iterdir())
     result = json.loads((run_dir / "result.json").read_text())
