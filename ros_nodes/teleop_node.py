@@ -50,7 +50,7 @@ from ros_nodes.runtime.task_server import ACTION
 from sim_bridge.robot.timing import CONTROL_DT_S
 from skillgraph import teleop
 from skillgraph.errors import SkillgraphError
-from skillgraph.safety import SafetyFilter
+from skillgraph.safety import LIMIT_COUNTERS, SafetyFilter
 from skillgraph.skill_ids import canonical_skill_id
 from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.topics import BASE_FRAME
@@ -61,15 +61,13 @@ TWIST_TOPIC = "/teleop/cmd_vel"
 @dataclass(frozen=True)
 class Params:
     skill: str = param("", "the skill demonstrated, e.g. D")
-    trusted_publisher: str = param("", "the node (/ns/name) whose Twist commands drive the arm; every other "
-                                       "sender is refused")
+    trusted_publisher: str = param("", "the node (/ns/name) whose Twists drive the arm; all others are refused")
     twist_topic: str = param(TWIST_TOPIC, "geometry_msgs/Twist velocity commands (base frame, m/s, rad/s)")
     episodes: int = param(5, "demonstrations to record", at_least=1)
     seed: int = param(0, "world seed of the first episode; episode i uses seed + i", at_least=0)
     max_linear_m_s: float = param(teleop.TeleopLimits.max_linear_m_s, "linear speed limit (m/s)", above=0)
     max_angular_rad_s: float = param(teleop.TeleopLimits.max_angular_rad_s, "angular speed limit (rad/s)", above=0)
-    stale_s: float = param(teleop.TeleopLimits.stale_s, "hold when the last trusted command is older than this (s)",
-                           above=0)
+    stale_s: float = param(teleop.TeleopLimits.stale_s, "hold when the last trusted Twist is older (s)", above=0)
     result_path: str = param("", "write the episodes' outcomes as JSON here")
     pause_s: float = param(1.0, "seconds the arm holds between episodes", above=0)
     linger_s: float = param(0.5, "seconds to keep publishing after the last episode", at_least=0)
@@ -88,12 +86,14 @@ class Teleop(Node):
             self.skill = canonical_skill_id(p.skill)
             limits = teleop.TeleopLimits(p.max_linear_m_s, p.max_angular_rad_s, stale_s=p.stale_s)
             self.twists = SenderTake.create(self, "twist_in", Twist, p.twist_topic, TWIST_QOS)
-            self.counters = {"steps": 0, "malformed_inputs": 0, "teleop_accepted": 0, "teleop_refused": 0}
+            self.counters = {"steps": 0, "malformed_inputs": 0, "teleop_accepted": 0, "teleop_refused": 0,
+                             "teleop_stale_holds": 0, "teleop_scaled": 0, **dict.fromkeys(LIMIT_COUNTERS, 0)}
             self.trust = teleop.SenderFilter(p.trusted_publisher, self.twists.publisher_node, self.counters)
         except SkillgraphError as exc:
             raise ParameterError(str(exc)) from exc
         self.exit_code: int | None = None
-        self.integrator, self.safety = teleop.TwistIntegrator(limits), SafetyFilter()
+        self.integrator = teleop.TwistIntegrator(limits, counters=self.counters)
+        self.safety = SafetyFilter(counters=self.counters)
         self.session = teleop.TeleopEpisodes(self.skill, p.episodes, p.seed)
         self.command: teleop.TwistCommand | None = None
         self.rejects = RejectLog(self.get_logger().warning)

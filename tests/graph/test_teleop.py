@@ -94,6 +94,7 @@ def test_garbage_poses_are_counted_the_stranger_untrusts_the_run_and_the_episode
     assert [o["success"] for o in json.loads((run_dir / "result.json").read_text())["episodes"]] == [True]
     counters = json.loads((run_dir / "reports" / "teleop.json").read_text())["counters"]
     assert counters["malformed_inputs"] > 10 and counters["foreign_publishers"] >= 1, counters
+    assert {"safety_workspace", "safety_lead", "teleop_stale_holds", "teleop_scaled"} <= set(counters)  # all reported
 
 
 def test_a_teleop_demonstration_is_recorded_fitted_and_runs(ros_domain, tmp_path) -> None:
