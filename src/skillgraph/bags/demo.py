@@ -20,6 +20,7 @@ import numpy as np
 from skillgraph.bags.rosbag import read_bag_and_custom_data, rgb8_image
 from skillgraph.errors import BagError
 from skillgraph.wire import topics as tn
+from skillgraph.wire.stamp_join import time_ns
 
 __all__ = ["DEMO_OPTIONAL_TOPICS", "DEMO_REQUIRED_TOPICS", "Demo", "read_demo"]
 
@@ -143,17 +144,17 @@ def _paired_states(poses: list[tuple[int, Any]],
         return poses, js
     by_stamp: dict[int, tuple[int, Any]] = {}
     for t, m in js:
-        by_stamp.setdefault(_header_ns(m), (t, m))
+        by_stamp.setdefault(time_ns(m.header.stamp), (t, m))
     kept, seen = [], set()
     for t, m in poses:
-        stamp = _header_ns(m)
+        stamp = time_ns(m.header.stamp)
         if stamp in by_stamp and stamp not in seen:
             seen.add(stamp)
             kept.append((t, m))
     allowed = max(2, len(poses) // 100)
     if len(poses) - len(kept) > allowed or len(js) - len(kept) > allowed:
         return poses, js
-    return kept, [by_stamp[_header_ns(m)] for _, m in kept]
+    return kept, [by_stamp[time_ns(m.header.stamp)] for _, m in kept]
 
 
 def _joint_states(p: Path, js: list[tuple[int, Any]], n: int) -> tuple[tuple[str, ...], np.ndarray]:
@@ -188,10 +189,6 @@ def _held_gripper(grip: list[tuple[int, Any]], t_ns: np.ndarray) -> np.ndarray:
     return _held(grip_all, grip, t_ns)
 
 
-def _header_ns(m: Any) -> int:
-    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-
-
 def _answered_targets(p: Path, poses: list[tuple[int, Any]], tgt: list[tuple[int, Any]] | None,
                       t_ns: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The target that answered each pose: the first one stamped with the pose's own stamp (the
@@ -202,9 +199,10 @@ def _answered_targets(p: Path, poses: list[tuple[int, Any]], tgt: list[tuple[int
     tp, tq = _pose_arrays(p, tn.POSE_TARGET, tgt)
     first: dict[int, int] = {}
     for i, (_, m) in enumerate(tgt):
-        first.setdefault(_header_ns(m), i)
+        first.setdefault(time_ns(m.header.stamp), i)
     held = _hold_index(_stamps(tgt), t_ns)
-    idx = np.array([first.get(_header_ns(m), int(h)) for (_, m), h in zip(poses, held, strict=True)], dtype=np.int64)
+    idx = np.array([first.get(time_ns(m.header.stamp), int(h)) for (_, m), h in zip(poses, held, strict=True)],
+                   dtype=np.int64)
     return tp[idx], tq[idx]
 
 

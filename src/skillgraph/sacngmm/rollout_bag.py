@@ -37,6 +37,7 @@ from skillgraph.errors import BagError, DeltaError
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.wire import topics as tn
 from skillgraph.wire.delta import read_delta
+from skillgraph.wire.stamp_join import time_ns
 
 TRANSITION_KEYS: tuple[str, ...] = (
     "env", "episode", "decision", "skill", "episode_seed", "reward", "terminated", "truncated", "success",
@@ -47,7 +48,6 @@ ROLLOUT_TOPICS: tuple[str, ...] = (tn.EE_POSE, tn.GRIPPER_IMAGE, tn.PARAM_DELTA,
 
 _INT_KEYS = ("env", "episode", "decision", "episode_seed", "control_steps", "obs_stamp_ns", "next_obs_stamp_ns")
 _FLAG_KEYS = ("terminated", "truncated", "success")
-_NS_PER_S = 1_000_000_000
 
 
 def transition_fields(*, env: int, episode: int, decision: int, skill: str, episode_seed: int, reward: float,
@@ -59,10 +59,6 @@ def transition_fields(*, env: int, episode: int, decision: int, skill: str, epis
                 episode_seed=int(episode_seed), reward=float(reward), terminated=bool(terminated),
                 truncated=bool(truncated), success=bool(success), control_steps=int(control_steps),
                 obs_stamp_ns=int(obs_stamp_ns), next_obs_stamp_ns=int(next_obs_stamp_ns))
-
-
-def _time_ns(t: Any) -> int:
-    return int(t.sec) * _NS_PER_S + int(t.nanosec)
 
 
 def _legacy_fields(bag: Path, i: int, m: Any) -> dict[str, Any]:
@@ -90,7 +86,7 @@ def read_transition_fields(bag: Path, i: int, m: Any) -> dict[str, Any]:
     return transition_fields(env=m.env, episode=m.episode, decision=m.decision, skill=m.skill,
                              episode_seed=m.episode_seed, reward=m.reward, terminated=m.terminated,
                              truncated=m.truncated, success=m.success, control_steps=m.control_steps,
-                             obs_stamp_ns=_time_ns(m.obs_stamp), next_obs_stamp_ns=_time_ns(m.next_obs_stamp))
+                             obs_stamp_ns=time_ns(m.obs_stamp), next_obs_stamp_ns=time_ns(m.next_obs_stamp))
 
 
 @dataclass(frozen=True)
@@ -120,10 +116,6 @@ def _flag(bag: Path, i: int, key: str, text: str) -> bool:
     return text == "true"
 
 
-def _stamp(m: Any) -> int:
-    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-
-
 def _pose(m: Any) -> np.ndarray:
     p, q = m.pose.position, m.pose.orientation
     return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], np.float32)
@@ -149,8 +141,8 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
             raise BagError(f"bag {bag} lacks {topic}, needed to rebuild transitions")
     # By header stamp (the observation's sim time), not log time: a recorder's receive
     # time need not equal it.
-    poses = {_stamp(m): m for _, m in msgs[tn.EE_POSE]}
-    images = {_stamp(m): (i, m) for i, (_, m) in enumerate(msgs[tn.GRIPPER_IMAGE])}
+    poses = {time_ns(m.header.stamp): m for _, m in msgs[tn.EE_POSE]}
+    images = {time_ns(m.header.stamp): (i, m) for i, (_, m) in enumerate(msgs[tn.GRIPPER_IMAGE])}
     deltas: dict[int, tuple[str, np.ndarray]] = {}
     for i, (_, m) in enumerate(msgs[tn.PARAM_DELTA]):
         try:

@@ -40,8 +40,9 @@ import numpy as np
 
 from skillgraph.bags.rosbag import bag_custom_data, read_bag
 from skillgraph.errors import AssetError
-from skillgraph.views.video import VIDEO_TOPICS, VideoResult, _stamp_ns, progress_records, write_video
+from skillgraph.views.video import VIDEO_TOPICS, VideoResult, progress_records, write_video
 from skillgraph.wire import topics as tn
+from skillgraph.wire.stamp_join import time_ns
 
 if TYPE_CHECKING:
     import plotly.graph_objects as go
@@ -86,7 +87,7 @@ def _segments(progress: Iterable[tuple[int, Any]]) -> list[dict[str, Any]]:
 
 
 def _positions(msgs: Sequence[tuple[int, Any]]) -> tuple[np.ndarray, np.ndarray]:
-    t = np.array([_stamp_ns(m.header) / 1e9 for _, m in msgs])
+    t = np.array([time_ns(m.header.stamp) / 1e9 for _, m in msgs])
     xyz = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs])
     return t, xyz.reshape(-1, 3)
 

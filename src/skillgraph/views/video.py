@@ -35,14 +35,11 @@ from skillgraph.skill_ids import parse_task
 from skillgraph.views.gif import image_array
 from skillgraph.wire import topics as tn
 from skillgraph.wire.progress import progress_values
+from skillgraph.wire.stamp_join import time_ns
 
 __all__ = ["Overlay", "VideoResult", "progress_records", "read_overlay", "write_video"]
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
-
-
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 @dataclass
@@ -62,7 +59,7 @@ def progress_records(msgs: Iterable[tuple[int, Any]]) -> Iterator[tuple[int, dic
     an older bag's DiagnosticArray); one not of the sequencer's shape (a foreign publisher's) is skipped."""
     for _, m in msgs:
         if (values := progress_values(m)) is not None:
-            yield _stamp_ns(m.header), values
+            yield time_ns(m.header.stamp), values
 
 
 @lru_cache(maxsize=16)
@@ -192,7 +189,7 @@ def write_video(bag: str | Path, out: str | Path | None = None, topic: str = tn.
             if img.shape[:2] != (h, w):
                 raise BagError(f"bag {bag}, {topic} message {i}: {img.shape[1]}x{img.shape[0]} after "
                                f"{w}x{h} frames: one video needs one size")
-            yield banner.draw(img, overlay.at(_stamp_ns(m.header)))
+            yield banner.draw(img, overlay.at(time_ns(m.header.stamp)))
 
     out.parent.mkdir(parents=True, exist_ok=True)
     n = _write_gif(frames(), out, fps, gif_width) if gif else _write_mp4(frames(), out, fps, w, h)

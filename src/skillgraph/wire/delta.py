@@ -25,6 +25,7 @@ import numpy.typing as npt
 
 from skillgraph.errors import DeltaError
 from skillgraph.skills.refinement import FIELDS, N_FIELDS
+from skillgraph.wire.stamp_join import time_ns
 
 # N_FIELDS is re-exported: msgs_py.skill_msgs sizes the layout it builds with it.
 __all__ = ["DIM_LABELS", "FIELD_LABEL", "N_FIELDS", "check_delta_shape", "delta_layout_labels", "flat_delta",
@@ -97,6 +98,5 @@ def read_delta(msg: Any) -> tuple[str, int, np.ndarray]:
     ``ParamDelta`` or the labelled Float64MultiArray of older bags. DeltaError when malformed."""
     if hasattr(msg, "layout"):
         return parse_delta_layout(msg.layout.dim, msg.layout.data_offset, msg.data)
-    stamp = int(msg.stamp.sec) * 1_000_000_000 + int(msg.stamp.nanosec)
-    return msg.skill, stamp, check_delta_shape(msg.skill, int(msg.n_components), int(msg.fields_per_component),
-                                               msg.delta)
+    flat = check_delta_shape(msg.skill, int(msg.n_components), int(msg.fields_per_component), msg.delta)
+    return msg.skill, time_ns(msg.stamp), flat

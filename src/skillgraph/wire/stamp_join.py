@@ -28,7 +28,14 @@ from typing import Any
 
 from skillgraph.wire.faults import FUTURE_MARGIN_NS
 
-__all__ = ["MAX_STORED", "StampJoin", "Verdict"]
+NS_PER_S = 1_000_000_000
+
+
+def time_ns(t: Any) -> int:
+    """A ``builtin_interfaces/Time`` (rclpy's or rosbags') as integer nanoseconds."""
+    return int(t.sec) * NS_PER_S + int(t.nanosec)
+
+__all__ = ["MAX_STORED", "StampJoin", "Verdict", "time_ns"]
 
 MAX_STORED = 256  # stamps per stream at most
 
