@@ -122,6 +122,18 @@ def skill_info(name: object) -> SkillInfo:
     return info
 
 
+def table_of(skill_id: object) -> SkillTable:
+    """The scene's table that holds the skill (UnknownSkillError when none does)."""
+    info = skill_info(skill_id)
+    return next(t for t in SKILL_TABLES.values() if info in t.skills)
+
+
+def one_hot_index(skill_id: object) -> tuple[int, int]:
+    """The skill's position in its scene's table and that table's size: its one-hot code."""
+    table = table_of(skill_id)
+    return table.skills.index(skill_info(skill_id)), len(table.skills)
+
+
 def canonical_skill_id(name: object) -> str:
     """The canonical id (``A'``) of any accepted spelling."""
     return skill_info(name).skill_id

@@ -79,12 +79,24 @@ def conditioning_vectors(skills: Mapping[str, Skill]) -> dict[str, np.ndarray]:
 def observation(skill_id: str, ee_position: npt.ArrayLike, ee_quat_xyzw: npt.ArrayLike, image: np.ndarray,
                 cond: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The refinement observation, built the same way in the env and on the graph."""
-    from skillgraph.skill_ids import SKILL_IDS
+    return {"ee_pose": pose_vector(ee_position, ee_quat_xyzw), "gripper_image": image, "skill": one_hot(skill_id),
+            "skill_params": cond[skill_id].copy()}
 
-    one_hot = np.zeros(len(SKILL_IDS), np.float32)
-    one_hot[SKILL_IDS.index(skill_id)] = 1.0
-    pose = np.clip(np.concatenate([ee_position, ee_quat_xyzw]), -2.0, 2.0).astype(np.float32)
-    return {"ee_pose": pose, "gripper_image": image, "skill": one_hot, "skill_params": cond[skill_id].copy()}
+
+def one_hot(skill_id: str) -> np.ndarray:
+    """The skill's one-hot over its scene's skills (float32)."""
+    from skillgraph.skill_ids import one_hot_index
+
+    index, n = one_hot_index(skill_id)
+    code = np.zeros(n, np.float32)
+    code[index] = 1.0
+    return code
+
+
+def pose_vector(ee_position: npt.ArrayLike, ee_quat_xyzw: npt.ArrayLike) -> np.ndarray:
+    """The observation's pose: position and quaternion xyzw, clipped to the box (float32)."""
+    pose: np.ndarray = np.clip(np.concatenate([ee_position, ee_quat_xyzw]), -2.0, 2.0).astype(np.float32)
+    return pose
 
 
 def demo_images(paths: Sequence[str | Path]) -> np.ndarray:

@@ -36,7 +36,34 @@ from skillgraph.skills.skill import Skill
 
 # MACRO_STEP and MacroStepError live with the apply rule (skillgraph.skills.refinement, which the
 # executor uses without this learning module); re-exported here, where the refiners import them.
-__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner"]
+__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner", "action_dim", "padded_action",
+           "skill_action"]
+
+
+# One policy for skills of different K (the kitchen's: 8, 10 and 12 components): its action has the
+# largest skill's size and a skill with fewer components reads the action's first entries (component
+# order), the rest unused. Where every skill has one K (the tabletop) nothing is padded.
+def action_dim(spaces: Mapping[str, RefinementSpace]) -> int:
+    """The policy's action size over these skills' refinement spaces: the largest delta's."""
+    if not spaces:
+        raise MacroStepError("no skills: a refiner's action size needs at least one")
+    return max(sp.size for sp in spaces.values())
+
+
+def skill_action(space: RefinementSpace, action: np.ndarray) -> np.ndarray:
+    """The part of a (padded) policy action that is this skill's: its first ``space.size`` entries."""
+    a = np.asarray(action)
+    if a.ndim != 1 or a.size < space.size:
+        raise DeltaError(f"{space.original.skill_id}: action has shape {a.shape}, the skill needs at least "
+                         f"({space.size},)")
+    return a[: space.size]
+
+
+def padded_action(space: RefinementSpace, delta: np.ndarray, dim: int) -> np.ndarray:
+    """The policy action (``dim`` long, zero-padded) that gives this skill's ``delta``."""
+    action = np.zeros(dim, np.float32)
+    action[: space.size] = space.to_action(delta)
+    return action
 
 
 @dataclass(frozen=True)
@@ -59,6 +86,7 @@ class MacroStepRefiner:
             raise MacroStepError("macro-step refiner: the field mask must hold only 0 and 1")
         # Built once per skill: a decision must not rebuild it.
         self._spaces: dict[str, RefinementSpace] = {sid: RefinementSpace(s) for sid, s in (skills or {}).items()}
+        self.action_dim = action_dim(self._spaces) if self._spaces else None
         self.warnings = 0  # policy answers repaired (zero delta or clipped)
 
     @property
@@ -95,9 +123,12 @@ class MacroStepRefiner:
         return MacroDecision(obs.skill_id, self._masked(space, delta), warning)
 
     def delta_from_action(self, skill_id: str, action: np.ndarray) -> np.ndarray:
-        """A policy action in [-1, 1]^(K * 10) as the bounded, masked delta (the env's decision)."""
+        """A policy action in [-1, 1]^action_dim as the skill's bounded, masked delta (the env's decision)."""
         space = self.space(skill_id)
-        return self._masked(space, space.from_action(action))
+        a = np.asarray(action)
+        if self.action_dim is not None and a.shape != (self.action_dim,):
+            raise DeltaError(f"{skill_id}: action has shape {a.shape}, expected ({self.action_dim},)")
+        return self._masked(space, space.from_action(skill_action(space, a)))
 
     def apply(self, skill_id: str, delta: np.ndarray) -> Skill:
         """The skill's original parameters with ``delta`` applied; DeltaError when it is

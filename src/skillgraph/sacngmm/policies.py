@@ -103,10 +103,11 @@ class SACPolicy:
 
     def __init__(self, folder: Path, skills: Mapping[str, Skill]) -> None:
         from skillgraph.sacngmm.agent import SACNGMMAgent, conditioning_vectors
+        from skillgraph.sacngmm.macro_step import action_dim
 
         self._cond = conditioning_vectors(skills)
         self._spaces = {sid: RefinementSpace(s) for sid, s in skills.items()}
-        act_dim = next(iter(self._spaces.values())).size
+        act_dim = action_dim(self._spaces)
         cond_dim = next(iter(self._cond.values())).size
         self.agent = SACNGMMAgent.load(folder, act_dim=act_dim)
         if self.agent.cfg.conditioning == "params" and self.agent.cond_dim != cond_dim:
@@ -115,11 +116,13 @@ class SACPolicy:
 
     def act(self, obs: RefinerObservation) -> np.ndarray:
         from skillgraph.sacngmm.agent import observation
+        from skillgraph.sacngmm.macro_step import skill_action
 
         if obs.gripper_image is None:
             raise PolicyFileError("the SAC-N-GMM policy needs the gripper image (use_image:=true)")
         o = observation(obs.skill_id, obs.ee_position, obs.ee_quat_xyzw, obs.gripper_image, self._cond)
-        return self._spaces[obs.skill_id].from_action(self.agent.act(o, deterministic=True))
+        space = self._spaces[obs.skill_id]
+        return space.from_action(skill_action(space, self.agent.act(o, deterministic=True)))
 
 
 class PerSkillSACPolicy:

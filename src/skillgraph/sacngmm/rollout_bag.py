@@ -34,6 +34,7 @@ import numpy as np
 from skillgraph.bags.rosbag import read_bag_and_custom_data, rgb8_image
 from skillgraph.bags.trust import check_single_publishers
 from skillgraph.errors import BagError, DeltaError
+from skillgraph.sacngmm.macro_step import action_dim, padded_action
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.wire import topics as tn
 from skillgraph.wire.delta import read_delta
@@ -159,6 +160,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
         return _pose(poses[stamp]), rgb8_image(bag, j, img)
 
     out = []
+    dim = action_dim(spaces)  # one policy's action over skills of different K (zero-padded)
     decisions: dict[tuple[int, int, int], int] = {}  # (env, episode, decision) -> the message that holds it
     for i, (_, m) in enumerate(msgs[tn.REFINER_TRANSITION]):
         f = read_transition_fields(bag, i, m)
@@ -176,7 +178,7 @@ def read_transitions(path: str | Path, spaces: Mapping[str, RefinementSpace]) ->
         if d_skill != skill:
             raise BagError(f"bag {bag}: transition {i} is for skill {skill} but its delta is for {d_skill}")
         try:
-            action = spaces[skill].to_action(delta)
+            action = padded_action(spaces[skill], delta, dim)
         except DeltaError as exc:
             raise BagError(f"bag {bag}: transition {i}: {exc}") from exc
         pose, image = obs_at(stamp, i, "observation")

@@ -44,12 +44,11 @@ import torch
 
 from skillgraph.errors import SkillgraphError
 from skillgraph.rl.replay import NonFiniteError
-from skillgraph.sacngmm.agent import ImageReplay, SACNGMMAgent, SACNGMMConfig, conditioning_vectors
-from skillgraph.sacngmm.macro_step import MACRO_STEP
+from skillgraph.sacngmm.agent import ImageReplay, SACNGMMAgent, SACNGMMConfig, conditioning_vectors, one_hot
+from skillgraph.sacngmm.macro_step import MACRO_STEP, action_dim, skill_action
 from skillgraph.sacngmm.rollout_bag import fill_replay
 from skillgraph.sacngmm.rollout_writer import RolloutBagWriter
 from skillgraph.seeding import versions
-from skillgraph.skill_ids import SKILL_IDS
 from skillgraph.skills.refinement import RefinementSpace
 from skillgraph.skills.skill import Skill
 
@@ -186,8 +185,9 @@ class SSPTrainer:
         self.skills = dict(skills)
         self.spaces = {sid: RefinementSpace(s) for sid, s in self.skills.items()}
         self.cond = conditioning_vectors(self.skills)
-        act_dim = next(iter(self.spaces.values())).size
-        cond_dim = len(SKILL_IDS) if cfg.conditioning == "onehot" else next(iter(self.cond.values())).size
+        act_dim = action_dim(self.spaces)
+        onehot = cfg.conditioning == "onehot"
+        cond_dim = one_hot(next(iter(self.skills))).size if onehot else next(iter(self.cond.values())).size
         if resume is not None:
             self.agent = SACNGMMAgent.load(resume, cond_dim=cond_dim, act_dim=act_dim)
             self.cfg = replace(self.agent.cfg, seed=cfg.seed)
@@ -206,9 +206,7 @@ class SSPTrainer:
 
     def low_of(self, skill: str, ee_pose: np.ndarray) -> np.ndarray:
         """The image-free observation part from a skill id and pose (the bag reader's view)."""
-        one_hot = np.zeros(len(SKILL_IDS), np.float32)
-        one_hot[SKILL_IDS.index(skill)] = 1.0
-        return self.agent.low({"ee_pose": ee_pose, "skill_params": self.cond[skill], "skill": one_hot})
+        return self.agent.low({"ee_pose": ee_pose, "skill_params": self.cond[skill], "skill": one_hot(skill)})
 
     # -- online: collect + learn ------------------------------------------------------
     def run(self, steps: int, save_every: int = 1000,
@@ -289,7 +287,7 @@ class SSPTrainer:
         if run.writer is not None:
             next_stamp = run.writer.observation(nxt["ee_pose"], nxt["gripper_image"])
             run.writer.transition(
-                delta=self.spaces[ep.skill].from_action(step.actions[i]), env=i, episode=ep.index,
+                delta=self._delta(ep.skill, step.actions[i]), env=i, episode=ep.index,
                 decision=run.decisions, skill=ep.skill, episode_seed=ep.seed, reward=step.reward[i],
                 terminated=terminated, truncated=truncated, success=success, control_steps=control_steps,
                 obs_stamp_ns=ep.obs_stamp_ns, next_obs_stamp_ns=next_stamp)
@@ -302,6 +300,10 @@ class SSPTrainer:
         run.log.row(ep.index, run.decisions, i, ep.skill, int(success), control_steps, ep.ret,
                     round(time.perf_counter() - run.t0, 2), ep.prev_skill, ep.seed)
         return self._start_episode(i, step.next_obs, step.info, run)
+
+    def _delta(self, skill: str, action: np.ndarray) -> np.ndarray:
+        space = self.spaces[skill]
+        return space.from_action(skill_action(space, action))
 
     def _start_episode(self, i: int, obs: Mapping[str, np.ndarray], info: Mapping[str, Any], run: _Run) -> _Episode:
         """Worker i's new episode, from its reset observation and info."""
