@@ -7,21 +7,22 @@ how an expert that knocks another object is caught.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from sim_bridge.kitchen.experts import expert_for
-from sim_bridge.kitchen.scene import FLAG_NAMES, KITCHEN, SKILL_STEP_LIMIT, KitchenScene, env_task
+from sim_bridge.kitchen.scene import KITCHEN, SKILL_STEP_LIMIT, env_task
+from sim_bridge.kitchen.skill_driver import SkillDriver, scene_of
 from sim_bridge.kitchen.world import KitchenWorld
-from skillgraph.safety import LIMIT_COUNTERS, SafetyFilter
-from skillgraph.skills.entry import SkillMotion
+from skillgraph.sacngmm.macro_step import MacroStepRefiner
+from skillgraph.sacngmm.policies import RefinerObservation, RefinerPolicy
 from skillgraph.skills.refinement import MACRO_STEP
 from skillgraph.skills.skill import Skill
 from skillgraph.task_machine import SkillResult, TaskMachine
 
-__all__ = ["ExpertEpisode", "Frame", "TaskRun", "expert_episode", "run_task"]
+__all__ = ["ExpertEpisode", "Frame", "TaskRun", "expert_episode", "refiner_hook", "run_task"]
 
 
 @dataclass(frozen=True)
@@ -91,43 +92,39 @@ class TaskRun:
 def run_task(world: KitchenWorld, skills: dict[str, Skill], task: list[str], seed: int,
              max_steps: int = SKILL_STEP_LIMIT, refine: Callable[[str, int, KitchenWorld], Skill] | None = None,
              stop_on_failure: bool = True) -> TaskRun:
-    """Run ``task`` from the seed's reset with the skills as the executor runs them: GMR on the
-    hand's position and, with a gripper channel, the modelled opening (from its start at each
-    skill's start); judged by the task machine on the env's flags. ``refine(skill, step, world)``,
-    when given, is asked for the skill to run at each of its macro-steps (a refiner's choice)."""
+    """Run ``task`` from the seed's reset with the skills as the executor runs them
+    (``sim_bridge.kitchen.skill_driver``), judged by the task machine on the env's flags.
+    ``refine(skill, step, world)``, when given, is asked for the skill to run at each of its
+    macro-steps (a refiner's choice)."""
     world.reset(seed)
     machine = TaskMachine(task, KITCHEN.is_success, max_steps, stop_on_failure)
-    counters = dict.fromkeys(LIMIT_COUNTERS, 0)
-    safety = SafetyFilter(KITCHEN.safety, counters)  # as the executor filters every target
-    scene = _scene(world)
-    now = machine.feed(0, scene)
-    current, opening, motion = None, None, None
+    driver = SkillDriver(world)
+    now = machine.feed(0, scene_of(world))
+    current = None
     step = 0
     while not now.done:
-        pos, ee_quat = world.ee_pose()
         if now.started or current is None:
             current = skills[now.active]
-            opening = current.gripper.start_m if current.gripper is not None else None
-            motion = SkillMotion(pos, ee_quat, KITCHEN.entry)  # its entry move first, when it needs one
+            driver.start(current)
         if refine is not None and now.skill_step % MACRO_STEP == 0:
             current = refine(now.active, now.skill_step, world)
-        assert motion is not None
-        if motion.entering:  # as the executor: the entry move, the gripper open
-            target, quat = motion.step(pos, current)
-            grip = current.gripper.start_m if current.gripper is not None else None
-        else:
-            target, quat, grip = current.act(pos, opening)
-            if grip is not None and current.gripper is not None and opening is not None:
-                opening = current.gripper.track(opening, grip)
-        target = safety.filter(pos, target, world.sim_time_ns)
-        world.step(target, quat, grip if grip is not None else world.gripper_opening_m())
+        driver.step(current)
         step += 1
-        now = machine.feed(step, _scene(world))
+        now = machine.feed(step, scene_of(world))
     in_task = [t for t in world.ever_completed if t in {env_task(s) for s in task}]
-    return TaskRun(list(task), seed, list(machine.results), machine.completed, in_task,
-                   {k: v for k, v in counters.items() if v})
+    return TaskRun(list(task), seed, list(machine.results), machine.completed, in_task, driver.safety_acts())
 
 
-def _scene(world: KitchenWorld) -> KitchenScene:
-    return KitchenScene(world.object_joints(), frozenset(f for f, on in zip(FLAG_NAMES, world.flags(), strict=True)
-                                                         if on))
+def refiner_hook(policy: RefinerPolicy, skills: Mapping[str, Skill]) -> Callable[[str, int, KitchenWorld], Skill]:
+    """``run_task``'s ``refine``: at each decision the policy sees the hand's pose and camera image
+    and its delta is applied to the skill's original parameters (``skillgraph.sacngmm.macro_step``,
+    the graph's routine); ``.refiner.warnings`` counts the answers it had to repair."""
+    refiner = MacroStepRefiner(policy, skills=skills)
+
+    def refine(skill_id: str, step: int, world: KitchenWorld) -> Skill:
+        pos, quat = world.ee_pose()
+        decision = refiner.decide(RefinerObservation(skill_id, step, pos, quat, world.gripper_image()))
+        return refiner.apply(skill_id, decision.delta)
+
+    refine.refiner = refiner  # type: ignore[attr-defined]
+    return refine

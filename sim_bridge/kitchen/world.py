@@ -21,7 +21,8 @@ from sim_bridge.kitchen import frames as kf
 from sim_bridge.kitchen.scene import CONTROL_DT_S, FLAG_NAMES, env_task
 from skillgraph.errors import PoseTargetError
 
-__all__ = ["ARM_START_RANGE_RAD", "ENV_TASKS", "STATIC_SIZE", "STATIC_VIEW", "KitchenWorld"]
+__all__ = ["ARM_START_RANGE_RAD", "ENV_TASKS", "GRIPPER_SIZE", "STATIC_SIZE", "STATIC_VIEW", "KitchenWorld",
+           "optical_pose"]
 
 ENV_TASKS = tuple(OBS_ELEMENT_GOALS)  # the env's names: "bottom burner", ...
 ARM_START_RANGE_RAD = 0.10  # randomised starts: each arm joint uniform within this of the env's initial pose
@@ -44,6 +45,12 @@ class View:
 
 STATIC_VIEW = View(lookat=(-0.3, 0.45, 2.1), distance=2.0, azimuth=90.0, elevation=-30.0)
 STATIC_SIZE = (320, 240)
+# The gripper camera (the SAC-N-GMM refiner's image): a free camera carried by the hand -- behind the
+# fingertips along the approach axis (the end-effector site's z) and beside them (its x), looking down
+# that axis -- rendered 64 x 64 as the tabletop's. The env's MJCF has no camera on the hand; one that
+# follows the site needs no change to the model the env's tests run on.
+GRIPPER_SIZE = (64, 64)
+GRIPPER_BACK_M, GRIPPER_SIDE_M, GRIPPER_LOOK_M = 0.12, 0.04, 0.25
 
 
 class KitchenWorld:
@@ -62,6 +69,7 @@ class KitchenWorld:
         self._posture = self.env.robot_env.init_qpos[:7].copy()
         self.size = (width, height)
         self._renderer: mujoco.Renderer | None = None
+        self._gripper_renderer: mujoco.Renderer | None = None
         self.steps = 0
         self.completed: frozenset[str] = frozenset()
         self.ever_completed: list[str] = []  # in the order the env first saw each
@@ -156,7 +164,7 @@ class KitchenWorld:
     def image(self, camera: str | int | mujoco.MjvCamera = -1) -> np.ndarray:
         """An RGB image (H, W, 3) uint8 from one of the model's cameras (-1: the free camera)."""
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, self.size[1], self.size[0])
+            self._renderer = self._new_renderer(self.size)
         self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render().copy()
 
@@ -167,26 +175,55 @@ class KitchenWorld:
         cam.distance, cam.azimuth, cam.elevation = STATIC_VIEW.distance, STATIC_VIEW.azimuth, STATIC_VIEW.elevation
         return self.image(cam)
 
+    def _new_renderer(self, size: tuple[int, int]) -> mujoco.Renderer:
+        renderer = mujoco.Renderer(self.model, size[1], size[0])
+        # Headless EGL here is Mesa's software rasteriser: with the model's shadows and reflections a
+        # frame of the kitchen (73K mesh vertices) took ~0.5 s at any size, without them ~50 ms.
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            renderer.scene.flags[flag] = False
+        return renderer
+
+    def gripper_view(self) -> mujoco.MjvCamera:
+        """The gripper camera now: a free camera placed on the hand (``GRIPPER_*``)."""
+        xmat = self.data.site_xmat[self._ee].reshape(3, 3)
+        approach, side = xmat[:, 2], xmat[:, 0]
+        position = self.data.site_xpos[self._ee] - GRIPPER_BACK_M * approach + GRIPPER_SIDE_M * side
+        lookat = self.data.site_xpos[self._ee] + GRIPPER_LOOK_M * approach
+        forward = lookat - position
+        distance = float(np.linalg.norm(forward))
+        forward /= distance
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = lookat
+        cam.distance = distance
+        cam.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
+        cam.elevation = float(np.degrees(np.arcsin(np.clip(forward[2], -1.0, 1.0))))
+        return cam
+
+    def gripper_image(self) -> np.ndarray:
+        """The gripper camera's image (64, 64, 3) uint8: what the SAC-N-GMM refiner sees."""
+        if self._gripper_renderer is None:
+            self._gripper_renderer = self._new_renderer(GRIPPER_SIZE)
+        self._gripper_renderer.update_scene(self.data, camera=self.gripper_view())
+        return self._gripper_renderer.render().copy()
+
     def static_camera_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
         """The static camera's REP 103 optical frame in the world (position, xyzw): z along the view."""
-        az, el = np.radians(STATIC_VIEW.azimuth), np.radians(STATIC_VIEW.elevation)
-        forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-        position = np.asarray(STATIC_VIEW.lookat) - STATIC_VIEW.distance * forward
-        right = np.cross(forward, [0.0, 0.0, 1.0])
-        right /= np.linalg.norm(right)
-        down = np.cross(forward, right)
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, np.array([right, down, forward]).T.ravel())
-        return position, kf.wxyz_to_xyzw(quat)
+        return optical_pose(STATIC_VIEW.lookat, STATIC_VIEW.distance, STATIC_VIEW.azimuth, STATIC_VIEW.elevation)
+
+    def gripper_camera_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """The gripper camera's REP 103 optical frame in the world now (a free camera: no roll)."""
+        cam = self.gripper_view()
+        return optical_pose(cam.lookat, cam.distance, cam.azimuth, cam.elevation)
 
     @property
     def static_fovy_deg(self) -> float:
         return float(self.model.vis.global_.fovy)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        for renderer in (self._renderer, self._gripper_renderer):
+            if renderer is not None:
+                renderer.close()
+        self._renderer = self._gripper_renderer = None
         self.env.close()
 
     def __enter__(self) -> KitchenWorld:
@@ -194,3 +231,17 @@ class KitchenWorld:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def optical_pose(lookat, distance: float, azimuth_deg: float, elevation_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """A MuJoCo free camera's REP 103 optical frame in the world (position, xyzw): z along the view,
+    x to the image's right, y down (a free camera keeps the world's up)."""
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    position = np.asarray(lookat, dtype=float) - distance * forward
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.array([right, down, forward]).T.ravel())
+    return position, kf.wxyz_to_xyzw(quat)

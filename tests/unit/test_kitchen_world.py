@@ -106,3 +106,23 @@ def test_the_world_renders_headless(world: KitchenWorld) -> None:
     world.reset(0)
     img = world.image()
     assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 5
+
+
+def test_the_gripper_camera_rides_the_hand_and_looks_along_it(world: KitchenWorld) -> None:
+    import mujoco
+
+    world.reset(5)
+    site = world.data.site_xpos[world._ee].copy()
+    approach = world.data.site_xmat[world._ee].reshape(3, 3)[:, 2]
+    pos, quat = world.gripper_camera_pose_world()
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, np.array([quat[3], *quat[:3]]))  # wxyz
+    optical_z = mat.reshape(3, 3)[:, 2]
+    assert np.linalg.norm(pos - site) < 0.15 and optical_z @ approach > 0.95
+    image = world.gripper_image()
+    assert image.shape == (64, 64, 3) and image.dtype == np.uint8 and image.std() > 5
+    target = world.ee_pose()[0] + np.array([0.0, 0.0, 0.08])
+    for _ in range(10):
+        world.step(target, world.ee_pose()[1], 0.08)
+    moved, _ = world.gripper_camera_pose_world()
+    assert np.linalg.norm(moved - pos) > 0.04
