@@ -6,6 +6,7 @@
         --chain-starts 0                                  # the paper's settings
     skillgraph-train sac-n-gmm --steps 4000 --record-bags recordings/rollouts/s0   # keep the rollouts
     skillgraph-train sac-n-gmm --from-bags recordings/rollouts/s0 --steps 4000      # learn from them, no sim
+    skillgraph-train sac-n-gmm --scene kitchen --steps 31250 --seed 0   # the kitchen's refiner: 500K interactions
     skillgraph-train sac-q --help                                                  # box stacking
     skillgraph-train finetune --from recordings/train/sac-n-gmm-s0/agent --task BDCA --steps 15625
 
@@ -37,6 +38,10 @@ rates), ``curve.png`` (success rate), and the agent (``agent/``), saved every
 stops on NaN/inf. ``--resume DIR`` continues from a saved agent (its config wins);
 ``--snapshot-at N`` also keeps the agent as it was after N decisions (``agent_at_<N>/``).
 
+``--scene kitchen`` refines Franka Kitchen's seven skills (``sim_bridge.kitchen.refine_env``: the same
+episodes, decisions and reward on the env's own completion tests; the hand camera is a free camera
+on the hand; the autoencoder is pretrained on the kitchen experts' hand-camera frames).
+
 Task fine-tuning (``finetune``, the paper's section 5.2): a pretrained agent goes on
 learning on one task (``--task``), each episode the whole task from a seeded task start,
 with the sparse reward of 10 per completed skill (``sim_bridge.tabletop.refine_env``,
@@ -63,14 +68,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from policies import SKILLS_DIR
+from policies import skills_dir
 from skillgraph.errors import CheckpointError, SkillgraphError
 from skillgraph.sacngmm.agent import SACNGMMConfig
 from skillgraph.sacngmm.macro_step import MACRO_STEP
 from skillgraph.sacngmm.rollout_bag import find_bags
 from skillgraph.sacngmm.ssp import SSPProgress, SSPTrainer
 from skillgraph.seeding import check_seed, versions
-from skillgraph.skill_ids import SKILL_IDS
+from skillgraph.skill_ids import SKILL_IDS, SKILL_TABLES
 from skillgraph.skills.skill_file import load_skills
 from skillgraph_cli.engine_args import add_engine_arguments
 from skillgraph_cli.outputs import refuse_previous_run
@@ -83,12 +88,10 @@ AE_IMAGES_ARGS = ("--skill", "all", "--count", "6", "--seed", "100", "--images")
 
 
 def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bool = False,
-                    chain_prob: float = 0.0, task: str | None = None):
+                    chain_prob: float = 0.0, task: str | None = None, scene: str = "tabletop"):
     """Top-level (picklable) factory for environment worker processes."""
     import logging
     import multiprocessing
-
-    from sim_bridge.tabletop.refine_env import RefineEnv
 
     # Random SSP actions push targets against the workspace box all the time; the world's
     # clamp warnings would bury the progress bar (the clamp itself still applies). Only in
@@ -97,16 +100,24 @@ def make_refine_env(skills_dir: str, skill: str | None = None, no_quaternion: bo
         logging.getLogger("sim_bridge").setLevel(logging.ERROR)
     from skillgraph.skills.refinement import rotation_free_mask
 
-    skills = load_skills(Path(skills_dir))
+    skills = load_skills(Path(skills_dir), SKILL_TABLES[scene])
     mask = rotation_free_mask(next(iter(skills.values()))) if no_quaternion else None
+    if scene == "kitchen":
+        from sim_bridge.kitchen.refine_env import KitchenRefineEnv
+
+        return KitchenRefineEnv(skills, skill=skill, field_mask=mask, chain_prob=chain_prob, task=task)
+    from sim_bridge.tabletop.refine_env import RefineEnv
+
     return RefineEnv(skills, skill=skill, field_mask=mask, chain_prob=chain_prob, task=task)
 
 
 def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion: bool, chain_prob: float = 0.0,
-                task: str | None = None, engine: str = "local", ray_address: str | None = None):
+                task: str | None = None, engine: str = "local", ray_address: str | None = None,
+                scene: str = "tabletop"):
     from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 
-    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob, task)] * workers
+    fns = [functools.partial(make_refine_env, str(skills_dir), skill, no_quaternion, chain_prob, task,
+                             scene)] * workers
     # SAME_STEP: a finished episode's last observation comes back in info["final_obs"] and
     # the reset observation in obs, so every step yields one transition per worker.
     if engine == "ray":  # the same vector env with its envs in Ray actors, here or on a cluster
@@ -119,13 +130,14 @@ def _vector_env(skills_dir: Path, workers: int, skill: str | None, no_quaternion
 def ssp_trainer(cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 2, record_bags: Path | None = None,
                 resume: Path | None = None, capacity: int | None = None, skill: str | None = None,
                 no_quaternion: bool = False, chain_prob: float = 0.0, task: str | None = None,
-                engine: str = "local", ray_address: str | None = None) -> SSPTrainer:
+                engine: str = "local", ray_address: str | None = None, scene: str = "tabletop") -> SSPTrainer:
     """An SSP trainer over ``workers`` refinement-env processes (``sim_bridge.tabletop.refine_env``).
 
     ``skill`` fixes the env's skill (n-sac-gmm), ``no_quaternion`` zeroes the deltas' rotation
     fields, ``chain_prob`` is the fraction of chained starts (``--chain-starts``), ``task``
     makes every episode that whole task (fine-tuning); ``engine`` "ray" puts the envs in Ray
-    actors (here, or on the cluster at ``ray_address``) instead of local processes."""
+    actors (here, or on the cluster at ``ray_address``) instead of local processes; ``scene`` "kitchen"
+    refines the kitchen's skills in ``sim_bridge.kitchen.refine_env``."""
     from skillgraph.scale.engines import check_engine
 
     if workers < 1:
@@ -134,13 +146,14 @@ def ssp_trainer(cfg: SACNGMMConfig, skills_dir: Path, out: Path, workers: int = 
     if not 0.0 <= chain_prob <= 1.0:
         raise SkillgraphError(f"--chain-starts must be in [0, 1], got {chain_prob}")
     env_fn = functools.partial(_vector_env, skills_dir, workers, skill, no_quaternion, chain_prob, task, engine,
-                               ray_address)
+                               ray_address, scene)
     algorithm = "sac-n-gmm" if skill is None else f"n-sac-gmm/{skill}"
-    run_info = {"algorithm": algorithm if task is None else f"sac-n-gmm/finetune/{task}",
+    run_info = {"algorithm": algorithm if task is None else f"sac-n-gmm/finetune/{task}", "scene": scene,
                 "no_quaternion": no_quaternion, "chain_starts": chain_prob, "task": task,
                 "engine": engine, "ray_address": ray_address,
                 "resumed_from": None if resume is None else str(resume)}
-    return SSPTrainer(cfg, load_skills(skills_dir), out, env_fn, record_bags=record_bags, resume=resume,
+    return SSPTrainer(cfg, load_skills(skills_dir, SKILL_TABLES[scene]), out, env_fn, record_bags=record_bags,
+                      resume=resume,
                       capacity=capacity, run_info=run_info)
 
 
@@ -194,6 +207,19 @@ def _add_ssp_parsers(sub) -> None:
         _add_ssp_args(p)
 
 
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", choices=tuple(SKILL_TABLES), default="tabletop",
+                   help="whose skills to refine: the tabletop's (default) or Franka Kitchen's "
+                        "(sim_bridge.kitchen.refine_env)")
+    p.add_argument("--skills-dir", type=Path, default=None,
+                   help="skill files (default: the scene's shipped ones, policies/skills or policies/kitchen/skills)")
+
+
+def _default_out(args: argparse.Namespace, name: str) -> Path:
+    """recordings/train/<name>, with the scene's name before it where it is not the tabletop."""
+    return Path("recordings/train") / (name if args.scene == "tabletop" else f"{args.scene}-{name}")
+
+
 def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, required=True,
                    help="decisions to collect (online; 1 decision = 16 control steps = 16 interactions as the "
@@ -201,8 +227,7 @@ def _add_ssp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="output folder (default recordings/train/sac-n-gmm-s<seed>)")
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
-    p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
-                   help="skill files (default: the shipped ones, policies/skills)")
+    _add_scene_args(p)
     add_engine_arguments(p, 2, "environment processes, or Ray actors with --engine ray (default 2: both cores); "
                                "the learner keeps the policy and steps them all at once")
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256],
@@ -264,9 +289,12 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         raise SkillgraphError("--ae-updates-every must be >= 0")
     if args.ae_updates_every == 0 and not (_ae_image_dirs(args, record=False) or args.resume):
         raise SkillgraphError("--ae-updates-every 0 freezes the encoder: give --ae-pretrain-demos (or --resume)")
+    args.skills_dir = args.skills_dir or skills_dir(args.scene)
+    if args.scene != "tabletop" and args.algorithm == "n-sac-gmm":
+        raise SkillgraphError(f"n-sac-gmm trains the tabletop's skills only (not --scene {args.scene})")
     cfg = config_from_args(args, seed)
     variant = "-noquat" if args.no_quaternion else ""
-    out = args.out or Path("recordings/train") / f"{args.algorithm}{variant}-s{seed}"
+    out = args.out or _default_out(args, f"{args.algorithm}{variant}-s{seed}")
     refuse_previous_run(out, args.overwrite, args.resume)
     if args.no_quaternion and args.record_bags:
         raise SkillgraphError("--record-bags with --no-quaternion is refused: the zeroed rotation fields would "
@@ -274,7 +302,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
     if args.algorithm == "n-sac-gmm":
         return _run_n_sac_gmm(args, cfg, out)
     if args.from_bags:
-        trainer = SSPTrainer(cfg, load_skills(args.skills_dir), out, resume=args.resume)
+        trainer = SSPTrainer(cfg, load_skills(args.skills_dir, SKILL_TABLES[args.scene]), out, resume=args.resume)
         _pretrain(trainer, args)
         # delay: bags refused once read leave their one-line error, no empty bar above it
         with tqdm(total=args.steps, desc="updates", unit="upd", file=sys.stderr, delay=0.1) as bar:
@@ -284,7 +312,7 @@ def _run_sac_n_gmm(args: argparse.Namespace) -> int:
         cap = min(cfg.buffer_size, max(args.steps, 1))
         trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, args.record_bags, args.resume, capacity=cap,
                               no_quaternion=args.no_quaternion, chain_prob=args.chain_starts, engine=args.engine,
-                              ray_address=args.ray_address)
+                              ray_address=args.ray_address, scene=args.scene)
         _pretrain(trainer, args)
         summary = run_online(trainer, args.steps, args.save_every, snapshots=tuple(args.snapshot_at))
         keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
@@ -312,12 +340,27 @@ def _ae_image_dirs(args: argparse.Namespace, record: bool = True) -> list[Path]:
     return [AE_IMAGES_DIR]
 
 
-def _pretrain(trainer: SSPTrainer, args: argparse.Namespace) -> None:
-    dirs = [] if args.resume else _ae_image_dirs(args)  # a resumed agent keeps its encoder
-    if dirs:
-        from skillgraph.sacngmm.agent import demo_images
+def _ae_images(args: argparse.Namespace) -> np.ndarray | None:
+    """The autoencoder's pretraining images: the kitchen's ``auto`` are its experts' hand-camera
+    frames, run in process (its demonstration bags have no hand camera); else the bags' frames."""
+    if args.scene == "kitchen" and list(args.ae_pretrain_demos or []) == ["auto"]:
+        from sim_bridge.kitchen.demo_images import DEMO_IMAGE_SEEDS, expert_gripper_images
 
-        losses = trainer.agent.pretrain_ae(demo_images(dirs), args.ae_pretrain_steps, True)
+        print(f"autoencoder images: the kitchen's experts in process, seeds {DEMO_IMAGE_SEEDS.start}-"
+              f"{DEMO_IMAGE_SEEDS.stop - 1}", file=sys.stderr)
+        return expert_gripper_images()
+    dirs = _ae_image_dirs(args)
+    if not dirs:
+        return None
+    from skillgraph.sacngmm.agent import demo_images
+
+    return demo_images(dirs)
+
+
+def _pretrain(trainer: SSPTrainer, args: argparse.Namespace) -> None:
+    images = None if args.resume else _ae_images(args)  # a resumed agent keeps its encoder
+    if images is not None:
+        losses = trainer.agent.pretrain_ae(images, args.ae_pretrain_steps, True)
         print(f"autoencoder pretrained: reconstruction MSE {losses[0]:.4f} -> {np.mean(losses[-50:]):.4f}",
               file=sys.stderr)
 
@@ -373,8 +416,7 @@ def _add_finetune_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default recordings/train/finetune-<task slug>-s<seed>)")
     p.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a previous run")
-    p.add_argument("--skills-dir", type=Path, default=SKILLS_DIR,
-                   help="skill files: the ones the agent was pretrained on (default policies/skills)")
+    _add_scene_args(p)
     add_engine_arguments(p, 2, "environment processes, or Ray actors with --engine ray (default 2: both cores); "
                                "the learner keeps the policy and steps them all at once")
     p.add_argument("--save-every", type=int, default=1000)
@@ -387,16 +429,17 @@ def _run_finetune(args: argparse.Namespace) -> int:
     seed = check_seed(args.seed, "--seed")
     if args.steps < 1:
         raise SkillgraphError("--steps must be >= 1")
-    ids = parse_task(args.task)
+    ids = parse_task(args.task, SKILL_TABLES[args.scene])
+    args.skills_dir = args.skills_dir or skills_dir(args.scene)
     if not (args.from_agent / "agent.json").is_file():
         raise SkillgraphError(f"--from {args.from_agent}: not a saved agent folder (no agent.json)")
     slug = "-".join(skill_info(s).slug for s in ids)
-    out = args.out or Path("recordings/train") / f"finetune-{slug}-s{seed}"
+    out = args.out or _default_out(args, f"finetune-{slug}-s{seed}")
     refuse_previous_run(out, args.overwrite)
     cfg = SACNGMMConfig(seed=seed)  # only the seed is used: the pretrained agent's config wins
     trainer = ssp_trainer(cfg, args.skills_dir, out, args.workers, resume=args.from_agent,
-                          capacity=min(cfg.buffer_size, args.steps), task="".join(ids), engine=args.engine,
-                          ray_address=args.ray_address)
+                          capacity=min(cfg.buffer_size, args.steps), task=" ".join(ids) if args.scene != "tabletop"
+                          else "".join(ids), engine=args.engine, ray_address=args.ray_address, scene=args.scene)
     summary = run_online(trainer, args.steps, args.save_every)
     keys = ("decisions", "episodes_finished", "success_rate_last_50", "elapsed_s", "decisions_per_s", "stopped")
     print(json.dumps({k: summary[k] for k in keys}, indent=1))
