@@ -3,11 +3,16 @@
     python bench/kitchen_graph.py [--rounds 3]
 
 Each round, in alternating order: (graph) ``skillgraph run --scene kitchen`` of the D4RL task with
-the shipped kitchen skills (kitchen bridge, executor, sequencer, recorder; lockstep; no camera),
-its rate = control steps / the wall time between the first and the last ``/ee_pose`` the recorder
-received; (env) FrankaKitchen-v1's own ``KitchenEnv.step`` with a zero action, steps/s, in this
-process; (in-process) the same task and skills driven without ROS (``sim_bridge.kitchen.rollout.run_task``:
-the controller, the env step and GMR), steps/s. The goal (issue 31): graph >= 0.5x the env.
+the shipped kitchen skills (kitchen bridge, executor, sequencer, recorder of ``/ee_pose`` and
+``/sequencer/progress``; lockstep; no camera), its rate = the task's control steps / the wall time
+the recorder saw them take: from the last copy of the first state (the bridge repeats it every
+0.5 s until the graph has started) to the state the sequencer judged "done" (after it the graph
+idles until it stops, a step per 50 ms watchdog tick of the executor); ``steps_per_s_all_poses``
+is the old measure, every ``/ee_pose`` between the first and the last received, start-up wait and
+idle end included; (env) FrankaKitchen-v1's
+own ``KitchenEnv.step`` with a zero action, steps/s, in this process; (in-process) the same task
+and skills driven without ROS (``sim_bridge.kitchen.rollout.run_task``: the controller, the env
+step and GMR), steps/s. The goal (issue 31): graph >= 0.5x the env.
 """
 
 from __future__ import annotations
@@ -31,15 +36,35 @@ SEED = 6100
 ENV_STEPS = 300
 
 
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def loop_rate(poses: list[tuple[int, int]], done_ns: int) -> tuple[int, float]:
+    """(steps, steps/s) of the states ``poses`` ((receipt ns, stamp ns) in order) from the last copy
+    of the first state to the first copy of the state stamped ``done_ns``."""
+    first = poses[0][1]
+    t0 = max(t for t, s in poses if s == first)
+    t1 = min(t for t, s in poses if s == done_ns)
+    steps = len({s for _, s in poses if first < s <= done_ns})
+    return steps, steps / ((t1 - t0) * 1e-9)
+
+
 def graph_rate(seed: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="kitchen_bench_") as tmp:
         res = run_kitchen(KitchenRunSpec(seed=seed, record=True, static_every=0, out=tmp,
-                                         recorder={"include": [tn.EE_POSE]}), log=lambda *_: None)
+                                         recorder={"include": [tn.EE_POSE, tn.SEQUENCER_PROGRESS]}),
+                          log=lambda *_: None)
         if not res.ok or res.bag is None:
             return {}
-        times = [t for t, _ in read_bag(res.bag, [tn.EE_POSE])[tn.EE_POSE]]
-    steps = sum(s["steps"] for s in res.result["skills"])
-    return {"steps": steps, "steps_per_s": (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)}
+        msgs = read_bag(res.bag, [tn.EE_POSE, tn.SEQUENCER_PROGRESS])
+    poses = [(t, _stamp(m)) for t, m in msgs[tn.EE_POSE]]
+    done_ns = min(_stamp(m) for _, m in msgs[tn.SEQUENCER_PROGRESS] if m.state == "done")
+    loop_steps, steps_per_s = loop_rate(poses, done_ns)
+    times = [t for t, _ in poses]
+    return {"steps": sum(s["steps"] for s in res.result["skills"]), "loop_steps": loop_steps,
+            "steps_per_s": steps_per_s,
+            "steps_per_s_all_poses": (len(times) - 1) / ((times[-1] - times[0]) * 1e-9)}
 
 
 def env_rate(world: KitchenWorld) -> float:

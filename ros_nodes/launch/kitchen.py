@@ -12,6 +12,7 @@ executor's place, for one skill. Each run gets a run folder as on the tabletop.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -76,14 +77,21 @@ class KitchenRunSpec:
     def refined(self) -> bool:
         return self.policy == "sac-n-gmm"
 
+    def recorder_reads(self, topic: str) -> bool:
+        """Whether the recorder subscribes to ``topic`` (the tabletop launcher's rule): one told to record
+        other topics never does, and a start-up wait that named it would wait out its timeout."""
+        include = self.recorder.get("include") or []
+        return self.record and (not include or any(re.fullmatch(p, topic) for p in include))
+
     def nodes(self, run_dir: Path) -> dict[str, dict]:
         folder = str(self.skills_dir or skills_dir("kitchen"))
         lim = KITCHEN.safety
         entry = "never" if self.policy == "expert" else "auto"  # the expert plans its own approach
         pose_readers = ([self.executor] + ["sequencer"] * (self.policy != "expert") + ["skill_refiner"] * self.refined
-                        + ["recorder"] * self.record)
+                        + ["recorder"] * self.recorder_reads(tn.EE_POSE))
         progress_readers = ([self.executor] * (self.mode == "lockstep" or self.policy == "expert")
-                            + ["skill_refiner"] * self.refined + ["recorder"] * self.record)
+                            + ["skill_refiner"] * self.refined
+                            + ["recorder"] * self.recorder_reads(tn.SEQUENCER_PROGRESS))
         nodes: dict[str, dict] = {
             "kitchen_bridge": {"seed": self.seed, "mode": self.mode, "static_every": self.static_every,
                                "wait_for_nodes": _str_list(pose_readers), "wait_for_subscribers": len(pose_readers),
