@@ -10,6 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 SKILLS_DIR = ROOT / "skills"  # the seven GMM skills, <slug>.json
 SAC_N_GMM_AGENT = ROOT / "sac_n_gmm" / "agent"  # the shipped SAC-N-GMM refiner
+KITCHEN_SAC_N_GMM_AGENT = ROOT / "kitchen" / "sac_n_gmm" / "agent"  # the kitchen's SAC-N-GMM refiner
 SAC_Q_AGENT = ROOT / "sac_q" / "agent"  # the shipped SAC-Q stacking agent
 SAC_Q_ASSEMBLY_AGENT = ROOT / "sac_q_assembly" / "agent"  # the shipped SAC-Q gear-assembly agent
 # The demonstrations the skills were fitted from: in a checkout (or an editable install)

@@ -4,13 +4,15 @@ Publishes, for every 12.5 Hz control step, ``/scene/joint_states`` (the object j
 ``sim_bridge.kitchen.scene.OBJECT_JOINTS``), ``/scene/lights`` (one flag per subtask: the env's
 own completion test of the step's state), ``/ee_pose`` (the ``end_effector`` site in the base
 frame), ``/clock``, ``/joint_states`` (the nine robot joints), ``/tf``; the static camera every
-``static_every`` steps with its CameraInfo; ``/robot_description`` (read off the env's MJCF:
-``sim_bridge.kitchen.description``) and ``/tf_static`` once, latched. Subscribes to
+``static_every`` steps and the gripper camera (a free camera on the hand, its optical frame on
+``/tf`` with each image: what the SAC-N-GMM refiner sees) every ``image_every``, each with its
+CameraInfo; ``/robot_description`` (read off the env's MJCF: ``sim_bridge.kitchen.description``)
+and ``/tf_static`` once, latched. Subscribes to
 ``/skill/pose_target`` and ``/gripper/command``: the world's controller turns each pose target into
 the env's joint-velocity action (``sim_bridge.kitchen.world``). Stamps are simulated time (control
 steps x 80 ms since the reset). Modes, the start-up wait and the handling of hostile commands are
-the tabletop bridge's (``ros_nodes.runtime.stepped_bridge``, ``skillgraph.sim_stepper``). No wrist
-camera: the kitchen's refiner observes poses. Managed (``ros_nodes.runtime.lifecycle``).
+the tabletop bridge's (``ros_nodes.runtime.stepped_bridge``, ``skillgraph.sim_stepper``). Managed
+(``ros_nodes.runtime.lifecycle``).
 
     skillgraph-kitchen-bridge --ros-args -p seed:=3 -p mode:=free
 """
@@ -36,11 +38,11 @@ from ros_nodes.runtime.stepped_bridge import SteppedBridge
 from sim_bridge.kitchen import frames as kf
 from sim_bridge.kitchen.description import JOINT_NAMES, kitchen_urdf
 from sim_bridge.kitchen.scene import CONTROL_DT_S, FLAG_NAMES, OBJECT_JOINTS
-from sim_bridge.kitchen.world import ARM_START_RANGE_RAD, STATIC_SIZE, KitchenWorld
+from sim_bridge.kitchen.world import ARM_START_RANGE_RAD, GRIPPER_SIZE, STATIC_SIZE, KitchenWorld
 from skillgraph.seeding import check_seed
 from skillgraph.sim_stepper import SimStepper
 from skillgraph.wire.faults import RejectLog
-from skillgraph.wire.topics import BASE_FRAME, STATIC_CAMERA_FRAME
+from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME, STATIC_CAMERA_FRAME
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,8 @@ class Params:
     lockstep_timeout_s: float = param(10.0, "lockstep: wall seconds to wait for a step's command before holding "
                                       "the last target", above=0)
     static_every: int = param(10, "publish the static camera every N control steps (0 = never)", at_least=0)
+    image_every: int = param(0, "publish the gripper camera every N control steps (0 = never; a SAC-N-GMM "
+                                "refiner needs 1)", at_least=0)
     wait_for_subscribers: int = param(0, "publish nothing until /ee_pose has this many subscribers; 0 = at once")
     wait_for_recorder: bool = param(False, "also wait until the recorder subscribes to every topic this node publishes")
     recorder_include: list[str] = param([], "the recorder's include regexes: wait only for those topics (empty: all)")
@@ -62,7 +66,7 @@ class Params:
 
 PARAMS = params_of(Params)
 PUBLISHED = {T.CLOCK: Clock, T.JOINT_STATES: JointState, T.EE_POSE: PoseStamped, T.SCENE_JOINTS: JointState,
-             T.SCENE_LIGHTS: JointState, T.STATIC_IMAGE: Image, **FRAME_TOPICS}
+             T.SCENE_LIGHTS: JointState, T.STATIC_IMAGE: Image, T.GRIPPER_IMAGE: Image, **FRAME_TOPICS}
 
 
 class KitchenBridge(SteppedBridge, ManagedNode, name="kitchen_bridge"):
@@ -84,11 +88,12 @@ class KitchenBridge(SteppedBridge, ManagedNode, name="kitchen_bridge"):
         self.pubs = CountingPublishers(self, PUBLISHED)
         w = self.world
         camera = kf.world_to_base(w.base_pose_world(), *w.static_camera_pose_world())
-        width, height = STATIC_SIZE
-        f = height / 2.0 / math.tan(math.radians(w.static_fovy_deg) / 2.0)
-        feed = CameraFeed(T.STATIC_IMAGE, T.STATIC_CAMERA_INFO, STATIC_CAMERA_FRAME, p.static_every, w.static_image,
-                          CameraInfoPacker(STATIC_CAMERA_FRAME, width, height, f, f, width / 2.0, height / 2.0))
-        self.frames = SimFrames(self.pubs, w.sim_time_ns, kitchen_urdf(w.model, camera), JOINT_NAMES, [feed])
+        feeds = [CameraFeed(T.STATIC_IMAGE, T.STATIC_CAMERA_INFO, STATIC_CAMERA_FRAME, p.static_every, w.static_image,
+                            _pinhole(STATIC_CAMERA_FRAME, STATIC_SIZE, w.static_fovy_deg)),
+                 CameraFeed(T.GRIPPER_IMAGE, T.GRIPPER_CAMERA_INFO, GRIPPER_CAMERA_FRAME, p.image_every,
+                            w.gripper_image, _pinhole(GRIPPER_CAMERA_FRAME, GRIPPER_SIZE, w.static_fovy_deg),
+                            lambda: kf.world_to_base(w.base_pose_world(), *w.gripper_camera_pose_world()))]
+        self.frames = SimFrames(self.pubs, w.sim_time_ns, kitchen_urdf(w.model, camera), JOINT_NAMES, feeds)
         self.take_commands(tuple(PUBLISHED))
         self.start_stepping(CONTROL_DT_S)
 
@@ -104,6 +109,7 @@ class KitchenBridge(SteppedBridge, ManagedNode, name="kitchen_bridge"):
         q, dq = w.arm_joints()
         publish(T.JOINT_STATES, cdr.joint_state_cdr(JOINT_NAMES, q, dq, stamp_ns=t))
         self.frames.image(T.STATIC_IMAGE, step, t)
+        self.frames.image(T.GRIPPER_IMAGE, step, t)
         self.frames.tf(t, q)
         self.stepper.published()
 
@@ -111,6 +117,13 @@ class KitchenBridge(SteppedBridge, ManagedNode, name="kitchen_bridge"):
         self.get_logger().info(f"kitchen_bridge stopping: {self.counters}; " + (
             self.pubs.log_line() if hasattr(self, "pubs") else "never active"))
         self.world.close()
+
+
+def _pinhole(frame: str, size: tuple[int, int], fovy_deg: float) -> CameraInfoPacker:
+    """A MuJoCo camera's CameraInfo: the vertical field of view over the image's height."""
+    width, height = size
+    f = height / 2.0 / math.tan(math.radians(fovy_deg) / 2.0)
+    return CameraInfoPacker(frame, width, height, f, f, width / 2.0, height / 2.0)
 
 
 def main(args: list[str] | None = None) -> int:

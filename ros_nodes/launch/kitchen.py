@@ -1,11 +1,13 @@
 """``skillgraph run --scene kitchen``: the shared nodes on Franka Kitchen, with the kitchen bridge.
 
-    skillgraph run --scene kitchen                       # the D4RL task, shipped skills, recorded
+    skillgraph run --scene kitchen                       # the D4RL task, shipped skills and agent
     skillgraph run --scene kitchen --task "microwave kettle bottom_burner light_switch" --seed 3
     skillgraph run --scene kitchen --policy expert --task kettle --seed 4 --record   # a demonstration
 
-The graph: kitchen_bridge + skill_executor + sequencer (+ skill_refiner with --refiner, + the
-recorder), the executor, refiner and sequencer the tabletop's own with ``scene:=kitchen``; or,
+The graph: kitchen_bridge + skill_executor + sequencer (+ skill_refiner for sac-n-gmm, which reads
+the bridge's gripper camera every step, + the recorder), the executor, refiner and sequencer the
+tabletop's own with ``scene:=kitchen``; sac-n-gmm's refiner is the shipped kitchen agent
+(``policies/kitchen/sac_n_gmm/agent``) unless ``--refiner`` names another; or,
 with ``--policy expert``, the kitchen's scripted expert (``ros_nodes.kitchen_expert_node``) in the
 executor's place, for one skill. Each run gets a run folder as on the tabletop.
 """
@@ -16,7 +18,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from policies import skills_dir
+from policies import KITCHEN_SAC_N_GMM_AGENT, skills_dir
 from ros_nodes.launch.launcher import (
     LaunchError,
     RunResult,
@@ -41,7 +43,7 @@ class KitchenRunSpec:
     task: str = KITCHEN_D4RL_TASK
     seed: int = 0
     policy: str = "n-gmm"
-    refiner: str = "none"  # a refiner policy (file or agent folder) for sac-n-gmm
+    refiner: str = "none"  # a refiner policy (file or agent folder) for sac-n-gmm; none: the shipped agent
     mode: str = "lockstep"
     skills_dir: str | Path = ""
     record: bool = False
@@ -59,9 +61,11 @@ class KitchenRunSpec:
             raise LaunchError(f"--scene kitchen runs --policy {', '.join(POLICIES)}, not {self.policy}")
         if self.policy == "expert" and len(ids) != 1:
             raise LaunchError(f"--policy expert demonstrates one skill: --task names {len(ids)} ({self.task})")
-        if self.policy == "sac-n-gmm" and self.refiner in ("none", "zero"):
-            raise LaunchError("--scene kitchen --policy sac-n-gmm needs --refiner <a kitchen agent folder>: "
-                              "no trained kitchen agent ships yet; use --policy n-gmm")
+        if self.policy == "sac-n-gmm" and self.refiner == "none":
+            if not (KITCHEN_SAC_N_GMM_AGENT / "agent.json").is_file():
+                raise LaunchError(f"--scene kitchen --policy sac-n-gmm: no kitchen agent at {KITCHEN_SAC_N_GMM_AGENT}; "
+                                  "give --refiner <a kitchen agent folder> or use --policy n-gmm")
+            object.__setattr__(self, "refiner", str(KITCHEN_SAC_N_GMM_AGENT))
         if self.mode not in ("lockstep", "free"):
             raise LaunchError(f"mode must be lockstep or free, got {self.mode!r}")
         if self.record:
@@ -94,6 +98,7 @@ class KitchenRunSpec:
                             + ["recorder"] * self.recorder_reads(tn.SEQUENCER_PROGRESS))
         nodes: dict[str, dict] = {
             "kitchen_bridge": {"seed": self.seed, "mode": self.mode, "static_every": self.static_every,
+                               "image_every": 1 if self.refined else 0,  # the refiner's image at each decision
                                "wait_for_nodes": _str_list(pose_readers), "wait_for_subscribers": len(pose_readers),
                                "wait_for_recorder": self.record},
             self.executor: ({"skill": self.task.strip(), "seed": self.seed} if self.policy == "expert" else
@@ -108,7 +113,7 @@ class KitchenRunSpec:
         }
         if self.refined:
             nodes["skill_refiner"] = {"scene": "kitchen", "policy": self.refiner, "skills_dir": folder,
-                                      "use_image": False, "seed": self.seed}
+                                      "use_image": True, "seed": self.seed}
         if self.record:
             nodes["recorder"] = {"output": str(run_dir / "bag"), "compress": True, **_recorder_params(self.recorder)}
             if self.recorder.get("include"):  # the start-up waits cover only the topics it records

@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
+from policies import KITCHEN_SAC_N_GMM_AGENT, SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
 from ros_nodes.launch.lifecycle_manager import BringUpError, LifecycleManager, bring_up_order, unstarted
 from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
 from skillgraph.atomic_write import write_text_atomic
@@ -872,8 +872,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--report", action="store_true",
                    help="with --record: write the run's HTML report (skillgraph-bag report) next to the bag")
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "kitchen", "stack", "assembly"),
-                   help="tabletop: a skill task (default); stack: box stacking with SAC-Q; assembly: the gear "
-                        "assembly with SAC-Q")
+                   help="tabletop: a skill task (default); kitchen: Franka Kitchen's subtasks (the D4RL task by "
+                        "default, sac-n-gmm with the shipped kitchen agent); stack: box stacking with SAC-Q; "
+                        "assembly: the gear assembly with SAC-Q")
     r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q", "expert"),
                    help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
                         f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there) or expert "
@@ -958,7 +959,8 @@ def _run_kitchen(args: argparse.Namespace) -> RunResult:
 
     if args.nodes or args.join_domain is not None or args.foxglove is not None:
         raise LaunchError("--nodes / --join-domain / --foxglove are for the tabletop graph; not --scene kitchen")
-    spec = KitchenRunSpec(task=args.task or KITCHEN_D4RL_TASK, seed=args.seed, policy=args.policy or "n-gmm",
+    policy = args.policy or ("sac-n-gmm" if (KITCHEN_SAC_N_GMM_AGENT / "agent.json").is_file() else "n-gmm")
+    spec = KitchenRunSpec(task=args.task or KITCHEN_D4RL_TASK, seed=args.seed, policy=policy,
                           refiner=args.refiner, mode=args.mode, skills_dir=args.skills_dir
                           if args.skills_dir != str(SKILLS_DIR) else "", record=args.record,
                           recorder=_recorder_options(args), static_every=args.camera_every or 10, out=args.out,

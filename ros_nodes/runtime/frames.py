@@ -6,7 +6,9 @@ moving joints on ``/tf`` every control step, stamped as that step's ``/joint_sta
 the same positions; the fixed joints (the cameras' links among them) once on ``/tf_static``,
 latched. ``skillgraph-bag tf`` computes the same from a bag's ``/joint_states``. Each image
 goes out in its camera's REP 103 optical frame with a ``sensor_msgs/CameraInfo`` of the same
-stamp and frame right after it (K and P from the renderer's field of view and size).
+stamp and frame right after it (K and P from the renderer's field of view and size). A camera
+that is no link of the URDF (the kitchen's gripper camera, a free camera on the hand) gives its
+optical frame's pose with each image, and it goes out on ``/tf`` beside the image, same stamp.
 
 Everything but the images is packed as CDR bytes (:mod:`msgs_py.frames_cdr`): on the lockstep
 loop, nine TransformStamped as rclpy objects would cost ~10x more.
@@ -30,7 +32,7 @@ from sim_bridge.robot.description import CAMERAS, panda_urdf
 from sim_bridge.robot.panda import JOINT_NAMES
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.bags.tf import UrdfKinematics
-from skillgraph.wire.topics import GRIPPER_CAMERA_FRAME, STATIC_CAMERA_FRAME
+from skillgraph.wire.topics import BASE_FRAME, GRIPPER_CAMERA_FRAME, STATIC_CAMERA_FRAME
 
 __all__ = ["FRAME_TOPICS", "CameraFeed", "SimFrames", "tabletop_frames"]
 
@@ -51,6 +53,7 @@ class CameraFeed:
     every: int
     render: Callable[[], np.ndarray]
     info: CameraInfoPacker
+    pose: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None  # in BASE_FRAME, when no URDF link holds it
 
 
 class SimFrames:
@@ -63,6 +66,7 @@ class SimFrames:
                  cameras: Sequence[CameraFeed]) -> None:
         self._pubs, self._joint_names = pubs, tuple(joint_names)
         self._feeds = {c.image_topic: c for c in cameras}
+        self._camera_tf = {c.image_topic: TfPacker([(BASE_FRAME, c.optical_frame)]) for c in cameras if c.pose}
         pubs[T.ROBOT_DESCRIPTION].publish(String(data=urdf))
         self.kinematics = kin = UrdfKinematics(urdf)
         self._tf = TfPacker([(j.parent, j.child) for j in kin.moving])
@@ -77,6 +81,9 @@ class SimFrames:
             return
         self._pubs.publish(topic, convert.image_to_msg(feed.render(), stamp_ns, feed.optical_frame))
         self._pubs.publish(feed.info_topic, feed.info.pack(stamp_ns))
+        if feed.pose is not None:
+            pos, quat = feed.pose()
+            self._pubs.publish(T.TF, self._camera_tf[topic].pack(stamp_ns, [(*pos, *quat)]))
 
     def tf(self, stamp_ns: int, positions: np.ndarray) -> None:
         """``/tf`` of the robot's joint positions (``joint_names`` order), as on ``/joint_states`` at ``stamp_ns``."""
