@@ -36,7 +36,7 @@ from sim_bridge.kitchen.scene import KITCHEN, SKILL_STEP_LIMIT
 from sim_bridge.kitchen.skill_driver import SkillDriver, scene_of
 from sim_bridge.kitchen.world import GRIPPER_SIZE, KitchenWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
-from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, checked_action
 from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill_ids import KITCHEN_SKILLS
 from skillgraph.skills.skill import Skill
@@ -152,11 +152,7 @@ class KitchenRefineEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._task.done:
             raise RuntimeError("the episode is over (terminated or truncated): call reset() before step()")
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action has NaN/inf")
+        a = checked_action(action, self.action_space.shape)
         assert self.skill is not None
         refined = self.refiner.apply(self.skill, self.refiner.delta_from_action(self.skill, a))
         ended = None

@@ -55,7 +55,7 @@ from sim_bridge.tabletop.skills import ENTRY, SSP_REGION, StartRegion, is_succes
 from sim_bridge.tabletop.transitions import raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
-from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, checked_action
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id, parse_task
 from skillgraph.skills.entry import SkillMotion, check_entry_mode
 from skillgraph.skills.refinement import N_FIELDS
@@ -176,11 +176,7 @@ class RefineEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._task.done:
             raise RuntimeError("the episode is over (terminated or truncated): call reset() before step()")
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action has NaN/inf")
+        a = checked_action(action, self.action_space.shape)
         # Non-cumulative: from the original parameters every time.
         refined = self.refiner.apply(self.skill, self.refiner.delta_from_action(self.skill, a))
         ended = None  # the skill's end, if it comes within this macro-step

@@ -13,17 +13,16 @@ import struct
 from types import SimpleNamespace
 
 import numpy as np
+from test_thin_nodes import STEP_NS, FakeWorld
 
 from msgs_py import cdr
 from ros_nodes.launch.kitchen import KitchenRunSpec
 from ros_nodes.runtime.stepped_bridge import SteppedBridge
-from skillgraph.errors import SkillgraphError
 from skillgraph.sim_stepper import SimStepper
 from skillgraph.wire import topics as tn
 from skillgraph.wire.faults import RejectLog
 from skillgraph.wire.topics import BASE_FRAME
 
-STEP_NS = 80_000_000
 POS, QUAT = np.array([0.45, 0.0, 0.45]), np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -56,18 +55,6 @@ def test_a_recorder_of_every_topic_or_of_a_matching_pattern_is_waited_for(tmp_pa
 
 # ------------------------------------------------------------------ the bridge's paired step
 
-class FakeWorld:
-    def __init__(self) -> None:
-        self.sim_time_ns, self.control_steps, self.taken = 0, 0, []
-
-    def step(self, pos, quat, gripper_m: float) -> None:
-        if not np.all(np.isfinite(pos)):
-            raise SkillgraphError("not finite")
-        self.taken.append((tuple(pos), gripper_m))
-        self.control_steps += 1
-        self.sim_time_ns = self.control_steps * STEP_NS
-
-
 def _bridge() -> SimpleNamespace:
     world, logged = FakeWorld(), []
     stepper = SimStepper(world, (POS, QUAT), RejectLog(logged.append), log=logged.append, clock=lambda: 0.0,
@@ -91,11 +78,11 @@ def test_a_paired_step_is_taken_by_whichever_command_completes_it_never_by_a_tic
     b = _bridge()
     _gripper(b, 0.03)
     _target(b, 0)  # the gripper came first: the target steps, from its callback
-    assert b.published == [STEP_NS] and b.world.taken[-1][1] == 0.03
+    assert b.published == [STEP_NS] and b.world.grips[-1] == 0.03
     _target(b, STEP_NS, POS + 0.01)
     assert b.published == [STEP_NS]  # its gripper is on its way
     _gripper(b, 0.02)  # the target came first: the gripper steps, from its callback
-    assert b.published == [STEP_NS, 2 * STEP_NS] and b.world.taken[-1] == (tuple(POS + 0.01), 0.02)
+    assert b.published == [STEP_NS, 2 * STEP_NS] and (b.world.taken[-1], b.world.grips[-1]) == (tuple(POS + 0.01), 0.02)
     assert b.counters["timeouts"] == 0 and b.counters["steps"] == 2
 
 
@@ -108,7 +95,7 @@ def test_a_hostile_command_never_takes_a_paired_step_nor_displaces_a_good_one() 
     SteppedBridge._on_gripper(b, b"\x00\x01")  # nor are bytes that are no Float64
     assert b.published == [] and b.counters["malformed_targets"] == 4
     _gripper(b, 0.04)  # its gripper: the good target steps
-    assert b.published == [STEP_NS] and b.world.taken == [(tuple(POS), 0.04)]
+    assert b.published == [STEP_NS] and (b.world.taken, b.world.grips) == ([tuple(POS)], [0.04])
     _gripper(b, 0.01)
     _target(b, 0, POS + 0.2)  # a second target for the step taken: a duplicate, no step
     _target(b, 5 * STEP_NS)  # an answer to no state of this run: stale, no step

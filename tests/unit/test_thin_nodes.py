@@ -216,13 +216,16 @@ def test_free_mode_answers_every_state_with_the_skill_named_last(skills) -> None
 # ------------------------------------------------------------------ the sim's target rule
 
 class FakeWorld:
+    """A sim that records the targets (``taken``) and gripper commands (``grips``) it stepped on."""
+
     def __init__(self) -> None:
-        self.sim_time_ns, self.control_steps, self.taken = 0, 0, []
+        self.sim_time_ns, self.control_steps, self.taken, self.grips = 0, 0, [], []
 
     def step(self, pos, quat, gripper_m: float) -> None:
         if not np.all(np.isfinite(pos)):
             raise SkillgraphError("not finite")
         self.taken.append(tuple(pos))
+        self.grips.append(gripper_m)
         self.control_steps += 1
         self.sim_time_ns = self.control_steps * STEP_NS
 

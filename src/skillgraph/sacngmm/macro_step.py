@@ -36,8 +36,8 @@ from skillgraph.skills.skill import Skill
 
 # MACRO_STEP and MacroStepError live with the apply rule (skillgraph.skills.refinement, which the
 # executor uses without this learning module); re-exported here, where the refiners import them.
-__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner", "action_dim", "padded_action",
-           "skill_action"]
+__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner", "action_dim", "checked_action",
+           "padded_action", "skill_action"]
 
 
 # One policy for skills of different K (the kitchen's: 8, 10 and 12 components): its action has the
@@ -57,6 +57,16 @@ def skill_action(space: RefinementSpace, action: np.ndarray) -> np.ndarray:
         raise DeltaError(f"{space.original.skill_id}: action has shape {a.shape}, the skill needs at least "
                          f"({space.size},)")
     return a[: space.size]
+
+
+def checked_action(action: object, shape: tuple[int, ...]) -> np.ndarray:
+    """A refinement env's action as floats: ValueError when its shape is not ``shape`` or it holds NaN/inf."""
+    a = np.asarray(action, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("action has NaN/inf")
+    return a
 
 
 def padded_action(space: RefinementSpace, delta: np.ndarray, dim: int) -> np.ndarray:
