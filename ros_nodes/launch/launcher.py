@@ -872,9 +872,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--report", action="store_true",
                    help="with --record: write the run's HTML report (skillgraph-bag report) next to the bag")
     r.add_argument("--scene", default="tabletop", choices=("tabletop", "kitchen", "stack", "assembly"),
-                   help="tabletop: a skill task (default); kitchen: Franka Kitchen's subtasks (the D4RL task by "
-                        "default, sac-n-gmm with the shipped kitchen agent); stack: box stacking with SAC-Q; "
-                        "assembly: the gear assembly with SAC-Q")
+                   help="tabletop: a skill task (default); kitchen: Franka Kitchen (see docs/kitchen.md); stack: "
+                        "box stacking with SAC-Q; assembly: the gear assembly with SAC-Q")
     r.add_argument("--policy", default=None, choices=("n-gmm", "sac-n-gmm", "sac-q", "expert"),
                    help="tabletop: n-gmm (raw GMM skills) or sac-n-gmm (refined by the trained SAC refiner; the "
                         f"default when {DEFAULT_AGENT} exists); stack: sac-q (the default there) or expert "
