@@ -27,6 +27,7 @@ from skillgraph.bags.rosbag import read_bag
 from skillgraph.bags.tf import _quat_mul, _rotate
 from skillgraph.skill_ids import KITCHEN_SKILLS
 from skillgraph.skills.skill_file import load_skills
+from skillgraph.wire.topics import GRIPPER_CAMERA_FRAME
 
 pytestmark = pytest.mark.slow  # separate node processes on DDS
 
@@ -56,6 +57,17 @@ def test_the_skills_on_the_graph_do_what_they_do_in_process(skills_run) -> None:
     assert skills_run.faults.trusted
 
 
+def test_a_kitchen_run_gets_the_report_a_tabletop_run_gets(skills_run, tmp_path) -> None:
+    from skillgraph.views.report import write_report
+
+    report = write_report(skills_run.bag, tmp_path / "report")
+    steps = sum(s["steps"] for s in skills_run.result["skills"])
+    assert report.video_frames >= steps // 10  # the static camera, every 10th step
+    assert report.sections["timeline"] and report.sections["trajectory"] and not report.sections["deltas"]
+    page = report.path.read_text()
+    assert all(f"<td>{s}</td>" in page for s in KITCHEN_SKILLS.parse_task(TASK)) and "<td>success</td>" in page
+
+
 def test_the_tf_tree_of_the_mjcf_puts_the_hand_where_ee_pose_says(skills_run) -> None:
     msgs = read_bag(skills_run.bag, [T.TF, T.TF_STATIC, T.EE_POSE, T.ROBOT_DESCRIPTION])
     ((_, static),) = msgs[T.TF_STATIC]
@@ -83,6 +95,27 @@ def test_the_tf_tree_of_the_mjcf_puts_the_hand_where_ee_pose_says(skills_run) ->
     assert "panda_joint7" in desc.data and EE_LINK in desc.data
 
 
+def test_the_shipped_refiner_on_the_graph_refines_as_in_process_and_sees_its_camera(tmp_path) -> None:
+    from policies import KITCHEN_SAC_N_GMM_AGENT
+    from sim_bridge.kitchen.rollout import refiner_hook
+    from skillgraph.sacngmm.policies import SACPolicy
+
+    res = _run(tmp_path, task=TASK, seed=SEED, policy="sac-n-gmm")
+    skills = load_skills(skills_dir("kitchen"), KITCHEN_SKILLS)
+    hook = refiner_hook(SACPolicy(KITCHEN_SAC_N_GMM_AGENT, skills), skills)
+    with KitchenWorld() as world:
+        local = run_task(world, skills, KITCHEN_SKILLS.parse_task(TASK), SEED, refine=hook)
+    assert [s["steps"] for s in res.result["skills"]] == [r.steps for r in local.results]
+    assert res.result["completed"] == local.completed and res.faults.trusted
+    msgs = read_bag(res.bag, [T.GRIPPER_IMAGE, T.GRIPPER_CAMERA_INFO, T.TF, T.PARAM_DELTA])
+    stamps = [convert.ns_from_stamp(m.header.stamp) for _, m in msgs[T.GRIPPER_IMAGE]]
+    assert len(stamps) == len(set(stamps)) >= sum(r.steps for r in local.results)  # every step's image
+    assert {convert.ns_from_stamp(m.header.stamp) for _, m in msgs[T.GRIPPER_CAMERA_INFO]} == set(stamps)
+    camera_tf = {convert.ns_from_stamp(t.header.stamp) for _, tf in msgs[T.TF] for t in tf.transforms
+                 if t.child_frame_id == GRIPPER_CAMERA_FRAME}
+    assert camera_tf == set(stamps) and msgs[T.PARAM_DELTA]  # its frame on /tf with each image; deltas sent
+
+
 def test_an_expert_run_on_the_graph_is_a_demonstration(tmp_path) -> None:
     res = _run(tmp_path, task="kettle", seed=7, policy="expert")
     assert res.result["completed"] == 1
@@ -90,7 +123,10 @@ def test_an_expert_run_on_the_graph_is_a_demonstration(tmp_path) -> None:
     assert set(demo.skills_run()) == {"kettle"} and demo.target_position is not None
     assert demo.gripper_command.min() == 0.0 and demo.gripper_command.max() == pytest.approx(0.08)  # it grasped
     kettle = demo.light_names.index("kettle")
-    assert demo.lights[-1, kettle] and not demo.lights[0, kettle]  # the env's flag, raised by the run
+    # The env's flag, raised by the run at the very step the sequencer judged the skill done (the
+    # graph idles on after that, the hand held, and the kettle may settle out of the goal again).
+    steps = res.result["skills"][0]["steps"]
+    assert demo.lights[steps, kettle] and not demo.lights[:steps, kettle].any()
 
 
 def test_a_task_of_another_scene_is_refused_before_anything_starts(tmp_path) -> None:

@@ -61,9 +61,9 @@ def single_skills(run: Run, trials: int) -> list[dict]:
     return rows
 
 
-def tasks(run: Run, trials: int) -> list[dict]:
+def tasks(run: Run, trials: int, which: tuple[str, ...] = TASKS) -> list[dict]:
     rows = []
-    for task in TASKS:
+    for task in which:
         ids = KITCHEN_SKILLS.parse_task(task)
         for set_name in ("tasks_A", "tasks_B"):
             runs = [run(ids, SEEDS[set_name] + i)
@@ -103,6 +103,8 @@ def main() -> int:
     ap.add_argument("--part", choices=("skills", "tasks", "transitions"), default="skills")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--tag", default="", help="a suffix of the output file: a variant's results")
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS), metavar="TASK",
+                    help="--part tasks: these tasks only (default: the five above), e.g. a fine-tuned agent's own")
     ap.add_argument("--refiner", type=Path, default=None,
                     help="a SAC-N-GMM agent folder (skillgraph-train sac-n-gmm --scene kitchen): refine the skills")
     args = ap.parse_args()
@@ -110,7 +112,8 @@ def main() -> int:
     t0 = time.perf_counter()
     refine = None if args.refiner is None else refiner_hook(SACPolicy(args.refiner, skills), skills)
     with KitchenWorld() as world:
-        part = {"skills": single_skills, "tasks": tasks, "transitions": transitions}[args.part]
+        part = {"skills": single_skills, "tasks": functools.partial(tasks, which=tuple(args.tasks)),
+                "transitions": transitions}[args.part]
         rows = part(functools.partial(run_task, world, skills, refine=refine), args.trials)
     doc = {"part": args.part, "skills_dir": _repo_relative(args.skills_dir),
            "skill_versions": {k: skill_version(v) for k, v in skills.items()}, "seeds": SEEDS, "rows": rows,
