@@ -1215,9 +1215,23 @@ def kitchen_tasks() -> list[str]:
     return lines
 
 
-def kitchen_transitions() -> list[str]:
+def kitchen_sac_tasks() -> list[str]:
+    """N-GMM beside SAC-N-GMM on the kitchen's tasks, same seeds: recordings/eval/kitchen/tasks{,_sac_n_gmm}.json."""
+    plain = {(r["task"], r["seed_set"]): r for r in _json(f"{KITCHEN}/tasks.json")["rows"]}
+    lines = _header("task", "seed set", "N-GMM in order", "SAC-N-GMM in order", "SAC-N-GMM, the env's count",
+                    "SAC-N-GMM runs by skills completed in order (0, 1, 2, 3, 4)")
+    for r in _json(f"{KITCHEN}/tasks_sac_n_gmm.json")["rows"]:
+        base = plain[(r["task"], r["seed_set"])]
+        seeds = f"{r['seed_set'][-1]} ({r['first_seed']}+, {r['trials']} runs)"
+        lines.append(_row(r["task"].replace(" ", " -> "), seeds, f"{base['mean_completed_in_order']:.2f}",
+                          f"**{r['mean_completed_in_order']:.2f}**",
+                          f"{r['mean_env_completed_any_order']:.2f}", ", ".join(map(str, r["completed_histogram"]))))
+    return lines
+
+
+def kitchen_transitions(name: str = "transitions") -> list[str]:
     """Skill b where skill a left the kitchen: recordings/eval/kitchen/transitions.json."""
-    d = _json(f"{KITCHEN}/transitions.json")
+    d = _json(f"{KITCHEN}/{name}.json")
     ids = list(dict.fromkeys(r["first"] for r in d["rows"]))
     cell = {(r["first"], r["then"]): r for r in d["rows"]}
     lines = ["| after \\ then | " + " | ".join(ids) + " |", "|---|" + "---|" * len(ids)]
@@ -1227,6 +1241,27 @@ def kitchen_transitions() -> list[str]:
             r = cell.get((a, b))
             cells.append("" if r is None else f"{r['then_succeeded']}/{r['first_succeeded']}")
         lines.append(_row(a, *cells))
+    return lines
+
+
+def kitchen_sac_transitions() -> list[str]:
+    """The transition matrix with the SAC-N-GMM refiner: recordings/eval/kitchen/transitions_sac_n_gmm.json."""
+    return kitchen_transitions("transitions_sac_n_gmm")
+
+
+def kitchen_finetune() -> list[str]:
+    """Task fine-tuning in the kitchen, by quarter of its episodes: recordings/eval/kitchen/finetune/."""
+    rows = _json(f"{KITCHEN}/finetune/log.csv")
+    summary = _json(f"{KITCHEN}/finetune/summary.json")
+    lines = _header("episodes (in the order they ended)", "skills completed in order, mean", "whole task done")
+    q = len(rows) // 4
+    for i in range(4):
+        lo, hi = i * q, (i + 1) * q if i < 3 else len(rows)
+        part = rows[lo:hi]
+        done = sum(float(r["return"]) for r in part) / 10 / len(part)
+        lines.append(_row(f"{lo + 1}-{hi}", f"{done:.2f}",
+                          f"{sum(r['success'] == '1' for r in part)}/{len(part)}"))
+    lines.append(_row(f"all {summary['episodes_finished']} ({_n(summary['decisions'])} decisions)", "", ""))
     return lines
 
 
@@ -1252,6 +1287,13 @@ def kitchen_published() -> list[str]:
     lines.append(_row("**skillgraph N-GMM** (12 expert demonstrations a skill, no RL)",
                       f"**{mean:.2f}** in order ({env:.2f} by the env's any-order count), {n} held-out runs", "0",
                       "this page, measured"))
+    sac = [r for r in _json(f"{KITCHEN}/tasks_sac_n_gmm.json")["rows"] if r["task"] == ours[0]["task"]]
+    summary = _json("policies/kitchen/sac_n_gmm/training_summary.json")
+    lines.append(_row("**skillgraph SAC-N-GMM** (the same skills, refined by SSP)",
+                      f"**{sum(r['mean_completed_in_order'] for r in sac) / len(sac):.2f}** in order "
+                      f"({sum(r['mean_env_completed_any_order'] for r in sac) / len(sac):.2f} by the env's count), "
+                      f"{sum(r['trials'] for r in sac)} held-out runs", _n(summary["control_steps_approx"]),
+                      "this page, measured"))
     for r in pub["rows"]:
         src = pub["sources"][r["source"]]
         lines.append(_row(r["method"], f"about {r['about']:.1f}", _n(r["env_steps"]),
@@ -1276,7 +1318,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {f.__name__: f for f in (
     transitions_n_gmm, entry_transitions_summary, entry_transitions_sac_n_gmm, entry_transitions_n_gmm,
     entry_tasks, budget_tasks, budget_seeds, solver_iterations, safety_limits, server_timeline, latency_table,
     teleop_fit, kitchen_experts, kitchen_skills, kitchen_tasks, kitchen_transitions, kitchen_published, kitchen_speed,
-    kitchen_gripper,
+    kitchen_gripper, kitchen_sac_tasks, kitchen_sac_transitions, kitchen_finetune,
     any_start_tasks, finetune, any_start_goals,
     sacq_demos_runs, sacq_scratch_120k, sacq_scratch_1m, sacq_scratch_place, sacq_scratch_place_evals,
     sacq_scratch_phases, sacq_scratch_chains, sacq_scratch_approach, sacq_scratch_approach_heldout,
@@ -1872,6 +1914,14 @@ def _kitchen_d4rl(d: Any) -> tuple[str, int]:
     return f"{sum(r['mean_completed_in_order'] for r in rows) / len(rows):.2f}", sum(r["trials"] for r in rows)
 
 
+def _kitchen_sac_ranges(d: Any) -> tuple[str, ...]:
+    """SAC-N-GMM's lowest and highest mean in order: the other orders but microwave -> bottom_burner, then that one."""
+    other = [r["mean_completed_in_order"] for r in d["rows"] if r["task"] != _D4RL
+             and not r["task"].startswith("microwave bottom_burner")]
+    weak = [r["mean_completed_in_order"] for r in d["rows"] if r["task"].startswith("microwave bottom_burner")]
+    return tuple(f"{v:.2f}" for v in (min(other), max(other), min(weak), max(weak)))
+
+
 KITCHEN_QUOTES = [
     q(KITCHEN_PAGE, "the kitchen graph runs at {}x", "bench/kitchen_graph.json#median_ratio_graph_env",
       fmt=lambda r: f"{r:.3f}"),
@@ -1890,6 +1940,14 @@ KITCHEN_QUOTES = [
                           for f in (min, max))),
     q(README, "the kitchen graph runs at {}x the\n  env's step rate", "bench/kitchen_graph.json#median_ratio_graph_env",
       fmt=lambda r: f"{r:.2f}"),
+    q(KITCHEN_PAGE, "On the D4RL task SAC-N-GMM completes {} of 4 subtasks in order over {} held-out runs",
+      f"{KITCHEN}/tasks_sac_n_gmm.json", fmt=lambda d: (_kitchen_d4rl(d)[0], str(_kitchen_d4rl(d)[1]))),
+    q(KITCHEN_PAGE, "learned nothing: in {} task episodes", f"{KITCHEN}/finetune/summary.json#episodes_finished",
+      fmt=str),
+    q(README, "trained by SSP at 500K interactions, completes {} on the D4RL task",
+      f"{KITCHEN}/tasks_sac_n_gmm.json", fmt=lambda d: _kitchen_d4rl(d)[0]),
+    q(README, "{} to {} on three other orders, but {} to {} on microwave -> bottom_burner",
+      f"{KITCHEN}/tasks_sac_n_gmm.json", fmt=_kitchen_sac_ranges),
 ]
 
 QUOTES: list[Quote] = [*TABLETOP_QUOTES, *STACKING_QUOTES, *ASSEMBLY_QUOTES, *BENCH_QUOTES, *SCALING_QUOTES,
