@@ -122,11 +122,13 @@ def test_an_expert_run_on_the_graph_is_a_demonstration(tmp_path) -> None:
     demo = read_demo(res.bag)
     assert set(demo.skills_run()) == {"kettle"} and demo.target_position is not None
     assert demo.gripper_command.min() == 0.0 and demo.gripper_command.max() == pytest.approx(0.08)  # it grasped
-    kettle = demo.light_names.index("kettle")
     # The env's flag, raised by the run at the very step the sequencer judged the skill done (the
     # graph idles on after that, the hand held, and the kettle may settle out of the goal again).
-    steps = res.result["skills"][0]["steps"]
-    assert demo.lights[steps, kettle] and not demo.lights[:steps, kettle].any()
+    # By stamp: the bridge repeats its first state until the graph answers it, more often under load.
+    lights = [(convert.ns_from_stamp(m.header.stamp), m.position[list(m.name).index("kettle")])
+              for _, m in read_bag(res.bag, [T.SCENE_LIGHTS])[T.SCENE_LIGHTS]]
+    first_up = min(t for t, on in lights if on)
+    assert first_up == res.result["skills"][0]["steps"] * 80_000_000 and any(not on for _, on in lights)
 
 
 def test_a_task_of_another_scene_is_refused_before_anything_starts(tmp_path) -> None:
