@@ -33,9 +33,14 @@ from skillgraph.seeding import check_seed
 from skillgraph.skill_ids import KITCHEN_D4RL_TASK, KITCHEN_SKILLS
 from skillgraph.wire import topics as tn
 
-__all__ = ["KitchenRunSpec", "run_kitchen"]
+__all__ = ["KitchenRunSpec", "agent_ships", "run_kitchen"]
 
 POLICIES = ("n-gmm", "sac-n-gmm", "expert")
+
+
+def agent_ships() -> bool:
+    """Whether the kitchen's SAC-N-GMM agent is where sac-n-gmm looks by default."""
+    return (KITCHEN_SAC_N_GMM_AGENT / "agent.json").is_file()
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,7 @@ class KitchenRunSpec:
         if self.policy == "expert" and len(ids) != 1:
             raise LaunchError(f"--policy expert demonstrates one skill: --task names {len(ids)} ({self.task})")
         if self.policy == "sac-n-gmm" and self.refiner == "none":
-            if not (KITCHEN_SAC_N_GMM_AGENT / "agent.json").is_file():
+            if not agent_ships():
                 raise LaunchError(f"--scene kitchen --policy sac-n-gmm: no kitchen agent at {KITCHEN_SAC_N_GMM_AGENT}; "
                                   "give --refiner <a kitchen agent folder> or use --policy n-gmm")
             object.__setattr__(self, "refiner", str(KITCHEN_SAC_N_GMM_AGENT))

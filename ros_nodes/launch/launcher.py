@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from policies import KITCHEN_SAC_N_GMM_AGENT, SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
+from policies import SAC_N_GMM_AGENT, SAC_Q_AGENT, SAC_Q_ASSEMBLY_AGENT, SKILLS_DIR
 from ros_nodes.launch.lifecycle_manager import BringUpError, LifecycleManager, bring_up_order, unstarted
 from ros_nodes.runtime.domains import domain_env, join_domain_id, reserve_domain_id, use_domain_id
 from skillgraph.atomic_write import write_text_atomic
@@ -954,11 +954,11 @@ def _domain_id_arg(text: str) -> int:
 
 
 def _run_kitchen(args: argparse.Namespace) -> RunResult:
-    from ros_nodes.launch.kitchen import KitchenRunSpec, run_kitchen
+    from ros_nodes.launch.kitchen import KitchenRunSpec, agent_ships, run_kitchen
 
     if args.nodes or args.join_domain is not None or args.foxglove is not None:
         raise LaunchError("--nodes / --join-domain / --foxglove are for the tabletop graph; not --scene kitchen")
-    policy = args.policy or ("sac-n-gmm" if (KITCHEN_SAC_N_GMM_AGENT / "agent.json").is_file() else "n-gmm")
+    policy = args.policy or ("sac-n-gmm" if agent_ships() else "n-gmm")
     spec = KitchenRunSpec(task=args.task or KITCHEN_D4RL_TASK, seed=args.seed, policy=policy,
                           refiner=args.refiner, mode=args.mode, skills_dir=args.skills_dir
                           if args.skills_dir != str(SKILLS_DIR) else "", record=args.record,

@@ -32,11 +32,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sim_bridge.kitchen.rollout import run_task
 from sim_bridge.kitchen.scene import KITCHEN, SKILL_STEP_LIMIT
 from sim_bridge.kitchen.skill_driver import SkillDriver, scene_of
 from sim_bridge.kitchen.world import GRIPPER_SIZE, KitchenWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
-from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, checked_action
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, check_env_options, checked_action
 from skillgraph.seeding import check_seed, make_rng
 from skillgraph.skill_ids import KITCHEN_SKILLS
 from skillgraph.skills.skill import Skill
@@ -58,16 +59,9 @@ class KitchenRefineEnv(gym.Env):
                  chain_prob: float = 0.0, task: str | None = None, field_mask: np.ndarray | None = None,
                  render_mode: str | None = None) -> None:
         super().__init__()
-        if not 0.0 <= chain_prob <= 1.0:
-            raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
+        check_env_options("KitchenRefineEnv", skills, SKILL_IDS, skill=skill, task=task, chain_prob=chain_prob,
+                          macro_step=macro_step, max_skill_steps=max_skill_steps, success_reward=success_reward)
         self.task = None if task is None else KITCHEN_SKILLS.parse_task(task)
-        if self.task is not None and (skill is not None or chain_prob > 0):
-            raise ValueError("a task episode fixes its own skills and starts: no skill or chain_prob with task")
-        missing = [s for s in SKILL_IDS if s not in skills]
-        if missing:
-            raise KeyError(f"KitchenRefineEnv needs all seven kitchen skills; missing {missing}")
-        if macro_step < 1 or max_skill_steps < macro_step:
-            raise ValueError(f"need 1 <= macro_step <= max_skill_steps, got {macro_step}, {max_skill_steps}")
         self.skills = {sid: skills[sid] for sid in SKILL_IDS}
         self.refiner = MacroStepRefiner(macro_step=macro_step, mask=field_mask, skills=self.skills)
         self.fixed_skill = None if skill is None else KITCHEN_SKILLS.info(skill).skill_id
@@ -133,17 +127,9 @@ class KitchenRefineEnv(gym.Env):
         if rng.random() >= self.chain_prob:
             return None, 0
         prev = str(rng.choice([s for s in SKILL_IDS if s != self.skill]))
-        self.world.reset(episode_seed)
-        machine = TaskMachine([prev], KITCHEN.is_success, self.max_skill_steps)
-        now = machine.feed(0, scene_of(self.world))
-        driver = SkillDriver(self.world)
-        driver.start(self.skills[prev])
-        steps = 0
-        while not now.done:
-            driver.step(self.skills[prev])
-            steps += 1
-            now = machine.feed(steps, scene_of(self.world))
-        if machine.completed != 1 or self.skill in scene_of(self.world).completed:
+        run = run_task(self.world, self.skills, [prev], episode_seed, self.max_skill_steps)  # resets to the seed
+        steps = run.results[0].steps
+        if run.completed != 1 or self.skill in scene_of(self.world).completed:
             return None, steps
         return prev, steps
 

@@ -36,10 +36,6 @@ class SkillDriver:
         self._motion = SkillMotion(*self.world.ee_pose(), KITCHEN.entry, self._entry)
         self._opening = skill.gripper.start_m if skill.gripper is not None else None
 
-    @property
-    def entering(self) -> bool:
-        return self._motion is not None and self._motion.entering
-
     def step(self, skill: Skill) -> None:
         """One control step of ``skill`` (the started one, or a refinement of it)."""
         if self._motion is None:

@@ -55,7 +55,7 @@ from sim_bridge.tabletop.skills import ENTRY, SSP_REGION, StartRegion, is_succes
 from sim_bridge.tabletop.transitions import raw_prefix, transition_start
 from sim_bridge.tabletop.world import TabletopWorld
 from skillgraph.sacngmm.agent import PARAMS_BOUND, conditioning_vectors, observation
-from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, checked_action
+from skillgraph.sacngmm.macro_step import MACRO_STEP, MacroStepRefiner, check_env_options, checked_action
 from skillgraph.skill_ids import SKILL_IDS, canonical_skill_id, parse_task
 from skillgraph.skills.entry import SkillMotion, check_entry_mode
 from skillgraph.skills.refinement import N_FIELDS
@@ -76,18 +76,9 @@ class RefineEnv(gym.Env):
                  field_mask: np.ndarray | None = None, chain_prob: float = 0.0, task: str | None = None,
                  entry: str = "auto") -> None:
         super().__init__()
-        if not 0.0 <= chain_prob <= 1.0:
-            raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
+        check_env_options("RefineEnv", skills, SKILL_IDS, skill=skill, task=task, chain_prob=chain_prob,
+                          macro_step=macro_step, max_skill_steps=max_skill_steps, success_reward=success_reward)
         self.task = None if task is None else parse_task(task)
-        if self.task is not None and (skill is not None or chain_prob > 0):
-            raise ValueError("a task episode fixes its own skills and starts: no skill or chain_prob with task")
-        missing = [s for s in SKILL_IDS if s not in skills]
-        if missing:
-            raise KeyError(f"RefineEnv needs all seven skills; missing {missing}")
-        if macro_step < 1 or max_skill_steps < macro_step:
-            raise ValueError(f"need 1 <= macro_step <= max_skill_steps, got {macro_step}, {max_skill_steps}")
-        if not np.isfinite(success_reward):
-            raise ValueError(f"success_reward must be finite, got {success_reward!r}")
         self.skills = dict(skills)
         self._prefix = raw_prefix(self.skills)  # chained starts: the other skill, unrefined
         # Ablations: field_mask, a 0/1 mask over the delta's fields (e.g. refinement.rotation_free_mask).

@@ -36,8 +36,8 @@ from skillgraph.skills.skill import Skill
 
 # MACRO_STEP and MacroStepError live with the apply rule (skillgraph.skills.refinement, which the
 # executor uses without this learning module); re-exported here, where the refiners import them.
-__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner", "action_dim", "checked_action",
-           "padded_action", "skill_action"]
+__all__ = ["MACRO_STEP", "MacroDecision", "MacroStepError", "MacroStepRefiner", "action_dim", "check_env_options",
+           "checked_action", "padded_action", "skill_action"]
 
 
 # One policy for skills of different K (the kitchen's: 8, 10 and 12 components): its action has the
@@ -57,6 +57,23 @@ def skill_action(space: RefinementSpace, action: np.ndarray) -> np.ndarray:
         raise DeltaError(f"{space.original.skill_id}: action has shape {a.shape}, the skill needs at least "
                          f"({space.size},)")
     return a[: space.size]
+
+
+def check_env_options(who: str, skills: Mapping[str, Skill], ids: tuple[str, ...], *, skill: str | None,
+                      task: object, chain_prob: float, macro_step: int, max_skill_steps: int,
+                      success_reward: float) -> None:
+    """A refinement env's constructor arguments (ValueError, KeyError for a missing skill): one rule for every scene."""
+    if not 0.0 <= chain_prob <= 1.0:
+        raise ValueError(f"chain_prob must be in [0, 1], got {chain_prob!r}")
+    if task is not None and (skill is not None or chain_prob > 0):
+        raise ValueError("a task episode fixes its own skills and starts: no skill or chain_prob with task")
+    missing = [s for s in ids if s not in skills]
+    if missing:
+        raise KeyError(f"{who} needs all {len(ids)} skills of its scene; missing {missing}")
+    if macro_step < 1 or max_skill_steps < macro_step:
+        raise ValueError(f"need 1 <= macro_step <= max_skill_steps, got {macro_step}, {max_skill_steps}")
+    if not np.isfinite(success_reward):
+        raise ValueError(f"success_reward must be finite, got {success_reward!r}")
 
 
 def checked_action(action: object, shape: tuple[int, ...]) -> np.ndarray:
