@@ -112,6 +112,11 @@ def test_bad_actions_and_steps_out_of_turn_are_refused(env: KitchenRefineEnv) ->
         env.step(bad)
     with pytest.raises(KeyError, match="missing"):
         KitchenRefineEnv({k: v for k, v in SKILLS.items() if k != "kettle"})
+    for bad, match in (({"success_reward": float("nan")}, "finite"), ({"chain_prob": 1.5}, r"\[0, 1\]"),
+                       ({"task": "kettle microwave", "chain_prob": 0.5}, "task episode"),
+                       ({"macro_step": 0}, "macro_step")):
+        with pytest.raises(ValueError, match=match):
+            KitchenRefineEnv(SKILLS, **bad)  # refused before any world is built
 
 
 def test_the_refiner_hook_with_a_zero_policy_changes_nothing() -> None:
